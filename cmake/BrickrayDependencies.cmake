@@ -1,0 +1,52 @@
+# Finds every third-party dependency and normalises it into an imported target.
+# All of these come from Debian 12 packages installed by tools/setup.sh.
+find_package(Threads REQUIRED)
+find_package(PkgConfig REQUIRED)
+find_package(ZLIB REQUIRED)
+find_package(TBB CONFIG REQUIRED)
+find_package(fmt CONFIG REQUIRED)
+find_package(nlohmann_json CONFIG REQUIRED)
+find_package(CLI11 CONFIG REQUIRED)
+find_package(zstd CONFIG REQUIRED)
+# niftilib: Debian's NIFTIConfig.cmake names /usr/lib/libznz.so.3.0.0, which the package
+# installs under the multiarch folder instead; make the targets by hand.
+find_library(NIFTIIO_LIBRARY niftiio REQUIRED)
+find_library(ZNZ_LIBRARY znz REQUIRED)
+find_path(NIFTI_INCLUDE_DIR nifti/nifti1_io.h REQUIRED)
+add_library(NIFTI::niftiio SHARED IMPORTED)
+set_target_properties(NIFTI::niftiio PROPERTIES IMPORTED_LOCATION ${NIFTIIO_LIBRARY}
+  INTERFACE_INCLUDE_DIRECTORIES "${NIFTI_INCLUDE_DIR};${NIFTI_INCLUDE_DIR}/nifti" INTERFACE_LINK_LIBRARIES "${ZNZ_LIBRARY};ZLIB::ZLIB;m")
+
+# OpenVDB: Debian ships only a Find module, which hard-requires Boost iostreams
+# (libboost-iostreams-dev, installed by setup.sh). See shared/PLATFORM.md section 4.
+list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB)
+find_package(OpenVDB REQUIRED)
+
+# OpenImageIO: the config package names /usr/include/opencv4 even when it does not
+# exist (Debian packaging bug); drop include directories that are not there.
+find_package(OpenImageIO CONFIG REQUIRED)
+foreach(_prop INTERFACE_INCLUDE_DIRECTORIES INTERFACE_SYSTEM_INCLUDE_DIRECTORIES)
+  get_target_property(_dirs OpenImageIO::OpenImageIO ${_prop})
+  if(_dirs)
+    set(_keep "")
+    foreach(_d ${_dirs})
+      if(EXISTS "${_d}")
+        list(APPEND _keep "${_d}")
+      endif()
+    endforeach()
+    set_target_properties(OpenImageIO::OpenImageIO PROPERTIES ${_prop} "${_keep}")
+  endif()
+endforeach()
+
+# Libraries without CMake packages.
+pkg_check_modules(LZ4 REQUIRED IMPORTED_TARGET liblz4)
+pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
+find_library(TEEM_LIBRARY teem REQUIRED)
+find_path(TEEM_INCLUDE_DIR teem/nrrd.h REQUIRED)
+add_library(Teem::teem SHARED IMPORTED)
+set_target_properties(Teem::teem PROPERTIES IMPORTED_LOCATION ${TEEM_LIBRARY}
+  INTERFACE_INCLUDE_DIRECTORIES ${TEEM_INCLUDE_DIR})
+
+if(BRICKRAY_BUILD_TESTS)
+  find_package(GTest CONFIG REQUIRED)
+endif()

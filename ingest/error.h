@@ -1,0 +1,61 @@
+#pragma once
+/// Typed exceptions thrown by ingest and file I/O. Library code never exits or aborts on bad
+/// input: it throws one of these, with a message that names the operation, the file and the
+/// values involved, e.g. "read brick (level 2, morton 0x1f3) from 'head.brk': got 812 bytes,
+/// expected 39304". Tools catch them at main and print the message on one line.
+#include <fmt/format.h>
+
+#include <stdexcept>
+#include <string>
+
+namespace brickray {
+
+/// Base of every brickray exception.
+class Error : public std::runtime_error {
+public:
+    using std::runtime_error::runtime_error;
+};
+
+/// An operating-system I/O call failed (open, read, write, fsync, rename, full disk).
+class IoError : public Error {
+public:
+    using Error::Error;
+};
+
+/// A file's contents are malformed, truncated, inconsistent or of an unsupported kind.
+class FormatError : public Error {
+public:
+    using Error::Error;
+};
+
+/// A caller passed an invalid argument or option value (maps to exit code 2 in tools).
+class UsageError : public Error {
+public:
+    using Error::Error;
+};
+
+/// Throws an IoError naming the operation, the path and errno's text.
+[[noreturn]] void throwErrno(const std::string& operation, const std::string& path, int errnum);
+
+}  // namespace brickray
+
+/// Invariant check that prints both operands, as pbrt's CHECK_EQ does. Throws std::logic_error
+/// (a bug, not bad input).
+#define BRICKRAY_CHECK(cond)                                                                    \
+    do {                                                                                        \
+        if (!(cond))                                                                            \
+            throw std::logic_error(fmt::format("{}:{}: check failed: {}", __FILE__, __LINE__, \
+                                               #cond));                                         \
+    } while (0)
+#define BRICKRAY_CHECK_OP(a, b, op)                                                            \
+    do {                                                                                       \
+        auto&& brickrayA_ = (a);                                                               \
+        auto&& brickrayB_ = (b);                                                               \
+        if (!(brickrayA_ op brickrayB_))                                                       \
+            throw std::logic_error(fmt::format("{}:{}: check failed: {} " #op " {} ({} vs {})", \
+                                               __FILE__, __LINE__, #a, #b, brickrayA_,         \
+                                               brickrayB_));                                   \
+    } while (0)
+#define BRICKRAY_CHECK_EQ(a, b) BRICKRAY_CHECK_OP(a, b, ==)
+#define BRICKRAY_CHECK_LE(a, b) BRICKRAY_CHECK_OP(a, b, <=)
+#define BRICKRAY_CHECK_LT(a, b) BRICKRAY_CHECK_OP(a, b, <)

@@ -1,0 +1,242 @@
+#include "file_io.h"
+
+#include <fcntl.h>
+#include <sys/resource.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstdio>
+#include <filesystem>
+#include <vector>
+
+#include "error.h"
+
+namespace brickray {
+
+File File::openRead(const std::string& path) {
+    File f;
+    f.mPath = path;
+    f.mFd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    if (f.mFd < 0) throwErrno("open", path, errno);
+    struct stat st {};
+    if (::fstat(f.mFd, &st) == 0 && S_ISDIR(st.st_mode))
+        throw IoError(fmt::format("open '{}': is a directory", path));
+    return f;
+}
+
+File File::create(const std::string& path) {
+    File f;
+    f.mPath = path;
+    f.mFd = ::open(path.c_str(), O_RDWR | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    if (f.mFd < 0) throwErrno("create", path, errno);
+    return f;
+}
+
+File File::createAnonymous(const std::string& dir, const std::string& nameForMessages) {
+    File f;
+    f.mPath = nameForMessages;
+    f.mFd = ::open(dir.c_str(), O_TMPFILE | O_RDWR | O_CLOEXEC, 0644);
+    if (f.mFd < 0) {
+        int err = errno;
+        if (err == EOPNOTSUPP || err == EISDIR || err == EINVAL) return File();  // no O_TMPFILE
+        throwErrno("create temporary file in", dir, err);
+    }
+    return f;
+}
+
+File& File::operator=(File&& o) noexcept {
+    if (this != &o) {
+        if (mFd >= 0) ::close(mFd);
+        mFd = o.mFd;
+        mPath = std::move(o.mPath);
+        o.mFd = -1;
+    }
+    return *this;
+}
+
+File::~File() {
+    if (mFd >= 0) ::close(mFd);
+}
+
+uint64_t File::size() const {
+    struct stat st {};
+    if (::fstat(mFd, &st) != 0) throwErrno("stat", mPath, errno);
+    return uint64_t(st.st_size);
+}
+
+size_t File::readSomeAt(void* dst, size_t n, uint64_t offset) const {
+    size_t done = 0;
+    auto* p = static_cast<char*>(dst);
+    while (done < n) {
+        ssize_t r = ::pread(mFd, p + done, n - done, off_t(offset + done));
+        if (r < 0) {
+            if (errno == EINTR) continue;
+            throwErrno("read", mPath, errno);
+        }
+        if (r == 0) break;
+        done += size_t(r);
+    }
+    return done;
+}
+
+void File::readAt(void* dst, size_t n, uint64_t offset, const char* what) const {
+    size_t got = readSomeAt(dst, n, offset);
+    if (got != n)
+        throw FormatError(fmt::format("read {} from '{}' at offset {}: got {} bytes, expected {}",
+                                      what, mPath, offset, got, n));
+}
+
+void File::writeAt(const void* src, size_t n, uint64_t offset) {
+    size_t done = 0;
+    auto* p = static_cast<const char*>(src);
+    while (done < n) {
+        ssize_t r = ::pwrite(mFd, p + done, n - done, off_t(offset + done));
+        if (r < 0) {
+            if (errno == EINTR) continue;
+            throwErrno("write", mPath, errno);
+        }
+        if (r == 0) throwErrno("write", mPath, ENOSPC);
+        done += size_t(r);
+    }
+}
+
+void File::copyFrom(const File& src, uint64_t srcOffset, uint64_t n, uint64_t dstOffset) {
+    while (n > 0) {
+        loff_t in = loff_t(srcOffset), out = loff_t(dstOffset);
+        ssize_t r = ::copy_file_range(src.mFd, &in, mFd, &out, n, 0);
+        if (r < 0 && (errno == EXDEV || errno == ENOSYS || errno == EINVAL || errno == EOPNOTSUPP))
+            r = -2;  // fall back to read/write
+        if (r == -2) {
+            std::vector<char> buf(std::min<uint64_t>(n, 1 << 20));
+            while (n > 0) {
+                size_t c = std::min<uint64_t>(n, buf.size());
+                src.readAt(buf.data(), c, srcOffset, "copy source");
+                writeAt(buf.data(), c, dstOffset);
+                n -= c;
+                srcOffset += c;
+                dstOffset += c;
+            }
+            return;
+        }
+        if (r < 0) {
+            if (errno == EINTR) continue;
+            throwErrno("write", mPath, errno);
+        }
+        if (r == 0)
+            throw FormatError(fmt::format("copy from '{}': source ended early", src.mPath));
+        n -= uint64_t(r);
+        srcOffset += uint64_t(r);
+        dstOffset += uint64_t(r);
+    }
+}
+
+void File::sync() {
+    if (::fsync(mFd) != 0) throwErrno("fsync", mPath, errno);
+}
+
+void File::close() {
+    if (mFd >= 0) {
+        int r = ::close(mFd);
+        mFd = -1;
+        if (r != 0) throwErrno("close", mPath, errno);
+    }
+}
+
+AtomicOutputFile::AtomicOutputFile(const std::string& finalPath)
+    : mFinalPath(finalPath),
+      mTempPath(finalPath + ".partial-" + std::to_string(::getpid())) {
+    // Prefer an unnamed O_TMPFILE: a crash before commit leaves nothing behind at all.
+    mFile = File::createAnonymous(parentDirectory(finalPath), finalPath);
+    mAnonymous = mFile.isOpen();
+    if (!mAnonymous) mFile = File::create(mTempPath);
+}
+
+AtomicOutputFile::~AtomicOutputFile() {
+    if (!mCommitted) {
+        mFile = File();
+        if (!mAnonymous || mLinked) removeQuietly(mTempPath);
+    }
+}
+
+void AtomicOutputFile::commit() {
+    mFile.sync();
+    if (mAnonymous) {
+        std::string procPath = "/proc/self/fd/" + std::to_string(mFile.fd());
+        removeQuietly(mTempPath);
+        if (::linkat(AT_FDCWD, procPath.c_str(), AT_FDCWD, mTempPath.c_str(), AT_SYMLINK_FOLLOW) != 0)
+            throwErrno("link temporary output to", mTempPath, errno);
+        mLinked = true;
+    }
+    mFile.close();
+    if (::rename(mTempPath.c_str(), mFinalPath.c_str()) != 0)
+        throwErrno("rename '" + mTempPath + "' to", mFinalPath, errno);
+    mCommitted = true;
+    std::string dir = parentDirectory(mFinalPath);
+    int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+    if (dfd >= 0) {
+        ::fsync(dfd);
+        ::close(dfd);
+    }
+}
+
+void removeQuietly(const std::string& path) { ::unlink(path.c_str()); }
+
+bool fileExists(const std::string& path) {
+    struct stat st {};
+    return ::stat(path.c_str(), &st) == 0;
+}
+
+std::string parentDirectory(const std::string& path) {
+    auto p = std::filesystem::path(path).parent_path();
+    return p.empty() ? std::string(".") : p.string();
+}
+
+uint64_t peakRssBytes() {
+    struct rusage ru {};
+    getrusage(RUSAGE_SELF, &ru);
+    return uint64_t(ru.ru_maxrss) * 1024;
+}
+
+uint64_t currentRssBytes() {
+    FILE* f = std::fopen("/proc/self/statm", "r");
+    if (!f) return 0;
+    unsigned long size = 0, resident = 0;
+    if (std::fscanf(f, "%lu %lu", &size, &resident) != 2) resident = 0;
+    std::fclose(f);
+    return uint64_t(resident) * uint64_t(sysconf(_SC_PAGESIZE));
+}
+
+uint64_t parseByteSize(const std::string& text) {
+    size_t pos = 0;
+    double v = 0;
+    try {
+        v = std::stod(text, &pos);
+    } catch (...) {
+        throw UsageError(fmt::format("bad size '{}' (expected e.g. 256M, 2G, 4096)", text));
+    }
+    std::string suffix = text.substr(pos);
+    for (auto& c : suffix) c = char(std::toupper(static_cast<unsigned char>(c)));
+    double mul = 1;
+    if (suffix == "" || suffix == "B") mul = 1;
+    else if (suffix == "K" || suffix == "KB" || suffix == "KIB") mul = 1024.0;
+    else if (suffix == "M" || suffix == "MB" || suffix == "MIB") mul = 1024.0 * 1024;
+    else if (suffix == "G" || suffix == "GB" || suffix == "GIB") mul = 1024.0 * 1024 * 1024;
+    else if (suffix == "T" || suffix == "TB" || suffix == "TIB") mul = 1024.0 * 1024 * 1024 * 1024;
+    else throw UsageError(fmt::format("bad size '{}' (unknown suffix '{}')", text, suffix));
+    if (!(v >= 0) || v * mul > 1e18)
+        throw UsageError(fmt::format("bad size '{}' (out of range)", text));
+    return uint64_t(v * mul);
+}
+
+std::string formatBytes(double bytes) {
+    const char* units[] = {"B", "KiB", "MiB", "GiB", "TiB"};
+    int u = 0;
+    while (bytes >= 1024 && u < 4) {
+        bytes /= 1024;
+        ++u;
+    }
+    return u == 0 ? fmt::format("{:.0f} {}", bytes, units[u]) : fmt::format("{:.1f} {}", bytes, units[u]);
+}
+
+}  // namespace brickray

@@ -1,0 +1,79 @@
+#pragma once
+/// Thin POSIX file wrappers: full-length pread/pwrite that throw IoError/FormatError naming
+/// the file, and crash-safe output (write to a temporary name, fsync, rename, fsync the folder).
+#include <cstdint>
+#include <string>
+
+namespace brickray {
+
+/// Move-only owner of a file descriptor.
+class File {
+public:
+    File() = default;
+    /// Opens for reading; throws IoError naming the path.
+    static File openRead(const std::string& path);
+    /// Creates (truncating) for read+write; throws IoError.
+    static File create(const std::string& path);
+    /// Creates an unnamed temporary file in dir (O_TMPFILE); returns a closed File when the
+    /// file system cannot, and throws IoError when dir is not writable.
+    static File createAnonymous(const std::string& dir, const std::string& nameForMessages);
+    File(File&& o) noexcept : mFd(o.mFd), mPath(std::move(o.mPath)) { o.mFd = -1; }
+    File& operator=(File&& o) noexcept;
+    File(const File&) = delete;
+    File& operator=(const File&) = delete;
+    ~File();
+
+    int fd() const { return mFd; }
+    const std::string& path() const { return mPath; }
+    bool isOpen() const { return mFd >= 0; }
+    uint64_t size() const;
+    /// Reads exactly n bytes at offset; throws FormatError if the file ends first ("what" names
+    /// the thing being read in the message).
+    void readAt(void* dst, size_t n, uint64_t offset, const char* what = "data") const;
+    /// Reads up to n bytes at offset, returns the count (short only at end of file).
+    size_t readSomeAt(void* dst, size_t n, uint64_t offset) const;
+    /// Writes exactly n bytes at offset; throws IoError (ENOSPC, EFBIG, EIO, ...).
+    void writeAt(const void* src, size_t n, uint64_t offset);
+    /// Copies n bytes from src at srcOffset to this file at dstOffset (copy_file_range).
+    void copyFrom(const File& src, uint64_t srcOffset, uint64_t n, uint64_t dstOffset);
+    void sync();
+    void close();
+
+private:
+    int mFd = -1;
+    std::string mPath;
+};
+
+/// A file written under a temporary name beside its final path and renamed into place by
+/// commit(). If destroyed without commit (error, exception) the temporary is removed. A crash
+/// leaves only the temporary name, which no reader mistakes for the final file.
+class AtomicOutputFile {
+public:
+    explicit AtomicOutputFile(const std::string& finalPath);
+    ~AtomicOutputFile();
+    File& file() { return mFile; }
+    const std::string& tempPath() const { return mTempPath; }
+    /// fsync, rename to the final path, fsync the folder.
+    void commit();
+
+private:
+    std::string mFinalPath, mTempPath;
+    File mFile;
+    bool mAnonymous = false, mLinked = false;
+    bool mCommitted = false;
+};
+
+/// Removes a file if it exists; never throws.
+void removeQuietly(const std::string& path);
+bool fileExists(const std::string& path);
+std::string parentDirectory(const std::string& path);
+/// Peak resident set size of this process in bytes (getrusage).
+uint64_t peakRssBytes();
+/// Current resident set size of this process in bytes (/proc/self/statm).
+uint64_t currentRssBytes();
+/// Parses sizes such as "256M", "2G", "1.5GiB", "4096"; throws UsageError.
+uint64_t parseByteSize(const std::string& text);
+/// Formats a byte count as "12.3 MiB".
+std::string formatBytes(double bytes);
+
+}  // namespace brickray

@@ -1,0 +1,82 @@
+// NIfTI-1 (.nii, .nii.gz, .hdr/.img) input through niftilib. The header is parsed by niftilib;
+// voxels are read by RasterSource (pread for plain files, one streaming gzip pass otherwise).
+#include <nifti/nifti1_io.h>
+
+#include <memory>
+
+#include "raster_source.h"
+#include "readers.h"
+
+namespace brickray {
+
+namespace {
+bool endsWith(const std::string& s, const std::string& suf) {
+    return s.size() >= suf.size() && s.compare(s.size() - suf.size(), suf.size(), suf) == 0;
+}
+}  // namespace
+
+std::unique_ptr<VolumeSource> openNifti(const std::string& path, const SourceOptions& opts) {
+    if (!fileExists(path)) throw IoError(fmt::format("open '{}': No such file or directory", path));
+    nifti_set_debug_level(0);
+    std::unique_ptr<nifti_image, void (*)(nifti_image*)> nim(nifti_image_read(path.c_str(), 0),
+                                                             nifti_image_free);
+    if (!nim)
+        throw FormatError(fmt::format("'{}': not a readable NIfTI-1 header", path));
+    FileElem elem;
+    switch (nim->datatype) {
+        case DT_UINT8: elem = FileElem::U8; break;
+        case DT_INT8: elem = FileElem::I8; break;
+        case DT_UINT16: elem = FileElem::U16; break;
+        case DT_INT16: elem = FileElem::I16; break;
+        case DT_UINT32: elem = FileElem::U32; break;
+        case DT_INT32: elem = FileElem::I32; break;
+        case DT_FLOAT32: elem = FileElem::F32; break;
+        case DT_FLOAT64: elem = FileElem::F64; break;
+        default:
+            throw FormatError(fmt::format(
+                "'{}': unsupported NIfTI datatype {} ({}); supported: uint8, int8, uint16, "
+                "int16, uint32, int32, float32, float64",
+                path, nim->datatype, nifti_datatype_string(nim->datatype)));
+    }
+    if (nim->ndim < 1 || nim->dim[1] <= 0 || nim->dim[2] <= 0 || nim->dim[3] <= 0)
+        throw FormatError(fmt::format("'{}': NIfTI dims {}x{}x{} must all be positive", path,
+                                      nim->dim[1], nim->dim[2], nim->dim[3]));
+    VolumeInfo info;
+    info.dims = {nim->nx, nim->ny, nim->ndim >= 3 ? nim->nz : 1};
+    if (nim->ndim < 3) info.dims[2] = 1;
+    if (nim->ndim < 2) info.dims[1] = 1;
+    info.sourcePath = path;
+    info.sourceFormat = "nifti";
+    info.sourceFile = nim->iname ? nim->iname : path;
+    for (int d = 4; d <= nim->ndim && d <= 7; ++d)
+        if (nim->dim[d] > 1) {
+            info.notes.push_back(fmt::format("NIfTI has {} dimensions; using the first volume",
+                                             nim->ndim));
+            break;
+        }
+    // Affine: sform when set, else qform, else pixdim scaling (NIfTI method 1).
+    const mat44* m = nullptr;
+    if (nim->sform_code > 0) m = &nim->sto_xyz;
+    else if (nim->qform_code > 0) m = &nim->qto_xyz;
+    if (m) {
+        for (int r = 0; r < 4; ++r)
+            for (int c = 0; c < 4; ++c) info.affine(r, c) = m->m[r][c];
+    } else {
+        info.affine = Mat4::scale(nim->dx > 0 ? nim->dx : 1, nim->dy > 0 ? nim->dy : 1,
+                                  nim->dz > 0 ? nim->dz : 1);
+        info.notes.push_back("NIfTI has neither sform nor qform; affine from pixdim");
+    }
+    // scl_slope/scl_inter are kept as metadata: stored voxels stay the raw file values.
+    if (nim->scl_slope != 0 && std::isfinite(nim->scl_slope) && std::isfinite(nim->scl_inter) &&
+        !(nim->scl_slope == 1 && nim->scl_inter == 0)) {
+        info.valueScale = nim->scl_slope;
+        info.valueOffset = nim->scl_inter;
+    }
+    bool swap = nim->byteorder != nifti_short_order();
+    bool gz = endsWith(info.sourceFile, ".gz");
+    const uint64_t voxOffset = uint64_t(nim->iname_offset);
+    if (gz) return openRasterFile(info, elem, swap, info.sourceFile, 0, true, opts, voxOffset);
+    return openRasterFile(info, elem, swap, info.sourceFile, voxOffset, false, opts);
+}
+
+}  // namespace brickray

@@ -1,0 +1,57 @@
+#pragma once
+/// Builds a brick store from a VolumeSource: level 0 bricks with aprons, then each coarser
+/// level from the one below it (mean of the 2x2x2 children, clamped at odd edges), up to a
+/// single-brick root. Work is done in tiles sized to the memory budget, on all cores, and the
+/// store is written crash-safe (see FORMAT.md).
+#include <string>
+#include <vector>
+
+#include "store_format.h"
+#include "volume_source.h"
+
+namespace brickray {
+
+enum class Downsample { Mean, Max, Min };
+Downsample parseDownsample(const std::string& name);
+const char* downsampleName(Downsample d);
+
+struct BuildOptions {
+    int brickEdge = kDefaultBrickEdge;            ///< B, voxels per brick edge without apron
+    uint64_t memoryBudgetBytes = uint64_t(2) << 30;  ///< bound on the builder's working memory
+    Downsample downsample = Downsample::Mean;
+    Codec compression = Codec::Lz4;
+    int threads = 0;        ///< 0 = all cores
+    bool progress = true;   ///< progress bar on stderr (only when it is a terminal)
+};
+
+struct LevelSummary {
+    uint64_t stored = 0, constant = 0, empty = 0, storedBytes = 0;
+};
+
+struct BuildSummary {
+    std::vector<LevelSummary> levels;
+    uint64_t storedBytes = 0;   ///< brick bytes on disk (all levels)
+    uint64_t fileBytes = 0;     ///< store file size
+    uint64_t denseBytes = 0;    ///< level-0 voxels x bytes per voxel
+    uint64_t nanCount = 0, infCount = 0;
+    double seconds = 0;
+    uint64_t peakRssBytes = 0;
+    uint64_t workingSetBytes = 0;  ///< planned tile buffers (what the budget bounds)
+    std::vector<std::string> notes;
+};
+
+/// Ingests src into a new store at outPath (replacing any file there only on success).
+/// Throws FormatError/IoError/UsageError; on any failure nothing is left at outPath.
+/// NaN voxels become the background value and +-Inf the largest finite float of that sign;
+/// both are counted in the summary and the metadata.
+BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const BuildOptions& opts);
+
+/// Mean of n integer values rounded to nearest, ties toward +infinity: floor((2*sum + n) / 2n).
+inline int64_t roundedMean(int64_t sum, int64_t n) {
+    int64_t num = 2 * sum + n, den = 2 * n;
+    int64_t q = num / den;
+    if ((num % den != 0) && ((num < 0) != (den < 0))) --q;
+    return q;
+}
+
+}  // namespace brickray

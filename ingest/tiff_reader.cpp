@@ -1,0 +1,133 @@
+// TIFF stacks through OpenImageIO: a folder of single-page files (sorted by name) or one
+// multi-page file. Each page is one z plane; pages must agree in size, channels and type.
+#include <OpenImageIO/imageio.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <mutex>
+#include <vector>
+
+#include "readers.h"
+
+namespace brickray {
+
+namespace {
+
+bool isTiffName(const std::string& name) {
+    std::string ext = std::filesystem::path(name).extension().string();
+    for (auto& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
+    return ext == ".tif" || ext == ".tiff";
+}
+
+DType dtypeFor(const OIIO::TypeDesc& t, const std::string& path) {
+    if (t == OIIO::TypeDesc::UINT8) return DType::UInt8;
+    if (t == OIIO::TypeDesc::UINT16) return DType::UInt16;
+    if (t == OIIO::TypeDesc::INT16) return DType::Int16;
+    if (t == OIIO::TypeDesc::FLOAT) return DType::Float32;
+    throw FormatError(fmt::format("'{}': unsupported TIFF sample type {} (uint8, uint16, int16, "
+                                  "float32 are supported)",
+                                  path, t.c_str()));
+}
+
+class TiffSource : public VolumeSource {
+public:
+    TiffSource(std::vector<std::string> files, bool multiPage, const std::string& path,
+               const SourceOptions& opts)
+        : mFiles(std::move(files)), mMultiPage(multiPage) {
+        auto in = OIIO::ImageInput::open(mFiles[0]);
+        if (!in)
+            throw FormatError(fmt::format("'{}': cannot open TIFF: {}", mFiles[0], OIIO::geterror()));
+        const OIIO::ImageSpec& spec = in->spec();
+        if (spec.nchannels != 1)
+            throw FormatError(fmt::format("'{}': TIFF has {} channels; only single-channel "
+                                          "(grey) stacks are supported",
+                                          mFiles[0], spec.nchannels));
+        if (spec.depth > 1)
+            throw FormatError(fmt::format("'{}': volume TIFFs (depth {}) are not supported",
+                                          mFiles[0], spec.depth));
+        mType = spec.format;
+        mInfo.dtype = dtypeFor(spec.format, mFiles[0]);
+        int64_t depth = int64_t(mFiles.size());
+        if (mMultiPage) {
+            depth = 0;
+            while (in->seek_subimage(int(depth), 0)) ++depth;
+        }
+        mInfo.dims = {spec.width, spec.height, depth};
+        validateDims(mInfo.dims, path);
+        Vec3d sp = opts.spacing;
+        for (auto& s : sp)
+            if (!(s > 0)) s = 1;
+        mInfo.affine = Mat4::scale(sp[0], sp[1], sp[2]);
+        mInfo.sourcePath = path;
+        mInfo.sourceFormat = "tiff";
+        mInfo.sourceFile = mMultiPage ? mFiles[0] : "";
+        if (!(opts.spacing[0] > 0)) mInfo.notes.push_back("TIFF spacing not given; using 1 mm");
+    }
+    const VolumeInfo& info() const override { return mInfo; }
+
+    void read(const Box3& box, void* dst) override {
+        const size_t eb = dtypeBytes(mInfo.dtype);
+        std::vector<char> plane(size_t(mInfo.dims[0]) * mInfo.dims[1] * eb);
+        auto* out = static_cast<char*>(dst);
+        for (int64_t z = box.lo[2]; z < box.hi[2]; ++z) {
+            readPlane(z, plane.data());
+            for (int64_t y = box.lo[1]; y < box.hi[1]; ++y) {
+                const char* row = plane.data() + (size_t(y) * mInfo.dims[0] + box.lo[0]) * eb;
+                std::memcpy(out, row, size_t(box.extent(0)) * eb);
+                out += size_t(box.extent(0)) * eb;
+            }
+        }
+    }
+
+private:
+    void readPlane(int64_t z, void* dst) {
+        const std::string& file = mMultiPage ? mFiles[0] : mFiles[size_t(z)];
+        if (!mInput || mOpenFile != file) {
+            mInput = OIIO::ImageInput::open(file);
+            if (!mInput)
+                throw FormatError(fmt::format("'{}': cannot open TIFF: {}", file, OIIO::geterror()));
+            mOpenFile = file;
+        }
+        int sub = mMultiPage ? int(z) : 0;
+        if (!mInput->seek_subimage(sub, 0))
+            throw FormatError(fmt::format("'{}': cannot read page {}", file, sub));
+        const OIIO::ImageSpec& spec = mInput->spec();
+        if (spec.width != mInfo.dims[0] || spec.height != mInfo.dims[1] || spec.nchannels != 1 ||
+            spec.format != mType)
+            throw FormatError(fmt::format(
+                "'{}': page {} is {}x{}x{}ch {} but the stack is {}x{}x1ch {}", file, sub,
+                spec.width, spec.height, spec.nchannels, spec.format.c_str(), mInfo.dims[0],
+                mInfo.dims[1], mType.c_str()));
+        if (!mInput->read_image(sub, 0, 0, 1, mType, dst))
+            throw FormatError(fmt::format("'{}': reading page {} failed: {}", file, sub,
+                                          mInput->geterror()));
+    }
+
+    std::vector<std::string> mFiles;
+    bool mMultiPage;
+    OIIO::TypeDesc mType;
+    VolumeInfo mInfo;
+    std::unique_ptr<OIIO::ImageInput> mInput;
+    std::string mOpenFile;
+};
+
+}  // namespace
+
+std::unique_ptr<VolumeSource> openTiff(const std::string& path, const SourceOptions& opts) {
+    namespace fs = std::filesystem;
+    std::error_code ec;
+    if (fs::is_directory(path, ec)) {
+        std::vector<std::string> files;
+        for (const auto& e : fs::directory_iterator(path, ec))
+            if (e.is_regular_file() && isTiffName(e.path().filename().string()))
+                files.push_back(e.path().string());
+        if (files.empty())
+            throw FormatError(fmt::format("'{}': folder holds no .tif/.tiff files", path));
+        std::sort(files.begin(), files.end());
+        return std::make_unique<TiffSource>(std::move(files), false, path, opts);
+    }
+    if (!fileExists(path)) throw IoError(fmt::format("open '{}': No such file or directory", path));
+    return std::make_unique<TiffSource>(std::vector<std::string>{path}, true, path, opts);
+}
+
+}  // namespace brickray

@@ -1,0 +1,117 @@
+#include "types.h"
+
+#include <algorithm>
+#include <cstring>
+#include <limits>
+
+#include "log.h"
+
+namespace brickray {
+
+void throwErrno(const std::string& operation, const std::string& path, int errnum) {
+    throw IoError(fmt::format("{} '{}': {}", operation, path, std::strerror(errnum)));
+}
+
+size_t dtypeBytes(DType t) {
+    switch (t) {
+        case DType::UInt8: return 1;
+        case DType::UInt16: return 2;
+        case DType::Int16: return 2;
+        case DType::Float32: return 4;
+    }
+    return 0;
+}
+
+const char* dtypeName(DType t) {
+    switch (t) {
+        case DType::UInt8: return "uint8";
+        case DType::UInt16: return "uint16";
+        case DType::Int16: return "int16";
+        case DType::Float32: return "float32";
+    }
+    return "?";
+}
+
+DType parseDType(const std::string& name) {
+    if (name == "uint8" || name == "u8") return DType::UInt8;
+    if (name == "uint16" || name == "u16") return DType::UInt16;
+    if (name == "int16" || name == "i16") return DType::Int16;
+    if (name == "float32" || name == "float" || name == "f32") return DType::Float32;
+    throw UsageError(fmt::format("unknown data type '{}' (expected uint8, uint16, int16, float32)",
+                                 name));
+}
+
+double castToDType(DType t, double v) {
+    return dispatchDType(t, [&](auto tag) -> double {
+        using T = decltype(tag);
+        if constexpr (std::is_floating_point_v<T>) {
+            return double(T(v));
+        } else {
+            double r = std::round(v);
+            r = std::clamp(r, double(std::numeric_limits<T>::lowest()),
+                           double(std::numeric_limits<T>::max()));
+            return r;
+        }
+    });
+}
+
+Mat4 Mat4::operator*(const Mat4& o) const {
+    Mat4 r;
+    for (int i = 0; i < 4; ++i)
+        for (int j = 0; j < 4; ++j) {
+            double s = 0;
+            for (int k = 0; k < 4; ++k) s += (*this)(i, k) * o(k, j);
+            r(i, j) = s;
+        }
+    return r;
+}
+
+Vec3d Mat4::transformPoint(const Vec3d& p) const {
+    Vec3d r;
+    for (int i = 0; i < 3; ++i)
+        r[i] = (*this)(i, 0) * p[0] + (*this)(i, 1) * p[1] + (*this)(i, 2) * p[2] + (*this)(i, 3);
+    return r;
+}
+
+Mat4 Mat4::scale(double sx, double sy, double sz) {
+    Mat4 r;
+    r(0, 0) = sx;
+    r(1, 1) = sy;
+    r(2, 2) = sz;
+    return r;
+}
+
+Mat4 Mat4::translate(double tx, double ty, double tz) {
+    Mat4 r;
+    r(0, 3) = tx;
+    r(1, 3) = ty;
+    r(2, 3) = tz;
+    return r;
+}
+
+int levelCount(const Vec3i& dims0, int64_t brickEdge) {
+    int l = 0;
+    while (true) {
+        Vec3i d = levelDims(dims0, l);
+        if (d[0] <= brickEdge && d[1] <= brickEdge && d[2] <= brickEdge) return l + 1;
+        ++l;
+    }
+}
+
+Mat4 levelAffine(const Mat4& affine0, int level) {
+    double s = double(int64_t(1) << level);
+    double t = (s - 1.0) / 2.0;
+    return affine0 * Mat4::translate(t, t, t) * Mat4::scale(s, s, s);
+}
+
+namespace {
+LogLevel gLevel = LogLevel::Info;
+}
+LogLevel logLevel() { return gLevel; }
+void setLogLevel(LogLevel level) { gLevel = level; }
+void logMessage(LogLevel level, const std::string& text) {
+    const char* tag = level == LogLevel::Warn ? "warning: " : level == LogLevel::Error ? "error: " : "";
+    std::fprintf(stderr, "%s%s\n", tag, text.c_str());
+}
+
+}  // namespace brickray

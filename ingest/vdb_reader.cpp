@@ -1,0 +1,112 @@
+// OpenVDB float grids. The grid's active bounding box becomes the volume (level-0 voxel v is
+// VDB index bboxMin + v); regions without leaves or non-background tiles report as background,
+// so empty space is never scanned or stored (sparse in, sparse out).
+#include <openvdb/openvdb.h>
+
+#include <mutex>
+
+#include "readers.h"
+
+namespace brickray {
+
+namespace {
+
+class VdbSource : public VolumeSource {
+public:
+    VdbSource(openvdb::FloatGrid::Ptr grid, const std::string& path) : mGrid(std::move(grid)) {
+        openvdb::CoordBBox bbox = mGrid->evalActiveVoxelBoundingBox();
+        if (bbox.empty())
+            throw FormatError(fmt::format("'{}': grid '{}' has no active voxels", path,
+                                          mGrid->getName()));
+        mMin = bbox.min();
+        openvdb::Coord dim = bbox.dim();
+        mInfo.dims = {dim.x(), dim.y(), dim.z()};
+        validateDims(mInfo.dims, path);
+        mInfo.dtype = DType::Float32;
+        mInfo.background = double(mGrid->background());
+        // OpenVDB maps row vectors: world = index * M. Transpose into our column form.
+        openvdb::math::Mat4d m = mGrid->transform().baseMap()->getAffineMap()->getMat4();
+        Mat4 a;
+        for (int r = 0; r < 4; ++r)
+            for (int c = 0; c < 4; ++c) a(r, c) = m(c, r);
+        mInfo.affine = a * Mat4::translate(mMin.x(), mMin.y(), mMin.z());
+        mInfo.sourcePath = path;
+        mInfo.sourceFormat = "vdb";
+        mInfo.sourceFile = path;
+        if (mGrid->getGridClass() == openvdb::GRID_LEVEL_SET)
+            mInfo.notes.push_back("level-set grid: values are signed distances");
+    }
+    const VolumeInfo& info() const override { return mInfo; }
+    bool threadSafe() const override { return true; }
+
+    void read(const Box3& box, void* dst) override {
+        auto acc = mGrid->getConstAccessor();
+        float* out = static_cast<float*>(dst);
+        for (int64_t z = box.lo[2]; z < box.hi[2]; ++z)
+            for (int64_t y = box.lo[1]; y < box.hi[1]; ++y)
+                for (int64_t x = box.lo[0]; x < box.hi[0]; ++x)
+                    *out++ = acc.getValue(openvdb::Coord(int(x + mMin.x()), int(y + mMin.y()),
+                                                         int(z + mMin.z())));
+    }
+
+    bool isBackground(const Box3& box) const override {
+        auto acc = mGrid->getConstAccessor();
+        const float bg = mGrid->background();
+        const int kLeaf = openvdb::FloatTree::LeafNodeType::DIM;
+        openvdb::Coord lo(int(box.lo[0] + mMin.x()), int(box.lo[1] + mMin.y()),
+                          int(box.lo[2] + mMin.z()));
+        openvdb::Coord hi(int(box.hi[0] + mMin.x() - 1), int(box.hi[1] + mMin.y() - 1),
+                          int(box.hi[2] + mMin.z() - 1));
+        auto floorDiv = [kLeaf](int v) { return (v >= 0 ? v : v - kLeaf + 1) / kLeaf * kLeaf; };
+        for (int z = floorDiv(lo.z()); z <= hi.z(); z += kLeaf)
+            for (int y = floorDiv(lo.y()); y <= hi.y(); y += kLeaf)
+                for (int x = floorDiv(lo.x()); x <= hi.x(); x += kLeaf) {
+                    openvdb::Coord c(x, y, z);
+                    if (acc.probeConstLeaf(c)) return false;
+                    if (acc.getValue(c) != bg) return false;  // a tile of another value
+                }
+        return true;
+    }
+
+private:
+    openvdb::FloatGrid::Ptr mGrid;
+    openvdb::Coord mMin;
+    VolumeInfo mInfo;
+};
+
+std::once_flag gInitOnce;
+
+}  // namespace
+
+std::unique_ptr<VolumeSource> openVdb(const std::string& path, const SourceOptions& opts) {
+    std::call_once(gInitOnce, [] { openvdb::initialize(); });
+    if (!fileExists(path)) throw IoError(fmt::format("open '{}': No such file or directory", path));
+    try {
+        openvdb::io::File file(path);
+        file.open(false);
+        openvdb::GridBase::Ptr base;
+        std::string names;
+        for (auto it = file.beginName(); it != file.endName(); ++it) {
+            names += (names.empty() ? "" : ", ") + it.gridName();
+            if (base) continue;
+            if (!opts.vdbGrid.empty() && it.gridName() != opts.vdbGrid) continue;
+            openvdb::GridBase::Ptr g = file.readGrid(it.gridName());
+            if (g->isType<openvdb::FloatGrid>()) base = g;
+            else if (!opts.vdbGrid.empty())
+                throw FormatError(fmt::format("'{}': grid '{}' is of type {}, only float grids "
+                                              "are supported",
+                                              path, it.gridName(), g->type()));
+        }
+        file.close();
+        if (!base)
+            throw FormatError(fmt::format(
+                "'{}': no float grid{} found (grids: {})", path,
+                opts.vdbGrid.empty() ? "" : " named '" + opts.vdbGrid + "'",
+                names.empty() ? "none" : names));
+        return std::make_unique<VdbSource>(openvdb::gridPtrCast<openvdb::FloatGrid>(base), path);
+    } catch (const openvdb::Exception& e) {
+        throw FormatError(fmt::format("'{}': OpenVDB: {}", path, e.what()));
+    }
+}
+
+}  // namespace brickray

@@ -1,0 +1,18 @@
+#pragma once
+/// Writers for extracted voxels: raw (little-endian, x fastest) and NIfTI-1 (.nii, .nii.gz),
+/// streamed slab by slab.
+#include <functional>
+#include <string>
+
+#include "types.h"
+
+namespace brickray {
+
+/// Writes a volume of dims/dtype to path (.raw, .nii or .nii.gz by name), pulling z-slabs from
+/// readSlab(z0, nz, dst). Written crash-safe (temporary name, then rename). Throws IoError.
+void writeVolume(const std::string& path, const Vec3i& dims, DType dtype, const Mat4& affine,
+                 double valueScale, double valueOffset,
+                 const std::function<void(int64_t z0, int64_t nz, void* dst)>& readSlab,
+                 uint64_t slabBudgetBytes = 64 << 20);
+
+}  // namespace brickray

@@ -1,0 +1,167 @@
+// brickray ingest IN -o OUT.brk [options]
+#include <unistd.h>
+
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <thread>
+
+#include "commands.h"
+#include "ingest/file_io.h"
+#include "ingest/log.h"
+#include "ingest/pyramid_builder.h"
+#include "ingest/volume_source.h"
+
+namespace brickray::cli {
+
+std::array<double, 3> parseTriple(const std::string& text, const char* flag) {
+    std::array<double, 3> v{};
+    std::string t = text;
+    for (auto& c : t)
+        if (c == ',' || c == 'x') c = ' ';
+    std::istringstream is(t);
+    std::string rest;
+    if (!(is >> v[0] >> v[1] >> v[2]) || (is >> rest))
+        throw UsageError(fmt::format("{} '{}': expected three numbers, e.g. 256,256,128", flag, text));
+    return v;
+}
+
+namespace {
+
+uint64_t defaultBudget() {
+    long pages = sysconf(_SC_PHYS_PAGES), page = sysconf(_SC_PAGESIZE);
+    uint64_t ram = pages > 0 && page > 0 ? uint64_t(pages) * uint64_t(page) : (uint64_t(8) << 30);
+    return std::min<uint64_t>(uint64_t(2) << 30, ram / 4);
+}
+
+}  // namespace
+
+Run addIngest(CLI::App& app) {
+    struct Opts {
+        std::string input, output, budget, downsample = "mean", compress = "lz4", dims, dtype,
+            spacing, endian = "little", vdbGrid;
+        int brick = 32, threads = 0;
+        uint64_t offset = 0;
+        bool force = false, json = false, quiet = false;
+    };
+    auto o = std::make_shared<Opts>();
+    app.add_option("input", o->input,
+                   "volume: .nii[.gz], .nrrd/.nhdr, .raw (with --dims/--dtype), .tif[f] or a "
+                   "folder of them, .vdb, or synthetic:NAME[?dims=XxYxZ&dtype=T]")
+        ->required();
+    app.add_option("-o,--output", o->output, "store to write (.brk)")->required();
+    app.add_option("--brick", o->brick, "brick edge B in voxels, without apron (8..256)")
+        ->capture_default_str();
+    app.add_option("--memory-budget", o->budget,
+                   "bound on working memory, e.g. 256M, 2G (default: min(2G, RAM/4))");
+    app.add_option("--downsample", o->downsample, "pyramid filter: mean, max, min")
+        ->capture_default_str();
+    app.add_option("--compress", o->compress, "per-brick codec: none, lz4, zstd (kept only when "
+                                              "it makes a brick smaller)")
+        ->capture_default_str();
+    app.add_option("--threads", o->threads, "worker threads (0 = all cores)")->capture_default_str();
+    app.add_option("--dims", o->dims, "raw input: X,Y,Z voxels");
+    app.add_option("--dtype", o->dtype, "raw input: uint8, int8, uint16, int16, uint32, int32, "
+                                        "float32, float64");
+    app.add_option("--spacing", o->spacing, "raw/TIFF input: voxel spacing in mm, SX,SY,SZ");
+    app.add_option("--endian", o->endian, "raw input: little or big")->capture_default_str();
+    app.add_option("--offset", o->offset, "raw input: bytes to skip before the voxels");
+    app.add_option("--vdb-grid", o->vdbGrid, "OpenVDB input: grid name (default: first float grid)");
+    app.add_flag("-f,--force", o->force, "replace an existing output file");
+    app.add_flag("--json", o->json, "print the summary as JSON on stdout");
+    return [o]() -> int {
+        bool quiet = logLevel() >= LogLevel::Warn;
+        SourceOptions so;
+        so.memoryBudgetBytes = o->budget.empty() ? defaultBudget() : parseByteSize(o->budget);
+        if (so.memoryBudgetBytes < (16u << 20))
+            throw UsageError(fmt::format("--memory-budget {} is below the 16M minimum", o->budget));
+        so.tempDir = parentDirectory(o->output);
+        if (!o->dims.empty()) {
+            auto d = parseTriple(o->dims, "--dims");
+            for (int a = 0; a < 3; ++a) {
+                if (d[a] != std::floor(d[a]) || d[a] < 0 || d[a] > 1e12)
+                    throw UsageError(fmt::format("--dims '{}': expected whole numbers", o->dims));
+                so.rawDims[a] = int64_t(d[a]);
+            }
+            if (so.rawDims[0] == 0) so.rawDims[0] = -1;  // reaches validateDims as an error
+        }
+        so.rawDType = o->dtype;
+        if (!o->dtype.empty() && o->dims.empty())
+            throw UsageError("--dtype is for raw input and needs --dims");
+        if (!o->spacing.empty()) {
+            auto s = parseTriple(o->spacing, "--spacing");
+            for (int a = 0; a < 3; ++a) {
+                if (!(s[a] > 0) || !std::isfinite(s[a]))
+                    throw UsageError(fmt::format("--spacing '{}': must be positive", o->spacing));
+                so.spacing[a] = s[a];
+            }
+        }
+        if (o->endian != "little" && o->endian != "big")
+            throw UsageError(fmt::format("--endian '{}': expected little or big", o->endian));
+        so.bigEndian = o->endian == "big";
+        so.rawOffset = o->offset;
+        so.vdbGrid = o->vdbGrid;
+        BuildOptions bo;
+        bo.brickEdge = o->brick;
+        bo.memoryBudgetBytes = so.memoryBudgetBytes;
+        bo.downsample = parseDownsample(o->downsample);
+        bo.compression = parseCodec(o->compress);
+        bo.threads = o->threads;
+        bo.progress = !quiet;
+        if (fileExists(o->output) && !o->force)
+            throw UsageError(fmt::format("output '{}' exists (use --force to replace it)", o->output));
+
+        auto src = openSource(o->input, so);
+        const VolumeInfo& vi = src->info();
+        logInfo("ingest '{}': {}x{}x{} {} ({}) -> '{}'", o->input, vi.dims[0], vi.dims[1],
+                vi.dims[2], dtypeName(vi.dtype), vi.sourceFormat, o->output);
+        BuildSummary s = buildStore(*src, o->output, bo);
+        for (const auto& n : s.notes) logWarn("{}: {}", o->input, n);
+
+        uint64_t stored = 0, constant = 0, empty = 0;
+        for (const auto& l : s.levels) {
+            stored += l.stored;
+            constant += l.constant;
+            empty += l.empty;
+        }
+        if (o->json) {
+            nlohmann::json j;
+            j["input"] = o->input;
+            j["output"] = o->output;
+            j["dims"] = vi.dims;
+            j["dtype"] = dtypeName(vi.dtype);
+            j["levels"] = s.levels.size();
+            j["bricks_stored"] = stored;
+            j["bricks_constant"] = constant;
+            j["bricks_empty"] = empty;
+            j["stored_bytes"] = s.storedBytes;
+            j["file_bytes"] = s.fileBytes;
+            j["dense_bytes"] = s.denseBytes;
+            j["seconds"] = s.seconds;
+            j["peak_rss_bytes"] = s.peakRssBytes;
+            j["memory_budget_bytes"] = bo.memoryBudgetBytes;
+            j["working_set_bytes"] = s.workingSetBytes;
+            j["nan_count"] = s.nanCount;
+            j["inf_count"] = s.infCount;
+            j["mb_per_s"] = double(s.denseBytes) / (1 << 20) / std::max(s.seconds, 1e-9);
+            std::printf("%s\n", j.dump(2).c_str());
+        }
+        if (!quiet) {
+            std::fprintf(stderr,
+                         "ingested '%s' in %.2f s (%.1f MB/s): %llu bricks stored, %llu constant, "
+                         "%llu empty over %zu levels; %s in the store (%s dense level 0, ratio "
+                         "%.3f); peak RSS %s (budget %s)\n",
+                         o->input.c_str(), s.seconds,
+                         double(s.denseBytes) / (1 << 20) / std::max(s.seconds, 1e-9),
+                         (unsigned long long)stored, (unsigned long long)constant,
+                         (unsigned long long)empty, s.levels.size(),
+                         formatBytes(double(s.fileBytes)).c_str(),
+                         formatBytes(double(s.denseBytes)).c_str(),
+                         double(s.fileBytes) / double(std::max<uint64_t>(s.denseBytes, 1)),
+                         formatBytes(double(s.peakRssBytes)).c_str(),
+                         formatBytes(double(bo.memoryBudgetBytes)).c_str());
+        }
+        return 0;
+    };
+}
+
+}  // namespace brickray::cli

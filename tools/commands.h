@@ -1,0 +1,19 @@
+#pragma once
+// Subcommands of the brickray CLI. Each registers its options on the app and returns the
+// function that runs it (returning the process exit code).
+#include <CLI/CLI.hpp>
+
+#include <functional>
+
+namespace brickray::cli {
+
+using Run = std::function<int()>;
+Run addIngest(CLI::App& app);
+Run addInfo(CLI::App& app);
+Run addVerify(CLI::App& app);
+Run addExtract(CLI::App& app);
+
+/// Parses "a,b,c" (or "axbxc") into three numbers; throws UsageError naming the flag.
+std::array<double, 3> parseTriple(const std::string& text, const char* flag);
+
+}  // namespace brickray::cli

@@ -1,0 +1,55 @@
+// brickray: out-of-core volume renderer CLI. Exit codes: 0 success, 1 runtime failure, 2 usage.
+#include <csignal>
+#include <cstdio>
+#include <map>
+
+#include "commands.h"
+#include "ingest/error.h"
+#include "ingest/log.h"
+
+int main(int argc, char** argv) {
+    // A file-size limit (ulimit -f) must surface as a write error, not kill the process.
+    std::signal(SIGXFSZ, SIG_IGN);
+    CLI::App app{"brickray: out-of-core volume rendering (ingest, inspect, render)"};
+    app.require_subcommand(1);
+    app.set_version_flag("--version", "brickray 0.1.0");
+    bool quiet = false, verbose = false;
+    app.add_flag("-q,--quiet", quiet, "no progress or informational messages");
+    app.add_flag("-v,--verbose", verbose, "debug messages");
+    std::map<CLI::App*, brickray::cli::Run> runs;
+    auto add = [&](const char* name, const char* help, auto fn) {
+        CLI::App* sub = app.add_subcommand(name, help);
+        sub->add_flag("-q,--quiet", quiet, "no progress or informational messages");
+        runs[sub] = fn(*sub);
+    };
+    add("ingest", "build a brick store from a volume", brickray::cli::addIngest);
+    add("info", "describe a brick store", brickray::cli::addInfo);
+    add("verify", "check a store's checksums, index and every brick", brickray::cli::addVerify);
+    add("extract", "reassemble voxels of one level from the bricks", brickray::cli::addExtract);
+    try {
+        app.parse(argc, argv);
+    } catch (const CLI::ParseError& e) {
+        int code = app.exit(e);
+        return code == 0 ? 0 : 2;
+    }
+    brickray::setLogLevel(quiet     ? brickray::LogLevel::Warn
+                          : verbose ? brickray::LogLevel::Debug
+                                    : brickray::LogLevel::Info);
+    try {
+        for (auto& [sub, run] : runs)
+            if (sub->parsed()) return run();
+    } catch (const brickray::UsageError& e) {
+        std::fprintf(stderr, "brickray: %s\n", e.what());
+        return 2;
+    } catch (const brickray::Error& e) {
+        std::fprintf(stderr, "brickray: %s\n", e.what());
+        return 1;
+    } catch (const std::bad_alloc&) {
+        std::fprintf(stderr, "brickray: out of memory (lower --memory-budget?)\n");
+        return 1;
+    } catch (const std::exception& e) {
+        std::fprintf(stderr, "brickray: internal error: %s\n", e.what());
+        return 1;
+    }
+    return 2;
+}
