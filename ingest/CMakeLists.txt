@@ -12,7 +12,7 @@ target_link_libraries(brickray_ingest
           ZLIB::ZLIB Threads::Threads)
 
 if(BRICKRAY_BUILD_TESTS)
-  add_executable(ingest_tests morton_test.cpp)
+  add_executable(ingest_tests morton_test.cpp pyramid_builder_test.cpp readers_test.cpp)
   target_link_libraries(ingest_tests PRIVATE brickray_ingest GTest::gtest_main
                         NIFTI::niftiio Teem::teem OpenImageIO::OpenImageIO OpenVDB::openvdb)
   gtest_discover_tests(ingest_tests DISCOVERY_TIMEOUT 60)

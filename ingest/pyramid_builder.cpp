@@ -276,6 +276,13 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
     std::vector<std::unique_ptr<LevelState>> levels;
     std::atomic<uint64_t> nanCount{0}, infCount{0};
     ProgressReporter progress(opts.progress);
+    // Integer types: exact per-value counts of level-0 interiors, gathered while bricking.
+    const bool isFloat = info.dtype == DType::Float32;
+    const size_t valueBins = info.dtype == DType::UInt8 ? 256 : isFloat ? 0 : 65536;
+    const int64_t valueBase = info.dtype == DType::Int16 ? 32768 : 0;
+    tbb::enumerable_thread_specific<std::vector<uint64_t>> valueCounts(
+        std::vector<uint64_t>(valueBins, 0));
+    std::atomic<uint64_t> countedVoxels{0};
     const size_t threads = size_t(tbb::this_task_arena::max_concurrency());
 
     for (int l = 0; l < L; ++l) {
@@ -365,12 +372,28 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
                             const size_t nv = E * E * E;
                             T mn = p[0], mx = p[0];
                             for (size_t v = 1; v < nv; ++v) {
-                                mn = std::min(mn, p[v]);
-                                mx = std::max(mx, p[v]);
+                                mn = p[v] < mn ? p[v] : mn;
+                                mx = p[v] > mx ? p[v] : mx;
                             }
                             rec.minValue = double(mn);
                             rec.maxValue = double(mx);
                             constant = mn == mx;
+                            if constexpr (!std::is_floating_point_v<T>) {
+                                if (l != 0) return;
+                                Box3 in = brickInteriorBox(b, B, state->dims);
+                                countedVoxels += in.count();
+                                auto& h = valueCounts.local();
+                                if (constant) {
+                                    h[size_t(int64_t(mn) + valueBase)] += in.count();
+                                    return;
+                                }
+                                for (int64_t z = 0; z < in.extent(2); ++z)
+                                    for (int64_t y = 0; y < in.extent(1); ++y) {
+                                        const T* row = p + (size_t(z + 1) * E + size_t(y + 1)) * E + 1;
+                                        for (int64_t x = 0; x < in.extent(0); ++x)
+                                            ++h[size_t(int64_t(row[x]) + valueBase)];
+                                    }
+                            }
                         });
                         if (constant && rec.minValue == castToDType(info.dtype, info.background) &&
                             !hasChildren)
@@ -449,7 +472,6 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
         meta.valueMax = mx;
         meta.histogram.lo = mn;
         meta.histogram.hi = mx;
-        const bool isFloat = info.dtype == DType::Float32;
         auto binOf = [&](double v) -> size_t {
             if (mx <= mn) return 0;
             double f = isFloat ? (v - mn) / (mx - mn) : (v - mn) / (mx - mn + 1);
@@ -458,6 +480,14 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
         tbb::enumerable_thread_specific<std::vector<uint64_t>> hist(
             std::vector<uint64_t>(kHistogramBins, 0));
         std::atomic<uint64_t> counted{0};
+        if (!isFloat) {
+            // Reduce the exact per-value counts to the stored bins.
+            auto& h = hist.local();
+            for (const auto& vc : valueCounts)
+                for (size_t v = 0; v < valueBins; ++v)
+                    if (vc[v]) h[binOf(double(int64_t(v) - valueBase))] += vc[v];
+            counted = countedVoxels.load();
+        } else
         tbb::parallel_for(size_t(0), l0.records.size(), [&](size_t n) {
             const BrickRecord& r = l0.records[n];
             Vec3i b = mortonDecode(r.morton);

@@ -2,6 +2,7 @@
 #include <unistd.h>
 
 #include <nlohmann/json.hpp>
+#include <chrono>
 #include <sstream>
 #include <thread>
 
@@ -110,11 +111,13 @@ Run addIngest(CLI::App& app) {
         if (fileExists(o->output) && !o->force)
             throw UsageError(fmt::format("output '{}' exists (use --force to replace it)", o->output));
 
+        auto t0 = std::chrono::steady_clock::now();
         auto src = openSource(o->input, so);
         const VolumeInfo& vi = src->info();
         logInfo("ingest '{}': {}x{}x{} {} ({}) -> '{}'", o->input, vi.dims[0], vi.dims[1],
                 vi.dims[2], dtypeName(vi.dtype), vi.sourceFormat, o->output);
         BuildSummary s = buildStore(*src, o->output, bo);
+        s.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
         for (const auto& n : s.notes) logWarn("{}: {}", o->input, n);
 
         uint64_t stored = 0, constant = 0, empty = 0;

@@ -11,6 +11,7 @@
 #include "ingest/log.h"
 #include "ingest/morton.h"
 #include "ingest/store_reader.h"
+#include "ingest/volume_source.h"
 #include "ingest/volume_writer.h"
 
 namespace brickray::cli {
@@ -198,6 +199,29 @@ Run addExtract(CLI::App& app) {
         logInfo("extract '{}' level {} box [{},{},{})-[{},{},{}) -> '{}' ({}x{}x{} {})", o->store,
                 o->level, box.lo[0], box.lo[1], box.lo[2], box.hi[0], box.hi[1], box.hi[2],
                 o->output, dims[0], dims[1], dims[2], dtypeName(m.dtype));
+        return 0;
+    };
+}
+
+Run addGenerate(CLI::App& app) {
+    struct Opts {
+        std::string spec, output;
+    };
+    auto o = std::make_shared<Opts>();
+    app.add_option("spec", o->spec, "synthetic:NAME[?dims=XxYxZ&dtype=T&...] (see README)")
+        ->required();
+    app.add_option("-o,--output", o->output, "output: .raw, .nii or .nii.gz")->required();
+    return [o]() -> int {
+        if (o->spec.rfind("synthetic:", 0) != 0)
+            throw UsageError(fmt::format("'{}': expected synthetic:NAME", o->spec));
+        auto src = openSource(o->spec, SourceOptions{});
+        const VolumeInfo& vi = src->info();
+        writeVolume(o->output, vi.dims, vi.dtype, vi.affine, 1, 0,
+                    [&](int64_t z0, int64_t nz, void* dst) {
+                        src->read({{0, 0, z0}, {vi.dims[0], vi.dims[1], z0 + nz}}, dst);
+                    });
+        logInfo("generate '{}' -> '{}' ({}x{}x{} {})", o->spec, o->output, vi.dims[0], vi.dims[1],
+                vi.dims[2], dtypeName(vi.dtype));
         return 0;
     };
 }

@@ -26,6 +26,7 @@ int main(int argc, char** argv) {
     add("info", "describe a brick store", brickray::cli::addInfo);
     add("verify", "check a store's checksums, index and every brick", brickray::cli::addVerify);
     add("extract", "reassemble voxels of one level from the bricks", brickray::cli::addExtract);
+    add("generate", "write a procedural volume to .raw/.nii", brickray::cli::addGenerate);
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {

@@ -1,0 +1,313 @@
+// Property tests of the pyramid builder and the store it writes, against an independent dense
+// reference pyramid computed here.
+#include "ingest/pyramid_builder.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <random>
+#include <set>
+
+#include "ingest/brick_layout.h"
+#include "ingest/morton.h"
+#include "ingest/store_reader.h"
+
+namespace brickray {
+namespace {
+
+std::string tempPath(const std::string& name) {
+    return testing::TempDir() + "/" + std::to_string(::getpid()) + "-" + name;
+}
+
+/// A dense in-memory volume.
+class MemorySource : public VolumeSource {
+public:
+    MemorySource(Vec3i dims, DType t, std::vector<double> v) : mValues(std::move(v)) {
+        mInfo.dims = dims;
+        mInfo.dtype = t;
+        mInfo.sourcePath = "memory";
+        mInfo.sourceFormat = "memory";
+    }
+    const VolumeInfo& info() const override { return mInfo; }
+    void read(const Box3& box, void* dst) override {
+        dispatchDType(mInfo.dtype, [&](auto tag) {
+            using T = decltype(tag);
+            T* o = static_cast<T*>(dst);
+            for (int64_t z = box.lo[2]; z < box.hi[2]; ++z)
+                for (int64_t y = box.lo[1]; y < box.hi[1]; ++y)
+                    for (int64_t x = box.lo[0]; x < box.hi[0]; ++x)
+                        *o++ = T(mValues[size_t((z * mInfo.dims[1] + y) * mInfo.dims[0] + x)]);
+        });
+    }
+    VolumeInfo mInfo;
+    std::vector<double> mValues;
+};
+
+struct Level {
+    Vec3i dims;
+    std::vector<double> v;
+    double at(int64_t x, int64_t y, int64_t z) const {
+        x = std::clamp<int64_t>(x, 0, dims[0] - 1);
+        y = std::clamp<int64_t>(y, 0, dims[1] - 1);
+        z = std::clamp<int64_t>(z, 0, dims[2] - 1);
+        return v[size_t((z * dims[1] + y) * dims[0] + x)];
+    }
+};
+
+/// The documented rule: mean of the 2x2x2 children with indices clamped at the far edge;
+/// integers rounded to nearest with ties toward +infinity; floats as float(mean).
+Level downsampleRef(const Level& c, DType t) {
+    Level p;
+    for (int a = 0; a < 3; ++a) p.dims[a] = (c.dims[a] + 1) / 2;
+    p.v.resize(size_t(p.dims[0] * p.dims[1] * p.dims[2]));
+    for (int64_t z = 0; z < p.dims[2]; ++z)
+        for (int64_t y = 0; y < p.dims[1]; ++y)
+            for (int64_t x = 0; x < p.dims[0]; ++x) {
+                double s = 0;
+                for (int d = 0; d < 8; ++d)
+                    s += c.at(2 * x + (d & 1), 2 * y + ((d >> 1) & 1), 2 * z + (d >> 2));
+                double m = t == DType::Float32 ? double(float(s / 8)) : std::floor(s / 8 + 0.5);
+                p.v[size_t((z * p.dims[1] + y) * p.dims[0] + x)] = m;
+            }
+    return p;
+}
+
+std::vector<double> readAll(const Store& s, int level) {
+    const Vec3i d = s.meta().levels[size_t(level)].dims;
+    Box3 box{{0, 0, 0}, d};
+    std::vector<char> buf(box.count() * dtypeBytes(s.meta().dtype));
+    s.readRegion(level, box, buf.data());
+    std::vector<double> out(box.count());
+    dispatchDType(s.meta().dtype, [&](auto tag) {
+        using T = decltype(tag);
+        const T* p = reinterpret_cast<const T*>(buf.data());
+        for (size_t i = 0; i < out.size(); ++i) out[i] = double(p[i]);
+    });
+    return out;
+}
+
+void checkStoreAgainstReference(const Vec3i& dims, DType t, int B, uint64_t budget, Codec codec,
+                                const std::function<double(int64_t, int64_t, int64_t)>& f) {
+    SCOPED_TRACE(fmt::format("{}x{}x{} {} B={} budget={} codec={}", dims[0], dims[1], dims[2],
+                             dtypeName(t), B, budget, codecName(codec)));
+    std::vector<double> v(size_t(dims[0] * dims[1] * dims[2]));
+    for (int64_t z = 0; z < dims[2]; ++z)
+        for (int64_t y = 0; y < dims[1]; ++y)
+            for (int64_t x = 0; x < dims[0]; ++x)
+                v[size_t((z * dims[1] + y) * dims[0] + x)] = castToDType(t, f(x, y, z));
+    MemorySource src(dims, t, v);
+    BuildOptions opts;
+    opts.brickEdge = B;
+    opts.memoryBudgetBytes = budget;
+    opts.compression = codec;
+    opts.progress = false;
+    std::string path = tempPath("ref.brk");
+    BuildSummary sum = buildStore(src, path, opts);
+    auto store = Store::open(path);
+    const StoreMeta& m = store->meta();
+
+    // Level dims follow ceil(dims0 / 2^l), up to a single-brick root.
+    const int L = m.levelCount();
+    ASSERT_EQ(L, levelCount(dims, B));
+    for (int l = 0; l < L; ++l)
+        for (int a = 0; a < 3; ++a)
+            EXPECT_EQ(m.levels[size_t(l)].dims[a],
+                      int64_t(std::ceil(double(dims[a]) / std::pow(2.0, l))));
+    for (int a = 0; a < 3; ++a) EXPECT_LE(m.levels[size_t(L - 1)].dims[a], B);
+
+    // Every level equals the reference pyramid exactly; every stored brick (apron included)
+    // equals the clamped reference voxels; absent bricks are background with no descendants.
+    std::vector<Level> ref{{dims, v}};
+    for (int l = 1; l < L; ++l) ref.push_back(downsampleRef(ref.back(), t));
+    const int E = B + 2;
+    std::vector<char> brick(m.brickBytes());
+    for (int l = 0; l < L; ++l) {
+        std::vector<double> got = readAll(*store, l);
+        ASSERT_EQ(got.size(), ref[size_t(l)].v.size());
+        size_t mismatches = 0;
+        for (size_t i = 0; i < got.size(); ++i) mismatches += got[i] != ref[size_t(l)].v[i];
+        EXPECT_EQ(mismatches, 0u) << "level " << l;
+        const Vec3i g = m.levels[size_t(l)].bricks;
+        for (int64_t k = 0; k < g[2]; ++k)
+            for (int64_t j = 0; j < g[1]; ++j)
+                for (int64_t i = 0; i < g[0]; ++i) {
+                    const BrickRecord* r = store->find(l, {i, j, k});
+                    if (!r) {
+                        for (int64_t z = -1; z <= B; ++z)
+                            for (int64_t y = -1; y <= B; ++y)
+                                for (int64_t x = -1; x <= B; ++x)
+                                    ASSERT_EQ(ref[size_t(l)].at(i * B + x, j * B + y, k * B + z),
+                                              m.background);
+                        if (l > 0)
+                            for (int c = 0; c < 8; ++c)
+                                EXPECT_EQ(store->find(l - 1, {2 * i + (c & 1), 2 * j + ((c >> 1) & 1),
+                                                              2 * k + (c >> 2)}),
+                                          nullptr);
+                        continue;
+                    }
+                    store->readBrick(l, *r, brick.data());
+                    dispatchDType(t, [&](auto tag) {
+                        using T = decltype(tag);
+                        const T* p = reinterpret_cast<const T*>(brick.data());
+                        size_t bad = 0;
+                        for (int z = 0; z < E; ++z)
+                            for (int y = 0; y < E; ++y)
+                                for (int x = 0; x < E; ++x)
+                                    bad += double(p[(z * E + y) * E + x]) !=
+                                           ref[size_t(l)].at(i * B + x - 1, j * B + y - 1,
+                                                             k * B + z - 1);
+                        EXPECT_EQ(bad, 0u) << "brick level " << l << " " << i << "," << j << "," << k;
+                    });
+                }
+    }
+
+    // On disk: coarse levels first, Morton order within each level, bricks contiguous.
+    uint64_t lastEnd = 0;
+    for (int l = L - 1; l >= 0; --l) {
+        uint64_t prevMorton = 0;
+        bool first = true;
+        for (const BrickRecord& r : store->records(l)) {
+            if (!first) EXPECT_GT(r.morton, prevMorton);
+            first = false;
+            prevMorton = r.morton;
+            if (r.flags != kBrickStored) continue;
+            if (lastEnd) EXPECT_EQ(r.offset, lastEnd) << "level " << l;
+            lastEnd = r.offset + r.size;
+        }
+    }
+    if (lastEnd) EXPECT_EQ(lastEnd + kTrailerBytes, store->fileSize());
+    EXPECT_EQ(sum.fileBytes, store->fileSize());
+    std::remove(path.c_str());
+}
+
+double noiseAt(int64_t x, int64_t y, int64_t z) {
+    uint64_t h = uint64_t(x * 73856093 ^ y * 19349663 ^ z * 83492791);
+    h ^= h >> 13;
+    h *= 0x9E3779B97F4A7C15ULL;
+    return double(h >> 40) / double(1 << 24);
+}
+
+TEST(PyramidBuilder, MatchesReferenceAllTypesOddDims) {
+    auto f = [](double scale, double offset) {
+        return [=](int64_t x, int64_t y, int64_t z) {
+            // Smooth part + noise + an empty corner, so stored, constant and empty bricks occur.
+            if (x < 9 && y < 9 && z < 9) return 0.0;
+            if (x > 30 && y > 30) return offset + 7 * scale / 255;
+            return offset + scale * (0.5 + 0.4 * std::sin(x * 0.3) * std::cos(y * 0.2 + z * 0.1) +
+                                     0.1 * noiseAt(x, y, z));
+        };
+    };
+    for (Codec codec : {Codec::Lz4, Codec::None, Codec::Zstd}) {
+        checkStoreAgainstReference({37, 50, 29}, DType::UInt8, 8, uint64_t(2) << 30, codec,
+                                   f(255, 0));
+    }
+    checkStoreAgainstReference({41, 33, 45}, DType::UInt16, 8, 1 << 20, Codec::Lz4, f(65535, 0));
+    checkStoreAgainstReference({41, 33, 45}, DType::Int16, 8, 1 << 20, Codec::Lz4,
+                               f(60000, -30000));
+    checkStoreAgainstReference({23, 31, 47}, DType::Float32, 8, 1 << 20, Codec::Lz4, f(1e3, -5e2));
+    checkStoreAgainstReference({70, 9, 3}, DType::UInt16, 16, uint64_t(2) << 30, Codec::Lz4,
+                               f(4095, 0));
+    checkStoreAgainstReference({1, 1, 1}, DType::UInt8, 8, uint64_t(2) << 30, Codec::Lz4,
+                               [](int64_t, int64_t, int64_t) { return 42.0; });
+}
+
+TEST(PyramidBuilder, RoundedMeanTiesTowardPlusInfinity) {
+    EXPECT_EQ(roundedMean(4, 8), 1);     // 0.5 -> 1
+    EXPECT_EQ(roundedMean(3, 8), 0);     // 0.375 -> 0
+    EXPECT_EQ(roundedMean(-4, 8), 0);    // -0.5 -> 0
+    EXPECT_EQ(roundedMean(-5, 8), -1);   // -0.625 -> -1
+    EXPECT_EQ(roundedMean(-12, 8), -1);  // -1.5 -> -1
+    EXPECT_EQ(roundedMean(8 * 65535, 8), 65535);
+    for (int64_t s = -300; s <= 300; ++s)
+        EXPECT_EQ(roundedMean(s, 8), int64_t(std::floor(double(s) / 8 + 0.5))) << s;
+}
+
+/// Float cubes of value 1 on a zero background, with an exact emptiness hint: lets a test
+/// predict exactly which bricks of each level must exist.
+class CubesSource : public VolumeSource {
+public:
+    CubesSource(Vec3i dims, std::vector<Box3> cubes) : mCubes(std::move(cubes)) {
+        mInfo.dims = dims;
+        mInfo.dtype = DType::Float32;
+        mInfo.sourcePath = "cubes";
+        mInfo.sourceFormat = "test";
+    }
+    const VolumeInfo& info() const override { return mInfo; }
+    bool threadSafe() const override { return true; }
+    bool isBackground(const Box3& box) const override {
+        for (const Box3& c : mCubes)
+            if (!c.intersect(box).empty()) return false;
+        return true;
+    }
+    void read(const Box3& box, void* dst) override {
+        float* o = static_cast<float*>(dst);
+        std::fill(o, o + box.count(), 0.f);
+        for (const Box3& c : mCubes) {
+            Box3 r = c.intersect(box);
+            for (int64_t z = r.lo[2]; z < r.hi[2]; ++z)
+                for (int64_t y = r.lo[1]; y < r.hi[1]; ++y)
+                    for (int64_t x = r.lo[0]; x < r.hi[0]; ++x)
+                        o[size_t(((z - box.lo[2]) * box.extent(1) + (y - box.lo[1])) * box.extent(0) +
+                                 (x - box.lo[0]))] = 1.f;
+        }
+    }
+    VolumeInfo mInfo;
+    std::vector<Box3> mCubes;
+};
+
+TEST(PyramidBuilder, Sparse1024StoresOnlyOccupiedBricksAndAncestors) {
+    const Vec3i dims{1024, 1024, 1024};
+    const int B = 32;
+    std::mt19937_64 rng(11);
+    std::uniform_int_distribution<int64_t> pos(0, 1000), size(1, 20);
+    std::vector<Box3> cubes;
+    for (int n = 0; n < 12; ++n) {
+        Vec3i lo{pos(rng), pos(rng), pos(rng)}, hi;
+        for (int a = 0; a < 3; ++a) hi[a] = std::min<int64_t>(lo[a] + size(rng), 1024);
+        cubes.push_back({lo, hi});
+    }
+    cubes.push_back({{1023, 0, 511}, {1024, 1, 513}});  // at a face and a brick boundary
+    CubesSource src(dims, cubes);
+    BuildOptions opts;
+    opts.brickEdge = B;
+    opts.memoryBudgetBytes = 64 << 20;
+    opts.progress = false;
+    std::string path = tempPath("sparse.brk");
+    buildStore(src, path, opts);
+    auto store = Store::open(path);
+    const StoreMeta& m = store->meta();
+    ASSERT_EQ(m.levelCount(), 6);
+
+    // Expected: a level-l brick is occupied iff the level-0 footprint of its apron box meets a
+    // cube (means of positive floats stay positive); the stored set is occupied plus ancestors.
+    std::set<std::pair<int, uint64_t>> expected;
+    for (int l = 0; l < m.levelCount(); ++l) {
+        const LevelMeta& lm = m.levels[size_t(l)];
+        for (int64_t k = 0; k < lm.bricks[2]; ++k)
+            for (int64_t j = 0; j < lm.bricks[1]; ++j)
+                for (int64_t i = 0; i < lm.bricks[0]; ++i) {
+                    Box3 ab = brickApronBox({i, j, k}, B, lm.dims);
+                    Box3 fp;
+                    for (int a = 0; a < 3; ++a) {
+                        fp.lo[a] = ab.lo[a] << l;
+                        fp.hi[a] = std::min(ab.hi[a] << l, dims[a]);
+                    }
+                    if (!src.isBackground(fp)) expected.insert({l, mortonEncode(i, j, k)});
+                }
+    }
+    for (int l = 0; l + 1 < m.levelCount(); ++l)
+        for (auto it = expected.begin(); it != expected.end(); ++it)
+            if (it->first == l) expected.insert({l + 1, it->second >> 3});
+    std::set<std::pair<int, uint64_t>> got;
+    for (int l = 0; l < m.levelCount(); ++l)
+        for (const BrickRecord& r : store->records(l)) got.insert({l, r.morton});
+    EXPECT_EQ(got, expected);
+    const uint64_t total0 = 32 * 32 * 32;
+    EXPECT_LT(store->records(0).size(), total0 / 100);
+    // The store is small: nothing like the dense 4 GiB.
+    EXPECT_LT(store->fileSize(), uint64_t(64) << 20);
+    std::remove(path.c_str());
+}
+
+}  // namespace
+}  // namespace brickray
