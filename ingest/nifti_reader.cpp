@@ -2,6 +2,10 @@
 // voxels are read by RasterSource (pread for plain files, one streaming gzip pass otherwise).
 #include <nifti/nifti1_io.h>
 
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cstdio>
 #include <memory>
 
 #include "raster_source.h"
@@ -10,6 +14,31 @@
 namespace brickray {
 
 namespace {
+/// niftilib reports errors by printing to stderr even at debug level 0; while it parses a
+/// header, stderr is pointed at /dev/null so the tool's own one-line error is all users see.
+class SilenceStderr {
+public:
+    SilenceStderr() {
+        std::fflush(stderr);
+        mSaved = ::dup(2);
+        int devnull = ::open("/dev/null", O_WRONLY | O_CLOEXEC);
+        if (devnull >= 0) {
+            ::dup2(devnull, 2);
+            ::close(devnull);
+        }
+    }
+    ~SilenceStderr() {
+        std::fflush(stderr);
+        if (mSaved >= 0) {
+            ::dup2(mSaved, 2);
+            ::close(mSaved);
+        }
+    }
+
+private:
+    int mSaved = -1;
+};
+
 bool endsWith(const std::string& s, const std::string& suf) {
     return s.size() >= suf.size() && s.compare(s.size() - suf.size(), suf.size(), suf) == 0;
 }
@@ -18,8 +47,11 @@ bool endsWith(const std::string& s, const std::string& suf) {
 std::unique_ptr<VolumeSource> openNifti(const std::string& path, const SourceOptions& opts) {
     if (!fileExists(path)) throw IoError(fmt::format("open '{}': No such file or directory", path));
     nifti_set_debug_level(0);
-    std::unique_ptr<nifti_image, void (*)(nifti_image*)> nim(nifti_image_read(path.c_str(), 0),
-                                                             nifti_image_free);
+    std::unique_ptr<nifti_image, void (*)(nifti_image*)> nim(nullptr, nifti_image_free);
+    {
+        SilenceStderr quiet;
+        nim.reset(nifti_image_read(path.c_str(), 0));
+    }
     if (!nim)
         throw FormatError(fmt::format("'{}': not a readable NIfTI-1 header", path));
     FileElem elem;

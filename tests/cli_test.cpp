@@ -1,0 +1,429 @@
+// End-to-end tests of the brickray CLI: real data round trips, bad inputs, crash safety,
+// corruption detection and the memory budget.
+#include <gtest/gtest.h>
+#include <nifti/nifti1_io.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+#include <fcntl.h>
+#include <zlib.h>
+
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <random>
+#include <sstream>
+
+#include "ingest/brick_layout.h"
+#include "ingest/morton.h"
+#include "ingest/store_reader.h"
+
+namespace brickray {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct RunResult {
+    int code;
+    std::string out, err;
+};
+
+/// Runs "brickray ARGS" through the shell (ARGS may hold redirections or a prefix like
+/// "ulimit -f 64;"); returns the exit code and captured output.
+RunResult run(const std::string& args, const std::string& prefix = "") {
+    static int counter = 0;
+    std::string base = testing::TempDir() + "/run-" + std::to_string(::getpid()) + "-" +
+                       std::to_string(counter++);
+    std::string cmd = prefix + " '" BRICKRAY_EXE "' " + args + " >" + base + ".out 2>" + base + ".err";
+    int status = std::system(("bash -c \"" + cmd + "\"").c_str());
+    RunResult r;
+    r.code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    auto slurp = [](const std::string& p) {
+        std::ifstream f(p);
+        std::stringstream ss;
+        ss << f.rdbuf();
+        return ss.str();
+    };
+    r.out = slurp(base + ".out");
+    r.err = slurp(base + ".err");
+    std::remove((base + ".out").c_str());
+    std::remove((base + ".err").c_str());
+    return r;
+}
+
+class Cli : public testing::Test {
+protected:
+    void SetUp() override {
+        mDir = testing::TempDir() + "/cli-" + std::to_string(::getpid()) + "-" +
+               testing::UnitTest::GetInstance()->current_test_info()->name();
+        fs::remove_all(mDir);
+        fs::create_directories(mDir);
+    }
+    void TearDown() override {
+        if (!HasFailure()) fs::remove_all(mDir);
+    }
+    std::string path(const std::string& name) const { return mDir + "/" + name; }
+    std::vector<std::string> listDir() const {
+        std::vector<std::string> v;
+        for (const auto& e : fs::directory_iterator(mDir)) v.push_back(e.path().filename().string());
+        std::sort(v.begin(), v.end());
+        return v;
+    }
+    /// Expects a failure with the given exit code, one line on stderr naming `names`, and no
+    /// file at out.
+    void expectFailure(const RunResult& r, int code, const std::string& names,
+                       const std::string& out = "") {
+        EXPECT_EQ(r.code, code) << r.err;
+        // The error is the last line of stderr, starts with "brickray:" and names the input.
+        std::string err = r.err;
+        while (!err.empty() && err.back() == '\n') err.pop_back();
+        std::string lastLine = err.substr(err.rfind('\n') == std::string::npos ? 0 : err.rfind('\n') + 1);
+        EXPECT_EQ(lastLine.rfind("brickray: ", 0), 0u) << "stderr: " << r.err;
+        EXPECT_NE(lastLine.find(names), std::string::npos) << "stderr: " << r.err;
+        // Nothing but our own informational lines precede it (no library chatter).
+        std::istringstream lines(err);
+        for (std::string line; std::getline(lines, line);)
+            EXPECT_TRUE(line.rfind("brickray: ", 0) == 0 || line.rfind("ingest '", 0) == 0 ||
+                        line.rfind("warning: ", 0) == 0)
+                << "unexpected stderr line: " << line;
+        if (!out.empty()) EXPECT_FALSE(fs::exists(out)) << out;
+    }
+    std::string mDir;
+};
+
+const std::string kCh2 = BRICKRAY_TEMPLATES "/ch2.nii.gz";
+
+std::vector<uint8_t> readNiftiU8(const std::string& p, Vec3i& dims) {
+    nifti_image* nim = nifti_image_read(p.c_str(), 1);
+    if (!nim) return {};
+    dims = {nim->nx, nim->ny, nim->nz};
+    std::vector<uint8_t> v(static_cast<uint8_t*>(nim->data),
+                           static_cast<uint8_t*>(nim->data) + nim->nvox);
+    nifti_image_free(nim);
+    return v;
+}
+
+TEST_F(Cli, Ch2RoundTripLevel0ExactLevel1MeanAndAprons) {
+    ASSERT_TRUE(fs::exists(kCh2)) << "install mricron-data (tools/setup.sh)";
+    Vec3i d;
+    std::vector<uint8_t> orig = readNiftiU8(kCh2, d);
+    ASSERT_EQ(d, (Vec3i{181, 217, 181}));
+    std::string store = path("ch2.brk");
+    RunResult r = run("ingest " + kCh2 + " -o " + store + " --quiet");
+    ASSERT_EQ(r.code, 0) << r.err;
+
+    // Level 0 through extract to NIfTI equals the source voxels exactly, with its affine.
+    ASSERT_EQ(run("extract " + store + " --level 0 -o " + path("l0.nii")).code, 0);
+    Vec3i d0;
+    std::vector<uint8_t> l0 = readNiftiU8(path("l0.nii"), d0);
+    EXPECT_EQ(d0, d);
+    EXPECT_TRUE(l0 == orig);
+    nifti_image* a = nifti_image_read(kCh2.c_str(), 0);
+    nifti_image* b = nifti_image_read(path("l0.nii").c_str(), 0);
+    for (int i = 0; i < 4; ++i)
+        for (int j = 0; j < 4; ++j) EXPECT_NEAR(a->sto_xyz.m[i][j], b->sto_xyz.m[i][j], 1e-4);
+    nifti_image_free(a);
+    nifti_image_free(b);
+
+    // Level 1 (raw) equals the documented mean of the 2x2x2 children, clamped at odd edges,
+    // rounded half up.
+    ASSERT_EQ(run("extract " + store + " --level 1 -o " + path("l1.raw")).code, 0);
+    Vec3i d1{(d[0] + 1) / 2, (d[1] + 1) / 2, (d[2] + 1) / 2};
+    std::vector<uint8_t> l1(size_t(d1[0] * d1[1] * d1[2]));
+    std::ifstream(path("l1.raw"), std::ios::binary).read(reinterpret_cast<char*>(l1.data()), l1.size());
+    EXPECT_EQ(fs::file_size(path("l1.raw")), l1.size());
+    auto at0 = [&](int64_t x, int64_t y, int64_t z) {
+        x = std::min(x, d[0] - 1);
+        y = std::min(y, d[1] - 1);
+        z = std::min(z, d[2] - 1);
+        return int(orig[size_t((z * d[1] + y) * d[0] + x)]);
+    };
+    size_t bad = 0;
+    std::vector<uint8_t> ref1(l1.size());
+    for (int64_t z = 0; z < d1[2]; ++z)
+        for (int64_t y = 0; y < d1[1]; ++y)
+            for (int64_t x = 0; x < d1[0]; ++x) {
+                int s = 0;
+                for (int c = 0; c < 8; ++c) s += at0(2 * x + (c & 1), 2 * y + ((c >> 1) & 1), 2 * z + (c >> 2));
+                int mean = (2 * s + 8) / 16;
+                ref1[size_t((z * d1[1] + y) * d1[0] + x)] = uint8_t(mean);
+                bad += l1[size_t((z * d1[1] + y) * d1[0] + x)] != mean;
+            }
+    EXPECT_EQ(bad, 0u);
+
+    // A sub-box of level 0.
+    ASSERT_EQ(run("extract " + store + " --level 0 --box 30,40,50,95,101,64 -o " + path("box.raw")).code, 0);
+    std::vector<uint8_t> box(65 * 61 * 14);
+    std::ifstream(path("box.raw"), std::ios::binary).read(reinterpret_cast<char*>(box.data()), box.size());
+    size_t n = 0, badBox = 0;
+    for (int z = 50; z < 64; ++z)
+        for (int y = 40; y < 101; ++y)
+            for (int x = 30; x < 95; ++x) badBox += box[n++] != at0(x, y, z);
+    EXPECT_EQ(badBox, 0u);
+
+    // Every stored apron voxel equals its neighbour (or the clamped edge), levels 0 and 1.
+    auto s = Store::open(store);
+    const int B = s->meta().brickEdge, E = B + 2;
+    std::vector<uint8_t> brick(size_t(E) * E * E);
+    for (int l = 0; l < 2; ++l) {
+        const Vec3i ld = s->meta().levels[size_t(l)].dims;
+        auto ref = [&](int64_t x, int64_t y, int64_t z) {
+            x = std::clamp<int64_t>(x, 0, ld[0] - 1);
+            y = std::clamp<int64_t>(y, 0, ld[1] - 1);
+            z = std::clamp<int64_t>(z, 0, ld[2] - 1);
+            return l == 0 ? at0(x, y, z) : int(ref1[size_t((z * ld[1] + y) * ld[0] + x)]);
+        };
+        size_t badApron = 0;
+        for (const BrickRecord& rec : s->records(l)) {
+            s->readBrick(l, rec, brick.data());
+            Vec3i c = mortonDecode(rec.morton);
+            for (int z = 0; z < E; ++z)
+                for (int y = 0; y < E; ++y)
+                    for (int x = 0; x < E; ++x)
+                        badApron += brick[size_t((z * E + y) * E + x)] !=
+                                    ref(c[0] * B + x - 1, c[1] * B + y - 1, c[2] * B + z - 1);
+        }
+        EXPECT_EQ(badApron, 0u) << "level " << l;
+    }
+    EXPECT_EQ(run("verify " + store).code, 0);
+    RunResult info = run("info --json " + store);
+    ASSERT_EQ(info.code, 0);
+    auto j = nlohmann::json::parse(info.out);
+    EXPECT_EQ(j["dims"], nlohmann::json({181, 217, 181}));
+    EXPECT_EQ(j["dtype"], "uint8");
+    uint64_t histTotal = 0;
+    for (auto c : j["histogram"]["counts"]) histTotal += c.get<uint64_t>();
+    EXPECT_EQ(histTotal, orig.size());
+    EXPECT_EQ(j["value_range"][0], double(*std::min_element(orig.begin(), orig.end())));
+    EXPECT_EQ(j["value_range"][1], double(*std::max_element(orig.begin(), orig.end())));
+    EXPECT_EQ(j["source"]["bytes"], fs::file_size(kCh2));
+}
+
+TEST_F(Cli, VerifyNamesTheBrickWithAFlippedByte) {
+    std::string store = path("ch2.brk");
+    ASSERT_EQ(run("ingest " + kCh2 + " -o " + store + " -q").code, 0);
+    auto s = Store::open(store);
+    // Flip one byte inside the 5th stored brick of level 0.
+    const BrickRecord rec = s->records(0)[4];
+    Vec3i c = mortonDecode(rec.morton);
+    s.reset();
+    {
+        std::fstream f(store, std::ios::in | std::ios::out | std::ios::binary);
+        f.seekg(std::streamoff(rec.offset + rec.size / 2));
+        char byte;
+        f.read(&byte, 1);
+        byte ^= 0x10;
+        f.seekp(std::streamoff(rec.offset + rec.size / 2));
+        f.write(&byte, 1);
+    }
+    RunResult r = run("verify " + store);
+    EXPECT_EQ(r.code, 1);
+    std::string name = fmt::format("brick (level 0, {},{},{}, morton {:#x})", c[0], c[1], c[2], rec.morton);
+    EXPECT_NE(r.err.find(name), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("checksum mismatch"), std::string::npos) << r.err;
+    // Extract of the damaged brick fails naming it, rather than returning bad voxels.
+    RunResult e = run("extract " + store + " --level 0 -o " + path("x.raw"));
+    EXPECT_EQ(e.code, 1);
+    EXPECT_NE(e.err.find("checksum mismatch"), std::string::npos) << e.err;
+    EXPECT_FALSE(fs::exists(path("x.raw")));
+
+    // A flipped byte in the metadata makes the store fail to open at all.
+    ASSERT_EQ(run("ingest " + kCh2 + " -o " + store + " -q --force").code, 0);
+    {
+        std::fstream f(store, std::ios::in | std::ios::out | std::ios::binary);
+        f.seekp(100);
+        f.write("#", 1);
+    }
+    expectFailure(run("info " + store), 1, "header checksum mismatch");
+}
+
+TEST_F(Cli, KilledIngestLeavesNothingThatOpens) {
+    std::string store = path("killed.brk");
+    pid_t pid = fork();
+    ASSERT_GE(pid, 0);
+    if (pid == 0) {
+        int devnull = ::open("/dev/null", O_WRONLY);
+        dup2(devnull, 2);
+        execl(BRICKRAY_EXE, "brickray", "ingest", "synthetic:noise?dims=384x384x384&dtype=uint16",
+              "-o", store.c_str(), "-q", static_cast<char*>(nullptr));
+        _exit(127);
+    }
+    usleep(700 * 1000);
+    kill(pid, SIGKILL);
+    int status = 0;
+    waitpid(pid, &status, 0);
+    ASSERT_TRUE(WIFSIGNALED(status)) << "ingest finished before it could be killed";
+    EXPECT_FALSE(fs::exists(store));
+    // Nothing left in the folder opens as a store (with O_TMPFILE nothing is left at all).
+    for (const std::string& f : listDir()) EXPECT_NE(run("info " + path(f)).code, 0) << f;
+    EXPECT_TRUE(listDir().empty());
+
+    // A store cut short (as by a copy interrupted mid-way) does not open either.
+    ASSERT_EQ(run("ingest " + kCh2 + " -o " + store + " -q").code, 0);
+    fs::resize_file(store, fs::file_size(store) / 2);
+    expectFailure(run("info " + store), 1, "truncated");
+    expectFailure(run("verify " + store), 1, store);
+}
+
+void writeNiftiRaw(const std::string& p, const Vec3i& d, int dt, const void* data, size_t bytes) {
+    int dims[8] = {3, int(d[0]), int(d[1]), int(d[2]), 1, 1, 1, 1};
+    nifti_image* nim = nifti_make_new_nim(dims, dt, 0);
+    nim->data = const_cast<void*>(data);
+    nifti_set_filenames(nim, p.c_str(), 0, 1);
+    nifti_image_write(nim);
+    nim->data = nullptr;
+    nifti_image_free(nim);
+    (void)bytes;
+}
+
+TEST_F(Cli, BadInputsGiveOneLineErrorsAndNoStore) {
+    std::string out = path("out.brk");
+    // Missing input.
+    expectFailure(run("ingest " + path("nope.nii") + " -o " + out), 1, "nope.nii", out);
+    // Unknown format.
+    { std::ofstream(path("x.xyz")) << "hello"; }
+    expectFailure(run("ingest " + path("x.xyz") + " -o " + out), 2, "x.xyz", out);
+
+    // Truncated NIfTI: header promises more voxels than the file holds.
+    std::vector<uint16_t> v(20 * 20 * 20, 7);
+    writeNiftiRaw(path("t.nii"), {20, 20, 20}, DT_UINT16, v.data(), v.size() * 2);
+    fs::resize_file(path("t.nii"), 352 + 5000);
+    expectFailure(run("ingest " + path("t.nii") + " -o " + out), 1, "t.nii", out);
+
+    // Truncated and corrupt gzip NIfTI.
+    std::vector<uint8_t> noise(64 * 64 * 64);
+    std::mt19937 rng{5};
+    for (auto& x : noise) x = uint8_t(rng());
+    writeNiftiRaw(path("g.nii.gz"), {64, 64, 64}, DT_UINT8, noise.data(), noise.size());
+    fs::resize_file(path("g.nii.gz"), fs::file_size(path("g.nii.gz")) * 6 / 10);
+    expectFailure(run("ingest " + path("g.nii.gz") + " -o " + out), 1, "g.nii.gz", out);
+    writeNiftiRaw(path("c.nii.gz"), {64, 64, 64}, DT_UINT8, noise.data(), noise.size());
+    {
+        std::fstream f(path("c.nii.gz"), std::ios::in | std::ios::out | std::ios::binary);
+        f.seekp(2000);
+        std::string junk(3000, 'Z');
+        f.write(junk.data(), std::streamsize(junk.size()));
+    }
+    expectFailure(run("ingest " + path("c.nii.gz") + " -o " + out), 1, "c.nii.gz", out);
+    { std::ofstream(path("junk.nii")) << std::string(400, 'j'); }
+    expectFailure(run("ingest " + path("junk.nii") + " -o " + out), 1, "junk.nii", out);
+
+    // Unsupported types.
+    std::vector<float> cplx(8 * 8 * 8 * 2, 1.f);
+    writeNiftiRaw(path("cplx.nii"), {8, 8, 8}, DT_COMPLEX64, cplx.data(), cplx.size() * 4);
+    expectFailure(run("ingest " + path("cplx.nii") + " -o " + out), 1, "unsupported NIfTI datatype", out);
+    std::vector<uint8_t> rgb(8 * 8 * 8 * 3, 1);
+    writeNiftiRaw(path("rgb.nii"), {8, 8, 8}, DT_RGB24, rgb.data(), rgb.size());
+    expectFailure(run("ingest " + path("rgb.nii") + " -o " + out), 1, "rgb.nii", out);
+
+    // Raw whose size disagrees with --dims; zero and absurd dims.
+    { std::ofstream(path("s.raw"), std::ios::binary) << std::string(1000, 'a'); }
+    expectFailure(run("ingest " + path("s.raw") + " --dims 10,10,11 --dtype uint8 -o " + out), 1,
+                  "s.raw", out);
+    expectFailure(run("ingest " + path("s.raw") + " --dims 0,10,10 --dtype uint8 -o " + out), 1,
+                  "s.raw", out);
+    expectFailure(run("ingest " + path("s.raw") + " --dims 10,10,10 --dtype complex -o " + out), 2,
+                  "complex", out);
+    auto nrrd = [&](const std::string& name, const std::string& sizes) {
+        std::ofstream f(path(name), std::ios::binary);
+        f << "NRRD0004\ntype: uint8\ndimension: 3\nsizes: " << sizes << "\nencoding: raw\n\n"
+          << std::string(1000, 'x');
+    };
+    nrrd("zero.nrrd", "0 10 10");
+    expectFailure(run("ingest " + path("zero.nrrd") + " -o " + out), 1, "zero.nrrd", out);
+    nrrd("huge.nrrd", "100000 100000 100000");
+    expectFailure(run("ingest " + path("huge.nrrd") + " -o " + out), 1, "huge.nrrd", out);
+    nrrd("wide.nrrd", "9000000 1 1");
+    expectFailure(run("ingest " + path("wide.nrrd") + " -o " + out), 1, "exceed the limit", out);
+    // A NIfTI header claiming absurd dims.
+    {
+        nifti_1_header h{};
+        h.sizeof_hdr = 348;
+        h.dim[0] = 3;
+        h.dim[1] = h.dim[2] = h.dim[3] = 30000;
+        h.datatype = DT_UINT8;
+        h.bitpix = 8;
+        h.vox_offset = 352;
+        h.pixdim[1] = h.pixdim[2] = h.pixdim[3] = 1;
+        std::memcpy(h.magic, "n+1\0", 4);
+        std::ofstream f(path("absurd.nii"), std::ios::binary);
+        f.write(reinterpret_cast<char*>(&h), sizeof h);
+        f << std::string(4 + 100, '\0');
+    }
+    expectFailure(run("ingest " + path("absurd.nii") + " -o " + out), 1, "absurd.nii", out);
+
+    // Existing output without --force is a usage error; the existing file is untouched.
+    { std::ofstream(out) << "keep"; }
+    RunResult r = run("ingest " + kCh2 + " -o " + out);
+    EXPECT_EQ(r.code, 2);
+    EXPECT_EQ(fs::file_size(out), 4u);
+    fs::remove(out);
+    // Bad flag values.
+    expectFailure(run("ingest " + kCh2 + " -o " + out + " --memory-budget lots"), 2, "lots", out);
+    expectFailure(run("ingest " + kCh2 + " -o " + out + " --brick 3"), 2, "--brick", out);
+    expectFailure(run("ingest " + kCh2 + " -o " + out + " --compress zip"), 2, "zip", out);
+    // Only what failed must be left over: the inputs we wrote.
+    for (const std::string& f : listDir()) EXPECT_EQ(f.find(".brk"), std::string::npos) << f;
+}
+
+TEST_F(Cli, NonFiniteFloatsPolicyIsAppliedAndCounted) {
+    const Vec3i d{16, 16, 16};
+    std::vector<float> v(size_t(d[0] * d[1] * d[2]), 2.5f);
+    v[10] = std::nanf("");
+    v[11] = std::nanf("");
+    v[300] = INFINITY;
+    v[301] = -INFINITY;
+    v[302] = -INFINITY;
+    writeNiftiRaw(path("f.nii"), d, DT_FLOAT32, v.data(), v.size() * 4);
+    std::string store = path("f.brk");
+    RunResult r = run("ingest " + path("f.nii") + " -o " + store);
+    ASSERT_EQ(r.code, 0) << r.err;
+    EXPECT_NE(r.err.find("2 NaN"), std::string::npos) << r.err;
+    auto j = nlohmann::json::parse(run("info --json " + store).out);
+    EXPECT_EQ(j["nan_count"], 2);
+    EXPECT_EQ(j["inf_count"], 3);
+    ASSERT_EQ(run("extract " + store + " --level 0 -o " + path("f.raw")).code, 0);
+    std::vector<float> got(v.size());
+    std::ifstream(path("f.raw"), std::ios::binary).read(reinterpret_cast<char*>(got.data()), got.size() * 4);
+    EXPECT_EQ(got[10], 0.f);
+    EXPECT_EQ(got[300], std::numeric_limits<float>::max());
+    EXPECT_EQ(got[301], std::numeric_limits<float>::lowest());
+    EXPECT_EQ(got[12], 2.5f);
+    EXPECT_EQ(run("verify " + store).code, 0);
+}
+
+TEST_F(Cli, UnwritableOrFullOutput) {
+    // Output folder does not exist / is a file.
+    expectFailure(run("ingest " + kCh2 + " -o " + path("no/such/dir/x.brk")), 1, "no/such/dir");
+    { std::ofstream(path("afile")) << "x"; }
+    expectFailure(run("ingest " + kCh2 + " -o " + path("afile/x.brk")), 1, "afile");
+    // A full disk, simulated by a file-size limit of 1 MiB: the write fails, nothing is left.
+    std::string out = path("full.brk");
+    RunResult r = run("ingest " + kCh2 + " -o " + out, "ulimit -f 1024;");
+    expectFailure(r, 1, "File too large", out);
+    for (const std::string& f : listDir()) EXPECT_EQ(f.find("full.brk"), std::string::npos) << f;
+    // Extract to a full disk likewise.
+    std::string store = path("ok.brk");
+    ASSERT_EQ(run("ingest " + kCh2 + " -o " + store + " -q").code, 0);
+    expectFailure(run("extract " + store + " -o " + path("big.raw"), "ulimit -f 1024;"), 1,
+                  "big.raw", path("big.raw"));
+    expectFailure(run("extract " + store + " -o " + path("big.nii"), "ulimit -f 1024;"), 1,
+                  "big.nii", path("big.nii"));
+}
+
+TEST_F(Cli, PeakMemoryFollowsTheBudget) {
+    // 384^3 uint16 is 108 MiB dense; with a 32 MiB budget the builder's working set must stay
+    // near the budget. The baseline (libraries, thread stacks) is measured on a tiny volume.
+    auto rss = [&](const std::string& spec, const std::string& budget) {
+        RunResult r = run("ingest '" + spec + "' -o " + path("m.brk") +
+                          " --force --json -q --memory-budget " + budget);
+        EXPECT_EQ(r.code, 0) << r.err;
+        return nlohmann::json::parse(r.out)["peak_rss_bytes"].get<double>() / (1 << 20);
+    };
+    double base = rss("synthetic:marschner-lobb?dims=16x16x16&dtype=uint16", "32M");
+    double big = rss("synthetic:marschner-lobb?dims=384x384x384&dtype=uint16", "32M");
+    EXPECT_LT(big - base, 32 + 24) << "baseline " << base << " MiB, 384^3: " << big << " MiB";
+}
+
+}  // namespace
+}  // namespace brickray
