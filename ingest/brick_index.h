@@ -10,7 +10,7 @@
 namespace brickray {
 
 class BrickIndex {
-public:
+  public:
     BrickIndex();
     ~BrickIndex();
     BrickIndex(BrickIndex&&) noexcept;
@@ -23,7 +23,7 @@ public:
     /// Bytes used by the tree.
     uint64_t memoryBytes() const;
 
-private:
+  private:
     struct Impl;
     std::unique_ptr<Impl> mImpl;
 };

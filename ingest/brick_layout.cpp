@@ -68,9 +68,12 @@ void copyBrickToRegion(const void* brickData, const Vec3i& b, int B, size_t eb, 
     for (int64_t z = r.lo[2]; z < r.hi[2]; ++z)
         for (int64_t y = r.lo[1]; y < r.hi[1]; ++y) {
             size_t s = ((size_t(z - in.lo[2] + 1) * E + size_t(y - in.lo[1] + 1)) * E +
-                        size_t(r.lo[0] - in.lo[0] + 1)) * eb;
-            size_t d = ((size_t(z - box.lo[2]) * box.extent(1) + size_t(y - box.lo[1])) *
-                            box.extent(0) + size_t(r.lo[0] - box.lo[0])) * eb;
+                        size_t(r.lo[0] - in.lo[0] + 1)) *
+                       eb;
+            size_t d =
+                ((size_t(z - box.lo[2]) * box.extent(1) + size_t(y - box.lo[1])) * box.extent(0) +
+                 size_t(r.lo[0] - box.lo[0])) *
+                eb;
             std::memcpy(dst + d, src + s, run);
         }
 }

@@ -17,8 +17,8 @@ Box3 brickApronBox(const Vec3i& brick, int brickEdge, const Vec3i& levelDims);
 
 /// Fills dst ((B+2)^3 elements of elemBytes) from a dense region buffer covering regionBox,
 /// which must contain brickApronBox(brick).
-void extractBrick(const void* region, const Box3& regionBox, size_t elemBytes,
-                  const Vec3i& brick, int brickEdge, const Vec3i& levelDims, void* dst);
+void extractBrick(const void* region, const Box3& regionBox, size_t elemBytes, const Vec3i& brick,
+                  int brickEdge, const Vec3i& levelDims, void* dst);
 
 /// Copies the part of brick b's interior that lies in box from a decoded brick into a dense
 /// buffer covering box.

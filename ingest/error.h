@@ -12,25 +12,25 @@ namespace brickray {
 
 /// Base of every brickray exception.
 class Error : public std::runtime_error {
-public:
+  public:
     using std::runtime_error::runtime_error;
 };
 
 /// An operating-system I/O call failed (open, read, write, fsync, rename, full disk).
 class IoError : public Error {
-public:
+  public:
     using Error::Error;
 };
 
 /// A file's contents are malformed, truncated, inconsistent or of an unsupported kind.
 class FormatError : public Error {
-public:
+  public:
     using Error::Error;
 };
 
 /// A caller passed an invalid argument or option value (maps to exit code 2 in tools).
 class UsageError : public Error {
-public:
+  public:
     using Error::Error;
 };
 
@@ -41,20 +41,20 @@ public:
 
 /// Invariant check that prints both operands, as pbrt's CHECK_EQ does. Throws std::logic_error
 /// (a bug, not bad input).
-#define BRICKRAY_CHECK(cond)                                                                    \
-    do {                                                                                        \
-        if (!(cond))                                                                            \
-            throw std::logic_error(fmt::format("{}:{}: check failed: {}", __FILE__, __LINE__, \
-                                               #cond));                                         \
+#define BRICKRAY_CHECK(cond)                                                        \
+    do {                                                                            \
+        if (!(cond))                                                                \
+            throw std::logic_error(                                                 \
+                fmt::format("{}:{}: check failed: {}", __FILE__, __LINE__, #cond)); \
     } while (0)
-#define BRICKRAY_CHECK_OP(a, b, op)                                                            \
-    do {                                                                                       \
-        auto&& brickrayA_ = (a);                                                               \
-        auto&& brickrayB_ = (b);                                                               \
-        if (!(brickrayA_ op brickrayB_))                                                       \
+#define BRICKRAY_CHECK_OP(a, b, op)                                                             \
+    do {                                                                                        \
+        auto&& brickrayA_ = (a);                                                                \
+        auto&& brickrayB_ = (b);                                                                \
+        if (!(brickrayA_ op brickrayB_))                                                        \
             throw std::logic_error(fmt::format("{}:{}: check failed: {} " #op " {} ({} vs {})", \
-                                               __FILE__, __LINE__, #a, #b, brickrayA_,         \
-                                               brickrayB_));                                   \
+                                               __FILE__, __LINE__, #a, #b, brickrayA_,          \
+                                               brickrayB_));                                    \
     } while (0)
 #define BRICKRAY_CHECK_EQ(a, b) BRICKRAY_CHECK_OP(a, b, ==)
 #define BRICKRAY_CHECK_LE(a, b) BRICKRAY_CHECK_OP(a, b, <=)

@@ -123,8 +123,7 @@ void File::copyFrom(const File& src, uint64_t srcOffset, uint64_t n, uint64_t ds
             if (errno == EINTR) continue;
             throwErrno("write", mPath, errno);
         }
-        if (r == 0)
-            throw FormatError(fmt::format("copy from '{}': source ended early", src.mPath));
+        if (r == 0) throw FormatError(fmt::format("copy from '{}': source ended early", src.mPath));
         n -= uint64_t(r);
         srcOffset += uint64_t(r);
         dstOffset += uint64_t(r);
@@ -144,8 +143,7 @@ void File::close() {
 }
 
 AtomicOutputFile::AtomicOutputFile(const std::string& finalPath)
-    : mFinalPath(finalPath),
-      mTempPath(finalPath + ".partial-" + std::to_string(::getpid())) {
+    : mFinalPath(finalPath), mTempPath(finalPath + ".partial-" + std::to_string(::getpid())) {
     // Prefer an unnamed O_TMPFILE: a crash before commit leaves nothing behind at all.
     mFile = File::createAnonymous(parentDirectory(finalPath), finalPath);
     mAnonymous = mFile.isOpen();
@@ -164,7 +162,8 @@ void AtomicOutputFile::commit() {
     if (mAnonymous) {
         std::string procPath = "/proc/self/fd/" + std::to_string(mFile.fd());
         removeQuietly(mTempPath);
-        if (::linkat(AT_FDCWD, procPath.c_str(), AT_FDCWD, mTempPath.c_str(), AT_SYMLINK_FOLLOW) != 0)
+        if (::linkat(AT_FDCWD, procPath.c_str(), AT_FDCWD, mTempPath.c_str(), AT_SYMLINK_FOLLOW) !=
+            0)
             throwErrno("link temporary output to", mTempPath, errno);
         mLinked = true;
     }
@@ -218,12 +217,18 @@ uint64_t parseByteSize(const std::string& text) {
     std::string suffix = text.substr(pos);
     for (auto& c : suffix) c = char(std::toupper(static_cast<unsigned char>(c)));
     double mul = 1;
-    if (suffix == "" || suffix == "B") mul = 1;
-    else if (suffix == "K" || suffix == "KB" || suffix == "KIB") mul = 1024.0;
-    else if (suffix == "M" || suffix == "MB" || suffix == "MIB") mul = 1024.0 * 1024;
-    else if (suffix == "G" || suffix == "GB" || suffix == "GIB") mul = 1024.0 * 1024 * 1024;
-    else if (suffix == "T" || suffix == "TB" || suffix == "TIB") mul = 1024.0 * 1024 * 1024 * 1024;
-    else throw UsageError(fmt::format("bad size '{}' (unknown suffix '{}')", text, suffix));
+    if (suffix == "" || suffix == "B")
+        mul = 1;
+    else if (suffix == "K" || suffix == "KB" || suffix == "KIB")
+        mul = 1024.0;
+    else if (suffix == "M" || suffix == "MB" || suffix == "MIB")
+        mul = 1024.0 * 1024;
+    else if (suffix == "G" || suffix == "GB" || suffix == "GIB")
+        mul = 1024.0 * 1024 * 1024;
+    else if (suffix == "T" || suffix == "TB" || suffix == "TIB")
+        mul = 1024.0 * 1024 * 1024 * 1024;
+    else
+        throw UsageError(fmt::format("bad size '{}' (unknown suffix '{}')", text, suffix));
     if (!(v >= 0) || v * mul > 1e18)
         throw UsageError(fmt::format("bad size '{}' (out of range)", text));
     return uint64_t(v * mul);
@@ -236,7 +241,8 @@ std::string formatBytes(double bytes) {
         bytes /= 1024;
         ++u;
     }
-    return u == 0 ? fmt::format("{:.0f} {}", bytes, units[u]) : fmt::format("{:.1f} {}", bytes, units[u]);
+    return u == 0 ? fmt::format("{:.0f} {}", bytes, units[u])
+                  : fmt::format("{:.1f} {}", bytes, units[u]);
 }
 
 }  // namespace brickray

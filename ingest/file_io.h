@@ -8,7 +8,7 @@ namespace brickray {
 
 /// Move-only owner of a file descriptor.
 class File {
-public:
+  public:
     File() = default;
     /// Opens for reading; throws IoError naming the path.
     static File openRead(const std::string& path);
@@ -39,7 +39,7 @@ public:
     void sync();
     void close();
 
-private:
+  private:
     int mFd = -1;
     std::string mPath;
 };
@@ -48,7 +48,7 @@ private:
 /// commit(). If destroyed without commit (error, exception) the temporary is removed. A crash
 /// leaves only the temporary name, which no reader mistakes for the final file.
 class AtomicOutputFile {
-public:
+  public:
     explicit AtomicOutputFile(const std::string& finalPath);
     ~AtomicOutputFile();
     File& file() { return mFile; }
@@ -56,7 +56,7 @@ public:
     /// fsync, rename to the final path, fsync the folder.
     void commit();
 
-private:
+  private:
     std::string mFinalPath, mTempPath;
     File mFile;
     bool mAnonymous = false, mLinked = false;

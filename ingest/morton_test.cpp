@@ -23,8 +23,8 @@ TEST(Morton, ChildrenAreConsecutive) {
             for (int64_t k = 0; k < 16; ++k) {
                 uint64_t parent = mortonEncode(i, j, k);
                 for (int c = 0; c < 8; ++c) {
-                    uint64_t child = mortonEncode(2 * i + (c & 1), 2 * j + ((c >> 1) & 1),
-                                                  2 * k + (c >> 2));
+                    uint64_t child =
+                        mortonEncode(2 * i + (c & 1), 2 * j + ((c >> 1) & 1), 2 * k + (c >> 2));
                     EXPECT_EQ(child, parent * 8 + uint64_t(c));
                 }
             }
@@ -49,7 +49,9 @@ TEST(Levels, DimsAreCeilOfHalvings) {
             for (int a = 0; a < 3; ++a) {
                 double expect = std::ceil(double(d0[a]) / std::pow(2.0, l));
                 EXPECT_EQ(dl[a], int64_t(expect));
-                if (l > 0) EXPECT_EQ(dl[a], (levelDims(d0, l - 1)[a] + 1) / 2);
+                if (l > 0) {
+                    EXPECT_EQ(dl[a], (levelDims(d0, l - 1)[a] + 1) / 2);
+                }
             }
             bool fits = dl[0] <= B && dl[1] <= B && dl[2] <= B;
             EXPECT_EQ(fits, l == L - 1) << "level " << l << " of " << L;

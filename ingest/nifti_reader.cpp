@@ -1,8 +1,7 @@
 // NIfTI-1 (.nii, .nii.gz, .hdr/.img) input through niftilib. The header is parsed by niftilib;
 // voxels are read by RasterSource (pread for plain files, one streaming gzip pass otherwise).
-#include <nifti/nifti1_io.h>
-
 #include <fcntl.h>
+#include <nifti/nifti1_io.h>
 #include <unistd.h>
 
 #include <cstdio>
@@ -17,7 +16,7 @@ namespace {
 /// niftilib reports errors by printing to stderr even at debug level 0; while it parses a
 /// header, stderr is pointed at /dev/null so the tool's own one-line error is all users see.
 class SilenceStderr {
-public:
+  public:
     SilenceStderr() {
         std::fflush(stderr);
         mSaved = ::dup(2);
@@ -35,7 +34,7 @@ public:
         }
     }
 
-private:
+  private:
     int mSaved = -1;
 };
 
@@ -52,18 +51,33 @@ std::unique_ptr<VolumeSource> openNifti(const std::string& path, const SourceOpt
         SilenceStderr quiet;
         nim.reset(nifti_image_read(path.c_str(), 0));
     }
-    if (!nim)
-        throw FormatError(fmt::format("'{}': not a readable NIfTI-1 header", path));
+    if (!nim) throw FormatError(fmt::format("'{}': not a readable NIfTI-1 header", path));
     FileElem elem;
     switch (nim->datatype) {
-        case DT_UINT8: elem = FileElem::U8; break;
-        case DT_INT8: elem = FileElem::I8; break;
-        case DT_UINT16: elem = FileElem::U16; break;
-        case DT_INT16: elem = FileElem::I16; break;
-        case DT_UINT32: elem = FileElem::U32; break;
-        case DT_INT32: elem = FileElem::I32; break;
-        case DT_FLOAT32: elem = FileElem::F32; break;
-        case DT_FLOAT64: elem = FileElem::F64; break;
+        case DT_UINT8:
+            elem = FileElem::U8;
+            break;
+        case DT_INT8:
+            elem = FileElem::I8;
+            break;
+        case DT_UINT16:
+            elem = FileElem::U16;
+            break;
+        case DT_INT16:
+            elem = FileElem::I16;
+            break;
+        case DT_UINT32:
+            elem = FileElem::U32;
+            break;
+        case DT_INT32:
+            elem = FileElem::I32;
+            break;
+        case DT_FLOAT32:
+            elem = FileElem::F32;
+            break;
+        case DT_FLOAT64:
+            elem = FileElem::F64;
+            break;
         default:
             throw FormatError(fmt::format(
                 "'{}': unsupported NIfTI datatype {} ({}); supported: uint8, int8, uint16, "
@@ -82,14 +96,16 @@ std::unique_ptr<VolumeSource> openNifti(const std::string& path, const SourceOpt
     info.sourceFile = nim->iname ? nim->iname : path;
     for (int d = 4; d <= nim->ndim && d <= 7; ++d)
         if (nim->dim[d] > 1) {
-            info.notes.push_back(fmt::format("NIfTI has {} dimensions; using the first volume",
-                                             nim->ndim));
+            info.notes.push_back(
+                fmt::format("NIfTI has {} dimensions; using the first volume", nim->ndim));
             break;
         }
     // Affine: sform when set, else qform, else pixdim scaling (NIfTI method 1).
     const mat44* m = nullptr;
-    if (nim->sform_code > 0) m = &nim->sto_xyz;
-    else if (nim->qform_code > 0) m = &nim->qto_xyz;
+    if (nim->sform_code > 0)
+        m = &nim->sto_xyz;
+    else if (nim->qform_code > 0)
+        m = &nim->qto_xyz;
     if (m) {
         for (int r = 0; r < 4; ++r)
             for (int c = 0; c < 4; ++c) info.affine(r, c) = m->m[r][c];

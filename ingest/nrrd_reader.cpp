@@ -58,7 +58,7 @@ std::unique_ptr<VolumeSource> openNrrd(const std::string& path, const SourceOpti
     if (!fileExists(path)) throw IoError(fmt::format("open '{}': No such file or directory", path));
     std::unique_ptr<Nrrd, Nrrd* (*)(Nrrd*)> nrrd(nrrdNew(), nrrdNuke);
     std::unique_ptr<NrrdIoState, NrrdIoState* (*)(NrrdIoState*)> nio(nrrdIoStateNew(),
-                                                                    nrrdIoStateNix);
+                                                                     nrrdIoStateNix);
     nio->skipData = AIR_TRUE;
     if (nrrdLoad(nrrd.get(), path.c_str(), nio.get()))
         throw FormatError(fmt::format("'{}': not a readable NRRD header: {}", path, biffText()));
@@ -68,19 +68,36 @@ std::unique_ptr<VolumeSource> openNrrd(const std::string& path, const SourceOpti
     for (unsigned a = 0; a < nrrd->dim; ++a)
         if (nrrd->axis[a].size > 1 || nrrd->dim <= 3) spatial.push_back(int(a));
     if (spatial.size() > 3)
-        throw FormatError(fmt::format("'{}': NRRD has {} non-singleton axes; only scalar 3D "
-                                      "volumes are supported",
-                                      path, spatial.size()));
+        throw FormatError(
+            fmt::format("'{}': NRRD has {} non-singleton axes; only scalar 3D "
+                        "volumes are supported",
+                        path, spatial.size()));
     FileElem elem;
     switch (nrrd->type) {
-        case nrrdTypeUChar: elem = FileElem::U8; break;
-        case nrrdTypeChar: elem = FileElem::I8; break;
-        case nrrdTypeUShort: elem = FileElem::U16; break;
-        case nrrdTypeShort: elem = FileElem::I16; break;
-        case nrrdTypeUInt: elem = FileElem::U32; break;
-        case nrrdTypeInt: elem = FileElem::I32; break;
-        case nrrdTypeFloat: elem = FileElem::F32; break;
-        case nrrdTypeDouble: elem = FileElem::F64; break;
+        case nrrdTypeUChar:
+            elem = FileElem::U8;
+            break;
+        case nrrdTypeChar:
+            elem = FileElem::I8;
+            break;
+        case nrrdTypeUShort:
+            elem = FileElem::U16;
+            break;
+        case nrrdTypeShort:
+            elem = FileElem::I16;
+            break;
+        case nrrdTypeUInt:
+            elem = FileElem::U32;
+            break;
+        case nrrdTypeInt:
+            elem = FileElem::I32;
+            break;
+        case nrrdTypeFloat:
+            elem = FileElem::F32;
+            break;
+        case nrrdTypeDouble:
+            elem = FileElem::F64;
+            break;
         default:
             throw FormatError(fmt::format("'{}': unsupported NRRD type {}", path,
                                           airEnumStr(nrrdType, nrrd->type)));
@@ -121,15 +138,17 @@ std::unique_ptr<VolumeSource> openNrrd(const std::string& path, const SourceOpti
     // Encoding and data location.
     std::string enc = nio->encoding ? nio->encoding->name : "?";
     bool gz = false;
-    if (enc == "gzip") gz = true;
+    if (enc == "gzip")
+        gz = true;
     else if (enc != "raw")
-        throw FormatError(fmt::format("'{}': unsupported NRRD encoding '{}' (raw and gzip are)",
-                                      path, enc));
+        throw FormatError(
+            fmt::format("'{}': unsupported NRRD encoding '{}' (raw and gzip are)", path, enc));
     std::string dataPath = path;
     uint64_t offset = 0;
     unsigned nFiles = nio->dataFNArr ? nio->dataFNArr->len : 0;
     if (nFiles > 1)
-        throw FormatError(fmt::format("'{}': NRRD with {} data files is not supported", path, nFiles));
+        throw FormatError(
+            fmt::format("'{}': NRRD with {} data files is not supported", path, nFiles));
     if (nFiles == 1) {
         std::filesystem::path p(nio->dataFN[0]);
         if (p.is_relative()) p = std::filesystem::path(parentDirectory(path)) / p;
@@ -138,10 +157,10 @@ std::unique_ptr<VolumeSource> openNrrd(const std::string& path, const SourceOpti
         offset = attachedDataOffset(path);
     }
     offset = skipLines(dataPath, offset, nio->lineSkip);
-    const uint64_t bytes = uint64_t(info.dims[0]) * info.dims[1] * info.dims[2] * fileElemBytes(elem);
+    const uint64_t bytes =
+        uint64_t(info.dims[0]) * info.dims[1] * info.dims[2] * fileElemBytes(elem);
     if (nio->byteSkip == -1) {
-        if (gz)
-            throw FormatError(fmt::format("'{}': byte skip -1 is not allowed with gzip", path));
+        if (gz) throw FormatError(fmt::format("'{}': byte skip -1 is not allowed with gzip", path));
         uint64_t size = File::openRead(dataPath).size();
         if (size < bytes)
             throw FormatError(fmt::format("'{}': data file '{}' has {} bytes, header needs {}",
@@ -153,8 +172,8 @@ std::unique_ptr<VolumeSource> openNrrd(const std::string& path, const SourceOpti
         throw FormatError(fmt::format("'{}': byte skip with gzip encoding is not supported", path));
     }
     info.sourceFile = dataPath;
-    bool swap = fileElemBytes(elem) > 1 && nio->endian != airEndianUnknown &&
-                nio->endian != airMyEndian();
+    bool swap =
+        fileElemBytes(elem) > 1 && nio->endian != airEndianUnknown && nio->endian != airMyEndian();
     return openRasterFile(info, elem, swap, dataPath, offset, gz, opts);
 }
 

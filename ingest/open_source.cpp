@@ -23,18 +23,27 @@ std::unique_ptr<VolumeSource> openRaw(const std::string& path, const SourceOptio
         throw UsageError(fmt::format("'{}': raw input needs --dims X,Y,Z and --dtype", path));
     FileElem elem;
     std::string t = lower(opts.rawDType);
-    if (t == "uint8") elem = FileElem::U8;
-    else if (t == "int8") elem = FileElem::I8;
-    else if (t == "uint16") elem = FileElem::U16;
-    else if (t == "int16") elem = FileElem::I16;
-    else if (t == "uint32") elem = FileElem::U32;
-    else if (t == "int32") elem = FileElem::I32;
-    else if (t == "float32" || t == "float") elem = FileElem::F32;
-    else if (t == "float64" || t == "double") elem = FileElem::F64;
+    if (t == "uint8")
+        elem = FileElem::U8;
+    else if (t == "int8")
+        elem = FileElem::I8;
+    else if (t == "uint16")
+        elem = FileElem::U16;
+    else if (t == "int16")
+        elem = FileElem::I16;
+    else if (t == "uint32")
+        elem = FileElem::U32;
+    else if (t == "int32")
+        elem = FileElem::I32;
+    else if (t == "float32" || t == "float")
+        elem = FileElem::F32;
+    else if (t == "float64" || t == "double")
+        elem = FileElem::F64;
     else
-        throw UsageError(fmt::format("'{}': unsupported raw dtype '{}' (uint8, int8, uint16, "
-                                     "int16, uint32, int32, float32, float64)",
-                                     path, opts.rawDType));
+        throw UsageError(
+            fmt::format("'{}': unsupported raw dtype '{}' (uint8, int8, uint16, "
+                        "int16, uint32, int32, float32, float64)",
+                        path, opts.rawDType));
     VolumeInfo info;
     info.dims = opts.rawDims;
     Vec3d sp = opts.spacing;

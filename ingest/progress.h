@@ -9,7 +9,7 @@
 namespace brickray {
 
 class ProgressReporter {
-public:
+  public:
     ProgressReporter(bool enabled);
     ~ProgressReporter();
     /// Starts a phase ("level 0") with a total of work units and a byte total for the rate.
@@ -18,7 +18,7 @@ public:
     void update(uint64_t units, uint64_t bytes);
     void end();
 
-private:
+  private:
     void draw(bool final);
     bool mEnabled;
     std::mutex mMutex;

@@ -32,9 +32,12 @@ Downsample parseDownsample(const std::string& name) {
 
 const char* downsampleName(Downsample d) {
     switch (d) {
-        case Downsample::Mean: return "mean";
-        case Downsample::Max: return "max";
-        case Downsample::Min: return "min";
+        case Downsample::Mean:
+            return "mean";
+        case Downsample::Max:
+            return "max";
+        case Downsample::Min:
+            return "min";
     }
     return "?";
 }
@@ -57,7 +60,7 @@ struct LevelState {
 
 /// Level l+1 seen as a VolumeSource, computed from level l's finished bricks.
 class DownsampledLevel : public VolumeSource {
-public:
+  public:
     DownsampledLevel(const LevelState& child, const VolumeInfo& base, int level, int brickEdge,
                      Downsample filter, const File& scratch)
         : mChild(child), mB(brickEdge), mFilter(filter), mScratch(scratch) {
@@ -97,7 +100,7 @@ public:
         });
     }
 
-private:
+  private:
     Box3 childBox(const Box3& box) const {
         Box3 cb;
         for (int a = 0; a < 3; ++a) {
@@ -123,18 +126,25 @@ private:
                     T mn = std::numeric_limits<T>::max(), mx = std::numeric_limits<T>::lowest();
                     for (int c = 0; c < 8; ++c) {
                         T v = child[(size_t(zs[c >> 2] - cb.lo[2]) * cy +
-                                     size_t(ys[(c >> 1) & 1] - cb.lo[1])) * cx +
+                                     size_t(ys[(c >> 1) & 1] - cb.lo[1])) *
+                                        cx +
                                     size_t(xs[c & 1] - cb.lo[0])];
-                        if constexpr (std::is_floating_point_v<T>) sum += double(v);
-                        else isum += int64_t(v);
+                        if constexpr (std::is_floating_point_v<T>)
+                            sum += double(v);
+                        else
+                            isum += int64_t(v);
                         mn = std::min(mn, v);
                         mx = std::max(mx, v);
                     }
                     T r;
-                    if (mFilter == Downsample::Max) r = mx;
-                    else if (mFilter == Downsample::Min) r = mn;
-                    else if constexpr (std::is_floating_point_v<T>) r = T(sum / 8.0);
-                    else r = T(roundedMean(isum, 8));
+                    if (mFilter == Downsample::Max)
+                        r = mx;
+                    else if (mFilter == Downsample::Min)
+                        r = mn;
+                    else if constexpr (std::is_floating_point_v<T>)
+                        r = T(sum / 8.0);
+                    else
+                        r = T(roundedMean(isum, 8));
                     o[x - box.lo[0]] = r;
                 }
             }
@@ -218,8 +228,7 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
     const VolumeInfo& info = src.info();
     validateDims(info.dims, info.sourcePath);
     const int B = opts.brickEdge;
-    if (B < 8 || B > 256)
-        throw UsageError(fmt::format("--brick {} is out of range (8..256)", B));
+    if (B < 8 || B > 256) throw UsageError(fmt::format("--brick {} is out of range (8..256)", B));
     if (!std::isfinite(info.background))
         throw UsageError(fmt::format("'{}': background value must be finite", info.sourcePath));
     std::unique_ptr<tbb::global_control> threadLimit;
@@ -234,9 +243,10 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
         Vec3i g = brickGridDims(info.dims, B);
         for (int a = 0; a < 3; ++a)
             if (g[a] > kMortonMaxCoord)
-                throw UsageError(fmt::format("'{}': {} bricks along axis {} exceed the Morton "
-                                             "limit; use a larger --brick",
-                                             info.sourcePath, g[a], a));
+                throw UsageError(
+                    fmt::format("'{}': {} bricks along axis {} exceed the Morton "
+                                "limit; use a larger --brick",
+                                info.sourcePath, g[a], a));
     }
 
     // Output first, so an unwritable destination fails before any work.
@@ -301,16 +311,19 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
         int64_t tx = state->bricks[0], ty = state->bricks[1];
         auto tileCost = [&](int64_t x, int64_t y) {
             uint64_t region = uint64_t(x * B + 2) * uint64_t(y * B + 2) * E * eb;
-            uint64_t child = l > 0 ? uint64_t(2 * x * B + 4) * uint64_t(2 * y * B + 4) * (2 * E) * eb
-                                   : 0;
+            uint64_t child =
+                l > 0 ? uint64_t(2 * x * B + 4) * uint64_t(2 * y * B + 4) * (2 * E) * eb : 0;
             return region + child + threads * brickBytes * 4;
         };
         while (tileCost(tx, ty) > opts.memoryBudgetBytes / 2 && (tx > 1 || ty > 1)) {
-            if (tx >= ty) tx = (tx + 1) / 2;
-            else ty = (ty + 1) / 2;
+            if (tx >= ty)
+                tx = (tx + 1) / 2;
+            else
+                ty = (ty + 1) / 2;
         }
         summary.workingSetBytes = std::max(summary.workingSetBytes, tileCost(tx, ty));
-        const uint64_t levelBricks = uint64_t(state->bricks[0]) * state->bricks[1] * state->bricks[2];
+        const uint64_t levelBricks =
+            uint64_t(state->bricks[0]) * state->bricks[1] * state->bricks[2];
         progress.begin(fmt::format("level {}", l), levelBricks);
 
         std::vector<char> region;
@@ -325,9 +338,10 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
                     const int64_t i1 = std::min(i0 + tx, state->bricks[0]);
                     const int64_t j1 = std::min(j0 + ty, state->bricks[1]);
                     const int64_t nTile = (i1 - i0) * (j1 - j0);
-                    Box3 interior{{i0 * B, j0 * B, k * B},
-                                  {std::min(i1 * B, state->dims[0]), std::min(j1 * B, state->dims[1]),
-                                   std::min((k + 1) * B, state->dims[2])}};
+                    Box3 interior{
+                        {i0 * B, j0 * B, k * B},
+                        {std::min(i1 * B, state->dims[0]), std::min(j1 * B, state->dims[1]),
+                         std::min((k + 1) * B, state->dims[2])}};
                     Box3 rb;
                     for (int a = 0; a < 3; ++a) {
                         rb.lo[a] = std::max<int64_t>(interior.lo[a] - 1, 0);
@@ -351,8 +365,9 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
                         double cMin = std::numeric_limits<double>::infinity(), cMax = -cMin;
                         if (childLevel) {
                             for (int c = 0; c < 8; ++c) {
-                                const BrickRecord* cr = childLevel->find(
-                                    {2 * b[0] + (c & 1), 2 * b[1] + ((c >> 1) & 1), 2 * b[2] + (c >> 2)});
+                                const BrickRecord* cr =
+                                    childLevel->find({2 * b[0] + (c & 1), 2 * b[1] + ((c >> 1) & 1),
+                                                      2 * b[2] + (c >> 2)});
                                 if (!cr) continue;
                                 hasChildren = true;
                                 cMin = std::min(cMin, cr->subtreeMin);
@@ -389,7 +404,8 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
                                 }
                                 for (int64_t z = 0; z < in.extent(2); ++z)
                                     for (int64_t y = 0; y < in.extent(1); ++y) {
-                                        const T* row = p + (size_t(z + 1) * E + size_t(y + 1)) * E + 1;
+                                        const T* row =
+                                            p + (size_t(z + 1) * E + size_t(y + 1)) * E + 1;
                                         for (int64_t x = 0; x < in.extent(0); ++x)
                                             ++h[size_t(int64_t(row[x]) + valueBase)];
                                     }
@@ -403,8 +419,8 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
                             ++constantCount;
                         } else {
                             auto& enc = encodeBuf.local();
-                            rec.codec = uint8_t(encodeBrick(buf.data(), brickBytes,
-                                                            opts.compression, enc));
+                            rec.codec =
+                                uint8_t(encodeBrick(buf.data(), brickBytes, opts.compression, enc));
                             rec.size = uint32_t(enc.size());
                             rec.checksum = checksum64(enc.data(), enc.size());
                             rec.offset = scratchEnd.fetch_add(enc.size());
@@ -488,33 +504,36 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
                     if (vc[v]) h[binOf(double(int64_t(v) - valueBase))] += vc[v];
             counted = countedVoxels.load();
         } else
-        tbb::parallel_for(size_t(0), l0.records.size(), [&](size_t n) {
-            const BrickRecord& r = l0.records[n];
-            Vec3i b = mortonDecode(r.morton);
-            Box3 in = brickInteriorBox(b, B, info.dims);
-            auto& h = hist.local();
-            counted += in.count();
-            if (r.flags == kBrickConstant) {
-                h[binOf(r.minValue)] += in.count();
-                return;
-            }
-            std::vector<char> st(r.size), raw(brickBytes);
-            scratch.readAt(st.data(), r.size, r.offset, "scratch brick");
-            decodeBrick(st.data(), r.size, Codec(r.codec), raw.data(), brickBytes, "scratch brick");
-            dispatchDType(info.dtype, [&](auto tag) {
-                using T = decltype(tag);
-                const T* p = reinterpret_cast<const T*>(raw.data());
-                for (int64_t z = in.lo[2]; z < in.hi[2]; ++z)
-                    for (int64_t y = in.lo[1]; y < in.hi[1]; ++y)
-                        for (int64_t x = in.lo[0]; x < in.hi[0]; ++x)
-                            ++h[binOf(double(p[(size_t(z - in.lo[2] + 1) * E +
-                                                size_t(y - in.lo[1] + 1)) * E +
-                                               size_t(x - in.lo[0] + 1)]))];
+            tbb::parallel_for(size_t(0), l0.records.size(), [&](size_t n) {
+                const BrickRecord& r = l0.records[n];
+                Vec3i b = mortonDecode(r.morton);
+                Box3 in = brickInteriorBox(b, B, info.dims);
+                auto& h = hist.local();
+                counted += in.count();
+                if (r.flags == kBrickConstant) {
+                    h[binOf(r.minValue)] += in.count();
+                    return;
+                }
+                std::vector<char> st(r.size), raw(brickBytes);
+                scratch.readAt(st.data(), r.size, r.offset, "scratch brick");
+                decodeBrick(st.data(), r.size, Codec(r.codec), raw.data(), brickBytes,
+                            "scratch brick");
+                dispatchDType(info.dtype, [&](auto tag) {
+                    using T = decltype(tag);
+                    const T* p = reinterpret_cast<const T*>(raw.data());
+                    for (int64_t z = in.lo[2]; z < in.hi[2]; ++z)
+                        for (int64_t y = in.lo[1]; y < in.hi[1]; ++y)
+                            for (int64_t x = in.lo[0]; x < in.hi[0]; ++x)
+                                ++h[binOf(double(
+                                    p[(size_t(z - in.lo[2] + 1) * E + size_t(y - in.lo[1] + 1)) *
+                                          E +
+                                      size_t(x - in.lo[0] + 1)]))];
+                });
             });
-        });
         meta.histogram.counts.assign(kHistogramBins, 0);
         for (const auto& h : hist)
-            for (int i = 0; i < kHistogramBins; ++i) meta.histogram.counts[size_t(i)] += h[size_t(i)];
+            for (int i = 0; i < kHistogramBins; ++i)
+                meta.histogram.counts[size_t(i)] += h[size_t(i)];
         uint64_t total = uint64_t(info.dims[0]) * info.dims[1] * info.dims[2];
         meta.histogram.counts[binOf(meta.background)] += total - counted;
     }
@@ -540,8 +559,8 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
         // Pad so small offset changes do not change the size.
         metaText.append(64 - metaText.size() % 64, ' ');
         uint64_t newIndexOffset = kPreambleBytes + metaText.size();
-        uint64_t newDataOffset =
-            (newIndexOffset + totalRecords * 64 + kDataAlignment - 1) / kDataAlignment * kDataAlignment;
+        uint64_t newDataOffset = (newIndexOffset + totalRecords * 64 + kDataAlignment - 1) /
+                                 kDataAlignment * kDataAlignment;
         if (newIndexOffset == indexOffset && newDataOffset == dataOffset) break;
         indexOffset = newIndexOffset;
         dataOffset = newDataOffset;
@@ -616,9 +635,10 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
     summary.nanCount = nanCount;
     summary.infCount = infCount;
     if (summary.nanCount || summary.infCount)
-        summary.notes.push_back(fmt::format("{} NaN voxels set to the background value, {} "
-                                            "infinite voxels clamped to the float range",
-                                            summary.nanCount, summary.infCount));
+        summary.notes.push_back(
+            fmt::format("{} NaN voxels set to the background value, {} "
+                        "infinite voxels clamped to the float range",
+                        summary.nanCount, summary.infCount));
     summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     summary.peakRssBytes = peakRssBytes();
     return summary;

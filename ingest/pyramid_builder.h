@@ -16,12 +16,12 @@ Downsample parseDownsample(const std::string& name);
 const char* downsampleName(Downsample d);
 
 struct BuildOptions {
-    int brickEdge = kDefaultBrickEdge;            ///< B, voxels per brick edge without apron
+    int brickEdge = kDefaultBrickEdge;               ///< B, voxels per brick edge without apron
     uint64_t memoryBudgetBytes = uint64_t(2) << 30;  ///< bound on the builder's working memory
     Downsample downsample = Downsample::Mean;
     Codec compression = Codec::Lz4;
-    int threads = 0;        ///< 0 = all cores
-    bool progress = true;   ///< progress bar on stderr (only when it is a terminal)
+    int threads = 0;       ///< 0 = all cores
+    bool progress = true;  ///< progress bar on stderr (only when it is a terminal)
 };
 
 struct LevelSummary {
@@ -30,9 +30,9 @@ struct LevelSummary {
 
 struct BuildSummary {
     std::vector<LevelSummary> levels;
-    uint64_t storedBytes = 0;   ///< brick bytes on disk (all levels)
-    uint64_t fileBytes = 0;     ///< store file size
-    uint64_t denseBytes = 0;    ///< level-0 voxels x bytes per voxel
+    uint64_t storedBytes = 0;  ///< brick bytes on disk (all levels)
+    uint64_t fileBytes = 0;    ///< store file size
+    uint64_t denseBytes = 0;   ///< level-0 voxels x bytes per voxel
     uint64_t nanCount = 0, infCount = 0;
     double seconds = 0;
     uint64_t peakRssBytes = 0;

@@ -21,7 +21,7 @@ std::string tempPath(const std::string& name) {
 
 /// A dense in-memory volume.
 class MemorySource : public VolumeSource {
-public:
+  public:
     MemorySource(Vec3i dims, DType t, std::vector<double> v) : mValues(std::move(v)) {
         mInfo.dims = dims;
         mInfo.dtype = t;
@@ -113,8 +113,9 @@ void checkStoreAgainstReference(const Vec3i& dims, DType t, int B, uint64_t budg
         for (int a = 0; a < 3; ++a)
             EXPECT_EQ(m.levels[size_t(l)].dims[a],
                       int64_t(std::ceil(double(dims[a]) / std::pow(2.0, l))));
-    for (int a = 0; a < 3; ++a) EXPECT_LE(m.levels[size_t(L - 1)].dims[a], B);
-
+    for (int a = 0; a < 3; ++a) {
+        EXPECT_LE(m.levels[size_t(L - 1)].dims[a], B);
+    }
     // Every level equals the reference pyramid exactly; every stored brick (apron included)
     // equals the clamped reference voxels; absent bricks are background with no descendants.
     std::vector<Level> ref{{dims, v}};
@@ -138,11 +139,11 @@ void checkStoreAgainstReference(const Vec3i& dims, DType t, int B, uint64_t budg
                                 for (int64_t x = -1; x <= B; ++x)
                                     ASSERT_EQ(ref[size_t(l)].at(i * B + x, j * B + y, k * B + z),
                                               m.background);
-                        if (l > 0)
-                            for (int c = 0; c < 8; ++c)
-                                EXPECT_EQ(store->find(l - 1, {2 * i + (c & 1), 2 * j + ((c >> 1) & 1),
-                                                              2 * k + (c >> 2)}),
-                                          nullptr);
+                        for (int c = 0; l > 0 && c < 8; ++c) {
+                            EXPECT_EQ(store->find(l - 1, {2 * i + (c & 1), 2 * j + ((c >> 1) & 1),
+                                                          2 * k + (c >> 2)}),
+                                      nullptr);
+                        }
                         continue;
                     }
                     store->readBrick(l, *r, brick.data());
@@ -156,7 +157,8 @@ void checkStoreAgainstReference(const Vec3i& dims, DType t, int B, uint64_t budg
                                     bad += double(p[(z * E + y) * E + x]) !=
                                            ref[size_t(l)].at(i * B + x - 1, j * B + y - 1,
                                                              k * B + z - 1);
-                        EXPECT_EQ(bad, 0u) << "brick level " << l << " " << i << "," << j << "," << k;
+                        EXPECT_EQ(bad, 0u)
+                            << "brick level " << l << " " << i << "," << j << "," << k;
                     });
                 }
     }
@@ -167,15 +169,21 @@ void checkStoreAgainstReference(const Vec3i& dims, DType t, int B, uint64_t budg
         uint64_t prevMorton = 0;
         bool first = true;
         for (const BrickRecord& r : store->records(l)) {
-            if (!first) EXPECT_GT(r.morton, prevMorton);
+            if (!first) {
+                EXPECT_GT(r.morton, prevMorton);
+            }
             first = false;
             prevMorton = r.morton;
             if (r.flags != kBrickStored) continue;
-            if (lastEnd) EXPECT_EQ(r.offset, lastEnd) << "level " << l;
+            if (lastEnd) {
+                EXPECT_EQ(r.offset, lastEnd) << "level " << l;
+            }
             lastEnd = r.offset + r.size;
         }
     }
-    if (lastEnd) EXPECT_EQ(lastEnd + kTrailerBytes, store->fileSize());
+    if (lastEnd) {
+        EXPECT_EQ(lastEnd + kTrailerBytes, store->fileSize());
+    }
     EXPECT_EQ(sum.fileBytes, store->fileSize());
     std::remove(path.c_str());
 }
@@ -225,7 +233,7 @@ TEST(PyramidBuilder, RoundedMeanTiesTowardPlusInfinity) {
 /// Float cubes of value 1 on a zero background, with an exact emptiness hint: lets a test
 /// predict exactly which bricks of each level must exist.
 class CubesSource : public VolumeSource {
-public:
+  public:
     CubesSource(Vec3i dims, std::vector<Box3> cubes) : mCubes(std::move(cubes)) {
         mInfo.dims = dims;
         mInfo.dtype = DType::Float32;
@@ -247,7 +255,8 @@ public:
             for (int64_t z = r.lo[2]; z < r.hi[2]; ++z)
                 for (int64_t y = r.lo[1]; y < r.hi[1]; ++y)
                     for (int64_t x = r.lo[0]; x < r.hi[0]; ++x)
-                        o[size_t(((z - box.lo[2]) * box.extent(1) + (y - box.lo[1])) * box.extent(0) +
+                        o[size_t(((z - box.lo[2]) * box.extent(1) + (y - box.lo[1])) *
+                                     box.extent(0) +
                                  (x - box.lo[0]))] = 1.f;
         }
     }

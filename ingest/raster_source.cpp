@@ -13,38 +13,55 @@ namespace brickray {
 size_t fileElemBytes(FileElem e) {
     switch (e) {
         case FileElem::U8:
-        case FileElem::I8: return 1;
+        case FileElem::I8:
+            return 1;
         case FileElem::U16:
-        case FileElem::I16: return 2;
+        case FileElem::I16:
+            return 2;
         case FileElem::U32:
         case FileElem::I32:
-        case FileElem::F32: return 4;
-        case FileElem::F64: return 8;
+        case FileElem::F32:
+            return 4;
+        case FileElem::F64:
+            return 8;
     }
     return 0;
 }
 
 const char* fileElemName(FileElem e) {
     switch (e) {
-        case FileElem::U8: return "uint8";
-        case FileElem::I8: return "int8";
-        case FileElem::U16: return "uint16";
-        case FileElem::I16: return "int16";
-        case FileElem::U32: return "uint32";
-        case FileElem::I32: return "int32";
-        case FileElem::F32: return "float32";
-        case FileElem::F64: return "float64";
+        case FileElem::U8:
+            return "uint8";
+        case FileElem::I8:
+            return "int8";
+        case FileElem::U16:
+            return "uint16";
+        case FileElem::I16:
+            return "int16";
+        case FileElem::U32:
+            return "uint32";
+        case FileElem::I32:
+            return "int32";
+        case FileElem::F32:
+            return "float32";
+        case FileElem::F64:
+            return "float64";
     }
     return "?";
 }
 
 DType storedTypeFor(FileElem e) {
     switch (e) {
-        case FileElem::U8: return DType::UInt8;
-        case FileElem::I8: return DType::Int16;
-        case FileElem::U16: return DType::UInt16;
-        case FileElem::I16: return DType::Int16;
-        default: return DType::Float32;
+        case FileElem::U8:
+            return DType::UInt8;
+        case FileElem::I8:
+            return DType::Int16;
+        case FileElem::U16:
+            return DType::UInt16;
+        case FileElem::I16:
+            return DType::Int16;
+        default:
+            return DType::Float32;
     }
 }
 
@@ -90,20 +107,29 @@ void RasterSource::read(const Box3& box, void* dst) {
     if (mSwap && eb > 1) byteSwapInPlace(raw, n, eb);
     if (direct) return;
     switch (mElem) {
-        case FileElem::I8: convertValues<int8_t, int16_t>(raw, dst, n); break;
-        case FileElem::U32: convertValues<uint32_t, float>(raw, dst, n); break;
-        case FileElem::I32: convertValues<int32_t, float>(raw, dst, n); break;
-        case FileElem::F64: convertValues<double, float>(raw, dst, n); break;
-        default: BRICKRAY_CHECK(false);
+        case FileElem::I8:
+            convertValues<int8_t, int16_t>(raw, dst, n);
+            break;
+        case FileElem::U32:
+            convertValues<uint32_t, float>(raw, dst, n);
+            break;
+        case FileElem::I32:
+            convertValues<int32_t, float>(raw, dst, n);
+            break;
+        case FileElem::F64:
+            convertValues<double, float>(raw, dst, n);
+            break;
+        default:
+            BRICKRAY_CHECK(false);
     }
 }
 
 std::unique_ptr<VolumeSource> openRasterFile(VolumeInfo info, FileElem elem, bool swapBytes,
-                                             const std::string& path, uint64_t dataOffset,
-                                             bool gz, const SourceOptions& opts,
-                                             uint64_t decodedSkip) {
+                                             const std::string& path, uint64_t dataOffset, bool gz,
+                                             const SourceOptions& opts, uint64_t decodedSkip) {
     validateDims(info.dims, info.sourcePath);
-    const uint64_t voxels = uint64_t(info.dims[0]) * uint64_t(info.dims[1]) * uint64_t(info.dims[2]);
+    const uint64_t voxels =
+        uint64_t(info.dims[0]) * uint64_t(info.dims[1]) * uint64_t(info.dims[2]);
     const uint64_t bytes = voxels * fileElemBytes(elem);
     info.dtype = storedTypeFor(elem);
     if (!gz) {

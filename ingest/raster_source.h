@@ -18,7 +18,7 @@ const char* fileElemName(FileElem e);
 DType storedTypeFor(FileElem e);
 
 class RasterSource : public VolumeSource {
-public:
+  public:
     /// read(offset, n, dst): n bytes at offset of the raster (offset 0 = first voxel).
     using ByteReader = std::function<void(uint64_t offset, size_t n, void* dst)>;
     RasterSource(VolumeInfo info, FileElem elem, bool swapBytes, ByteReader reader,
@@ -27,7 +27,7 @@ public:
     void read(const Box3& box, void* dst) override;
     bool threadSafe() const override { return true; }
 
-private:
+  private:
     VolumeInfo mInfo;
     FileElem mElem;
     bool mSwap;
@@ -40,8 +40,7 @@ private:
 /// vox_offset counts decoded bytes). Compressed data is decoded once into memory or a spill
 /// file, within the memory budget. Checks the file holds all voxels (FormatError otherwise).
 std::unique_ptr<VolumeSource> openRasterFile(VolumeInfo info, FileElem elem, bool swapBytes,
-                                             const std::string& path, uint64_t dataOffset,
-                                             bool gz, const SourceOptions& opts,
-                                             uint64_t decodedSkip = 0);
+                                             const std::string& path, uint64_t dataOffset, bool gz,
+                                             const SourceOptions& opts, uint64_t decodedSkip = 0);
 
 }  // namespace brickray

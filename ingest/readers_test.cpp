@@ -1,14 +1,14 @@
 // Readers against files written here with the formats' own libraries (niftilib, Teem,
 // OpenImageIO, OpenVDB): voxels, affines and conversions must come back exactly.
+#include <OpenImageIO/imageio.h>
 #include <gtest/gtest.h>
 #include <nifti/nifti1_io.h>
+#include <openvdb/openvdb.h>
 #include <teem/nrrd.h>
 #include <unistd.h>
 
-#include <OpenImageIO/imageio.h>
 #include <filesystem>
 #include <fstream>
-#include <openvdb/openvdb.h>
 #include <random>
 
 #include "ingest/synthetic_source.h"
@@ -26,8 +26,11 @@ std::vector<T> pattern(const Vec3i& d, int seed) {
     std::mt19937 rng{uint32_t(seed)};
     std::vector<T> v(size_t(d[0] * d[1] * d[2]));
     for (auto& x : v) {
-        if constexpr (std::is_floating_point_v<T>) x = T(std::uniform_real_distribution<double>(-1e3, 1e3)(rng));
-        else x = T(std::uniform_int_distribution<int64_t>(std::numeric_limits<T>::lowest(), std::numeric_limits<T>::max())(rng));
+        if constexpr (std::is_floating_point_v<T>)
+            x = T(std::uniform_real_distribution<double>(-1e3, 1e3)(rng));
+        else
+            x = T(std::uniform_int_distribution<int64_t>(std::numeric_limits<T>::lowest(),
+                                                         std::numeric_limits<T>::max())(rng));
     }
     return v;
 }
@@ -60,9 +63,13 @@ void writeNifti(const std::string& path, const Vec3i& d, int dt, const void* dat
     if (sform) {
         nim->sform_code = NIFTI_XFORM_MNI_152;
         mat44 m{};
-        m.m[0][0] = 0.5f; m.m[0][1] = 0.1f; m.m[0][3] = -10;
-        m.m[1][1] = 0.75f; m.m[1][3] = 20;
-        m.m[2][2] = 2.0f; m.m[2][3] = -30;
+        m.m[0][0] = 0.5f;
+        m.m[0][1] = 0.1f;
+        m.m[0][3] = -10;
+        m.m[1][1] = 0.75f;
+        m.m[1][3] = 20;
+        m.m[2][2] = 2.0f;
+        m.m[2][3] = -30;
         m.m[3][3] = 1;
         nim->sto_xyz = m;
     }
@@ -116,14 +123,18 @@ TEST(Readers, NiftiConvertsInt8AndFloat64) {
     auto s1 = openSource(p1, SourceOptions{});
     EXPECT_EQ(s1->info().dtype, DType::Int16);
     auto got = readBox<int16_t>(*s1, {{0, 0, 0}, d});
-    for (size_t i = 0; i < got.size(); ++i) ASSERT_EQ(got[i], int16_t(i8[i]));
+    for (size_t i = 0; i < got.size(); ++i) {
+        ASSERT_EQ(got[i], int16_t(i8[i]));
+    }
     auto f64 = pattern<double>(d, 4);
     std::string p2 = tempPath("f64.nii.gz");
     writeNifti(p2, d, DT_FLOAT64, f64.data(), true);
     auto s2 = openSource(p2, SourceOptions{});
     EXPECT_EQ(s2->info().dtype, DType::Float32);
     auto g2 = readBox<float>(*s2, {{0, 0, 0}, d});
-    for (size_t i = 0; i < g2.size(); ++i) ASSERT_EQ(g2[i], float(f64[i]));
+    for (size_t i = 0; i < g2.size(); ++i) {
+        ASSERT_EQ(g2[i], float(f64[i]));
+    }
     EXPECT_FALSE(s2->info().notes.empty());
     std::remove(p1.c_str());
     std::remove(p2.c_str());
@@ -153,7 +164,9 @@ TEST(Readers, NrrdRawGzipDetachedAndLps) {
         const char* name;
         const char* enc;
         bool lps;
-    } cases[] = {{"a.nrrd", "raw", false}, {"b.nrrd", "gzip", true}, {"c.nhdr", "raw", true},
+    } cases[] = {{"a.nrrd", "raw", false},
+                 {"b.nrrd", "gzip", true},
+                 {"c.nhdr", "raw", true},
                  {"d.nhdr", "gzip", false}};
     for (const Case& c : cases) {
         SCOPED_TRACE(c.name);
@@ -218,7 +231,9 @@ TEST(Readers, TiffFolderAndMultiPage) {
         std::vector<OIIO::ImageSpec> specs(size_t(d[2]), spec);
         ASSERT_TRUE(out->open(multi, int(specs.size()), specs.data()));
         for (int64_t z = 0; z < d[2]; ++z) {
-            if (z > 0) ASSERT_TRUE(out->open(multi, spec, OIIO::ImageOutput::AppendSubimage));
+            if (z > 0) {
+                ASSERT_TRUE(out->open(multi, spec, OIIO::ImageOutput::AppendSubimage));
+            }
             out->write_image(OIIO::TypeDesc::UINT16, v.data() + z * d[0] * d[1]);
         }
         out->close();
@@ -269,7 +284,8 @@ TEST(Readers, VdbSparseFloatGrid) {
 }
 
 TEST(Synthetic, BackgroundHintIsConservative) {
-    for (std::string spec : {"synthetic:sphere?dims=70x60x50", "synthetic:blobs?dims=90x80x70&count=6&dtype=uint16"}) {
+    for (std::string spec :
+         {"synthetic:sphere?dims=70x60x50", "synthetic:blobs?dims=90x80x70&count=6&dtype=uint16"}) {
         SCOPED_TRACE(spec);
         auto s = makeSynthetic(spec);
         std::mt19937 rng(9);
@@ -278,12 +294,14 @@ TEST(Synthetic, BackgroundHintIsConservative) {
             Box3 b;
             for (int a = 0; a < 3; ++a) {
                 b.lo[a] = std::uniform_int_distribution<int64_t>(0, d[a] - 1)(rng);
-                b.hi[a] = std::min<int64_t>(d[a], b.lo[a] + 1 + std::uniform_int_distribution<int64_t>(0, 20)(rng));
+                b.hi[a] = std::min<int64_t>(
+                    d[a], b.lo[a] + 1 + std::uniform_int_distribution<int64_t>(0, 20)(rng));
             }
             if (!s->isBackground(b)) continue;
             std::vector<uint16_t> buf(b.count());
             s->read(b, buf.data());
-            for (size_t i = 0; i < b.count() * dtypeBytes(s->info().dtype) / 2; ++i) ASSERT_EQ(buf[i], 0);
+            for (size_t i = 0; i < b.count() * dtypeBytes(s->info().dtype) / 2; ++i)
+                ASSERT_EQ(buf[i], 0);
         }
     }
     EXPECT_NEAR(marschnerLobb(0, 0, -1), (2 + 0.25 * (1 + std::cos(2 * M_PI * 6))) / 2.5, 1e-12);

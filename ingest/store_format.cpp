@@ -8,9 +8,12 @@ using nlohmann::json;
 
 const char* codecName(Codec c) {
     switch (c) {
-        case Codec::None: return "none";
-        case Codec::Lz4: return "lz4";
-        case Codec::Zstd: return "zstd";
+        case Codec::None:
+            return "none";
+        case Codec::Lz4:
+            return "lz4";
+        case Codec::Zstd:
+            return "zstd";
     }
     return "?";
 }
@@ -35,7 +38,8 @@ std::string metaToJson(const StoreMeta& m, int indent) {
     j["value_scale"] = m.valueScale;
     j["value_offset"] = m.valueOffset;
     j["value_range"] = {m.valueMin, m.valueMax};
-    j["histogram"] = {{"lo", m.histogram.lo}, {"hi", m.histogram.hi}, {"counts", m.histogram.counts}};
+    j["histogram"] = {
+        {"lo", m.histogram.lo}, {"hi", m.histogram.hi}, {"counts", m.histogram.counts}};
     j["brick_edge"] = m.brickEdge;
     j["apron"] = m.apron;
     j["downsample"] = m.downsample;
@@ -51,8 +55,10 @@ std::string metaToJson(const StoreMeta& m, int indent) {
                           {"data_offset", l.dataOffset},
                           {"data_bytes", l.dataBytes}});
     j["levels"] = levels;
-    j["source"] = {{"path", m.sourcePath},     {"format", m.sourceFormat},
-                   {"file", m.sourceFile},     {"bytes", m.sourceBytes},
+    j["source"] = {{"path", m.sourcePath},
+                   {"format", m.sourceFormat},
+                   {"file", m.sourceFile},
+                   {"bytes", m.sourceBytes},
                    {"checksum", m.sourceChecksum}};
     j["nan_count"] = m.nanCount;
     j["inf_count"] = m.infCount;

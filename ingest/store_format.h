@@ -44,17 +44,17 @@ Codec parseCodec(const std::string& name);
 /// One 64-byte index record. Bricks with no record are entirely background, and so is every
 /// brick below them in the pyramid.
 struct BrickRecord {
-    uint64_t morton;      ///< Morton code of (i, j, k) within the level
-    uint64_t offset;      ///< absolute file offset of the stored bytes (0 if constant)
-    uint32_t size;        ///< stored bytes (0 if constant)
-    uint8_t flags;        ///< BrickFlags: exactly one of stored / constant
-    uint8_t codec;        ///< Codec of the stored bytes
-    uint16_t reserved;    ///< 0
-    double minValue;      ///< min over the brick's (B+2)^3 voxels, in stored units
-    double maxValue;      ///< max over the same
-    double subtreeMin;    ///< min over this brick and every stored descendant
-    double subtreeMax;    ///< max over the same
-    uint64_t checksum;    ///< XXH3-64 of the stored bytes (0 if constant)
+    uint64_t morton;    ///< Morton code of (i, j, k) within the level
+    uint64_t offset;    ///< absolute file offset of the stored bytes (0 if constant)
+    uint32_t size;      ///< stored bytes (0 if constant)
+    uint8_t flags;      ///< BrickFlags: exactly one of stored / constant
+    uint8_t codec;      ///< Codec of the stored bytes
+    uint16_t reserved;  ///< 0
+    double minValue;    ///< min over the brick's (B+2)^3 voxels, in stored units
+    double maxValue;    ///< max over the same
+    double subtreeMin;  ///< min over this brick and every stored descendant
+    double subtreeMax;  ///< max over the same
+    uint64_t checksum;  ///< XXH3-64 of the stored bytes (0 if constant)
 };
 static_assert(sizeof(BrickRecord) == 64);
 
@@ -68,7 +68,7 @@ struct LevelMeta {
 };
 
 struct Histogram {
-    double lo = 0, hi = 0;        ///< bins cover [lo, hi] evenly
+    double lo = 0, hi = 0;         ///< bins cover [lo, hi] evenly
     std::vector<uint64_t> counts;  ///< kHistogramBins counts of level-0 voxels
 };
 

@@ -57,7 +57,8 @@ std::unique_ptr<Store> Store::open(const std::string& path) {
     m = metaFromJson(metaText, path);
     for (int a = 0; a < 3; ++a)
         if (m.dims[a] <= 0 || m.dims[a] > (int64_t(1) << 40)) throw bad("bad dims");
-    if (m.brickEdge < 4 || m.brickEdge > 512 || m.apron != kApron) throw bad("bad brick edge/apron");
+    if (m.brickEdge < 4 || m.brickEdge > 512 || m.apron != kApron)
+        throw bad("bad brick edge/apron");
     int L = levelCount(m.dims, m.brickEdge);
     if (m.levelCount() != L)
         throw bad(fmt::format("{} levels, expected {} for these dims", m.levelCount(), L));
@@ -88,8 +89,8 @@ std::unique_ptr<Store> Store::open(const std::string& path) {
             if (r.flags == kBrickStored) {
                 ++stored;
                 if (r.size == 0 || r.offset < lm.dataOffset ||
-                    r.offset + r.size > lm.dataOffset + lm.dataBytes || r.offset + r.size > dataEnd ||
-                    r.codec > uint8_t(Codec::Zstd))
+                    r.offset + r.size > lm.dataOffset + lm.dataBytes ||
+                    r.offset + r.size > dataEnd || r.codec > uint8_t(Codec::Zstd))
                     throw bad(fmt::format("level {} record {} has a bad data range", l, n));
             } else if (r.flags == kBrickConstant) {
                 ++constant;
@@ -138,8 +139,8 @@ void Store::readBrick(int level, const BrickRecord& rec, void* dst) const {
     std::vector<char> buf;
     readStored(rec, buf);
     if (checksum64(buf.data(), buf.size()) != rec.checksum)
-        throw FormatError(fmt::format("read {}: checksum mismatch (data corrupt)",
-                                      describeBrick(level, rec)));
+        throw FormatError(
+            fmt::format("read {}: checksum mismatch (data corrupt)", describeBrick(level, rec)));
     decodeBrick(buf.data(), buf.size(), Codec(rec.codec), dst, mMeta.brickBytes(),
                 describeBrick(level, rec));
 }
@@ -167,7 +168,8 @@ void assembleRegion(const Vec3i& levelDims, int brickEdge, DType dtype, double b
     const int64_t total = int64_t(bricks.count());
     const uint64_t E = uint64_t(brickEdge + 2);
     tbb::parallel_for(int64_t(0), total, [&](int64_t n) {
-        Vec3i b{bricks.lo[0] + n % nbx, bricks.lo[1] + (n / nbx) % nby, bricks.lo[2] + n / (nbx * nby)};
+        Vec3i b{bricks.lo[0] + n % nbx, bricks.lo[1] + (n / nbx) % nby,
+                bricks.lo[2] + n / (nbx * nby)};
         const BrickRecord* r = lookup(b);
         if (!r) {
             fillBrickInRegion(background, dtype, b, brickEdge, box, dst);

@@ -14,7 +14,7 @@
 namespace brickray {
 
 class Store {
-public:
+  public:
     /// Opens and validates; throws FormatError/IoError naming the file and the problem. A store
     /// that opens is complete (its trailer and checksums match).
     static std::unique_ptr<Store> open(const std::string& path);
@@ -36,7 +36,7 @@ public:
     /// "brick (level L, i,j,k, morton 0x...) of 'path'" for messages.
     std::string describeBrick(int level, const BrickRecord& rec) const;
 
-private:
+  private:
     std::string mPath;
     File mFile;
     uint64_t mFileSize = 0;

@@ -36,10 +36,13 @@ Vec3d parseTripleD(const std::string& s, const std::string& spec) {
 
 double fullValue(DType t) {
     switch (t) {
-        case DType::UInt8: return 255;
+        case DType::UInt8:
+            return 255;
         case DType::UInt16:
-        case DType::Int16: return 4095;
-        case DType::Float32: return 1.0;
+        case DType::Int16:
+            return 4095;
+        case DType::Float32:
+            return 1.0;
     }
     return 1;
 }
@@ -77,7 +80,7 @@ struct Blob {
 };
 
 class SyntheticSource : public VolumeSource {
-public:
+  public:
     SyntheticSource(const std::string& spec, const std::string& name, const Params& p)
         : mName(name) {
         mInfo.dims = {256, 256, 256};
@@ -85,13 +88,19 @@ public:
         Vec3d spacing{1, 1, 1};
         uint32_t seed = 1;
         for (const auto& [k, v] : p) {
-            if (k == "dims") mInfo.dims = parseTriple(v, spec);
-            else if (k == "dtype") mInfo.dtype = parseDType(v);
-            else if (k == "spacing") spacing = parseTripleD(v, spec);
-            else if (k == "seed") seed = uint32_t(std::stoul(v));
-            else if (k == "value" || k == "radius" || k == "count" || k == "octaves" || k == "period")
+            if (k == "dims")
+                mInfo.dims = parseTriple(v, spec);
+            else if (k == "dtype")
+                mInfo.dtype = parseDType(v);
+            else if (k == "spacing")
+                spacing = parseTripleD(v, spec);
+            else if (k == "seed")
+                seed = uint32_t(std::stoul(v));
+            else if (k == "value" || k == "radius" || k == "count" || k == "octaves" ||
+                     k == "period")
                 mNum[k] = std::stod(v);
-            else throw UsageError(fmt::format("'{}': unknown key '{}'", spec, k));
+            else
+                throw UsageError(fmt::format("'{}': unknown key '{}'", spec, k));
         }
         validateDims(mInfo.dims, spec);
         mSeed = seed;
@@ -157,7 +166,7 @@ public:
         });
     }
 
-private:
+  private:
     double num(const std::string& k, double def) const {
         auto it = mNum.find(k);
         return it == mNum.end() ? def : it->second;
@@ -173,8 +182,10 @@ private:
     }
     template <typename T>
     T quantise(double v) const {
-        if constexpr (std::is_floating_point_v<T>) return T(v);
-        else return T(std::lround(v));
+        if constexpr (std::is_floating_point_v<T>)
+            return T(v);
+        else
+            return T(std::lround(v));
     }
     double eval(int64_t x, int64_t y, int64_t z) const {
         if (mName == "sphere") {
@@ -183,8 +194,8 @@ private:
         }
         if (mName == "marschner-lobb") {
             auto m = [](int64_t i, int64_t d) { return d > 1 ? 2.0 * i / double(d - 1) - 1 : 0.0; };
-            return mFull * marschnerLobb(m(x, mInfo.dims[0]), m(y, mInfo.dims[1]),
-                                         m(z, mInfo.dims[2]));
+            return mFull *
+                   marschnerLobb(m(x, mInfo.dims[0]), m(y, mInfo.dims[1]), m(z, mInfo.dims[2]));
         }
         // noise
         const int octaves = int(num("octaves", 5));
@@ -252,7 +263,8 @@ std::unique_ptr<VolumeSource> makeSynthetic(const std::string& spec) {
         if (kv.empty()) continue;
         auto eq = kv.find('=');
         if (eq == std::string::npos)
-            throw UsageError(fmt::format("'{}': bad parameter '{}' (expected key=value)", spec, kv));
+            throw UsageError(
+                fmt::format("'{}': bad parameter '{}' (expected key=value)", spec, kv));
         p[kv.substr(0, eq)] = kv.substr(eq + 1);
     }
     try {

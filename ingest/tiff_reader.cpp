@@ -24,24 +24,27 @@ DType dtypeFor(const OIIO::TypeDesc& t, const std::string& path) {
     if (t == OIIO::TypeDesc::UINT16) return DType::UInt16;
     if (t == OIIO::TypeDesc::INT16) return DType::Int16;
     if (t == OIIO::TypeDesc::FLOAT) return DType::Float32;
-    throw FormatError(fmt::format("'{}': unsupported TIFF sample type {} (uint8, uint16, int16, "
-                                  "float32 are supported)",
-                                  path, t.c_str()));
+    throw FormatError(
+        fmt::format("'{}': unsupported TIFF sample type {} (uint8, uint16, int16, "
+                    "float32 are supported)",
+                    path, t.c_str()));
 }
 
 class TiffSource : public VolumeSource {
-public:
+  public:
     TiffSource(std::vector<std::string> files, bool multiPage, const std::string& path,
                const SourceOptions& opts)
         : mFiles(std::move(files)), mMultiPage(multiPage) {
         auto in = OIIO::ImageInput::open(mFiles[0]);
         if (!in)
-            throw FormatError(fmt::format("'{}': cannot open TIFF: {}", mFiles[0], OIIO::geterror()));
+            throw FormatError(
+                fmt::format("'{}': cannot open TIFF: {}", mFiles[0], OIIO::geterror()));
         const OIIO::ImageSpec& spec = in->spec();
         if (spec.nchannels != 1)
-            throw FormatError(fmt::format("'{}': TIFF has {} channels; only single-channel "
-                                          "(grey) stacks are supported",
-                                          mFiles[0], spec.nchannels));
+            throw FormatError(
+                fmt::format("'{}': TIFF has {} channels; only single-channel "
+                            "(grey) stacks are supported",
+                            mFiles[0], spec.nchannels));
         if (spec.depth > 1)
             throw FormatError(fmt::format("'{}': volume TIFFs (depth {}) are not supported",
                                           mFiles[0], spec.depth));
@@ -79,13 +82,14 @@ public:
         }
     }
 
-private:
+  private:
     void readPlane(int64_t z, void* dst) {
         const std::string& file = mMultiPage ? mFiles[0] : mFiles[size_t(z)];
         if (!mInput || mOpenFile != file) {
             mInput = OIIO::ImageInput::open(file);
             if (!mInput)
-                throw FormatError(fmt::format("'{}': cannot open TIFF: {}", file, OIIO::geterror()));
+                throw FormatError(
+                    fmt::format("'{}': cannot open TIFF: {}", file, OIIO::geterror()));
             mOpenFile = file;
         }
         int sub = mMultiPage ? int(z) : 0;
@@ -94,13 +98,13 @@ private:
         const OIIO::ImageSpec& spec = mInput->spec();
         if (spec.width != mInfo.dims[0] || spec.height != mInfo.dims[1] || spec.nchannels != 1 ||
             spec.format != mType)
-            throw FormatError(fmt::format(
-                "'{}': page {} is {}x{}x{}ch {} but the stack is {}x{}x1ch {}", file, sub,
-                spec.width, spec.height, spec.nchannels, spec.format.c_str(), mInfo.dims[0],
-                mInfo.dims[1], mType.c_str()));
+            throw FormatError(
+                fmt::format("'{}': page {} is {}x{}x{}ch {} but the stack is {}x{}x1ch {}", file,
+                            sub, spec.width, spec.height, spec.nchannels, spec.format.c_str(),
+                            mInfo.dims[0], mInfo.dims[1], mType.c_str()));
         if (!mInput->read_image(sub, 0, 0, 1, mType, dst))
-            throw FormatError(fmt::format("'{}': reading page {} failed: {}", file, sub,
-                                          mInput->geterror()));
+            throw FormatError(
+                fmt::format("'{}': reading page {} failed: {}", file, sub, mInput->geterror()));
     }
 
     std::vector<std::string> mFiles;

@@ -14,20 +14,28 @@ void throwErrno(const std::string& operation, const std::string& path, int errnu
 
 size_t dtypeBytes(DType t) {
     switch (t) {
-        case DType::UInt8: return 1;
-        case DType::UInt16: return 2;
-        case DType::Int16: return 2;
-        case DType::Float32: return 4;
+        case DType::UInt8:
+            return 1;
+        case DType::UInt16:
+            return 2;
+        case DType::Int16:
+            return 2;
+        case DType::Float32:
+            return 4;
     }
     return 0;
 }
 
 const char* dtypeName(DType t) {
     switch (t) {
-        case DType::UInt8: return "uint8";
-        case DType::UInt16: return "uint16";
-        case DType::Int16: return "int16";
-        case DType::Float32: return "float32";
+        case DType::UInt8:
+            return "uint8";
+        case DType::UInt16:
+            return "uint16";
+        case DType::Int16:
+            return "int16";
+        case DType::Float32:
+            return "float32";
     }
     return "?";
 }
@@ -37,8 +45,8 @@ DType parseDType(const std::string& name) {
     if (name == "uint16" || name == "u16") return DType::UInt16;
     if (name == "int16" || name == "i16") return DType::Int16;
     if (name == "float32" || name == "float" || name == "f32") return DType::Float32;
-    throw UsageError(fmt::format("unknown data type '{}' (expected uint8, uint16, int16, float32)",
-                                 name));
+    throw UsageError(
+        fmt::format("unknown data type '{}' (expected uint8, uint16, int16, float32)", name));
 }
 
 double castToDType(DType t, double v) {
@@ -110,7 +118,9 @@ LogLevel gLevel = LogLevel::Info;
 LogLevel logLevel() { return gLevel; }
 void setLogLevel(LogLevel level) { gLevel = level; }
 void logMessage(LogLevel level, const std::string& text) {
-    const char* tag = level == LogLevel::Warn ? "warning: " : level == LogLevel::Error ? "error: " : "";
+    const char* tag = level == LogLevel::Warn    ? "warning: "
+                      : level == LogLevel::Error ? "error: "
+                                                 : "";
     std::fprintf(stderr, "%s%s\n", tag, text.c_str());
 }
 

@@ -28,10 +28,14 @@ DType parseDType(const std::string& name);
 template <typename F>
 decltype(auto) dispatchDType(DType t, F&& f) {
     switch (t) {
-        case DType::UInt8: return f(uint8_t{});
-        case DType::UInt16: return f(uint16_t{});
-        case DType::Int16: return f(int16_t{});
-        case DType::Float32: return f(float{});
+        case DType::UInt8:
+            return f(uint8_t{});
+        case DType::UInt16:
+            return f(uint16_t{});
+        case DType::Int16:
+            return f(int16_t{});
+        case DType::Float32:
+            return f(float{});
     }
     throw std::logic_error("bad dtype");
 }

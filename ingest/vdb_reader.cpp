@@ -12,12 +12,12 @@ namespace brickray {
 namespace {
 
 class VdbSource : public VolumeSource {
-public:
+  public:
     VdbSource(openvdb::FloatGrid::Ptr grid, const std::string& path) : mGrid(std::move(grid)) {
         openvdb::CoordBBox bbox = mGrid->evalActiveVoxelBoundingBox();
         if (bbox.empty())
-            throw FormatError(fmt::format("'{}': grid '{}' has no active voxels", path,
-                                          mGrid->getName()));
+            throw FormatError(
+                fmt::format("'{}': grid '{}' has no active voxels", path, mGrid->getName()));
         mMin = bbox.min();
         openvdb::Coord dim = bbox.dim();
         mInfo.dims = {dim.x(), dim.y(), dim.z()};
@@ -45,8 +45,8 @@ public:
         for (int64_t z = box.lo[2]; z < box.hi[2]; ++z)
             for (int64_t y = box.lo[1]; y < box.hi[1]; ++y)
                 for (int64_t x = box.lo[0]; x < box.hi[0]; ++x)
-                    *out++ = acc.getValue(openvdb::Coord(int(x + mMin.x()), int(y + mMin.y()),
-                                                         int(z + mMin.z())));
+                    *out++ = acc.getValue(
+                        openvdb::Coord(int(x + mMin.x()), int(y + mMin.y()), int(z + mMin.z())));
     }
 
     bool isBackground(const Box3& box) const override {
@@ -68,7 +68,7 @@ public:
         return true;
     }
 
-private:
+  private:
     openvdb::FloatGrid::Ptr mGrid;
     openvdb::Coord mMin;
     VolumeInfo mInfo;
@@ -91,18 +91,20 @@ std::unique_ptr<VolumeSource> openVdb(const std::string& path, const SourceOptio
             if (base) continue;
             if (!opts.vdbGrid.empty() && it.gridName() != opts.vdbGrid) continue;
             openvdb::GridBase::Ptr g = file.readGrid(it.gridName());
-            if (g->isType<openvdb::FloatGrid>()) base = g;
+            if (g->isType<openvdb::FloatGrid>())
+                base = g;
             else if (!opts.vdbGrid.empty())
-                throw FormatError(fmt::format("'{}': grid '{}' is of type {}, only float grids "
-                                              "are supported",
-                                              path, it.gridName(), g->type()));
+                throw FormatError(
+                    fmt::format("'{}': grid '{}' is of type {}, only float grids "
+                                "are supported",
+                                path, it.gridName(), g->type()));
         }
         file.close();
         if (!base)
-            throw FormatError(fmt::format(
-                "'{}': no float grid{} found (grids: {})", path,
-                opts.vdbGrid.empty() ? "" : " named '" + opts.vdbGrid + "'",
-                names.empty() ? "none" : names));
+            throw FormatError(
+                fmt::format("'{}': no float grid{} found (grids: {})", path,
+                            opts.vdbGrid.empty() ? "" : " named '" + opts.vdbGrid + "'",
+                            names.empty() ? "none" : names));
         return std::make_unique<VdbSource>(openvdb::gridPtrCast<openvdb::FloatGrid>(base), path);
     } catch (const openvdb::Exception& e) {
         throw FormatError(fmt::format("'{}': OpenVDB: {}", path, e.what()));

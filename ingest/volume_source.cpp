@@ -11,8 +11,8 @@ namespace brickray {
 void validateDims(const Vec3i& dims, const std::string& path) {
     for (int a = 0; a < 3; ++a) {
         if (dims[a] <= 0)
-            throw FormatError(fmt::format("'{}': dims {}x{}x{} must all be positive", path,
-                                          dims[0], dims[1], dims[2]));
+            throw FormatError(fmt::format("'{}': dims {}x{}x{} must all be positive", path, dims[0],
+                                          dims[1], dims[2]));
         if (dims[a] > kMaxDim)
             throw FormatError(fmt::format("'{}': dims {}x{}x{} exceed the limit of {} per axis",
                                           path, dims[0], dims[1], dims[2], kMaxDim));
@@ -27,7 +27,8 @@ SpilledStream::SpilledStream(uint64_t expectedBytes, uint64_t budgetBytes,
     if (expectedBytes <= budgetBytes) {
         mMemory.resize(expectedBytes);
         while (done < expectedBytes) {
-            size_t n = read(mMemory.data() + done, std::min<uint64_t>(kChunk, expectedBytes - done));
+            size_t n =
+                read(mMemory.data() + done, std::min<uint64_t>(kChunk, expectedBytes - done));
             if (n == 0) break;
             done += n;
         }

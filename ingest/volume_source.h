@@ -14,20 +14,20 @@ namespace brickray {
 struct VolumeInfo {
     Vec3i dims{0, 0, 0};
     DType dtype = DType::UInt8;
-    Mat4 affine;                ///< voxel index -> world (mm, RAS+)
-    double background = 0;      ///< value of voxels that are "empty"
-    double valueScale = 1;      ///< data units = stored * valueScale + valueOffset
+    Mat4 affine;            ///< voxel index -> world (mm, RAS+)
+    double background = 0;  ///< value of voxels that are "empty"
+    double valueScale = 1;  ///< data units = stored * valueScale + valueOffset
     double valueOffset = 0;
-    std::string sourcePath;     ///< as given by the user
-    std::string sourceFormat;   ///< "nifti", "nrrd", "raw", "tiff", "vdb", "synthetic"
-    std::string sourceFile;     ///< file to checksum ("" when there is none, e.g. synthetic)
+    std::string sourcePath;          ///< as given by the user
+    std::string sourceFormat;        ///< "nifti", "nrrd", "raw", "tiff", "vdb", "synthetic"
+    std::string sourceFile;          ///< file to checksum ("" when there is none, e.g. synthetic)
     std::vector<std::string> notes;  ///< conversions applied, reported in the summary
 };
 
 /// Voxels of a volume in level-0 voxel space. read() may be called from several threads at
 /// once only if threadSafe() says so; the builder serialises otherwise.
 class VolumeSource {
-public:
+  public:
     virtual ~VolumeSource() = default;
     virtual const VolumeInfo& info() const = 0;
     /// Reads the voxels of box (inside the volume) into dst, x fastest, then y, then z, in
@@ -42,13 +42,13 @@ public:
 struct SourceOptions {
     // raw input (and spacing override for TIFF)
     Vec3i rawDims{0, 0, 0};
-    std::string rawDType;          ///< required for raw
-    Vec3d spacing{0, 0, 0};        ///< mm; 0 = from the file or 1
+    std::string rawDType;    ///< required for raw
+    Vec3d spacing{0, 0, 0};  ///< mm; 0 = from the file or 1
     bool bigEndian = false;
-    uint64_t rawOffset = 0;        ///< bytes to skip at the start of a raw file
-    std::string vdbGrid;           ///< grid name for .vdb ("" = first float grid)
+    uint64_t rawOffset = 0;  ///< bytes to skip at the start of a raw file
+    std::string vdbGrid;     ///< grid name for .vdb ("" = first float grid)
     uint64_t memoryBudgetBytes = uint64_t(2) << 30;
-    std::string tempDir = ".";     ///< for spilling decompressed streams
+    std::string tempDir = ".";  ///< for spilling decompressed streams
 };
 
 /// Opens a source by path: "synthetic:..." specs, NIfTI (.nii, .nii.gz), NRRD (.nrrd, .nhdr),
@@ -65,14 +65,14 @@ void validateDims(const Vec3i& dims, const std::string& path);
 /// decoded bytes in memory when they fit in budgetBytes, else spills them to a temporary file
 /// that is removed on destruction. The stream is decoded fully at construction.
 class SpilledStream {
-public:
+  public:
     using ReadFn = std::function<size_t(void* dst, size_t n)>;  ///< returns bytes read, 0 at end
     SpilledStream(uint64_t expectedBytes, uint64_t budgetBytes, const std::string& tempDir,
                   const std::string& sourcePath, const ReadFn& read);
     ~SpilledStream();
     void readAt(void* dst, size_t n, uint64_t offset) const;
 
-private:
+  private:
     std::vector<char> mMemory;
     File mFile;
     std::string mTempPath;

@@ -1,7 +1,6 @@
 #include "volume_writer.h"
 
 #include <nifti/nifti1_io.h>
-
 #include <unistd.h>
 
 #include <cerrno>
@@ -18,10 +17,14 @@ bool endsWith(const std::string& s, const std::string& suf) {
 }
 int niftiType(DType t) {
     switch (t) {
-        case DType::UInt8: return DT_UINT8;
-        case DType::UInt16: return DT_UINT16;
-        case DType::Int16: return DT_INT16;
-        case DType::Float32: return DT_FLOAT32;
+        case DType::UInt8:
+            return DT_UINT8;
+        case DType::UInt16:
+            return DT_UINT16;
+        case DType::Int16:
+            return DT_INT16;
+        case DType::Float32:
+            return DT_FLOAT32;
     }
     return DT_UNKNOWN;
 }
@@ -33,7 +36,8 @@ void writeVolume(const std::string& path, const Vec3i& dims, DType dtype, const 
                  uint64_t slabBudgetBytes) {
     const size_t eb = dtypeBytes(dtype);
     const uint64_t planeBytes = uint64_t(dims[0]) * dims[1] * eb;
-    const int64_t slab = std::max<int64_t>(1, int64_t(slabBudgetBytes / std::max<uint64_t>(planeBytes, 1)));
+    const int64_t slab =
+        std::max<int64_t>(1, int64_t(slabBudgetBytes / std::max<uint64_t>(planeBytes, 1)));
     std::vector<char> buf(size_t(std::min(slab, dims[2])) * planeBytes);
     const bool nii = endsWith(path, ".nii") || endsWith(path, ".nii.gz");
     if (!nii) {
@@ -77,7 +81,8 @@ void writeVolume(const std::string& path, const Vec3i& dims, DType dtype, const 
     auto fail = [&](const char* what) {
         znzclose(zf);
         removeQuietly(tmp);
-        throw IoError(fmt::format("write {} of '{}' failed (disk full or not writable)", what, path));
+        throw IoError(
+            fmt::format("write {} of '{}' failed (disk full or not writable)", what, path));
     };
     char ext[4] = {0, 0, 0, 0};
     if (znzwrite(&hdr, 1, sizeof hdr, zf) != sizeof hdr || znzwrite(ext, 1, 4, zf) != 4)

@@ -1,11 +1,11 @@
 // End-to-end tests of the brickray CLI: real data round trips, bad inputs, crash safety,
 // corruption detection and the memory budget.
+#include <fcntl.h>
 #include <gtest/gtest.h>
 #include <nifti/nifti1_io.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
-#include <fcntl.h>
 #include <zlib.h>
 
 #include <filesystem>
@@ -32,9 +32,10 @@ struct RunResult {
 /// "ulimit -f 64;"); returns the exit code and captured output.
 RunResult run(const std::string& args, const std::string& prefix = "") {
     static int counter = 0;
-    std::string base = testing::TempDir() + "/run-" + std::to_string(::getpid()) + "-" +
-                       std::to_string(counter++);
-    std::string cmd = prefix + " '" BRICKRAY_EXE "' " + args + " >" + base + ".out 2>" + base + ".err";
+    std::string base =
+        testing::TempDir() + "/run-" + std::to_string(::getpid()) + "-" + std::to_string(counter++);
+    std::string cmd =
+        prefix + " '" BRICKRAY_EXE "' " + args + " >" + base + ".out 2>" + base + ".err";
     int status = std::system(("bash -c \"" + cmd + "\"").c_str());
     RunResult r;
     r.code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
@@ -52,7 +53,7 @@ RunResult run(const std::string& args, const std::string& prefix = "") {
 }
 
 class Cli : public testing::Test {
-protected:
+  protected:
     void SetUp() override {
         mDir = testing::TempDir() + "/cli-" + std::to_string(::getpid()) + "-" +
                testing::UnitTest::GetInstance()->current_test_info()->name();
@@ -65,7 +66,8 @@ protected:
     std::string path(const std::string& name) const { return mDir + "/" + name; }
     std::vector<std::string> listDir() const {
         std::vector<std::string> v;
-        for (const auto& e : fs::directory_iterator(mDir)) v.push_back(e.path().filename().string());
+        for (const auto& e : fs::directory_iterator(mDir))
+            v.push_back(e.path().filename().string());
         std::sort(v.begin(), v.end());
         return v;
     }
@@ -77,7 +79,8 @@ protected:
         // The error is the last line of stderr, starts with "brickray:" and names the input.
         std::string err = r.err;
         while (!err.empty() && err.back() == '\n') err.pop_back();
-        std::string lastLine = err.substr(err.rfind('\n') == std::string::npos ? 0 : err.rfind('\n') + 1);
+        std::string lastLine =
+            err.substr(err.rfind('\n') == std::string::npos ? 0 : err.rfind('\n') + 1);
         EXPECT_EQ(lastLine.rfind("brickray: ", 0), 0u) << "stderr: " << r.err;
         EXPECT_NE(lastLine.find(names), std::string::npos) << "stderr: " << r.err;
         // Nothing but our own informational lines precede it (no library chatter).
@@ -86,7 +89,9 @@ protected:
             EXPECT_TRUE(line.rfind("brickray: ", 0) == 0 || line.rfind("ingest '", 0) == 0 ||
                         line.rfind("warning: ", 0) == 0)
                 << "unexpected stderr line: " << line;
-        if (!out.empty()) EXPECT_FALSE(fs::exists(out)) << out;
+        if (!out.empty()) {
+            EXPECT_FALSE(fs::exists(out)) << out;
+        }
     }
     std::string mDir;
 };
@@ -121,7 +126,9 @@ TEST_F(Cli, Ch2RoundTripLevel0ExactLevel1MeanAndAprons) {
     nifti_image* a = nifti_image_read(kCh2.c_str(), 0);
     nifti_image* b = nifti_image_read(path("l0.nii").c_str(), 0);
     for (int i = 0; i < 4; ++i)
-        for (int j = 0; j < 4; ++j) EXPECT_NEAR(a->sto_xyz.m[i][j], b->sto_xyz.m[i][j], 1e-4);
+        for (int j = 0; j < 4; ++j) {
+            EXPECT_NEAR(a->sto_xyz.m[i][j], b->sto_xyz.m[i][j], 1e-4);
+        }
     nifti_image_free(a);
     nifti_image_free(b);
 
@@ -130,7 +137,8 @@ TEST_F(Cli, Ch2RoundTripLevel0ExactLevel1MeanAndAprons) {
     ASSERT_EQ(run("extract " + store + " --level 1 -o " + path("l1.raw")).code, 0);
     Vec3i d1{(d[0] + 1) / 2, (d[1] + 1) / 2, (d[2] + 1) / 2};
     std::vector<uint8_t> l1(size_t(d1[0] * d1[1] * d1[2]));
-    std::ifstream(path("l1.raw"), std::ios::binary).read(reinterpret_cast<char*>(l1.data()), l1.size());
+    std::ifstream(path("l1.raw"), std::ios::binary)
+        .read(reinterpret_cast<char*>(l1.data()), l1.size());
     EXPECT_EQ(fs::file_size(path("l1.raw")), l1.size());
     auto at0 = [&](int64_t x, int64_t y, int64_t z) {
         x = std::min(x, d[0] - 1);
@@ -144,7 +152,8 @@ TEST_F(Cli, Ch2RoundTripLevel0ExactLevel1MeanAndAprons) {
         for (int64_t y = 0; y < d1[1]; ++y)
             for (int64_t x = 0; x < d1[0]; ++x) {
                 int s = 0;
-                for (int c = 0; c < 8; ++c) s += at0(2 * x + (c & 1), 2 * y + ((c >> 1) & 1), 2 * z + (c >> 2));
+                for (int c = 0; c < 8; ++c)
+                    s += at0(2 * x + (c & 1), 2 * y + ((c >> 1) & 1), 2 * z + (c >> 2));
                 int mean = (2 * s + 8) / 16;
                 ref1[size_t((z * d1[1] + y) * d1[0] + x)] = uint8_t(mean);
                 bad += l1[size_t((z * d1[1] + y) * d1[0] + x)] != mean;
@@ -152,9 +161,12 @@ TEST_F(Cli, Ch2RoundTripLevel0ExactLevel1MeanAndAprons) {
     EXPECT_EQ(bad, 0u);
 
     // A sub-box of level 0.
-    ASSERT_EQ(run("extract " + store + " --level 0 --box 30,40,50,95,101,64 -o " + path("box.raw")).code, 0);
+    ASSERT_EQ(
+        run("extract " + store + " --level 0 --box 30,40,50,95,101,64 -o " + path("box.raw")).code,
+        0);
     std::vector<uint8_t> box(65 * 61 * 14);
-    std::ifstream(path("box.raw"), std::ios::binary).read(reinterpret_cast<char*>(box.data()), box.size());
+    std::ifstream(path("box.raw"), std::ios::binary)
+        .read(reinterpret_cast<char*>(box.data()), box.size());
     size_t n = 0, badBox = 0;
     for (int z = 50; z < 64; ++z)
         for (int y = 40; y < 101; ++y)
@@ -218,7 +230,8 @@ TEST_F(Cli, VerifyNamesTheBrickWithAFlippedByte) {
     }
     RunResult r = run("verify " + store);
     EXPECT_EQ(r.code, 1);
-    std::string name = fmt::format("brick (level 0, {},{},{}, morton {:#x})", c[0], c[1], c[2], rec.morton);
+    std::string name =
+        fmt::format("brick (level 0, {},{},{}, morton {:#x})", c[0], c[1], c[2], rec.morton);
     EXPECT_NE(r.err.find(name), std::string::npos) << r.err;
     EXPECT_NE(r.err.find("checksum mismatch"), std::string::npos) << r.err;
     // Extract of the damaged brick fails naming it, rather than returning bad voxels.
@@ -255,7 +268,9 @@ TEST_F(Cli, KilledIngestLeavesNothingThatOpens) {
     ASSERT_TRUE(WIFSIGNALED(status)) << "ingest finished before it could be killed";
     EXPECT_FALSE(fs::exists(store));
     // Nothing left in the folder opens as a store (with O_TMPFILE nothing is left at all).
-    for (const std::string& f : listDir()) EXPECT_NE(run("info " + path(f)).code, 0) << f;
+    for (const std::string& f : listDir()) {
+        EXPECT_NE(run("info " + path(f)).code, 0) << f;
+    }
     EXPECT_TRUE(listDir().empty());
 
     // A store cut short (as by a copy interrupted mid-way) does not open either.
@@ -311,7 +326,8 @@ TEST_F(Cli, BadInputsGiveOneLineErrorsAndNoStore) {
     // Unsupported types.
     std::vector<float> cplx(8 * 8 * 8 * 2, 1.f);
     writeNiftiRaw(path("cplx.nii"), {8, 8, 8}, DT_COMPLEX64, cplx.data(), cplx.size() * 4);
-    expectFailure(run("ingest " + path("cplx.nii") + " -o " + out), 1, "unsupported NIfTI datatype", out);
+    expectFailure(run("ingest " + path("cplx.nii") + " -o " + out), 1, "unsupported NIfTI datatype",
+                  out);
     std::vector<uint8_t> rgb(8 * 8 * 8 * 3, 1);
     writeNiftiRaw(path("rgb.nii"), {8, 8, 8}, DT_RGB24, rgb.data(), rgb.size());
     expectFailure(run("ingest " + path("rgb.nii") + " -o " + out), 1, "rgb.nii", out);
@@ -363,7 +379,9 @@ TEST_F(Cli, BadInputsGiveOneLineErrorsAndNoStore) {
     expectFailure(run("ingest " + kCh2 + " -o " + out + " --brick 3"), 2, "--brick", out);
     expectFailure(run("ingest " + kCh2 + " -o " + out + " --compress zip"), 2, "zip", out);
     // Only what failed must be left over: the inputs we wrote.
-    for (const std::string& f : listDir()) EXPECT_EQ(f.find(".brk"), std::string::npos) << f;
+    for (const std::string& f : listDir()) {
+        EXPECT_EQ(f.find(".brk"), std::string::npos) << f;
+    }
 }
 
 TEST_F(Cli, NonFiniteFloatsPolicyIsAppliedAndCounted) {
@@ -384,7 +402,8 @@ TEST_F(Cli, NonFiniteFloatsPolicyIsAppliedAndCounted) {
     EXPECT_EQ(j["inf_count"], 3);
     ASSERT_EQ(run("extract " + store + " --level 0 -o " + path("f.raw")).code, 0);
     std::vector<float> got(v.size());
-    std::ifstream(path("f.raw"), std::ios::binary).read(reinterpret_cast<char*>(got.data()), got.size() * 4);
+    std::ifstream(path("f.raw"), std::ios::binary)
+        .read(reinterpret_cast<char*>(got.data()), got.size() * 4);
     EXPECT_EQ(got[10], 0.f);
     EXPECT_EQ(got[300], std::numeric_limits<float>::max());
     EXPECT_EQ(got[301], std::numeric_limits<float>::lowest());
@@ -401,7 +420,9 @@ TEST_F(Cli, UnwritableOrFullOutput) {
     std::string out = path("full.brk");
     RunResult r = run("ingest " + kCh2 + " -o " + out, "ulimit -f 1024;");
     expectFailure(r, 1, "File too large", out);
-    for (const std::string& f : listDir()) EXPECT_EQ(f.find("full.brk"), std::string::npos) << f;
+    for (const std::string& f : listDir()) {
+        EXPECT_EQ(f.find("full.brk"), std::string::npos) << f;
+    }
     // Extract to a full disk likewise.
     std::string store = path("ok.brk");
     ASSERT_EQ(run("ingest " + kCh2 + " -o " + store + " -q").code, 0);

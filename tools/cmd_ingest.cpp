@@ -1,8 +1,8 @@
 // brickray ingest IN -o OUT.brk [options]
 #include <unistd.h>
 
-#include <nlohmann/json.hpp>
 #include <chrono>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <thread>
 
@@ -22,7 +22,8 @@ std::array<double, 3> parseTriple(const std::string& text, const char* flag) {
     std::istringstream is(t);
     std::string rest;
     if (!(is >> v[0] >> v[1] >> v[2]) || (is >> rest))
-        throw UsageError(fmt::format("{} '{}': expected three numbers, e.g. 256,256,128", flag, text));
+        throw UsageError(
+            fmt::format("{} '{}': expected three numbers, e.g. 256,256,128", flag, text));
     return v;
 }
 
@@ -39,7 +40,7 @@ uint64_t defaultBudget() {
 Run addIngest(CLI::App& app) {
     struct Opts {
         std::string input, output, budget, downsample = "mean", compress = "lz4", dims, dtype,
-            spacing, endian = "little", vdbGrid;
+                                           spacing, endian = "little", vdbGrid;
         int brick = 32, threads = 0;
         uint64_t offset = 0;
         bool force = false, json = false, quiet = false;
@@ -56,17 +57,21 @@ Run addIngest(CLI::App& app) {
                    "bound on working memory, e.g. 256M, 2G (default: min(2G, RAM/4))");
     app.add_option("--downsample", o->downsample, "pyramid filter: mean, max, min")
         ->capture_default_str();
-    app.add_option("--compress", o->compress, "per-brick codec: none, lz4, zstd (kept only when "
-                                              "it makes a brick smaller)")
+    app.add_option("--compress", o->compress,
+                   "per-brick codec: none, lz4, zstd (kept only when "
+                   "it makes a brick smaller)")
         ->capture_default_str();
-    app.add_option("--threads", o->threads, "worker threads (0 = all cores)")->capture_default_str();
+    app.add_option("--threads", o->threads, "worker threads (0 = all cores)")
+        ->capture_default_str();
     app.add_option("--dims", o->dims, "raw input: X,Y,Z voxels");
-    app.add_option("--dtype", o->dtype, "raw input: uint8, int8, uint16, int16, uint32, int32, "
-                                        "float32, float64");
+    app.add_option("--dtype", o->dtype,
+                   "raw input: uint8, int8, uint16, int16, uint32, int32, "
+                   "float32, float64");
     app.add_option("--spacing", o->spacing, "raw/TIFF input: voxel spacing in mm, SX,SY,SZ");
     app.add_option("--endian", o->endian, "raw input: little or big")->capture_default_str();
     app.add_option("--offset", o->offset, "raw input: bytes to skip before the voxels");
-    app.add_option("--vdb-grid", o->vdbGrid, "OpenVDB input: grid name (default: first float grid)");
+    app.add_option("--vdb-grid", o->vdbGrid,
+                   "OpenVDB input: grid name (default: first float grid)");
     app.add_flag("-f,--force", o->force, "replace an existing output file");
     app.add_flag("--json", o->json, "print the summary as JSON on stdout");
     return [o]() -> int {
@@ -109,7 +114,8 @@ Run addIngest(CLI::App& app) {
         bo.threads = o->threads;
         bo.progress = !quiet;
         if (fileExists(o->output) && !o->force)
-            throw UsageError(fmt::format("output '{}' exists (use --force to replace it)", o->output));
+            throw UsageError(
+                fmt::format("output '{}' exists (use --force to replace it)", o->output));
 
         auto t0 = std::chrono::steady_clock::now();
         auto src = openSource(o->input, so);

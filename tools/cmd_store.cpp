@@ -54,7 +54,8 @@ Run addInfo(CLI::App& app) {
                         (unsigned long long)m.nanCount, (unsigned long long)m.infCount);
         std::printf("bricks     %d^3 + apron %d, %s downsampling, %s compression\n", m.brickEdge,
                     m.apron, m.downsample.c_str(), m.compression.c_str());
-        std::printf("level  dims                  bricks           stored  constant     empty  bytes\n");
+        std::printf(
+            "level  dims                  bricks           stored  constant     empty  bytes\n");
         for (int l = 0; l < m.levelCount(); ++l) {
             const LevelMeta& lm = m.levels[size_t(l)];
             uint64_t total = uint64_t(lm.bricks[0]) * lm.bricks[1] * lm.bricks[2];
@@ -69,11 +70,13 @@ Run addInfo(CLI::App& app) {
         const char* ramp = " .:-=+*#%@";
         std::string spark;
         std::vector<double> g(16, 0);
-        for (size_t i = 0; i < m.histogram.counts.size(); ++i) g[i * 16 / m.histogram.counts.size()] += double(m.histogram.counts[i]);
+        for (size_t i = 0; i < m.histogram.counts.size(); ++i)
+            g[i * 16 / m.histogram.counts.size()] += double(m.histogram.counts[i]);
         double gmax = 0;
         for (double v : g) gmax = std::max(gmax, std::log1p(v));
         for (double v : g) spark += ramp[gmax > 0 ? int(std::log1p(v) / gmax * 9) : 0];
-        std::printf("histogram  [%s] over [%g, %g]\n", spark.c_str(), m.histogram.lo, m.histogram.hi);
+        std::printf("histogram  [%s] over [%g, %g]\n", spark.c_str(), m.histogram.lo,
+                    m.histogram.hi);
         if (!m.notes.empty())
             for (const auto& n : m.notes) std::printf("note       %s\n", n.c_str());
         return 0;
@@ -102,7 +105,8 @@ Run addVerify(CLI::App& app) {
                 // Every brick below the root has its parent recorded, within its subtree range.
                 if (l + 1 < m.levelCount()) {
                     const BrickRecord* p = s->find(l + 1, {b[0] / 2, b[1] / 2, b[2] / 2});
-                    if (!p) report(fmt::format("{}: parent brick missing", s->describeBrick(l, r)));
+                    if (!p)
+                        report(fmt::format("{}: parent brick missing", s->describeBrick(l, r)));
                     else if (p->subtreeMin > r.subtreeMin || p->subtreeMax < r.subtreeMax)
                         report(fmt::format("{}: subtree range outside its parent's",
                                            s->describeBrick(l, r)));
@@ -116,8 +120,8 @@ Run addVerify(CLI::App& app) {
                 }
                 std::vector<char> raw(m.brickBytes());
                 try {
-                    decodeBrick(stored.data(), stored.size(), Codec(r.codec), raw.data(), raw.size(),
-                                s->describeBrick(l, r));
+                    decodeBrick(stored.data(), stored.size(), Codec(r.codec), raw.data(),
+                                raw.size(), s->describeBrick(l, r));
                 } catch (const FormatError& e) {
                     report(e.what());
                     return;
@@ -161,8 +165,9 @@ Run addExtract(CLI::App& app) {
     app.add_option("store", o->store, "brick store (.brk)")->required();
     app.add_option("--level", o->level, "pyramid level (0 = finest)")->capture_default_str();
     app.add_option("--box", o->box, "voxel box x0,y0,z0,x1,y1,z1 of the level (half-open)");
-    app.add_option("-o,--output", o->output, "output: .raw (little-endian, x fastest), .nii or "
-                                             ".nii.gz")
+    app.add_option("-o,--output", o->output,
+                   "output: .raw (little-endian, x fastest), .nii or "
+                   ".nii.gz")
         ->required();
     return [o]() -> int {
         auto s = Store::open(o->store);

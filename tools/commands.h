@@ -2,7 +2,6 @@
 // Subcommands of the brickray CLI. Each registers its options on the app and returns the
 // function that runs it (returning the process exit code).
 #include <CLI/CLI.hpp>
-
 #include <functional>
 
 namespace brickray::cli {
