@@ -4,7 +4,7 @@
 set -euo pipefail
 
 PACKAGES=(
-  build-essential cmake ninja-build ccache pkg-config git
+  build-essential cmake ninja-build ccache pkg-config git bc
   clang-format
   libopenvdb-dev libboost-iostreams-dev libtbb-dev libimath-dev libblosc-dev
   libvulkan-dev mesa-vulkan-drivers vulkan-tools vulkan-validationlayers
@@ -15,6 +15,7 @@ PACKAGES=(
   liblz4-dev libzstd-dev libxxhash-dev
   libglfw3-dev libimgui-dev libstb-dev xvfb xauth
   mricron-data
+  python3-numpy python3-nibabel python3-lz4 python3-xxhash python3-zstandard
 )
 
 missing=()
