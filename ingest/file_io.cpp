@@ -7,6 +7,8 @@
 
 #include <cerrno>
 #include <cstdio>
+#include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <vector>
 
@@ -132,6 +134,70 @@ void File::copyFrom(const File& src, uint64_t srcOffset, uint64_t n, uint64_t ds
 
 void File::sync() {
     if (::fsync(mFd) != 0) throwErrno("fsync", mPath, errno);
+}
+
+File File::reopenDirect() const {
+    File f;
+    f.mPath = mPath;
+    std::string proc = "/proc/self/fd/" + std::to_string(mFd);
+    f.mFd = ::open(proc.c_str(), O_WRONLY | O_DIRECT | O_CLOEXEC);
+    return f;
+}
+
+SequentialWriter::SequentialWriter(File& file, uint64_t startOffset, size_t bufferBytes)
+    : mFile(file), mOffset(startOffset) {
+    constexpr size_t kAlign = 4096;
+    mCap = std::max<size_t>(bufferBytes / kAlign * kAlign, 1 << 20);
+    mBuf = static_cast<char*>(std::aligned_alloc(kAlign, mCap));
+    if (!mBuf) throw std::bad_alloc();
+    if (startOffset % kAlign == 0) mDirect = file.reopenDirect();
+}
+
+SequentialWriter::~SequentialWriter() { std::free(mBuf); }
+
+void SequentialWriter::append(const void* data, size_t n) {
+    const char* p = static_cast<const char*>(data);
+    while (n > 0) {
+        size_t c = std::min(n, mCap - mUsed);
+        std::memcpy(mBuf + mUsed, p, c);
+        mUsed += c;
+        p += c;
+        n -= c;
+        if (mUsed == mCap) flushBlocks(false);
+    }
+}
+
+void SequentialWriter::flushBlocks(bool all) {
+    constexpr size_t kAlign = 4096;
+    size_t blocks = all ? mUsed : mUsed / kAlign * kAlign;
+    if (blocks == 0) return;
+    bool direct = mDirect.isOpen() && blocks % kAlign == 0;
+    if (direct) {
+        size_t done = 0;
+        while (done < blocks) {
+            ssize_t r = ::pwrite(mDirect.fd(), mBuf + done, blocks - done, off_t(mOffset + done));
+            if (r < 0 && errno == EINTR) continue;
+            if (r < 0 && (errno == EINVAL || errno == EOPNOTSUPP)) {  // not after all
+                mDirect = File();
+                break;
+            }
+            if (r < 0) throwErrno("write", mFile.path(), errno);
+            if (r == 0) throwErrno("write", mFile.path(), ENOSPC);
+            done += size_t(r);
+        }
+        if (done < blocks) mFile.writeAt(mBuf + done, blocks - done, mOffset + done);
+    } else {
+        mFile.writeAt(mBuf, blocks, mOffset);
+    }
+    mOffset += blocks;
+    std::memmove(mBuf, mBuf + blocks, mUsed - blocks);
+    mUsed -= blocks;
+}
+
+void SequentialWriter::finish() {
+    flushBlocks(false);
+    flushBlocks(true);
+    mDirect = File();
 }
 
 void File::close() {

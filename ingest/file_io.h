@@ -38,6 +38,9 @@ class File {
     void copyFrom(const File& src, uint64_t srcOffset, uint64_t n, uint64_t dstOffset);
     void sync();
     void close();
+    /// A second descriptor on the same file opened with O_DIRECT for large aligned writes, or a
+    /// closed File where the file system does not support it.
+    File reopenDirect() const;
 
   private:
     int mFd = -1;
@@ -61,6 +64,28 @@ class AtomicOutputFile {
     File mFile;
     bool mAnonymous = false, mLinked = false;
     bool mCommitted = false;
+};
+
+/// Sequential writer of a large region of a file, starting at a 4096-aligned offset: full
+/// 4096-byte blocks go through O_DIRECT when available (no page-cache copy, several times
+/// faster for multi-GB stores), the unaligned tail through the normal descriptor at finish().
+class SequentialWriter {
+  public:
+    SequentialWriter(File& file, uint64_t startOffset, size_t bufferBytes);
+    ~SequentialWriter();
+    /// Offset at which the next appended byte will land.
+    uint64_t position() const { return mOffset + mUsed; }
+    void append(const void* data, size_t n);
+    /// Writes what is buffered (call once at the end).
+    void finish();
+
+  private:
+    void flushBlocks(bool all);
+    File& mFile;
+    File mDirect;
+    uint64_t mOffset;
+    char* mBuf = nullptr;
+    size_t mCap, mUsed = 0;
 };
 
 /// Removes a file if it exists; never throws.

@@ -1,3 +1,10 @@
+// Two passes over the source, so level 0 (seven eighths of the data) is written exactly once:
+//  1. Levels 1..L-1 are built tile by tile: level 1 from source regions (classifying the level-0
+//     bricks they cover on the way: empty / constant / stored, min/max, histogram), each coarser
+//     level from the one below it, kept in an unlinked scratch file (1/7 of the data).
+//  2. The store is written: header and index space, the coarse levels copied from scratch in
+//     Morton order, then level 0 recomputed from the source in Morton-ordered cubes of bricks
+//     and appended directly. The header, metadata and index are filled in last.
 #include "pyramid_builder.h"
 
 #include <tbb/enumerable_thread_specific.h>
@@ -44,10 +51,10 @@ const char* downsampleName(Downsample d) {
 
 namespace {
 
-/// One level's bricks as they are written to the scratch file.
+/// One level's bricks: records (scratch offsets until assembly) and their index.
 struct LevelState {
     Vec3i dims, bricks;
-    std::vector<BrickRecord> records;  ///< offsets point into the scratch file until assembly
+    std::vector<BrickRecord> records;
     BrickIndex index;
     std::mutex mutex;
     const BrickRecord* find(const Vec3i& b) const {
@@ -56,130 +63,85 @@ struct LevelState {
         int64_t n = index.find(b);
         return n < 0 ? nullptr : &records[size_t(n)];
     }
+    void add(const BrickRecord& r) {
+        std::lock_guard<std::mutex> lock(mutex);
+        records.push_back(r);
+    }
+    void finish() {
+        std::sort(records.begin(), records.end(),
+                  [](const BrickRecord& a, const BrickRecord& b) { return a.morton < b.morton; });
+        index.build(records);
+    }
 };
 
-/// Level l+1 seen as a VolumeSource, computed from level l's finished bricks.
-class DownsampledLevel : public VolumeSource {
-  public:
-    DownsampledLevel(const LevelState& child, const VolumeInfo& base, int level, int brickEdge,
-                     Downsample filter, const File& scratch)
-        : mChild(child), mB(brickEdge), mFilter(filter), mScratch(scratch) {
-        mInfo = base;
-        mInfo.dims = levelDims(base.dims, level);
+/// Level-(l-1) voxel box whose 2x2x2 means give the level-l box (clamped at the far faces).
+Box3 childBox(const Box3& box, const Vec3i& childDims) {
+    Box3 cb;
+    for (int a = 0; a < 3; ++a) {
+        cb.lo[a] = 2 * box.lo[a];
+        cb.hi[a] = std::min(2 * box.hi[a], childDims[a]);
     }
-    const VolumeInfo& info() const override { return mInfo; }
-    bool threadSafe() const override { return true; }
-
-    bool isBackground(const Box3& box) const override {
-        Box3 cb = childBox(box);
-        Box3 bricks = bricksOverlapping(cb, mB);
-        for (int64_t k = bricks.lo[2]; k < bricks.hi[2]; ++k)
-            for (int64_t j = bricks.lo[1]; j < bricks.hi[1]; ++j)
-                for (int64_t i = bricks.lo[0]; i < bricks.hi[0]; ++i)
-                    if (mChild.find({i, j, k})) return false;
-        return true;
-    }
-
-    void read(const Box3& box, void* dst) override {
-        Box3 cb = childBox(box);
-        const size_t eb = dtypeBytes(mInfo.dtype);
-        std::vector<char> child(cb.count() * eb);
-        const uint64_t brickBytes = uint64_t(mB + 2) * (mB + 2) * (mB + 2) * eb;
-        assembleRegion(
-            mChild.dims, mB, mInfo.dtype, mInfo.background, cb, child.data(),
-            [&](const Vec3i& b) { return mChild.find(b); },
-            [&](const BrickRecord& r, void* out) {
-                std::vector<char> buf(r.size);
-                mScratch.readAt(buf.data(), r.size, r.offset, "scratch brick");
-                decodeBrick(buf.data(), r.size, Codec(r.codec), out, brickBytes, "scratch brick");
-            });
-        dispatchDType(mInfo.dtype, [&](auto tag) {
-            using T = decltype(tag);
-            downsample<T>(static_cast<const T*>(static_cast<const void*>(child.data())), cb,
-                          static_cast<T*>(dst), box);
-        });
-    }
-
-  private:
-    Box3 childBox(const Box3& box) const {
-        Box3 cb;
-        for (int a = 0; a < 3; ++a) {
-            cb.lo[a] = 2 * box.lo[a];
-            cb.hi[a] = std::min(2 * box.hi[a], mChild.dims[a]);
-        }
-        return cb;
-    }
-    template <typename T>
-    void downsample(const T* child, const Box3& cb, T* out, const Box3& box) const {
-        const int64_t cx = cb.extent(0), cy = cb.extent(1);
-        const Vec3i& cd = mChild.dims;
-        tbb::parallel_for(box.lo[2], box.hi[2], [&](int64_t z) {
-            int64_t zs[2] = {2 * z, std::min(2 * z + 1, cd[2] - 1)};
-            for (int64_t y = box.lo[1]; y < box.hi[1]; ++y) {
-                int64_t ys[2] = {2 * y, std::min(2 * y + 1, cd[1] - 1)};
-                T* o = out + (size_t(z - box.lo[2]) * box.extent(1) + size_t(y - box.lo[1])) *
-                                 box.extent(0);
-                for (int64_t x = box.lo[0]; x < box.hi[0]; ++x) {
-                    int64_t xs[2] = {2 * x, std::min(2 * x + 1, cd[0] - 1)};
-                    double sum = 0;
-                    int64_t isum = 0;
-                    T mn = std::numeric_limits<T>::max(), mx = std::numeric_limits<T>::lowest();
-                    for (int c = 0; c < 8; ++c) {
-                        T v = child[(size_t(zs[c >> 2] - cb.lo[2]) * cy +
-                                     size_t(ys[(c >> 1) & 1] - cb.lo[1])) *
-                                        cx +
-                                    size_t(xs[c & 1] - cb.lo[0])];
-                        if constexpr (std::is_floating_point_v<T>)
-                            sum += double(v);
-                        else
-                            isum += int64_t(v);
-                        mn = std::min(mn, v);
-                        mx = std::max(mx, v);
-                    }
-                    T r;
-                    if (mFilter == Downsample::Max)
-                        r = mx;
-                    else if (mFilter == Downsample::Min)
-                        r = mn;
-                    else if constexpr (std::is_floating_point_v<T>)
-                        r = T(sum / 8.0);
-                    else
-                        r = T(roundedMean(isum, 8));
-                    o[x - box.lo[0]] = r;
-                }
-            }
-        });
-    }
-
-    const LevelState& mChild;
-    VolumeInfo mInfo;
-    int mB;
-    Downsample mFilter;
-    const File& mScratch;
-};
-
-template <typename T>
-bool allEqual(const T* p, size_t n, T v) {
-    for (size_t i = 0; i < n; ++i)
-        if (!(p[i] == v)) return false;
-    return true;
+    return cb;
 }
 
-/// Replaces NaN by background and +-Inf by +-max float inside region; counts them in interior.
-void sanitizeFloats(float* data, const Box3& region, const Box3& interior, float background,
+/// Downsamples a child-level region (covering childBox(box)) into box (FORMAT.md section 4).
+template <typename T>
+void downsampleRegion(const T* child, const Box3& cb, const Vec3i& cd, Downsample filter, T* out,
+                      const Box3& box) {
+    const int64_t cx = cb.extent(0), cy = cb.extent(1);
+    tbb::parallel_for(box.lo[2], box.hi[2], [&](int64_t z) {
+        int64_t zs[2] = {2 * z, std::min(2 * z + 1, cd[2] - 1)};
+        for (int64_t y = box.lo[1]; y < box.hi[1]; ++y) {
+            int64_t ys[2] = {2 * y, std::min(2 * y + 1, cd[1] - 1)};
+            T* o = out +
+                   (size_t(z - box.lo[2]) * box.extent(1) + size_t(y - box.lo[1])) * box.extent(0);
+            for (int64_t x = box.lo[0]; x < box.hi[0]; ++x) {
+                int64_t xs[2] = {2 * x, std::min(2 * x + 1, cd[0] - 1)};
+                double sum = 0;
+                int64_t isum = 0;
+                T mn = std::numeric_limits<T>::max(), mx = std::numeric_limits<T>::lowest();
+                for (int c = 0; c < 8; ++c) {
+                    T v = child[(size_t(zs[c >> 2] - cb.lo[2]) * cy +
+                                 size_t(ys[(c >> 1) & 1] - cb.lo[1])) *
+                                    cx +
+                                size_t(xs[c & 1] - cb.lo[0])];
+                    if constexpr (std::is_floating_point_v<T>)
+                        sum += double(v);
+                    else
+                        isum += int64_t(v);
+                    mn = std::min(mn, v);
+                    mx = std::max(mx, v);
+                }
+                T r;
+                if (filter == Downsample::Max)
+                    r = mx;
+                else if (filter == Downsample::Min)
+                    r = mn;
+                else if constexpr (std::is_floating_point_v<T>)
+                    r = T(sum / 8.0);
+                else
+                    r = T(roundedMean(isum, 8));
+                o[x - box.lo[0]] = r;
+            }
+        }
+    });
+}
+
+/// Replaces NaN by background and +-Inf by +-max float in region; counts them inside `owned`.
+void sanitizeFloats(float* data, const Box3& region, const Box3& owned, float background,
                     std::atomic<uint64_t>& nanCount, std::atomic<uint64_t>& infCount) {
     const int64_t rx = region.extent(0), ry = region.extent(1);
     tbb::parallel_for(region.lo[2], region.hi[2], [&](int64_t z) {
         uint64_t nans = 0, infs = 0;
         for (int64_t y = region.lo[1]; y < region.hi[1]; ++y) {
             float* row = data + (size_t(z - region.lo[2]) * ry + size_t(y - region.lo[1])) * rx;
-            bool rowInside = z >= interior.lo[2] && z < interior.hi[2] && y >= interior.lo[1] &&
-                             y < interior.hi[1];
+            bool rowInside =
+                z >= owned.lo[2] && z < owned.hi[2] && y >= owned.lo[1] && y < owned.hi[1];
             for (int64_t x = 0; x < rx; ++x) {
                 float& v = row[x];
                 if (std::isfinite(v)) continue;
-                bool inside = rowInside && x + region.lo[0] >= interior.lo[0] &&
-                              x + region.lo[0] < interior.hi[0];
+                bool inside =
+                    rowInside && x + region.lo[0] >= owned.lo[0] && x + region.lo[0] < owned.hi[0];
                 if (std::isnan(v)) {
                     v = background;
                     nans += inside;
@@ -221,10 +183,87 @@ std::string hashFile(const std::string& path, uint64_t& bytes) {
     return fmt::format("xxh3-64:{:016x}", h);
 }
 
+/// Min/max of a brick buffer.
+void brickMinMax(DType t, const char* buf, size_t n, double& mn, double& mx) {
+    dispatchDType(t, [&](auto tag) {
+        using T = decltype(tag);
+        const T* p = reinterpret_cast<const T*>(buf);
+        T a = p[0], b = p[0];
+        for (size_t v = 1; v < n; ++v) {
+            a = p[v] < a ? p[v] : a;
+            b = p[v] > b ? p[v] : b;
+        }
+        mn = double(a);
+        mx = double(b);
+    });
+}
+
+/// Level-0 voxel statistics gathered while classifying bricks: exact per-value counts for
+/// integer types (reduced to the stored bins at the end), bins over the range for floats.
+class Level0Histogram {
+  public:
+    explicit Level0Histogram(DType t)
+        : mType(t),
+          mBins(t == DType::UInt8     ? 256
+                : t == DType::Float32 ? 0
+                                      : 65536),
+          mBase(t == DType::Int16 ? 32768 : 0),
+          mCounts(std::vector<uint64_t>(mBins, 0)) {}
+    bool exactValues() const { return mType != DType::Float32; }
+    /// Adds the interior voxels `in` (clipped to the level) of brick buffer p (E^3 voxels).
+    void addInterior(const char* p, int E, const Box3& in, double constantValue, bool constant) {
+        if (!exactValues()) return;
+        auto& h = mCounts.local();
+        mCounted += in.count();
+        if (constant) {
+            h[size_t(int64_t(constantValue) + mBase)] += in.count();
+            return;
+        }
+        dispatchDType(mType, [&](auto tag) {
+            using T = decltype(tag);
+            if constexpr (!std::is_floating_point_v<T>) {
+                const T* b = reinterpret_cast<const T*>(p);
+                for (int64_t z = 0; z < in.extent(2); ++z)
+                    for (int64_t y = 0; y < in.extent(1); ++y) {
+                        const T* row = b + (size_t(z + 1) * E + size_t(y + 1)) * E + 1;
+                        for (int64_t x = 0; x < in.extent(0); ++x)
+                            ++h[size_t(int64_t(row[x]) + mBase)];
+                    }
+            }
+        });
+    }
+    /// Float bins (known range) for stored and constant bricks, added in the second pass.
+    void addFloat(const std::function<size_t(double)>& binOf, const float* p, int E, const Box3& in,
+                  std::vector<uint64_t>& bins) {
+        for (int64_t z = 0; z < in.extent(2); ++z)
+            for (int64_t y = 0; y < in.extent(1); ++y) {
+                const float* row = p + (size_t(z + 1) * E + size_t(y + 1)) * E + 1;
+                for (int64_t x = 0; x < in.extent(0); ++x) ++bins[binOf(double(row[x]))];
+            }
+    }
+    std::vector<uint64_t> reduce(const std::function<size_t(double)>& binOf, uint64_t& counted) {
+        std::vector<uint64_t> out(kHistogramBins, 0);
+        for (const auto& vc : mCounts)
+            for (size_t v = 0; v < mBins; ++v)
+                if (vc[v]) out[binOf(double(int64_t(v) - mBase))] += vc[v];
+        counted = mCounted;
+        return out;
+    }
+
+  private:
+    DType mType;
+    size_t mBins;
+    int64_t mBase;
+    tbb::enumerable_thread_specific<std::vector<uint64_t>> mCounts;
+    std::atomic<uint64_t> mCounted{0};
+};
+
 }  // namespace
 
 BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const BuildOptions& opts) {
-    auto t0 = std::chrono::steady_clock::now();
+    auto now = [] { return std::chrono::steady_clock::now(); };
+    auto secondsSince = [&](auto t) { return std::chrono::duration<double>(now() - t).count(); };
+    auto t0 = now();
     const VolumeInfo& info = src.info();
     validateDims(info.dims, info.sourcePath);
     const int B = opts.brickEdge;
@@ -236,9 +275,12 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
         threadLimit = std::make_unique<tbb::global_control>(
             tbb::global_control::max_allowed_parallelism, size_t(opts.threads));
     const int L = levelCount(info.dims, B);
-    const size_t eb = dtypeBytes(info.dtype);
+    const DType dtype = info.dtype;
+    const size_t eb = dtypeBytes(dtype);
     const uint64_t E = uint64_t(B + 2);
-    const uint64_t brickBytes = E * E * E * eb;
+    const size_t brickVoxels = E * E * E;
+    const uint64_t brickBytes = brickVoxels * eb;
+    const double background = castToDType(dtype, info.background);
     {
         Vec3i g = brickGridDims(info.dims, B);
         for (int a = 0; a < 3; ++a)
@@ -249,14 +291,13 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
                                 info.sourcePath, g[a], a));
     }
 
-    // Output first, so an unwritable destination fails before any work.
+    // Output and scratch first, so an unwritable destination fails before any work.
     AtomicOutputFile out(outPath);
     File scratch = File::createAnonymous(parentDirectory(outPath), outPath + " (scratch)");
-    std::string scratchName;
     if (!scratch.isOpen()) {
-        scratchName = outPath + ".scratch-" + std::to_string(::getpid());
-        scratch = File::create(scratchName);
-        removeQuietly(scratchName);  // unlinked: the open descriptor keeps it until we finish
+        std::string name = outPath + ".scratch-" + std::to_string(::getpid());
+        scratch = File::create(name);
+        removeQuietly(name);  // unlinked: the open descriptor keeps it until we finish
     }
     std::atomic<uint64_t> scratchEnd{0};
 
@@ -284,36 +325,56 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
     summary.levels.resize(size_t(L));
     summary.notes = info.notes;
     std::vector<std::unique_ptr<LevelState>> levels;
-    std::atomic<uint64_t> nanCount{0}, infCount{0};
-    ProgressReporter progress(opts.progress);
-    // Integer types: exact per-value counts of level-0 interiors, gathered while bricking.
-    const bool isFloat = info.dtype == DType::Float32;
-    const size_t valueBins = info.dtype == DType::UInt8 ? 256 : isFloat ? 0 : 65536;
-    const int64_t valueBase = info.dtype == DType::Int16 ? 32768 : 0;
-    tbb::enumerable_thread_specific<std::vector<uint64_t>> valueCounts(
-        std::vector<uint64_t>(valueBins, 0));
-    std::atomic<uint64_t> countedVoxels{0};
-    const size_t threads = size_t(tbb::this_task_arena::max_concurrency());
-
     for (int l = 0; l < L; ++l) {
-        auto state = std::make_unique<LevelState>();
-        state->dims = levelDims(info.dims, l);
-        state->bricks = brickGridDims(state->dims, B);
-        std::unique_ptr<DownsampledLevel> down;
-        VolumeSource* source = &src;
-        if (l > 0) {
-            down = std::make_unique<DownsampledLevel>(*levels.back(), info, l, B, opts.downsample,
-                                                      scratch);
-            source = down.get();
-        }
+        levels.push_back(std::make_unique<LevelState>());
+        levels.back()->dims = levelDims(info.dims, l);
+        levels.back()->bricks = brickGridDims(levels.back()->dims, B);
+    }
+    std::atomic<uint64_t> nanCount{0}, infCount{0};
+    Level0Histogram hist0(dtype);
+    ProgressReporter progress(opts.progress);
+    const size_t threads = size_t(tbb::this_task_arena::max_concurrency());
+    tbb::enumerable_thread_specific<std::vector<char>> brickBuf, encodeBuf;
 
-        // Tile plan: a tile is tx*ty bricks of one brick layer; halve until it fits the budget.
-        int64_t tx = state->bricks[0], ty = state->bricks[1];
+    // Classifies brick b of a level from a region buffer: returns false when it is empty
+    // (all background and no recorded children); fills rec's min/max/flags otherwise.
+    auto classify = [&](const char* region, const Box3& rb, const Vec3i& b, const Vec3i& ldims,
+                        bool hasChildren, std::vector<char>& buf, BrickRecord& rec) {
+        buf.resize(brickBytes);
+        extractBrick(region, rb, eb, b, B, ldims, buf.data());
+        rec = BrickRecord{};
+        rec.morton = mortonEncode(uint64_t(b[0]), uint64_t(b[1]), uint64_t(b[2]));
+        brickMinMax(dtype, buf.data(), brickVoxels, rec.minValue, rec.maxValue);
+        bool constant = rec.minValue == rec.maxValue;
+        if (constant && rec.minValue == background && !hasChildren) return false;
+        rec.flags = constant ? kBrickConstant : kBrickStored;
+        rec.subtreeMin = rec.minValue;
+        rec.subtreeMax = rec.maxValue;
+        return true;
+    };
+    // Encodes a stored brick's buffer; returns the bytes to write (in encodeBuf).
+    auto encode = [&](const std::vector<char>& buf, BrickRecord& rec) -> std::vector<char>& {
+        auto& enc = encodeBuf.local();
+        rec.codec = uint8_t(encodeBrick(buf.data(), brickBytes, opts.compression, enc));
+        rec.size = uint32_t(enc.size());
+        rec.checksum = checksum64(enc.data(), enc.size());
+        return enc;
+    };
+
+    // ---- Pass 1: levels 1..L-1 (and the classification of level 0).
+    LevelState& l0 = *levels[0];
+    for (int l = 1; l < L; ++l) {
+        auto tLevel = now();
+        LevelState& state = *levels[size_t(l)];
+        LevelState& child = *levels[size_t(l - 1)];
+        const bool fromSource = l == 1;
+        // Tile plan: tx*ty bricks of one brick layer; halve until region + child region fit
+        // half the budget.
+        int64_t tx = state.bricks[0], ty = state.bricks[1];
         auto tileCost = [&](int64_t x, int64_t y) {
             uint64_t region = uint64_t(x * B + 2) * uint64_t(y * B + 2) * E * eb;
-            uint64_t child =
-                l > 0 ? uint64_t(2 * x * B + 4) * uint64_t(2 * y * B + 4) * (2 * E) * eb : 0;
-            return region + child + threads * brickBytes * 4;
+            uint64_t childRegion = uint64_t(2 * x * B + 4) * uint64_t(2 * y * B + 4) * (2 * E) * eb;
+            return region + childRegion + threads * brickBytes * 4;
         };
         while (tileCost(tx, ty) > opts.memoryBudgetBytes / 2 && (tx > 1 || ty > 1)) {
             if (tx >= ty)
@@ -322,142 +383,188 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
                 ty = (ty + 1) / 2;
         }
         summary.workingSetBytes = std::max(summary.workingSetBytes, tileCost(tx, ty));
-        const uint64_t levelBricks =
-            uint64_t(state->bricks[0]) * state->bricks[1] * state->bricks[2];
+        const uint64_t levelBricks = uint64_t(state.bricks[0]) * state.bricks[1] * state.bricks[2];
         progress.begin(fmt::format("level {}", l), levelBricks);
-
-        std::vector<char> region;
+        std::vector<char> region, childRegion;
         LevelSummary& ls = summary.levels[size_t(l)];
         std::atomic<uint64_t> storedCount{0}, constantCount{0}, storedBytes{0};
-        tbb::enumerable_thread_specific<std::vector<char>> brickBuf, encodeBuf;
-        const LevelState* childLevel = l > 0 ? levels.back().get() : nullptr;
+        std::atomic<uint64_t> level0Stored{0}, level0Constant{0};
 
-        for (int64_t k = 0; k < state->bricks[2]; ++k)
-            for (int64_t j0 = 0; j0 < state->bricks[1]; j0 += ty)
-                for (int64_t i0 = 0; i0 < state->bricks[0]; i0 += tx) {
-                    const int64_t i1 = std::min(i0 + tx, state->bricks[0]);
-                    const int64_t j1 = std::min(j0 + ty, state->bricks[1]);
+        for (int64_t k = 0; k < state.bricks[2]; ++k)
+            for (int64_t j0 = 0; j0 < state.bricks[1]; j0 += ty)
+                for (int64_t i0 = 0; i0 < state.bricks[0]; i0 += tx) {
+                    const int64_t i1 = std::min(i0 + tx, state.bricks[0]);
+                    const int64_t j1 = std::min(j0 + ty, state.bricks[1]);
                     const int64_t nTile = (i1 - i0) * (j1 - j0);
-                    Box3 interior{
-                        {i0 * B, j0 * B, k * B},
-                        {std::min(i1 * B, state->dims[0]), std::min(j1 * B, state->dims[1]),
-                         std::min((k + 1) * B, state->dims[2])}};
+                    Box3 interior{{i0 * B, j0 * B, k * B},
+                                  {std::min(i1 * B, state.dims[0]), std::min(j1 * B, state.dims[1]),
+                                   std::min((k + 1) * B, state.dims[2])}};
                     Box3 rb;
                     for (int a = 0; a < 3; ++a) {
                         rb.lo[a] = std::max<int64_t>(interior.lo[a] - 1, 0);
-                        rb.hi[a] = std::min<int64_t>(interior.hi[a] + 1, state->dims[a]);
+                        rb.hi[a] = std::min<int64_t>(interior.hi[a] + 1, state.dims[a]);
                     }
-                    if (source->isBackground(rb)) {
-                        progress.update(uint64_t(nTile), rb.count() * eb);
+                    const Box3 cb = childBox(rb, child.dims);
+                    // The child level's region: from the source (level 1) or the scratch file.
+                    auto childIsBackground = [&](const Box3& box) {
+                        if (fromSource) return src.isBackground(box);
+                        Box3 bricks = bricksOverlapping(box, B);
+                        for (int64_t z = bricks.lo[2]; z < bricks.hi[2]; ++z)
+                            for (int64_t y = bricks.lo[1]; y < bricks.hi[1]; ++y)
+                                for (int64_t x = bricks.lo[0]; x < bricks.hi[0]; ++x)
+                                    if (child.find({x, y, z})) return false;
+                        return true;
+                    };
+                    if (childIsBackground(cb)) {
+                        progress.update(uint64_t(nTile), cb.count() * eb);
                         continue;
                     }
+                    childRegion.resize(cb.count() * eb);
+                    if (fromSource) {
+                        src.read(cb, childRegion.data());
+                        if (dtype == DType::Float32) {
+                            Box3 owned = childBox(interior, child.dims);
+                            sanitizeFloats(reinterpret_cast<float*>(childRegion.data()), cb, owned,
+                                           float(background), nanCount, infCount);
+                        }
+                    } else {
+                        assembleRegion(
+                            child.dims, B, dtype, background, cb, childRegion.data(),
+                            [&](const Vec3i& b) { return child.find(b); },
+                            [&](const BrickRecord& r, void* o) {
+                                std::vector<char> st(r.size);
+                                scratch.readAt(st.data(), r.size, r.offset, "scratch brick");
+                                decodeBrick(st.data(), r.size, Codec(r.codec), o, brickBytes,
+                                            "scratch brick");
+                            });
+                    }
+                    // Level 0: classify the children of this tile (they are written in pass 2).
+                    // childInfo[n] = {recorded, subtreeMin, subtreeMax} by child position.
+                    const int64_t cx0 = 2 * i0, cy0 = 2 * j0, cz0 = 2 * k;
+                    const int64_t cnx = 2 * (i1 - i0), cny = 2 * (j1 - j0);
+                    struct ChildInfo {
+                        bool recorded = false;
+                        double lo = 0, hi = 0;
+                    };
+                    std::vector<ChildInfo> childInfo(size_t(cnx * cny * 2));
+                    if (fromSource) {
+                        tbb::parallel_for(int64_t(0), cnx * cny * 2, [&](int64_t n) {
+                            Vec3i c{cx0 + n % cnx, cy0 + (n / cnx) % cny, cz0 + n / (cnx * cny)};
+                            if (c[0] >= child.bricks[0] || c[1] >= child.bricks[1] ||
+                                c[2] >= child.bricks[2])
+                                return;
+                            Box3 ab = brickApronBox(c, B, child.dims);
+                            if (src.isBackground(ab)) return;
+                            auto& buf = brickBuf.local();
+                            BrickRecord rec;
+                            if (!classify(childRegion.data(), cb, c, child.dims, false, buf, rec))
+                                return;
+                            hist0.addInterior(buf.data(), int(E),
+                                              brickInteriorBox(c, B, child.dims), rec.minValue,
+                                              rec.flags == kBrickConstant);
+                            ++(rec.flags == kBrickStored ? level0Stored : level0Constant);
+                            childInfo[size_t(n)] = {true, rec.minValue, rec.maxValue};
+                            child.add(rec);
+                        });
+                    }
+                    auto childOf = [&](const Vec3i& c) -> ChildInfo {
+                        if (fromSource) {
+                            int64_t n = ((c[2] - cz0) * cny + (c[1] - cy0)) * cnx + (c[0] - cx0);
+                            return childInfo[size_t(n)];
+                        }
+                        const BrickRecord* r = child.find(c);
+                        return r ? ChildInfo{true, r->subtreeMin, r->subtreeMax} : ChildInfo{};
+                    };
                     region.resize(rb.count() * eb);
-                    source->read(rb, region.data());
-                    if (l == 0 && info.dtype == DType::Float32)
-                        sanitizeFloats(reinterpret_cast<float*>(region.data()), rb, interior,
-                                       float(info.background), nanCount, infCount);
+                    dispatchDType(dtype, [&](auto tag) {
+                        using T = decltype(tag);
+                        downsampleRegion<T>(reinterpret_cast<const T*>(childRegion.data()), cb,
+                                            child.dims, opts.downsample,
+                                            reinterpret_cast<T*>(region.data()), rb);
+                    });
 
                     tbb::parallel_for(int64_t(0), nTile, [&](int64_t n) {
                         Vec3i b{i0 + n % (i1 - i0), j0 + n / (i1 - i0), k};
-                        Box3 ab = brickApronBox(b, B, state->dims);
-                        // Children (for the "parent of a stored brick is recorded" rule).
                         bool hasChildren = false;
                         double cMin = std::numeric_limits<double>::infinity(), cMax = -cMin;
-                        if (childLevel) {
-                            for (int c = 0; c < 8; ++c) {
-                                const BrickRecord* cr =
-                                    childLevel->find({2 * b[0] + (c & 1), 2 * b[1] + ((c >> 1) & 1),
-                                                      2 * b[2] + (c >> 2)});
-                                if (!cr) continue;
-                                hasChildren = true;
-                                cMin = std::min(cMin, cr->subtreeMin);
-                                cMax = std::max(cMax, cr->subtreeMax);
-                            }
+                        for (int c = 0; c < 8; ++c) {
+                            Vec3i cc{2 * b[0] + (c & 1), 2 * b[1] + ((c >> 1) & 1),
+                                     2 * b[2] + (c >> 2)};
+                            if (cc[0] >= child.bricks[0] || cc[1] >= child.bricks[1] ||
+                                cc[2] >= child.bricks[2])
+                                continue;
+                            ChildInfo ci = childOf(cc);
+                            if (!ci.recorded) continue;
+                            hasChildren = true;
+                            cMin = std::min(cMin, ci.lo);
+                            cMax = std::max(cMax, ci.hi);
                         }
-                        if (!hasChildren && source->isBackground(ab)) return;
+                        if (!hasChildren && childIsBackground(childBox(
+                                                brickApronBox(b, B, state.dims), child.dims)))
+                            return;
                         auto& buf = brickBuf.local();
-                        buf.resize(brickBytes);
-                        extractBrick(region.data(), rb, eb, b, B, state->dims, buf.data());
-                        BrickRecord rec{};
-                        rec.morton = mortonEncode(uint64_t(b[0]), uint64_t(b[1]), uint64_t(b[2]));
-                        bool constant = false;
-                        dispatchDType(info.dtype, [&](auto tag) {
-                            using T = decltype(tag);
-                            const T* p = reinterpret_cast<const T*>(buf.data());
-                            const size_t nv = E * E * E;
-                            T mn = p[0], mx = p[0];
-                            for (size_t v = 1; v < nv; ++v) {
-                                mn = p[v] < mn ? p[v] : mn;
-                                mx = p[v] > mx ? p[v] : mx;
-                            }
-                            rec.minValue = double(mn);
-                            rec.maxValue = double(mx);
-                            constant = mn == mx;
-                            if constexpr (!std::is_floating_point_v<T>) {
-                                if (l != 0) return;
-                                Box3 in = brickInteriorBox(b, B, state->dims);
-                                countedVoxels += in.count();
-                                auto& h = valueCounts.local();
-                                if (constant) {
-                                    h[size_t(int64_t(mn) + valueBase)] += in.count();
-                                    return;
-                                }
-                                for (int64_t z = 0; z < in.extent(2); ++z)
-                                    for (int64_t y = 0; y < in.extent(1); ++y) {
-                                        const T* row =
-                                            p + (size_t(z + 1) * E + size_t(y + 1)) * E + 1;
-                                        for (int64_t x = 0; x < in.extent(0); ++x)
-                                            ++h[size_t(int64_t(row[x]) + valueBase)];
-                                    }
-                            }
-                        });
-                        if (constant && rec.minValue == castToDType(info.dtype, info.background) &&
-                            !hasChildren)
-                            return;  // empty: no record
-                        if (constant) {
-                            rec.flags = kBrickConstant;
-                            ++constantCount;
-                        } else {
-                            auto& enc = encodeBuf.local();
-                            rec.codec =
-                                uint8_t(encodeBrick(buf.data(), brickBytes, opts.compression, enc));
-                            rec.size = uint32_t(enc.size());
-                            rec.checksum = checksum64(enc.data(), enc.size());
+                        BrickRecord rec;
+                        if (!classify(region.data(), rb, b, state.dims, hasChildren, buf, rec))
+                            return;
+                        if (rec.flags == kBrickStored) {
+                            auto& enc = encode(buf, rec);
                             rec.offset = scratchEnd.fetch_add(enc.size());
                             scratch.writeAt(enc.data(), enc.size(), rec.offset);
-                            rec.flags = kBrickStored;
                             ++storedCount;
                             storedBytes += enc.size();
+                        } else {
+                            ++constantCount;
                         }
                         rec.subtreeMin = std::min(rec.minValue, cMin);
                         rec.subtreeMax = std::max(rec.maxValue, cMax);
-                        std::lock_guard<std::mutex> lock(state->mutex);
-                        state->records.push_back(rec);
+                        state.add(rec);
                     });
-                    progress.update(uint64_t(nTile), rb.count() * eb);
+                    progress.update(uint64_t(nTile), cb.count() * eb);
                 }
         progress.end();
-        std::sort(state->records.begin(), state->records.end(),
-                  [](const BrickRecord& a, const BrickRecord& b) { return a.morton < b.morton; });
-        state->index.build(state->records);
+        if (fromSource) {
+            l0.finish();
+            summary.levels[0].stored = level0Stored;
+            summary.levels[0].constant = level0Constant;
+        }
+        state.finish();
         ls.stored = storedCount;
         ls.constant = constantCount;
         ls.storedBytes = storedBytes;
         ls.empty = levelBricks - ls.stored - ls.constant;
         summary.storedBytes += ls.storedBytes;
-        levels.push_back(std::move(state));
+        ls.seconds = secondsSince(tLevel);
+        logDebug("level {}: {} stored, {} constant in {:.2f} s (tiles of {}x{} bricks)", l,
+                 ls.stored, ls.constant, ls.seconds, tx, ty);
     }
+    if (L == 1) {
+        // A volume that fits one brick: classify it directly.
+        Box3 all{{0, 0, 0}, info.dims};
+        std::vector<char> region(all.count() * eb);
+        src.read(all, region.data());
+        if (dtype == DType::Float32)
+            sanitizeFloats(reinterpret_cast<float*>(region.data()), all, all, float(background),
+                           nanCount, infCount);
+        std::vector<char> buf;
+        BrickRecord rec;
+        if (classify(region.data(), all, {0, 0, 0}, info.dims, false, buf, rec)) {
+            hist0.addInterior(buf.data(), int(E), all, rec.minValue, rec.flags == kBrickConstant);
+            ++(rec.flags == kBrickStored ? summary.levels[0].stored : summary.levels[0].constant);
+            l0.add(rec);
+        }
+        l0.finish();
+    }
+    const uint64_t level0Bricks = uint64_t(l0.bricks[0]) * l0.bricks[1] * l0.bricks[2];
+    summary.levels[0].empty = level0Bricks - summary.levels[0].stored - summary.levels[0].constant;
 
-    // Metadata (the source checksum must be finished first).
+    // ---- Metadata (sizes reserved now, values final after pass 2).
     if (hasher.joinable()) hasher.join();
     if (hashError) std::rethrow_exception(hashError);
     StoreMeta meta;
-    meta.sourceChecksum = sourceChecksum;
-    meta.sourceBytes = sourceBytes;
     meta.dims = info.dims;
-    meta.dtype = info.dtype;
+    meta.dtype = dtype;
     meta.affine = info.affine;
-    meta.background = castToDType(info.dtype, info.background);
+    meta.background = background;
     meta.valueScale = info.valueScale;
     meta.valueOffset = info.valueOffset;
     meta.brickEdge = B;
@@ -466,14 +573,11 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
     meta.sourcePath = info.sourcePath;
     meta.sourceFormat = info.sourceFormat;
     meta.sourceFile = info.sourceFile;
-    meta.nanCount = nanCount;
-    meta.infCount = infCount;
+    meta.sourceChecksum = sourceChecksum;
+    meta.sourceBytes = sourceBytes;
     meta.notes = info.notes;
     meta.toolVersion = toolVersion();
     meta.created = isoNow();
-
-    // Value range and histogram of level 0 (from its bricks' interiors).
-    const LevelState& l0 = *levels[0];
     {
         double mn = std::numeric_limits<double>::infinity(), mx = -mn;
         for (const auto& r : l0.records) {
@@ -481,64 +585,20 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
             mx = std::max(mx, r.maxValue);
         }
         if (summary.levels[0].empty > 0 || l0.records.empty()) {
-            mn = std::min(mn, meta.background);
-            mx = std::max(mx, meta.background);
+            mn = std::min(mn, background);
+            mx = std::max(mx, background);
         }
-        meta.valueMin = mn;
-        meta.valueMax = mx;
-        meta.histogram.lo = mn;
-        meta.histogram.hi = mx;
-        auto binOf = [&](double v) -> size_t {
-            if (mx <= mn) return 0;
-            double f = isFloat ? (v - mn) / (mx - mn) : (v - mn) / (mx - mn + 1);
-            return std::min<size_t>(kHistogramBins - 1, size_t(std::max(0.0, f * kHistogramBins)));
-        };
-        tbb::enumerable_thread_specific<std::vector<uint64_t>> hist(
-            std::vector<uint64_t>(kHistogramBins, 0));
-        std::atomic<uint64_t> counted{0};
-        if (!isFloat) {
-            // Reduce the exact per-value counts to the stored bins.
-            auto& h = hist.local();
-            for (const auto& vc : valueCounts)
-                for (size_t v = 0; v < valueBins; ++v)
-                    if (vc[v]) h[binOf(double(int64_t(v) - valueBase))] += vc[v];
-            counted = countedVoxels.load();
-        } else
-            tbb::parallel_for(size_t(0), l0.records.size(), [&](size_t n) {
-                const BrickRecord& r = l0.records[n];
-                Vec3i b = mortonDecode(r.morton);
-                Box3 in = brickInteriorBox(b, B, info.dims);
-                auto& h = hist.local();
-                counted += in.count();
-                if (r.flags == kBrickConstant) {
-                    h[binOf(r.minValue)] += in.count();
-                    return;
-                }
-                std::vector<char> st(r.size), raw(brickBytes);
-                scratch.readAt(st.data(), r.size, r.offset, "scratch brick");
-                decodeBrick(st.data(), r.size, Codec(r.codec), raw.data(), brickBytes,
-                            "scratch brick");
-                dispatchDType(info.dtype, [&](auto tag) {
-                    using T = decltype(tag);
-                    const T* p = reinterpret_cast<const T*>(raw.data());
-                    for (int64_t z = in.lo[2]; z < in.hi[2]; ++z)
-                        for (int64_t y = in.lo[1]; y < in.hi[1]; ++y)
-                            for (int64_t x = in.lo[0]; x < in.hi[0]; ++x)
-                                ++h[binOf(double(
-                                    p[(size_t(z - in.lo[2] + 1) * E + size_t(y - in.lo[1] + 1)) *
-                                          E +
-                                      size_t(x - in.lo[0] + 1)]))];
-                });
-            });
-        meta.histogram.counts.assign(kHistogramBins, 0);
-        for (const auto& h : hist)
-            for (int i = 0; i < kHistogramBins; ++i)
-                meta.histogram.counts[size_t(i)] += h[size_t(i)];
-        uint64_t total = uint64_t(info.dims[0]) * info.dims[1] * info.dims[2];
-        meta.histogram.counts[binOf(meta.background)] += total - counted;
+        meta.valueMin = meta.histogram.lo = mn;
+        meta.valueMax = meta.histogram.hi = mx;
     }
-
-    // Layout: preamble, metadata, index (coarsest level first), aligned data in the same order.
+    const double hmn = meta.valueMin, hmx = meta.valueMax;
+    const bool isFloat = dtype == DType::Float32;
+    auto binOf = [&](double v) -> size_t {
+        if (hmx <= hmn) return 0;
+        double f = isFloat ? (v - hmn) / (hmx - hmn) : (v - hmn) / (hmx - hmn + 1);
+        return std::min<size_t>(kHistogramBins - 1, size_t(std::max(0.0, f * kHistogramBins)));
+    };
+    const uint64_t totalVoxels = uint64_t(info.dims[0]) * info.dims[1] * info.dims[2];
     meta.levels.resize(size_t(L));
     uint64_t totalRecords = 0;
     for (int l = 0; l < L; ++l) {
@@ -551,42 +611,169 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
         lm.dataBytes = summary.levels[size_t(l)].storedBytes;
         totalRecords += lm.recordCount;
     }
-    // The metadata's size depends on the offsets it holds; iterate until it is stable.
-    std::string metaText;
-    uint64_t indexOffset = 0, dataOffset = 0;
-    for (int iter = 0; iter < 8; ++iter) {
-        metaText = metaToJson(meta);
-        // Pad so small offset changes do not change the size.
-        metaText.append(64 - metaText.size() % 64, ' ');
-        uint64_t newIndexOffset = kPreambleBytes + metaText.size();
-        uint64_t newDataOffset = (newIndexOffset + totalRecords * 64 + kDataAlignment - 1) /
-                                 kDataAlignment * kDataAlignment;
-        if (newIndexOffset == indexOffset && newDataOffset == dataOffset) break;
-        indexOffset = newIndexOffset;
-        dataOffset = newDataOffset;
+    // Reserve the metadata at its largest: every number that pass 2 fills in at its bound.
+    meta.histogram.counts.assign(kHistogramBins, totalVoxels);
+    meta.levels[0].dataBytes = l0.records.size() * brickBytes;
+    meta.nanCount = meta.infCount = totalVoxels;
+    const uint64_t metaReserved = (metaToJson(meta).size() + 64 + 63) / 64 * 64;
+    const uint64_t indexOffset = kPreambleBytes + metaReserved;
+    const uint64_t dataOffset =
+        (indexOffset + totalRecords * 64 + kDataAlignment - 1) / kDataAlignment * kDataAlignment;
+    {
         uint64_t ro = indexOffset, dofs = dataOffset;
         for (int l = L - 1; l >= 0; --l) {
             meta.levels[size_t(l)].indexOffset = ro;
             meta.levels[size_t(l)].dataOffset = dofs;
             ro += meta.levels[size_t(l)].recordCount * 64;
-            dofs += meta.levels[size_t(l)].dataBytes;
+            dofs += meta.levels[size_t(l)].dataBytes;  // level 0 is last: its bound is harmless
         }
     }
+
+    // ---- Pass 2: write the coarse levels (from scratch), then level 0 (from the source).
+    auto tWrite = now();
+    File& f = out.file();
+    if (dataOffset > indexOffset) {
+        std::vector<char> zeros(dataOffset - indexOffset, 0);
+        f.writeAt(zeros.data(), zeros.size(), indexOffset);
+    }
+    SequentialWriter writer(
+        f, dataOffset,
+        std::min<uint64_t>(64 << 20, std::max<uint64_t>(opts.memoryBudgetBytes / 8, 4 << 20)));
+    std::vector<char> stored;
+    for (int l = L - 1; l >= 1; --l) {
+        for (BrickRecord& r : levels[size_t(l)]->records) {
+            if (r.flags != kBrickStored) continue;
+            stored.resize(r.size);
+            scratch.readAt(stored.data(), r.size, r.offset, "scratch brick");
+            r.offset = writer.position();
+            writer.append(stored.data(), r.size);
+        }
+    }
+    scratch = File();  // the coarse levels are in place; release the scratch space
+
+    // Level 0 in aligned cubes of 2^q bricks per edge, visited in Morton order of the cubes,
+    // so bricks come out in Morton order. q is the largest that fits half the budget.
+    int q = 0;
+    auto cubeCost = [&](int qq) {
+        uint64_t edge = (uint64_t(B) << qq) + 2;
+        return edge * edge * edge * eb + (uint64_t(1) << (3 * qq)) * brickBytes * 2;
+    };
+    while (q < 6 && cubeCost(q + 1) <= opts.memoryBudgetBytes / 2) ++q;
+    summary.workingSetBytes = std::max(summary.workingSetBytes, cubeCost(q));
+    const int64_t cubeEdge = int64_t(1) << q;
+    const Vec3i cubes{(l0.bricks[0] + cubeEdge - 1) / cubeEdge,
+                      (l0.bricks[1] + cubeEdge - 1) / cubeEdge,
+                      (l0.bricks[2] + cubeEdge - 1) / cubeEdge};
+    int64_t side = 1;
+    while (side < std::max({cubes[0], cubes[1], cubes[2]})) side *= 2;
+    std::vector<char> region;
+    std::vector<std::vector<char>> encoded;
+    std::vector<uint64_t> floatBins(kHistogramBins, 0);
+    std::mutex floatMutex;
+    uint64_t floatCounted = 0;
+    uint64_t level0Bytes = 0;
+    auto tLevel0 = now();
+    progress.begin("level 0", l0.records.size());
+    size_t recordCursor = 0;  // l0.records is sorted by Morton: cubes consume it in order
+    for (uint64_t code = 0; code < uint64_t(side * side * side); ++code) {
+        Vec3i c = mortonDecode(code);
+        if (c[0] >= cubes[0] || c[1] >= cubes[1] || c[2] >= cubes[2]) continue;
+        const uint64_t first = code << (3 * q), last = (code + 1) << (3 * q);
+        size_t begin = recordCursor;
+        while (recordCursor < l0.records.size() && l0.records[recordCursor].morton < last)
+            ++recordCursor;
+        BRICKRAY_CHECK(begin == recordCursor || l0.records[begin].morton >= first);
+        if (begin == recordCursor) continue;
+        Box3 bricksBox{{c[0] * cubeEdge, c[1] * cubeEdge, c[2] * cubeEdge},
+                       {std::min((c[0] + 1) * cubeEdge, l0.bricks[0]),
+                        std::min((c[1] + 1) * cubeEdge, l0.bricks[1]),
+                        std::min((c[2] + 1) * cubeEdge, l0.bricks[2])}};
+        Box3 rb;
+        for (int a = 0; a < 3; ++a) {
+            rb.lo[a] = std::max<int64_t>(bricksBox.lo[a] * B - 1, 0);
+            rb.hi[a] = std::min<int64_t>(bricksBox.hi[a] * B + 1, l0.dims[a]);
+        }
+        region.resize(rb.count() * eb);
+        src.read(rb, region.data());
+        if (dtype == DType::Float32) {
+            std::atomic<uint64_t> n1{0}, n2{0};  // already counted in pass 1
+            sanitizeFloats(reinterpret_cast<float*>(region.data()), rb, rb, float(background), n1,
+                           n2);
+        }
+        const size_t count = recordCursor - begin;
+        encoded.resize(std::max(encoded.size(), count));
+        tbb::parallel_for(size_t(0), count, [&](size_t n) {
+            BrickRecord& r = l0.records[begin + n];
+            Vec3i b = mortonDecode(r.morton);
+            Box3 in = brickInteriorBox(b, B, l0.dims);
+            if (r.flags == kBrickConstant) {
+                if (isFloat) {
+                    std::lock_guard<std::mutex> lock(floatMutex);
+                    floatBins[binOf(r.minValue)] += in.count();
+                    floatCounted += in.count();
+                }
+                encoded[n].clear();
+                return;
+            }
+            auto& buf = brickBuf.local();
+            buf.resize(brickBytes);
+            extractBrick(region.data(), rb, eb, b, B, l0.dims, buf.data());
+            double mn, mx;
+            brickMinMax(dtype, buf.data(), brickVoxels, mn, mx);
+            if (mn != r.minValue || mx != r.maxValue)
+                throw FormatError(fmt::format(
+                    "'{}': the input changed while it was being ingested (brick {},{},{} had "
+                    "range {}..{}, now {}..{})",
+                    info.sourcePath, b[0], b[1], b[2], r.minValue, r.maxValue, mn, mx));
+            if (isFloat) {
+                std::vector<uint64_t> local(kHistogramBins, 0);
+                hist0.addFloat(binOf, reinterpret_cast<const float*>(buf.data()), int(E), in,
+                               local);
+                std::lock_guard<std::mutex> lock(floatMutex);
+                for (int i = 0; i < kHistogramBins; ++i) floatBins[size_t(i)] += local[size_t(i)];
+                floatCounted += in.count();
+            }
+            std::vector<char>& enc = encode(buf, r);
+            encoded[n].assign(enc.begin(), enc.end());
+        });
+        for (size_t n = 0; n < count; ++n) {
+            BrickRecord& r = l0.records[begin + n];
+            if (r.flags != kBrickStored) continue;
+            r.offset = writer.position();
+            writer.append(encoded[n].data(), encoded[n].size());
+            level0Bytes += r.size;
+        }
+        progress.update(count, rb.count() * eb);
+    }
+    const uint64_t dataEnd = writer.position();
+    writer.finish();
+    progress.end();
+    summary.levels[0].storedBytes = level0Bytes;
+    summary.levels[0].seconds = secondsSince(tLevel0);
+    summary.storedBytes += level0Bytes;
+    meta.levels[0].dataBytes = level0Bytes;
+    BRICKRAY_CHECK_EQ(dataEnd, meta.levels[0].dataOffset + level0Bytes);
+
+    // ---- Histogram, counts, metadata, index, preamble, trailer.
+    {
+        uint64_t counted = 0;
+        if (isFloat) {
+            meta.histogram.counts = floatBins;
+            counted = floatCounted;
+        } else {
+            meta.histogram.counts = hist0.reduce(binOf, counted);
+        }
+        meta.histogram.counts[binOf(background)] += totalVoxels - counted;
+    }
+    meta.nanCount = nanCount;
+    meta.infCount = infCount;
+    std::string metaText = metaToJson(meta);
+    BRICKRAY_CHECK_LE(metaText.size(), metaReserved);
+    metaText.append(metaReserved - metaText.size(), ' ');
     std::vector<BrickRecord> index;
     index.reserve(totalRecords);
-    std::vector<std::pair<uint64_t, uint64_t>> copies;  // scratch offset, final offset (by rec)
-    for (int l = L - 1; l >= 0; --l) {
-        uint64_t dofs = meta.levels[size_t(l)].dataOffset;
-        for (BrickRecord r : levels[size_t(l)]->records) {
-            if (r.flags == kBrickStored) {
-                copies.emplace_back(r.offset, dofs);
-                r.offset = dofs;
-                dofs += r.size;
-            }
-            index.push_back(r);
-        }
-    }
-    uint64_t dataEnd = dataOffset + summary.storedBytes;
+    for (int l = L - 1; l >= 0; --l)
+        for (const BrickRecord& r : levels[size_t(l)]->records) index.push_back(r);
     Preamble pre{};
     std::memcpy(pre.magic, kStoreMagic, 8);
     pre.versionMajor = kFormatMajor;
@@ -603,35 +790,20 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
     XXH3_64bits_update(st, index.data(), index.size() * 64);
     pre.checksum = XXH3_64bits_digest(st);
     XXH3_freeState(st);
-
-    // Write: header, index, bricks (coarse levels first, Morton within a level), trailer.
-    File& f = out.file();
-    progress.begin("write", copies.size());
-    f.writeAt(&pre, sizeof pre, 0);
     f.writeAt(metaText.data(), metaText.size(), kPreambleBytes);
     f.writeAt(index.data(), index.size() * 64, indexOffset);
-    if (dataOffset > indexOffset + index.size() * 64) {
-        std::vector<char> pad(dataOffset - indexOffset - index.size() * 64, 0);
-        f.writeAt(pad.data(), pad.size(), indexOffset + index.size() * 64);
-    }
-    {
-        size_t n = 0;
-        for (const BrickRecord& r : index) {
-            if (r.flags != kBrickStored) continue;
-            f.copyFrom(scratch, copies[n].first, r.size, copies[n].second);
-            ++n;
-            if ((n & 1023) == 0) progress.update(1024, 0);
-        }
-    }
     char trailer[kTrailerBytes];
     std::memcpy(trailer, kTrailerMagic, 8);
     std::memcpy(trailer + 8, &pre.checksum, 8);
     f.writeAt(trailer, kTrailerBytes, dataEnd);
-    progress.end();
+    f.writeAt(&pre, sizeof pre, 0);
     out.commit();
+    summary.writeSeconds = secondsSince(tWrite);
+    logDebug("pass 2 (write) {:.2f} s, level 0 {} stored bricks in cubes of {}^3 bricks",
+             summary.writeSeconds, summary.levels[0].stored, cubeEdge);
 
     summary.fileBytes = pre.fileSize;
-    summary.denseBytes = uint64_t(info.dims[0]) * info.dims[1] * info.dims[2] * eb;
+    summary.denseBytes = totalVoxels * eb;
     summary.nanCount = nanCount;
     summary.infCount = infCount;
     if (summary.nanCount || summary.infCount)
@@ -639,7 +811,7 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
             fmt::format("{} NaN voxels set to the background value, {} "
                         "infinite voxels clamped to the float range",
                         summary.nanCount, summary.infCount));
-    summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    summary.seconds = secondsSince(t0);
     summary.peakRssBytes = peakRssBytes();
     return summary;
 }

@@ -26,6 +26,7 @@ struct BuildOptions {
 
 struct LevelSummary {
     uint64_t stored = 0, constant = 0, empty = 0, storedBytes = 0;
+    double seconds = 0;  ///< time to build the level (level 0: its pass-2 write)
 };
 
 struct BuildSummary {
@@ -35,6 +36,7 @@ struct BuildSummary {
     uint64_t denseBytes = 0;   ///< level-0 voxels x bytes per voxel
     uint64_t nanCount = 0, infCount = 0;
     double seconds = 0;
+    double writeSeconds = 0;  ///< pass 2: copying the coarse levels, writing level 0
     uint64_t peakRssBytes = 0;
     uint64_t workingSetBytes = 0;  ///< planned tile buffers (what the budget bounds)
     std::vector<std::string> notes;

@@ -151,6 +151,15 @@ Run addIngest(CLI::App& app) {
             j["working_set_bytes"] = s.workingSetBytes;
             j["nan_count"] = s.nanCount;
             j["inf_count"] = s.infCount;
+            nlohmann::json lv = nlohmann::json::array();
+            for (const auto& l : s.levels)
+                lv.push_back({{"stored", l.stored},
+                              {"constant", l.constant},
+                              {"empty", l.empty},
+                              {"stored_bytes", l.storedBytes},
+                              {"seconds", l.seconds}});
+            j["per_level"] = lv;
+            j["write_seconds"] = s.writeSeconds;
             j["mb_per_s"] = double(s.denseBytes) / (1 << 20) / std::max(s.seconds, 1e-9);
             std::printf("%s\n", j.dump(2).c_str());
         }
