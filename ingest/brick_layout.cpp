@@ -37,12 +37,16 @@ void extractBrick(const void* region, const Box3& rb, size_t eb, const Vec3i& b,
             BRICKRAY_CHECK(v >= rb.lo[a] && v < rb.hi[a]);
             idx[a][s] = v - rb.lo[a];
         }
-    // Interior x run: contiguous when the clamped indices are consecutive.
+    // Rows whose clamped x indices are consecutive (all but bricks at the x faces) are one
+    // memcpy; the others gather element by element.
+    const bool contiguous = idx[0][E - 1] - idx[0][0] == E - 1;
     for (int z = 0; z < E; ++z)
         for (int y = 0; y < E; ++y) {
             const char* row = src + (size_t(idx[2][z]) * ry + size_t(idx[1][y])) * rx * eb;
             char* o = out + (size_t(z) * E + y) * E * eb;
-            if (eb == 1) {
+            if (contiguous) {
+                std::memcpy(o, row + size_t(idx[0][0]) * eb, size_t(E) * eb);
+            } else if (eb == 1) {
                 for (int x = 0; x < E; ++x) o[x] = row[idx[0][x]];
             } else if (eb == 2) {
                 for (int x = 0; x < E; ++x) std::memcpy(o + 2 * x, row + 2 * idx[0][x], 2);

@@ -139,6 +139,8 @@ std::unique_ptr<VolumeSource> openRasterFile(VolumeInfo info, FileElem elem, boo
             throw FormatError(fmt::format(
                 "'{}': file has {} bytes but the header needs {} (offset {} + {} voxels of {})",
                 path, have, dataOffset + bytes, dataOffset, voxels, fileElemName(elem)));
+        // pread, not mmap: mapped pages would count in the process's RSS and blur the
+        // memory budget; page-cache pages read through pread do not.
         File* f = file.get();
         auto reader = [f, dataOffset](uint64_t off, size_t n, void* dst) {
             f->readAt(dst, n, dataOffset + off, "voxels");
