@@ -38,6 +38,7 @@ if(BRICKRAY_BUILD_TESTS)
 endif()
 
 add_subdirectory(ingest)
+add_subdirectory(paging)
 add_subdirectory(tools)
 if(BRICKRAY_BUILD_TESTS)
   add_subdirectory(tests)

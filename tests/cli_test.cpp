@@ -433,6 +433,9 @@ TEST_F(Cli, UnwritableOrFullOutput) {
 }
 
 TEST_F(Cli, PeakMemoryFollowsTheBudget) {
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+    GTEST_SKIP() << "sanitizer shadow memory distorts RSS";
+#endif
     // 384^3 uint16 is 108 MiB dense; with a 32 MiB budget the builder's working set must stay
     // near the budget. The baseline (libraries, thread stacks) is measured on a tiny volume.
     auto rss = [&](const std::string& spec, const std::string& budget) {

@@ -10,3 +10,14 @@ bash tools/check_format.sh
 cmake -S . -B "$BUILD_DIR" -G Ninja -DCMAKE_BUILD_TYPE=Release -DBRICKRAY_BUILD_TESTS=ON
 cmake --build "$BUILD_DIR" -j "$JOBS"
 ctest --test-dir "$BUILD_DIR" --output-on-failure -j "$JOBS"
+
+# Sanitizer jobs (skip with SANITIZERS=0): ASan+UBSan over the whole suite, TSan over paging.
+if [ "${SANITIZERS:-1}" != "0" ]; then
+  cmake -S . -B "$BUILD_DIR-asan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBRICKRAY_SANITIZE=address
+  cmake --build "$BUILD_DIR-asan" -j "$JOBS"
+  ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
+    ctest --test-dir "$BUILD_DIR-asan" --output-on-failure -j "$JOBS"
+  cmake -S . -B "$BUILD_DIR-tsan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBRICKRAY_SANITIZE=thread
+  cmake --build "$BUILD_DIR-tsan" -j "$JOBS" --target paging_tests
+  TSAN_OPTIONS=halt_on_error=1 "$BUILD_DIR-tsan/paging/paging_tests"
+fi
