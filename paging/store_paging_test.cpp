@@ -20,6 +20,7 @@ std::string makeStore(const std::string& name) {
     BuildOptions o;
     o.brickEdge = 16;
     o.progress = false;
+    o.threads = 1;  // TBB's workers are not instrumented for TSan: build on this thread only
     buildStore(*src, path, o);
     return path;
 }
