@@ -65,21 +65,41 @@ class TiffSource : public VolumeSource {
         mInfo.sourceFormat = "tiff";
         mInfo.sourceFile = mMultiPage ? mFiles[0] : "";
         if (!(opts.spacing[0] > 0)) mInfo.notes.push_back("TIFF spacing not given; using 1 mm");
+        // Decode every page once, in order, into memory or a spill file within the budget:
+        // the builder reads boxes in Morton order, which would otherwise decode each page many
+        // times.
+        const uint64_t planeBytes =
+            uint64_t(mInfo.dims[0]) * mInfo.dims[1] * dtypeBytes(mInfo.dtype);
+        int64_t nextPlane = 0;
+        std::vector<char> plane(planeBytes);
+        size_t planeUsed = planeBytes;
+        auto readFn = [&](void* dst, size_t n) -> size_t {
+            size_t done = 0;
+            auto* out = static_cast<char*>(dst);
+            while (done < n) {
+                if (planeUsed == planeBytes) {
+                    if (nextPlane >= mInfo.dims[2]) break;
+                    readPlane(nextPlane++, plane.data());
+                    planeUsed = 0;
+                }
+                size_t c = std::min<size_t>(n - done, planeBytes - planeUsed);
+                std::memcpy(out + done, plane.data() + planeUsed, c);
+                planeUsed += c;
+                done += c;
+            }
+            return done;
+        };
+        mPlanes =
+            std::make_unique<SpilledStream>(planeBytes * uint64_t(mInfo.dims[2]),
+                                            opts.memoryBudgetBytes / 4, opts.tempDir, path, readFn);
+        mInput.reset();
     }
     const VolumeInfo& info() const override { return mInfo; }
 
+    bool threadSafe() const override { return true; }
     void read(const Box3& box, void* dst) override {
-        const size_t eb = dtypeBytes(mInfo.dtype);
-        std::vector<char> plane(size_t(mInfo.dims[0]) * mInfo.dims[1] * eb);
-        auto* out = static_cast<char*>(dst);
-        for (int64_t z = box.lo[2]; z < box.hi[2]; ++z) {
-            readPlane(z, plane.data());
-            for (int64_t y = box.lo[1]; y < box.hi[1]; ++y) {
-                const char* row = plane.data() + (size_t(y) * mInfo.dims[0] + box.lo[0]) * eb;
-                std::memcpy(out, row, size_t(box.extent(0)) * eb);
-                out += size_t(box.extent(0)) * eb;
-            }
-        }
+        readBoxFromRaster(mInfo.dims, dtypeBytes(mInfo.dtype), box, dst,
+                          [&](uint64_t off, size_t n, void* d) { mPlanes->readAt(d, n, off); });
     }
 
   private:
@@ -113,6 +133,7 @@ class TiffSource : public VolumeSource {
     VolumeInfo mInfo;
     std::unique_ptr<OIIO::ImageInput> mInput;
     std::string mOpenFile;
+    std::unique_ptr<SpilledStream> mPlanes;
 };
 
 }  // namespace

@@ -21,7 +21,7 @@ struct LoadRequest {
 };
 
 class BrickLoader {
-public:
+  public:
     struct Stats {
         uint64_t submitted = 0, started = 0, completed = 0, failed = 0, dropped = 0;
         uint64_t alreadyResident = 0;
@@ -43,7 +43,7 @@ public:
     void waitIdle();
     Stats stats() const;
 
-private:
+  private:
     struct Priority {
         uint32_t level;
         float distance;

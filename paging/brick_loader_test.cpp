@@ -17,12 +17,8 @@ TEST(BrickLoader, CoarseBeforeFineThenNearBeforeFar) {
     // The first request occupies the single thread while the rest queue up.
     loader.submit({{{0, 999}, 0}});
     while (provider.order().empty()) std::this_thread::yield();
-    loader.submit({{{0, 999}, 0},
-                   {{0, 1}, 50},
-                   {{0, 2}, 10},
-                   {{2, 3}, 500},
-                   {{1, 4}, 1},
-                   {{2, 5}, 100}});
+    loader.submit(
+        {{{0, 999}, 0}, {{0, 1}, 50}, {{0, 2}, 10}, {{2, 3}, 500}, {{1, 4}, 1}, {{2, 5}, 100}});
     loader.waitIdle();
     std::vector<BrickKey> order = provider.order();
     std::vector<BrickKey> expect{{0, 999}, {2, 5}, {2, 3}, {1, 4}, {0, 2}, {0, 1}};

@@ -10,13 +10,20 @@ namespace brickray {
 
 const char* errorCodeName(ErrorCode c) {
     switch (c) {
-        case ErrorCode::Ok: return "ok";
-        case ErrorCode::NotFound: return "not found";
-        case ErrorCode::Corrupt: return "corrupt";
-        case ErrorCode::Io: return "i/o error";
-        case ErrorCode::OverBudget: return "over budget";
-        case ErrorCode::Cancelled: return "cancelled";
-        case ErrorCode::Internal: return "internal error";
+        case ErrorCode::Ok:
+            return "ok";
+        case ErrorCode::NotFound:
+            return "not found";
+        case ErrorCode::Corrupt:
+            return "corrupt";
+        case ErrorCode::Io:
+            return "i/o error";
+        case ErrorCode::OverBudget:
+            return "over budget";
+        case ErrorCode::Cancelled:
+            return "cancelled";
+        case ErrorCode::Internal:
+            return "internal error";
     }
     return "?";
 }

@@ -30,7 +30,7 @@ struct BrickKeyHash {
 using Unit = std::monostate;
 
 class BrickProvider {
-public:
+  public:
     virtual ~BrickProvider() = default;
     /// Bytes of one decoded brick ((B+2)^3 voxels).
     virtual uint64_t brickBytes() const = 0;
@@ -43,7 +43,7 @@ public:
 /// naming it) and then always answered Corrupt without touching the disk again, so renderers
 /// fall back to its ancestors. An optional per-read delay simulates slow storage.
 class StoreBrickProvider : public BrickProvider {
-public:
+  public:
     explicit StoreBrickProvider(const Store& store) : mStore(store) {}
     uint64_t brickBytes() const override { return mStore.meta().brickBytes(); }
     Result<Unit> read(const BrickKey& key, void* dst) override;
@@ -51,7 +51,7 @@ public:
     uint64_t bytesRead() const { return mBytesRead; }
     uint64_t badBricks() const;
 
-private:
+  private:
     const Store& mStore;
     std::atomic<uint32_t> mDelayUs{0};
     std::atomic<uint64_t> mBytesRead{0};

@@ -15,7 +15,7 @@
 namespace brickray {
 
 class HostCache {
-public:
+  public:
     /// A decoded brick; pinned in the cache for as long as a Handle to it exists.
     struct Brick {
         BrickKey key;
@@ -46,11 +46,11 @@ public:
     /// Evicts every unpinned brick (for tests and for budget changes).
     void clear();
 
-private:
+  private:
     struct Entry {
         enum class State { Loading, Ready } state = State::Loading;
-        std::shared_ptr<Brick> brick;           ///< the cache's own reference
-        std::list<BrickKey>::iterator lru;      ///< valid when Ready
+        std::shared_ptr<Brick> brick;       ///< the cache's own reference
+        std::list<BrickKey>::iterator lru;  ///< valid when Ready
     };
     /// Evicts LRU unpinned bricks until `bytes` more fit; false if impossible. Needs mMutex.
     bool makeRoom(uint64_t bytes);

@@ -12,7 +12,8 @@ namespace {
 
 bool dataMatches(const HostCache::Handle& h) {
     for (size_t i = 0; i < h->data.size(); ++i)
-        if (static_cast<unsigned char>(h->data[i]) != TestProvider::pattern(h->key, i)) return false;
+        if (static_cast<unsigned char>(h->data[i]) != TestProvider::pattern(h->key, i))
+            return false;
     return true;
 }
 

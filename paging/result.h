@@ -9,11 +9,11 @@ namespace brickray {
 
 enum class ErrorCode {
     Ok = 0,
-    NotFound,       ///< no such brick (background)
-    Corrupt,        ///< checksum or decode failure; the brick is treated as missing
-    Io,             ///< read failed
-    OverBudget,     ///< no room under the budget (everything resident is pinned)
-    Cancelled,      ///< the request became stale and was dropped
+    NotFound,    ///< no such brick (background)
+    Corrupt,     ///< checksum or decode failure; the brick is treated as missing
+    Io,          ///< read failed
+    OverBudget,  ///< no room under the budget (everything resident is pinned)
+    Cancelled,   ///< the request became stale and was dropped
     Internal,
 };
 const char* errorCodeName(ErrorCode c);
@@ -25,7 +25,7 @@ struct ResultError {
 
 template <typename T>
 class Result {
-public:
+  public:
     Result(T value) : mData(std::move(value)) {}
     Result(ResultError error) : mData(std::move(error)) {}
     static Result failure(ErrorCode code, std::string message) {
@@ -38,7 +38,7 @@ public:
     const ResultError& error() const { return std::get<ResultError>(mData); }
     ErrorCode code() const { return ok() ? ErrorCode::Ok : error().code; }
 
-private:
+  private:
     std::variant<T, ResultError> mData;
 };
 

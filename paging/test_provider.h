@@ -7,15 +7,15 @@
 #include <map>
 #include <mutex>
 #include <set>
-#include <vector>
 #include <thread>
+#include <vector>
 
 #include "paging/brick_provider.h"
 
 namespace brickray {
 
 class TestProvider : public BrickProvider {
-public:
+  public:
     explicit TestProvider(uint64_t bytes) : mBytes(bytes) {}
     uint64_t brickBytes() const override { return mBytes; }
     Result<Unit> read(const BrickKey& key, void* dst) override {
@@ -47,7 +47,7 @@ public:
     std::set<BrickKey> mFailing;
     std::atomic<uint64_t> mTotalReads{0};
 
-private:
+  private:
     std::mutex mMutex;
     std::map<BrickKey, int> mReads;
     std::vector<BrickKey> mOrder;
