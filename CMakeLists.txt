@@ -31,6 +31,7 @@ add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_SOURCE_DIR}/cmake)
 include(BrickrayDependencies)
+include(BrickrayShaders)
 
 if(BRICKRAY_BUILD_TESTS)
   enable_testing()
@@ -38,6 +39,8 @@ if(BRICKRAY_BUILD_TESTS)
 endif()
 
 add_subdirectory(ingest)
+add_subdirectory(shaders)
+add_subdirectory(render/vk)
 add_subdirectory(paging)
 add_subdirectory(tools)
 if(BRICKRAY_BUILD_TESTS)

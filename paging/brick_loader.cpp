@@ -1,5 +1,7 @@
 #include "paging/brick_loader.h"
 
+#include <utility>
+
 namespace brickray {
 
 BrickLoader::BrickLoader(HostCache& cache, int threads) : mCache(cache) {

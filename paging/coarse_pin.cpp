@@ -2,11 +2,12 @@
 
 namespace brickray {
 
-CoarsePin pinCoarseLevels(HostCache& cache, const Store& store, uint64_t maxBytes) {
+CoarsePin pinCoarseLevels(HostCache& cache, const Store& store, uint64_t maxBytes, int maxLevels) {
     CoarsePin pin;
     const uint64_t brick = cache.brickBytes();
     maxBytes = std::min(maxBytes, cache.budgetBytes());
-    for (int l = store.meta().levelCount() - 1; l >= 0; --l) {
+    const int top = store.meta().levelCount() - 1;
+    for (int l = top; l >= 0 && top - l < maxLevels; --l) {
         const auto& recs = store.records(l);
         uint64_t stored = 0;
         for (const BrickRecord& r : recs) stored += r.flags == kBrickStored;

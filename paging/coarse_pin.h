@@ -13,9 +13,10 @@ struct CoarsePin {
     uint64_t bytes = 0;
 };
 
-/// Loads whole levels from the root down while they fit in maxBytes (and the cache's budget),
-/// pinning them. A level that does not fit completely is not started. Corrupt bricks are
-/// skipped (their ancestors stand in).
-CoarsePin pinCoarseLevels(HostCache& cache, const Store& store, uint64_t maxBytes);
+/// Loads whole levels from the root down, at most maxLevels of them, while they fit in maxBytes
+/// (and the cache's budget), pinning them. A level that does not fit completely is not started.
+/// Corrupt bricks are skipped (their ancestors stand in).
+CoarsePin pinCoarseLevels(HostCache& cache, const Store& store, uint64_t maxBytes,
+                          int maxLevels = 1 << 20);
 
 }  // namespace brickray

@@ -1,0 +1,23 @@
+# Compiles GLSL compute shaders at build time with glslangValidator into (a) a C header holding
+# the SPIR-V words (embedded in the binary) and (b) a .spv file validated by a test.
+find_package(Vulkan REQUIRED COMPONENTS glslangValidator)
+find_program(SPIRV_VAL spirv-val REQUIRED)
+set(BRICKRAY_SHADER_OUT ${CMAKE_BINARY_DIR}/shaders)
+file(MAKE_DIRECTORY ${BRICKRAY_SHADER_OUT})
+
+# brickray_add_shader(<name> <source> <C array name>)
+function(brickray_add_shader NAME SRC VARNAME)
+  set(src ${CMAKE_SOURCE_DIR}/shaders/${SRC})
+  set(hdr ${BRICKRAY_SHADER_OUT}/${NAME}.spv.h)
+  set(spv ${BRICKRAY_SHADER_OUT}/${NAME}.spv)
+  add_custom_command(OUTPUT ${hdr} ${spv}
+    COMMAND Vulkan::glslangValidator -V --target-env vulkan1.2 --quiet
+            --depfile ${spv}.d -o ${spv} ${src}
+    COMMAND Vulkan::glslangValidator -V --target-env vulkan1.2 --quiet --vn ${VARNAME}
+            -o ${hdr} ${src}
+    DEPENDS ${src} ${CMAKE_SOURCE_DIR}/shaders/include/paging_layout.h
+    DEPFILE ${spv}.d
+    COMMENT "glslangValidator ${NAME}" VERBATIM)
+  set_property(GLOBAL APPEND PROPERTY BRICKRAY_SPIRV ${hdr})
+  set_property(GLOBAL APPEND PROPERTY BRICKRAY_SPIRV_FILES ${spv})
+endfunction()

@@ -1,0 +1,446 @@
+#include "paging/gpu_pager.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+
+#include "ingest/log.h"
+#include "ingest/morton.h"
+#include "render/vk/vk_error.h"
+#include "shaders/page_traverse.spv.h"
+
+namespace brickray {
+
+namespace {
+
+Vec3d sub(const Vec3d& a, const Vec3d& b) { return {a[0] - b[0], a[1] - b[1], a[2] - b[2]}; }
+Vec3d cross(const Vec3d& a, const Vec3d& b) {
+    return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+}
+double norm(const Vec3d& a) { return std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]); }
+Vec3d scale(const Vec3d& a, double s) { return {a[0] * s, a[1] * s, a[2] * s}; }
+gpu::vec4 v4(const Vec3d& a, double w) { return {float(a[0]), float(a[1]), float(a[2]), float(w)}; }
+
+Mat4 inverseAffine(const Mat4& m) {
+    // Inverse of [A t; 0 1] = [A^-1, -A^-1 t].
+    double a = m(0, 0), b = m(0, 1), c = m(0, 2), d = m(1, 0), e = m(1, 1), f = m(1, 2), g = m(2, 0),
+           h = m(2, 1), i = m(2, 2);
+    double det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g);
+    if (std::abs(det) < 1e-300) throw Error("volume affine is singular");
+    Mat4 r;
+    r(0, 0) = (e * i - f * h) / det;
+    r(0, 1) = (c * h - b * i) / det;
+    r(0, 2) = (b * f - c * e) / det;
+    r(1, 0) = (f * g - d * i) / det;
+    r(1, 1) = (a * i - c * g) / det;
+    r(1, 2) = (c * d - a * f) / det;
+    r(2, 0) = (d * h - e * g) / det;
+    r(2, 1) = (b * g - a * h) / det;
+    r(2, 2) = (a * e - b * d) / det;
+    for (int row = 0; row < 3; ++row)
+        r(row, 3) = -(r(row, 0) * m(0, 3) + r(row, 1) * m(1, 3) + r(row, 2) * m(2, 3));
+    return r;
+}
+
+VkFormat atlasFormat(DType t) {
+    switch (t) {
+        case DType::UInt8: return VK_FORMAT_R8_UNORM;
+        case DType::UInt16:
+        case DType::Int16: return VK_FORMAT_R16_UNORM;  // int16 is offset by 32768 on upload
+        case DType::Float32: return VK_FORMAT_R32_SFLOAT;
+    }
+    return VK_FORMAT_UNDEFINED;
+}
+
+}  // namespace
+
+GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opts)
+    : mCtx(ctx),
+      mStore(store),
+      mOpts(opts),
+      mProvider(store),
+      mCache(mProvider, opts.hostBudgetBytes),
+      mLoader(mCache, opts.loaderThreads),
+      mBrickBytes(store.meta().brickBytes()) {
+    mProvider.setDelayMicroseconds(opts.loaderDelayUs);
+    buildNodes();
+    const StoreMeta& m = store.meta();
+    const uint64_t n = std::max<uint64_t>(mNodes.size(), 1);
+    // Fixed GPU buffers count against the budget; the rest is brick pool.
+    const uint64_t staging = uint64_t(opts.uploadBricksPerFrame) * mBrickBytes;
+    const uint64_t fixed = n * sizeof(gpu::GpuNode) + n * 4 +
+                           (opts.requestCapacity + BRICKRAY_REQUEST_HEADER_UINTS) * 4ull + staging +
+                           sizeof(gpu::FrameParams);
+    if (opts.gpuBudgetBytes < fixed + mBrickBytes)
+        throw UsageError(fmt::format("--gpu-budget {} is too small: the node pool, request buffer "
+                                     "and staging need {} plus at least one brick of {}",
+                                     formatBytes(double(opts.gpuBudgetBytes)),
+                                     formatBytes(double(fixed)), formatBytes(double(mBrickBytes))));
+    uint64_t slots = (opts.gpuBudgetBytes - fixed) / (mBrickBytes + 4);  // + its usage stamp
+    const uint32_t E = uint32_t(m.brickEdge + 2);
+    const uint64_t perAxis = std::max<uint32_t>(1, ctx.properties().limits.maxImageDimension3D / E);
+    mSlotsX = uint32_t(std::min<uint64_t>(perAxis, slots));
+    mSlotsY = uint32_t(std::min<uint64_t>(perAxis, std::max<uint64_t>(1, slots / mSlotsX)));
+    mSlotsZ = uint32_t(std::min<uint64_t>(perAxis, std::max<uint64_t>(1, slots / (uint64_t(mSlotsX) * mSlotsY))));
+    mSlotCount = uint64_t(mSlotsX) * mSlotsY * mSlotsZ;
+    mSlotNode.assign(mSlotCount, -1);
+    mSlotPinned.assign(mSlotCount, false);
+    for (uint64_t s = mSlotCount; s-- > 0;) mFreeSlots.push_back(uint32_t(s));
+
+    using vk::BufferDesc;
+    using vk::MemoryUse;
+    const VkBufferUsageFlags storage = VK_BUFFER_USAGE_STORAGE_BUFFER_BIT |
+                                       VK_BUFFER_USAGE_TRANSFER_DST_BIT;
+    mAtlas = vk::Image3D(ctx, {mSlotsX * E, mSlotsY * E, mSlotsZ * E, atlasFormat(m.dtype),
+                               VK_IMAGE_USAGE_SAMPLED_BIT | VK_IMAGE_USAGE_TRANSFER_DST_BIT,
+                               VK_FILTER_LINEAR, "brick atlas"});
+    mParams = vk::Buffer(ctx, BufferDesc{sizeof(gpu::FrameParams), storage, MemoryUse::Upload, "frame params"});
+    mNodeBuf = vk::Buffer(ctx, BufferDesc{n * sizeof(gpu::GpuNode), storage, MemoryUse::Upload, "node pool"});
+    mRequests = vk::Buffer(ctx, BufferDesc{(opts.requestCapacity + BRICKRAY_REQUEST_HEADER_UINTS) * 4ull,
+                                           storage, MemoryUse::Readback, "requests"});
+    mNodeStamps = vk::Buffer(ctx, BufferDesc{n * 4, storage, MemoryUse::DeviceOnly, "node stamps"});
+    mSlotStamps = vk::Buffer(ctx, BufferDesc{mSlotCount * 4, storage, MemoryUse::Readback, "slot stamps"});
+    mStaging = vk::Buffer(ctx, BufferDesc{staging, VK_BUFFER_USAGE_TRANSFER_SRC_BIT, MemoryUse::Upload, "staging"});
+    std::memset(mSlotStamps.mapped(), 0, mSlotCount * 4);
+    mPipeline = std::make_unique<vk::ComputePipeline>(
+        ctx, vk::ComputePipelineDesc{"page_traverse", kPageTraverseSpv, sizeof(kPageTraverseSpv),
+                                     {vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
+                                      vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
+                                      vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
+                                      vk::BindingType::SampledImage},
+                                     0,
+                                     {}});
+    mPipeline->bindBuffer(0, mParams);
+    mPipeline->bindBuffer(1, mNodeBuf);
+    mPipeline->bindBuffer(2, mRequests);
+    mPipeline->bindBuffer(3, mNodeStamps);
+    mPipeline->bindBuffer(4, mSlotStamps);
+    mPipeline->bindImage(6, mAtlas);
+    mCmd = std::make_unique<vk::Commands>(ctx);
+    mStats.levels.resize(size_t(m.levelCount()));
+    mStats.slots = mSlotCount;
+    mStats.gpuBudgetBytes = opts.gpuBudgetBytes;
+
+    // The coarse top: loaded, uploaded and pinned before the first frame.
+    mCmd->begin();
+    mCmd->fillBuffer(mNodeStamps, 0, "clear node stamps");
+    mCmd->imageToShaderRead(mAtlas, true);
+    mAtlasInitialised = true;
+    mCmd->submitAndWait();
+    const uint64_t coarseBytes = uint64_t(double(std::min<uint64_t>(
+                                             opts.hostBudgetBytes, mSlotCount * mBrickBytes)) *
+                                         opts.coarseFraction);
+    mPin = pinCoarseLevels(mCache, store, coarseBytes, opts.coarseLevels);
+    std::vector<HostCache::Handle> batch = mPin.handles;
+    while (!batch.empty()) {
+        mCmd->begin();
+        FrameStats fs;
+        std::vector<HostCache::Handle> part;
+        while (!batch.empty() && part.size() < opts.uploadBricksPerFrame) {
+            part.push_back(batch.back());
+            batch.pop_back();
+        }
+        upload(part, *mCmd, fs);
+        mCmd->submitAndWait();
+    }
+    for (const auto& h : mPin.handles) {
+        auto it = mNodeIndex.find(h->key);
+        if (it != mNodeIndex.end() && mNodes[it->second].slot != BRICKRAY_NO_SLOT) {
+            mSlotPinned[mNodes[it->second].slot] = true;
+            ++mStats.pinnedSlots;
+        }
+    }
+    logDebug("GPU pager: {} nodes, {} slots ({}x{}x{}) of {}, coarse top to level {} pinned ({} "
+             "slots)",
+             mNodes.size(), mSlotCount, mSlotsX, mSlotsY, mSlotsZ, formatBytes(double(mBrickBytes)),
+             mPin.finestCompleteLevel, mStats.pinnedSlots);
+}
+
+GpuPager::~GpuPager() = default;
+
+void GpuPager::buildNodes() {
+    const StoreMeta& m = mStore.meta();
+    const int L = m.levelCount();
+    const int B = m.brickEdge;
+    std::vector<uint64_t> base(size_t(L) + 1, 0);
+    uint64_t total = 0;
+    for (int l = L - 1; l >= 0; --l) {
+        base[size_t(l)] = total;
+        total += mStore.records(l).size();
+    }
+    mNodes.resize(total);
+    mNodeKeys.resize(total);
+    mNodeCentreWorld.resize(total);
+    mNodeEverRequested.assign(total, false);
+    for (int l = L - 1; l >= 0; --l) {
+        const auto& recs = mStore.records(l);
+        const std::vector<BrickRecord>* child = l > 0 ? &mStore.records(l - 1) : nullptr;
+        for (size_t n = 0; n < recs.size(); ++n) {
+            const BrickRecord& r = recs[n];
+            gpu::GpuNode g{};
+            g.slot = BRICKRAY_NO_SLOT;
+            g.level = uint32_t(l);
+            g.subtreeMin = float(r.subtreeMin);
+            g.subtreeMax = float(r.subtreeMax);
+            g.morton = uint32_t(r.morton);
+            if (r.flags == kBrickConstant) {
+                g.childMask |= BRICKRAY_NODE_CONSTANT;
+                g.constantValue = float(r.minValue);
+            }
+            if (child) {
+                auto lo = std::lower_bound(child->begin(), child->end(), r.morton * 8,
+                                           [](const BrickRecord& c, uint64_t v) { return c.morton < v; });
+                g.firstChild = uint32_t(base[size_t(l - 1)] + uint64_t(lo - child->begin()));
+                for (auto it = lo; it != child->end() && it->morton < r.morton * 8 + 8; ++it)
+                    g.childMask |= 1u << (it->morton - r.morton * 8);
+            }
+            const uint64_t idx = base[size_t(l)] + n;
+            mNodes[idx] = g;
+            mNodeKeys[idx] = {uint32_t(l), r.morton};
+            mNodeIndex[mNodeKeys[idx]] = uint32_t(idx);
+            Vec3i b = mortonDecode(r.morton);
+            double s = double(int64_t(1) << l);
+            Vec3d v{(B * (b[0] + 0.5)) * s - 0.5, (B * (b[1] + 0.5)) * s - 0.5,
+                    (B * (b[2] + 0.5)) * s - 0.5};
+            mNodeCentreWorld[idx] = m.affine.transformPoint(v);
+        }
+    }
+}
+
+uint32_t GpuPager::allocateSlot() {
+    if (!mFreeSlots.empty()) {
+        uint32_t s = mFreeSlots.back();
+        mFreeSlots.pop_back();
+        return s;
+    }
+    // Evict the slot unused longest among those not used by the last frame and not pinned.
+    const uint32_t* stamps = mSlotStamps.as<uint32_t>();
+    mSlotStamps.invalidate();
+    uint32_t best = BRICKRAY_NO_SLOT, bestStamp = UINT32_MAX;
+    for (uint32_t s = 0; s < mSlotCount; ++s) {
+        if (mSlotPinned[s] || mSlotNode[s] < 0) continue;
+        uint32_t st = stamps[s];
+        if (st + 1 >= mFrame && mFrame > 0) continue;  // used by the frame just drawn
+        if (st < bestStamp) best = s, bestStamp = st;
+    }
+    if (best == BRICKRAY_NO_SLOT) return best;
+    int64_t old = mSlotNode[best];
+    mNodes[size_t(old)].slot = BRICKRAY_NO_SLOT;
+    mSlotNode[best] = -1;
+    ++mStats.evictions;
+    ++mStats.levels[mNodes[size_t(old)].level].evicted;
+    return best;
+}
+
+void GpuPager::upload(std::vector<HostCache::Handle>& ready, vk::Commands& cmd, FrameStats& fs) {
+    if (ready.empty()) return;
+    // Coarse first, then nearer: the order the loader used.
+    std::sort(ready.begin(), ready.end(), [](const HostCache::Handle& a, const HostCache::Handle& b) {
+        return a->key.level > b->key.level;
+    });
+    const StoreMeta& m = mStore.meta();
+    const uint32_t E = uint32_t(m.brickEdge + 2);
+    char* staging = mStaging.as<char>();
+    uint32_t used = 0;
+    bool transitioned = false;
+    std::vector<HostCache::Handle> keep;
+    for (auto& h : ready) {
+        auto it = mNodeIndex.find(h->key);
+        if (it == mNodeIndex.end()) continue;
+        gpu::GpuNode& node = mNodes[it->second];
+        if (node.slot != BRICKRAY_NO_SLOT) continue;
+        if (used >= mOpts.uploadBricksPerFrame) {
+            keep.push_back(h);
+            ++fs.uploadsDeferred;
+            continue;
+        }
+        uint32_t slot = allocateSlot();
+        if (slot == BRICKRAY_NO_SLOT) {
+            ++fs.uploadsNoSlot;
+            ++mStats.droppedUploads;
+            continue;
+        }
+        if (fs.evictions < mStats.evictions) fs.evictions = uint32_t(mStats.evictions);
+        char* dst = staging + uint64_t(used) * mBrickBytes;
+        if (m.dtype == DType::Int16) {
+            const uint16_t* src = reinterpret_cast<const uint16_t*>(h->data.data());
+            uint16_t* d16 = reinterpret_cast<uint16_t*>(dst);
+            for (size_t i = 0; i < h->data.size() / 2; ++i) d16[i] = src[i] ^ 0x8000u;
+        } else {
+            std::memcpy(dst, h->data.data(), mBrickBytes);
+        }
+        if (!transitioned) {
+            cmd.imageToTransferDst(mAtlas);
+            transitioned = true;
+        }
+        uint32_t sx = slot % mSlotsX, sy = (slot / mSlotsX) % mSlotsY, sz = slot / (mSlotsX * mSlotsY);
+        cmd.copyBufferToImage(mStaging, uint64_t(used) * mBrickBytes, mAtlas, int32_t(sx * E),
+                              int32_t(sy * E), int32_t(sz * E), E, E, E);
+        node.slot = slot;
+        mSlotNode[slot] = it->second;
+        ++used;
+        ++fs.uploads;
+        fs.bytesUploaded += mBrickBytes;
+        ++mStats.uploads;
+        mStats.bytesUploaded += mBrickBytes;
+        ++mStats.levels[node.level].uploaded;
+    }
+    mStaging.flush();
+    if (transitioned) cmd.imageToShaderRead(mAtlas, false);
+    ready.swap(keep);
+}
+
+gpu::FrameParams GpuPager::frameParams(const PagingView& v) const {
+    const StoreMeta& m = mStore.meta();
+    gpu::FrameParams p{};
+    Vec3d fwd = sub(v.lookAt, v.eye);
+    double fl = norm(fwd);
+    if (!(fl > 0)) throw UsageError("camera: eye and look-at coincide");
+    fwd = scale(fwd, 1 / fl);
+    Vec3d right = cross(fwd, v.up);
+    double rl = norm(right);
+    if (!(rl > 0)) throw UsageError("camera: up is parallel to the view direction");
+    right = scale(right, 1 / rl);
+    Vec3d up = cross(right, fwd);
+    const bool ortho = v.orthoHalfHeight > 0;
+    double pixel = ortho ? 2 * v.orthoHalfHeight / v.height
+                         : 2 * std::tan(v.fovYDeg * M_PI / 360) / v.height;  // at unit distance
+    p.eyeWorld = v4(v.eye, ortho ? 0 : 1);
+    p.forwardWorld = v4(fwd, pixel);
+    p.rightWorld = v4(scale(right, pixel), 0);
+    p.upWorld = v4(scale(up, pixel), 0);
+    Mat4 inv = inverseAffine(m.affine);
+    p.worldToVoxel0 = {float(inv(0, 0)), float(inv(0, 1)), float(inv(0, 2)), float(inv(0, 3))};
+    p.worldToVoxel1 = {float(inv(1, 0)), float(inv(1, 1)), float(inv(1, 2)), float(inv(1, 3))};
+    p.worldToVoxel2 = {float(inv(2, 0)), float(inv(2, 1)), float(inv(2, 2)), float(inv(2, 3))};
+    p.dims0 = {float(m.dims[0]), float(m.dims[1]), float(m.dims[2]), float(m.brickEdge)};
+    p.atlasSlots = {float(mSlotsX), float(mSlotsY), float(mSlotsZ), float(m.brickEdge + 2)};
+    double voxel = std::numeric_limits<double>::infinity();
+    for (int c = 0; c < 3; ++c)
+        voxel = std::min(voxel, std::hypot(m.affine(0, c), m.affine(1, c), m.affine(2, c)));
+    p.lod = {float(v.lodBias), float(voxel), float(v.stepVoxels), float(m.levelCount())};
+    float sc = m.dtype == DType::UInt8 ? 255.f : m.dtype == DType::Float32 ? 1.f : 65535.f;
+    float off = m.dtype == DType::Int16 ? -32768.f : 0.f;
+    p.valueMap = {sc, off, float(m.background), 0};
+    p.width = v.width;
+    p.height = v.height;
+    p.frame = uint32_t(mFrame);
+    p.requestCapacity = mOpts.requestCapacity;
+    p.nodeCount = uint32_t(mNodes.size());
+    double diag = norm({double(m.dims[0]), double(m.dims[1]), double(m.dims[2])});
+    p.maxSteps = uint32_t(std::min(4.0e6, diag / std::max(v.stepVoxels, 1e-3) * 2 + 16));
+    return p;
+}
+
+FrameStats GpuPager::frame(const PagingView& view, std::vector<float>* mip,
+                           std::vector<float>* finest) {
+    auto t0 = std::chrono::steady_clock::now();
+    if (view.width == 0 || view.height == 0) throw UsageError("image size must be positive");
+    ++mFrame;
+    FrameStats fs;
+    fs.frame = mFrame;
+    // Finished loads join the upload queue; failures are drawn from ancestors for good.
+    for (auto& h : mLoader.takeCompleted()) mPending.push_back(std::move(h));
+    (void)mLoader.takeFailed();
+    const uint32_t pixels = view.width * view.height;
+    if (pixels != mOutputPixels) {
+        mOutput = vk::Buffer(mCtx, vk::BufferDesc{uint64_t(pixels) * 8, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
+                                                  vk::MemoryUse::Readback, "traversal output"});
+        mPipeline->bindBuffer(5, mOutput);
+        mOutputPixels = pixels;
+    }
+    mCmd->begin();
+    const uint64_t evictionsBefore = mStats.evictions;
+    upload(mPending, *mCmd, fs);
+    fs.evictions = uint32_t(mStats.evictions - evictionsBefore);
+    std::memcpy(mNodeBuf.mapped(), mNodes.data(), mNodes.size() * sizeof(gpu::GpuNode));
+    mNodeBuf.flush();
+    gpu::FrameParams p = frameParams(view);
+    std::memcpy(mParams.mapped(), &p, sizeof p);
+    mParams.flush();
+    std::memset(mRequests.mapped(), 0, BRICKRAY_REQUEST_HEADER_UINTS * 4);
+    mRequests.flush();
+    mCmd->barrier();
+    mCmd->dispatch(*mPipeline, (view.width + 7) / 8, (view.height + 7) / 8, 1);
+    mCmd->barrier();
+    for (const auto& [name, ms] : mCmd->submitAndWait()) fs.gpuMs += ms;
+
+    mRequests.invalidate();
+    const uint32_t* req = mRequests.as<uint32_t>();
+    const uint32_t count = req[0];
+    const uint32_t n = std::min(count, mOpts.requestCapacity);
+    fs.requests = count;
+    fs.requestsOverflow = count - n;
+    std::vector<LoadRequest> loads;
+    loads.reserve(n);
+    for (uint32_t i = 0; i < n; ++i) {
+        uint32_t node = req[BRICKRAY_REQUEST_HEADER_UINTS + i];
+        if (node >= mNodes.size()) continue;
+        const BrickKey& key = mNodeKeys[node];
+        loads.push_back({key, float(norm(sub(mNodeCentreWorld[node], view.eye)))});
+        ++mStats.levels[key.level].requested;
+        if (!mNodeEverRequested[node]) {
+            mNodeEverRequested[node] = true;
+            mEverRequested.push_back(key);
+        }
+    }
+    mLoader.submit(loads);
+    mStats.requests += count;
+    ++mStats.frames;
+    if (mip || finest) {
+        mOutput.invalidate();
+        const float* out = mOutput.as<float>();
+        if (mip) mip->resize(pixels);
+        if (finest) finest->resize(pixels);
+        for (uint32_t i = 0; i < pixels; ++i) {
+            if (mip) (*mip)[i] = out[2 * i];
+            if (finest) (*finest)[i] = out[2 * i + 1];
+        }
+    }
+    fs.loaderIdle = mLoader.idle();
+    mConverged = count == 0 && mPending.empty() && fs.loaderIdle;
+    fs.frameMs = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    return fs;
+}
+
+int GpuPager::runUntilConverged(const PagingView& view, int maxFrames) {
+    int saturated = 0;
+    for (int f = 1; f <= maxFrames; ++f) {
+        FrameStats fs = frame(view);
+        if (mConverged) return f;
+        // Saturated: the pool is full of bricks this view uses and nothing more can move in.
+        saturated = (fs.uploads == 0 && fs.uploadsNoSlot > 0) ? saturated + 1 : 0;
+        if (saturated >= 3) return f;
+        if (fs.requests > 0 && fs.uploads == 0 && mPending.empty()) mLoader.waitIdle();
+    }
+    return maxFrames;
+}
+
+std::vector<BrickKey> GpuPager::residentKeys() const {
+    std::vector<BrickKey> out;
+    for (uint64_t s = 0; s < mSlotCount; ++s)
+        if (mSlotNode[s] >= 0) out.push_back(mNodeKeys[size_t(mSlotNode[s])]);
+    std::sort(out.begin(), out.end());
+    return out;
+}
+
+PagerStats GpuPager::stats() const {
+    PagerStats s = mStats;
+    s.host = mCache.stats();
+    s.loader = mLoader.stats();
+    s.bytesRead = mProvider.bytesRead();
+    s.residentSlots = 0;
+    for (auto& l : s.levels) l.resident = 0;
+    for (uint64_t i = 0; i < mSlotCount; ++i)
+        if (mSlotNode[i] >= 0) {
+            ++s.residentSlots;
+            ++s.levels[mNodes[size_t(mSlotNode[i])].level].resident;
+        }
+    s.gpuBytes = mSlotCount * mBrickBytes + mNodeBuf.size() + mNodeStamps.size() + mRequests.size() +
+                 mSlotStamps.size() + mStaging.size() + mParams.size();
+    return s;
+}
+
+}  // namespace brickray

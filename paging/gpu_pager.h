@@ -1,0 +1,133 @@
+#pragma once
+/// The GPU side of paging: a brick pool (one 3D atlas of (B+2)^3 slots sized by the GPU budget),
+/// an octree node pool (every recorded brick of the pyramid, with residency and slot), a
+/// request buffer the traversal shader appends missing nodes to (deduplicated per frame) and
+/// per-slot usage stamps. Each frame: traverse (and draw a MIP from whatever is resident), read
+/// back requests, hand them to the loader threads, upload finished bricks within the per-frame
+/// upload budget through a staging ring, evict the slots unused longest. The render loop never
+/// waits on the disk: missing bricks are drawn from their nearest resident ancestor.
+#include <memory>
+#include <unordered_map>
+#include <vector>
+
+#include "ingest/store_reader.h"
+#include "paging/brick_loader.h"
+#include "paging/coarse_pin.h"
+#include "render/vk/buffer.h"
+#include "render/vk/command.h"
+#include "render/vk/image.h"
+#include "render/vk/pipeline.h"
+#include "shaders/include/paging_layout.h"
+
+namespace brickray {
+
+/// A camera for the traversal, in world millimetres. Image row 0 is the top; rays go through
+/// pixel centres.
+struct PagingView {
+    Vec3d eye{0, 0, 0}, lookAt{0, 0, 1}, up{0, 1, 0};
+    double fovYDeg = 40;          ///< perspective vertical field of view
+    double orthoHalfHeight = 0;   ///< > 0: orthographic with this half image height (mm)
+    uint32_t width = 128, height = 128;
+    double lodBias = 1.0;         ///< multiplies the footprint (> 1: coarser)
+    double stepVoxels = 0.5;      ///< sample spacing in level-0 voxels
+};
+
+struct PagerOptions {
+    uint64_t hostBudgetBytes = uint64_t(512) << 20;
+    uint64_t gpuBudgetBytes = uint64_t(256) << 20;
+    uint32_t uploadBricksPerFrame = 64;
+    int loaderThreads = 2;
+    double coarseFraction = 0.25;  ///< at most this share of each budget is pinned coarse top
+    int coarseLevels = 2;          ///< levels pinned from the root down (the fallback)
+    uint32_t requestCapacity = 1 << 16;
+    uint32_t loaderDelayUs = 0;    ///< artificial per-brick read delay (tests, demos)
+};
+
+struct LevelCounters {
+    uint64_t resident = 0, requested = 0, uploaded = 0, evicted = 0;
+};
+
+struct FrameStats {
+    uint64_t frame = 0;
+    uint32_t requests = 0;          ///< distinct nodes the shader asked for this frame
+    uint32_t requestsOverflow = 0;  ///< requests beyond the buffer's capacity (dropped)
+    uint32_t uploads = 0, evictions = 0, uploadsDeferred = 0, uploadsNoSlot = 0;
+    uint64_t bytesUploaded = 0;
+    double gpuMs = 0, frameMs = 0;
+    bool loaderIdle = false;
+};
+
+struct PagerStats {
+    uint64_t frames = 0, requests = 0, uploads = 0, evictions = 0, bytesUploaded = 0;
+    uint64_t droppedUploads = 0;  ///< finished loads that found no slot (re-requested later)
+    uint64_t slots = 0, residentSlots = 0, pinnedSlots = 0;
+    uint64_t gpuBytes = 0, gpuBudgetBytes = 0;
+    HostCache::Stats host;
+    BrickLoader::Stats loader;
+    uint64_t bytesRead = 0;
+    std::vector<LevelCounters> levels;
+};
+
+class GpuPager {
+public:
+    GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opts);
+    ~GpuPager();
+
+    /// Runs one frame for the view. mip (optional) receives width*height values: the maximum
+    /// intensity along each ray (stored units), and finest the finest level sampled (-1: none).
+    FrameStats frame(const PagingView& view, std::vector<float>* mip = nullptr,
+                     std::vector<float>* finest = nullptr);
+    /// Frames until nothing is requested, loading or waiting for upload, or until maxFrames
+    /// (returns the number of frames run; converged() tells which).
+    int runUntilConverged(const PagingView& view, int maxFrames);
+    bool converged() const { return mConverged; }
+    PagerStats stats() const;
+    /// Nodes the shader requested at least once (level, morton), for tests.
+    const std::vector<BrickKey>& everRequested() const { return mEverRequested; }
+    /// Bricks resident in the pool now.
+    std::vector<BrickKey> residentKeys() const;
+    uint64_t slotCount() const { return mSlotCount; }
+    /// The frame parameters the shader sees for a view (exposed for CPU references).
+    gpu::FrameParams frameParams(const PagingView& view) const;
+
+private:
+    void buildNodes();
+    uint32_t allocateSlot();
+    void upload(std::vector<HostCache::Handle>& ready, vk::Commands& cmd, FrameStats& fs);
+
+    vk::Context& mCtx;
+    const Store& mStore;
+    PagerOptions mOpts;
+    StoreBrickProvider mProvider;
+    HostCache mCache;
+    BrickLoader mLoader;
+    CoarsePin mPin;
+
+    std::vector<gpu::GpuNode> mNodes;
+    std::vector<BrickKey> mNodeKeys;
+    std::unordered_map<BrickKey, uint32_t, BrickKeyHash> mNodeIndex;
+    std::vector<Vec3d> mNodeCentreWorld;
+
+    uint64_t mSlotCount = 0;
+    uint32_t mSlotsX = 1, mSlotsY = 1, mSlotsZ = 1;
+    std::vector<int64_t> mSlotNode;  ///< node in each slot, -1 free
+    std::vector<bool> mSlotPinned;
+    std::vector<uint32_t> mFreeSlots;
+    uint64_t mBrickBytes;
+
+    vk::Image3D mAtlas;
+    vk::Buffer mParams, mNodeBuf, mRequests, mNodeStamps, mSlotStamps, mOutput, mStaging;
+    std::unique_ptr<vk::ComputePipeline> mPipeline;
+    std::unique_ptr<vk::Commands> mCmd;
+    uint32_t mOutputPixels = 0;
+    bool mAtlasInitialised = false;
+
+    std::vector<HostCache::Handle> mPending;  ///< loaded, waiting for an upload slot
+    uint64_t mFrame = 0;
+    bool mConverged = false;
+    PagerStats mStats;
+    std::vector<BrickKey> mEverRequested;
+    std::vector<bool> mNodeEverRequested;
+};
+
+}  // namespace brickray

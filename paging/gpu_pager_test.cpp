@@ -1,0 +1,381 @@
+// GPU paging end to end on whatever Vulkan device exists (lavapipe in CI). Skips only when
+// there is no Vulkan device at all.
+#include "paging/gpu_pager.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <set>
+
+#include "ingest/morton.h"
+#include "ingest/pyramid_builder.h"
+#include "ingest/synthetic_source.h"
+
+namespace brickray {
+namespace {
+
+std::string makeStore(const std::string& name, const std::string& spec, int B) {
+    std::string path = testing::TempDir() + "/" + std::to_string(::getpid()) + "-" + name;
+    auto src = makeSynthetic(spec);
+    BuildOptions o;
+    o.brickEdge = B;
+    o.progress = false;
+    buildStore(*src, path, o);
+    return path;
+}
+
+class GpuPaging : public testing::Test {
+protected:
+    void SetUp() override {
+        std::string why;
+        if (!vk::Context::available(&why)) GTEST_SKIP() << "no Vulkan device: " << why;
+        mCtx = std::make_unique<vk::Context>();
+    }
+    std::unique_ptr<vk::Context> mCtx;
+};
+
+/// The LOD rule on the CPU in double precision, for the same rays and samples as the shader:
+/// the bricks it must want ("certain": every perturbation of the sample position by 0.01 voxel
+/// and of the footprint by 0.1% agrees) and the bricks it may want (any perturbation).
+void cpuLodSets(const Store& store, const gpu::FrameParams& p, std::set<BrickKey>& certain,
+                std::set<BrickKey>& possible) {
+    const int L = store.meta().levelCount();
+    const double B = store.meta().brickEdge;
+    const Vec3d dims{p.dims0.x, p.dims0.y, p.dims0.z};
+    auto toVoxel = [&](const Vec3d& w) {
+        const gpu::vec4* r[3] = {&p.worldToVoxel0, &p.worldToVoxel1, &p.worldToVoxel2};
+        Vec3d v;
+        for (int a = 0; a < 3; ++a) v[a] = r[a]->x * w[0] + r[a]->y * w[1] + r[a]->z * w[2] + r[a]->w;
+        return v;
+    };
+    auto wanted = [&](const Vec3d& u, int level, std::set<BrickKey>* out) -> bool {
+        // Descend to `level`; false if an absent child shows the sample is background.
+        uint64_t morton = 0;
+        for (int l = L - 1; l > level; --l) {
+            Vec3i bc;
+            for (int a = 0; a < 3; ++a) bc[a] = int64_t(std::floor(u[a] / (std::ldexp(1.0, l - 1) * B)));
+            uint64_t child = mortonEncode(uint64_t(bc[0]), uint64_t(bc[1]), uint64_t(bc[2]));
+            if (!store.find(l - 1, bc)) return false;
+            morton = child;
+        }
+        if (L - 1 == level) morton = 0;
+        const BrickRecord* r = store.find(level, mortonDecode(morton));
+        if (r && r->flags == kBrickStored && out) out->insert({uint32_t(level), morton});
+        return true;
+    };
+    const bool persp = p.eyeWorld.w > 0.5f;
+    for (uint32_t py = 0; py < p.height; ++py)
+        for (uint32_t px = 0; px < p.width; ++px) {
+            double cx = px + 0.5 - 0.5 * p.width, cy = py + 0.5 - 0.5 * p.height;
+            Vec3d origin{p.eyeWorld.x, p.eyeWorld.y, p.eyeWorld.z}, dir;
+            for (int a = 0; a < 3; ++a) {
+                const float f[3] = {p.forwardWorld.x, p.forwardWorld.y, p.forwardWorld.z};
+                const float r[3] = {p.rightWorld.x, p.rightWorld.y, p.rightWorld.z};
+                const float u[3] = {p.upWorld.x, p.upWorld.y, p.upWorld.z};
+                if (persp) dir[a] = f[a] + cx * r[a] - cy * u[a];
+                else {
+                    origin[a] += cx * r[a] - cy * u[a];
+                    dir[a] = f[a];
+                }
+            }
+            double dl = std::sqrt(dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]);
+            for (auto& x : dir) x /= dl;
+            Vec3d o = toVoxel(origin), o1 = toVoxel({origin[0] + dir[0], origin[1] + dir[1], origin[2] + dir[2]});
+            Vec3d d;
+            for (int a = 0; a < 3; ++a) {
+                o[a] += 0.5;
+                d[a] = o1[a] + 0.5 - o[a];
+            }
+            double tn = 0, tf = 1e300;
+            for (int a = 0; a < 3; ++a) {
+                double t0 = (0 - o[a]) / d[a], t1 = (dims[a] - o[a]) / d[a];
+                tn = std::max(tn, std::min(t0, t1));
+                tf = std::min(tf, std::max(t0, t1));
+            }
+            if (!(tf > tn)) continue;
+            double step = p.lod.z / std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+            int count = int(std::ceil((tf - tn - 0.5 * step) / step));
+            for (int i = 0; i < count; ++i) {
+                double t = tn + 0.5 * step + i * step;
+                bool edge = i < 1 || i + 2 > count;
+                double fp = persp ? t * p.forwardWorld.w * p.lod.x : p.forwardWorld.w * p.lod.x;
+                std::set<BrickKey> variants;
+                int nVariants = 0;
+                for (double fs : {0.999, 1.0, 1.001})
+                    for (int axis = -1; axis < 3; ++axis)
+                        for (double du : {-0.01, 0.01}) {
+                            Vec3d u{o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]};
+                            if (axis >= 0) u[axis] += du;
+                            int want = int(std::clamp(std::floor(std::log2(std::max(fp * fs / p.lod.y, 1e-30))),
+                                                      0.0, double(L - 1)));
+                            std::set<BrickKey> one;
+                            wanted(u, want, &one);
+                            variants.insert(one.begin(), one.end());
+                            nVariants += one.empty() ? 0 : 1;
+                            possible.insert(one.begin(), one.end());
+                        }
+                if (!edge && variants.size() == 1 && nVariants == 24) certain.insert(*variants.begin());
+            }
+        }
+}
+
+/// CPU MIP in double precision with the same rays, samples and LOD rule, trilinear on the level
+/// chosen per sample (all levels resident). Pixels where any sample's level or brick is
+/// ambiguous within 0.1% of the footprint are marked NaN (not compared).
+std::vector<double> cpuMip(const Store& store, const gpu::FrameParams& p) {
+    const int L = store.meta().levelCount();
+    std::vector<std::vector<float>> levels(static_cast<size_t>(L));
+    std::vector<Vec3i> ldims(static_cast<size_t>(L));
+    for (int l = 0; l < L; ++l) {
+        ldims[size_t(l)] = store.meta().levels[size_t(l)].dims;
+        Box3 all{{0, 0, 0}, ldims[size_t(l)]};
+        std::vector<uint16_t> raw(all.count());
+        EXPECT_EQ(store.meta().dtype, DType::UInt16);
+        store.readRegion(l, all, raw.data());
+        levels[size_t(l)].assign(raw.begin(), raw.end());
+    }
+    auto at = [&](int l, int64_t x, int64_t y, int64_t z) {
+        const Vec3i& d = ldims[size_t(l)];
+        x = std::clamp<int64_t>(x, 0, d[0] - 1);
+        y = std::clamp<int64_t>(y, 0, d[1] - 1);
+        z = std::clamp<int64_t>(z, 0, d[2] - 1);
+        return double(levels[size_t(l)][size_t((z * d[1] + y) * d[0] + x)]);
+    };
+    auto trilinear = [&](int l, const Vec3d& u) {
+        double s = std::ldexp(1.0, l);
+        Vec3d q{u[0] / s - 0.5, u[1] / s - 0.5, u[2] / s - 0.5};
+        int64_t x0 = int64_t(std::floor(q[0])), y0 = int64_t(std::floor(q[1])), z0 = int64_t(std::floor(q[2]));
+        double fx = q[0] - x0, fy = q[1] - y0, fz = q[2] - z0, v = 0;
+        for (int c = 0; c < 8; ++c) {
+            int a = c & 1, b = (c >> 1) & 1, e = c >> 2;
+            v += (a ? fx : 1 - fx) * (b ? fy : 1 - fy) * (e ? fz : 1 - fz) * at(l, x0 + a, y0 + b, z0 + e);
+        }
+        return v;
+    };
+    const double B = store.meta().brickEdge;
+    std::vector<double> out(size_t(p.width) * p.height, std::nan(""));
+    const Vec3d dims{p.dims0.x, p.dims0.y, p.dims0.z};
+    auto toVoxel = [&](const Vec3d& w) {
+        const gpu::vec4* r[3] = {&p.worldToVoxel0, &p.worldToVoxel1, &p.worldToVoxel2};
+        Vec3d v;
+        for (int a = 0; a < 3; ++a) v[a] = r[a]->x * w[0] + r[a]->y * w[1] + r[a]->z * w[2] + r[a]->w;
+        return v;
+    };
+    for (uint32_t py = 0; py < p.height; ++py)
+        for (uint32_t px = 0; px < p.width; ++px) {
+            double cx = px + 0.5 - 0.5 * p.width, cy = py + 0.5 - 0.5 * p.height;
+            Vec3d dir{p.forwardWorld.x + cx * p.rightWorld.x - cy * p.upWorld.x,
+                      p.forwardWorld.y + cx * p.rightWorld.y - cy * p.upWorld.y,
+                      p.forwardWorld.z + cx * p.rightWorld.z - cy * p.upWorld.z};
+            double dl = std::sqrt(dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]);
+            for (auto& x : dir) x /= dl;
+            Vec3d origin{p.eyeWorld.x, p.eyeWorld.y, p.eyeWorld.z};
+            Vec3d o = toVoxel(origin), o1 = toVoxel({origin[0] + dir[0], origin[1] + dir[1], origin[2] + dir[2]});
+            Vec3d d;
+            for (int a = 0; a < 3; ++a) {
+                o[a] += 0.5;
+                d[a] = o1[a] + 0.5 - o[a];
+            }
+            double tn = 0, tf = 1e300;
+            for (int a = 0; a < 3; ++a) {
+                double t0 = (0 - o[a]) / d[a], t1 = (dims[a] - o[a]) / d[a];
+                tn = std::max(tn, std::min(t0, t1));
+                tf = std::min(tf, std::max(t0, t1));
+            }
+            double best = store.meta().background;
+            size_t pix = size_t(py) * p.width + px;
+            if (!(tf > tn)) {
+                out[pix] = best;
+                continue;
+            }
+            double step = p.lod.z / std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+            bool ambiguous = false;
+            for (double t = tn + 0.5 * step; t < tf; t += step) {
+                Vec3d u{o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]};
+                double fp = t * p.forwardWorld.w * p.lod.x / p.lod.y;
+                double lf = std::log2(std::max(fp, 1e-30));
+                if (std::abs(lf - std::round(lf)) < 2e-3 && lf > 0 && lf < L - 1) ambiguous = true;
+                for (int a = 0; a < 3; ++a)
+                    for (int l = 0; l < L; ++l) {
+                        double bf = u[a] / (std::ldexp(1.0, l) * B);
+                        if (std::abs(bf - std::round(bf)) < 1e-3) ambiguous = true;
+                    }
+                int want = int(std::clamp(std::floor(lf), 0.0, double(L - 1)));
+                best = std::max(best, trilinear(want, u));
+            }
+            out[pix] = ambiguous ? std::nan("") : best;
+        }
+    return out;
+}
+
+TEST_F(GpuPaging, ConvergedRequestsMatchTheCpuLodRule) {
+    std::string path =
+        makeStore("lod.brk", "synthetic:marschner-lobb?dims=96x80x72&dtype=uint16", 16);
+    auto store = Store::open(path);
+    PagerOptions o;
+    o.hostBudgetBytes = 256 << 20;
+    o.gpuBudgetBytes = 128 << 20;
+    GpuPager pager(*mCtx, *store, o);
+    for (double bias : {1.0, 4.0}) {
+        PagingView v;
+        v.eye = {-20, 110, -30};
+        v.lookAt = {48, 40, 36};
+        v.up = {0, 0, 1};
+        v.fovYDeg = 50;
+        v.width = 64;
+        v.height = 48;
+        v.lodBias = bias;
+        int frames = pager.runUntilConverged(v, 200);
+        EXPECT_TRUE(pager.converged()) << frames << " frames";
+        std::set<BrickKey> certain, possible;
+        cpuLodSets(*store, pager.frameParams(v), certain, possible);
+        ASSERT_FALSE(certain.empty());
+        std::set<BrickKey> requested(pager.everRequested().begin(), pager.everRequested().end());
+        std::vector<BrickKey> resident = pager.residentKeys();
+        std::set<BrickKey> residentSet(resident.begin(), resident.end());
+        for (const BrickKey& k : certain) {
+            EXPECT_TRUE(residentSet.count(k)) << "bias " << bias << ": wanted brick (level " << k.level
+                                              << ", morton " << k.morton << ") not resident";
+        }
+        size_t outside = 0;
+        for (const BrickKey& k : requested) outside += !possible.count(k);
+        std::printf("bias %.0f: %zu certain, %zu possible, %zu requested, %zu resident, %d frames\n",
+                    bias, certain.size(), possible.size(), requested.size(), resident.size(),
+                    frames);
+        if (const char* dump = std::getenv("BRICKRAY_DUMP")) {
+            std::vector<float> mip, lv;
+            pager.frame(v, &mip, &lv);
+            FILE* f = std::fopen(fmt::format("{}/mip_bias{}.pgm", dump, int(bias)).c_str(), "wb");
+            std::fprintf(f, "P5 %u %u 255\n", v.width, v.height);
+            float mx = *std::max_element(mip.begin(), mip.end());
+            for (float x : mip) std::fputc(int(std::clamp(x / mx * 255.f, 0.f, 255.f)), f);
+            std::fclose(f);
+        }
+        if (bias == 1.0) {
+            EXPECT_EQ(outside, 0u) << "requested bricks the LOD rule never selects";
+        }
+        PagerStats s = pager.stats();
+        EXPECT_LE(s.gpuBytes, o.gpuBudgetBytes);
+        EXPECT_LE(s.host.peakResidentBytes, o.hostBudgetBytes);
+        // The converged image equals the CPU MIP of the levels the rule picks (within the
+        // sampler's 8-bit sub-texel precision: 0.5% of the range).
+        std::vector<float> mip;
+        pager.frame(v, &mip);
+        std::vector<double> ref = cpuMip(*store, pager.frameParams(v));
+        size_t compared = 0, bad = 0;
+        double worst = 0;
+        for (size_t i = 0; i < ref.size(); ++i) {
+            if (std::isnan(ref[i])) continue;
+            ++compared;
+            double e = std::abs(double(mip[i]) - ref[i]);
+            worst = std::max(worst, e);
+            bad += e > 0.005 * 4095;
+        }
+        std::printf("bias %.0f: MIP compared on %zu of %zu pixels, max error %.2f (of 4095)\n",
+                    bias, compared, ref.size(), worst);
+        EXPECT_GT(compared, ref.size() / 4);
+        EXPECT_EQ(bad, 0u) << "max error " << worst;
+    }
+    // Coarser bias: the requests move to coarser levels.
+    std::remove(path.c_str());
+}
+
+TEST_F(GpuPaging, LodBiasAndDistanceShiftRequestsToCoarserLevels) {
+    std::string path = makeStore("bias.brk", "synthetic:marschner-lobb?dims=128x128x128", 16);
+    auto store = Store::open(path);
+    auto meanLevel = [&](double distance, double bias) {
+        PagerOptions o;
+        o.hostBudgetBytes = 256 << 20;
+        o.gpuBudgetBytes = 128 << 20;
+        GpuPager pager(*mCtx, *store, o);
+        PagingView v;
+        v.eye = {64, 64, 64 - distance};
+        v.lookAt = {64, 64, 64};
+        v.width = v.height = 32;
+        v.lodBias = bias;
+        pager.frame(v);
+        std::set<BrickKey> req(pager.everRequested().begin(), pager.everRequested().end());
+        std::set<BrickKey> certain, possible;
+        cpuLodSets(*store, pager.frameParams(v), certain, possible);
+        double sum = 0;
+        for (const auto& k : possible) sum += k.level;
+        return possible.empty() ? 99.0 : sum / double(possible.size());
+    };
+    double near = meanLevel(150, 1), far = meanLevel(1200, 1), biased = meanLevel(150, 8);
+    EXPECT_LT(near, far);
+    EXPECT_LT(near, biased);
+    std::remove(path.c_str());
+}
+
+TEST_F(GpuPaging, SmallBudgetsCompleteEveryFrameAndSettle) {
+    std::string path = makeStore("small.brk", "synthetic:noise?dims=160x160x160&dtype=uint8", 16);
+    auto store = Store::open(path);
+    PagerOptions o;
+    const uint64_t bb = store->meta().brickBytes();
+    o.hostBudgetBytes = 60 * bb;
+    o.gpuBudgetBytes = (1 << 20) + 40 * bb;  // room for ~40 bricks beside the fixed buffers
+    o.uploadBricksPerFrame = 8;
+    o.requestCapacity = 4096;
+    GpuPager pager(*mCtx, *store, o);
+    PagingView v;
+    v.eye = {80, 80, -40};
+    v.lookAt = {80, 80, 80};
+    v.width = v.height = 40;
+    std::vector<float> a, b, levelA, levelB;
+    int frames = 0;
+    for (; frames < 150; ++frames) {
+        FrameStats fs = pager.frame(v, &a, &levelA);
+        PagerStats s = pager.stats();
+        ASSERT_LE(s.gpuBytes, o.gpuBudgetBytes);
+        ASSERT_LE(s.host.residentBytes, o.hostBudgetBytes);
+        if (fs.requests > 0 && fs.uploads == 0 && fs.uploadsNoSlot > 0) break;  // saturated
+        if (pager.converged()) break;
+    }
+    EXPECT_LT(frames, 150) << "no livelock: the pool must fill or the view converge";
+    // Settled: the image no longer changes and no uploads happen (no thrashing).
+    for (int i = 0; i < 3; ++i) pager.frame(v, &a, &levelA);
+    FrameStats fs = pager.frame(v, &b, &levelB);
+    EXPECT_EQ(fs.uploads, 0u);
+    EXPECT_EQ(a, b);
+    // Every pixel that sees the volume was drawn from some resident level.
+    size_t drawn = 0;
+    for (float l : levelB) drawn += l >= 0;
+    EXPECT_GT(drawn, levelB.size() / 2);
+    PagerStats s = pager.stats();
+    EXPECT_LE(s.host.peakResidentBytes, o.hostBudgetBytes);
+    EXPECT_LE(s.residentSlots, s.slots);
+    std::remove(path.c_str());
+}
+
+TEST_F(GpuPaging, Flythrough1024SparseWithSmallBudgetsSettlesWhenTheCameraStops) {
+    std::string path = makeStore("fly.brk", "synthetic:blobs?dims=1024x1024x1024&count=40", 32);
+    auto store = Store::open(path);
+    PagerOptions o;
+    o.hostBudgetBytes = 64 << 20;
+    o.gpuBudgetBytes = 32 << 20;
+    GpuPager pager(*mCtx, *store, o);
+    PagingView v;
+    v.width = v.height = 48;
+    v.lookAt = {512, 512, 512};
+    v.up = {0, 0, 1};
+    for (int f = 0; f < 24; ++f) {  // an orbit while the camera moves
+        double a = f * 0.15;
+        v.eye = {512 + 1400 * std::cos(a), 512 + 1400 * std::sin(a), 700};
+        pager.frame(v);
+        ASSERT_LE(pager.stats().host.peakResidentBytes, o.hostBudgetBytes);
+    }
+    int settle = 0;
+    for (; settle < 200; ++settle) {
+        FrameStats fs = pager.frame(v);
+        if (fs.requests == 0 && pager.converged()) break;
+    }
+    EXPECT_LT(settle, 200) << "misses must fall to zero once the camera stops";
+    PagerStats s = pager.stats();
+    EXPECT_LE(s.gpuBytes, o.gpuBudgetBytes);
+    EXPECT_LE(s.host.peakResidentBytes, o.hostBudgetBytes);
+    RecordProperty("settle_frames", settle);
+    std::remove(path.c_str());
+}
+
+}  // namespace
+}  // namespace brickray

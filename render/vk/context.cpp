@@ -1,0 +1,148 @@
+#include "render/vk/context.h"
+
+#include <cstdlib>
+#include <cstring>
+#include <vector>
+
+#include "render/vk/vk_error.h"
+
+namespace brickray::vk {
+
+const char* resultName(VkResult r) {
+    switch (r) {
+        case VK_SUCCESS: return "VK_SUCCESS";
+        case VK_NOT_READY: return "VK_NOT_READY";
+        case VK_TIMEOUT: return "VK_TIMEOUT";
+        case VK_ERROR_OUT_OF_HOST_MEMORY: return "VK_ERROR_OUT_OF_HOST_MEMORY";
+        case VK_ERROR_OUT_OF_DEVICE_MEMORY: return "VK_ERROR_OUT_OF_DEVICE_MEMORY";
+        case VK_ERROR_INITIALIZATION_FAILED: return "VK_ERROR_INITIALIZATION_FAILED";
+        case VK_ERROR_DEVICE_LOST: return "VK_ERROR_DEVICE_LOST";
+        case VK_ERROR_LAYER_NOT_PRESENT: return "VK_ERROR_LAYER_NOT_PRESENT";
+        case VK_ERROR_EXTENSION_NOT_PRESENT: return "VK_ERROR_EXTENSION_NOT_PRESENT";
+        case VK_ERROR_FEATURE_NOT_PRESENT: return "VK_ERROR_FEATURE_NOT_PRESENT";
+        case VK_ERROR_INCOMPATIBLE_DRIVER: return "VK_ERROR_INCOMPATIBLE_DRIVER";
+        case VK_ERROR_FORMAT_NOT_SUPPORTED: return "VK_ERROR_FORMAT_NOT_SUPPORTED";
+        default: return "VkResult";
+    }
+}
+
+VulkanError::VulkanError(const std::string& step, VkResult r)
+    : Error(fmt::format("Vulkan: {} failed: {} ({})", step, resultName(r), int(r))), mResult(r) {}
+
+namespace {
+VkInstance createInstance(bool validation) {
+    VkApplicationInfo app{VK_STRUCTURE_TYPE_APPLICATION_INFO};
+    app.pApplicationName = "brickray";
+    app.apiVersion = VK_API_VERSION_1_2;
+    std::vector<const char*> layers;
+    if (validation) {
+        uint32_t n = 0;
+        vkEnumerateInstanceLayerProperties(&n, nullptr);
+        std::vector<VkLayerProperties> props(n);
+        vkEnumerateInstanceLayerProperties(&n, props.data());
+        for (const auto& p : props)
+            if (std::strcmp(p.layerName, "VK_LAYER_KHRONOS_validation") == 0)
+                layers.push_back("VK_LAYER_KHRONOS_validation");
+    }
+    VkInstanceCreateInfo ci{VK_STRUCTURE_TYPE_INSTANCE_CREATE_INFO};
+    ci.pApplicationInfo = &app;
+    ci.enabledLayerCount = uint32_t(layers.size());
+    ci.ppEnabledLayerNames = layers.data();
+    VkInstance inst = VK_NULL_HANDLE;
+    check(vkCreateInstance(&ci, nullptr, &inst), "vkCreateInstance");
+    return inst;
+}
+}  // namespace
+
+bool Context::available(std::string* reason) {
+    VkInstance inst = VK_NULL_HANDLE;
+    try {
+        inst = createInstance(false);
+    } catch (const Error& e) {
+        if (reason) *reason = e.what();
+        return false;
+    }
+    uint32_t n = 0;
+    vkEnumeratePhysicalDevices(inst, &n, nullptr);
+    vkDestroyInstance(inst, nullptr);
+    if (n == 0 && reason) *reason = "no Vulkan physical device";
+    return n > 0;
+}
+
+Context::Context(const ContextDesc& desc) {
+    bool validation = desc.validation;
+    if (const char* v = std::getenv("BRICKRAY_VALIDATION")) validation = std::atoi(v) != 0;
+    mInstance = createInstance(validation);
+    try {
+        uint32_t n = 0;
+        check(vkEnumeratePhysicalDevices(mInstance, &n, nullptr), "vkEnumeratePhysicalDevices");
+        if (n == 0) throw Error("Vulkan: no physical device (install mesa-vulkan-drivers for lavapipe)");
+        std::vector<VkPhysicalDevice> devs(n);
+        vkEnumeratePhysicalDevices(mInstance, &n, devs.data());
+        int index = desc.deviceIndex;
+        if (const char* d = std::getenv("BRICKRAY_DEVICE")) index = std::atoi(d);
+        if (index >= int(n)) throw Error(fmt::format("Vulkan: device index {} of {}", index, n));
+        if (index < 0) {
+            int best = -1, bestRank = -1;
+            for (uint32_t i = 0; i < n; ++i) {
+                VkPhysicalDeviceProperties p;
+                vkGetPhysicalDeviceProperties(devs[i], &p);
+                int rank = p.deviceType == VK_PHYSICAL_DEVICE_TYPE_DISCRETE_GPU     ? 3
+                           : p.deviceType == VK_PHYSICAL_DEVICE_TYPE_INTEGRATED_GPU ? 2
+                           : p.deviceType == VK_PHYSICAL_DEVICE_TYPE_CPU            ? 1
+                                                                                    : 0;
+                if (rank > bestRank) best = int(i), bestRank = rank;
+            }
+            index = best;
+        }
+        mPhysical = devs[size_t(index)];
+        vkGetPhysicalDeviceProperties(mPhysical, &mProps);
+        vkGetPhysicalDeviceMemoryProperties(mPhysical, &mMemProps);
+        uint32_t qn = 0;
+        vkGetPhysicalDeviceQueueFamilyProperties(mPhysical, &qn, nullptr);
+        std::vector<VkQueueFamilyProperties> qf(qn);
+        vkGetPhysicalDeviceQueueFamilyProperties(mPhysical, &qn, qf.data());
+        bool found = false;
+        for (uint32_t i = 0; i < qn && !found; ++i)
+            if (qf[i].queueFlags & VK_QUEUE_COMPUTE_BIT) mQueueFamily = i, found = true;
+        if (!found) throw Error(fmt::format("Vulkan: '{}' has no compute queue", mProps.deviceName));
+        float prio = 1.0f;
+        VkDeviceQueueCreateInfo qci{VK_STRUCTURE_TYPE_DEVICE_QUEUE_CREATE_INFO};
+        qci.queueFamilyIndex = mQueueFamily;
+        qci.queueCount = 1;
+        qci.pQueuePriorities = &prio;
+        VkDeviceCreateInfo dci{VK_STRUCTURE_TYPE_DEVICE_CREATE_INFO};
+        dci.queueCreateInfoCount = 1;
+        dci.pQueueCreateInfos = &qci;
+        check(vkCreateDevice(mPhysical, &dci, nullptr, &mDevice), "vkCreateDevice");
+        vkGetDeviceQueue(mDevice, mQueueFamily, 0, &mQueue);
+    } catch (...) {
+        vkDestroyInstance(mInstance, nullptr);
+        throw;
+    }
+}
+
+Context::~Context() {
+    if (mDevice) {
+        vkDeviceWaitIdle(mDevice);  // teardown only
+        vkDestroyDevice(mDevice, nullptr);
+    }
+    if (mInstance) vkDestroyInstance(mInstance, nullptr);
+}
+
+uint32_t Context::findMemoryType(uint32_t typeBits, VkMemoryPropertyFlags required,
+                                 VkMemoryPropertyFlags preferred) const {
+    int fallback = -1;
+    for (uint32_t i = 0; i < mMemProps.memoryTypeCount; ++i) {
+        if (!(typeBits & (1u << i))) continue;
+        VkMemoryPropertyFlags f = mMemProps.memoryTypes[i].propertyFlags;
+        if ((f & required) != required) continue;
+        if ((f & preferred) == preferred) return i;
+        if (fallback < 0) fallback = int(i);
+    }
+    if (fallback < 0)
+        throw VulkanError("find memory type", VK_ERROR_OUT_OF_DEVICE_MEMORY);
+    return uint32_t(fallback);
+}
+
+}  // namespace brickray::vk

@@ -1,0 +1,50 @@
+#pragma once
+/// The Vulkan instance, the chosen physical device, one compute queue and the logical device.
+/// Headless (no surface). The only owner of VkInstance/VkDevice; everything else in render/vk
+/// borrows it. Move-only.
+#include <vulkan/vulkan.h>
+
+#include <memory>
+#include <string>
+
+namespace brickray::vk {
+
+struct ContextDesc {
+    bool validation = false;  ///< enable VK_LAYER_KHRONOS_validation when installed
+    int deviceIndex = -1;     ///< -1: first discrete, then integrated, then any (BRICKRAY_DEVICE)
+};
+
+class Context {
+public:
+    /// Creates instance and device; throws VulkanError naming the step, or Error when there is
+    /// no Vulkan device at all (see noDeviceReason()).
+    explicit Context(const ContextDesc& desc = {});
+    ~Context();
+    Context(const Context&) = delete;
+    Context& operator=(const Context&) = delete;
+
+    VkInstance instance() const { return mInstance; }
+    VkPhysicalDevice physicalDevice() const { return mPhysical; }
+    VkDevice device() const { return mDevice; }
+    VkQueue queue() const { return mQueue; }
+    uint32_t queueFamily() const { return mQueueFamily; }
+    const VkPhysicalDeviceProperties& properties() const { return mProps; }
+    const VkPhysicalDeviceMemoryProperties& memoryProperties() const { return mMemProps; }
+    std::string deviceName() const { return mProps.deviceName; }
+    /// Memory type index with all of `required` (and preferably `preferred`) flags.
+    uint32_t findMemoryType(uint32_t typeBits, VkMemoryPropertyFlags required,
+                            VkMemoryPropertyFlags preferred = 0) const;
+    /// True when a Vulkan device exists (cheap probe used by tests to skip).
+    static bool available(std::string* reason = nullptr);
+
+private:
+    VkInstance mInstance = VK_NULL_HANDLE;
+    VkPhysicalDevice mPhysical = VK_NULL_HANDLE;
+    VkDevice mDevice = VK_NULL_HANDLE;
+    VkQueue mQueue = VK_NULL_HANDLE;
+    uint32_t mQueueFamily = 0;
+    VkPhysicalDeviceProperties mProps{};
+    VkPhysicalDeviceMemoryProperties mMemProps{};
+};
+
+}  // namespace brickray::vk

@@ -1,0 +1,56 @@
+#pragma once
+/// A compute pipeline with its descriptor set layout, one descriptor set and push constants.
+#include <vulkan/vulkan.h>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "render/vk/buffer.h"
+#include "render/vk/image.h"
+
+namespace brickray::vk {
+
+enum class BindingType { StorageBuffer, SampledImage };
+
+struct SpecConstant {
+    uint32_t id;
+    uint32_t value;  ///< bit pattern (use std::bit_cast for floats)
+};
+
+struct ComputePipelineDesc {
+    std::string name;
+    const uint32_t* spirv = nullptr;
+    size_t spirvBytes = 0;
+    std::vector<BindingType> bindings;  ///< binding i of set 0
+    uint32_t pushConstantBytes = 0;
+    std::vector<SpecConstant> specialization;
+};
+
+class ComputePipeline {
+public:
+    ComputePipeline(const Context& ctx, const ComputePipelineDesc& desc);
+    ~ComputePipeline();
+    ComputePipeline(const ComputePipeline&) = delete;
+    ComputePipeline& operator=(const ComputePipeline&) = delete;
+
+    void bindBuffer(uint32_t binding, const Buffer& buffer);
+    void bindImage(uint32_t binding, const Image3D& image);
+    VkPipeline handle() const { return mPipeline; }
+    VkPipelineLayout layout() const { return mLayout; }
+    VkDescriptorSet set() const { return mSet; }
+    const std::string& name() const { return mName; }
+
+private:
+    VkDevice mDevice;
+    std::string mName;
+    VkShaderModule mModule = VK_NULL_HANDLE;
+    VkDescriptorSetLayout mSetLayout = VK_NULL_HANDLE;
+    VkPipelineLayout mLayout = VK_NULL_HANDLE;
+    VkPipeline mPipeline = VK_NULL_HANDLE;
+    VkDescriptorPool mPool = VK_NULL_HANDLE;
+    VkDescriptorSet mSet = VK_NULL_HANDLE;
+    std::vector<BindingType> mBindings;
+};
+
+}  // namespace brickray::vk

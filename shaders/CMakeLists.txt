@@ -1,0 +1,12 @@
+brickray_add_shader(page_traverse page_traverse.comp kPageTraverseSpv)
+
+get_property(_spirv GLOBAL PROPERTY BRICKRAY_SPIRV)
+add_custom_target(brickray_shaders ALL DEPENDS ${_spirv})
+
+if(BRICKRAY_BUILD_TESTS)
+  get_property(_files GLOBAL PROPERTY BRICKRAY_SPIRV_FILES)
+  foreach(_f ${_files})
+    get_filename_component(_n ${_f} NAME_WE)
+    add_test(NAME spirv_val_${_n} COMMAND ${SPIRV_VAL} --target-env vulkan1.2 ${_f})
+  endforeach()
+endif()
