@@ -25,8 +25,8 @@ gpu::vec4 v4(const Vec3d& a, double w) { return {float(a[0]), float(a[1]), float
 
 Mat4 inverseAffine(const Mat4& m) {
     // Inverse of [A t; 0 1] = [A^-1, -A^-1 t].
-    double a = m(0, 0), b = m(0, 1), c = m(0, 2), d = m(1, 0), e = m(1, 1), f = m(1, 2), g = m(2, 0),
-           h = m(2, 1), i = m(2, 2);
+    double a = m(0, 0), b = m(0, 1), c = m(0, 2), d = m(1, 0), e = m(1, 1), f = m(1, 2),
+           g = m(2, 0), h = m(2, 1), i = m(2, 2);
     double det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g);
     if (std::abs(det) < 1e-300) throw Error("volume affine is singular");
     Mat4 r;
@@ -46,10 +46,13 @@ Mat4 inverseAffine(const Mat4& m) {
 
 VkFormat atlasFormat(DType t) {
     switch (t) {
-        case DType::UInt8: return VK_FORMAT_R8_UNORM;
+        case DType::UInt8:
+            return VK_FORMAT_R8_UNORM;
         case DType::UInt16:
-        case DType::Int16: return VK_FORMAT_R16_UNORM;  // int16 is offset by 32768 on upload
-        case DType::Float32: return VK_FORMAT_R32_SFLOAT;
+        case DType::Int16:
+            return VK_FORMAT_R16_UNORM;  // int16 is offset by 32768 on upload
+        case DType::Float32:
+            return VK_FORMAT_R32_SFLOAT;
     }
     return VK_FORMAT_UNDEFINED;
 }
@@ -74,16 +77,18 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
                            (opts.requestCapacity + BRICKRAY_REQUEST_HEADER_UINTS) * 4ull + staging +
                            sizeof(gpu::FrameParams);
     if (opts.gpuBudgetBytes < fixed + mBrickBytes)
-        throw UsageError(fmt::format("--gpu-budget {} is too small: the node pool, request buffer "
-                                     "and staging need {} plus at least one brick of {}",
-                                     formatBytes(double(opts.gpuBudgetBytes)),
-                                     formatBytes(double(fixed)), formatBytes(double(mBrickBytes))));
+        throw UsageError(
+            fmt::format("--gpu-budget {} is too small: the node pool, request buffer "
+                        "and staging need {} plus at least one brick of {}",
+                        formatBytes(double(opts.gpuBudgetBytes)), formatBytes(double(fixed)),
+                        formatBytes(double(mBrickBytes))));
     uint64_t slots = (opts.gpuBudgetBytes - fixed) / (mBrickBytes + 4);  // + its usage stamp
     const uint32_t E = uint32_t(m.brickEdge + 2);
     const uint64_t perAxis = std::max<uint32_t>(1, ctx.properties().limits.maxImageDimension3D / E);
     mSlotsX = uint32_t(std::min<uint64_t>(perAxis, slots));
     mSlotsY = uint32_t(std::min<uint64_t>(perAxis, std::max<uint64_t>(1, slots / mSlotsX)));
-    mSlotsZ = uint32_t(std::min<uint64_t>(perAxis, std::max<uint64_t>(1, slots / (uint64_t(mSlotsX) * mSlotsY))));
+    mSlotsZ = uint32_t(
+        std::min<uint64_t>(perAxis, std::max<uint64_t>(1, slots / (uint64_t(mSlotsX) * mSlotsY))));
     mSlotCount = uint64_t(mSlotsX) * mSlotsY * mSlotsZ;
     mSlotNode.assign(mSlotCount, -1);
     mSlotPinned.assign(mSlotCount, false);
@@ -91,27 +96,35 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
 
     using vk::BufferDesc;
     using vk::MemoryUse;
-    const VkBufferUsageFlags storage = VK_BUFFER_USAGE_STORAGE_BUFFER_BIT |
-                                       VK_BUFFER_USAGE_TRANSFER_DST_BIT;
+    const VkBufferUsageFlags storage =
+        VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_DST_BIT;
     mAtlas = vk::Image3D(ctx, {mSlotsX * E, mSlotsY * E, mSlotsZ * E, atlasFormat(m.dtype),
                                VK_IMAGE_USAGE_SAMPLED_BIT | VK_IMAGE_USAGE_TRANSFER_DST_BIT,
                                VK_FILTER_LINEAR, "brick atlas"});
-    mParams = vk::Buffer(ctx, BufferDesc{sizeof(gpu::FrameParams), storage, MemoryUse::Upload, "frame params"});
-    mNodeBuf = vk::Buffer(ctx, BufferDesc{n * sizeof(gpu::GpuNode), storage, MemoryUse::Upload, "node pool"});
-    mRequests = vk::Buffer(ctx, BufferDesc{(opts.requestCapacity + BRICKRAY_REQUEST_HEADER_UINTS) * 4ull,
-                                           storage, MemoryUse::Readback, "requests"});
+    mParams = vk::Buffer(
+        ctx, BufferDesc{sizeof(gpu::FrameParams), storage, MemoryUse::Upload, "frame params"});
+    mNodeBuf = vk::Buffer(
+        ctx, BufferDesc{n * sizeof(gpu::GpuNode), storage, MemoryUse::Upload, "node pool"});
+    mRequests =
+        vk::Buffer(ctx, BufferDesc{(opts.requestCapacity + BRICKRAY_REQUEST_HEADER_UINTS) * 4ull,
+                                   storage, MemoryUse::Readback, "requests"});
     mNodeStamps = vk::Buffer(ctx, BufferDesc{n * 4, storage, MemoryUse::DeviceOnly, "node stamps"});
-    mSlotStamps = vk::Buffer(ctx, BufferDesc{mSlotCount * 4, storage, MemoryUse::Readback, "slot stamps"});
-    mStaging = vk::Buffer(ctx, BufferDesc{staging, VK_BUFFER_USAGE_TRANSFER_SRC_BIT, MemoryUse::Upload, "staging"});
+    mSlotStamps =
+        vk::Buffer(ctx, BufferDesc{mSlotCount * 4, storage, MemoryUse::Readback, "slot stamps"});
+    mStaging = vk::Buffer(
+        ctx, BufferDesc{staging, VK_BUFFER_USAGE_TRANSFER_SRC_BIT, MemoryUse::Upload, "staging"});
     std::memset(mSlotStamps.mapped(), 0, mSlotCount * 4);
     mPipeline = std::make_unique<vk::ComputePipeline>(
-        ctx, vk::ComputePipelineDesc{"page_traverse", kPageTraverseSpv, sizeof(kPageTraverseSpv),
-                                     {vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
-                                      vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
-                                      vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
-                                      vk::BindingType::SampledImage},
-                                     0,
-                                     {}});
+        ctx,
+        vk::ComputePipelineDesc{"page_traverse",
+                                kPageTraverseSpv,
+                                sizeof(kPageTraverseSpv),
+                                {vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
+                                 vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
+                                 vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
+                                 vk::BindingType::SampledImage},
+                                0,
+                                {}});
     mPipeline->bindBuffer(0, mParams);
     mPipeline->bindBuffer(1, mNodeBuf);
     mPipeline->bindBuffer(2, mRequests);
@@ -129,9 +142,9 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
     mCmd->imageToShaderRead(mAtlas, true);
     mAtlasInitialised = true;
     mCmd->submitAndWait();
-    const uint64_t coarseBytes = uint64_t(double(std::min<uint64_t>(
-                                             opts.hostBudgetBytes, mSlotCount * mBrickBytes)) *
-                                         opts.coarseFraction);
+    const uint64_t coarseBytes =
+        uint64_t(double(std::min<uint64_t>(opts.hostBudgetBytes, mSlotCount * mBrickBytes)) *
+                 opts.coarseFraction);
     mPin = pinCoarseLevels(mCache, store, coarseBytes, opts.coarseLevels);
     std::vector<HostCache::Handle> batch = mPin.handles;
     while (!batch.empty()) {
@@ -152,10 +165,11 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
             ++mStats.pinnedSlots;
         }
     }
-    logDebug("GPU pager: {} nodes, {} slots ({}x{}x{}) of {}, coarse top to level {} pinned ({} "
-             "slots)",
-             mNodes.size(), mSlotCount, mSlotsX, mSlotsY, mSlotsZ, formatBytes(double(mBrickBytes)),
-             mPin.finestCompleteLevel, mStats.pinnedSlots);
+    logDebug(
+        "GPU pager: {} nodes, {} slots ({}x{}x{}) of {}, coarse top to level {} pinned ({} "
+        "slots)",
+        mNodes.size(), mSlotCount, mSlotsX, mSlotsY, mSlotsZ, formatBytes(double(mBrickBytes)),
+        mPin.finestCompleteLevel, mStats.pinnedSlots);
 }
 
 GpuPager::~GpuPager() = default;
@@ -190,8 +204,9 @@ void GpuPager::buildNodes() {
                 g.constantValue = float(r.minValue);
             }
             if (child) {
-                auto lo = std::lower_bound(child->begin(), child->end(), r.morton * 8,
-                                           [](const BrickRecord& c, uint64_t v) { return c.morton < v; });
+                auto lo =
+                    std::lower_bound(child->begin(), child->end(), r.morton * 8,
+                                     [](const BrickRecord& c, uint64_t v) { return c.morton < v; });
                 g.firstChild = uint32_t(base[size_t(l - 1)] + uint64_t(lo - child->begin()));
                 for (auto it = lo; it != child->end() && it->morton < r.morton * 8 + 8; ++it)
                     g.childMask |= 1u << (it->morton - r.morton * 8);
@@ -237,9 +252,10 @@ uint32_t GpuPager::allocateSlot() {
 void GpuPager::upload(std::vector<HostCache::Handle>& ready, vk::Commands& cmd, FrameStats& fs) {
     if (ready.empty()) return;
     // Coarse first, then nearer: the order the loader used.
-    std::sort(ready.begin(), ready.end(), [](const HostCache::Handle& a, const HostCache::Handle& b) {
-        return a->key.level > b->key.level;
-    });
+    std::sort(ready.begin(), ready.end(),
+              [](const HostCache::Handle& a, const HostCache::Handle& b) {
+                  return a->key.level > b->key.level;
+              });
     const StoreMeta& m = mStore.meta();
     const uint32_t E = uint32_t(m.brickEdge + 2);
     char* staging = mStaging.as<char>();
@@ -275,7 +291,8 @@ void GpuPager::upload(std::vector<HostCache::Handle>& ready, vk::Commands& cmd, 
             cmd.imageToTransferDst(mAtlas);
             transitioned = true;
         }
-        uint32_t sx = slot % mSlotsX, sy = (slot / mSlotsX) % mSlotsY, sz = slot / (mSlotsX * mSlotsY);
+        uint32_t sx = slot % mSlotsX, sy = (slot / mSlotsX) % mSlotsY,
+                 sz = slot / (mSlotsX * mSlotsY);
         cmd.copyBufferToImage(mStaging, uint64_t(used) * mBrickBytes, mAtlas, int32_t(sx * E),
                               int32_t(sy * E), int32_t(sz * E), E, E, E);
         node.slot = slot;
@@ -346,8 +363,9 @@ FrameStats GpuPager::frame(const PagingView& view, std::vector<float>* mip,
     (void)mLoader.takeFailed();
     const uint32_t pixels = view.width * view.height;
     if (pixels != mOutputPixels) {
-        mOutput = vk::Buffer(mCtx, vk::BufferDesc{uint64_t(pixels) * 8, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
-                                                  vk::MemoryUse::Readback, "traversal output"});
+        mOutput = vk::Buffer(
+            mCtx, vk::BufferDesc{uint64_t(pixels) * 8, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
+                                 vk::MemoryUse::Readback, "traversal output"});
         mPipeline->bindBuffer(5, mOutput);
         mOutputPixels = pixels;
     }
@@ -401,7 +419,8 @@ FrameStats GpuPager::frame(const PagingView& view, std::vector<float>* mip,
     }
     fs.loaderIdle = mLoader.idle();
     mConverged = count == 0 && mPending.empty() && fs.loaderIdle;
-    fs.frameMs = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    fs.frameMs =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     return fs;
 }
 
@@ -438,8 +457,8 @@ PagerStats GpuPager::stats() const {
             ++s.residentSlots;
             ++s.levels[mNodes[size_t(mSlotNode[i])].level].resident;
         }
-    s.gpuBytes = mSlotCount * mBrickBytes + mNodeBuf.size() + mNodeStamps.size() + mRequests.size() +
-                 mSlotStamps.size() + mStaging.size() + mParams.size();
+    s.gpuBytes = mSlotCount * mBrickBytes + mNodeBuf.size() + mNodeStamps.size() +
+                 mRequests.size() + mSlotStamps.size() + mStaging.size() + mParams.size();
     return s;
 }
 

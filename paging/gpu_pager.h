@@ -25,11 +25,11 @@ namespace brickray {
 /// pixel centres.
 struct PagingView {
     Vec3d eye{0, 0, 0}, lookAt{0, 0, 1}, up{0, 1, 0};
-    double fovYDeg = 40;          ///< perspective vertical field of view
-    double orthoHalfHeight = 0;   ///< > 0: orthographic with this half image height (mm)
+    double fovYDeg = 40;         ///< perspective vertical field of view
+    double orthoHalfHeight = 0;  ///< > 0: orthographic with this half image height (mm)
     uint32_t width = 128, height = 128;
-    double lodBias = 1.0;         ///< multiplies the footprint (> 1: coarser)
-    double stepVoxels = 0.5;      ///< sample spacing in level-0 voxels
+    double lodBias = 1.0;     ///< multiplies the footprint (> 1: coarser)
+    double stepVoxels = 0.5;  ///< sample spacing in level-0 voxels
 };
 
 struct PagerOptions {
@@ -40,7 +40,7 @@ struct PagerOptions {
     double coarseFraction = 0.25;  ///< at most this share of each budget is pinned coarse top
     int coarseLevels = 2;          ///< levels pinned from the root down (the fallback)
     uint32_t requestCapacity = 1 << 16;
-    uint32_t loaderDelayUs = 0;    ///< artificial per-brick read delay (tests, demos)
+    uint32_t loaderDelayUs = 0;  ///< artificial per-brick read delay (tests, demos)
 };
 
 struct LevelCounters {
@@ -69,7 +69,7 @@ struct PagerStats {
 };
 
 class GpuPager {
-public:
+  public:
     GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opts);
     ~GpuPager();
 
@@ -90,7 +90,7 @@ public:
     /// The frame parameters the shader sees for a view (exposed for CPU references).
     gpu::FrameParams frameParams(const PagingView& view) const;
 
-private:
+  private:
     void buildNodes();
     uint32_t allocateSlot();
     void upload(std::vector<HostCache::Handle>& ready, vk::Commands& cmd, FrameStats& fs);

@@ -25,7 +25,7 @@ std::string makeStore(const std::string& name, const std::string& spec, int B) {
 }
 
 class GpuPaging : public testing::Test {
-protected:
+  protected:
     void SetUp() override {
         std::string why;
         if (!vk::Context::available(&why)) GTEST_SKIP() << "no Vulkan device: " << why;
@@ -45,7 +45,8 @@ void cpuLodSets(const Store& store, const gpu::FrameParams& p, std::set<BrickKey
     auto toVoxel = [&](const Vec3d& w) {
         const gpu::vec4* r[3] = {&p.worldToVoxel0, &p.worldToVoxel1, &p.worldToVoxel2};
         Vec3d v;
-        for (int a = 0; a < 3; ++a) v[a] = r[a]->x * w[0] + r[a]->y * w[1] + r[a]->z * w[2] + r[a]->w;
+        for (int a = 0; a < 3; ++a)
+            v[a] = r[a]->x * w[0] + r[a]->y * w[1] + r[a]->z * w[2] + r[a]->w;
         return v;
     };
     auto wanted = [&](const Vec3d& u, int level, std::set<BrickKey>* out) -> bool {
@@ -53,7 +54,8 @@ void cpuLodSets(const Store& store, const gpu::FrameParams& p, std::set<BrickKey
         uint64_t morton = 0;
         for (int l = L - 1; l > level; --l) {
             Vec3i bc;
-            for (int a = 0; a < 3; ++a) bc[a] = int64_t(std::floor(u[a] / (std::ldexp(1.0, l - 1) * B)));
+            for (int a = 0; a < 3; ++a)
+                bc[a] = int64_t(std::floor(u[a] / (std::ldexp(1.0, l - 1) * B)));
             uint64_t child = mortonEncode(uint64_t(bc[0]), uint64_t(bc[1]), uint64_t(bc[2]));
             if (!store.find(l - 1, bc)) return false;
             morton = child;
@@ -72,7 +74,8 @@ void cpuLodSets(const Store& store, const gpu::FrameParams& p, std::set<BrickKey
                 const float f[3] = {p.forwardWorld.x, p.forwardWorld.y, p.forwardWorld.z};
                 const float r[3] = {p.rightWorld.x, p.rightWorld.y, p.rightWorld.z};
                 const float u[3] = {p.upWorld.x, p.upWorld.y, p.upWorld.z};
-                if (persp) dir[a] = f[a] + cx * r[a] - cy * u[a];
+                if (persp)
+                    dir[a] = f[a] + cx * r[a] - cy * u[a];
                 else {
                     origin[a] += cx * r[a] - cy * u[a];
                     dir[a] = f[a];
@@ -80,7 +83,8 @@ void cpuLodSets(const Store& store, const gpu::FrameParams& p, std::set<BrickKey
             }
             double dl = std::sqrt(dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]);
             for (auto& x : dir) x /= dl;
-            Vec3d o = toVoxel(origin), o1 = toVoxel({origin[0] + dir[0], origin[1] + dir[1], origin[2] + dir[2]});
+            Vec3d o = toVoxel(origin),
+                  o1 = toVoxel({origin[0] + dir[0], origin[1] + dir[1], origin[2] + dir[2]});
             Vec3d d;
             for (int a = 0; a < 3; ++a) {
                 o[a] += 0.5;
@@ -106,15 +110,17 @@ void cpuLodSets(const Store& store, const gpu::FrameParams& p, std::set<BrickKey
                         for (double du : {-0.01, 0.01}) {
                             Vec3d u{o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]};
                             if (axis >= 0) u[axis] += du;
-                            int want = int(std::clamp(std::floor(std::log2(std::max(fp * fs / p.lod.y, 1e-30))),
-                                                      0.0, double(L - 1)));
+                            int want = int(std::clamp(
+                                std::floor(std::log2(std::max(fp * fs / p.lod.y, 1e-30))), 0.0,
+                                double(L - 1)));
                             std::set<BrickKey> one;
                             wanted(u, want, &one);
                             variants.insert(one.begin(), one.end());
                             nVariants += one.empty() ? 0 : 1;
                             possible.insert(one.begin(), one.end());
                         }
-                if (!edge && variants.size() == 1 && nVariants == 24) certain.insert(*variants.begin());
+                if (!edge && variants.size() == 1 && nVariants == 24)
+                    certain.insert(*variants.begin());
             }
         }
 }
@@ -144,11 +150,13 @@ std::vector<double> cpuMip(const Store& store, const gpu::FrameParams& p) {
     auto trilinear = [&](int l, const Vec3d& u) {
         double s = std::ldexp(1.0, l);
         Vec3d q{u[0] / s - 0.5, u[1] / s - 0.5, u[2] / s - 0.5};
-        int64_t x0 = int64_t(std::floor(q[0])), y0 = int64_t(std::floor(q[1])), z0 = int64_t(std::floor(q[2]));
+        int64_t x0 = int64_t(std::floor(q[0])), y0 = int64_t(std::floor(q[1])),
+                z0 = int64_t(std::floor(q[2]));
         double fx = q[0] - x0, fy = q[1] - y0, fz = q[2] - z0, v = 0;
         for (int c = 0; c < 8; ++c) {
             int a = c & 1, b = (c >> 1) & 1, e = c >> 2;
-            v += (a ? fx : 1 - fx) * (b ? fy : 1 - fy) * (e ? fz : 1 - fz) * at(l, x0 + a, y0 + b, z0 + e);
+            v += (a ? fx : 1 - fx) * (b ? fy : 1 - fy) * (e ? fz : 1 - fz) *
+                 at(l, x0 + a, y0 + b, z0 + e);
         }
         return v;
     };
@@ -158,7 +166,8 @@ std::vector<double> cpuMip(const Store& store, const gpu::FrameParams& p) {
     auto toVoxel = [&](const Vec3d& w) {
         const gpu::vec4* r[3] = {&p.worldToVoxel0, &p.worldToVoxel1, &p.worldToVoxel2};
         Vec3d v;
-        for (int a = 0; a < 3; ++a) v[a] = r[a]->x * w[0] + r[a]->y * w[1] + r[a]->z * w[2] + r[a]->w;
+        for (int a = 0; a < 3; ++a)
+            v[a] = r[a]->x * w[0] + r[a]->y * w[1] + r[a]->z * w[2] + r[a]->w;
         return v;
     };
     for (uint32_t py = 0; py < p.height; ++py)
@@ -170,7 +179,8 @@ std::vector<double> cpuMip(const Store& store, const gpu::FrameParams& p) {
             double dl = std::sqrt(dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]);
             for (auto& x : dir) x /= dl;
             Vec3d origin{p.eyeWorld.x, p.eyeWorld.y, p.eyeWorld.z};
-            Vec3d o = toVoxel(origin), o1 = toVoxel({origin[0] + dir[0], origin[1] + dir[1], origin[2] + dir[2]});
+            Vec3d o = toVoxel(origin),
+                  o1 = toVoxel({origin[0] + dir[0], origin[1] + dir[1], origin[2] + dir[2]});
             Vec3d d;
             for (int a = 0; a < 3; ++a) {
                 o[a] += 0.5;
@@ -234,14 +244,15 @@ TEST_F(GpuPaging, ConvergedRequestsMatchTheCpuLodRule) {
         std::vector<BrickKey> resident = pager.residentKeys();
         std::set<BrickKey> residentSet(resident.begin(), resident.end());
         for (const BrickKey& k : certain) {
-            EXPECT_TRUE(residentSet.count(k)) << "bias " << bias << ": wanted brick (level " << k.level
-                                              << ", morton " << k.morton << ") not resident";
+            EXPECT_TRUE(residentSet.count(k))
+                << "bias " << bias << ": wanted brick (level " << k.level << ", morton " << k.morton
+                << ") not resident";
         }
         size_t outside = 0;
         for (const BrickKey& k : requested) outside += !possible.count(k);
-        std::printf("bias %.0f: %zu certain, %zu possible, %zu requested, %zu resident, %d frames\n",
-                    bias, certain.size(), possible.size(), requested.size(), resident.size(),
-                    frames);
+        std::printf(
+            "bias %.0f: %zu certain, %zu possible, %zu requested, %zu resident, %d frames\n", bias,
+            certain.size(), possible.size(), requested.size(), resident.size(), frames);
         if (const char* dump = std::getenv("BRICKRAY_DUMP")) {
             std::vector<float> mip, lv;
             pager.frame(v, &mip, &lv);
@@ -253,6 +264,15 @@ TEST_F(GpuPaging, ConvergedRequestsMatchTheCpuLodRule) {
         }
         if (bias == 1.0) {
             EXPECT_EQ(outside, 0u) << "requested bricks the LOD rule never selects";
+            // Fresh pager, first view: what is resident beyond the pinned coarse top is exactly
+            // what the shader asked for.
+            std::set<BrickKey> extra;
+            for (const BrickKey& k : residentSet)
+                if (k.level + 2 < uint32_t(store->meta().levelCount())) extra.insert(k);
+            std::set<BrickKey> requestedFine;
+            for (const BrickKey& k : requested)
+                if (k.level + 2 < uint32_t(store->meta().levelCount())) requestedFine.insert(k);
+            EXPECT_EQ(extra, requestedFine);
         }
         PagerStats s = pager.stats();
         EXPECT_LE(s.gpuBytes, o.gpuBudgetBytes);

@@ -12,6 +12,7 @@ Run addInfo(CLI::App& app);
 Run addVerify(CLI::App& app);
 Run addExtract(CLI::App& app);
 Run addGenerate(CLI::App& app);
+Run addBench(CLI::App& app);
 
 /// Parses "a,b,c" (or "axbxc") into three numbers; throws UsageError naming the flag.
 std::array<double, 3> parseTriple(const std::string& text, const char* flag);

@@ -6,7 +6,8 @@
 
 namespace brickray::vk {
 
-Buffer::Buffer(const Context& ctx, const BufferDesc& desc) : mDevice(ctx.device()), mSize(desc.size) {
+Buffer::Buffer(const Context& ctx, const BufferDesc& desc)
+    : mDevice(ctx.device()), mSize(desc.size) {
     VkBufferCreateInfo bi{VK_STRUCTURE_TYPE_BUFFER_CREATE_INFO};
     bi.size = std::max<uint64_t>(desc.size, 4);
     bi.usage = desc.usage;
@@ -18,14 +19,17 @@ Buffer::Buffer(const Context& ctx, const BufferDesc& desc) : mDevice(ctx.device(
         vkGetBufferMemoryRequirements(mDevice, mBuffer, &req);
         VkMemoryPropertyFlags required = 0, preferred = 0;
         switch (desc.memory) {
-            case MemoryUse::DeviceOnly: preferred = VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT; break;
+            case MemoryUse::DeviceOnly:
+                preferred = VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT;
+                break;
             case MemoryUse::Upload:
                 required = VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT;
                 preferred = VK_MEMORY_PROPERTY_HOST_COHERENT_BIT;
                 break;
             case MemoryUse::Readback:
                 required = VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT;
-                preferred = VK_MEMORY_PROPERTY_HOST_CACHED_BIT | VK_MEMORY_PROPERTY_HOST_COHERENT_BIT;
+                preferred =
+                    VK_MEMORY_PROPERTY_HOST_CACHED_BIT | VK_MEMORY_PROPERTY_HOST_COHERENT_BIT;
                 break;
         }
         uint32_t type = ctx.findMemoryType(req.memoryTypeBits, required, preferred);
@@ -70,13 +74,15 @@ void Buffer::destroy() {
 
 void Buffer::flush() const {
     if (mCoherent || !mMapped) return;
-    VkMappedMemoryRange r{VK_STRUCTURE_TYPE_MAPPED_MEMORY_RANGE, nullptr, mMemory, 0, VK_WHOLE_SIZE};
+    VkMappedMemoryRange r{VK_STRUCTURE_TYPE_MAPPED_MEMORY_RANGE, nullptr, mMemory, 0,
+                          VK_WHOLE_SIZE};
     vkFlushMappedMemoryRanges(mDevice, 1, &r);
 }
 
 void Buffer::invalidate() const {
     if (mCoherent || !mMapped) return;
-    VkMappedMemoryRange r{VK_STRUCTURE_TYPE_MAPPED_MEMORY_RANGE, nullptr, mMemory, 0, VK_WHOLE_SIZE};
+    VkMappedMemoryRange r{VK_STRUCTURE_TYPE_MAPPED_MEMORY_RANGE, nullptr, mMemory, 0,
+                          VK_WHOLE_SIZE};
     vkInvalidateMappedMemoryRanges(mDevice, 1, &r);
 }
 

@@ -23,7 +23,7 @@ struct BufferDesc {
 };
 
 class Buffer {
-public:
+  public:
     Buffer() = default;
     Buffer(const Context& ctx, const BufferDesc& desc);
     ~Buffer();
@@ -45,7 +45,7 @@ public:
     void flush() const;
     void invalidate() const;
 
-private:
+  private:
     void destroy();
     VkDevice mDevice = VK_NULL_HANDLE;
     VkBuffer mBuffer = VK_NULL_HANDLE;

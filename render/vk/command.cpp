@@ -4,7 +4,8 @@
 
 namespace brickray::vk {
 
-Commands::Commands(const Context& ctx, uint32_t maxTimestamps) : mCtx(ctx), mMaxStamps(maxTimestamps) {
+Commands::Commands(const Context& ctx, uint32_t maxTimestamps)
+    : mCtx(ctx), mMaxStamps(maxTimestamps) {
     VkDevice dev = ctx.device();
     try {
         VkCommandPoolCreateInfo pi{VK_STRUCTURE_TYPE_COMMAND_POOL_CREATE_INFO};
@@ -59,7 +60,8 @@ void Commands::dispatch(const ComputePipeline& p, uint32_t x, uint32_t y, uint32
                         const void* push, uint32_t pushBytes) {
     vkCmdBindPipeline(mCmd, VK_PIPELINE_BIND_POINT_COMPUTE, p.handle());
     VkDescriptorSet set = p.set();
-    vkCmdBindDescriptorSets(mCmd, VK_PIPELINE_BIND_POINT_COMPUTE, p.layout(), 0, 1, &set, 0, nullptr);
+    vkCmdBindDescriptorSets(mCmd, VK_PIPELINE_BIND_POINT_COMPUTE, p.layout(), 0, 1, &set, 0,
+                            nullptr);
     if (push && pushBytes)
         vkCmdPushConstants(mCmd, p.layout(), VK_SHADER_STAGE_COMPUTE_BIT, 0, pushBytes, push);
     vkCmdDispatch(mCmd, x, y, z);
@@ -98,8 +100,8 @@ static void transition(VkCommandBuffer cmd, VkImage image, VkImageLayout from, V
     b.srcQueueFamilyIndex = b.dstQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED;
     b.image = image;
     b.subresourceRange = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 1, 0, 1};
-    vkCmdPipelineBarrier(cmd, VK_PIPELINE_STAGE_ALL_COMMANDS_BIT, VK_PIPELINE_STAGE_ALL_COMMANDS_BIT,
-                         0, 0, nullptr, 0, nullptr, 1, &b);
+    vkCmdPipelineBarrier(cmd, VK_PIPELINE_STAGE_ALL_COMMANDS_BIT,
+                         VK_PIPELINE_STAGE_ALL_COMMANDS_BIT, 0, 0, nullptr, 0, nullptr, 1, &b);
 }
 
 void Commands::imageToShaderRead(const Image3D& image, bool fromUndefined) {
@@ -116,7 +118,8 @@ void Commands::imageToTransferDst(const Image3D& image) {
 void Commands::barrier() {
     VkMemoryBarrier b{VK_STRUCTURE_TYPE_MEMORY_BARRIER};
     b.srcAccessMask = VK_ACCESS_MEMORY_WRITE_BIT | VK_ACCESS_MEMORY_READ_BIT;
-    b.dstAccessMask = VK_ACCESS_MEMORY_WRITE_BIT | VK_ACCESS_MEMORY_READ_BIT | VK_ACCESS_HOST_READ_BIT;
+    b.dstAccessMask =
+        VK_ACCESS_MEMORY_WRITE_BIT | VK_ACCESS_MEMORY_READ_BIT | VK_ACCESS_HOST_READ_BIT;
     vkCmdPipelineBarrier(mCmd, VK_PIPELINE_STAGE_ALL_COMMANDS_BIT,
                          VK_PIPELINE_STAGE_ALL_COMMANDS_BIT | VK_PIPELINE_STAGE_HOST_BIT, 0, 1, &b,
                          0, nullptr, 0, nullptr);
@@ -134,8 +137,8 @@ std::vector<std::pair<std::string, double>> Commands::submitAndWait() {
     std::vector<std::pair<std::string, double>> out;
     if (ts.size() > 1 &&
         vkGetQueryPoolResults(mCtx.device(), mQueries, 0, uint32_t(ts.size()), ts.size() * 8,
-                              ts.data(), 8, VK_QUERY_RESULT_64_BIT | VK_QUERY_RESULT_WAIT_BIT) ==
-            VK_SUCCESS) {
+                              ts.data(), 8,
+                              VK_QUERY_RESULT_64_BIT | VK_QUERY_RESULT_WAIT_BIT) == VK_SUCCESS) {
         double period = mCtx.properties().limits.timestampPeriod * 1e-6;
         for (size_t i = 1; i < ts.size(); ++i)
             out.emplace_back(mStampNames[i], double(ts[i] - ts[i - 1]) * period);

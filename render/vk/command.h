@@ -14,7 +14,7 @@
 namespace brickray::vk {
 
 class Commands {
-public:
+  public:
     explicit Commands(const Context& ctx, uint32_t maxTimestamps = 64);
     ~Commands();
     Commands(const Commands&) = delete;
@@ -36,7 +36,7 @@ public:
     /// Ends, submits and waits for completion; returns per-name GPU milliseconds.
     std::vector<std::pair<std::string, double>> submitAndWait();
 
-private:
+  private:
     void stamp(const std::string& name);
     const Context& mCtx;
     VkCommandPool mPool = VK_NULL_HANDLE;

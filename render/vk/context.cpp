@@ -10,19 +10,32 @@ namespace brickray::vk {
 
 const char* resultName(VkResult r) {
     switch (r) {
-        case VK_SUCCESS: return "VK_SUCCESS";
-        case VK_NOT_READY: return "VK_NOT_READY";
-        case VK_TIMEOUT: return "VK_TIMEOUT";
-        case VK_ERROR_OUT_OF_HOST_MEMORY: return "VK_ERROR_OUT_OF_HOST_MEMORY";
-        case VK_ERROR_OUT_OF_DEVICE_MEMORY: return "VK_ERROR_OUT_OF_DEVICE_MEMORY";
-        case VK_ERROR_INITIALIZATION_FAILED: return "VK_ERROR_INITIALIZATION_FAILED";
-        case VK_ERROR_DEVICE_LOST: return "VK_ERROR_DEVICE_LOST";
-        case VK_ERROR_LAYER_NOT_PRESENT: return "VK_ERROR_LAYER_NOT_PRESENT";
-        case VK_ERROR_EXTENSION_NOT_PRESENT: return "VK_ERROR_EXTENSION_NOT_PRESENT";
-        case VK_ERROR_FEATURE_NOT_PRESENT: return "VK_ERROR_FEATURE_NOT_PRESENT";
-        case VK_ERROR_INCOMPATIBLE_DRIVER: return "VK_ERROR_INCOMPATIBLE_DRIVER";
-        case VK_ERROR_FORMAT_NOT_SUPPORTED: return "VK_ERROR_FORMAT_NOT_SUPPORTED";
-        default: return "VkResult";
+        case VK_SUCCESS:
+            return "VK_SUCCESS";
+        case VK_NOT_READY:
+            return "VK_NOT_READY";
+        case VK_TIMEOUT:
+            return "VK_TIMEOUT";
+        case VK_ERROR_OUT_OF_HOST_MEMORY:
+            return "VK_ERROR_OUT_OF_HOST_MEMORY";
+        case VK_ERROR_OUT_OF_DEVICE_MEMORY:
+            return "VK_ERROR_OUT_OF_DEVICE_MEMORY";
+        case VK_ERROR_INITIALIZATION_FAILED:
+            return "VK_ERROR_INITIALIZATION_FAILED";
+        case VK_ERROR_DEVICE_LOST:
+            return "VK_ERROR_DEVICE_LOST";
+        case VK_ERROR_LAYER_NOT_PRESENT:
+            return "VK_ERROR_LAYER_NOT_PRESENT";
+        case VK_ERROR_EXTENSION_NOT_PRESENT:
+            return "VK_ERROR_EXTENSION_NOT_PRESENT";
+        case VK_ERROR_FEATURE_NOT_PRESENT:
+            return "VK_ERROR_FEATURE_NOT_PRESENT";
+        case VK_ERROR_INCOMPATIBLE_DRIVER:
+            return "VK_ERROR_INCOMPATIBLE_DRIVER";
+        case VK_ERROR_FORMAT_NOT_SUPPORTED:
+            return "VK_ERROR_FORMAT_NOT_SUPPORTED";
+        default:
+            return "VkResult";
     }
 }
 
@@ -76,7 +89,8 @@ Context::Context(const ContextDesc& desc) {
     try {
         uint32_t n = 0;
         check(vkEnumeratePhysicalDevices(mInstance, &n, nullptr), "vkEnumeratePhysicalDevices");
-        if (n == 0) throw Error("Vulkan: no physical device (install mesa-vulkan-drivers for lavapipe)");
+        if (n == 0)
+            throw Error("Vulkan: no physical device (install mesa-vulkan-drivers for lavapipe)");
         std::vector<VkPhysicalDevice> devs(n);
         vkEnumeratePhysicalDevices(mInstance, &n, devs.data());
         int index = desc.deviceIndex;
@@ -105,7 +119,8 @@ Context::Context(const ContextDesc& desc) {
         bool found = false;
         for (uint32_t i = 0; i < qn && !found; ++i)
             if (qf[i].queueFlags & VK_QUEUE_COMPUTE_BIT) mQueueFamily = i, found = true;
-        if (!found) throw Error(fmt::format("Vulkan: '{}' has no compute queue", mProps.deviceName));
+        if (!found)
+            throw Error(fmt::format("Vulkan: '{}' has no compute queue", mProps.deviceName));
         float prio = 1.0f;
         VkDeviceQueueCreateInfo qci{VK_STRUCTURE_TYPE_DEVICE_QUEUE_CREATE_INFO};
         qci.queueFamilyIndex = mQueueFamily;
@@ -140,8 +155,7 @@ uint32_t Context::findMemoryType(uint32_t typeBits, VkMemoryPropertyFlags requir
         if ((f & preferred) == preferred) return i;
         if (fallback < 0) fallback = int(i);
     }
-    if (fallback < 0)
-        throw VulkanError("find memory type", VK_ERROR_OUT_OF_DEVICE_MEMORY);
+    if (fallback < 0) throw VulkanError("find memory type", VK_ERROR_OUT_OF_DEVICE_MEMORY);
     return uint32_t(fallback);
 }
 

@@ -15,7 +15,7 @@ struct ContextDesc {
 };
 
 class Context {
-public:
+  public:
     /// Creates instance and device; throws VulkanError naming the step, or Error when there is
     /// no Vulkan device at all (see noDeviceReason()).
     explicit Context(const ContextDesc& desc = {});
@@ -37,7 +37,7 @@ public:
     /// True when a Vulkan device exists (cheap probe used by tests to skip).
     static bool available(std::string* reason = nullptr);
 
-private:
+  private:
     VkInstance mInstance = VK_NULL_HANDLE;
     VkPhysicalDevice mPhysical = VK_NULL_HANDLE;
     VkDevice mDevice = VK_NULL_HANDLE;

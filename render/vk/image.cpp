@@ -10,7 +10,8 @@ Image3D::Image3D(const Context& ctx, const Image3DDesc& desc) : mDevice(ctx.devi
     VkFormatProperties fp;
     vkGetPhysicalDeviceFormatProperties(ctx.physicalDevice(), desc.format, &fp);
     if (!(fp.optimalTilingFeatures & VK_FORMAT_FEATURE_SAMPLED_IMAGE_BIT))
-        throw VulkanError("3D image format check for '" + desc.name + "'", VK_ERROR_FORMAT_NOT_SUPPORTED);
+        throw VulkanError("3D image format check for '" + desc.name + "'",
+                          VK_ERROR_FORMAT_NOT_SUPPORTED);
     if (desc.filter == VK_FILTER_LINEAR &&
         !(fp.optimalTilingFeatures & VK_FORMAT_FEATURE_SAMPLED_IMAGE_FILTER_LINEAR_BIT))
         throw VulkanError("linear filtering of '" + desc.name + "'", VK_ERROR_FORMAT_NOT_SUPPORTED);
@@ -31,7 +32,8 @@ Image3D::Image3D(const Context& ctx, const Image3DDesc& desc) : mDevice(ctx.devi
         vkGetImageMemoryRequirements(mDevice, mImage, &req);
         VkMemoryAllocateInfo ai{VK_STRUCTURE_TYPE_MEMORY_ALLOCATE_INFO};
         ai.allocationSize = req.size;
-        ai.memoryTypeIndex = ctx.findMemoryType(req.memoryTypeBits, 0, VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT);
+        ai.memoryTypeIndex =
+            ctx.findMemoryType(req.memoryTypeBits, 0, VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT);
         step = "vkAllocateMemory for '" + desc.name + "'";
         check(vkAllocateMemory(mDevice, &ai, nullptr, &mMemory), step.c_str());
         check(vkBindImageMemory(mDevice, mImage, mMemory, 0), "vkBindImageMemory");

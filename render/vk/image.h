@@ -17,7 +17,7 @@ struct Image3DDesc {
 };
 
 class Image3D {
-public:
+  public:
     Image3D() = default;
     Image3D(const Context& ctx, const Image3DDesc& desc);
     ~Image3D();
@@ -31,7 +31,7 @@ public:
     VkSampler sampler() const { return mSampler; }
     const Image3DDesc& desc() const { return mDesc; }
 
-private:
+  private:
     void destroy();
     VkDevice mDevice = VK_NULL_HANDLE;
     VkImage mImage = VK_NULL_HANDLE;

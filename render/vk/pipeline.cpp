@@ -102,7 +102,8 @@ void ComputePipeline::bindBuffer(uint32_t binding, const Buffer& buffer) {
 }
 
 void ComputePipeline::bindImage(uint32_t binding, const Image3D& image) {
-    VkDescriptorImageInfo ii{image.sampler(), image.view(), VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL};
+    VkDescriptorImageInfo ii{image.sampler(), image.view(),
+                             VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL};
     VkWriteDescriptorSet w{VK_STRUCTURE_TYPE_WRITE_DESCRIPTOR_SET};
     w.dstSet = mSet;
     w.dstBinding = binding;

@@ -28,7 +28,7 @@ struct ComputePipelineDesc {
 };
 
 class ComputePipeline {
-public:
+  public:
     ComputePipeline(const Context& ctx, const ComputePipelineDesc& desc);
     ~ComputePipeline();
     ComputePipeline(const ComputePipeline&) = delete;
@@ -41,7 +41,7 @@ public:
     VkDescriptorSet set() const { return mSet; }
     const std::string& name() const { return mName; }
 
-private:
+  private:
     VkDevice mDevice;
     std::string mName;
     VkShaderModule mModule = VK_NULL_HANDLE;

@@ -9,11 +9,11 @@
 namespace brickray::vk {
 
 class VulkanError : public Error {
-public:
+  public:
     VulkanError(const std::string& step, VkResult r);
     VkResult result() const { return mResult; }
 
-private:
+  private:
     VkResult mResult;
 };
 

@@ -21,29 +21,29 @@ struct vec4 {
 /// (bit a + 2b + 4c for child (2i+a, 2j+b, 2k+c)); they are stored consecutively from
 /// firstChild in that bit order.
 struct GpuNode {
-    uint firstChild;     // index of the first present child (when childMask & 0xff != 0)
-    uint childMask;      // bits 0-7: children present; BRICKRAY_NODE_CONSTANT: no voxel data
-    uint slot;           // brick-pool slot, or BRICKRAY_NO_SLOT when not resident
-    uint level;          // 0 = finest
-    float subtreeMin;    // stored units, over this brick and its descendants
+    uint firstChild;   // index of the first present child (when childMask & 0xff != 0)
+    uint childMask;    // bits 0-7: children present; BRICKRAY_NODE_CONSTANT: no voxel data
+    uint slot;         // brick-pool slot, or BRICKRAY_NO_SLOT when not resident
+    uint level;        // 0 = finest
+    float subtreeMin;  // stored units, over this brick and its descendants
     float subtreeMax;
-    float constantValue; // value of a constant brick
-    uint morton;         // low 32 bits of the brick's Morton code (debugging)
+    float constantValue;  // value of a constant brick
+    uint morton;          // low 32 bits of the brick's Morton code (debugging)
 };
 
 /// Per-frame parameters (one storage buffer).
 struct FrameParams {
-    vec4 eyeWorld;        // xyz; w = 1 for perspective, 0 for orthographic
-    vec4 forwardWorld;    // xyz unit; w = pixel angle (radians) or ortho pixel size (mm)
-    vec4 rightWorld;      // xyz: world offset per pixel column at unit distance (or ortho mm)
-    vec4 upWorld;         // xyz: world offset per pixel row (row 0 at the top)
-    vec4 worldToVoxel0;   // rows of the 3x4 world -> level-0 voxel affine
+    vec4 eyeWorld;       // xyz; w = 1 for perspective, 0 for orthographic
+    vec4 forwardWorld;   // xyz unit; w = pixel angle (radians) or ortho pixel size (mm)
+    vec4 rightWorld;     // xyz: world offset per pixel column at unit distance (or ortho mm)
+    vec4 upWorld;        // xyz: world offset per pixel row (row 0 at the top)
+    vec4 worldToVoxel0;  // rows of the 3x4 world -> level-0 voxel affine
     vec4 worldToVoxel1;
     vec4 worldToVoxel2;
-    vec4 dims0;           // xyz level-0 dims; w = brick edge B
-    vec4 atlasSlots;      // xyz: slots per axis in the atlas; w = stored edge B + 2
-    vec4 lod;             // x: lod bias, y: finest voxel size (mm), z: step (level-0 voxels), w: levels
-    vec4 valueMap;        // stored = texel * x + y; z: background (stored units)
+    vec4 dims0;       // xyz level-0 dims; w = brick edge B
+    vec4 atlasSlots;  // xyz: slots per axis in the atlas; w = stored edge B + 2
+    vec4 lod;         // x: lod bias, y: finest voxel size (mm), z: step (level-0 voxels), w: levels
+    vec4 valueMap;    // stored = texel * x + y; z: background (stored units)
     uint width, height, frame, requestCapacity;
     uint nodeCount, maxSteps, pad0, pad1;
 };
