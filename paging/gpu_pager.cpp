@@ -155,7 +155,7 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
             part.push_back(batch.back());
             batch.pop_back();
         }
-        upload(part, *mCmd, fs);
+        upload(part, *mCmd, fs, false);
         mCmd->submitAndWait();
     }
     for (const auto& h : mPin.handles) {
@@ -188,6 +188,7 @@ void GpuPager::buildNodes() {
     mNodeKeys.resize(total);
     mNodeCentreWorld.resize(total);
     mNodeEverRequested.assign(total, false);
+    mNodeRequestedFrame.assign(total, 0);
     for (int l = L - 1; l >= 0; --l) {
         const auto& recs = mStore.records(l);
         const std::vector<BrickRecord>* child = l > 0 ? &mStore.records(l - 1) : nullptr;
@@ -249,7 +250,8 @@ uint32_t GpuPager::allocateSlot() {
     return best;
 }
 
-void GpuPager::upload(std::vector<HostCache::Handle>& ready, vk::Commands& cmd, FrameStats& fs) {
+void GpuPager::upload(std::vector<HostCache::Handle>& ready, vk::Commands& cmd, FrameStats& fs,
+                      bool onlyWanted) {
     if (ready.empty()) return;
     // Coarse first, then nearer: the order the loader used.
     std::sort(ready.begin(), ready.end(),
@@ -267,6 +269,10 @@ void GpuPager::upload(std::vector<HostCache::Handle>& ready, vk::Commands& cmd, 
         if (it == mNodeIndex.end()) continue;
         gpu::GpuNode& node = mNodes[it->second];
         if (node.slot != BRICKRAY_NO_SLOT) continue;
+        if (onlyWanted && mNodeRequestedFrame[it->second] + 1 != mFrame) {
+            ++fs.uploadsStale;
+            continue;
+        }
         if (used >= mOpts.uploadBricksPerFrame) {
             keep.push_back(h);
             ++fs.uploadsDeferred;
@@ -297,6 +303,8 @@ void GpuPager::upload(std::vector<HostCache::Handle>& ready, vk::Commands& cmd, 
                               int32_t(sy * E), int32_t(sz * E), E, E, E);
         node.slot = slot;
         mSlotNode[slot] = it->second;
+        // A fresh slot counts as used now, so this frame's other uploads cannot evict it.
+        mSlotStamps.as<uint32_t>()[slot] = uint32_t(mFrame);
         ++used;
         ++fs.uploads;
         fs.bytesUploaded += mBrickBytes;
@@ -305,6 +313,7 @@ void GpuPager::upload(std::vector<HostCache::Handle>& ready, vk::Commands& cmd, 
         ++mStats.levels[node.level].uploaded;
     }
     mStaging.flush();
+    mSlotStamps.flush();
     if (transitioned) cmd.imageToShaderRead(mAtlas, false);
     ready.swap(keep);
 }
@@ -371,7 +380,7 @@ FrameStats GpuPager::frame(const PagingView& view, std::vector<float>* mip,
     }
     mCmd->begin();
     const uint64_t evictionsBefore = mStats.evictions;
-    upload(mPending, *mCmd, fs);
+    upload(mPending, *mCmd, fs, true);
     fs.evictions = uint32_t(mStats.evictions - evictionsBefore);
     std::memcpy(mNodeBuf.mapped(), mNodes.data(), mNodes.size() * sizeof(gpu::GpuNode));
     mNodeBuf.flush();
@@ -397,7 +406,12 @@ FrameStats GpuPager::frame(const PagingView& view, std::vector<float>* mip,
         uint32_t node = req[BRICKRAY_REQUEST_HEADER_UINTS + i];
         if (node >= mNodes.size()) continue;
         const BrickKey& key = mNodeKeys[node];
-        loads.push_back({key, float(norm(sub(mNodeCentreWorld[node], view.eye)))});
+        mNodeRequestedFrame[node] = mFrame;
+        // Already in host memory (e.g. dropped earlier for want of a slot): upload from there.
+        if (auto h = mCache.tryGet(key))
+            mPending.push_back(std::move(h));
+        else
+            loads.push_back({key, float(norm(sub(mNodeCentreWorld[node], view.eye)))});
         ++mStats.levels[key.level].requested;
         if (!mNodeEverRequested[node]) {
             mNodeEverRequested[node] = true;
@@ -419,6 +433,15 @@ FrameStats GpuPager::frame(const PagingView& view, std::vector<float>* mip,
     }
     fs.loaderIdle = mLoader.idle();
     mConverged = count == 0 && mPending.empty() && fs.loaderIdle;
+    // Saturated: bricks are wanted but no slot is free or unused by this frame.
+    uint64_t evictable = mFreeSlots.size();
+    if (count > 0 && evictable == 0) {
+        mSlotStamps.invalidate();
+        const uint32_t* stamps = mSlotStamps.as<uint32_t>();
+        for (uint64_t s = 0; s < mSlotCount && evictable == 0; ++s)
+            if (!mSlotPinned[s] && mSlotNode[s] >= 0 && stamps[s] < mFrame) ++evictable;
+    }
+    fs.saturated = mSaturated = count > 0 && evictable == 0;
     fs.frameMs =
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     return fs;
@@ -430,8 +453,8 @@ int GpuPager::runUntilConverged(const PagingView& view, int maxFrames) {
         FrameStats fs = frame(view);
         if (mConverged) return f;
         // Saturated: the pool is full of bricks this view uses and nothing more can move in.
-        saturated = (fs.uploads == 0 && fs.uploadsNoSlot > 0) ? saturated + 1 : 0;
-        if (saturated >= 3) return f;
+        saturated = fs.saturated && fs.uploads == 0 ? saturated + 1 : 0;
+        if (saturated >= 2) return f;
         if (fs.requests > 0 && fs.uploads == 0 && mPending.empty()) mLoader.waitIdle();
     }
     return maxFrames;

@@ -52,9 +52,13 @@ struct FrameStats {
     uint32_t requests = 0;          ///< distinct nodes the shader asked for this frame
     uint32_t requestsOverflow = 0;  ///< requests beyond the buffer's capacity (dropped)
     uint32_t uploads = 0, evictions = 0, uploadsDeferred = 0, uploadsNoSlot = 0;
+    uint32_t uploadsStale = 0;  ///< finished loads no longer wanted (dropped, still cached)
     uint64_t bytesUploaded = 0;
     double gpuMs = 0, frameMs = 0;
     bool loaderIdle = false;
+    /// The pool holds only bricks this frame used and more are wanted: the view is drawn at
+    /// the finest detail the GPU budget allows (from ancestors where needed), and stays so.
+    bool saturated = false;
 };
 
 struct PagerStats {
@@ -81,6 +85,8 @@ class GpuPager {
     /// (returns the number of frames run; converged() tells which).
     int runUntilConverged(const PagingView& view, int maxFrames);
     bool converged() const { return mConverged; }
+    /// The last frame was saturated (see FrameStats::saturated).
+    bool saturated() const { return mSaturated; }
     PagerStats stats() const;
     /// Nodes the shader requested at least once (level, morton), for tests.
     const std::vector<BrickKey>& everRequested() const { return mEverRequested; }
@@ -93,7 +99,10 @@ class GpuPager {
   private:
     void buildNodes();
     uint32_t allocateSlot();
-    void upload(std::vector<HostCache::Handle>& ready, vk::Commands& cmd, FrameStats& fs);
+    /// Uploads ready bricks (coarse first) within the per-frame budget. With onlyWanted, bricks
+    /// the last frame did not ask for are dropped (their loads finished too late to matter).
+    void upload(std::vector<HostCache::Handle>& ready, vk::Commands& cmd, FrameStats& fs,
+                bool onlyWanted);
 
     vk::Context& mCtx;
     const Store& mStore;
@@ -124,10 +133,11 @@ class GpuPager {
 
     std::vector<HostCache::Handle> mPending;  ///< loaded, waiting for an upload slot
     uint64_t mFrame = 0;
-    bool mConverged = false;
+    bool mConverged = false, mSaturated = false;
     PagerStats mStats;
     std::vector<BrickKey> mEverRequested;
     std::vector<bool> mNodeEverRequested;
+    std::vector<uint64_t> mNodeRequestedFrame;  ///< last frame that asked for each node
 };
 
 }  // namespace brickray

@@ -348,7 +348,7 @@ TEST_F(GpuPaging, SmallBudgetsCompleteEveryFrameAndSettle) {
         PagerStats s = pager.stats();
         ASSERT_LE(s.gpuBytes, o.gpuBudgetBytes);
         ASSERT_LE(s.host.residentBytes, o.hostBudgetBytes);
-        if (fs.requests > 0 && fs.uploads == 0 && fs.uploadsNoSlot > 0) break;  // saturated
+        if (fs.saturated && fs.uploads == 0) break;
         if (pager.converged()) break;
     }
     EXPECT_LT(frames, 150) << "no livelock: the pool must fill or the view converge";
@@ -394,6 +394,46 @@ TEST_F(GpuPaging, Flythrough1024SparseWithSmallBudgetsSettlesWhenTheCameraStops)
     EXPECT_LE(s.gpuBytes, o.gpuBudgetBytes);
     EXPECT_LE(s.host.peakResidentBytes, o.hostBudgetBytes);
     RecordProperty("settle_frames", settle);
+    std::remove(path.c_str());
+}
+
+TEST_F(GpuPaging, DenseFlyInUnderATightBudgetSettlesWithoutThrashing) {
+    // A dense volume whose fly-in working set exceeds the pool: after the camera stops, uploads
+    // must stop (converged, or saturated at the budget), not cycle through the pool.
+    std::string path =
+        makeStore("dense.brk", "synthetic:marschner-lobb?dims=256x256x256&dtype=uint16", 16);
+    auto store = Store::open(path);
+    PagerOptions o;
+    const uint64_t bb = store->meta().brickBytes();
+    o.hostBudgetBytes = 400 * bb;
+    o.uploadBricksPerFrame = 16;
+    o.requestCapacity = 8192;
+    o.gpuBudgetBytes = 16 * bb + 4096 * 36 + 8192 * 4 + 64 * 1024 + 150 * bb;
+    GpuPager pager(*mCtx, *store, o);
+    PagingView v;
+    v.width = v.height = 40;
+    v.lookAt = {128, 128, 128};
+    v.up = {0, 0, 1};
+    for (int f = 0; f < 12; ++f) {
+        double k = 1.0 - (f + 1) / 12.0;
+        v.eye = {128, 128 - 40 - 500 * k, 128 + 150 * k};
+        pager.frame(v);
+    }
+    uint64_t uploadsBefore = pager.stats().uploads;
+    int settle = 0;
+    bool settled = false;
+    for (; settle < 120 && !settled; ++settle) {
+        FrameStats fs = pager.frame(v);
+        settled = pager.converged() || (fs.saturated && fs.uploads == 0);
+    }
+    uint64_t uploadsAfter = pager.stats().uploads - uploadsBefore;
+    EXPECT_TRUE(settled) << "after " << settle << " frames";
+    EXPECT_LE(uploadsAfter, 2 * pager.slotCount()) << "the pool churned after the camera stopped";
+    PagerStats s = pager.stats();
+    EXPECT_LE(s.gpuBytes, o.gpuBudgetBytes);
+    EXPECT_LE(s.host.peakResidentBytes, o.hostBudgetBytes);
+    std::printf("dense fly-in: %llu slots, settled after %d frames, %llu uploads after stop\n",
+                (unsigned long long)pager.slotCount(), settle, (unsigned long long)uploadsAfter);
     std::remove(path.c_str());
 }
 

@@ -64,16 +64,26 @@ void main() {
     float B = p.dims0.w;
     float E = p.atlasSlots.w;
     uint steps = 0u;
+    // The last descent, reused while the samples stay in the same brick of the same level.
+    int cachedWant = -1;
+    uvec3 cachedBrick = uvec3(0u);
+    uint useNode = BRICKRAY_NO_SLOT;
+    int useLevel = 0;
+    bool empty = false;
     for (float t = tn + 0.5 * stepWorld; t < tf && steps < p.maxSteps; t += stepWorld, ++steps) {
         vec3 u = o + t * d;
         float footprint = persp ? t * p.forwardWorld.w * p.lod.x : p.forwardWorld.w * p.lod.x;
         int want = int(clamp(floor(log2(max(footprint / p.lod.y, 1e-30))), 0.0, float(levels - 1)));
+        uvec3 wantBrick = uvec3(floor(u / (exp2(float(want)) * B)));
+        if (want != cachedWant || wantBrick != cachedBrick) {
+        cachedWant = want;
+        cachedBrick = wantBrick;
         // Descend from the root to `want`, remembering the deepest resident node.
         uint node = 0u;
         int level = levels - 1;
-        uint useNode = BRICKRAY_NO_SLOT;
-        int useLevel = level;
-        bool empty = false;
+        useNode = BRICKRAY_NO_SLOT;
+        useLevel = level;
+        empty = false;
         while (true) {
             GpuNode n = nodes[node];
             if (n.slot != BRICKRAY_NO_SLOT || (n.childMask & BRICKRAY_NODE_CONSTANT) != 0u) {
@@ -98,6 +108,7 @@ void main() {
             }
             node = n.firstChild + bitCount(mask & ((1u << bit) - 1u));
             --level;
+        }
         }
         // An absent child means background all the way down: nothing to sample. Otherwise
         // sample the deepest resident node on the path (the wanted one, or an ancestor).

@@ -18,12 +18,12 @@ j = json.loads(out)
 fly = j["flythrough"]
 s = fly["stats"]
 errors = []
-if not fly["converged"]:
-    errors.append("flythrough did not converge after the camera stopped")
+if not (fly["converged"] or fly["saturated"]):
+    errors.append("flythrough neither converged nor settled at the budget after the camera stopped")
 if fly["settle_frames_after_stop"] > 100:
     errors.append(f"settled only after {fly['settle_frames_after_stop']} frames")
 for phase in ("cold", "warm"):
-    if not j[phase]["converged"]:
+    if not (j[phase]["converged"] or j[phase]["saturated"]):
         errors.append(f"{phase} view did not converge")
 if s["host"]["peak_resident_bytes"] > host << 20:
     errors.append("host budget exceeded")

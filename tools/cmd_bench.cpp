@@ -78,16 +78,22 @@ Run addBench(CLI::App& app) {
     CLI::App* paging = app.add_subcommand("paging", "paging benchmark (JSON on stdout)");
     app.require_subcommand(1);
     paging->add_option("store", o->store, "brick store")->required();
-    paging->add_option("--host-budget", o->hostBudget, "host brick cache budget")->capture_default_str();
-    paging->add_option("--gpu-budget", o->gpuBudget, "GPU brick pool budget")->capture_default_str();
+    paging->add_option("--host-budget", o->hostBudget, "host brick cache budget")
+        ->capture_default_str();
+    paging->add_option("--gpu-budget", o->gpuBudget, "GPU brick pool budget")
+        ->capture_default_str();
     paging->add_option("--size", o->size, "image WxH")->capture_default_str();
-    paging->add_option("--frames", o->stillFrames, "frame limit for each convergence")->capture_default_str();
+    paging->add_option("--frames", o->stillFrames, "frame limit for each convergence")
+        ->capture_default_str();
     paging->add_option("--fly-frames", o->flyFrames, "frames of the orbit")->capture_default_str();
-    paging->add_option("--upload-per-frame", o->uploads, "bricks uploaded per frame")->capture_default_str();
+    paging->add_option("--upload-per-frame", o->uploads, "bricks uploaded per frame")
+        ->capture_default_str();
     paging->add_option("--lod-bias", o->lodBias, "footprint multiplier")->capture_default_str();
     paging->add_option("--loader-delay-us", o->delayUs, "artificial delay per brick read");
-    paging->add_option("--path", o->path, "camera path: orbit (around the volume) or fly (from "
-                                          "outside to the centre, ending inside)")
+    paging
+        ->add_option("--path", o->path,
+                     "camera path: orbit (around the volume) or fly (from "
+                     "outside to the centre, ending inside)")
         ->capture_default_str();
     return [o]() -> int {
         auto store = Store::open(o->store);
@@ -100,12 +106,14 @@ Run addBench(CLI::App& app) {
         po.loaderDelayUs = uint32_t(std::max(0, o->delayUs));
         vk::Context ctx;
         // A view of the whole volume from outside, along -y, slightly above.
-        Vec3d centre = m.affine.transformPoint({(m.dims[0] - 1) / 2.0, (m.dims[1] - 1) / 2.0,
-                                                (m.dims[2] - 1) / 2.0});
-        Vec3d corner = m.affine.transformPoint({double(m.dims[0]), double(m.dims[1]), double(m.dims[2])});
+        Vec3d centre = m.affine.transformPoint(
+            {(m.dims[0] - 1) / 2.0, (m.dims[1] - 1) / 2.0, (m.dims[2] - 1) / 2.0});
+        Vec3d corner =
+            m.affine.transformPoint({double(m.dims[0]), double(m.dims[1]), double(m.dims[2])});
         Vec3d c0 = m.affine.transformPoint({0, 0, 0});
-        double radius = 0.5 * std::sqrt(std::pow(corner[0] - c0[0], 2) + std::pow(corner[1] - c0[1], 2) +
-                                        std::pow(corner[2] - c0[2], 2));
+        double radius =
+            0.5 * std::sqrt(std::pow(corner[0] - c0[0], 2) + std::pow(corner[1] - c0[1], 2) +
+                            std::pow(corner[2] - c0[2], 2));
         double dist = radius / std::tan(o->fov * M_PI / 360) * 1.1;
         PagingView view;
         view.width = uint32_t(size[0]);
@@ -143,6 +151,7 @@ Run addBench(CLI::App& app) {
             out[phase] = {{"seconds_to_complete_frame", s},
                           {"frames", frames},
                           {"converged", pager.converged()},
+                          {"saturated", pager.saturated()},
                           {"bricks_uploaded", st.uploads},
                           {"bricks_per_second", double(st.uploads) / std::max(s, 1e-9)},
                           {"bytes_read", st.bytesRead},
@@ -161,7 +170,8 @@ Run addBench(CLI::App& app) {
             bool moving = f < o->flyFrames;
             if (moving && o->path == "fly") {
                 double k = 1.0 - double(f + 1) / std::max(1, o->flyFrames);  // 1 -> 0
-                view.eye = {centre[0], centre[1] - dist * k - 0.05 * radius, centre[2] + 0.3 * dist * k};
+                view.eye = {centre[0], centre[1] - dist * k - 0.05 * radius,
+                            centre[2] + 0.3 * dist * k};
             } else if (moving) {
                 double a = 2 * M_PI * f / std::max(1, o->flyFrames);
                 view.eye = {centre[0] + dist * std::sin(a), centre[1] - dist * std::cos(a),
@@ -169,10 +179,15 @@ Run addBench(CLI::App& app) {
             }
             FrameStats fs = pager.frame(view);
             maxFrameMs = std::max(maxFrameMs, fs.frameMs);
-            frames.push_back({{"frame", fs.frame}, {"moving", moving}, {"requests", fs.requests},
-                              {"uploads", fs.uploads}, {"evictions", fs.evictions},
-                              {"frame_ms", fs.frameMs}, {"gpu_ms", fs.gpuMs}});
-            if (!moving && pager.converged()) break;
+            frames.push_back({{"frame", fs.frame},
+                              {"moving", moving},
+                              {"requests", fs.requests},
+                              {"uploads", fs.uploads},
+                              {"evictions", fs.evictions},
+                              {"saturated", fs.saturated},
+                              {"frame_ms", fs.frameMs},
+                              {"gpu_ms", fs.gpuMs}});
+            if (!moving && (pager.converged() || (fs.saturated && fs.uploads == 0))) break;
         }
         int settle = 0;
         for (const auto& f : frames)
@@ -180,6 +195,7 @@ Run addBench(CLI::App& app) {
         out["flythrough"] = {{"frames", frames},
                              {"settle_frames_after_stop", settle},
                              {"converged", pager.converged()},
+                             {"saturated", pager.saturated()},
                              {"max_frame_ms", maxFrameMs},
                              {"stats", statsJson(pager.stats())}};
         out["peak_rss_bytes"] = peakRssBytes();
