@@ -34,6 +34,56 @@ class GpuPaging : public testing::Test {
     std::unique_ptr<vk::Context> mCtx;
 };
 
+/// The shader's ray for pixel (px, py) in double precision: origin o and direction d (per world
+/// mm) in level-0 corner coordinates (voxel + 0.5), and the parametric range inside the box.
+struct CpuRay {
+    Vec3d o, d;
+    double tn = 0, tf = 0;
+    bool hit() const { return tf > tn; }
+};
+
+CpuRay cpuRay(const gpu::FrameParams& p, uint32_t px, uint32_t py) {
+    const bool persp = p.eyeWorld.w > 0.5f;
+    double cx = px + 0.5 - 0.5 * p.width, cy = py + 0.5 - 0.5 * p.height;
+    const float f[3] = {p.forwardWorld.x, p.forwardWorld.y, p.forwardWorld.z};
+    const float r[3] = {p.rightWorld.x, p.rightWorld.y, p.rightWorld.z};
+    const float u[3] = {p.upWorld.x, p.upWorld.y, p.upWorld.z};
+    Vec3d origin{p.eyeWorld.x, p.eyeWorld.y, p.eyeWorld.z}, dir;
+    for (int a = 0; a < 3; ++a) {
+        if (persp) {
+            dir[a] = f[a] + cx * r[a] - cy * u[a];
+        } else {
+            origin[a] += cx * r[a] - cy * u[a];
+            dir[a] = f[a];
+        }
+    }
+    double dl = std::sqrt(dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]);
+    for (auto& x : dir) x /= dl;
+    auto toVoxel = [&](const Vec3d& w) {
+        const gpu::vec4* m[3] = {&p.worldToVoxel0, &p.worldToVoxel1, &p.worldToVoxel2};
+        Vec3d v;
+        for (int a = 0; a < 3; ++a)
+            v[a] = m[a]->x * w[0] + m[a]->y * w[1] + m[a]->z * w[2] + m[a]->w;
+        return v;
+    };
+    CpuRay ray;
+    Vec3d o1 = toVoxel({origin[0] + dir[0], origin[1] + dir[1], origin[2] + dir[2]});
+    ray.o = toVoxel(origin);
+    for (int a = 0; a < 3; ++a) {
+        ray.o[a] += 0.5;
+        ray.d[a] = o1[a] + 0.5 - ray.o[a];
+    }
+    const double dims[3] = {p.dims0.x, p.dims0.y, p.dims0.z};
+    ray.tn = 0;
+    ray.tf = 1e300;
+    for (int a = 0; a < 3; ++a) {
+        double t0 = (0 - ray.o[a]) / ray.d[a], t1 = (dims[a] - ray.o[a]) / ray.d[a];
+        ray.tn = std::max(ray.tn, std::min(t0, t1));
+        ray.tf = std::min(ray.tf, std::max(t0, t1));
+    }
+    return ray;
+}
+
 /// The LOD rule on the CPU in double precision, for the same rays and samples as the shader:
 /// the bricks it must want ("certain": every perturbation of the sample position by 0.01 voxel
 /// and of the footprint by 0.1% agrees) and the bricks it may want (any perturbation).
@@ -41,14 +91,6 @@ void cpuLodSets(const Store& store, const gpu::FrameParams& p, std::set<BrickKey
                 std::set<BrickKey>& possible) {
     const int L = store.meta().levelCount();
     const double B = store.meta().brickEdge;
-    const Vec3d dims{p.dims0.x, p.dims0.y, p.dims0.z};
-    auto toVoxel = [&](const Vec3d& w) {
-        const gpu::vec4* r[3] = {&p.worldToVoxel0, &p.worldToVoxel1, &p.worldToVoxel2};
-        Vec3d v;
-        for (int a = 0; a < 3; ++a)
-            v[a] = r[a]->x * w[0] + r[a]->y * w[1] + r[a]->z * w[2] + r[a]->w;
-        return v;
-    };
     auto wanted = [&](const Vec3d& u, int level, std::set<BrickKey>* out) -> bool {
         // Descend to `level`; false if an absent child shows the sample is background.
         uint64_t morton = 0;
@@ -68,35 +110,11 @@ void cpuLodSets(const Store& store, const gpu::FrameParams& p, std::set<BrickKey
     const bool persp = p.eyeWorld.w > 0.5f;
     for (uint32_t py = 0; py < p.height; ++py)
         for (uint32_t px = 0; px < p.width; ++px) {
-            double cx = px + 0.5 - 0.5 * p.width, cy = py + 0.5 - 0.5 * p.height;
-            Vec3d origin{p.eyeWorld.x, p.eyeWorld.y, p.eyeWorld.z}, dir;
-            for (int a = 0; a < 3; ++a) {
-                const float f[3] = {p.forwardWorld.x, p.forwardWorld.y, p.forwardWorld.z};
-                const float r[3] = {p.rightWorld.x, p.rightWorld.y, p.rightWorld.z};
-                const float u[3] = {p.upWorld.x, p.upWorld.y, p.upWorld.z};
-                if (persp)
-                    dir[a] = f[a] + cx * r[a] - cy * u[a];
-                else {
-                    origin[a] += cx * r[a] - cy * u[a];
-                    dir[a] = f[a];
-                }
-            }
-            double dl = std::sqrt(dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]);
-            for (auto& x : dir) x /= dl;
-            Vec3d o = toVoxel(origin),
-                  o1 = toVoxel({origin[0] + dir[0], origin[1] + dir[1], origin[2] + dir[2]});
-            Vec3d d;
-            for (int a = 0; a < 3; ++a) {
-                o[a] += 0.5;
-                d[a] = o1[a] + 0.5 - o[a];
-            }
-            double tn = 0, tf = 1e300;
-            for (int a = 0; a < 3; ++a) {
-                double t0 = (0 - o[a]) / d[a], t1 = (dims[a] - o[a]) / d[a];
-                tn = std::max(tn, std::min(t0, t1));
-                tf = std::min(tf, std::max(t0, t1));
-            }
-            if (!(tf > tn)) continue;
+            CpuRay ray = cpuRay(p, px, py);
+            if (!ray.hit()) continue;
+            const Vec3d& o = ray.o;
+            const Vec3d& d = ray.d;
+            const double tn = ray.tn, tf = ray.tf;
             double step = p.lod.z / std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
             int count = int(std::ceil((tf - tn - 0.5 * step) / step));
             for (int i = 0; i < count; ++i) {
@@ -162,36 +180,12 @@ std::vector<double> cpuMip(const Store& store, const gpu::FrameParams& p) {
     };
     const double B = store.meta().brickEdge;
     std::vector<double> out(size_t(p.width) * p.height, std::nan(""));
-    const Vec3d dims{p.dims0.x, p.dims0.y, p.dims0.z};
-    auto toVoxel = [&](const Vec3d& w) {
-        const gpu::vec4* r[3] = {&p.worldToVoxel0, &p.worldToVoxel1, &p.worldToVoxel2};
-        Vec3d v;
-        for (int a = 0; a < 3; ++a)
-            v[a] = r[a]->x * w[0] + r[a]->y * w[1] + r[a]->z * w[2] + r[a]->w;
-        return v;
-    };
     for (uint32_t py = 0; py < p.height; ++py)
         for (uint32_t px = 0; px < p.width; ++px) {
-            double cx = px + 0.5 - 0.5 * p.width, cy = py + 0.5 - 0.5 * p.height;
-            Vec3d dir{p.forwardWorld.x + cx * p.rightWorld.x - cy * p.upWorld.x,
-                      p.forwardWorld.y + cx * p.rightWorld.y - cy * p.upWorld.y,
-                      p.forwardWorld.z + cx * p.rightWorld.z - cy * p.upWorld.z};
-            double dl = std::sqrt(dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]);
-            for (auto& x : dir) x /= dl;
-            Vec3d origin{p.eyeWorld.x, p.eyeWorld.y, p.eyeWorld.z};
-            Vec3d o = toVoxel(origin),
-                  o1 = toVoxel({origin[0] + dir[0], origin[1] + dir[1], origin[2] + dir[2]});
-            Vec3d d;
-            for (int a = 0; a < 3; ++a) {
-                o[a] += 0.5;
-                d[a] = o1[a] + 0.5 - o[a];
-            }
-            double tn = 0, tf = 1e300;
-            for (int a = 0; a < 3; ++a) {
-                double t0 = (0 - o[a]) / d[a], t1 = (dims[a] - o[a]) / d[a];
-                tn = std::max(tn, std::min(t0, t1));
-                tf = std::min(tf, std::max(t0, t1));
-            }
+            CpuRay ray = cpuRay(p, px, py);
+            const Vec3d& o = ray.o;
+            const Vec3d& d = ray.d;
+            const double tn = ray.tn, tf = ray.tf;
             double best = store.meta().background;
             size_t pix = size_t(py) * p.width + px;
             if (!(tf > tn)) {
