@@ -23,6 +23,7 @@ add_test(NAME store_fixture_blobs1024
 set_tests_properties(store_fixture_blobs1024 PROPERTIES FIXTURES_SETUP blobs_store)
 add_test(NAME paging_bench_blobs1024
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_paging_bench.py $<TARGET_FILE:brickray>
-          ${CMAKE_CURRENT_BINARY_DIR}/fixture_blobs1024.brk 64 32 200)
+          ${CMAKE_CURRENT_BINARY_DIR}/fixture_blobs1024.brk 64 32
+          $<IF:$<BOOL:${BRICKRAY_SANITIZE}>,-1,200>)
 set_tests_properties(paging_bench_blobs1024 PROPERTIES FIXTURES_REQUIRED blobs_store LABELS gpu
   TIMEOUT 600 ENVIRONMENT XDG_RUNTIME_DIR=/tmp)

@@ -5,6 +5,7 @@ stops, the host and GPU budgets are never exceeded, and the process's peak RSS s
 host budget + GPU budget (on lavapipe GPU memory is host memory) + a fixed overhead.
 
 Usage: check_paging_bench.py BRICKRAY STORE HOST_MIB GPU_MIB OVERHEAD_MIB
+(OVERHEAD_MIB < 0 skips the RSS check: sanitizer builds inflate RSS.)
 """
 import json
 import subprocess
@@ -30,7 +31,7 @@ if s["host"]["peak_resident_bytes"] > host << 20:
 if s["gpu_bytes"] > gpu << 20:
     errors.append("GPU budget exceeded")
 rss = j["peak_rss_bytes"] >> 20
-if rss > host + gpu + overhead:
+if overhead >= 0 and rss > host + gpu + overhead:
     errors.append(f"peak RSS {rss} MiB > {host} + {gpu} + {overhead} MiB")
 levels = [l["resident"] for l in s["per_level"]]
 if levels[0] == 0:
