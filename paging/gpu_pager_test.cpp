@@ -153,10 +153,12 @@ std::vector<double> cpuMip(const Store& store, const gpu::FrameParams& p) {
     for (int l = 0; l < L; ++l) {
         ldims[size_t(l)] = store.meta().levels[size_t(l)].dims;
         Box3 all{{0, 0, 0}, ldims[size_t(l)]};
-        std::vector<uint16_t> raw(all.count());
-        EXPECT_EQ(store.meta().dtype, DType::UInt16);
-        store.readRegion(l, all, raw.data());
-        levels[size_t(l)].assign(raw.begin(), raw.end());
+        dispatchDType(store.meta().dtype, [&](auto tag) {
+            using T = decltype(tag);
+            std::vector<T> raw(all.count());
+            store.readRegion(l, all, raw.data());
+            levels[size_t(l)].assign(raw.begin(), raw.end());
+        });
     }
     auto at = [&](int l, int64_t x, int64_t y, int64_t z) {
         const Vec3i& d = ldims[size_t(l)];
@@ -212,10 +214,14 @@ std::vector<double> cpuMip(const Store& store, const gpu::FrameParams& p) {
     return out;
 }
 
-TEST_F(GpuPaging, ConvergedRequestsMatchTheCpuLodRule) {
-    std::string path =
-        makeStore("lod.brk", "synthetic:marschner-lobb?dims=96x80x72&dtype=uint16", 16);
+class GpuPagingTypes : public GpuPaging, public testing::WithParamInterface<const char*> {};
+
+TEST_P(GpuPagingTypes, ConvergedRequestsMatchTheCpuLodRule) {
+    const std::string dtype = GetParam();
+    std::string path = makeStore("lod-" + dtype + ".brk",
+                                 "synthetic:marschner-lobb?dims=96x80x72&dtype=" + dtype, 16);
     auto store = Store::open(path);
+    const double full = dtype == "uint8" ? 255 : dtype == "float32" ? 1.0 : 4095;
     PagerOptions o;
     o.hostBudgetBytes = 256 << 20;
     o.gpuBudgetBytes = 128 << 20;
@@ -250,9 +256,10 @@ TEST_F(GpuPaging, ConvergedRequestsMatchTheCpuLodRule) {
         if (const char* dump = std::getenv("BRICKRAY_DUMP")) {
             std::vector<float> mip, lv;
             pager.frame(v, &mip, &lv);
-            FILE* f = std::fopen(fmt::format("{}/mip_bias{}.pgm", dump, int(bias)).c_str(), "wb");
+            FILE* f = std::fopen(
+                fmt::format("{}/mip_{}_bias{}.pgm", dump, dtype, int(bias)).c_str(), "wb");
             std::fprintf(f, "P5 %u %u 255\n", v.width, v.height);
-            float mx = *std::max_element(mip.begin(), mip.end());
+            float mx = std::max(*std::max_element(mip.begin(), mip.end()), 1e-30f);
             for (float x : mip) std::fputc(int(std::clamp(x / mx * 255.f, 0.f, 255.f)), f);
             std::fclose(f);
         }
@@ -283,16 +290,18 @@ TEST_F(GpuPaging, ConvergedRequestsMatchTheCpuLodRule) {
             ++compared;
             double e = std::abs(double(mip[i]) - ref[i]);
             worst = std::max(worst, e);
-            bad += e > 0.005 * 4095;
+            bad += e > 0.005 * full;
         }
-        std::printf("bias %.0f: MIP compared on %zu of %zu pixels, max error %.2f (of 4095)\n",
-                    bias, compared, ref.size(), worst);
+        std::printf("%s bias %.0f: MIP compared on %zu of %zu pixels, max error %.4g (of %g)\n",
+                    dtype.c_str(), bias, compared, ref.size(), worst, full);
         EXPECT_GT(compared, ref.size() / 4);
         EXPECT_EQ(bad, 0u) << "max error " << worst;
     }
-    // Coarser bias: the requests move to coarser levels.
     std::remove(path.c_str());
 }
+
+INSTANTIATE_TEST_SUITE_P(AllTypes, GpuPagingTypes,
+                         testing::Values("uint8", "uint16", "int16", "float32"));
 
 TEST_F(GpuPaging, LodBiasAndDistanceShiftRequestsToCoarserLevels) {
     std::string path = makeStore("bias.brk", "synthetic:marschner-lobb?dims=128x128x128", 16);

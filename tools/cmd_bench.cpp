@@ -96,6 +96,8 @@ Run addBench(CLI::App& app) {
                      "outside to the centre, ending inside)")
         ->capture_default_str();
     return [o]() -> int {
+        if (o->path != "orbit" && o->path != "fly")
+            throw UsageError(fmt::format("--path '{}': expected orbit or fly", o->path));
         auto store = Store::open(o->store);
         const StoreMeta& m = store->meta();
         auto size = parseTriple(o->size + "x1", "--size");
