@@ -61,7 +61,10 @@ std::unique_ptr<VolumeSource> openRaw(const std::string& path, const SourceOptio
 std::unique_ptr<VolumeSource> openSource(const std::string& path, const SourceOptions& opts) {
     if (path.rfind("synthetic:", 0) == 0) return openSynthetic(path, opts);
     std::error_code ec;
-    if (std::filesystem::is_directory(path, ec)) return openTiff(path, opts);
+    if (std::filesystem::is_directory(path, ec)) {
+        if (isZarr(path)) return openZarr(path, opts);
+        return openTiff(path, opts);
+    }
     std::string l = lower(path);
     if (opts.rawDims[0] != 0) return openRaw(path, opts);
     if (endsWith(l, ".nii") || endsWith(l, ".nii.gz") || endsWith(l, ".hdr") ||

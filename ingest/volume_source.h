@@ -45,8 +45,10 @@ struct SourceOptions {
     std::string rawDType;    ///< required for raw
     Vec3d spacing{0, 0, 0};  ///< mm; 0 = from the file or 1
     bool bigEndian = false;
-    uint64_t rawOffset = 0;  ///< bytes to skip at the start of a raw file
-    std::string vdbGrid;     ///< grid name for .vdb ("" = first float grid)
+    uint64_t rawOffset = 0;    ///< bytes to skip at the start of a raw file
+    std::string vdbGrid;       ///< grid name for .vdb ("" = first float grid)
+    int64_t channelIndex = 0;  ///< OME-Zarr: channel to ingest
+    int64_t timeIndex = 0;     ///< OME-Zarr: time point to ingest
     uint64_t memoryBudgetBytes = uint64_t(2) << 30;
     std::string tempDir = ".";  ///< for spilling decompressed streams
 };

@@ -42,6 +42,7 @@ Run addIngest(CLI::App& app) {
         std::string input, output, budget, downsample = "mean", compress = "lz4", dims, dtype,
                                            spacing, endian = "little", vdbGrid;
         int brick = 32, threads = 0;
+        int64_t channel = 0, time = 0;
         uint64_t offset = 0;
         bool force = false, json = false, quiet = false;
     };
@@ -106,6 +107,8 @@ Run addIngest(CLI::App& app) {
         so.bigEndian = o->endian == "big";
         so.rawOffset = o->offset;
         so.vdbGrid = o->vdbGrid;
+        so.channelIndex = o->channel;
+        so.timeIndex = o->time;
         BuildOptions bo;
         bo.brickEdge = o->brick;
         bo.memoryBudgetBytes = so.memoryBudgetBytes;
