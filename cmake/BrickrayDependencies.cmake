@@ -47,6 +47,17 @@ add_library(Teem::teem SHARED IMPORTED)
 set_target_properties(Teem::teem PROPERTIES IMPORTED_LOCATION ${TEEM_LIBRARY}
   INTERFACE_INCLUDE_DIRECTORIES ${TEEM_INCLUDE_DIR})
 
+# GDCM (DICOM): its config package drags in VTK settings; link the libraries directly.
+find_path(GDCM_INCLUDE_DIR gdcmImageReader.h PATH_SUFFIXES gdcm-3.0 REQUIRED)
+add_library(GDCM::gdcm INTERFACE IMPORTED)
+set(_gdcm_libs "")
+foreach(_l gdcmMSFF gdcmIOD gdcmDSED gdcmDICT gdcmCommon)
+  find_library(_lib_${_l} ${_l} REQUIRED)
+  list(APPEND _gdcm_libs ${_lib_${_l}})
+endforeach()
+set_target_properties(GDCM::gdcm PROPERTIES INTERFACE_INCLUDE_DIRECTORIES ${GDCM_INCLUDE_DIR}
+  INTERFACE_LINK_LIBRARIES "${_gdcm_libs}")
+
 if(BRICKRAY_BUILD_TESTS)
   find_package(GTest CONFIG REQUIRED)
 endif()

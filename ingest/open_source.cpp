@@ -1,6 +1,7 @@
 // Input dispatch by name, and the raw reader (which needs nothing but the user's flags).
 #include <filesystem>
 
+#include "dicom_reader.h"
 #include "raster_source.h"
 #include "readers.h"
 
@@ -63,6 +64,8 @@ std::unique_ptr<VolumeSource> openSource(const std::string& path, const SourceOp
     std::error_code ec;
     if (std::filesystem::is_directory(path, ec)) {
         if (isZarr(path)) return openZarr(path, opts);
+        if (looksLikeDicomFolder(path))
+            return openDicom(path, opts, {opts.dicomSeries, opts.allowUneven});
         return openTiff(path, opts);
     }
     std::string l = lower(path);

@@ -49,6 +49,8 @@ struct SourceOptions {
     std::string vdbGrid;       ///< grid name for .vdb ("" = first float grid)
     int64_t channelIndex = 0;  ///< OME-Zarr: channel to ingest
     int64_t timeIndex = 0;     ///< OME-Zarr: time point to ingest
+    std::string dicomSeries;   ///< DICOM: SeriesInstanceUID when a folder holds several
+    bool allowUneven = false;  ///< DICOM: accept uneven slice spacing (mean spacing is used)
     uint64_t memoryBudgetBytes = uint64_t(2) << 30;
     std::string tempDir = ".";  ///< for spilling decompressed streams
 };

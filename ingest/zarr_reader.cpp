@@ -76,19 +76,27 @@ ZarrArray openArray(const std::string& dir) {
         a.shape = j.at("shape").get<std::vector<int64_t>>();
         a.chunks = j.at("chunks").get<std::vector<int64_t>>();
         std::string dt = j.at("dtype").get<std::string>();
-        if (dt.size() < 3)
-            throw FormatError(fmt::format("'{}': bad dtype '{}'", meta, dt));
+        if (dt.size() < 3) throw FormatError(fmt::format("'{}': bad dtype '{}'", meta, dt));
         a.bigEndian = dt[0] == '>';
         std::string t = dt.substr(1);
-        if (t == "u1") a.elem = FileElem::U8;
-        else if (t == "i1") a.elem = FileElem::I8;
-        else if (t == "u2") a.elem = FileElem::U16;
-        else if (t == "i2") a.elem = FileElem::I16;
-        else if (t == "u4") a.elem = FileElem::U32;
-        else if (t == "i4") a.elem = FileElem::I32;
-        else if (t == "f4") a.elem = FileElem::F32;
-        else if (t == "f8") a.elem = FileElem::F64;
-        else throw FormatError(fmt::format("'{}': unsupported dtype '{}'", meta, dt));
+        if (t == "u1")
+            a.elem = FileElem::U8;
+        else if (t == "i1")
+            a.elem = FileElem::I8;
+        else if (t == "u2")
+            a.elem = FileElem::U16;
+        else if (t == "i2")
+            a.elem = FileElem::I16;
+        else if (t == "u4")
+            a.elem = FileElem::U32;
+        else if (t == "i4")
+            a.elem = FileElem::I32;
+        else if (t == "f4")
+            a.elem = FileElem::F32;
+        else if (t == "f8")
+            a.elem = FileElem::F64;
+        else
+            throw FormatError(fmt::format("'{}': unsupported dtype '{}'", meta, dt));
         if (j.value("order", "C") != "C")
             throw FormatError(fmt::format("'{}': only C order is supported", meta));
         if (j.contains("filters") && !j["filters"].is_null() && !j["filters"].empty())
@@ -97,9 +105,10 @@ ZarrArray openArray(const std::string& dir) {
             a.compressor = j["compressor"].at("id").get<std::string>();
         if (!a.compressor.empty() && a.compressor != "zlib" && a.compressor != "gzip" &&
             a.compressor != "zstd" && a.compressor != "blosc")
-            throw FormatError(fmt::format("'{}': unsupported compressor '{}' (zlib, gzip, zstd, "
-                                          "blosc)",
-                                          meta, a.compressor));
+            throw FormatError(
+                fmt::format("'{}': unsupported compressor '{}' (zlib, gzip, zstd, "
+                            "blosc)",
+                            meta, a.compressor));
         if (j.contains("fill_value") && j["fill_value"].is_number())
             a.fill = j["fill_value"].get<double>();
         std::string sep = j.value("dimension_separator", ".");
@@ -110,7 +119,8 @@ ZarrArray openArray(const std::string& dir) {
         throw FormatError(fmt::format("'{}': bad .zarray: {}", meta, e.what()));
     }
     if (a.shape.size() < 3 || a.shape.size() != a.chunks.size())
-        throw FormatError(fmt::format("'{}': need at least 3 dimensions with matching chunks", meta));
+        throw FormatError(
+            fmt::format("'{}': need at least 3 dimensions with matching chunks", meta));
     for (size_t i = 0; i < a.shape.size(); ++i)
         if (a.shape[i] <= 0 || a.chunks[i] <= 0)
             throw FormatError(fmt::format("'{}': shape and chunks must be positive", meta));
@@ -118,9 +128,11 @@ ZarrArray openArray(const std::string& dir) {
 }
 
 class ZarrSource : public VolumeSource {
-public:
+  public:
     ZarrSource(ZarrArray a, VolumeInfo info, std::vector<int64_t> fixedIndex, uint64_t cacheBytes)
-        : mA(std::move(a)), mInfo(std::move(info)), mFixed(std::move(fixedIndex)),
+        : mA(std::move(a)),
+          mInfo(std::move(info)),
+          mFixed(std::move(fixedIndex)),
           mCacheBytes(cacheBytes) {
         const size_t n = mA.shape.size();
         for (int k = 0; k < 3; ++k) mChunk[k] = mA.chunks[n - 1 - size_t(k)];
@@ -152,17 +164,23 @@ public:
                     Box3 r = cbox.intersect(box);
                     for (int64_t z = r.lo[2]; z < r.hi[2]; ++z)
                         for (int64_t y = r.lo[1]; y < r.hi[1]; ++y) {
-                            size_t src = ((size_t(z - cbox.lo[2]) * mChunk[1] + size_t(y - cbox.lo[1])) *
-                                              mChunk[0] + size_t(r.lo[0] - cbox.lo[0])) * eb;
-                            size_t d = ((size_t(z - box.lo[2]) * box.extent(1) + size_t(y - box.lo[1])) *
-                                            box.extent(0) + size_t(r.lo[0] - box.lo[0])) * eb;
+                            size_t src =
+                                ((size_t(z - cbox.lo[2]) * mChunk[1] + size_t(y - cbox.lo[1])) *
+                                     mChunk[0] +
+                                 size_t(r.lo[0] - cbox.lo[0])) *
+                                eb;
+                            size_t d =
+                                ((size_t(z - box.lo[2]) * box.extent(1) + size_t(y - box.lo[1])) *
+                                     box.extent(0) +
+                                 size_t(r.lo[0] - box.lo[0])) *
+                                eb;
                             std::memcpy(static_cast<char*>(dst) + d, chunk->data() + src,
                                         size_t(r.extent(0)) * eb);
                         }
                 }
     }
 
-private:
+  private:
     Box3 chunkRange(const Box3& box) const {
         Box3 c;
         for (int k = 0; k < 3; ++k) {
@@ -238,14 +256,22 @@ private:
     template <typename F>
     void dispatchFile(F&& f) const {
         switch (mA.elem) {
-            case FileElem::U8: return f(uint8_t{});
-            case FileElem::I8: return f(int8_t{});
-            case FileElem::U16: return f(uint16_t{});
-            case FileElem::I16: return f(int16_t{});
-            case FileElem::U32: return f(uint32_t{});
-            case FileElem::I32: return f(int32_t{});
-            case FileElem::F32: return f(float{});
-            case FileElem::F64: return f(double{});
+            case FileElem::U8:
+                return f(uint8_t{});
+            case FileElem::I8:
+                return f(int8_t{});
+            case FileElem::U16:
+                return f(uint16_t{});
+            case FileElem::I16:
+                return f(int16_t{});
+            case FileElem::U32:
+                return f(uint32_t{});
+            case FileElem::I32:
+                return f(int32_t{});
+            case FileElem::F32:
+                return f(float{});
+            case FileElem::F64:
+                return f(double{});
         }
     }
     void convert(const char* src, char* dst, uint64_t n) const {
@@ -259,7 +285,8 @@ private:
             });
         });
     }
-    void decompress(const std::string& comp, std::vector<char>& raw, const std::string& path) const {
+    void decompress(const std::string& comp, std::vector<char>& raw,
+                    const std::string& path) const {
         const size_t want = raw.size();
         auto bad = [&](const std::string& why) {
             return FormatError(fmt::format("'{}': chunk does not decode ({}): {}", path,
@@ -271,7 +298,8 @@ private:
             std::memcpy(raw.data(), comp.data(), want);
         } else if (mA.compressor == "zstd") {
             size_t r = ZSTD_decompress(raw.data(), want, comp.data(), comp.size());
-            if (ZSTD_isError(r) || r != want) throw bad(ZSTD_isError(r) ? ZSTD_getErrorName(r) : "short");
+            if (ZSTD_isError(r) || r != want)
+                throw bad(ZSTD_isError(r) ? ZSTD_getErrorName(r) : "short");
         } else if (mA.compressor == "blosc") {
             int r = blosc_decompress_ctx(comp.data(), raw.data(), want, 1);
             if (r != int(want)) throw bad(fmt::format("blosc returned {}", r));
@@ -299,8 +327,9 @@ private:
     uint64_t mCacheBytes;
     std::mutex mMutex;
     std::list<std::string> mLru;
-    std::map<std::string, std::pair<std::shared_ptr<const std::vector<char>>,
-                                    std::list<std::string>::iterator>> mCache;
+    std::map<std::string,
+             std::pair<std::shared_ptr<const std::vector<char>>, std::list<std::string>::iterator>>
+        mCache;
     uint64_t mCached = 0;
 };
 
@@ -319,8 +348,8 @@ std::unique_ptr<VolumeSource> openZarr(const std::string& path, const SourceOpti
     if (!fileExists(path + "/.zarray")) {
         // OME-Zarr group: multiscales[0].datasets[0] is the finest level.
         if (!fileExists(path + "/.zattrs"))
-            throw FormatError(fmt::format("'{}': neither .zarray nor .zattrs (not a Zarr v2 store)",
-                                          path));
+            throw FormatError(
+                fmt::format("'{}': neither .zarray nor .zattrs (not a Zarr v2 store)", path));
         json attrs = parseJson(path + "/.zattrs");
         try {
             const json& ms = attrs.at("multiscales").at(0);
@@ -350,8 +379,10 @@ std::unique_ptr<VolumeSource> openZarr(const std::string& path, const SourceOpti
                     }
                 }
             };
-            if (ds.contains("coordinateTransformations")) applyTransforms(ds["coordinateTransformations"]);
-            if (ms.contains("coordinateTransformations")) applyTransforms(ms["coordinateTransformations"]);
+            if (ds.contains("coordinateTransformations"))
+                applyTransforms(ds["coordinateTransformations"]);
+            if (ms.contains("coordinateTransformations"))
+                applyTransforms(ms["coordinateTransformations"]);
         } catch (const json::exception& e) {
             throw FormatError(fmt::format("'{}': bad OME-Zarr multiscales metadata: {}",
                                           path + "/.zattrs", e.what()));
@@ -367,13 +398,18 @@ std::unique_ptr<VolumeSource> openZarr(const std::string& path, const SourceOpti
     for (size_t i = 0; i + 3 < n; ++i) {
         std::string name = axisNames.empty() ? "" : axisNames[i];
         int64_t pick = 0;
-        if (name == "t") pick = opts.timeIndex;
-        else if (name == "c") pick = opts.channelIndex;
-        else if (axisNames.empty() && i + 4 == n) pick = opts.channelIndex;
-        else if (axisNames.empty() && i + 5 == n) pick = opts.timeIndex;
+        if (name == "t")
+            pick = opts.timeIndex;
+        else if (name == "c")
+            pick = opts.channelIndex;
+        else if (axisNames.empty() && i + 4 == n)
+            pick = opts.channelIndex;
+        else if (axisNames.empty() && i + 5 == n)
+            pick = opts.timeIndex;
         if (pick < 0 || pick >= a.shape[i])
             throw UsageError(fmt::format("'{}': axis '{}' has {} entries; asked for index {}", path,
-                                         name.empty() ? std::to_string(i) : name, a.shape[i], pick));
+                                         name.empty() ? std::to_string(i) : name, a.shape[i],
+                                         pick));
         fixed[i] = pick;
     }
     VolumeInfo info;
@@ -394,8 +430,8 @@ std::unique_ptr<VolumeSource> openZarr(const std::string& path, const SourceOpti
     info.affine = Mat4::translate(org[0], org[1], org[2]) * Mat4::scale(sp[0], sp[1], sp[2]);
     if (a.elem != FileElem::U8 && a.elem != FileElem::U16 && a.elem != FileElem::I16 &&
         a.elem != FileElem::F32)
-        info.notes.push_back(fmt::format("{} voxels converted to {}", fileElemName(a.elem),
-                                         dtypeName(info.dtype)));
+        info.notes.push_back(
+            fmt::format("{} voxels converted to {}", fileElemName(a.elem), dtypeName(info.dtype)));
     uint64_t chunkBytes = 1;
     for (int64_t c : a.chunks) chunkBytes *= uint64_t(c);
     chunkBytes *= fileElemBytes(a.elem);

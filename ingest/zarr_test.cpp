@@ -27,7 +27,8 @@ std::string compress(const std::string& codec, const std::vector<char>& raw) {
         out.resize(ZSTD_compress(out.data(), out.size(), raw.data(), raw.size(), 3));
     } else if (codec == "blosc") {
         out.resize(raw.size() + 64);
-        int n = blosc_compress_ctx(5, 1, 2, raw.size(), raw.data(), out.data(), out.size(), "lz4", 0, 1);
+        int n = blosc_compress_ctx(5, 1, 2, raw.size(), raw.data(), out.data(), out.size(), "lz4",
+                                   0, 1);
         out.resize(size_t(n));
     } else if (codec == "zlib" || codec == "gzip") {
         z_stream zs{};
@@ -63,16 +64,16 @@ void writeOmeZarr(const std::string& dir, const std::string& codec, const std::s
             {"type": "scale", "scale": [1.0, 2.0, 0.5, 0.25]},
             {"type": "translation", "translation": [0.0, 100.0, -20.0, 8.0]}]}]}]})";
     std::ofstream(dir + "/.zattrs") << attrs;
-    nlohmann::json za = {{"zarr_format", 2},
-                         {"shape", {channels, dims[2], dims[1], dims[0]}},
-                         {"chunks", chunks},
-                         {"dtype", "<u2"},
-                         {"compressor", codec == "raw" ? nlohmann::json(nullptr)
-                                                       : nlohmann::json({{"id", codec}})},
-                         {"fill_value", 0},
-                         {"order", "C"},
-                         {"filters", nullptr},
-                         {"dimension_separator", sep}};
+    nlohmann::json za = {
+        {"zarr_format", 2},
+        {"shape", {channels, dims[2], dims[1], dims[0]}},
+        {"chunks", chunks},
+        {"dtype", "<u2"},
+        {"compressor", codec == "raw" ? nlohmann::json(nullptr) : nlohmann::json({{"id", codec}})},
+        {"fill_value", 0},
+        {"order", "C"},
+        {"filters", nullptr},
+        {"dimension_separator", sep}};
     std::ofstream(dir + "/0/.zarray") << za.dump();
     const int64_t cc = chunks[0], cz = chunks[1], cy = chunks[2], cx = chunks[3];
     for (int64_t c0 = 0; c0 < channels; c0 += cc)
@@ -99,7 +100,8 @@ void writeOmeZarr(const std::string& dir, const std::string& codec, const std::s
                                       sep + std::to_string(y0 / cy) + sep + std::to_string(x0 / cx);
                     fs::create_directories(fs::path(dir + "/0/" + key).parent_path());
                     std::string comp = compress(codec, raw);
-                    std::ofstream(dir + "/0/" + key, std::ios::binary).write(comp.data(), std::streamsize(comp.size()));
+                    std::ofstream(dir + "/0/" + key, std::ios::binary)
+                        .write(comp.data(), std::streamsize(comp.size()));
                 }
 }
 
@@ -113,8 +115,8 @@ TEST(Zarr, EveryCodecAndSeparatorRoundTripsWithItsAffine) {
     for (std::string codec : {"raw", "zlib", "gzip", "zstd", "blosc"})
         for (std::string sep : {".", "/"}) {
             SCOPED_TRACE(codec + " '" + sep + "'");
-            std::string dir = testing::TempDir() + "/" + std::to_string(::getpid()) + "-z-" + codec +
-                              (sep == "." ? "dot" : "slash") + ".zarr";
+            std::string dir = testing::TempDir() + "/" + std::to_string(::getpid()) + "-z-" +
+                              codec + (sep == "." ? "dot" : "slash") + ".zarr";
             fs::remove_all(dir);
             writeOmeZarr(dir, codec, sep, dims, 2, {1, 16, 16, 16}, pattern);
             SourceOptions o;
@@ -173,7 +175,8 @@ TEST(Zarr, BadInputsAreNamed) {
         EXPECT_NE(std::string(e.what()).find("0.0.0.0"), std::string::npos) << e.what();
     }
     // Unsupported compressor.
-    std::ofstream(dir + "/0/.zarray") << R"({"zarr_format":2,"shape":[1,20,20,20],"chunks":[1,8,8,8],"dtype":"<u2","compressor":{"id":"lzma"},"fill_value":0,"order":"C","filters":null})";
+    std::ofstream(dir + "/0/.zarray")
+        << R"({"zarr_format":2,"shape":[1,20,20,20],"chunks":[1,8,8,8],"dtype":"<u2","compressor":{"id":"lzma"},"fill_value":0,"order":"C","filters":null})";
     EXPECT_THROW(openSource(dir, SourceOptions{}), FormatError);
     fs::remove_all(dir);
 }

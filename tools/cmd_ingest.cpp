@@ -43,6 +43,8 @@ Run addIngest(CLI::App& app) {
                                            spacing, endian = "little", vdbGrid;
         int brick = 32, threads = 0;
         int64_t channel = 0, time = 0;
+        std::string series;
+        bool allowUneven = false;
         uint64_t offset = 0;
         bool force = false, json = false, quiet = false;
     };
@@ -73,6 +75,11 @@ Run addIngest(CLI::App& app) {
     app.add_option("--offset", o->offset, "raw input: bytes to skip before the voxels");
     app.add_option("--vdb-grid", o->vdbGrid,
                    "OpenVDB input: grid name (default: first float grid)");
+    app.add_option("--channel", o->channel, "OME-Zarr input: channel index")->capture_default_str();
+    app.add_option("--time", o->time, "OME-Zarr input: time index")->capture_default_str();
+    app.add_option("--series", o->series,
+                   "DICOM input: SeriesInstanceUID (brickray info DIR lists them)");
+    app.add_flag("--allow-uneven", o->allowUneven, "DICOM input: accept uneven slice spacing");
     app.add_flag("-f,--force", o->force, "replace an existing output file");
     app.add_flag("--json", o->json, "print the summary as JSON on stdout");
     return [o]() -> int {
@@ -109,6 +116,8 @@ Run addIngest(CLI::App& app) {
         so.vdbGrid = o->vdbGrid;
         so.channelIndex = o->channel;
         so.timeIndex = o->time;
+        so.dicomSeries = o->series;
+        so.allowUneven = o->allowUneven;
         BuildOptions bo;
         bo.brickEdge = o->brick;
         bo.memoryBudgetBytes = so.memoryBudgetBytes;

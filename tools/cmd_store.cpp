@@ -8,6 +8,7 @@
 #include "commands.h"
 #include "ingest/brick_codec.h"
 #include "ingest/brick_layout.h"
+#include "ingest/dicom_reader.h"
 #include "ingest/log.h"
 #include "ingest/morton.h"
 #include "ingest/store_reader.h"
@@ -25,6 +26,26 @@ Run addInfo(CLI::App& app) {
     app.add_option("store", o->store, "brick store (.brk)")->required();
     app.add_flag("--json", o->json, "print the full metadata as JSON");
     return [o]() -> int {
+        if (looksLikeDicomFolder(o->store)) {
+            // A DICOM folder: list its series (to choose one with ingest --series).
+            auto series = listDicomSeries(o->store);
+            nlohmann::json j = nlohmann::json::array();
+            for (const auto& sr : series) {
+                j.push_back({{"series_uid", sr.uid},
+                             {"description", sr.description},
+                             {"modality", sr.modality},
+                             {"files", sr.files.size()},
+                             {"frames", sr.frames},
+                             {"rows", sr.rows},
+                             {"columns", sr.columns}});
+                if (!o->json)
+                    std::printf("series %s  %s %s  %zu files, %u frames of %ux%u\n", sr.uid.c_str(),
+                                sr.modality.c_str(), sr.description.c_str(), sr.files.size(),
+                                sr.frames, sr.columns, sr.rows);
+            }
+            if (o->json) std::printf("%s\n", j.dump(2).c_str());
+            return 0;
+        }
         auto s = Store::open(o->store);
         const StoreMeta& m = s->meta();
         if (o->json) {

@@ -11,7 +11,7 @@ PACKAGES=(
   glslang-tools glslang-dev spirv-tools
   libglm-dev libopenimageio-dev openimageio-tools
   libfmt-dev libcli11-dev nlohmann-json3-dev libgtest-dev libgmock-dev
-  libnifti2-dev libteem-dev zlib1g-dev
+  libnifti2-dev libteem-dev libgdcm-dev zlib1g-dev
   liblz4-dev libzstd-dev libxxhash-dev
   libglfw3-dev libimgui-dev libstb-dev xvfb xauth
   mricron-data

@@ -1,0 +1,182 @@
+// DICOM series written here with GDCM from known voxels: an oblique CT series in int16 HU via
+// RescaleSlope/Intercept with non-unit spacing, shuffled file order, a second series in the
+// same folder; and the failures: missing slice, mixed orientation, mixed size.
+#include "ingest/dicom_reader.h"
+
+#include <gdcmImageWriter.h>
+#include <gdcmReader.h>
+#include <gdcmWriter.h>
+#include <gdcmUIDGenerator.h>
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+
+namespace brickray {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct SeriesSpec {
+    std::string uid;
+    uint32_t cols = 24, rows = 20, slices = 9;
+    double rowDir[3] = {0.8, 0.6, 0.0};   // oblique in-plane rotation
+    double colDir[3] = {-0.6, 0.8, 0.0};
+    double spacing[2] = {0.7, 0.9};       // x (between columns), y (between rows)
+    double sliceGap = 2.5;
+    double origin[3] = {-40, 12.5, 300};
+    double slope = 1, intercept = -1024;
+};
+
+int16_t rawValue(uint32_t x, uint32_t y, uint32_t z) { return int16_t((x * 37 + y * 11 + z * 101) % 3000); }
+
+void writeSlice(const std::string& path, const SeriesSpec& s, uint32_t z, const double* origin,
+                const double* rowDir, const double* colDir, uint32_t cols, uint32_t rows) {
+    gdcm::ImageWriter w;
+    gdcm::Image& im = w.GetImage();
+    im.SetNumberOfDimensions(2);
+    im.SetDimension(0, cols);
+    im.SetDimension(1, rows);
+    im.SetPixelFormat(gdcm::PixelFormat(gdcm::PixelFormat::INT16));
+    im.SetPhotometricInterpretation(gdcm::PhotometricInterpretation::MONOCHROME2);
+    im.SetOrigin(origin);
+    double dc[6] = {rowDir[0], rowDir[1], rowDir[2], colDir[0], colDir[1], colDir[2]};
+    im.SetDirectionCosines(dc);
+    im.SetSpacing(0, s.spacing[0]);
+    im.SetSpacing(1, s.spacing[1]);
+    im.SetSlope(s.slope);
+    im.SetIntercept(s.intercept);
+    std::vector<int16_t> px(size_t(cols) * rows);
+    for (uint32_t y = 0; y < rows; ++y)
+        for (uint32_t x = 0; x < cols; ++x) px[size_t(y) * cols + x] = rawValue(x, y, z);
+    gdcm::DataElement pd(gdcm::Tag(0x7fe0, 0x0010));
+    pd.SetByteValue(reinterpret_cast<const char*>(px.data()), uint32_t(px.size() * 2));
+    im.SetDataElement(pd);
+    gdcm::DataSet& ds = w.GetFile().GetDataSet();
+    auto put = [&](uint16_t g, uint16_t e, const std::string& v, gdcm::VR vr) {
+        std::string val = v;
+        if (val.size() % 2) val += vr == gdcm::VR::UI ? '\0' : ' ';
+        gdcm::DataElement de(gdcm::Tag(g, e));
+        de.SetVR(vr);
+        de.SetByteValue(val.data(), uint32_t(val.size()));
+        ds.Replace(de);
+    };
+    put(0x0008, 0x0016, "1.2.840.10008.5.1.4.1.1.2", gdcm::VR::UI);  // CT Image Storage
+    put(0x0020, 0x000e, s.uid, gdcm::VR::UI);
+    put(0x0008, 0x0060, "CT", gdcm::VR::CS);
+    put(0x0008, 0x103e, "synthetic", gdcm::VR::LO);
+    gdcm::UIDGenerator gen;
+    put(0x0008, 0x0018, gen.Generate(), gdcm::VR::UI);
+    w.SetFileName(path.c_str());
+    ASSERT_TRUE(w.Write()) << path;
+    // GDCM keeps only two origin components for a 2D image; write the full position.
+    gdcm::Reader r;
+    r.SetFileName(path.c_str());
+    ASSERT_TRUE(r.Read());
+    std::string ipp = fmt::format("{}\\{}\\{}", origin[0], origin[1], origin[2]);
+    if (ipp.size() % 2) ipp += ' ';
+    gdcm::DataElement de(gdcm::Tag(0x0020, 0x0032));
+    de.SetVR(gdcm::VR::DS);
+    de.SetByteValue(ipp.data(), uint32_t(ipp.size()));
+    r.GetFile().GetDataSet().Replace(de);
+    gdcm::Writer pw;
+    pw.SetFile(r.GetFile());
+    pw.SetFileName(path.c_str());
+    ASSERT_TRUE(pw.Write()) << path;
+}
+
+void writeSeries(const std::string& dir, const SeriesSpec& s, int skip = -1, int tilt = -1,
+                 int resize = -1) {
+    fs::create_directories(dir);
+    double n[3] = {s.rowDir[1] * s.colDir[2] - s.rowDir[2] * s.colDir[1],
+                   s.rowDir[2] * s.colDir[0] - s.rowDir[0] * s.colDir[2],
+                   s.rowDir[0] * s.colDir[1] - s.rowDir[1] * s.colDir[0]};
+    for (uint32_t z = 0; z < s.slices; ++z) {
+        if (int(z) == skip) continue;
+        double o[3];
+        for (int a = 0; a < 3; ++a) o[a] = s.origin[a] + z * s.sliceGap * n[a];
+        double rd[3] = {s.rowDir[0], s.rowDir[1], s.rowDir[2]};
+        if (int(z) == tilt) rd[0] = 0.6, rd[1] = 0.8;  // another orientation
+        // File names out of order on purpose: sorting must use the positions.
+        std::string name = fmt::format("{}/img{:03}.dcm", dir, (z * 7) % s.slices + 100 * (s.uid.back() - '0'));
+        writeSlice(name, s, z, o, rd, s.colDir, int(z) == resize ? s.cols + 2 : s.cols, s.rows);
+    }
+}
+
+std::string tempDir(const std::string& name) {
+    std::string d = testing::TempDir() + "/" + std::to_string(::getpid()) + "-dicom-" + name;
+    fs::remove_all(d);
+    return d;
+}
+
+TEST(Dicom, ObliqueCtSeriesRoundTripsInHounsfieldUnits) {
+    std::string dir = tempDir("ct");
+    SeriesSpec a;
+    a.uid = "1.2.826.0.1.3680043.2.1125.1";
+    writeSeries(dir, a);
+    SeriesSpec b = a;
+    b.uid = "1.2.826.0.1.3680043.2.1125.2";
+    b.slices = 3;
+    writeSeries(dir, b);
+    auto series = listDicomSeries(dir);
+    ASSERT_EQ(series.size(), 2u);
+    EXPECT_EQ(series[0].uid, a.uid);  // largest first
+    SourceOptions o;
+    EXPECT_THROW(openSource(dir, o), UsageError);  // two series: must choose
+    o.dicomSeries = a.uid;
+    auto src = openSource(dir, o);
+    const VolumeInfo& vi = src->info();
+    EXPECT_EQ(vi.dims, (Vec3i{24, 20, 9}));
+    EXPECT_EQ(vi.dtype, DType::Int16);
+    EXPECT_EQ(vi.sourceFormat, "dicom");
+    // Affine (RAS = LPS with x, y negated): column index along rowDir * 0.7, row index along
+    // colDir * 0.9, slice index along the normal (0,0,1) * 2.5, origin at the first slice.
+    const Mat4& m = vi.affine;
+    EXPECT_NEAR(m(0, 0), -0.8 * 0.7, 1e-6);
+    EXPECT_NEAR(m(1, 0), -0.6 * 0.7, 1e-6);
+    EXPECT_NEAR(m(0, 1), 0.6 * 0.9, 1e-6);
+    EXPECT_NEAR(m(1, 1), -0.8 * 0.9, 1e-6);
+    EXPECT_NEAR(m(2, 2), 2.5, 1e-6);
+    EXPECT_NEAR(m(0, 3), 40, 1e-6);
+    EXPECT_NEAR(m(1, 3), -12.5, 1e-6);
+    EXPECT_NEAR(m(2, 3), 300, 1e-6);
+    std::vector<int16_t> v(24 * 20 * 9);
+    src->read({{0, 0, 0}, {24, 20, 9}}, v.data());
+    size_t bad = 0;
+    for (uint32_t z = 0; z < 9; ++z)
+        for (uint32_t y = 0; y < 20; ++y)
+            for (uint32_t x = 0; x < 24; ++x)
+                bad += v[(z * 20 + y) * 24 + x] != int16_t(rawValue(x, y, z) - 1024);
+    EXPECT_EQ(bad, 0u);
+    fs::remove_all(dir);
+}
+
+TEST(Dicom, MissingSliceMixedOrientationAndMixedSizeAreRefused) {
+    SeriesSpec s;
+    s.uid = "1.2.826.0.1.3680043.2.1125.9";
+    std::string d1 = tempDir("gap");
+    writeSeries(d1, s, /*skip=*/4);
+    try {
+        openSource(d1, SourceOptions{});
+        ADD_FAILURE() << "gap not detected";
+    } catch (const FormatError& e) {
+        std::string msg = e.what();
+        EXPECT_NE(msg.find("uneven slice spacing"), std::string::npos) << msg;
+        EXPECT_NE(msg.find("1 slice(s) missing"), std::string::npos) << msg;
+    }
+    SourceOptions uneven;
+    uneven.allowUneven = true;
+    EXPECT_NO_THROW(openSource(d1, uneven));
+    std::string d2 = tempDir("tilt");
+    writeSeries(d2, s, -1, /*tilt=*/3);
+    EXPECT_THROW(openSource(d2, SourceOptions{}), FormatError);
+    std::string d3 = tempDir("size");
+    writeSeries(d3, s, -1, -1, /*resize=*/2);
+    EXPECT_THROW(openSource(d3, SourceOptions{}), FormatError);
+    fs::remove_all(d1);
+    fs::remove_all(d2);
+    fs::remove_all(d3);
+}
+
+}  // namespace
+}  // namespace brickray
