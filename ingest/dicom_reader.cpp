@@ -32,7 +32,8 @@ std::vector<std::string> candidateFiles(const std::string& dir) {
     std::vector<std::string> out;
     std::error_code ec;
     for (const auto& e : fs::directory_iterator(dir, ec))
-        if (e.is_regular_file() && hasDicomPreamble(e.path().string())) out.push_back(e.path().string());
+        if (e.is_regular_file() && hasDicomPreamble(e.path().string()))
+            out.push_back(e.path().string());
     std::sort(out.begin(), out.end());
     return out;
 }
@@ -80,10 +81,13 @@ double dot(const Vec3d& a, const Vec3d& b) { return a[0] * b[0] + a[1] * b[1] + 
 
 /// Rescaled voxels (raw * slope + intercept) from the decoded raw stream.
 class RescaledSource : public VolumeSource {
-public:
+  public:
     RescaledSource(VolumeInfo info, FileElem elem, double slope, double intercept,
                    std::shared_ptr<SpilledStream> stream)
-        : mInfo(std::move(info)), mElem(elem), mSlope(slope), mIntercept(intercept),
+        : mInfo(std::move(info)),
+          mElem(elem),
+          mSlope(slope),
+          mIntercept(intercept),
           mStream(std::move(stream)) {}
     const VolumeInfo& info() const override { return mInfo; }
     bool threadSafe() const override { return true; }
@@ -100,22 +104,36 @@ public:
                 D* d = static_cast<D*>(dst);
                 for (size_t i = 0; i < box.count(); ++i) {
                     double v = double(s[i]) * mSlope + mIntercept;
-                    if constexpr (std::is_floating_point_v<D>) d[i] = D(v);
-                    else d[i] = D(std::lround(v));
+                    if constexpr (std::is_floating_point_v<D>)
+                        d[i] = D(v);
+                    else
+                        d[i] = D(std::lround(v));
                 }
             });
         };
         switch (mElem) {
-            case FileElem::U8: convert(uint8_t{}); break;
-            case FileElem::I8: convert(int8_t{}); break;
-            case FileElem::U16: convert(uint16_t{}); break;
-            case FileElem::I16: convert(int16_t{}); break;
-            case FileElem::U32: convert(uint32_t{}); break;
-            default: convert(int32_t{}); break;
+            case FileElem::U8:
+                convert(uint8_t{});
+                break;
+            case FileElem::I8:
+                convert(int8_t{});
+                break;
+            case FileElem::U16:
+                convert(uint16_t{});
+                break;
+            case FileElem::I16:
+                convert(int16_t{});
+                break;
+            case FileElem::U32:
+                convert(uint32_t{});
+                break;
+            default:
+                convert(int32_t{});
+                break;
         }
     }
 
-private:
+  private:
     VolumeInfo mInfo;
     FileElem mElem;
     double mSlope, mIntercept;
@@ -147,8 +165,9 @@ std::vector<DicomSeriesInfo> listDicomSeries(const std::string& dir) {
     }
     std::vector<DicomSeriesInfo> out;
     for (auto& [uid, s] : bySeries) out.push_back(std::move(s));
-    std::sort(out.begin(), out.end(),
-              [](const DicomSeriesInfo& a, const DicomSeriesInfo& b) { return a.frames > b.frames; });
+    std::sort(out.begin(), out.end(), [](const DicomSeriesInfo& a, const DicomSeriesInfo& b) {
+        return a.frames > b.frames;
+    });
     return out;
 }
 
@@ -164,9 +183,10 @@ std::unique_ptr<VolumeSource> openDicom(const std::string& dir, const SourceOpti
             throw UsageError(fmt::format("'{}': no series '{}' (see brickray info {})", dir,
                                          dopts.seriesUid, dir));
     } else if (series.size() > 1) {
-        throw UsageError(fmt::format("'{}' holds {} series; choose one with --series UID (list "
-                                     "them with brickray info {})",
-                                     dir, series.size(), dir));
+        throw UsageError(
+            fmt::format("'{}' holds {} series; choose one with --series UID (list "
+                        "them with brickray info {})",
+                        dir, series.size(), dir));
     } else {
         chosen = &series[0];
     }
@@ -176,18 +196,19 @@ std::unique_ptr<VolumeSource> openDicom(const std::string& dir, const SourceOpti
     const SliceHeader& h0 = slices[0];
     for (const SliceHeader& h : slices) {
         if (h.dims[0] != h0.dims[0] || h.dims[1] != h0.dims[1])
-            throw FormatError(fmt::format("'{}': mixed image sizes in series {}: {}x{} in '{}', "
-                                          "{}x{} in '{}'",
-                                          dir, chosen->uid, h0.dims[0], h0.dims[1], h0.file,
-                                          h.dims[0], h.dims[1], h.file));
+            throw FormatError(fmt::format(
+                "'{}': mixed image sizes in series {}: {}x{} in '{}', "
+                "{}x{} in '{}'",
+                dir, chosen->uid, h0.dims[0], h0.dims[1], h0.file, h.dims[0], h.dims[1], h.file));
         for (int i = 0; i < 6; ++i)
             if (std::abs(h.cosines[size_t(i)] - h0.cosines[size_t(i)]) > 1e-4)
-                throw FormatError(fmt::format("'{}': mixed orientations in series {} ('{}' vs "
-                                              "'{}')",
-                                              dir, chosen->uid, h0.file, h.file));
+                throw FormatError(
+                    fmt::format("'{}': mixed orientations in series {} ('{}' vs "
+                                "'{}')",
+                                dir, chosen->uid, h0.file, h.file));
         if (!(h.pixel == h0.pixel) || h.pixel.GetSamplesPerPixel() != 1)
-            throw FormatError(fmt::format("'{}': '{}' has another or a non-scalar pixel format",
-                                          dir, h.file));
+            throw FormatError(
+                fmt::format("'{}': '{}' has another or a non-scalar pixel format", dir, h.file));
         if (h.rescale.size() < 2 || h.rescale[0] != h0.rescale[0] || h.rescale[1] != h0.rescale[1])
             throw FormatError(fmt::format("'{}': slices disagree on RescaleSlope/Intercept", dir));
     }
@@ -202,7 +223,8 @@ std::unique_ptr<VolumeSource> openDicom(const std::string& dir, const SourceOpti
                    dot({b.origin[0], b.origin[1], b.origin[2]}, normal);
         });
         std::vector<double> pos;
-        for (const auto& s : slices) pos.push_back(dot({s.origin[0], s.origin[1], s.origin[2]}, normal));
+        for (const auto& s : slices)
+            pos.push_back(dot({s.origin[0], s.origin[1], s.origin[2]}, normal));
         if (slices.size() > 1) {
             std::vector<double> gaps;
             for (size_t i = 1; i < pos.size(); ++i) gaps.push_back(pos[i] - pos[i - 1]);
@@ -210,11 +232,13 @@ std::unique_ptr<VolumeSource> openDicom(const std::string& dir, const SourceOpti
             std::sort(sorted.begin(), sorted.end());
             double median = sorted[sorted.size() / 2];
             if (!(median > 1e-6))
-                throw FormatError(fmt::format("'{}': slices share a position (duplicate slices)", dir));
+                throw FormatError(
+                    fmt::format("'{}': slices share a position (duplicate slices)", dir));
             for (size_t i = 0; i < gaps.size(); ++i) {
                 if (std::abs(gaps[i] - median) > 0.01 * median + 1e-4 && !dopts.allowUneven)
                     throw FormatError(fmt::format(
-                        "'{}': uneven slice spacing: {:.4g} mm between '{}' (at {:.4g} mm) and '{}' "
+                        "'{}': uneven slice spacing: {:.4g} mm between '{}' (at {:.4g} mm) and "
+                        "'{}' "
                         "(at {:.4g} mm), {:.4g} mm elsewhere{} (--allow-uneven to accept)",
                         dir, gaps[i], fs::path(slices[i].file).filename().string(), pos[i],
                         fs::path(slices[i + 1].file).filename().string(), pos[i + 1], median,
@@ -233,12 +257,24 @@ std::unique_ptr<VolumeSource> openDicom(const std::string& dir, const SourceOpti
     const double intercept = h0.rescale[0], slope = h0.rescale[1];
     FileElem fileElem;
     switch (h0.pixel.GetScalarType()) {
-        case gdcm::PixelFormat::UINT8: fileElem = FileElem::U8; break;
-        case gdcm::PixelFormat::INT8: fileElem = FileElem::I8; break;
-        case gdcm::PixelFormat::UINT16: fileElem = FileElem::U16; break;
-        case gdcm::PixelFormat::INT16: fileElem = FileElem::I16; break;
-        case gdcm::PixelFormat::UINT32: fileElem = FileElem::U32; break;
-        case gdcm::PixelFormat::INT32: fileElem = FileElem::I32; break;
+        case gdcm::PixelFormat::UINT8:
+            fileElem = FileElem::U8;
+            break;
+        case gdcm::PixelFormat::INT8:
+            fileElem = FileElem::I8;
+            break;
+        case gdcm::PixelFormat::UINT16:
+            fileElem = FileElem::U16;
+            break;
+        case gdcm::PixelFormat::INT16:
+            fileElem = FileElem::I16;
+            break;
+        case gdcm::PixelFormat::UINT32:
+            fileElem = FileElem::U32;
+            break;
+        case gdcm::PixelFormat::INT32:
+            fileElem = FileElem::I32;
+            break;
         default:
             throw FormatError(fmt::format("'{}': unsupported DICOM pixel format {}", dir,
                                           h0.pixel.GetScalarTypeAsString()));
@@ -289,20 +325,34 @@ std::unique_ptr<VolumeSource> openDicom(const std::string& dir, const SourceOpti
                 gdcm::ImageReader ir;
                 ir.SetFileName(slices[next].file.c_str());
                 if (!ir.Read())
-                    throw FormatError(fmt::format("'{}': cannot decode pixel data", slices[next].file));
+                    throw FormatError(
+                        fmt::format("'{}': cannot decode pixel data", slices[next].file));
                 const gdcm::Image& img = ir.GetImage();
                 pending.resize(img.GetBufferLength());
                 if (!img.GetBuffer(pending.data()))
-                    throw FormatError(fmt::format("'{}': cannot decode pixel data (transfer "
-                                                  "syntax not supported?)",
-                                                  slices[next].file));
+                    throw FormatError(
+                        fmt::format("'{}': cannot decode pixel data (transfer "
+                                    "syntax not supported?)",
+                                    slices[next].file));
                 switch (fileElem) {
-                    case FileElem::U8: scan(uint8_t{}, pending); break;
-                    case FileElem::I8: scan(int8_t{}, pending); break;
-                    case FileElem::U16: scan(uint16_t{}, pending); break;
-                    case FileElem::I16: scan(int16_t{}, pending); break;
-                    case FileElem::U32: scan(uint32_t{}, pending); break;
-                    default: scan(int32_t{}, pending); break;
+                    case FileElem::U8:
+                        scan(uint8_t{}, pending);
+                        break;
+                    case FileElem::I8:
+                        scan(int8_t{}, pending);
+                        break;
+                    case FileElem::U16:
+                        scan(uint16_t{}, pending);
+                        break;
+                    case FileElem::I16:
+                        scan(int16_t{}, pending);
+                        break;
+                    case FileElem::U32:
+                        scan(uint32_t{}, pending);
+                        break;
+                    default:
+                        scan(int32_t{}, pending);
+                        break;
                 }
                 pendingUsed = 0;
                 ++next;
@@ -321,13 +371,17 @@ std::unique_ptr<VolumeSource> openDicom(const std::string& dir, const SourceOpti
     const bool integral = slope == std::round(slope) && intercept == std::round(intercept);
     const double r0 = rawMin * slope + intercept, r1 = rawMax * slope + intercept;
     DType stored;
-    if (identity) stored = storedTypeFor(fileElem);
-    else if (integral && std::min(r0, r1) >= -32768 && std::max(r0, r1) <= 32767) stored = DType::Int16;
-    else stored = DType::Float32;
+    if (identity)
+        stored = storedTypeFor(fileElem);
+    else if (integral && std::min(r0, r1) >= -32768 && std::max(r0, r1) <= 32767)
+        stored = DType::Int16;
+    else
+        stored = DType::Float32;
     info.dtype = stored;
     if (!identity)
-        info.notes.push_back(fmt::format("RescaleSlope {} / RescaleIntercept {} applied ({} stored)",
-                                         slope, intercept, dtypeName(stored)));
+        info.notes.push_back(
+            fmt::format("RescaleSlope {} / RescaleIntercept {} applied ({} stored)", slope,
+                        intercept, dtypeName(stored)));
     if (identity) {
         SpilledStream* sp = stream.get();
         return std::make_unique<RasterSource>(

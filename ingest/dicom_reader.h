@@ -23,8 +23,8 @@ std::vector<DicomSeriesInfo> listDicomSeries(const std::string& dir);
 bool looksLikeDicomFolder(const std::string& dir);
 
 struct DicomOptions {
-    std::string seriesUid;      ///< required when the folder holds several series
-    bool allowUneven = false;   ///< accept uneven slice spacing (uses the mean; noted)
+    std::string seriesUid;     ///< required when the folder holds several series
+    bool allowUneven = false;  ///< accept uneven slice spacing (uses the mean; noted)
 };
 
 std::unique_ptr<VolumeSource> openDicom(const std::string& dir, const SourceOptions& opts,

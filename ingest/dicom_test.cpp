@@ -1,16 +1,19 @@
 // DICOM series written here with GDCM from known voxels: an oblique CT series in int16 HU via
 // RescaleSlope/Intercept with non-unit spacing, shuffled file order, a second series in the
 // same folder; and the failures: missing slice, mixed orientation, mixed size.
-#include "ingest/dicom_reader.h"
-
+#include <gdcmImageChangeTransferSyntax.h>
+#include <gdcmImageReader.h>
 #include <gdcmImageWriter.h>
 #include <gdcmReader.h>
-#include <gdcmWriter.h>
+#include <gdcmTrace.h>
 #include <gdcmUIDGenerator.h>
+#include <gdcmWriter.h>
 #include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <filesystem>
+
+#include "ingest/dicom_reader.h"
 
 namespace brickray {
 namespace {
@@ -20,15 +23,17 @@ namespace fs = std::filesystem;
 struct SeriesSpec {
     std::string uid;
     uint32_t cols = 24, rows = 20, slices = 9;
-    double rowDir[3] = {0.8, 0.6, 0.0};   // oblique in-plane rotation
+    double rowDir[3] = {0.8, 0.6, 0.0};  // oblique in-plane rotation
     double colDir[3] = {-0.6, 0.8, 0.0};
-    double spacing[2] = {0.7, 0.9};       // x (between columns), y (between rows)
+    double spacing[2] = {0.7, 0.9};  // x (between columns), y (between rows)
     double sliceGap = 2.5;
     double origin[3] = {-40, 12.5, 300};
     double slope = 1, intercept = -1024;
 };
 
-int16_t rawValue(uint32_t x, uint32_t y, uint32_t z) { return int16_t((x * 37 + y * 11 + z * 101) % 3000); }
+int16_t rawValue(uint32_t x, uint32_t y, uint32_t z) {
+    return int16_t((x * 37 + y * 11 + z * 101) % 3000);
+}
 
 void writeSlice(const std::string& path, const SeriesSpec& s, uint32_t z, const double* origin,
                 const double* rowDir, const double* colDir, uint32_t cols, uint32_t rows) {
@@ -98,7 +103,8 @@ void writeSeries(const std::string& dir, const SeriesSpec& s, int skip = -1, int
         double rd[3] = {s.rowDir[0], s.rowDir[1], s.rowDir[2]};
         if (int(z) == tilt) rd[0] = 0.6, rd[1] = 0.8;  // another orientation
         // File names out of order on purpose: sorting must use the positions.
-        std::string name = fmt::format("{}/img{:03}.dcm", dir, (z * 7) % s.slices + 100 * (s.uid.back() - '0'));
+        std::string name =
+            fmt::format("{}/img{:03}.dcm", dir, (z * 7) % s.slices + 100 * (s.uid.back() - '0'));
         writeSlice(name, s, z, o, rd, s.colDir, int(z) == resize ? s.cols + 2 : s.cols, s.rows);
     }
 }
@@ -176,6 +182,100 @@ TEST(Dicom, MissingSliceMixedOrientationAndMixedSizeAreRefused) {
     fs::remove_all(d1);
     fs::remove_all(d2);
     fs::remove_all(d3);
+}
+
+TEST(Dicom, MultiFrameFileAndCompressedTransferSyntaxes) {
+    SeriesSpec s;
+    s.uid = "1.2.826.0.1.3680043.2.1125.7";
+    s.slope = 2;
+    s.intercept = -1000;
+    // One multi-frame file: GDCM writes a 3D image as an Enhanced CT object.
+    std::string d1 = tempDir("multiframe");
+    fs::create_directories(d1);
+    {
+        gdcm::ImageWriter w;
+        gdcm::Image& im = w.GetImage();
+        im.SetNumberOfDimensions(3);
+        im.SetDimension(0, s.cols);
+        im.SetDimension(1, s.rows);
+        im.SetDimension(2, s.slices);
+        im.SetPixelFormat(gdcm::PixelFormat(gdcm::PixelFormat::INT16));
+        im.SetPhotometricInterpretation(gdcm::PhotometricInterpretation::MONOCHROME2);
+        double dc[6] = {1, 0, 0, 0, 1, 0};
+        im.SetDirectionCosines(dc);
+        im.SetOrigin(s.origin);
+        im.SetSpacing(0, s.spacing[0]);
+        im.SetSpacing(1, s.spacing[1]);
+        im.SetSpacing(2, s.sliceGap);
+        im.SetSlope(s.slope);
+        im.SetIntercept(s.intercept);
+        std::vector<int16_t> px(size_t(s.cols) * s.rows * s.slices);
+        for (uint32_t z = 0; z < s.slices; ++z)
+            for (uint32_t y = 0; y < s.rows; ++y)
+                for (uint32_t x = 0; x < s.cols; ++x)
+                    px[(size_t(z) * s.rows + y) * s.cols + x] = rawValue(x, y, z);
+        gdcm::DataElement pd(gdcm::Tag(0x7fe0, 0x0010));
+        pd.SetByteValue(reinterpret_cast<const char*>(px.data()), uint32_t(px.size() * 2));
+        im.SetDataElement(pd);
+        gdcm::DataSet& ds = w.GetFile().GetDataSet();
+        auto put = [&](uint16_t g, uint16_t e, std::string val, gdcm::VR vr) {
+            if (val.size() % 2) val += vr == gdcm::VR::UI ? '\0' : ' ';
+            gdcm::DataElement de(gdcm::Tag(g, e));
+            de.SetVR(vr);
+            de.SetByteValue(val.data(), uint32_t(val.size()));
+            ds.Replace(de);
+        };
+        // Enhanced CT: one file, many frames, geometry in the functional groups.
+        put(0x0008, 0x0016, "1.2.840.10008.5.1.4.1.1.2.1", gdcm::VR::UI);
+        put(0x0020, 0x000e, s.uid, gdcm::VR::UI);
+        w.SetFileName((d1 + "/volume.dcm").c_str());
+        ASSERT_TRUE(w.Write());
+    }
+    auto src = openSource(d1, SourceOptions{});
+    EXPECT_EQ(src->info().dims, (Vec3i{24, 20, 9}));
+    EXPECT_EQ(src->info().dtype, DType::Int16);
+    EXPECT_NEAR(src->info().affine(2, 2), s.sliceGap, 1e-6);
+    std::vector<int16_t> v(24 * 20 * 9);
+    src->read({{0, 0, 0}, {24, 20, 9}}, v.data());
+    size_t bad = 0;
+    for (uint32_t z = 0; z < 9; ++z)
+        for (uint32_t y = 0; y < 20; ++y)
+            for (uint32_t x = 0; x < 24; ++x)
+                bad += v[(z * 20 + y) * 24 + x] != int16_t(rawValue(x, y, z) * 2 - 1000);
+    EXPECT_EQ(bad, 0u);
+    fs::remove_all(d1);
+
+    // A series stored with a lossless compressed transfer syntax (RLE and JPEG-LS).
+    for (auto ts : {gdcm::TransferSyntax::RLELossless, gdcm::TransferSyntax::JPEGLSLossless}) {
+        std::string d2 = tempDir(std::string("ts-") + gdcm::TransferSyntax::GetTSString(ts));
+        SeriesSpec c = s;
+        c.slices = 4;
+        writeSeries(d2, c);
+        for (const auto& e : fs::directory_iterator(d2)) {
+            gdcm::ImageReader r;
+            r.SetFileName(e.path().c_str());
+            ASSERT_TRUE(r.Read());
+            gdcm::ImageChangeTransferSyntax change;
+            change.SetTransferSyntax(ts);
+            change.SetInput(r.GetImage());
+            ASSERT_TRUE(change.Change());
+            gdcm::ImageWriter w;
+            w.SetFile(r.GetFile());
+            w.SetImage(change.GetOutput());
+            w.SetFileName(e.path().c_str());
+            ASSERT_TRUE(w.Write());
+        }
+        auto cs = openSource(d2, SourceOptions{});
+        std::vector<int16_t> cv(24 * 20 * 4);
+        cs->read({{0, 0, 0}, {24, 20, 4}}, cv.data());
+        size_t cbad = 0;
+        for (uint32_t z = 0; z < 4; ++z)
+            for (uint32_t y = 0; y < 20; ++y)
+                for (uint32_t x = 0; x < 24; ++x)
+                    cbad += cv[(z * 20 + y) * 24 + x] != int16_t(rawValue(x, y, z) * 2 - 1000);
+        EXPECT_EQ(cbad, 0u) << gdcm::TransferSyntax::GetTSString(ts);
+        fs::remove_all(d2);
+    }
 }
 
 }  // namespace

@@ -1,6 +1,6 @@
 #pragma once
-/// Writers for extracted voxels: raw (little-endian, x fastest) and NIfTI-1 (.nii, .nii.gz),
-/// streamed slab by slab.
+/// Writers for extracted voxels: raw (little-endian, x fastest), NIfTI-1 (.nii, .nii.gz) and
+/// OME-Zarr v0.4 (.zarr folder, zstd chunks of 64^3), streamed slab by slab.
 #include <functional>
 #include <string>
 
@@ -8,8 +8,8 @@
 
 namespace brickray {
 
-/// Writes a volume of dims/dtype to path (.raw, .nii or .nii.gz by name), pulling z-slabs from
-/// readSlab(z0, nz, dst). Written crash-safe (temporary name, then rename). Throws IoError.
+/// Writes a volume of dims/dtype to path (.raw, .nii, .nii.gz or .zarr by name), pulling z-slabs
+/// from readSlab(z0, nz, dst). Written crash-safe (temporary name, then rename). Throws IoError.
 void writeVolume(const std::string& path, const Vec3i& dims, DType dtype, const Mat4& affine,
                  double valueScale, double valueOffset,
                  const std::function<void(int64_t z0, int64_t nz, void* dst)>& readSlab,

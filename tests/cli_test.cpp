@@ -449,5 +449,47 @@ TEST_F(Cli, PeakMemoryFollowsTheBudget) {
     EXPECT_LT(big - base, 32 + 24) << "baseline " << base << " MiB, 384^3: " << big << " MiB";
 }
 
+TEST_F(Cli, ZarrLargerThanTheBudgetIngestsWithinIt) {
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+    GTEST_SKIP() << "sanitizer shadow memory distorts RSS";
+#endif
+    // A 384^3 uint16 OME-Zarr (108 MiB of voxels) ingested with a 32 MiB budget.
+    std::string zarr = path("ml.zarr");
+    ASSERT_EQ(
+        run("generate 'synthetic:marschner-lobb?dims=384x384x384&dtype=uint16' -o " + zarr + " -q")
+            .code,
+        0);
+    ASSERT_EQ(run("generate 'synthetic:marschner-lobb?dims=16x16x16&dtype=uint16' -o " +
+                  path("tiny.zarr") + " -q")
+                  .code,
+              0);
+    auto rss = [&](const std::string& in) {
+        RunResult r =
+            run("ingest " + in + " -o " + path("z.brk") + " --force --json -q --memory-budget 32M");
+        EXPECT_EQ(r.code, 0) << r.err;
+        return nlohmann::json::parse(r.out)["peak_rss_bytes"].get<double>() / (1 << 20);
+    };
+    double base = rss(path("tiny.zarr")), big = rss(zarr);
+    EXPECT_LT(big - base, 32 + 24) << "baseline " << base << " MiB, 384^3 Zarr: " << big << " MiB";
+    // And the store's level 0 equals the generator's voxels.
+    ASSERT_EQ(run("extract " + path("z.brk") + " --level 0 --box 100,50,200,160,90,230 -o " +
+                  path("a.raw"))
+                  .code,
+              0);
+    ASSERT_EQ(run("ingest 'synthetic:marschner-lobb?dims=384x384x384&dtype=uint16' -o " +
+                  path("s.brk") + " -q --memory-budget 32M")
+                  .code,
+              0);
+    ASSERT_EQ(run("extract " + path("s.brk") + " --level 0 --box 100,50,200,160,90,230 -o " +
+                  path("b.raw"))
+                  .code,
+              0);
+    std::ifstream a(path("a.raw"), std::ios::binary), b(path("b.raw"), std::ios::binary);
+    std::string sa((std::istreambuf_iterator<char>(a)), {}),
+        sb((std::istreambuf_iterator<char>(b)), {});
+    EXPECT_EQ(sa.size(), 60u * 40 * 30 * 2);
+    EXPECT_TRUE(sa == sb);
+}
+
 }  // namespace
 }  // namespace brickray

@@ -236,7 +236,7 @@ Run addGenerate(CLI::App& app) {
     auto o = std::make_shared<Opts>();
     app.add_option("spec", o->spec, "synthetic:NAME[?dims=XxYxZ&dtype=T&...] (see README)")
         ->required();
-    app.add_option("-o,--output", o->output, "output: .raw, .nii or .nii.gz")->required();
+    app.add_option("-o,--output", o->output, "output: .raw, .nii, .nii.gz or .zarr")->required();
     return [o]() -> int {
         if (o->spec.rfind("synthetic:", 0) != 0)
             throw UsageError(fmt::format("'{}': expected synthetic:NAME", o->spec));
