@@ -14,6 +14,8 @@
 #include <filesystem>
 
 #include "ingest/dicom_reader.h"
+#include "ingest/pyramid_builder.h"
+#include "ingest/store_reader.h"
 
 namespace brickray {
 namespace {
@@ -29,6 +31,7 @@ struct SeriesSpec {
     double sliceGap = 2.5;
     double origin[3] = {-40, 12.5, 300};
     double slope = 1, intercept = -1024;
+    bool unsignedPixels = false;  // uint16 pixel data (common for CT with intercept -1024)
 };
 
 int16_t rawValue(uint32_t x, uint32_t y, uint32_t z) {
@@ -42,7 +45,8 @@ void writeSlice(const std::string& path, const SeriesSpec& s, uint32_t z, const 
     im.SetNumberOfDimensions(2);
     im.SetDimension(0, cols);
     im.SetDimension(1, rows);
-    im.SetPixelFormat(gdcm::PixelFormat(gdcm::PixelFormat::INT16));
+    im.SetPixelFormat(
+        gdcm::PixelFormat(s.unsignedPixels ? gdcm::PixelFormat::UINT16 : gdcm::PixelFormat::INT16));
     im.SetPhotometricInterpretation(gdcm::PhotometricInterpretation::MONOCHROME2);
     im.SetOrigin(origin);
     double dc[6] = {rowDir[0], rowDir[1], rowDir[2], colDir[0], colDir[1], colDir[2]};
@@ -155,6 +159,34 @@ TEST(Dicom, ObliqueCtSeriesRoundTripsInHounsfieldUnits) {
                 bad += v[(z * 20 + y) * 24 + x] != int16_t(rawValue(x, y, z) - 1024);
     EXPECT_EQ(bad, 0u);
     fs::remove_all(dir);
+}
+
+TEST(Dicom, UnsignedPixelsWithInterceptBecomeInt16AndIngestExactly) {
+    std::string dir = tempDir("u16");
+    SeriesSpec a;
+    a.uid = "1.2.826.0.1.3680043.2.1125.5";
+    a.unsignedPixels = true;
+    writeSeries(dir, a);
+    auto src = openSource(dir, SourceOptions{});
+    EXPECT_EQ(src->info().dtype, DType::Int16);
+    std::string store = dir + ".brk";
+    BuildOptions bo;
+    bo.brickEdge = 8;
+    bo.progress = false;
+    buildStore(*src, store, bo);
+    auto s = Store::open(store);
+    std::vector<int16_t> v(24 * 20 * 9);
+    s->readRegion(0, {{0, 0, 0}, {24, 20, 9}}, v.data());
+    size_t bad = 0;
+    for (uint32_t z = 0; z < 9; ++z)
+        for (uint32_t y = 0; y < 20; ++y)
+            for (uint32_t x = 0; x < 24; ++x)
+                bad += v[(z * 20 + y) * 24 + x] != int16_t(rawValue(x, y, z) - 1024);
+    EXPECT_EQ(bad, 0u);
+    EXPECT_EQ(s->meta().sourceFormat, "dicom");
+    EXPECT_NEAR(s->meta().affine(2, 2), 2.5, 1e-6);
+    fs::remove_all(dir);
+    fs::remove(store);
 }
 
 TEST(Dicom, MissingSliceMixedOrientationAndMixedSizeAreRefused) {
