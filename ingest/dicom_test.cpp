@@ -113,6 +113,18 @@ void writeSeries(const std::string& dir, const SeriesSpec& s, int skip = -1, int
     }
 }
 
+/// Voxels of v (x fastest, cols x rows x slices) that differ from expect(x, y, z).
+template <typename T, typename F>
+size_t mismatches(const std::vector<T>& v, uint32_t cols, uint32_t rows, uint32_t slices,
+                  F expect) {
+    size_t bad = 0;
+    for (uint32_t z = 0; z < slices; ++z)
+        for (uint32_t y = 0; y < rows; ++y)
+            for (uint32_t x = 0; x < cols; ++x)
+                bad += v[(size_t(z) * rows + y) * cols + x] != expect(x, y, z);
+    return bad;
+}
+
 std::string tempDir(const std::string& name) {
     std::string d = testing::TempDir() + "/" + std::to_string(::getpid()) + "-dicom-" + name;
     fs::remove_all(d);
@@ -152,11 +164,9 @@ TEST(Dicom, ObliqueCtSeriesRoundTripsInHounsfieldUnits) {
     EXPECT_NEAR(m(2, 3), 300, 1e-6);
     std::vector<int16_t> v(24 * 20 * 9);
     src->read({{0, 0, 0}, {24, 20, 9}}, v.data());
-    size_t bad = 0;
-    for (uint32_t z = 0; z < 9; ++z)
-        for (uint32_t y = 0; y < 20; ++y)
-            for (uint32_t x = 0; x < 24; ++x)
-                bad += v[(z * 20 + y) * 24 + x] != int16_t(rawValue(x, y, z) - 1024);
+    size_t bad = mismatches(v, 24, 20, 9, [](uint32_t x, uint32_t y, uint32_t z) {
+        return int16_t(rawValue(x, y, z) - 1024);
+    });
     EXPECT_EQ(bad, 0u);
     fs::remove_all(dir);
 }
@@ -177,11 +187,9 @@ TEST(Dicom, UnsignedPixelsWithInterceptBecomeInt16AndIngestExactly) {
     auto s = Store::open(store);
     std::vector<int16_t> v(24 * 20 * 9);
     s->readRegion(0, {{0, 0, 0}, {24, 20, 9}}, v.data());
-    size_t bad = 0;
-    for (uint32_t z = 0; z < 9; ++z)
-        for (uint32_t y = 0; y < 20; ++y)
-            for (uint32_t x = 0; x < 24; ++x)
-                bad += v[(z * 20 + y) * 24 + x] != int16_t(rawValue(x, y, z) - 1024);
+    size_t bad = mismatches(v, 24, 20, 9, [](uint32_t x, uint32_t y, uint32_t z) {
+        return int16_t(rawValue(x, y, z) - 1024);
+    });
     EXPECT_EQ(bad, 0u);
     EXPECT_EQ(s->meta().sourceFormat, "dicom");
     EXPECT_NEAR(s->meta().affine(2, 2), 2.5, 1e-6);
@@ -269,11 +277,9 @@ TEST(Dicom, MultiFrameFileAndCompressedTransferSyntaxes) {
     EXPECT_NEAR(src->info().affine(2, 2), s.sliceGap, 1e-6);
     std::vector<int16_t> v(24 * 20 * 9);
     src->read({{0, 0, 0}, {24, 20, 9}}, v.data());
-    size_t bad = 0;
-    for (uint32_t z = 0; z < 9; ++z)
-        for (uint32_t y = 0; y < 20; ++y)
-            for (uint32_t x = 0; x < 24; ++x)
-                bad += v[(z * 20 + y) * 24 + x] != int16_t(rawValue(x, y, z) * 2 - 1000);
+    size_t bad = mismatches(v, 24, 20, 9, [](uint32_t x, uint32_t y, uint32_t z) {
+        return int16_t(rawValue(x, y, z) * 2 - 1000);
+    });
     EXPECT_EQ(bad, 0u);
     fs::remove_all(d1);
 
@@ -300,11 +306,9 @@ TEST(Dicom, MultiFrameFileAndCompressedTransferSyntaxes) {
         auto cs = openSource(d2, SourceOptions{});
         std::vector<int16_t> cv(24 * 20 * 4);
         cs->read({{0, 0, 0}, {24, 20, 4}}, cv.data());
-        size_t cbad = 0;
-        for (uint32_t z = 0; z < 4; ++z)
-            for (uint32_t y = 0; y < 20; ++y)
-                for (uint32_t x = 0; x < 24; ++x)
-                    cbad += cv[(z * 20 + y) * 24 + x] != int16_t(rawValue(x, y, z) * 2 - 1000);
+        size_t cbad = mismatches(cv, 24, 20, 4, [](uint32_t x, uint32_t y, uint32_t z) {
+            return int16_t(rawValue(x, y, z) * 2 - 1000);
+        });
         EXPECT_EQ(cbad, 0u) << gdcm::TransferSyntax::GetTSString(ts);
         fs::remove_all(d2);
     }

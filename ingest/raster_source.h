@@ -13,6 +13,30 @@ namespace brickray {
 enum class FileElem { U8, I8, U16, I16, U32, I32, F32, F64 };
 size_t fileElemBytes(FileElem e);
 const char* fileElemName(FileElem e);
+/// Calls f with a value of the C++ type of a file element type.
+template <typename F>
+decltype(auto) dispatchFileElem(FileElem e, F&& f) {
+    switch (e) {
+        case FileElem::U8:
+            return f(uint8_t{});
+        case FileElem::I8:
+            return f(int8_t{});
+        case FileElem::U16:
+            return f(uint16_t{});
+        case FileElem::I16:
+            return f(int16_t{});
+        case FileElem::U32:
+            return f(uint32_t{});
+        case FileElem::I32:
+            return f(int32_t{});
+        case FileElem::F32:
+            return f(float{});
+        case FileElem::F64:
+            return f(double{});
+    }
+    throw std::logic_error("bad file element type");
+}
+
 /// The stored type for a file type: u8,u16,i16,f32 as is; i8 -> int16 (exact);
 /// u32, i32, f64 -> float32 (lossy beyond 2^24 / float range; noted in VolumeInfo::notes).
 DType storedTypeFor(FileElem e);

@@ -255,24 +255,7 @@ class ZarrSource : public VolumeSource {
     }
     template <typename F>
     void dispatchFile(F&& f) const {
-        switch (mA.elem) {
-            case FileElem::U8:
-                return f(uint8_t{});
-            case FileElem::I8:
-                return f(int8_t{});
-            case FileElem::U16:
-                return f(uint16_t{});
-            case FileElem::I16:
-                return f(int16_t{});
-            case FileElem::U32:
-                return f(uint32_t{});
-            case FileElem::I32:
-                return f(int32_t{});
-            case FileElem::F32:
-                return f(float{});
-            case FileElem::F64:
-                return f(double{});
-        }
+        dispatchFileElem(mA.elem, std::forward<F>(f));
     }
     void convert(const char* src, char* dst, uint64_t n) const {
         dispatchFile([&](auto tag) {
