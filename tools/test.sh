@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
-# Sets up (apt packages), builds and runs the whole test suite, including the format check.
+# Sets up (apt packages), builds and runs the whole test suite, including the format check and
+# the sanitizer jobs (ASan+UBSan over the whole suite, TSan over paging; SANITIZERS=0 skips
+# them). The main ctest run comes last, so its summary closes the output.
 # Usage: tools/test.sh            (build dir: build/, override with BUILD_DIR=...)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -9,9 +11,7 @@ JOBS=${JOBS:-$(nproc)}
 bash tools/check_format.sh
 cmake -S . -B "$BUILD_DIR" -G Ninja -DCMAKE_BUILD_TYPE=Release -DBRICKRAY_BUILD_TESTS=ON
 cmake --build "$BUILD_DIR" -j "$JOBS"
-ctest --test-dir "$BUILD_DIR" --output-on-failure -j "$JOBS"
 
-# Sanitizer jobs (skip with SANITIZERS=0): ASan+UBSan over the whole suite, TSan over paging.
 if [ "${SANITIZERS:-1}" != "0" ]; then
   cmake -S . -B "$BUILD_DIR-asan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBRICKRAY_SANITIZE=address
   cmake --build "$BUILD_DIR-asan" -j "$JOBS"
@@ -21,3 +21,5 @@ if [ "${SANITIZERS:-1}" != "0" ]; then
   cmake --build "$BUILD_DIR-tsan" -j "$JOBS" --target paging_tests
   TSAN_OPTIONS=halt_on_error=1 "$BUILD_DIR-tsan/paging/paging_tests"
 fi
+
+ctest --test-dir "$BUILD_DIR" --output-on-failure -j "$JOBS"
