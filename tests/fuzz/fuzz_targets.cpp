@@ -92,7 +92,8 @@ void run(Target t, const uint8_t* data, size_t size) {
                 std::string p = dir + "/in.raw";
                 writeFile(p, data + 8, size - 8);
                 o.rawDims = {1 + data[0] % 64, 1 + data[1] % 64, 1 + data[2] % 64};
-                const char* types[] = {"uint8", "int8", "uint16", "int16", "uint32", "int32", "float32", "float64"};
+                const char* types[] = {"uint8",  "int8",  "uint16",  "int16",
+                                       "uint32", "int32", "float32", "float64"};
                 o.rawDType = types[data[3] % 8];
                 o.bigEndian = data[4] & 1;
                 o.rawOffset = data[5] % 16;
