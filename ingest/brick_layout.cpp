@@ -104,6 +104,20 @@ void fillBrickInRegion(double value, DType dtype, const Vec3i& b, int B, const B
     });
 }
 
+void brickMinMax(DType t, const void* data, size_t n, double& minValue, double& maxValue) {
+    dispatchDType(t, [&](auto tag) {
+        using T = decltype(tag);
+        const T* p = static_cast<const T*>(data);
+        T a = p[0], b = p[0];
+        for (size_t v = 1; v < n; ++v) {
+            a = p[v] < a ? p[v] : a;
+            b = p[v] > b ? p[v] : b;
+        }
+        minValue = double(a);
+        maxValue = double(b);
+    });
+}
+
 Box3 bricksOverlapping(const Box3& v, int B) {
     Box3 r;
     for (int a = 0; a < 3; ++a) {

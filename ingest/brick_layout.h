@@ -29,6 +29,9 @@ void copyBrickToRegion(const void* brickData, const Vec3i& brick, int brickEdge,
 void fillBrickInRegion(double value, DType dtype, const Vec3i& brick, int brickEdge,
                        const Box3& box, void* region);
 
+/// Minimum and maximum of n voxels of type t.
+void brickMinMax(DType t, const void* data, size_t n, double& minValue, double& maxValue);
+
 /// Bricks of a level whose interiors overlap a voxel box.
 Box3 bricksOverlapping(const Box3& voxelBox, int brickEdge);
 

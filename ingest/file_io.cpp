@@ -245,6 +245,11 @@ void AtomicOutputFile::commit() {
     }
 }
 
+bool endsWith(const std::string& s, const std::string& suffix) {
+    return s.size() >= suffix.size() &&
+           s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+}
+
 void removeQuietly(const std::string& path) { ::unlink(path.c_str()); }
 
 bool fileExists(const std::string& path) {

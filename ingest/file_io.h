@@ -88,6 +88,8 @@ class SequentialWriter {
     size_t mCap, mUsed = 0;
 };
 
+/// True if s ends with suffix (file-name extension checks).
+bool endsWith(const std::string& s, const std::string& suffix);
 /// Removes a file if it exists; never throws.
 void removeQuietly(const std::string& path);
 bool fileExists(const std::string& path);

@@ -38,9 +38,6 @@ class SilenceStderr {
     int mSaved = -1;
 };
 
-bool endsWith(const std::string& s, const std::string& suf) {
-    return s.size() >= suf.size() && s.compare(s.size() - suf.size(), suf.size(), suf) == 0;
-}
 }  // namespace
 
 std::unique_ptr<VolumeSource> openNifti(const std::string& path, const SourceOptions& opts) {

@@ -183,21 +183,6 @@ std::string hashFile(const std::string& path, uint64_t& bytes) {
     return fmt::format("xxh3-64:{:016x}", h);
 }
 
-/// Min/max of a brick buffer.
-void brickMinMax(DType t, const char* buf, size_t n, double& mn, double& mx) {
-    dispatchDType(t, [&](auto tag) {
-        using T = decltype(tag);
-        const T* p = reinterpret_cast<const T*>(buf);
-        T a = p[0], b = p[0];
-        for (size_t v = 1; v < n; ++v) {
-            a = p[v] < a ? p[v] : a;
-            b = p[v] > b ? p[v] : b;
-        }
-        mn = double(a);
-        mx = double(b);
-    });
-}
-
 /// Level-0 voxel statistics gathered while classifying bricks: exact per-value counts for
 /// integer types (reduced to the stored bins at the end), bins over the range for floats.
 class Level0Histogram {

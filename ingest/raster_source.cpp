@@ -73,9 +73,9 @@ RasterSource::RasterSource(VolumeInfo info, FileElem elem, bool swapBytes, ByteR
       mReader(std::move(reader)),
       mKeepAlive(std::move(keepAlive)) {
     BRICKRAY_CHECK(mInfo.dtype == storedTypeFor(elem));
-    if (storedTypeFor(elem) != DType::Float32 || elem == FileElem::F32) {
-        if (elem == FileElem::I8) mInfo.notes.push_back("int8 voxels widened to int16 (exact)");
-    } else {
+    if (elem == FileElem::I8) {
+        mInfo.notes.push_back("int8 voxels widened to int16 (exact)");
+    } else if (mInfo.dtype == DType::Float32 && elem != FileElem::F32) {
         mInfo.notes.push_back(fmt::format(
             "{} voxels converted to float32 (integers beyond 2^24 and values beyond the float "
             "range lose precision)",

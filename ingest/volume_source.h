@@ -88,7 +88,7 @@ class SpilledStream {
 void readBoxFromRaster(const Vec3i& dims, size_t elemBytes, const Box3& box, void* dst,
                        const std::function<void(uint64_t, size_t, void*)>& read);
 
-/// Converts n values of a foreign element type into dst dtype (in-place safe when widths match).
+/// Reverses the byte order of count elements of elemBytes each, in place.
 void byteSwapInPlace(void* data, size_t count, size_t elemBytes);
 
 }  // namespace brickray

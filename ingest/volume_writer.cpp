@@ -15,9 +15,6 @@
 namespace brickray {
 
 namespace {
-bool endsWith(const std::string& s, const std::string& suf) {
-    return s.size() >= suf.size() && s.compare(s.size() - suf.size(), suf.size(), suf) == 0;
-}
 int niftiType(DType t) {
     switch (t) {
         case DType::UInt8:

@@ -216,10 +216,9 @@ class ZarrSource : public VolumeSource {
         if (!fileExists(path)) {
             fillRaw(raw);
         } else {
-            std::string comp = slurp(path);
-            decompress(comp, raw, path);
+            decompress(slurp(path), raw, path);
+            if (mA.bigEndian && fe > 1) byteSwapInPlace(raw.data(), mChunkVoxels, fe);
         }
-        if (mA.bigEndian && fe > 1) byteSwapInPlace(raw.data(), mChunkVoxels, fe);
         // The spatial block for the fixed leading indices.
         const size_t n = mA.shape.size();
         uint64_t spatial = uint64_t(mChunk[0]) * mChunk[1] * mChunk[2];
@@ -250,8 +249,6 @@ class ZarrSource : public VolumeSource {
             T* p = reinterpret_cast<T*>(raw.data());
             std::fill(p, p + mChunkVoxels, v);
         });
-        if (mA.bigEndian && fileElemBytes(mA.elem) > 1)
-            byteSwapInPlace(raw.data(), mChunkVoxels, fileElemBytes(mA.elem));  // undone later
     }
     template <typename F>
     void dispatchFile(F&& f) const {

@@ -284,7 +284,6 @@ void GpuPager::upload(std::vector<HostCache::Handle>& ready, vk::Commands& cmd, 
             ++mStats.droppedUploads;
             continue;
         }
-        if (fs.evictions < mStats.evictions) fs.evictions = uint32_t(mStats.evictions);
         char* dst = staging + uint64_t(used) * mBrickBytes;
         if (m.dtype == DType::Int16) {
             const uint16_t* src = reinterpret_cast<const uint16_t*>(h->data.data());

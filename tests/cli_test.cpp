@@ -64,6 +64,13 @@ class Cli : public testing::Test {
         if (!HasFailure()) fs::remove_all(mDir);
     }
     std::string path(const std::string& name) const { return mDir + "/" + name; }
+    /// Peak RSS (MiB) of `ingest INPUT` (INPUT as the shell should see it) under a budget.
+    double ingestPeakRssMiB(const std::string& input, const std::string& budget) {
+        RunResult r = run("ingest " + input + " -o " + path("m.brk") +
+                          " --force --json -q --memory-budget " + budget);
+        EXPECT_EQ(r.code, 0) << r.err;
+        return nlohmann::json::parse(r.out)["peak_rss_bytes"].get<double>() / (1 << 20);
+    }
     std::vector<std::string> listDir() const {
         std::vector<std::string> v;
         for (const auto& e : fs::directory_iterator(mDir))
@@ -438,14 +445,9 @@ TEST_F(Cli, PeakMemoryFollowsTheBudget) {
 #endif
     // 384^3 uint16 is 108 MiB dense; with a 32 MiB budget the builder's working set must stay
     // near the budget. The baseline (libraries, thread stacks) is measured on a tiny volume.
-    auto rss = [&](const std::string& spec, const std::string& budget) {
-        RunResult r = run("ingest '" + spec + "' -o " + path("m.brk") +
-                          " --force --json -q --memory-budget " + budget);
-        EXPECT_EQ(r.code, 0) << r.err;
-        return nlohmann::json::parse(r.out)["peak_rss_bytes"].get<double>() / (1 << 20);
-    };
-    double base = rss("synthetic:marschner-lobb?dims=16x16x16&dtype=uint16", "32M");
-    double big = rss("synthetic:marschner-lobb?dims=384x384x384&dtype=uint16", "32M");
+    double base = ingestPeakRssMiB("'synthetic:marschner-lobb?dims=16x16x16&dtype=uint16'", "32M");
+    double big =
+        ingestPeakRssMiB("'synthetic:marschner-lobb?dims=384x384x384&dtype=uint16'", "32M");
     EXPECT_LT(big - base, 32 + 24) << "baseline " << base << " MiB, 384^3: " << big << " MiB";
 }
 
@@ -463,16 +465,11 @@ TEST_F(Cli, ZarrLargerThanTheBudgetIngestsWithinIt) {
                   path("tiny.zarr") + " -q")
                   .code,
               0);
-    auto rss = [&](const std::string& in) {
-        RunResult r =
-            run("ingest " + in + " -o " + path("z.brk") + " --force --json -q --memory-budget 32M");
-        EXPECT_EQ(r.code, 0) << r.err;
-        return nlohmann::json::parse(r.out)["peak_rss_bytes"].get<double>() / (1 << 20);
-    };
-    double base = rss(path("tiny.zarr")), big = rss(zarr);
+    double base = ingestPeakRssMiB(path("tiny.zarr"), "32M");
+    double big = ingestPeakRssMiB(zarr, "32M");
     EXPECT_LT(big - base, 32 + 24) << "baseline " << base << " MiB, 384^3 Zarr: " << big << " MiB";
     // And the store's level 0 equals the generator's voxels.
-    ASSERT_EQ(run("extract " + path("z.brk") + " --level 0 --box 100,50,200,160,90,230 -o " +
+    ASSERT_EQ(run("extract " + path("m.brk") + " --level 0 --box 100,50,200,160,90,230 -o " +
                   path("a.raw"))
                   .code,
               0);

@@ -147,19 +147,11 @@ Run addVerify(CLI::App& app) {
                     report(e.what());
                     return;
                 }
-                dispatchDType(m.dtype, [&](auto tag) {
-                    using T = decltype(tag);
-                    const T* p = reinterpret_cast<const T*>(raw.data());
-                    T mn = p[0], mx = p[0];
-                    for (size_t v = 1; v < m.brickVoxels(); ++v) {
-                        mn = std::min(mn, p[v]);
-                        mx = std::max(mx, p[v]);
-                    }
-                    if (double(mn) != r.minValue || double(mx) != r.maxValue)
-                        report(fmt::format("{}: min/max {}..{} disagree with the index {}..{}",
-                                           s->describeBrick(l, r), double(mn), double(mx),
-                                           r.minValue, r.maxValue));
-                });
+                double mn, mx;
+                brickMinMax(m.dtype, raw.data(), m.brickVoxels(), mn, mx);
+                if (mn != r.minValue || mx != r.maxValue)
+                    report(fmt::format("{}: min/max {}..{} disagree with the index {}..{}",
+                                       s->describeBrick(l, r), mn, mx, r.minValue, r.maxValue));
             });
         }
         if (!problems.empty()) {
