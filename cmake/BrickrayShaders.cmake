@@ -16,6 +16,7 @@ function(brickray_add_shader NAME SRC VARNAME)
     COMMAND Vulkan::glslangValidator -V --target-env vulkan1.2 --quiet --vn ${VARNAME}
             -o ${hdr} ${src}
     DEPENDS ${src} ${CMAKE_SOURCE_DIR}/shaders/include/paging_layout.h
+            ${CMAKE_SOURCE_DIR}/shaders/include/render_layout.h
     DEPFILE ${spv}.d
     COMMENT "glslangValidator ${NAME}" VERBATIM)
   set_property(GLOBAL APPEND PROPERTY BRICKRAY_SPIRV ${hdr})

@@ -359,16 +359,26 @@ gpu::FrameParams GpuPager::frameParams(const PagingView& v) const {
     return p;
 }
 
+void GpuPager::bindTraversal(vk::ComputePipeline& pipeline) const {
+    pipeline.bindBuffer(0, mParams);
+    pipeline.bindBuffer(1, mNodeBuf);
+    pipeline.bindBuffer(2, mRequests);
+    pipeline.bindBuffer(3, mNodeStamps);
+    pipeline.bindBuffer(4, mSlotStamps);
+    pipeline.bindImage(6, mAtlas);
+}
+
+void GpuPager::setInvisible(const std::function<bool(float, float)>& invisible) {
+    for (gpu::GpuNode& n : mNodes) {
+        n.childMask &= ~BRICKRAY_NODE_INVISIBLE;
+        if (invisible && invisible(n.subtreeMin, n.subtreeMax))
+            n.childMask |= BRICKRAY_NODE_INVISIBLE;
+    }
+}
+
 FrameStats GpuPager::frame(const PagingView& view, std::vector<float>* mip,
                            std::vector<float>* finest) {
-    auto t0 = std::chrono::steady_clock::now();
     if (view.width == 0 || view.height == 0) throw UsageError("image size must be positive");
-    ++mFrame;
-    FrameStats fs;
-    fs.frame = mFrame;
-    // Finished loads join the upload queue; failures are drawn from ancestors for good.
-    for (auto& h : mLoader.takeCompleted()) mPending.push_back(std::move(h));
-    (void)mLoader.takeFailed();
     const uint32_t pixels = view.width * view.height;
     if (pixels != mOutputPixels) {
         mOutput = vk::Buffer(
@@ -377,6 +387,32 @@ FrameStats GpuPager::frame(const PagingView& view, std::vector<float>* mip,
         mPipeline->bindBuffer(5, mOutput);
         mOutputPixels = pixels;
     }
+    FrameStats fs = runFrame(view, [&](vk::Commands& cmd) {
+        cmd.dispatch(*mPipeline, (view.width + 7) / 8, (view.height + 7) / 8, 1);
+    });
+    if (mip || finest) {
+        mOutput.invalidate();
+        const float* out = mOutput.as<float>();
+        if (mip) mip->resize(pixels);
+        if (finest) finest->resize(pixels);
+        for (uint32_t i = 0; i < pixels; ++i) {
+            if (mip) (*mip)[i] = out[2 * i];
+            if (finest) (*finest)[i] = out[2 * i + 1];
+        }
+    }
+    return fs;
+}
+
+FrameStats GpuPager::runFrame(const PagingView& view,
+                              const std::function<void(vk::Commands&)>& record) {
+    auto t0 = std::chrono::steady_clock::now();
+    if (view.width == 0 || view.height == 0) throw UsageError("image size must be positive");
+    ++mFrame;
+    FrameStats fs;
+    fs.frame = mFrame;
+    // Finished loads join the upload queue; failures are drawn from ancestors for good.
+    for (auto& h : mLoader.takeCompleted()) mPending.push_back(std::move(h));
+    (void)mLoader.takeFailed();
     mCmd->begin();
     const uint64_t evictionsBefore = mStats.evictions;
     upload(mPending, *mCmd, fs, true);
@@ -389,7 +425,7 @@ FrameStats GpuPager::frame(const PagingView& view, std::vector<float>* mip,
     std::memset(mRequests.mapped(), 0, BRICKRAY_REQUEST_HEADER_UINTS * 4);
     mRequests.flush();
     mCmd->barrier();
-    mCmd->dispatch(*mPipeline, (view.width + 7) / 8, (view.height + 7) / 8, 1);
+    record(*mCmd);
     mCmd->barrier();
     for (const auto& [name, ms] : mCmd->submitAndWait()) fs.gpuMs += ms;
 
@@ -420,16 +456,6 @@ FrameStats GpuPager::frame(const PagingView& view, std::vector<float>* mip,
     mLoader.submit(loads);
     mStats.requests += count;
     ++mStats.frames;
-    if (mip || finest) {
-        mOutput.invalidate();
-        const float* out = mOutput.as<float>();
-        if (mip) mip->resize(pixels);
-        if (finest) finest->resize(pixels);
-        for (uint32_t i = 0; i < pixels; ++i) {
-            if (mip) (*mip)[i] = out[2 * i];
-            if (finest) (*finest)[i] = out[2 * i + 1];
-        }
-    }
     fs.loaderIdle = mLoader.idle();
     mConverged = count == 0 && mPending.empty() && fs.loaderIdle;
     // Saturated: bricks are wanted but no slot is free or unused by this frame.
@@ -447,9 +473,13 @@ FrameStats GpuPager::frame(const PagingView& view, std::vector<float>* mip,
 }
 
 int GpuPager::runUntilConverged(const PagingView& view, int maxFrames) {
+    return runUntilConverged([&] { return frame(view); }, maxFrames);
+}
+
+int GpuPager::runUntilConverged(const std::function<FrameStats()>& runOne, int maxFrames) {
     int saturated = 0;
     for (int f = 1; f <= maxFrames; ++f) {
-        FrameStats fs = frame(view);
+        FrameStats fs = runOne();
         if (mConverged) return f;
         // Saturated: the pool is full of bricks this view uses and nothing more can move in.
         saturated = fs.saturated && fs.uploads == 0 ? saturated + 1 : 0;
@@ -457,6 +487,16 @@ int GpuPager::runUntilConverged(const PagingView& view, int maxFrames) {
         if (fs.requests > 0 && fs.uploads == 0 && mPending.empty()) mLoader.waitIdle();
     }
     return maxFrames;
+}
+
+std::vector<uint64_t> GpuPager::slotsUsedLastFrame() const {
+    std::vector<uint64_t> used(size_t(mStore.meta().levelCount()), 0);
+    mSlotStamps.invalidate();
+    const uint32_t* stamps = mSlotStamps.as<uint32_t>();
+    for (uint64_t s = 0; s < mSlotCount; ++s)
+        if (mSlotNode[s] >= 0 && stamps[s] == uint32_t(mFrame))
+            ++used[mNodes[size_t(mSlotNode[s])].level];
+    return used;
 }
 
 std::vector<BrickKey> GpuPager::residentKeys() const {

@@ -6,6 +6,7 @@
 /// back requests, hand them to the loader threads, upload finished bricks within the per-frame
 /// upload budget through a staging ring, evict the slots unused longest. The render loop never
 /// waits on the disk: missing bricks are drawn from their nearest resident ancestor.
+#include <functional>
 #include <memory>
 #include <unordered_map>
 #include <vector>
@@ -81,18 +82,36 @@ class GpuPager {
     /// intensity along each ray (stored units), and finest the finest level sampled (-1: none).
     FrameStats frame(const PagingView& view, std::vector<float>* mip = nullptr,
                      std::vector<float>* finest = nullptr);
+    /// One frame of another traversal pass over the same tables (the raycaster): uploads,
+    /// refreshes the node table and frame parameters, calls record(cmd) to record the pass's
+    /// dispatches (bind the pager's resources with bindTraversal), submits, waits, then reads
+    /// the requests back and hands them to the loader.
+    FrameStats runFrame(const PagingView& view, const std::function<void(vk::Commands&)>& record);
+    /// Binds the tables at the traversal bindings every pass shares: 0 frame params, 1 nodes,
+    /// 2 requests, 3 node stamps, 4 slot stamps, 6 the brick atlas.
+    void bindTraversal(vk::ComputePipeline& pipeline) const;
+    /// Marks nodes whose subtree value range [min, max] (stored units) cannot change the image
+    /// (e.g. transparent under the transfer function): the shaders skip their boxes and never
+    /// request them. nullptr clears the marks.
+    void setInvisible(const std::function<bool(float minValue, float maxValue)>& invisible);
     /// Frames until nothing is requested, loading or waiting for upload, or until maxFrames
     /// (returns the number of frames run; converged() tells which).
     int runUntilConverged(const PagingView& view, int maxFrames);
+    /// The same for another pass: runOne runs one frame (through runFrame).
+    int runUntilConverged(const std::function<FrameStats()>& runOne, int maxFrames);
     bool converged() const { return mConverged; }
     /// The last frame was saturated (see FrameStats::saturated).
     bool saturated() const { return mSaturated; }
     PagerStats stats() const;
     /// Nodes the shader requested at least once (level, morton), for tests.
     const std::vector<BrickKey>& everRequested() const { return mEverRequested; }
+    /// Slots the last frame sampled (or had uploaded for it), per level.
+    std::vector<uint64_t> slotsUsedLastFrame() const;
     /// Bricks resident in the pool now.
     std::vector<BrickKey> residentKeys() const;
     uint64_t slotCount() const { return mSlotCount; }
+    uint64_t nodeCount() const { return mNodes.size(); }
+    const Store& store() const { return mStore; }
     /// The frame parameters the shader sees for a view (exposed for CPU references).
     gpu::FrameParams frameParams(const PagingView& view) const;
 

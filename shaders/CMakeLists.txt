@@ -1,4 +1,5 @@
 brickray_add_shader(page_traverse page_traverse.comp kPageTraverseSpv)
+brickray_add_shader(raycast raycast.comp kRaycastSpv)
 
 get_property(_spirv GLOBAL PROPERTY BRICKRAY_SPIRV)
 add_custom_target(brickray_shaders ALL DEPENDS ${_spirv})

@@ -28,7 +28,9 @@ void dropPageCache(const std::string& path) {
     ::close(fd);
 }
 
-nlohmann::json statsJson(const PagerStats& s) {
+}  // namespace
+
+nlohmann::json pagerStatsJson(const PagerStats& s) {
     nlohmann::json levels = nlohmann::json::array();
     for (size_t l = 0; l < s.levels.size(); ++l)
         levels.push_back({{"level", l},
@@ -65,8 +67,6 @@ nlohmann::json statsJson(const PagerStats& s) {
               {"dropped_stale", s.loader.dropped}}},
             {"per_level", levels}};
 }
-
-}  // namespace
 
 Run addBench(CLI::App& app) {
     struct Opts {
@@ -158,7 +158,7 @@ Run addBench(CLI::App& app) {
                           {"bricks_per_second", double(st.uploads) / std::max(s, 1e-9)},
                           {"bytes_read", st.bytesRead},
                           {"bytes_minimal_lod_set", minimal},
-                          {"stats", statsJson(st)}};
+                          {"stats", pagerStatsJson(st)}};
             logInfo("{}: complete frame after {:.2f} s, {} frames, {} bricks", phase, s, frames,
                     st.uploads);
         }
@@ -199,7 +199,7 @@ Run addBench(CLI::App& app) {
                              {"converged", pager.converged()},
                              {"saturated", pager.saturated()},
                              {"max_frame_ms", maxFrameMs},
-                             {"stats", statsJson(pager.stats())}};
+                             {"stats", pagerStatsJson(pager.stats())}};
         out["peak_rss_bytes"] = peakRssBytes();
         std::printf("%s\n", out.dump(2).c_str());
         return 0;

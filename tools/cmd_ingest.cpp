@@ -1,7 +1,9 @@
 // brickray ingest IN -o OUT.brk [options]
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <thread>
@@ -24,6 +26,23 @@ std::array<double, 3> parseTriple(const std::string& text, const char* flag) {
     if (!(is >> v[0] >> v[1] >> v[2]) || (is >> rest))
         throw UsageError(
             fmt::format("{} '{}': expected three numbers, e.g. 256,256,128", flag, text));
+    return v;
+}
+
+std::vector<double> parseNumbers(const std::string& text, size_t n, const char* flag) {
+    std::string t = text;
+    for (auto& c : t)
+        if (c == ',') c = ' ';
+    std::istringstream is(t);
+    std::vector<double> v;
+    double x;
+    while (is >> x) v.push_back(x);
+    std::string rest;
+    is.clear();
+    if (v.size() != n || (is >> rest) ||
+        !std::all_of(v.begin(), v.end(), [](double a) { return std::isfinite(a); }))
+        throw UsageError(
+            fmt::format("{} '{}': expected {} comma-separated numbers", flag, text, n));
     return v;
 }
 

@@ -3,6 +3,9 @@
 // function that runs it (returning the process exit code).
 #include <CLI/CLI.hpp>
 #include <functional>
+#include <nlohmann/json.hpp>
+
+#include "paging/gpu_pager.h"
 
 namespace brickray::cli {
 
@@ -13,6 +16,12 @@ Run addVerify(CLI::App& app);
 Run addExtract(CLI::App& app);
 Run addGenerate(CLI::App& app);
 Run addBench(CLI::App& app);
+Run addRender(CLI::App& app);
+
+/// Pager counters as JSON (bench and render --stats).
+nlohmann::json pagerStatsJson(const PagerStats& s);
+/// Parses "a,b,...": exactly n numbers; throws UsageError naming the flag.
+std::vector<double> parseNumbers(const std::string& text, size_t n, const char* flag);
 
 /// Parses "a,b,c" (or "axbxc") into three numbers; throws UsageError naming the flag.
 std::array<double, 3> parseTriple(const std::string& text, const char* flag);

@@ -27,6 +27,8 @@ int main(int argc, char** argv) {
     add("verify", "check a store's checksums, index and every brick", brickray::cli::addVerify);
     add("extract", "reassemble voxels of one level from the bricks", brickray::cli::addExtract);
     add("generate", "write a procedural volume to .raw/.nii", brickray::cli::addGenerate);
+    add("render", "render a store to an image (GPU raycaster or CPU reference)",
+        brickray::cli::addRender);
     add("bench", "benchmarks (JSON on stdout)", brickray::cli::addBench);
     try {
         app.parse(argc, argv);

@@ -15,6 +15,7 @@ struct vec4 {
 
 #define BRICKRAY_NO_SLOT 0xFFFFFFFFu
 #define BRICKRAY_NODE_CONSTANT 0x100u
+#define BRICKRAY_NODE_INVISIBLE 0x200u  // subtree cannot change the image: skip, never request
 
 /// One octree node (one recorded brick). Nodes of the whole pyramid sit in one array; the
 /// root (coarsest level, brick 0,0,0) is node 0. Children present are marked in childMask
@@ -22,7 +23,8 @@ struct vec4 {
 /// firstChild in that bit order.
 struct GpuNode {
     uint firstChild;   // index of the first present child (when childMask & 0xff != 0)
-    uint childMask;    // bits 0-7: children present; BRICKRAY_NODE_CONSTANT: no voxel data
+    uint childMask;    // bits 0-7: children present; BRICKRAY_NODE_CONSTANT: no voxel data;
+                       // BRICKRAY_NODE_INVISIBLE: set by the renderer per transfer function
     uint slot;         // brick-pool slot, or BRICKRAY_NO_SLOT when not resident
     uint level;        // 0 = finest
     float subtreeMin;  // stored units, over this brick and its descendants

@@ -1,0 +1,17 @@
+# brickray_render: transfer functions, render settings, the GPU octree raycaster, the CPU
+# double-precision reference renderer and image output.
+add_library(brickray_render STATIC transfer_function.cpp render_settings.cpp raycaster.cpp
+  reference.cpp image_io.cpp)
+target_include_directories(brickray_render PUBLIC ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR})
+target_link_libraries(brickray_render PUBLIC brickray_paging
+  PRIVATE OpenImageIO::OpenImageIO nlohmann_json::nlohmann_json)
+target_compile_options(brickray_render PRIVATE -Wno-missing-field-initializers)
+add_dependencies(brickray_render brickray_shaders)
+
+if(BRICKRAY_BUILD_TESTS)
+  add_executable(render_tests raycaster_test.cpp)
+  target_link_libraries(render_tests PRIVATE brickray_render GTest::gtest_main)
+  target_compile_options(render_tests PRIVATE -Wno-missing-field-initializers)
+  gtest_discover_tests(render_tests DISCOVERY_TIMEOUT 60
+    PROPERTIES LABELS gpu TIMEOUT 900 ENVIRONMENT XDG_RUNTIME_DIR=/tmp)
+endif()

@@ -1,0 +1,269 @@
+#include "render/raycaster.h"
+
+#include <bit>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+
+#include "ingest/error.h"
+#include "shaders/include/render_layout.h"
+#include "shaders/raycast.spv.h"
+
+namespace brickray {
+
+namespace {
+
+gpu::vec4 v4(double x, double y, double z, double w) {
+    return {float(x), float(y), float(z), float(w)};
+}
+
+int gpuMode(Mode m) {
+    switch (m) {
+        case Mode::Dvr:
+            return BRICKRAY_MODE_DVR;
+        case Mode::Mip:
+            return BRICKRAY_MODE_MIP;
+        case Mode::MinIp:
+            return BRICKRAY_MODE_MINIP;
+        case Mode::Average:
+            return BRICKRAY_MODE_AVERAGE;
+        case Mode::Drr:
+            return BRICKRAY_MODE_DRR;
+        case Mode::Iso:
+            return BRICKRAY_MODE_ISO;
+        case Mode::Cvp:
+            return BRICKRAY_MODE_CVP;
+        case Mode::Mida:
+            return BRICKRAY_MODE_MIDA;
+        case Mode::MipDvr:
+            return BRICKRAY_MODE_MIPDVR;
+        case Mode::Depth:
+            return BRICKRAY_MODE_DEPTH;
+    }
+    return 0;
+}
+
+int gpuClassify(Classify c) {
+    switch (c) {
+        case Classify::None:
+            return BRICKRAY_CLASSIFY_NONE;
+        case Classify::Post:
+            return BRICKRAY_CLASSIFY_POST;
+        case Classify::PreIntegrated:
+            return BRICKRAY_CLASSIFY_PREINT;
+        case Classify::TwoD:
+            return BRICKRAY_CLASSIFY_2D;
+        case Classify::Pre:
+            return BRICKRAY_CLASSIFY_PRE;
+    }
+    return 0;
+}
+
+bool shaded(const ResolvedSettings& r) {
+    const Mode m = r.s.mode;
+    return r.s.shade && (m == Mode::Dvr || m == Mode::Mida || m == Mode::MipDvr || m == Mode::Iso);
+}
+
+bool cued(const ResolvedSettings& r) {
+    const Mode m = r.s.mode;
+    return r.s.depthCue > 0 &&
+           (m == Mode::Dvr || m == Mode::Mida || m == Mode::MipDvr || m == Mode::Iso);
+}
+
+}  // namespace
+
+Raycaster::Raycaster(vk::Context& ctx, const Store& store, const PagerOptions& opts)
+    : mCtx(ctx), mStore(store) {
+    if (!(store.meta().valueScale > 0))
+        throw Error(
+            fmt::format("'{}': negative or zero value scale is not supported by the "
+                        "renderer",
+                        store.path()));
+    mPager = std::make_unique<GpuPager>(ctx, store, opts);
+    const VkBufferUsageFlags storage =
+        VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_DST_BIT;
+    mParams = vk::Buffer(ctx, vk::BufferDesc{sizeof(gpu::RenderParams), storage,
+                                             vk::MemoryUse::Upload, "render params"});
+}
+
+Raycaster::~Raycaster() = default;
+
+std::string Raycaster::variantName(const ResolvedSettings& r) {
+    std::string v = fmt::format("{}/{}", modeName(r.s.mode), classifyName(r.classify));
+    if (shaded(r)) v += "/shade";
+    if (!r.s.clips.empty()) v += fmt::format("/clip{}", r.s.clips.size());
+    if (cued(r)) v += "/cue";
+    if (r.s.capPlane >= 0) v += "/cut";
+    return v;
+}
+
+vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r) {
+    const std::string name = variantName(r);
+    auto it = mPipelines.find(name);
+    if (it != mPipelines.end()) return *it->second;
+    using vk::BindingType;
+    vk::ComputePipelineDesc desc{
+        "raycast " + name,
+        kRaycastSpv,
+        sizeof(kRaycastSpv),
+        {BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
+         BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
+         BindingType::SampledImage, BindingType::StorageBuffer, BindingType::StorageBuffer},
+        0,
+        {{0, uint32_t(gpuMode(r.s.mode))},
+         {1, uint32_t(gpuClassify(r.classify))},
+         {2, shaded(r) ? 1u : 0u},
+         {3, uint32_t(r.s.clips.size())},
+         {4, cued(r) ? 1u : 0u},
+         {5, r.s.capPlane >= 0 ? 1u : 0u}}};
+    auto p = std::make_unique<vk::ComputePipeline>(mCtx, desc);
+    mPager->bindTraversal(*p);
+    auto& ref = *p;
+    mPipelines[name] = std::move(p);
+    return ref;
+}
+
+void Raycaster::prepare(const RenderSettings& settings) {
+    const StoreMeta& m = mStore.meta();
+    if (settings.camera.width == 0 || settings.camera.height == 0)
+        throw UsageError("image size must be positive");
+    ResolvedSettings r = resolveSettings(settings, m);
+    auto toStored = [&](double v) { return (v - m.valueOffset) / m.valueScale; };
+    const bool preint = r.classify == Classify::PreIntegrated;
+    const bool twoD = r.classify == Classify::TwoD;
+    TfTables t = buildTfTables(r.tf, m, preint, twoD);
+    const uint64_t tableBytes = t.data.size() * 16;
+    if (mTables.size() < tableBytes)
+        mTables = vk::Buffer(mCtx, vk::BufferDesc{tableBytes, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
+                                                  vk::MemoryUse::Upload, "tf tables"});
+    std::memcpy(mTables.mapped(), t.data.data(), tableBytes);
+    mTables.flush();
+
+    gpu::RenderParams p{};
+    const double wlo = toStored(r.windowLo), whi = toStored(r.windowHi);
+    p.window = v4(wlo, 1 / (whi - wlo), toStored(r.iso), toStored(r.threshold));
+    p.tfDomain =
+        v4(t.storedLo, (t.entries - 1) / (t.storedHi - t.storedLo), t.entries, r.tf.distanceMm);
+    p.background = v4(settings.background[0], settings.background[1], settings.background[2],
+                      settings.terminateOpacity);
+    p.light = v4(settings.ambient, settings.diffuse, settings.specular, settings.shininess);
+    p.cue = v4(settings.depthCue, r.cueOrigin, settings.midaGamma, settings.mipWeight);
+    p.drr = v4(wlo, r.drrScale * m.valueScale / (r.windowHi - r.windowLo), settings.depthOpacity,
+               t.gradHi);
+    p.isoColor = v4(settings.isoColor[0], settings.isoColor[1], settings.isoColor[2], 0);
+    for (size_t i = 0; i < settings.clips.size(); ++i) {
+        const ClipPlane& c = settings.clips[i];
+        double l = std::sqrt(c.normal[0] * c.normal[0] + c.normal[1] * c.normal[1] +
+                             c.normal[2] * c.normal[2]);
+        p.clip[i] = v4(c.normal[0] / l, c.normal[1] / l, c.normal[2] / l, c.offset / l);
+    }
+    p.clipCount = uint32_t(settings.clips.size());
+    p.capPlane = settings.capPlane >= 0 ? uint32_t(settings.capPlane) : 0xffffffffu;
+    p.preintEntries = t.preintEntries;
+    p.gradEntries = t.gradEntries;
+    std::memcpy(mParams.mapped(), &p, sizeof p);
+    mParams.flush();
+
+    // What cannot change the image under these settings (stored-unit subtree ranges).
+    const double margin = (t.storedHi - t.storedLo) / (t.entries - 1);  // one table entry
+    const double isoS = toStored(r.iso), thrS = toStored(r.threshold);
+    std::function<bool(float, float)> invisible;
+    switch (settings.mode) {
+        case Mode::Dvr:
+        case Mode::Depth:
+            invisible = [&, margin](float lo, float hi) {
+                return r.tf.maxAlpha((lo - margin) * m.valueScale + m.valueOffset,
+                                     (hi + margin) * m.valueScale + m.valueOffset) <= 0;
+            };
+            break;
+        case Mode::Iso:
+            invisible = [isoS](float, float hi) { return hi < isoS; };
+            break;
+        case Mode::Cvp:
+            invisible = [thrS](float, float hi) { return hi < thrS; };
+            break;
+        case Mode::Drr:
+            invisible = [wlo](float, float hi) { return hi <= wlo; };
+            break;
+        default:
+            break;  // MIP / MinIP skip dynamically; average, MIDA and MIP-DVR see everything
+    }
+    mPager->setInvisible(invisible);
+
+    mResolved = r;
+    mCurrent = &pipeline(r);
+    mCurrent->bindBuffer(7, mParams);
+    mCurrent->bindBuffer(8, mTables);
+    const uint64_t pixels = uint64_t(settings.camera.width) * settings.camera.height;
+    if (pixels != mOutputPixels) {
+        mOutput = vk::Buffer(mCtx, vk::BufferDesc{pixels * sizeof(gpu::RenderPixel),
+                                                  VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
+                                                  vk::MemoryUse::Readback, "render output"});
+        mOutputPixels = pixels;
+    }
+    mCurrent->bindBuffer(5, mOutput);
+}
+
+RenderImage Raycaster::readOutput(uint32_t w, uint32_t h) {
+    RenderImage img;
+    img.width = w;
+    img.height = h;
+    mOutput.invalidate();
+    const float* o = mOutput.as<float>();
+    const size_t n = size_t(w) * h;
+    img.rgba.resize(n * 4);
+    img.aux.resize(n * 4);
+    for (size_t i = 0; i < n; ++i) {
+        std::memcpy(&img.rgba[i * 4], o + i * 8, 16);
+        std::memcpy(&img.aux[i * 4], o + i * 8 + 4, 16);
+    }
+    return img;
+}
+
+RenderImage Raycaster::frame(const RenderSettings& settings, FrameStats* fsOut) {
+    prepare(settings);
+    const PagingView& v = settings.camera;
+    FrameStats fs = mPager->runFrame(v, [&](vk::Commands& cmd) {
+        cmd.dispatch(*mCurrent, (v.width + 7) / 8, (v.height + 7) / 8, 1);
+    });
+    if (fsOut) *fsOut = fs;
+    return readOutput(v.width, v.height);
+}
+
+RenderImage Raycaster::render(const RenderSettings& settings, int maxFrames, RenderStats* stats) {
+    auto t0 = std::chrono::steady_clock::now();
+    prepare(settings);
+    const PagingView& v = settings.camera;
+    double gpuTotal = 0;
+    FrameStats last;
+    auto runOne = [&] {
+        last = mPager->runFrame(v, [&](vk::Commands& cmd) {
+            cmd.dispatch(*mCurrent, (v.width + 7) / 8, (v.height + 7) / 8, 1);
+        });
+        gpuTotal += last.gpuMs;
+        return last;
+    };
+    const int frames = mPager->runUntilConverged(runOne, std::max(1, maxFrames));
+    RenderImage img = readOutput(v.width, v.height);
+    if (stats) {
+        RenderStats& s = *stats;
+        s.variant = variantName(mResolved);
+        s.frames = frames;
+        s.converged = mPager->converged();
+        s.saturated = mPager->saturated();
+        s.totalMs = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
+                        .count();
+        s.gpuMsTotal = gpuTotal;
+        s.lastFrameGpuMs = last.gpuMs;
+        s.lastFrameMs = last.frameMs;
+        s.samples = 0;
+        for (size_t i = 0; i < img.aux.size(); i += 4) s.samples += uint64_t(img.aux[i + 3]);
+        s.bricksUsed = mPager->slotsUsedLastFrame();
+        s.bricksRequested.assign(size_t(mStore.meta().levelCount()), 0);
+        for (const BrickKey& k : mPager->everRequested()) ++s.bricksRequested[k.level];
+        s.pager = mPager->stats();
+    }
+    return img;
+}
+
+}  // namespace brickray

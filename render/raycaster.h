@@ -1,0 +1,73 @@
+#pragma once
+/// The GPU octree raycaster: draws a store through a GpuPager (brick pool + node table +
+/// ray-guided requests) with shaders/raycast.comp. One pipeline variant per feature set
+/// (mode, classification, shading, clip count, depth cueing, cut face) as specialization
+/// constants, compiled on first use and kept. Before each render the node table is marked
+/// with what cannot change the image under the settings (transparent under the TF, below the
+/// iso value...), so those bricks are skipped and never requested.
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "paging/gpu_pager.h"
+#include "render/render_settings.h"
+#include "render/vk/context.h"
+
+namespace brickray {
+
+/// A rendered image: premultiplied colour over the background (alpha = coverage), and per
+/// pixel aux = (first-hit distance mm or -1, finest level sampled or -1, mode scalar, samples).
+struct RenderImage {
+    uint32_t width = 0, height = 0;
+    std::vector<float> rgba;
+    std::vector<float> aux;
+    float at(uint32_t x, uint32_t y, int c) const { return rgba[(size_t(y) * width + x) * 4 + c]; }
+    float auxAt(uint32_t x, uint32_t y, int c) const {
+        return aux[(size_t(y) * width + x) * 4 + c];
+    }
+};
+
+struct RenderStats {
+    std::string variant;
+    int frames = 0;
+    bool converged = false, saturated = false;
+    double totalMs = 0, gpuMsTotal = 0, lastFrameGpuMs = 0, lastFrameMs = 0;
+    uint64_t samples = 0;  ///< samples taken by the last frame
+    /// Bricks (slots) the last frame sampled, per level.
+    std::vector<uint64_t> bricksUsed;
+    std::vector<uint64_t> bricksRequested;  ///< nodes ever requested, per level
+    PagerStats pager;
+};
+
+class Raycaster {
+  public:
+    Raycaster(vk::Context& ctx, const Store& store, const PagerOptions& opts);
+    ~Raycaster();
+
+    /// Frames until every brick the view wants is resident (or the pool is saturated, or
+    /// maxFrames), returning the last frame's image.
+    RenderImage render(const RenderSettings& settings, int maxFrames = 200,
+                       RenderStats* stats = nullptr);
+    /// One progressive frame (draws from whatever is resident, requests the rest).
+    RenderImage frame(const RenderSettings& settings, FrameStats* fs = nullptr);
+    GpuPager& pager() { return *mPager; }
+    /// The variant name for settings, e.g. "dvr/post/shade/clip2".
+    static std::string variantName(const ResolvedSettings& r);
+
+  private:
+    void prepare(const RenderSettings& settings);
+    vk::ComputePipeline& pipeline(const ResolvedSettings& r);
+    RenderImage readOutput(uint32_t w, uint32_t h);
+
+    vk::Context& mCtx;
+    const Store& mStore;
+    std::unique_ptr<GpuPager> mPager;
+    vk::Buffer mParams, mTables, mOutput;
+    uint64_t mOutputPixels = 0;
+    std::map<std::string, std::unique_ptr<vk::ComputePipeline>> mPipelines;
+    ResolvedSettings mResolved;
+    vk::ComputePipeline* mCurrent = nullptr;
+};
+
+}  // namespace brickray

@@ -1,0 +1,407 @@
+#include "render/reference.h"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <thread>
+
+#include "ingest/error.h"
+#include "ingest/log.h"
+
+namespace brickray {
+
+namespace {
+
+using V3 = std::array<double, 3>;
+
+V3 add(const V3& a, const V3& b) { return {a[0] + b[0], a[1] + b[1], a[2] + b[2]}; }
+V3 sub(const V3& a, const V3& b) { return {a[0] - b[0], a[1] - b[1], a[2] - b[2]}; }
+V3 mul(const V3& a, double s) { return {a[0] * s, a[1] * s, a[2] * s}; }
+double dot(const V3& a, const V3& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+double len(const V3& a) { return std::sqrt(dot(a, a)); }
+V3 cross(const V3& a, const V3& b) {
+    return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+}
+
+/// 3x4 inverse of an affine (world -> level-0 voxel).
+std::array<double, 12> invertAffine(const Mat4& m) {
+    const double a = m(0, 0), b = m(0, 1), c = m(0, 2), d = m(1, 0), e = m(1, 1), f = m(1, 2),
+                 g = m(2, 0), h = m(2, 1), i = m(2, 2);
+    const double det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g);
+    if (std::abs(det) < 1e-300) throw Error("volume affine is singular");
+    std::array<double, 12> r{};
+    r[0] = (e * i - f * h) / det, r[1] = (c * h - b * i) / det, r[2] = (b * f - c * e) / det;
+    r[4] = (f * g - d * i) / det, r[5] = (a * i - c * g) / det, r[6] = (c * d - a * f) / det;
+    r[8] = (d * h - e * g) / det, r[9] = (b * g - a * h) / det, r[10] = (a * e - b * d) / det;
+    for (int row = 0; row < 3; ++row)
+        r[size_t(row * 4 + 3)] = -(r[size_t(row * 4)] * m(0, 3) + r[size_t(row * 4 + 1)] * m(1, 3) +
+                                   r[size_t(row * 4 + 2)] * m(2, 3));
+    return r;
+}
+
+struct Ctx {
+    const DenseVolume& vol;
+    const StoreMeta& meta;
+    const ResolvedSettings& r;
+    std::array<double, 12> inv;
+    double scale, offset;  // data = stored * scale + offset
+    double wlo, winv, iso, thr, drrLo, drrK, tfDist;
+
+    double toData(double s) const { return s * scale + offset; }
+    V3 toVoxel(const V3& w) const {
+        return {inv[0] * w[0] + inv[1] * w[1] + inv[2] * w[2] + inv[3],
+                inv[4] * w[0] + inv[5] * w[1] + inv[6] * w[2] + inv[7],
+                inv[8] * w[0] + inv[9] * w[1] + inv[10] * w[2] + inv[11]};
+    }
+    /// Value at corner coordinates u (= voxel + 0.5).
+    double value(const V3& u) const { return vol.sample(u[0] - 0.5, u[1] - 0.5, u[2] - 0.5); }
+    /// World gradient (stored units per mm): central differences at +-0.5 voxel.
+    V3 gradient(const V3& u) const {
+        V3 g;
+        for (int a = 0; a < 3; ++a) {
+            V3 p = u, q = u;
+            p[size_t(a)] += 0.5;
+            q[size_t(a)] -= 0.5;
+            g[size_t(a)] = value(p) - value(q);
+        }
+        return {g[0] * inv[0] + g[1] * inv[4] + g[2] * inv[8],
+                g[0] * inv[1] + g[1] * inv[5] + g[2] * inv[9],
+                g[0] * inv[2] + g[1] * inv[6] + g[2] * inv[10]};
+    }
+    double grey(double v) const { return std::clamp((v - wlo) * winv, 0.0, 1.0); }
+    Rgba tf(double v) const { return r.tf.eval(toData(v)); }
+    double correct(double a, double ds) const {
+        if (a <= 0) return 0;
+        if (a >= 1) return 1;
+        return 1 - std::pow(1 - a, ds / tfDist);
+    }
+    V3 shade(const V3& color, const V3& grad, const V3& dir) const {
+        const RenderSettings& s = r.s;
+        const double gl = len(grad);
+        if (gl <= 1e-20) return mul(color, s.ambient + s.diffuse);
+        const double nl = std::abs(dot(grad, dir)) / gl;
+        const double spec = s.specular * std::pow(nl, s.shininess);
+        return add(mul(color, s.ambient + s.diffuse * nl), {spec, spec, spec});
+    }
+    /// Classified then interpolated (premultiplied rgb, alpha).
+    Rgba preClassified(const V3& u) const {
+        const double x = u[0] - 0.5, y = u[1] - 0.5, z = u[2] - 0.5;
+        const double fx = std::floor(x), fy = std::floor(y), fz = std::floor(z);
+        Rgba acc{0, 0, 0, 0};
+        for (int c = 0; c < 8; ++c) {
+            const int ox = c & 1, oy = (c >> 1) & 1, oz = c >> 2;
+            auto cl = [](double i, int n) { return int64_t(std::clamp(i, 0.0, double(n - 1))); };
+            const double v = vol.at(cl(fx + ox, vol.dims[0]), cl(fy + oy, vol.dims[1]),
+                                    cl(fz + oz, vol.dims[2]));
+            const Rgba k = tf(v);
+            const double w = (ox ? x - fx : 1 - (x - fx)) * (oy ? y - fy : 1 - (y - fy)) *
+                             (oz ? z - fz : 1 - (z - fz));
+            for (int i = 0; i < 3; ++i) acc[size_t(i)] += w * k[size_t(i)] * k[3];
+            acc[3] += w * k[3];
+        }
+        return acc;
+    }
+};
+
+void renderPixel(const Ctx& cx, const V3& origin, const V3& dir, float* rgba, float* aux) {
+    const RenderSettings& s = cx.r.s;
+    const Mode mode = s.mode;
+    const Classify cls = cx.r.classify;
+    const V3 o = add(cx.toVoxel(origin), {0.5, 0.5, 0.5});
+    const V3 d = sub(add(cx.toVoxel(add(origin, dir)), {0.5, 0.5, 0.5}), o);
+    double tn = 0, tf = 1e300;
+    for (int a = 0; a < 3; ++a) {
+        const double lo = 0, hi = cx.vol.dims[a];
+        if (d[size_t(a)] == 0) {
+            if (o[size_t(a)] < lo || o[size_t(a)] > hi) tf = -1;
+            continue;
+        }
+        double t0 = (lo - o[size_t(a)]) / d[size_t(a)], t1 = (hi - o[size_t(a)]) / d[size_t(a)];
+        if (t0 > t1) std::swap(t0, t1);
+        tn = std::max(tn, t0);
+        tf = std::min(tf, t1);
+    }
+    int capHit = -1;
+    for (size_t i = 0; i < s.clips.size(); ++i) {
+        const V3 n = s.clips[i].normal;
+        const double l = len(n);
+        const double f0 = dot(n, origin) / l + s.clips[i].offset / l, fd = dot(n, dir) / l;
+        if (fd > 0) {
+            const double te = -f0 / fd;
+            if (te > tn) tn = te, capHit = int(i);
+        } else if (fd < 0) {
+            tf = std::min(tf, -f0 / fd);
+        } else if (f0 < 0) {
+            tf = -1;
+        }
+    }
+    const std::array<double, 3>& bg = s.background;
+    for (int c = 0; c < 3; ++c) rgba[c] = float(bg[size_t(c)]);
+    rgba[3] = 0;
+    aux[0] = -1, aux[1] = -1, aux[2] = 0, aux[3] = 0;
+    if (tf <= tn) return;
+
+    const bool persp = !(s.camera.orthoHalfHeight > 0);
+    V3 C{0, 0, 0};
+    double A = 0, hitT = -1, samples = 0;
+    double best = mode == Mode::MinIp ? 1e300 : -1e300, bestT = -1;
+    double sum = 0, length = 0, prevV = 0, cvpMax = -1e300, midaMax = 0;
+    bool havePrev = false, rising = false, done = false;
+    const double ds = s.camera.stepVoxels / len(d);
+    (void)persp;
+    if (s.capPlane >= 0 && capHit == s.capPlane) {
+        const double g = cx.grey(cx.value(add(o, mul(d, tn))));
+        C = {g, g, g};
+        A = 1;
+        hitT = tn;
+        done = true;
+    }
+    const bool cue = s.depthCue > 0;
+    auto cueFactor = [&](double t) {
+        return std::exp(-s.depthCue * std::max(t - cx.r.cueOrigin, 0.0));
+    };
+    for (double t = tn + 0.5 * ds; !done && t < tf; t += ds) {
+        const V3 u = add(o, mul(d, t));
+        const double v = cx.value(u);
+        ++samples;
+        if (mode == Mode::Mip) {
+            if (v > best) best = v, bestT = t;
+        } else if (mode == Mode::MinIp) {
+            if (v < best) best = v, bestT = t;
+        } else if (mode == Mode::Average) {
+            sum += v * ds;
+            length += ds;
+        } else if (mode == Mode::Drr) {
+            sum += std::max(v - cx.drrLo, 0.0) * cx.drrK * ds;
+        } else if (mode == Mode::Iso) {
+            if (v >= cx.iso) {
+                double a = std::max(tn, t - ds), b = t;
+                const double fa = havePrev ? prevV : cx.value(add(o, mul(d, a)));
+                if (fa >= cx.iso) {
+                    b = a;
+                } else {
+                    for (int k = 0; k < 60; ++k) {
+                        const double m = 0.5 * (a + b);
+                        (cx.value(add(o, mul(d, m))) >= cx.iso ? b : a) = m;
+                    }
+                }
+                hitT = b;
+                const V3 uh = add(o, mul(d, b));
+                V3 col =
+                    cx.shade({s.isoColor[0], s.isoColor[1], s.isoColor[2]}, cx.gradient(uh), dir);
+                if (cue) col = mul(col, cueFactor(b));
+                C = col;
+                A = 1;
+                done = true;
+            }
+        } else if (mode == Mode::Cvp) {
+            if (v >= cx.thr) {
+                if (v < cvpMax) {
+                    done = true;
+                } else {
+                    cvpMax = v, bestT = t, rising = true;
+                }
+            } else if (rising) {
+                done = true;
+            }
+        } else {
+            Rgba k;
+            V3 grad{0, 0, 0};
+            const bool needGrad = s.shade || cls == Classify::TwoD;
+            if (needGrad) grad = cx.gradient(u);
+            if (cls == Classify::PreIntegrated) {
+                const Rgba q =
+                    preintegrate(cx.r.tf, cx.toData(havePrev ? prevV : v), cx.toData(v), ds, 64);
+                k = q;
+            } else if (cls == Classify::Pre) {
+                const Rgba q = cx.preClassified(u);
+                const double a = cx.correct(q[3], ds);
+                const double f = q[3] > 0 ? a / q[3] : 0;
+                k = {q[0] * f, q[1] * f, q[2] * f, a};
+            } else {
+                Rgba q = cx.tf(v);
+                if (cls == Classify::TwoD) q[3] *= cx.r.tf.gradientFactor(len(grad) * cx.scale);
+                const double a = cx.correct(q[3], ds);
+                k = {q[0] * a, q[1] * a, q[2] * a, a};
+            }
+            if (s.shade && k[3] > 0) {
+                V3 col = cx.shade({k[0] / k[3], k[1] / k[3], k[2] / k[3]}, grad, dir);
+                k = {col[0] * k[3], col[1] * k[3], col[2] * k[3], k[3]};
+            }
+            if (cue) {
+                const double f = cueFactor(t);
+                k[0] *= f, k[1] *= f, k[2] *= f;
+            }
+            if (mode == Mode::Mida) {
+                const double f = cx.grey(v);
+                double delta = f > midaMax ? f - midaMax : 0;
+                midaMax = std::max(midaMax, f);
+                if (s.midaGamma < 0) delta *= 1 + s.midaGamma;
+                const double beta = 1 - delta;
+                for (int c = 0; c < 3; ++c)
+                    C[size_t(c)] = beta * C[size_t(c)] + (1 - beta * A) * k[size_t(c)];
+                A = beta * A + (1 - beta * A) * k[3];
+                best = std::max(best, v);
+            } else {
+                for (int c = 0; c < 3; ++c) C[size_t(c)] += (1 - A) * k[size_t(c)];
+                A += (1 - A) * k[3];
+                if (mode == Mode::MipDvr) best = std::max(best, v);
+                if (hitT < 0 && A >= s.depthOpacity) hitT = t;
+                if (mode == Mode::Depth && hitT >= 0) done = true;
+                if ((mode == Mode::Dvr || mode == Mode::Depth) && A >= s.terminateOpacity)
+                    done = true;
+            }
+        }
+        prevV = v;
+        havePrev = true;
+    }
+    double scalar = 0;
+    if (mode == Mode::Mip || mode == Mode::MinIp || mode == Mode::Cvp || mode == Mode::Average) {
+        bool any = samples > 0;
+        scalar = mode == Mode::Average ? (length > 0 ? sum / length : 0)
+                 : mode == Mode::Cvp   ? (rising ? cvpMax : cx.meta.background)
+                                       : best;
+        if (mode == Mode::Cvp && !rising) any = false;
+        if (any) {
+            if (cls != Classify::None) {
+                const Rgba k = cx.tf(scalar);
+                C = {k[0] * k[3], k[1] * k[3], k[2] * k[3]};
+                A = k[3];
+            } else {
+                A = cx.grey(scalar);
+                C = {A, A, A};
+            }
+            hitT = bestT;
+        }
+    } else if (mode == Mode::Drr) {
+        scalar = sum;
+        A = 1 - std::exp(-sum);
+        C = {A, A, A};
+    } else if (mode == Mode::Mida || mode == Mode::MipDvr) {
+        const double w = mode == Mode::Mida ? std::max(s.midaGamma, 0.0) : s.mipWeight;
+        scalar = best;
+        if (w > 0 && samples > 0) {
+            Rgba m;
+            if (mode == Mode::Mida) {
+                const Rgba k = cx.tf(best);
+                m = {k[0] * k[3], k[1] * k[3], k[2] * k[3], k[3]};
+            } else {
+                const double g = cx.grey(best);
+                m = {g, g, g, g};
+            }
+            for (int c = 0; c < 3; ++c) C[size_t(c)] += (m[size_t(c)] - C[size_t(c)]) * w;
+            A += (m[3] - A) * w;
+        }
+    } else {
+        scalar = A;
+    }
+    for (int c = 0; c < 3; ++c) rgba[c] = float(C[size_t(c)] + (1 - A) * bg[size_t(c)]);
+    rgba[3] = float(A);
+    aux[0] = float(hitT), aux[1] = samples > 0 ? 0.f : -1.f, aux[2] = float(scalar);
+    aux[3] = float(samples);
+}
+
+}  // namespace
+
+DenseVolume DenseVolume::load(const Store& store, uint64_t maxBytes) {
+    const StoreMeta& m = store.meta();
+    DenseVolume v;
+    v.dims = m.dims;
+    const uint64_t n = uint64_t(m.dims[0]) * m.dims[1] * m.dims[2];
+    if (n * 4 > maxBytes)
+        throw UsageError(
+            fmt::format("'{}': the reference renderer holds level 0 in memory ({}), more than {}",
+                        store.path(), formatBytes(double(n * 4)), formatBytes(double(maxBytes))));
+    std::vector<char> raw(n * dtypeBytes(m.dtype));
+    store.readRegion(0, Box3{{0, 0, 0}, m.dims}, raw.data());
+    v.data.resize(n);
+    dispatchDType(m.dtype, [&](auto tag) {
+        using T = decltype(tag);
+        const T* src = reinterpret_cast<const T*>(raw.data());
+        for (uint64_t i = 0; i < n; ++i) v.data[i] = float(src[i]);
+    });
+    return v;
+}
+
+double DenseVolume::sample(double x, double y, double z) const {
+    auto axis = [](double p, int n, int64_t& i0, int64_t& i1, double& f) {
+        p = std::clamp(p, 0.0, double(n - 1));
+        const double fl = std::floor(p);
+        i0 = int64_t(fl);
+        i1 = std::min<int64_t>(i0 + 1, n - 1);
+        f = p - fl;
+    };
+    int64_t x0, x1, y0, y1, z0, z1;
+    double fx, fy, fz;
+    axis(x, dims[0], x0, x1, fx);
+    axis(y, dims[1], y0, y1, fy);
+    axis(z, dims[2], z0, z1, fz);
+    auto lerp = [](double a, double b, double f) { return a + (b - a) * f; };
+    const double c00 = lerp(at(x0, y0, z0), at(x1, y0, z0), fx);
+    const double c10 = lerp(at(x0, y1, z0), at(x1, y1, z0), fx);
+    const double c01 = lerp(at(x0, y0, z1), at(x1, y0, z1), fx);
+    const double c11 = lerp(at(x0, y1, z1), at(x1, y1, z1), fx);
+    return lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz);
+}
+
+RenderImage renderReference(const Store& store, const DenseVolume& volume,
+                            const RenderSettings& settings, int threads) {
+    const StoreMeta& meta = store.meta();
+    const ResolvedSettings r = resolveSettings(settings, meta);
+    const PagingView& cam = settings.camera;
+    if (cam.width == 0 || cam.height == 0) throw UsageError("image size must be positive");
+    Ctx cx{volume, meta, r, invertAffine(meta.affine), meta.valueScale, meta.valueOffset};
+    auto toStored = [&](double v) { return (v - meta.valueOffset) / meta.valueScale; };
+    cx.wlo = toStored(r.windowLo);
+    cx.winv = 1 / (toStored(r.windowHi) - cx.wlo);
+    cx.iso = toStored(r.iso);
+    cx.thr = toStored(r.threshold);
+    cx.drrLo = cx.wlo;
+    cx.drrK = r.drrScale * meta.valueScale / (r.windowHi - r.windowLo);
+    cx.tfDist = r.tf.distanceMm;
+
+    // Camera: image row 0 at the top, rays through pixel centres (README "Camera").
+    V3 fwd = sub(cam.lookAt, cam.eye);
+    if (!(len(fwd) > 0)) throw UsageError("camera: eye and look-at coincide");
+    fwd = mul(fwd, 1 / len(fwd));
+    V3 right = cross(fwd, cam.up);
+    if (!(len(right) > 0)) throw UsageError("camera: up is parallel to the view direction");
+    right = mul(right, 1 / len(right));
+    const V3 up = cross(right, fwd);
+    const bool ortho = cam.orthoHalfHeight > 0;
+    const double pixel = ortho ? 2 * cam.orthoHalfHeight / cam.height
+                               : 2 * std::tan(cam.fovYDeg * M_PI / 360) / cam.height;
+
+    RenderImage img;
+    img.width = cam.width;
+    img.height = cam.height;
+    img.rgba.assign(size_t(cam.width) * cam.height * 4, 0);
+    img.aux.assign(size_t(cam.width) * cam.height * 4, 0);
+    std::atomic<uint32_t> nextRow{0};
+    auto work = [&] {
+        for (uint32_t y; (y = nextRow++) < cam.height;)
+            for (uint32_t x = 0; x < cam.width; ++x) {
+                const double cxp = x + 0.5 - 0.5 * cam.width, cyp = y + 0.5 - 0.5 * cam.height;
+                const V3 off = sub(mul(right, cxp * pixel), mul(up, cyp * pixel));
+                V3 origin, dir;
+                if (ortho) {
+                    origin = add(cam.eye, off);
+                    dir = fwd;
+                } else {
+                    origin = cam.eye;
+                    dir = add(fwd, off);
+                    dir = mul(dir, 1 / len(dir));
+                }
+                const size_t i = (size_t(y) * cam.width + x) * 4;
+                renderPixel(cx, origin, dir, &img.rgba[i], &img.aux[i]);
+            }
+    };
+    const int n = threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
+    std::vector<std::thread> pool;
+    for (int i = 1; i < n; ++i) pool.emplace_back(work);
+    work();
+    for (auto& t : pool) t.join();
+    return img;
+}
+
+}  // namespace brickray

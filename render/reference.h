@@ -1,0 +1,28 @@
+#pragma once
+/// The CPU reference renderer: double precision, the raycaster's equations on the full-
+/// resolution (level 0) data, with no level of detail, no paging and no skipping. Tests and the
+/// error-vs-time benchmark compare the GPU renderer against it. It holds level 0 in memory.
+#include "ingest/store_reader.h"
+#include "render/raycaster.h"
+#include "render/render_settings.h"
+
+namespace brickray {
+
+/// Level 0 of a store as floats (stored units; exact for every supported dtype).
+struct DenseVolume {
+    Vec3i dims{0, 0, 0};
+    std::vector<float> data;
+    static DenseVolume load(const Store& store, uint64_t maxBytes = uint64_t(8) << 30);
+    double at(int64_t x, int64_t y, int64_t z) const {
+        return data[size_t((z * dims[1] + y) * dims[0] + x)];
+    }
+    /// Trilinear at level-0 voxel coordinates, indices clamped to the volume (the edge voxel
+    /// repeats, as in the bricks' apron).
+    double sample(double x, double y, double z) const;
+};
+
+/// Renders settings over the volume (threads: 0 = all cores).
+RenderImage renderReference(const Store& store, const DenseVolume& volume,
+                            const RenderSettings& settings, int threads = 0);
+
+}  // namespace brickray

@@ -1,0 +1,193 @@
+#include "render/render_settings.h"
+
+#include <cmath>
+
+#include "ingest/error.h"
+
+namespace brickray {
+
+namespace {
+
+struct ModeName {
+    Mode mode;
+    const char* name;
+};
+constexpr ModeName kModes[] = {{Mode::Dvr, "dvr"},        {Mode::Mip, "mip"},
+                               {Mode::MinIp, "minip"},    {Mode::Average, "average"},
+                               {Mode::Drr, "drr"},        {Mode::Iso, "iso"},
+                               {Mode::Cvp, "cvp"},        {Mode::Mida, "mida"},
+                               {Mode::MipDvr, "mip-dvr"}, {Mode::Depth, "depth"}};
+
+double norm(const Vec3d& a) { return std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]); }
+
+}  // namespace
+
+std::string modeList() {
+    std::string s;
+    for (const auto& m : kModes) s += (s.empty() ? "" : ", ") + std::string(m.name);
+    return s;
+}
+
+Mode parseMode(const std::string& s) {
+    for (const auto& m : kModes)
+        if (s == m.name) return m.mode;
+    if (s == "xray" || s == "x-ray") return Mode::Average;
+    throw UsageError(fmt::format("--mode: unknown mode '{}' (one of {})", s, modeList()));
+}
+
+const char* modeName(Mode m) {
+    for (const auto& k : kModes)
+        if (k.mode == m) return k.name;
+    return "?";
+}
+
+Classify parseClassify(const std::string& s) {
+    if (s == "post") return Classify::Post;
+    if (s == "preint" || s == "pre-integrated") return Classify::PreIntegrated;
+    if (s == "2d") return Classify::TwoD;
+    if (s == "pre") return Classify::Pre;
+    if (s == "none") return Classify::None;
+    throw UsageError(
+        fmt::format("--classify: unknown scheme '{}' (post, preint, 2d, pre, none)", s));
+}
+
+const char* classifyName(Classify c) {
+    switch (c) {
+        case Classify::None:
+            return "none";
+        case Classify::Post:
+            return "post";
+        case Classify::PreIntegrated:
+            return "preint";
+        case Classify::TwoD:
+            return "2d";
+        case Classify::Pre:
+            return "pre";
+    }
+    return "?";
+}
+
+std::array<Vec3d, 2> worldBounds(const StoreMeta& m) {
+    Vec3d lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
+    for (int c = 0; c < 8; ++c) {
+        Vec3d v{(c & 1) ? m.dims[0] - 0.5 : -0.5, (c & 2) ? m.dims[1] - 0.5 : -0.5,
+                (c & 4) ? m.dims[2] - 0.5 : -0.5};
+        Vec3d w = m.affine.transformPoint(v);
+        for (int a = 0; a < 3; ++a) {
+            lo[size_t(a)] = std::min(lo[size_t(a)], w[size_t(a)]);
+            hi[size_t(a)] = std::max(hi[size_t(a)], w[size_t(a)]);
+        }
+    }
+    return {lo, hi};
+}
+
+PagingView defaultCamera(const StoreMeta& meta, const std::string& side, uint32_t width,
+                         uint32_t height, double fovYDeg) {
+    auto [lo, hi] = worldBounds(meta);
+    Vec3d c{(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, (lo[2] + hi[2]) / 2};
+    const double r = norm({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]}) / 2;
+    Vec3d dir, up{0, 0, 1};
+    if (side == "anterior")
+        dir = {0, 1, 0};
+    else if (side == "posterior")
+        dir = {0, -1, 0};
+    else if (side == "left")
+        dir = {-1, 0, 0};
+    else if (side == "right")
+        dir = {1, 0, 0};
+    else if (side == "superior")
+        dir = {0, 0, 1}, up = {0, 1, 0};
+    else if (side == "inferior")
+        dir = {0, 0, -1}, up = {0, 1, 0};
+    else
+        throw UsageError(fmt::format(
+            "--view: unknown side '{}' (anterior, posterior, left, right, superior, inferior)",
+            side));
+    PagingView v;
+    const double aspect = double(width) / height;
+    const double half = fovYDeg * M_PI / 360;
+    const double fit = std::min(std::tan(half), std::tan(half) * aspect);
+    const double dist = r / std::sin(std::atan(fit)) * 1.02;
+    v.eye = {c[0] + dir[0] * dist, c[1] + dir[1] * dist, c[2] + dir[2] * dist};
+    v.lookAt = c;
+    v.up = up;
+    v.fovYDeg = fovYDeg;
+    v.width = width;
+    v.height = height;
+    return v;
+}
+
+std::vector<ClipPlane> boxPlanes(const Vec3d& lo, const Vec3d& hi) {
+    std::vector<ClipPlane> p;
+    for (int a = 0; a < 3; ++a) {
+        Vec3d n{0, 0, 0};
+        n[size_t(a)] = 1;
+        p.push_back({n, -lo[size_t(a)]});
+        n[size_t(a)] = -1;
+        p.push_back({n, hi[size_t(a)]});
+    }
+    return p;
+}
+
+std::vector<ClipPlane> slabPlanes(const Vec3d& normal, double centre, double thickness) {
+    const double l = norm(normal);
+    if (!(l > 0)) throw UsageError("--slab: the normal is zero");
+    if (!(thickness > 0)) throw UsageError("--slab: the thickness must be positive");
+    Vec3d n{normal[0] / l, normal[1] / l, normal[2] / l};
+    return {{n, -(centre - thickness / 2)}, {{-n[0], -n[1], -n[2]}, centre + thickness / 2}};
+}
+
+ResolvedSettings resolveSettings(const RenderSettings& s, const StoreMeta& meta) {
+    ResolvedSettings r;
+    r.s = s;
+    const bool colourModes = s.mode == Mode::Dvr || s.mode == Mode::Mida ||
+                             s.mode == Mode::MipDvr || s.mode == Mode::Depth;
+    if (s.classify)
+        r.classify = *s.classify;
+    else
+        r.classify = colourModes ? Classify::Post : s.tf ? Classify::Post : Classify::None;
+    if (s.mode == Mode::Iso || s.mode == Mode::Drr) r.classify = Classify::None;
+    if (r.classify == Classify::None && colourModes)
+        throw UsageError(
+            fmt::format("--classify none: mode {} needs a transfer function", modeName(s.mode)));
+    if ((r.classify == Classify::PreIntegrated || r.classify == Classify::Pre ||
+         r.classify == Classify::TwoD) &&
+        !colourModes)
+        throw UsageError(fmt::format("--classify {}: only for dvr, mida, mip-dvr and depth",
+                                     classifyName(r.classify)));
+    r.tf = s.tf ? *s.tf : loadTransferFunction("mri", meta);
+    if (r.classify == Classify::TwoD && r.tf.gradient.empty())
+        throw UsageError("--classify 2d: the transfer function has no \"gradient\" ramp");
+    const double dataMin = meta.valueMin * meta.valueScale + meta.valueOffset;
+    const double dataMax = meta.valueMax * meta.valueScale + meta.valueOffset;
+    if (s.window) {
+        r.windowLo = (*s.window)[0];
+        r.windowHi = (*s.window)[1];
+        if (!(r.windowHi > r.windowLo)) throw UsageError("--window: high must be greater than low");
+    } else {
+        r.windowLo = std::min(dataMin, dataMax);
+        r.windowHi = std::max(histogramPercentile(meta, 0.999, true), r.windowLo);
+        if (!(r.windowHi > r.windowLo)) r.windowHi = r.windowLo + 1;
+    }
+    r.iso = s.iso ? *s.iso : (r.windowLo + r.windowHi) / 2;
+    r.threshold = s.threshold ? *s.threshold : (r.windowLo + r.windowHi) / 2;
+    auto [lo, hi] = worldBounds(meta);
+    const double diag = norm({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]});
+    r.drrScale = s.drrScale ? *s.drrScale : 4 / std::max(diag, 1e-9);
+    if (!(r.drrScale >= 0)) throw UsageError("--drr-scale must be >= 0");
+    if (!(s.midaGamma >= -1 && s.midaGamma <= 1)) throw UsageError("--gamma must be in [-1, 1]");
+    if (!(s.mipWeight >= 0 && s.mipWeight <= 1)) throw UsageError("--blend must be in [0, 1]");
+    if (!(s.depthCue >= 0)) throw UsageError("--depth-cue must be >= 0");
+    if (s.clips.size() > 6) throw UsageError("at most 6 clip planes (a box counts 6)");
+    for (const auto& c : s.clips)
+        if (!(norm(c.normal) > 0)) throw UsageError("a clip plane has a zero normal");
+    if (s.capPlane >= int(s.clips.size())) throw UsageError("cut plane index out of range");
+    if (!(s.camera.stepVoxels > 0)) throw UsageError("--step must be positive");
+    if (!(s.camera.lodBias >= 0)) throw UsageError("--lod-bias must be >= 0");
+    Vec3d c{(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, (lo[2] + hi[2]) / 2};
+    const Vec3d& e = s.camera.eye;
+    r.cueOrigin = std::max(0.0, norm({e[0] - c[0], e[1] - c[1], e[2] - c[2]}) - diag / 2);
+    return r;
+}
+
+}  // namespace brickray

@@ -1,0 +1,76 @@
+#pragma once
+/// What to render: compositing mode, classification, transfer function, camera, shading,
+/// clipping. Values are data units unless a name says stored; lengths are world millimetres.
+#include <array>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "paging/gpu_pager.h"
+#include "render/transfer_function.h"
+
+namespace brickray {
+
+enum class Mode { Dvr, Mip, MinIp, Average, Drr, Iso, Cvp, Mida, MipDvr, Depth };
+enum class Classify { None, Post, PreIntegrated, TwoD, Pre };
+
+Mode parseMode(const std::string& s);
+const char* modeName(Mode m);
+Classify parseClassify(const std::string& s);
+const char* classifyName(Classify c);
+/// All mode names, for help texts and errors.
+std::string modeList();
+
+/// A clip plane in world space: points with normal . x + offset >= 0 are kept.
+struct ClipPlane {
+    Vec3d normal{0, 0, 1};
+    double offset = 0;
+};
+
+struct RenderSettings {
+    Mode mode = Mode::Dvr;
+    /// Post (default), PreIntegrated, TwoD or Pre; None = raw values through the grey window
+    /// (the default of MIP, MinIP, average, CVP, DRR, iso and depth unless a TF is given).
+    std::optional<Classify> classify;
+    std::optional<TransferFunction> tf;  ///< default: the "mri" preset
+    PagingView camera;                   ///< also image size, LOD bias and step (level-0 voxels)
+    std::optional<std::array<double, 2>> window;  ///< grey window; default: data range
+    std::optional<double> iso;                    ///< iso / depth value; default window middle
+    std::optional<double> threshold;              ///< CVP threshold; default window middle
+    double midaGamma = 0;                         ///< [-1, 1]: DVR -> MIDA -> MIP
+    double mipWeight = 0.5;                       ///< mip-dvr: weight of the MIP image
+    std::optional<double> drrScale;  ///< mu per mm at the window's top; default 4 / diagonal
+    bool shade = false;
+    double ambient = 0.3, diffuse = 0.7, specular = 0.25, shininess = 24;
+    double depthCue = 0;             ///< p of T0 * exp(-p d), 1/mm; 0 = off
+    double terminateOpacity = 0.99;  ///< early ray termination (DVR, depth)
+    double depthOpacity = 0.5;       ///< accumulated opacity that defines the depth of a pixel
+    std::array<double, 3> background{0, 0, 0};
+    std::array<double, 3> isoColor{0.9, 0.85, 0.8};
+    std::vector<ClipPlane> clips;  ///< at most 6 (boxes and slabs are expanded to planes)
+    int capPlane = -1;             ///< index in clips drawn as a cut face of original values
+};
+
+/// Settings with every default resolved against a store (window, iso, TF, DRR scale...).
+struct ResolvedSettings {
+    RenderSettings s;
+    Classify classify = Classify::Post;
+    TransferFunction tf;
+    double windowLo = 0, windowHi = 1, iso = 0, threshold = 0, drrScale = 1;
+    double cueOrigin = 0;  ///< distance (mm) from the eye where depth cueing starts
+};
+ResolvedSettings resolveSettings(const RenderSettings& s, const StoreMeta& meta);
+
+/// World bounding box of a store's level-0 voxel corners.
+std::array<Vec3d, 2> worldBounds(const StoreMeta& meta);
+/// A camera that frames the whole volume from a named side (anterior, posterior, left,
+/// right, superior, inferior; world axes as RAS) at the given size and field of view.
+PagingView defaultCamera(const StoreMeta& meta, const std::string& side, uint32_t width,
+                         uint32_t height, double fovYDeg = 30);
+
+/// Six planes keeping an axis-aligned world box [lo, hi].
+std::vector<ClipPlane> boxPlanes(const Vec3d& lo, const Vec3d& hi);
+/// Two planes keeping the slab |n . x - centre| <= thickness / 2 (n normalised).
+std::vector<ClipPlane> slabPlanes(const Vec3d& normal, double centre, double thickness);
+
+}  // namespace brickray

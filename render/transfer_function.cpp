@@ -1,0 +1,251 @@
+#include "render/transfer_function.h"
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "ingest/error.h"
+
+namespace brickray {
+
+namespace {
+
+double lerp(double a, double b, double f) { return a + (b - a) * f; }
+
+double clamp01(double x) { return std::min(1.0, std::max(0.0, x)); }
+
+}  // namespace
+
+Rgba TransferFunction::eval(double v) const {
+    const TfPoint& f = points.front();
+    const TfPoint& l = points.back();
+    if (v <= f.value) return {f.r, f.g, f.b, f.a};
+    if (v >= l.value) return {l.r, l.g, l.b, l.a};
+    auto it = std::upper_bound(points.begin(), points.end(), v,
+                               [](double x, const TfPoint& p) { return x < p.value; });
+    const TfPoint& b = *it;
+    const TfPoint& a = *(it - 1);
+    double t = b.value > a.value ? (v - a.value) / (b.value - a.value) : 1.0;
+    return {lerp(a.r, b.r, t), lerp(a.g, b.g, t), lerp(a.b, b.b, t), lerp(a.a, b.a, t)};
+}
+
+double TransferFunction::gradientFactor(double m) const {
+    if (gradient.empty()) return 1;
+    if (m <= gradient.front()[0]) return gradient.front()[1];
+    if (m >= gradient.back()[0]) return gradient.back()[1];
+    for (size_t i = 1; i < gradient.size(); ++i)
+        if (m < gradient[i][0]) {
+            const auto& a = gradient[i - 1];
+            const auto& b = gradient[i];
+            return lerp(a[1], b[1], (m - a[0]) / (b[0] - a[0]));
+        }
+    return gradient.back()[1];
+}
+
+double TransferFunction::maxAlpha(double lo, double hi) const {
+    // Piecewise linear: the maximum is at an end of the interval or at a control point in it.
+    double m = std::max(eval(lo)[3], eval(hi)[3]);
+    for (const TfPoint& p : points)
+        if (p.value > lo && p.value < hi) m = std::max(m, p.a);
+    return m;
+}
+
+TransferFunction parseTransferFunction(const std::string& text, const std::string& source) {
+    nlohmann::json j;
+    try {
+        j = nlohmann::json::parse(text);
+    } catch (const std::exception& e) {
+        throw UsageError(fmt::format("transfer function '{}': not JSON: {}", source, e.what()));
+    }
+    auto bad = [&](const std::string& what) {
+        return UsageError(fmt::format("transfer function '{}': {}", source, what));
+    };
+    if (!j.is_object() || !j.contains("points") || !j["points"].is_array())
+        throw bad("expected an object with a \"points\" array of [value, r, g, b, a]");
+    TransferFunction tf;
+    tf.name = source;
+    if (j.contains("distance_mm")) {
+        if (!j["distance_mm"].is_number() || !(j["distance_mm"].get<double>() > 0))
+            throw bad("\"distance_mm\" must be a positive number");
+        tf.distanceMm = j["distance_mm"].get<double>();
+    }
+    for (const auto& p : j["points"]) {
+        if (!p.is_array() || p.size() != 5) throw bad("each point must be [value, r, g, b, a]");
+        for (const auto& x : p)
+            if (!x.is_number()) throw bad("point entries must be numbers");
+        TfPoint q{p[0].get<double>(), p[1].get<double>(), p[2].get<double>(), p[3].get<double>(),
+                  p[4].get<double>()};
+        if (!std::isfinite(q.value)) throw bad("point values must be finite");
+        for (double c : {q.r, q.g, q.b, q.a})
+            if (!(c >= 0 && c <= 1)) throw bad("colours and alpha must lie in [0, 1]");
+        tf.points.push_back(q);
+    }
+    if (tf.points.empty()) throw bad("\"points\" is empty");
+    std::stable_sort(tf.points.begin(), tf.points.end(),
+                     [](const TfPoint& a, const TfPoint& b) { return a.value < b.value; });
+    if (j.contains("gradient")) {
+        if (!j["gradient"].is_array()) throw bad("\"gradient\" must be [[magnitude, factor], ...]");
+        for (const auto& g : j["gradient"]) {
+            if (!g.is_array() || g.size() != 2 || !g[0].is_number() || !g[1].is_number())
+                throw bad("each gradient entry must be [magnitude, factor]");
+            double m = g[0].get<double>(), f = g[1].get<double>();
+            if (!(m >= 0) || !(f >= 0 && f <= 1))
+                throw bad("gradient magnitudes must be >= 0 and factors in [0, 1]");
+            tf.gradient.push_back({m, f});
+        }
+        std::sort(tf.gradient.begin(), tf.gradient.end());
+    }
+    return tf;
+}
+
+std::vector<std::string> transferFunctionPresets() {
+    return {"ct-bone", "ct-soft", "ct-vessels", "mri", "mri-brain", "grey", "hot"};
+}
+
+double histogramPercentile(const StoreMeta& m, double fraction, bool excludeBackground) {
+    const Histogram& h = m.histogram;
+    auto toData = [&](double s) { return s * m.valueScale + m.valueOffset; };
+    if (h.counts.empty() || !(h.hi > h.lo)) return toData(m.valueMax);
+    const int n = int(h.counts.size());
+    const double width = (h.hi - h.lo) / n;
+    int bgBin = -1;
+    if (excludeBackground && m.background >= h.lo && m.background <= h.hi)
+        bgBin = std::min(n - 1, int((m.background - h.lo) / width));
+    uint64_t total = 0;
+    for (int i = 0; i < n; ++i)
+        if (i != bgBin) total += h.counts[size_t(i)];
+    if (total == 0) return toData(h.hi);
+    const double target = fraction * double(total);
+    double acc = 0;
+    for (int i = 0; i < n; ++i) {
+        if (i == bgBin) continue;
+        double c = double(h.counts[size_t(i)]);
+        if (acc + c >= target && c > 0)
+            return toData(h.lo + width * (i + clamp01((target - acc) / c)));
+        acc += c;
+    }
+    return toData(h.hi);
+}
+
+TransferFunction loadTransferFunction(const std::string& name, const StoreMeta& meta) {
+    TransferFunction tf;
+    tf.name = name;
+    auto pct = [&](double f) { return histogramPercentile(meta, f, true); };
+    if (name == "ct-bone") {
+        tf.points = {{150, 0.9, 0.7, 0.5, 0},
+                     {300, 0.95, 0.85, 0.7, 0.3},
+                     {700, 1, 0.97, 0.9, 0.9},
+                     {3000, 1, 1, 1, 1}};
+    } else if (name == "ct-soft") {
+        tf.points = {{-300, 0.8, 0.4, 0.3, 0},
+                     {-50, 0.85, 0.55, 0.45, 0.05},
+                     {80, 0.9, 0.6, 0.5, 0.15},
+                     {300, 0.95, 0.9, 0.8, 0.6},
+                     {1200, 1, 1, 1, 0.95}};
+    } else if (name == "ct-vessels") {
+        tf.points = {{120, 0.8, 0.1, 0.1, 0}, {250, 0.9, 0.2, 0.15, 0.5}, {500, 1, 0.9, 0.8, 0.9}};
+    } else if (name == "mri" || name == "mri-brain") {
+        // Ramps placed by the intensity distribution of the non-background voxels.
+        const double a = pct(name == "mri" ? 0.35 : 0.55), b = pct(0.9), c = pct(0.995);
+        const double lo = std::min(a, b - 1e-6), hi = std::max(c, b + 1e-6);
+        tf.points = {{lo, 0.75, 0.45, 0.35, 0},
+                     {b, 0.95, 0.8, 0.7, name == "mri" ? 0.08 : 0.15},
+                     {hi, 1, 1, 0.95, 0.6}};
+    } else if (name == "grey" || name == "hot") {
+        const double lo = histogramPercentile(meta, 0.0, true), hi = pct(0.995);
+        const double h2 = std::max(hi, lo + 1e-6);
+        if (name == "grey")
+            tf.points = {{lo, 0, 0, 0, 0}, {h2, 1, 1, 1, 1}};
+        else
+            tf.points = {{lo, 0, 0, 0, 0},
+                         {lo + (h2 - lo) / 3, 0.9, 0.1, 0, 0.33},
+                         {lo + 2 * (h2 - lo) / 3, 1, 0.8, 0, 0.66},
+                         {h2, 1, 1, 1, 1}};
+    } else {
+        std::ifstream in(name);
+        if (!in) {
+            std::string list;
+            for (const auto& p : transferFunctionPresets()) list += (list.empty() ? "" : ", ") + p;
+            throw UsageError(fmt::format(
+                "transfer function '{}': no such file and not a preset ({})", name, list));
+        }
+        std::stringstream ss;
+        ss << in.rdbuf();
+        return parseTransferFunction(ss.str(), name);
+    }
+    return tf;
+}
+
+std::string transferFunctionToJson(const TransferFunction& tf) {
+    nlohmann::json j;
+    j["distance_mm"] = tf.distanceMm;
+    j["points"] = nlohmann::json::array();
+    for (const auto& p : tf.points) j["points"].push_back({p.value, p.r, p.g, p.b, p.a});
+    if (!tf.gradient.empty()) j["gradient"] = tf.gradient;
+    return j.dump(1);
+}
+
+Rgba preintegrate(const TransferFunction& tf, double sf, double sb, double lengthMm, int steps) {
+    // Front-to-back over `steps` sub-slabs of the linear value ramp (midpoint values), each
+    // with its alpha corrected to the sub-slab length: converges to the segment integral.
+    double C[3] = {0, 0, 0}, A = 0;
+    const double ratio = lengthMm / steps / tf.distanceMm;
+    for (int i = 0; i < steps; ++i) {
+        const double v = sf + (sb - sf) * (i + 0.5) / steps;
+        const Rgba k = tf.eval(v);
+        const double a = k[3] >= 1 ? 1 : 1 - std::pow(1 - k[3], ratio);
+        for (int c = 0; c < 3; ++c) C[c] += (1 - A) * k[size_t(c)] * a;
+        A += (1 - A) * a;
+    }
+    return {C[0], C[1], C[2], A};
+}
+
+TfTables buildTfTables(const TransferFunction& tf, const StoreMeta& meta, bool preintegrated,
+                       bool twoD, uint32_t entries, uint32_t preintEntries, uint32_t gradEntries) {
+    TfTables t;
+    if (!(meta.valueScale != 0)) throw Error("store value scale is zero");
+    auto toStored = [&](double v) { return (v - meta.valueOffset) / meta.valueScale; };
+    auto toData = [&](double s) { return s * meta.valueScale + meta.valueOffset; };
+    double a = toStored(tf.lo()), b = toStored(tf.hi());
+    if (a > b) std::swap(a, b);
+    if (!(b > a)) {
+        a -= 0.5;
+        b += 0.5;
+    }
+    t.storedLo = a;
+    t.storedHi = b;
+    t.entries = std::max<uint32_t>(entries, 2);
+    auto valueAt = [&](uint32_t i, uint32_t n) { return toData(a + (b - a) * i / (n - 1)); };
+    t.data.reserve(t.entries);
+    for (uint32_t i = 0; i < t.entries; ++i) {
+        Rgba k = tf.eval(valueAt(i, t.entries));
+        t.data.push_back({float(k[0]), float(k[1]), float(k[2]), float(k[3])});
+    }
+    if (preintegrated) {
+        t.preintEntries = std::max<uint32_t>(preintEntries, 2);
+        for (uint32_t j = 0; j < t.preintEntries; ++j)        // back value
+            for (uint32_t i = 0; i < t.preintEntries; ++i) {  // front value
+                Rgba k = preintegrate(tf, valueAt(i, t.preintEntries), valueAt(j, t.preintEntries),
+                                      tf.distanceMm, 64);
+                t.data.push_back({float(k[0]), float(k[1]), float(k[2]), float(k[3])});
+            }
+    }
+    if (twoD) {
+        t.gradEntries = std::max<uint32_t>(gradEntries, 2);
+        double gmax = tf.gradient.empty() ? 1.0 : tf.gradient.back()[0];
+        if (!(gmax > 0)) gmax = 1;
+        t.gradHi = gmax / std::abs(meta.valueScale);  // stored units per mm
+        for (uint32_t j = 0; j < t.gradEntries; ++j) {
+            double f = tf.gradientFactor(gmax * j / (t.gradEntries - 1));
+            for (uint32_t i = 0; i < t.entries; ++i) {
+                auto k = t.data[i];
+                t.data.push_back({k[0], k[1], k[2], float(k[3] * f)});
+            }
+        }
+    }
+    return t;
+}
+
+}  // namespace brickray

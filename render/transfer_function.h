@@ -1,0 +1,70 @@
+#pragma once
+/// Transfer functions: piecewise-linear RGBA over data values, with the slab thickness (mm) the
+/// alpha refers to, an optional gradient-magnitude ramp (making a 2D TF value x |gradient|),
+/// presets for CT and MRI, and the GPU tables built from them (1D, pre-integrated, 2D).
+///
+/// File format (JSON):
+///   {"distance_mm": 1.0,
+///    "points": [[value, r, g, b, a], ...],          // data units, colours and alpha in [0, 1]
+///    "gradient": [[magnitude, factor], ...]}        // optional: data units per mm -> alpha factor
+#include <array>
+#include <string>
+#include <vector>
+
+#include "ingest/store_format.h"
+
+namespace brickray {
+
+struct TfPoint {
+    double value, r, g, b, a;
+};
+
+using Rgba = std::array<double, 4>;
+
+struct TransferFunction {
+    std::vector<TfPoint> points;                  ///< sorted by value (data units); at least one
+    double distanceMm = 1.0;                      ///< alpha is the opacity of a slab this thick
+    std::vector<std::array<double, 2>> gradient;  ///< (|g| data/mm, factor), sorted; may be empty
+    std::string name;
+
+    /// Piecewise-linear colour and alpha at v (data units); constant beyond the end points.
+    Rgba eval(double v) const;
+    /// Alpha factor for a gradient magnitude (1 when there is no gradient ramp).
+    double gradientFactor(double magnitude) const;
+    /// The largest alpha over [lo, hi] (data units).
+    double maxAlpha(double lo, double hi) const;
+    double lo() const { return points.front().value; }
+    double hi() const { return points.back().value; }
+};
+
+/// Parses the JSON text; errors name `source` and the problem.
+TransferFunction parseTransferFunction(const std::string& json, const std::string& source);
+/// A preset name (ct-bone, ct-soft, ct-vessels, mri, mri-brain, grey, hot) or a JSON file.
+/// MRI and grey presets place their ramps by the store's histogram (data units).
+TransferFunction loadTransferFunction(const std::string& nameOrPath, const StoreMeta& meta);
+std::vector<std::string> transferFunctionPresets();
+std::string transferFunctionToJson(const TransferFunction& tf);
+
+/// The value below which `fraction` of the level-0 voxels lie (data units), from the store's
+/// histogram; background voxels are left out when excludeBackground.
+double histogramPercentile(const StoreMeta& meta, double fraction, bool excludeBackground);
+
+/// GPU tables in stored units (see shaders/include/render_layout.h): `entries` RGBA samples of
+/// the 1D TF over [storedLo, storedHi] (end points exact), optionally a pre-integrated square
+/// table of preintEntries^2 (premultiplied colour, alpha for distanceMm) and a 2D table of
+/// entries x gradEntries over |g| in [0, gradHi] (stored units per mm).
+struct TfTables {
+    double storedLo = 0, storedHi = 1;
+    uint32_t entries = 0, preintEntries = 0, gradEntries = 0;
+    double gradHi = 1;
+    std::vector<std::array<float, 4>> data;  ///< 1D, then pre-integrated, then 2D
+};
+TfTables buildTfTables(const TransferFunction& tf, const StoreMeta& meta, bool preintegrated,
+                       bool twoD, uint32_t entries = 4096, uint32_t preintEntries = 256,
+                       uint32_t gradEntries = 64);
+
+/// Pre-integrated colour (premultiplied) and alpha of a segment of length lengthMm whose value
+/// goes linearly from sf to sb (data units), integrated numerically in double (steps substeps).
+Rgba preintegrate(const TransferFunction& tf, double sf, double sb, double lengthMm, int steps);
+
+}  // namespace brickray

@@ -1,0 +1,65 @@
+// Raycaster parameters shared by C++ and GLSL (std430), beside paging_layout.h's FrameParams.
+// Compositing modes and classification schemes are specialization constants (pipeline variants);
+// everything here may change per frame without a new pipeline.
+#ifndef BRICKRAY_RENDER_LAYOUT_H
+#define BRICKRAY_RENDER_LAYOUT_H
+
+#include "paging_layout.h"
+
+#ifdef __cplusplus
+namespace brickray::gpu {
+#endif
+
+// Compositing modes (specialization constant 0).
+#define BRICKRAY_MODE_DVR 0
+#define BRICKRAY_MODE_MIP 1
+#define BRICKRAY_MODE_MINIP 2
+#define BRICKRAY_MODE_AVERAGE 3
+#define BRICKRAY_MODE_DRR 4
+#define BRICKRAY_MODE_ISO 5
+#define BRICKRAY_MODE_CVP 6
+#define BRICKRAY_MODE_MIDA 7
+#define BRICKRAY_MODE_MIPDVR 8
+#define BRICKRAY_MODE_DEPTH 9
+
+// Classification (specialization constant 1).
+#define BRICKRAY_CLASSIFY_NONE 0  // raw values through the grey window (MIP and kin)
+#define BRICKRAY_CLASSIFY_POST 1  // post-classified 1D transfer function
+#define BRICKRAY_CLASSIFY_PREINT 2
+#define BRICKRAY_CLASSIFY_2D 3   // value x gradient magnitude
+#define BRICKRAY_CLASSIFY_PRE 4  // classify voxels, then interpolate colours (comparison only)
+
+#define BRICKRAY_MAX_CLIP_PLANES 6
+
+/// Per-render parameters. Values are in stored units (the shader's sample units); lengths in
+/// world millimetres.
+struct RenderParams {
+    vec4 window;      // x: grey window low, y: 1 / (high - low); z: iso value; w: cvp threshold
+    vec4 tfDomain;    // x: table value low, y: entries / (high - low), z: entries, w: TF mm
+    vec4 background;  // rgb background colour; w: early-termination opacity
+    vec4 light;       // x: ambient, y: diffuse, z: specular, w: shininess
+    vec4 cue;         // x: depth-cue rate p (1/mm), y: cue origin (mm from eye); z: mida gamma;
+                      // w: mip-dvr weight of the MIP
+    vec4 drr;         // x: mu low (stored), y: mu per mm at 1/(window) above low; z: depth opacity
+                      // threshold; w: gradient-magnitude table high (2D TF, data units per mm)
+    vec4 isoColor;    // rgb surface colour of iso mode; w: unused
+    vec4 clip[BRICKRAY_MAX_CLIP_PLANES];                   // world planes n.x + w >= 0 are kept
+    uint clipCount, capPlane, preintEntries, gradEntries;  // capPlane: plane index drawn as a
+                                                           // cut face, or 0xffffffff
+};
+
+/// One output pixel: colour (premultiplied over the background, alpha = coverage) and the raw
+/// results the tests compare: x distance (mm) to the first hit (-1: none), y finest level
+/// sampled (-1: none), z the mode's scalar (max, min, mean, integral of mu...), w samples.
+struct RenderPixel {
+    vec4 color;
+    vec4 aux;
+};
+
+#ifdef __cplusplus
+static_assert(sizeof(RenderParams) == 13 * 16 + 16);
+static_assert(sizeof(RenderPixel) == 32);
+}  // namespace brickray::gpu
+#endif
+
+#endif

@@ -1,0 +1,565 @@
+#version 450
+// The octree raycaster: one invocation per pixel marches its ray through the paged brick pool.
+// Per sample it picks the level whose voxel size matches the pixel footprint (t * pixel angle *
+// lod bias; orthographic: the pixel size), descends the octree to it, samples the brick (or the
+// nearest resident ancestor, requesting the missing one) and composites by MODE. The step follows
+// the level (step voxels * 2^level, with opacity correction); boxes that cannot change the image
+// (absent = background, constant, transparent under the TF, or unable to beat the running MIP /
+// MinIP) are crossed in one move (brick-level DDA) and never requested. Equations: README
+// "Rendering"; the CPU reference (render/reference.cpp) implements the same ones in double.
+#extension GL_GOOGLE_include_directive : require
+#include "include/render_layout.h"
+
+layout(local_size_x = 8, local_size_y = 8) in;
+
+layout(constant_id = 0) const int MODE = BRICKRAY_MODE_DVR;
+layout(constant_id = 1) const int CLASSIFY = BRICKRAY_CLASSIFY_POST;
+layout(constant_id = 2) const bool SHADE = false;
+layout(constant_id = 3) const int CLIPS = 0;
+layout(constant_id = 4) const bool DEPTH_CUE = false;
+layout(constant_id = 5) const bool CAP = false;
+
+layout(std430, binding = 0) readonly buffer Params { FrameParams p; };
+layout(std430, binding = 1) readonly buffer Nodes { GpuNode nodes[]; };
+layout(std430, binding = 2) buffer Requests { uint header[BRICKRAY_REQUEST_HEADER_UINTS]; uint requests[]; };
+layout(std430, binding = 3) buffer NodeStamps { uint requestedFrame[]; };
+layout(std430, binding = 4) buffer SlotStamps { uint slotUsedFrame[]; };
+layout(std430, binding = 5) writeonly buffer Output { RenderPixel pixels[]; };
+layout(binding = 6) uniform sampler3D atlas;
+layout(std430, binding = 7) readonly buffer Render { RenderParams R; };
+layout(std430, binding = 8) readonly buffer Tables { vec4 tables[]; };
+
+const bool NEEDS_TF = CLASSIFY != BRICKRAY_CLASSIFY_NONE;
+const bool NEEDS_GRADIENT = SHADE || CLASSIFY == BRICKRAY_CLASSIFY_2D || MODE == BRICKRAY_MODE_ISO;
+const bool ACCUMULATES = MODE == BRICKRAY_MODE_DVR || MODE == BRICKRAY_MODE_MIDA ||
+                         MODE == BRICKRAY_MODE_MIPDVR || MODE == BRICKRAY_MODE_DEPTH;
+
+// ---- Octree location ---------------------------------------------------------------------
+
+const int REGION_SAMPLE = 0;  // sample node `useNode` (level `useLevel`) at this position
+const int REGION_CONST = 1;   // the whole box holds one value (absent = background, constant)
+const int REGION_SKIP = 2;    // nothing in the box can change the image
+const int REGION_NONE = 3;    // nothing resident on the path (cannot happen once the root is in)
+
+struct Located {
+    int kind;
+    uint node;
+    int level;
+    float value;  // REGION_CONST
+    vec3 lo, hi;  // the box (level-0 corner coordinates) of CONST and SKIP regions
+};
+
+float B;      // brick edge
+int levels;   // pyramid levels
+float best;   // running MIP maximum / MinIP minimum (stored units), for dynamic skipping
+
+void request(uint node) {
+    if (atomicExchange(requestedFrame[node], p.frame) != p.frame) {
+        uint i = atomicAdd(header[0], 1u);
+        if (i < p.requestCapacity) requests[i] = node;
+    }
+}
+
+bool dynamicSkip(GpuNode n) {
+    if (MODE == BRICKRAY_MODE_MIP) return n.subtreeMax <= best;
+    if (MODE == BRICKRAY_MODE_MINIP) return n.subtreeMin >= best;
+    return false;
+}
+
+void nodeBox(vec3 u, int level, out vec3 lo, out vec3 hi) {
+    float size = exp2(float(level)) * B;
+    lo = floor(u / size) * size;
+    hi = lo + size;
+}
+
+// Descends from the root towards level `want` at corner position u.
+Located locate(vec3 u, int want) {
+    Located r;
+    r.kind = REGION_NONE;
+    r.node = BRICKRAY_NO_SLOT;
+    r.level = levels - 1;
+    r.value = 0.0;
+    uint node = 0u;
+    int level = levels - 1;
+    while (true) {
+        GpuNode n = nodes[node];
+        if ((n.childMask & BRICKRAY_NODE_INVISIBLE) != 0u || dynamicSkip(n)) {
+            r.kind = REGION_SKIP;
+            nodeBox(u, level, r.lo, r.hi);
+            return r;
+        }
+        bool constant = (n.childMask & BRICKRAY_NODE_CONSTANT) != 0u;
+        if (n.slot != BRICKRAY_NO_SLOT || constant) {
+            r.kind = REGION_SAMPLE;
+            r.node = node;
+            r.level = level;
+        }
+        if (level == want) {
+            if (constant) {
+                r.kind = REGION_CONST;
+                r.value = n.constantValue;
+                nodeBox(u, level, r.lo, r.hi);
+            } else if (n.slot == BRICKRAY_NO_SLOT) {
+                request(node);
+            }
+            return r;
+        }
+        float sParent = exp2(float(level)), sChild = exp2(float(level - 1));
+        uvec3 bp = uvec3(floor(u / (sParent * B)));
+        uvec3 bc = uvec3(floor(u / (sChild * B)));
+        uvec3 ci = min(bc - 2u * bp, uvec3(1u));
+        uint bit = ci.x + 2u * ci.y + 4u * ci.z;
+        uint mask = n.childMask & 0xffu;
+        if ((mask & (1u << bit)) == 0u) {
+            // No record: background all the way down (apron included).
+            r.kind = REGION_CONST;
+            r.value = p.valueMap.z;
+            nodeBox(u, level - 1, r.lo, r.hi);
+            return r;
+        }
+        node = n.firstChild + bitCount(mask & ((1u << bit) - 1u));
+        --level;
+    }
+    return r;
+}
+
+// locate() with the last answer kept while samples stay in the same brick of the wanted level.
+int cachedWant = -1;
+uvec3 cachedBrick;
+Located cached;
+
+Located locateCached(vec3 u, int want) {
+    uvec3 b = uvec3(floor(u / (exp2(float(want)) * B)));
+    if (want == cachedWant && b == cachedBrick) return cached;
+    Located r = locate(u, want);
+    if (r.kind == REGION_SAMPLE) {
+        cachedWant = want;
+        cachedBrick = b;
+        cached = r;
+    } else {
+        cachedWant = -1;
+    }
+    return r;
+}
+
+// Texel coordinate (normalised atlas coordinates) of corner position u in the node's slot.
+vec3 atlasCoord(uint slot, int level, vec3 u) {
+    vec3 ul = u / exp2(float(level));
+    vec3 local = ul - B * floor(ul / B) + 1.0;
+    float E = p.atlasSlots.w;
+    uvec3 sc = uvec3(slot % uint(p.atlasSlots.x), (slot / uint(p.atlasSlots.x)) % uint(p.atlasSlots.y),
+                     slot / (uint(p.atlasSlots.x) * uint(p.atlasSlots.y)));
+    return (vec3(sc) * E + local) / (p.atlasSlots.xyz * E);
+}
+
+float texelValue(vec3 tc) { return texture(atlas, tc).r * p.valueMap.x + p.valueMap.y; }
+
+// ---- Classification ----------------------------------------------------------------------
+
+vec4 tf1(float v) {
+    float n = R.tfDomain.z;
+    float x = clamp((v - R.tfDomain.x) * R.tfDomain.y, 0.0, n - 1.0);
+    int i = min(int(x), int(n) - 2);
+    return mix(tables[i], tables[i + 1], x - float(i));
+}
+
+// Pre-integrated segment (front value sf, back value sb): premultiplied rgb, alpha, for the
+// TF's reference length.
+vec4 preint(float sf, float sb) {
+    float n = float(R.preintEntries);
+    float scale = R.tfDomain.y * (n - 1.0) / (R.tfDomain.z - 1.0);
+    vec2 x = clamp((vec2(sf, sb) - R.tfDomain.x) * scale, 0.0, n - 1.0);
+    ivec2 i = min(ivec2(x), ivec2(int(n) - 2));
+    vec2 f = x - vec2(i);
+    int base = int(R.tfDomain.z), row = int(n);
+    vec4 a = mix(tables[base + i.y * row + i.x], tables[base + i.y * row + i.x + 1], f.x);
+    vec4 b = mix(tables[base + (i.y + 1) * row + i.x], tables[base + (i.y + 1) * row + i.x + 1], f.x);
+    return mix(a, b, f.y);
+}
+
+vec4 tf2(float v, float g) {
+    float nv = R.tfDomain.z, ng = float(R.gradEntries);
+    float x = clamp((v - R.tfDomain.x) * R.tfDomain.y, 0.0, nv - 1.0);
+    float y = clamp(g / R.drr.w * (ng - 1.0), 0.0, ng - 1.0);
+    ivec2 i = min(ivec2(int(x), int(y)), ivec2(int(nv) - 2, int(ng) - 2));
+    vec2 f = vec2(x, y) - vec2(i);
+    int base = int(R.tfDomain.z) + int(R.preintEntries * R.preintEntries), row = int(nv);
+    vec4 a = mix(tables[base + i.y * row + i.x], tables[base + i.y * row + i.x + 1], f.x);
+    vec4 b = mix(tables[base + (i.y + 1) * row + i.x], tables[base + (i.y + 1) * row + i.x + 1], f.x);
+    return mix(a, b, f.y);
+}
+
+float grey(float v) { return clamp((v - R.window.x) * R.window.y, 0.0, 1.0); }
+
+// Opacity for a step of ds mm from an alpha defined per reference length.
+float correctAlpha(float a, float ds) {
+    if (a <= 0.0) return 0.0;
+    if (a >= 1.0) return 1.0;
+    return 1.0 - exp(log(1.0 - a) * ds / R.tfDomain.w);
+}
+
+// ---- Samples -----------------------------------------------------------------------------
+
+struct Sample {
+    float v;
+    vec3 grad;      // world gradient (stored units per mm); zero in constant regions
+    vec4 preColor;  // CLASSIFY_PRE: classified then interpolated, premultiplied
+};
+
+vec3 toWorldGradient(vec3 gLevel, int level) {
+    // Level-l voxel gradient -> level-0 voxel gradient -> world (the inverse affine's rows).
+    vec3 g0 = gLevel / exp2(float(level));
+    return g0.x * p.worldToVoxel0.xyz + g0.y * p.worldToVoxel1.xyz + g0.z * p.worldToVoxel2.xyz;
+}
+
+vec4 preClassified(uint slot, int level, vec3 u) {
+    // Classify the 8 voxels around u, then interpolate the premultiplied colours.
+    vec3 ul = u / exp2(float(level));
+    vec3 local = ul - B * floor(ul / B) + 1.0 - 0.5;  // texel-index space
+    vec3 f = fract(local);
+    ivec3 i0 = ivec3(floor(local));
+    float E = p.atlasSlots.w;
+    ivec3 sc = ivec3(slot % uint(p.atlasSlots.x), (slot / uint(p.atlasSlots.x)) % uint(p.atlasSlots.y),
+                     slot / (uint(p.atlasSlots.x) * uint(p.atlasSlots.y))) * int(E);
+    vec4 acc = vec4(0.0);
+    for (int c = 0; c < 8; ++c) {
+        ivec3 o = ivec3(c & 1, (c >> 1) & 1, c >> 2);
+        ivec3 t = clamp(i0 + o, ivec3(0), ivec3(int(E) - 1));
+        float v = texelFetch(atlas, sc + t, 0).r * p.valueMap.x + p.valueMap.y;
+        vec4 k = tf1(v);
+        vec3 w3 = mix(1.0 - f, f, vec3(o));
+        acc += w3.x * w3.y * w3.z * vec4(k.rgb * k.a, k.a);
+    }
+    return acc;
+}
+
+Sample sampleNode(Located L, vec3 u) {
+    Sample s;
+    s.grad = vec3(0.0);
+    s.preColor = vec4(0.0);
+    if (L.kind == REGION_CONST) {
+        s.v = L.value;
+        if (CLASSIFY == BRICKRAY_CLASSIFY_PRE) {
+            vec4 k = tf1(s.v);
+            s.preColor = vec4(k.rgb * k.a, k.a);
+        }
+        return s;
+    }
+    GpuNode n = nodes[L.node];
+    if ((n.childMask & BRICKRAY_NODE_CONSTANT) != 0u) {  // a constant ancestor as fallback
+        s.v = n.constantValue;
+        if (CLASSIFY == BRICKRAY_CLASSIFY_PRE) {
+            vec4 k = tf1(s.v);
+            s.preColor = vec4(k.rgb * k.a, k.a);
+        }
+        return s;
+    }
+    slotUsedFrame[n.slot] = p.frame;
+    vec3 tc = atlasCoord(n.slot, L.level, u);
+    s.v = texelValue(tc);
+    if (NEEDS_GRADIENT) {
+        // Central differences at +-0.5 voxel of the sampled level: stays inside the apron.
+        vec3 h = 0.5 / (p.atlasSlots.xyz * p.atlasSlots.w);
+        vec3 g = vec3(texelValue(tc + vec3(h.x, 0, 0)) - texelValue(tc - vec3(h.x, 0, 0)),
+                      texelValue(tc + vec3(0, h.y, 0)) - texelValue(tc - vec3(0, h.y, 0)),
+                      texelValue(tc + vec3(0, 0, h.z)) - texelValue(tc - vec3(0, 0, h.z)));
+        s.grad = toWorldGradient(g, L.level);
+    }
+    if (CLASSIFY == BRICKRAY_CLASSIFY_PRE) s.preColor = preClassified(n.slot, L.level, u);
+    return s;
+}
+
+// ---- Shading -----------------------------------------------------------------------------
+
+vec3 shade(vec3 color, vec3 grad, vec3 dir) {
+    float gl = length(grad);
+    if (gl <= 1e-20) return color * (R.light.x + R.light.y);  // no normal: unlit
+    float nl = abs(dot(grad / gl, dir));  // headlight, two-sided: L = V = -dir, H = L
+    return color * (R.light.x + R.light.y * nl) + vec3(R.light.z * pow(nl, R.light.w));
+}
+
+// ---- Main --------------------------------------------------------------------------------
+
+vec3 toVoxel(vec3 w) {
+    vec4 h = vec4(w, 1.0);
+    return vec3(dot(p.worldToVoxel0, h), dot(p.worldToVoxel1, h), dot(p.worldToVoxel2, h));
+}
+
+int wantLevel(float t, bool persp) {
+    float footprint = (persp ? t * p.forwardWorld.w : p.forwardWorld.w) * p.lod.x;
+    return int(clamp(floor(log2(max(footprint / p.lod.y, 1e-30))), 0.0, float(levels - 1)));
+}
+
+void main() {
+    uvec2 px = gl_GlobalInvocationID.xy;
+    if (px.x >= p.width || px.y >= p.height) return;
+    uint pix = px.y * p.width + px.x;
+    B = p.dims0.w;
+    levels = int(p.lod.w);
+    vec2 c = vec2(px) + 0.5 - 0.5 * vec2(p.width, p.height);
+    vec3 dir, origin;
+    bool persp = p.eyeWorld.w > 0.5;
+    if (persp) {
+        origin = p.eyeWorld.xyz;
+        dir = normalize(p.forwardWorld.xyz + c.x * p.rightWorld.xyz - c.y * p.upWorld.xyz);
+    } else {
+        origin = p.eyeWorld.xyz + c.x * p.rightWorld.xyz - c.y * p.upWorld.xyz;
+        dir = p.forwardWorld.xyz;
+    }
+    // Ray in level-0 corner coordinates u = voxel + 0.5 (box [0, dims0]); t in world mm.
+    vec3 o = toVoxel(origin) + 0.5;
+    vec3 d = toVoxel(origin + dir) + 0.5 - o;
+    vec3 inv = 1.0 / d;
+    vec3 t0 = -o * inv, t1 = (p.dims0.xyz - o) * inv;
+    vec3 tmin = min(t0, t1), tmax = max(t0, t1);
+    float tn = max(max(tmin.x, tmin.y), max(tmin.z, 0.0));
+    float tf = min(min(tmax.x, tmax.y), tmax.z);
+    int capHit = -1;
+    for (int i = 0; i < CLIPS; ++i) {
+        vec4 pl = R.clip[i];
+        float f0 = dot(pl.xyz, origin) + pl.w, fd = dot(pl.xyz, dir);
+        if (fd > 0.0) {
+            float te = -f0 / fd;
+            if (te > tn) {
+                tn = te;
+                capHit = i;
+            }
+        } else if (fd < 0.0) {
+            tf = min(tf, -f0 / fd);
+        } else if (f0 < 0.0) {
+            tf = -1.0;
+        }
+    }
+
+    RenderPixel outp;
+    outp.color = vec4(R.background.rgb, 0.0);
+    outp.aux = vec4(-1.0, -1.0, 0.0, 0.0);
+    if (tf <= tn || p.nodeCount == 0u) {
+        pixels[pix] = outp;
+        return;
+    }
+
+    vec3 C = vec3(0.0);
+    float A = 0.0;
+    float hitT = -1.0;
+    float finest = -1.0;
+    float nSamples = 0.0;
+    best = MODE == BRICKRAY_MODE_MINIP ? 3.0e38 : -3.0e38;
+    float bestT = -1.0;
+    float sum = 0.0, len = 0.0;  // average, drr
+    float prevV = 0.0;
+    bool havePrev = false;
+    float cvpMax = -3.0e38;
+    bool cvpRising = false, done = false;
+    float midaMax = 0.0;
+    float invD = 1.0 / length(d);  // world mm per level-0 voxel along the ray
+
+    if (CAP && capHit == int(R.capPlane)) {
+        // The cut face: original intensities on the plane, opaque.
+        vec3 u = o + tn * d;
+        Located L = locateCached(u, wantLevel(tn, persp));
+        if (L.kind == REGION_SAMPLE || L.kind == REGION_CONST) {
+            float g = grey(sampleNode(L, u).v);
+            C = vec3(g);
+            A = 1.0;
+            hitT = tn;
+            done = true;
+        }
+    }
+
+    float t = tn;
+    bool first = true;
+    uint steps = 0u;
+    while (!done && steps < p.maxSteps) {
+        int want = wantLevel(t, persp);
+        float ds = p.lod.z * exp2(float(want)) * invD;
+        if (first) {
+            t = tn + 0.5 * ds;
+            first = false;
+        }
+        if (t >= tf) break;
+        ++steps;
+        vec3 u = o + t * d;
+        Located L = locateCached(u, want);
+        float run = 1.0;  // lattice samples this region covers (including this one)
+        if (L.kind == REGION_CONST || L.kind == REGION_SKIP) {
+            vec3 te = (mix(L.lo, L.hi, greaterThan(d, vec3(0.0))) - o) * inv;
+            float tExit = min(min(d.x != 0.0 ? te.x : 3e38, d.y != 0.0 ? te.y : 3e38),
+                              d.z != 0.0 ? te.z : 3e38);
+            run = max(1.0, ceil((min(tExit, tf) - t) / ds));
+        }
+        if (L.kind == REGION_NONE) {
+            t += ds;
+            continue;
+        }
+        if (L.kind == REGION_SKIP) {
+            if (MODE == BRICKRAY_MODE_CVP && cvpRising) {
+                done = true;  // values fall below the threshold: the maximum was local
+                break;
+            }
+            havePrev = false;
+            t += run * ds;
+            continue;
+        }
+        Sample s = sampleNode(L, u);
+        ++nSamples;
+        finest = L.kind == REGION_CONST ? finest
+                 : finest < 0.0         ? float(L.level)
+                                        : min(finest, float(L.level));
+        float v = s.v;
+        // Whether the remaining samples of a constant region change nothing (then skipped).
+        bool idempotent = true;
+
+        if (MODE == BRICKRAY_MODE_MIP) {
+            if (v > best) {
+                best = v;
+                bestT = t;
+            }
+        } else if (MODE == BRICKRAY_MODE_MINIP) {
+            if (v < best) {
+                best = v;
+                bestT = t;
+            }
+        } else if (MODE == BRICKRAY_MODE_AVERAGE) {
+            sum += v * ds * run;
+            len += ds * run;
+        } else if (MODE == BRICKRAY_MODE_DRR) {
+            sum += max(v - R.drr.x, 0.0) * R.drr.y * ds * run;
+        } else if (MODE == BRICKRAY_MODE_ISO) {
+            if (v >= R.window.z) {
+                // Bisection on [t - ds, t] (the previous sample was below), then one secant step.
+                float a = max(tn, t - ds), b = t;
+                float fa = havePrev ? prevV : sampleNode(locateCached(o + a * d, want), o + a * d).v;
+                float fb = v;
+                if (fa >= R.window.z) {
+                    b = a;
+                } else {
+                    for (int k = 0; k < 12; ++k) {
+                        float m = 0.5 * (a + b);
+                        float fm = sampleNode(locateCached(o + m * d, want), o + m * d).v;
+                        if (fm >= R.window.z) {
+                            b = m;
+                            fb = fm;
+                        } else {
+                            a = m;
+                            fa = fm;
+                        }
+                    }
+                    b = fb > fa ? a + (b - a) * clamp((R.window.z - fa) / (fb - fa), 0.0, 1.0) : b;
+                }
+                hitT = b;
+                vec3 uh = o + b * d;
+                Located Lh = locateCached(uh, want);
+                Sample sh = sampleNode(Lh, uh);
+                vec3 col = shade(R.isoColor.rgb, sh.grad, dir);
+                if (DEPTH_CUE) col *= exp(-R.cue.x * max(b - R.cue.y, 0.0));
+                C = col;
+                A = 1.0;
+                done = true;
+            }
+        } else if (MODE == BRICKRAY_MODE_CVP) {
+            if (v >= R.window.w) {
+                if (v < cvpMax) {
+                    done = true;
+                } else {
+                    cvpMax = v;
+                    bestT = t;
+                    cvpRising = true;
+                }
+            } else if (cvpRising) {
+                done = true;
+            }
+        } else {
+            // DVR, MIDA, MIP-DVR, depth: classify, correct, shade, composite front to back.
+            vec4 k;  // premultiplied rgb, alpha for this step
+            if (CLASSIFY == BRICKRAY_CLASSIFY_PREINT) {
+                vec4 q = preint(havePrev ? prevV : v, v);
+                float a = correctAlpha(q.a, ds);
+                k = vec4(q.a > 0.0 ? q.rgb * (a / q.a) : vec3(0.0), a);
+            } else if (CLASSIFY == BRICKRAY_CLASSIFY_PRE) {
+                float a = correctAlpha(s.preColor.a, ds);
+                k = vec4(s.preColor.a > 0.0 ? s.preColor.rgb * (a / s.preColor.a) : vec3(0.0), a);
+            } else {
+                vec4 q = CLASSIFY == BRICKRAY_CLASSIFY_2D ? tf2(v, length(s.grad)) : tf1(v);
+                float a = correctAlpha(q.a, ds);
+                k = vec4(q.rgb * a, a);
+            }
+            if (SHADE && k.a > 0.0) k.rgb = shade(k.rgb / k.a, s.grad, dir) * k.a;
+            if (DEPTH_CUE) k.rgb *= exp(-R.cue.x * max(t - R.cue.y, 0.0));
+            idempotent = k.a <= 0.0;
+            if (MODE == BRICKRAY_MODE_MIDA) {
+                float f = grey(v);
+                float delta = f > midaMax ? f - midaMax : 0.0;
+                midaMax = max(midaMax, f);
+                if (R.cue.z < 0.0) delta *= 1.0 + R.cue.z;
+                float beta = 1.0 - delta;
+                C = beta * C + (1.0 - beta * A) * k.rgb;
+                A = beta * A + (1.0 - beta * A) * k.a;
+                if (v > best) best = v;
+            } else {
+                C += (1.0 - A) * k.rgb;
+                A += (1.0 - A) * k.a;
+                if (MODE == BRICKRAY_MODE_MIPDVR && v > best) best = v;
+                if (hitT < 0.0 && A >= R.drr.z) hitT = t;
+                if (MODE == BRICKRAY_MODE_DEPTH && hitT >= 0.0) done = true;
+                if ((MODE == BRICKRAY_MODE_DVR || MODE == BRICKRAY_MODE_DEPTH) && A >= R.background.w)
+                    done = true;
+            }
+        }
+        prevV = v;
+        havePrev = true;
+        // A constant region: skip the rest of it when its samples would change nothing more
+        // (average and DRR have counted the whole run above).
+        if (L.kind == REGION_CONST && (idempotent || MODE == BRICKRAY_MODE_AVERAGE ||
+                                       MODE == BRICKRAY_MODE_DRR))
+            t += run * ds;
+        else
+            t += ds;
+    }
+
+    // Resolve per mode into colour (premultiplied) and the scalar result.
+    float scalar = 0.0;
+    if (MODE == BRICKRAY_MODE_MIP || MODE == BRICKRAY_MODE_MINIP || MODE == BRICKRAY_MODE_CVP ||
+        MODE == BRICKRAY_MODE_AVERAGE) {
+        bool any = nSamples > 0.0;
+        scalar = MODE == BRICKRAY_MODE_AVERAGE ? (len > 0.0 ? sum / len : 0.0)
+                 : MODE == BRICKRAY_MODE_CVP   ? (cvpRising ? cvpMax : p.valueMap.z)
+                                               : best;
+        if (MODE == BRICKRAY_MODE_CVP && !cvpRising) any = false;
+        if (any) {
+            if (NEEDS_TF) {
+                vec4 k = tf1(scalar);
+                C = k.rgb * k.a;
+                A = k.a;
+            } else {
+                A = grey(scalar);
+                C = vec3(A);
+            }
+            hitT = bestT;
+        }
+    } else if (MODE == BRICKRAY_MODE_DRR) {
+        scalar = sum;
+        A = 1.0 - exp(-sum);
+        C = vec3(A);
+    } else if (MODE == BRICKRAY_MODE_MIDA || MODE == BRICKRAY_MODE_MIPDVR) {
+        float w = MODE == BRICKRAY_MODE_MIDA ? max(R.cue.z, 0.0) : R.cue.w;
+        scalar = best;
+        if (w > 0.0 && nSamples > 0.0) {
+            vec4 m;
+            if (MODE == BRICKRAY_MODE_MIDA) {
+                vec4 k = tf1(best);
+                m = vec4(k.rgb * k.a, k.a);
+            } else {
+                float g = grey(best);
+                m = vec4(g, g, g, g);
+            }
+            C = mix(C, m.rgb, w);
+            A = mix(A, m.a, w);
+        }
+    } else {
+        scalar = A;
+    }
+    outp.color = vec4(C + (1.0 - A) * R.background.rgb, A);
+    outp.aux = vec4(hitT, finest, scalar, nSamples);
+    pixels[pix] = outp;
+}

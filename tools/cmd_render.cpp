@@ -1,0 +1,217 @@
+// brickray render STORE -o image.png: the octree raycaster (or, with --reference, the CPU
+// double-precision reference) in any compositing mode, with transfer functions, shading,
+// clipping and a camera in world millimetres. --stats writes the time breakdown, bricks per
+// level and the pipeline variant as JSON.
+#include <chrono>
+#include <fstream>
+
+#include "commands.h"
+#include "ingest/file_io.h"
+#include "ingest/log.h"
+#include "render/image_io.h"
+#include "render/raycaster.h"
+#include "render/reference.h"
+
+namespace brickray::cli {
+
+namespace {
+
+Vec3d vec3(const std::string& s, const char* flag) {
+    auto v = parseTriple(s, flag);
+    return {v[0], v[1], v[2]};
+}
+
+ClipPlane plane(const std::string& s, const char* flag) {
+    auto v = parseNumbers(s, 4, flag);
+    if (v[0] == 0 && v[1] == 0 && v[2] == 0)
+        throw UsageError(fmt::format("{} '{}': the normal is zero", flag, s));
+    return {{v[0], v[1], v[2]}, v[3]};
+}
+
+}  // namespace
+
+Run addRender(CLI::App& app) {
+    struct Opts {
+        std::string store, output, mode = "dvr", tf, classify, size = "512x512", view = "anterior";
+        std::string eye, lookAt, up, window, background, isoColor, clipBox, slab, cutPlane;
+        std::string stats, hostBudget = "1G", gpuBudget = "512M";
+        std::vector<std::string> clips;
+        double fov = 30, ortho = 0, lodBias = 1, step = 0.5, gamma = 0, blend = 0.5;
+        double depthCue = 0, ert = 0.99, depthOpacity = 0.5;
+        std::optional<double> iso, threshold, drrScale;
+        bool shade = false, reference = false;
+        int bits = 8, maxFrames = 200;
+    };
+    auto o = std::make_shared<Opts>();
+    app.add_option("store", o->store, "brick store")->required();
+    app.add_option("-o,--output", o->output, "output image (.png or .exr)")->required();
+    app.add_option("--mode", o->mode, "compositing: " + modeList())->capture_default_str();
+    app.add_option("--tf", o->tf,
+                   "transfer function: JSON file or preset (ct-bone, ct-soft, ct-vessels, mri, "
+                   "mri-brain, grey, hot); default mri");
+    app.add_option("--classify", o->classify,
+                   "post (default), preint, 2d (value x gradient), pre (comparison), none");
+    app.add_option("--size", o->size, "image WxH")->capture_default_str();
+    app.add_option("--view", o->view,
+                   "default camera side: anterior, posterior, left, right, superior, inferior")
+        ->capture_default_str();
+    app.add_option("--eye", o->eye, "camera position X,Y,Z (world mm)");
+    app.add_option("--look-at", o->lookAt, "point looked at X,Y,Z (world mm)");
+    app.add_option("--up", o->up, "up direction X,Y,Z");
+    app.add_option("--fov", o->fov, "vertical field of view (degrees)")->capture_default_str();
+    app.add_option("--ortho", o->ortho, "orthographic: half the image height in world mm");
+    app.add_option("--lod-bias", o->lodBias, "footprint multiplier: > 1 coarser, 0 finest level")
+        ->capture_default_str();
+    app.add_option("--step", o->step, "sample step in voxels of the sampled level")
+        ->capture_default_str();
+    app.add_option("--window", o->window, "grey window LO,HI (data units); default data range");
+    app.add_option("--iso", o->iso, "iso value (data units) for iso mode");
+    app.add_option("--threshold", o->threshold, "cvp threshold (data units)");
+    app.add_option("--gamma", o->gamma, "mida: -1 DVR .. 0 MIDA .. 1 MIP")->capture_default_str();
+    app.add_option("--blend", o->blend, "mip-dvr: weight of the MIP")->capture_default_str();
+    app.add_option("--drr-scale", o->drrScale,
+                   "drr: attenuation per mm at the window's top (default 4 / diagonal)");
+    app.add_flag("--shade", o->shade, "Blinn-Phong shading from central-difference gradients");
+    app.add_option("--depth-cue", o->depthCue, "depth cueing rate p of exp(-p d), 1/mm");
+    app.add_option("--ert", o->ert, "early ray termination opacity")->capture_default_str();
+    app.add_option("--depth-opacity", o->depthOpacity,
+                   "accumulated opacity that defines a pixel's depth")
+        ->capture_default_str();
+    app.add_option("--background", o->background, "background colour R,G,B in [0, 1]");
+    app.add_option("--iso-color", o->isoColor, "iso surface colour R,G,B");
+    app.add_option("--clip", o->clips, "clip plane A,B,C,D keeping A x + B y + C z + D >= 0")
+        ->take_all();
+    app.add_option("--clip-box", o->clipBox, "keep the world box X0,Y0,Z0,X1,Y1,Z1");
+    app.add_option("--slab", o->slab, "keep the slab NX,NY,NZ,CENTRE,THICKNESS (world mm)");
+    app.add_option("--cut-plane", o->cutPlane,
+                   "clip at plane A,B,C,D and show the original intensities on the cut");
+    app.add_option("--bits", o->bits, "PNG bits per channel (8 or 16)")->capture_default_str();
+    app.add_option("--stats", o->stats, "write timing and paging statistics as JSON ('-': stdout)");
+    app.add_flag("--reference", o->reference,
+                 "CPU double-precision reference renderer (level 0, no paging)");
+    app.add_option("--host-budget", o->hostBudget, "host brick cache budget")
+        ->capture_default_str();
+    app.add_option("--gpu-budget", o->gpuBudget, "GPU brick pool budget")->capture_default_str();
+    app.add_option("--max-frames", o->maxFrames, "progressive frames at most")
+        ->capture_default_str();
+    return [o]() -> int {
+        auto t0 = std::chrono::steady_clock::now();
+        if (!endsWith(o->output, ".png") && !endsWith(o->output, ".exr"))
+            throw UsageError(fmt::format("'{}': output must be .png or .exr", o->output));
+        if (o->bits != 8 && o->bits != 16) throw UsageError("--bits: 8 or 16");
+        auto store = Store::open(o->store);
+        const StoreMeta& m = store->meta();
+        RenderSettings s;
+        s.mode = parseMode(o->mode);
+        if (!o->classify.empty()) s.classify = parseClassify(o->classify);
+        if (!o->tf.empty()) s.tf = loadTransferFunction(o->tf, m);
+        auto sz = parseTriple(o->size + "x1", "--size");
+        if (!(sz[0] >= 1 && sz[1] >= 1 && sz[0] <= 16384 && sz[1] <= 16384))
+            throw UsageError(fmt::format("--size '{}': 1..16384 per side", o->size));
+        s.camera = defaultCamera(m, o->view, uint32_t(sz[0]), uint32_t(sz[1]), o->fov);
+        if (!o->eye.empty()) s.camera.eye = vec3(o->eye, "--eye");
+        if (!o->lookAt.empty()) s.camera.lookAt = vec3(o->lookAt, "--look-at");
+        if (!o->up.empty()) s.camera.up = vec3(o->up, "--up");
+        if (!(o->fov > 0 && o->fov < 180)) throw UsageError("--fov: degrees in (0, 180)");
+        if (o->ortho < 0) throw UsageError("--ortho: a positive half height in mm");
+        s.camera.fovYDeg = o->fov;
+        s.camera.orthoHalfHeight = o->ortho;
+        s.camera.lodBias = o->lodBias;
+        s.camera.stepVoxels = o->step;
+        if (!o->window.empty()) {
+            auto w = parseNumbers(o->window, 2, "--window");
+            s.window = std::array<double, 2>{w[0], w[1]};
+        }
+        s.iso = o->iso;
+        s.threshold = o->threshold;
+        s.midaGamma = o->gamma;
+        s.mipWeight = o->blend;
+        s.drrScale = o->drrScale;
+        s.shade = o->shade;
+        s.depthCue = o->depthCue;
+        if (!(o->ert > 0 && o->ert <= 1)) throw UsageError("--ert: in (0, 1]");
+        s.terminateOpacity = o->ert;
+        s.depthOpacity = o->depthOpacity;
+        if (!o->background.empty()) {
+            auto b = parseTriple(o->background, "--background");
+            s.background = b;
+        }
+        if (!o->isoColor.empty()) s.isoColor = parseTriple(o->isoColor, "--iso-color");
+        for (const auto& c : o->clips) s.clips.push_back(plane(c, "--clip"));
+        if (!o->clipBox.empty()) {
+            auto b = parseNumbers(o->clipBox, 6, "--clip-box");
+            for (auto& p : boxPlanes({b[0], b[1], b[2]}, {b[3], b[4], b[5]})) s.clips.push_back(p);
+        }
+        if (!o->slab.empty()) {
+            auto b = parseNumbers(o->slab, 5, "--slab");
+            for (auto& p : slabPlanes({b[0], b[1], b[2]}, b[3], b[4])) s.clips.push_back(p);
+        }
+        if (!o->cutPlane.empty()) {
+            s.clips.push_back(plane(o->cutPlane, "--cut-plane"));
+            s.capPlane = int(s.clips.size()) - 1;
+        }
+        (void)resolveSettings(s, m);  // usage errors before any GPU work
+
+        RenderImage img;
+        nlohmann::json st;
+        st["store"] = o->store;
+        st["mode"] = modeName(s.mode);
+        st["image"] = {s.camera.width, s.camera.height};
+        if (o->reference) {
+            auto t1 = std::chrono::steady_clock::now();
+            DenseVolume vol = DenseVolume::load(*store);
+            auto t2 = std::chrono::steady_clock::now();
+            img = renderReference(*store, vol, s);
+            auto t3 = std::chrono::steady_clock::now();
+            st["renderer"] = "reference";
+            st["variant"] = Raycaster::variantName(resolveSettings(s, m));
+            st["load_ms"] = std::chrono::duration<double, std::milli>(t2 - t1).count();
+            st["render_ms"] = std::chrono::duration<double, std::milli>(t3 - t2).count();
+        } else {
+            PagerOptions po;
+            po.hostBudgetBytes = parseByteSize(o->hostBudget);
+            po.gpuBudgetBytes = parseByteSize(o->gpuBudget);
+            vk::Context ctx;
+            Raycaster rc(ctx, *store, po);
+            RenderStats rs;
+            img = rc.render(s, o->maxFrames, &rs);
+            st["renderer"] = "gpu";
+            st["device"] = ctx.deviceName();
+            st["variant"] = rs.variant;
+            st["frames"] = rs.frames;
+            st["converged"] = rs.converged;
+            st["saturated"] = rs.saturated;
+            st["render_ms"] = rs.totalMs;
+            st["gpu_ms_total"] = rs.gpuMsTotal;
+            st["last_frame_gpu_ms"] = rs.lastFrameGpuMs;
+            st["last_frame_ms"] = rs.lastFrameMs;
+            st["samples_last_frame"] = rs.samples;
+            st["bricks_used_last_frame_per_level"] = rs.bricksUsed;
+            st["bricks_requested_per_level"] = rs.bricksRequested;
+            st["paging"] = pagerStatsJson(rs.pager);
+            if (!rs.converged)
+                logWarn("{} frames without completing every wanted brick{}", rs.frames,
+                        rs.saturated ? " (GPU pool saturated: raise --gpu-budget)" : "");
+        }
+        auto tw = std::chrono::steady_clock::now();
+        writeImage(o->output, img, o->bits,
+                   s.mode == Mode::Depth ? ImageKind::Depth : ImageKind::Colour);
+        auto te = std::chrono::steady_clock::now();
+        st["write_ms"] = std::chrono::duration<double, std::milli>(te - tw).count();
+        st["total_ms"] = std::chrono::duration<double, std::milli>(te - t0).count();
+        logInfo("{}: {} {}x{} ({}) in {:.0f} ms", o->output, modeName(s.mode), img.width,
+                img.height, st["variant"].get<std::string>(), st["total_ms"].get<double>());
+        if (!o->stats.empty()) {
+            if (o->stats == "-") {
+                std::printf("%s\n", st.dump(1).c_str());
+            } else {
+                std::ofstream f(o->stats);
+                f << st.dump(1) << "\n";
+                if (!f) throw IoError(fmt::format("'{}': cannot write the statistics", o->stats));
+            }
+        }
+        return 0;
+    };
+}
+
+}  // namespace brickray::cli
