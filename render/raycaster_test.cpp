@@ -249,7 +249,6 @@ TEST_F(Render, AnalyticBall) {
         const double px = (x + 0.5 - 24) * pixel, py = (y + 0.5 - 24) * pixel;
         return std::hypot(px, py);
     };
-    auto chord = [&](double b) { return b < R ? 2 * std::sqrt(R * R - b * b) : 0.0; };
     // Alpha linear in density: extinction sigma = -ln(1 - 0.01) per mm inside.
     TransferFunction tf;
     tf.points = {{0, 1, 1, 1, 0}, {1, 1, 1, 1, 0.01}};
@@ -290,23 +289,17 @@ TEST_F(Render, AnalyticBall) {
                 tau += -std::log(1 - 0.01 * v) * h;
                 mass += v * h;
             }
-            const double L = chord(b);  // the sharp chord, for the report
-            (void)L;
             worstOpacity =
                 std::max(worstOpacity, std::abs(dvr.auxAt(x, y, 2) - (1 - std::exp(-tau))));
             EXPECT_EQ(mip.auxAt(x, y, 2), 1.0f) << "MIP inside the ball is its plateau";
             worstAvg = std::max(worstAvg, std::abs(avg.auxAt(x, y, 2) - mass / N));
-            if (getenv("BALL_DEBUG") && (x == 24 || y == 24))
-                std::printf("b %.2f mass %.5f gpu %.5f avg %.6f vs %.6f samples %.0f\n", b, mass,
-                            drr.auxAt(x, y, 2) / 0.02, avg.auxAt(x, y, 2), mass / N,
-                            avg.auxAt(x, y, 3));
             worstDrr = std::max(worstDrr, std::abs(drr.auxAt(x, y, 2) / (0.02 * mass) - 1));
             // The iso surface v = 0.5 is the sphere r = R: hit at z = c - sqrt(R^2 - b^2).
             const double tHit = 50 + c - std::sqrt(R * R - b * b);
             worstIso = std::max(worstIso, std::abs(iso.auxAt(x, y, 0) - tHit));
         }
     std::printf(
-        "ball: %d rays; |opacity - (1 - exp(-tau))| %.2e, |mean - L/N| %.2e, "
+        "ball: %d rays; |opacity - (1 - exp(-tau))| %.2e, |mean - mass/N| %.2e, "
         "DRR relative %.2e, iso hit %.4f voxel\n",
         inside, worstOpacity, worstAvg, worstDrr, worstIso);
     EXPECT_GT(inside, 500);
@@ -314,6 +307,197 @@ TEST_F(Render, AnalyticBall) {
     EXPECT_LT(worstAvg, 1e-3);
     EXPECT_LT(worstDrr, 2e-3);  // relative; the voxelised shell accounts for ~1.6e-3
     EXPECT_LT(worstIso, 0.05);
+}
+
+double rmse(const RenderImage& a, const RenderImage& b) {
+    double se = 0;
+    size_t n = 0;
+    for (size_t i = 0; i < a.rgba.size(); ++i)
+        if (i % 4 != 3) se += std::pow(double(a.rgba[i]) - b.rgba[i], 2), ++n;
+    return std::sqrt(se / n);
+}
+
+TEST_F(Render, NoSeamsAcrossBrickFaces) {
+    // Small bricks (B = 8): every ray crosses dozens of faces. At level 0 the bricked render
+    // equals the reference within one 8-bit step.
+    auto ml = makeSynthetic("synthetic:marschner-lobb?dims=41x37x45&dtype=uint16");
+    auto store = build(*ml, "ml8.brk", 8);
+    DenseVolume vol = DenseVolume::load(*store);
+    Raycaster rc(*sCtx, *store, PagerOptions{});
+    for (Mode m : {Mode::Dvr, Mode::Mip, Mode::Average}) {
+        RenderSettings s = mlSettings();
+        s.terminateOpacity = 1;  // termination at 0.99 may fall one sample apart
+        s.mode = m;
+        if (m != Mode::Dvr) s.tf.reset();
+        RenderImage gpu = rc.render(s, 50);
+        RenderImage ref = renderReference(*store, vol, s);
+        // Rays whose last sample sits on the box face to float precision may take one sample
+        // more or less than the double reference: not a seam; counted, and must be rare.
+        int boundary = 0;
+        for (uint32_t y = 0; y < gpu.height; ++y)
+            for (uint32_t x = 0; x < gpu.width; ++x) {
+                RayLattice r = referenceRayLattice(store->meta(), s, x, y);
+                const double q = (r.tf - r.tn) / r.ds - 0.5;
+                if (!(r.tf > r.tn) || std::abs(q - std::round(q)) > 1e-3) continue;
+                ++boundary;
+                const size_t i = (size_t(y) * gpu.width + x) * 4;
+                for (int c = 0; c < 4; ++c) gpu.rgba[i + c] = ref.rgba[i + c];
+            }
+        EXPECT_LT(boundary, int(gpu.width * gpu.height / 50));
+        Diff d = compare(gpu, ref);
+        std::printf("B=8 %-8s max %.2f/255 (%d rays with a boundary sample apart)\n", modeName(m),
+                    d.maxAbs * 255, boundary);
+        EXPECT_LE(d.maxAbs, 1.0 / 255) << modeName(m);
+    }
+}
+
+int footprintLevel(double t, const PagingView& v, const StoreMeta& m) {
+    const double pixel = 2 * std::tan(v.fovYDeg * M_PI / 360) / v.height;
+    const double fp = t * pixel * v.lodBias;
+    return std::clamp(int(std::floor(std::log2(std::max(fp / 1.0, 1e-30)))), 0, m.levelCount() - 1);
+}
+
+TEST_F(Render, LevelOfDetailFollowsTheFootprint) {
+    auto ml = makeSynthetic("synthetic:marschner-lobb?dims=96x96x96&dtype=uint8");
+    auto store = build(*ml, "ml96.brk", 8);
+    DenseVolume vol = DenseVolume::load(*store);
+    const StoreMeta& m = store->meta();
+    Raycaster rc(*sCtx, *store, PagerOptions{});
+    const double radius = std::sqrt(3.0) * 48;
+    double lastMeanLevel = -1;
+    for (double dist : {150.0, 600.0}) {
+        RenderSettings s;
+        s.mode = Mode::Mip;
+        s.camera.width = s.camera.height = 64;
+        s.camera.fovYDeg = 40;
+        s.camera.lookAt = {47.5, 47.5, 47.5};
+        s.camera.eye = {47.5, 47.5 - dist, 47.5};
+        s.camera.up = {0, 0, 1};
+        s.camera.lodBias = 4;
+        RenderStats st;
+        RenderImage img = rc.render(s, 100, &st);
+        const int nearLevel = footprintLevel(dist - radius, s.camera, m);
+        const int farLevel = footprintLevel(dist + radius, s.camera, m);
+        double sum = 0, n = 0;
+        int finestSeen = 99;
+        for (size_t i = 0; i < img.aux.size(); i += 4) {
+            const float f = img.aux[i + 1];
+            if (f < 0) continue;
+            EXPECT_GE(int(f), nearLevel);
+            EXPECT_LE(int(f), farLevel);
+            finestSeen = std::min(finestSeen, int(f));
+            sum += f, ++n;
+        }
+        // The eye-nearest face of the box is at dist - 48 on the axis.
+        const int faceLevel = footprintLevel(dist - 48, s.camera, m);
+        std::printf(
+            "distance %.0f: finest level per pixel mean %.2f, min %d (rule at the near "
+            "face: %d), bricks used per level:",
+            dist, sum / n, finestSeen, faceLevel);
+        for (auto b : st.bricksUsed) std::printf(" %llu", (unsigned long long)b);
+        std::printf("\n");
+        EXPECT_NEAR(finestSeen, faceLevel, 1);
+        EXPECT_GT(sum / n, lastMeanLevel);
+        lastMeanLevel = sum / n;
+    }
+    // Error against the level-0 reference grows smoothly with the bias.
+    RenderSettings s;
+    s.camera = defaultCamera(m, "anterior", 64, 64, 30);
+    TransferFunction tf;
+    tf.points = {{60, 0.2, 0.4, 1.0, 0}, {128, 1.0, 0.6, 0.2, 0.2}, {230, 1, 1, 0.9, 0.7}};
+    s.tf = tf;
+    s.camera.lodBias = 0;
+    RenderImage ref = renderReference(*store, vol, s);
+    double prev = 0;
+    for (double bias : {0.0, 1.0, 2.0, 4.0, 8.0, 16.0}) {
+        s.camera.lodBias = bias;
+        const double e = rmse(rc.render(s, 100), ref);
+        std::printf("lod bias %5.1f: RMSE %.5f against level 0\n", bias, e);
+        EXPECT_GE(e, prev * 0.9 - 1e-4) << "bias " << bias;
+        if (prev > 1e-3) EXPECT_LT(e, prev * 6) << "a jump, not a smooth growth, at " << bias;
+        prev = e;
+    }
+    EXPECT_GT(prev, 0.005) << "the coarsest bias must differ from level 0";
+}
+
+TEST_F(Render, OpacityCorrectionMakesTheStepIrrelevant) {
+    // A band-limited scene (the smooth-shelled ball, a soft TF) sampled at 0.25 and at 1 voxel:
+    // with alpha corrected to the step the images agree; summing uncorrected alphas would make
+    // the fine step four times as opaque.
+    const int N = 48;
+    const double c = (N - 1) / 2.0;
+    FunctionSource src({N, N, N}, DType::Float32,
+                       [&](double x, double y, double z) { return ball(x, y, z, c, 18); });
+    auto store = build(src, "ball-step.brk", 16);
+    Raycaster rc(*sCtx, *store, PagerOptions{});
+    RenderSettings s;
+    s.camera = defaultCamera(store->meta(), "anterior", 64, 64, 30);
+    s.camera.eye = {s.camera.eye[0] + 20, s.camera.eye[1], s.camera.eye[2] + 15};
+    s.camera.lodBias = 0;
+    // Unshaded: a specular highlight is its own sampling problem, not the opacity's.
+    TransferFunction tf;
+    tf.points = {{0, 1, 0.5, 0.2, 0}, {1, 1, 0.9, 0.7, 0.08}};
+    s.tf = tf;
+    s.terminateOpacity = 1;
+    s.camera.stepVoxels = 0.25;
+    RenderImage fine = rc.render(s, 50);
+    s.camera.stepVoxels = 1.0;
+    RenderImage coarse = rc.render(s, 50);
+    Diff d = compare(fine, coarse);
+    double maxAlpha = 0;
+    for (size_t i = 3; i < fine.rgba.size(); i += 4)
+        maxAlpha = std::max<double>(maxAlpha, fine.rgba[i]);
+    std::printf("DVR step 0.25 vs 1.0 voxel: max %.2f/255, PSNR %.1f dB (peak opacity %.2f)\n",
+                d.maxAbs * 255, d.psnr, maxAlpha);
+    double alphaDiff = 0;
+    for (size_t i = 3; i < fine.rgba.size(); i += 4)
+        alphaDiff = std::max<double>(alphaDiff, std::abs(fine.rgba[i] - coarse.rgba[i]));
+    std::printf("  opacity max difference %.5f\n", alphaDiff);
+    EXPECT_LE(alphaDiff, 1.0 / 255);
+    EXPECT_GT(maxAlpha, 0.5);
+    EXPECT_LE(d.maxAbs, 2.0 / 255);
+}
+
+TEST_F(Render, TransparentBricksAreNeverRequested) {
+    const double hi = sMl->meta().valueMax;
+    RenderSettings s = mlSettings();
+    TransferFunction tf;
+    tf.points = {{0.7 * hi, 1, 1, 1, 0}, {hi, 1, 1, 1, 0.5}};
+    s.tf = tf;
+    Raycaster rc(*sCtx, *sMl, PagerOptions{});
+    rc.render(s, 50);
+    size_t requested = 0;
+    for (const BrickKey& k : rc.pager().everRequested()) {
+        const BrickRecord* r = sMl->find(int(k.level), mortonDecode(k.morton));
+        ASSERT_NE(r, nullptr);
+        EXPECT_GT(r->subtreeMax, 0.69 * hi) << "a brick transparent under the TF was requested";
+        ++requested;
+    }
+    // A TF that shows everything needs more bricks.
+    Raycaster all(*sCtx, *sMl, PagerOptions{});
+    tf.points = {{0, 1, 1, 1, 0.01}, {hi, 1, 1, 1, 0.5}};
+    s.tf = tf;
+    all.render(s, 50);
+    std::printf("bricks requested: %zu with a TF transparent below 70%%, %zu with all visible\n",
+                requested, all.pager().everRequested().size());
+    EXPECT_LT(requested, all.pager().everRequested().size());
+}
+
+TEST(RenderVariants, LeaveOutWhatTheSceneDoesNotNeed) {
+    auto src = makeSynthetic("synthetic:sphere?dims=16x16x16");
+    auto store = build(*src, "variants.brk", 8);
+    RenderSettings s;
+    s.mode = Mode::Mip;
+    EXPECT_EQ(Raycaster::variantName(resolveSettings(s, store->meta())), "mip/none");
+    s.mode = Mode::Dvr;
+    EXPECT_EQ(Raycaster::variantName(resolveSettings(s, store->meta())), "dvr/post");
+    s.shade = true;
+    s.clips = boxPlanes({0, 0, 0}, {8, 8, 8});
+    EXPECT_EQ(Raycaster::variantName(resolveSettings(s, store->meta())), "dvr/post/shade/clip6");
+    s.mode = Mode::Mip;  // shading has no meaning for MIP: not compiled in
+    EXPECT_EQ(Raycaster::variantName(resolveSettings(s, store->meta())), "mip/none/clip6");
+    s.clips.push_back({{1, 0, 0}, 0});
+    EXPECT_THROW(resolveSettings(s, store->meta()), UsageError);
 }
 
 }  // namespace

@@ -103,52 +103,97 @@ struct Ctx {
     }
 };
 
-void renderPixel(const Ctx& cx, const V3& origin, const V3& dir, float* rgba, float* aux) {
-    const RenderSettings& s = cx.r.s;
-    const Mode mode = s.mode;
-    const Classify cls = cx.r.classify;
-    const V3 o = add(cx.toVoxel(origin), {0.5, 0.5, 0.5});
-    const V3 d = sub(add(cx.toVoxel(add(origin, dir)), {0.5, 0.5, 0.5}), o);
+struct Interval {
+    V3 o, d;  // corner coordinates of the ray and their change per world mm
+    double tn = 0, tf = -1;
+    int capHit = -1;
+};
+
+Interval rayInterval(const std::array<double, 12>& inv, const Vec3i& dims, const RenderSettings& s,
+                     const V3& origin, const V3& dir) {
+    auto toVoxel = [&](const V3& w) {
+        return V3{inv[0] * w[0] + inv[1] * w[1] + inv[2] * w[2] + inv[3],
+                  inv[4] * w[0] + inv[5] * w[1] + inv[6] * w[2] + inv[7],
+                  inv[8] * w[0] + inv[9] * w[1] + inv[10] * w[2] + inv[11]};
+    };
+    Interval r;
+    r.o = add(toVoxel(origin), {0.5, 0.5, 0.5});
+    r.d = sub(add(toVoxel(add(origin, dir)), {0.5, 0.5, 0.5}), r.o);
     double tn = 0, tf = 1e300;
     for (int a = 0; a < 3; ++a) {
-        const double lo = 0, hi = cx.vol.dims[a];
-        if (d[size_t(a)] == 0) {
-            if (o[size_t(a)] < lo || o[size_t(a)] > hi) tf = -1;
+        const double lo = 0, hi = dims[a];
+        const double o = r.o[size_t(a)], d = r.d[size_t(a)];
+        if (d == 0) {
+            if (o < lo || o > hi) tf = -1;
             continue;
         }
-        double t0 = (lo - o[size_t(a)]) / d[size_t(a)], t1 = (hi - o[size_t(a)]) / d[size_t(a)];
+        double t0 = (lo - o) / d, t1 = (hi - o) / d;
         if (t0 > t1) std::swap(t0, t1);
         tn = std::max(tn, t0);
         tf = std::min(tf, t1);
     }
-    int capHit = -1;
     for (size_t i = 0; i < s.clips.size(); ++i) {
         const V3 n = s.clips[i].normal;
         const double l = len(n);
         const double f0 = dot(n, origin) / l + s.clips[i].offset / l, fd = dot(n, dir) / l;
         if (fd > 0) {
             const double te = -f0 / fd;
-            if (te > tn) tn = te, capHit = int(i);
+            if (te > tn) tn = te, r.capHit = int(i);
         } else if (fd < 0) {
             tf = std::min(tf, -f0 / fd);
         } else if (f0 < 0) {
             tf = -1;
         }
     }
+    r.tn = tn;
+    r.tf = tf;
+    return r;
+}
+
+/// Camera ray of pixel (x, y): image row 0 at the top, through pixel centres.
+void cameraRay(const PagingView& cam, uint32_t x, uint32_t y, V3& origin, V3& dir) {
+    V3 fwd = sub(cam.lookAt, cam.eye);
+    if (!(len(fwd) > 0)) throw UsageError("camera: eye and look-at coincide");
+    fwd = mul(fwd, 1 / len(fwd));
+    V3 right = cross(fwd, cam.up);
+    if (!(len(right) > 0)) throw UsageError("camera: up is parallel to the view direction");
+    right = mul(right, 1 / len(right));
+    const V3 up = cross(right, fwd);
+    const bool ortho = cam.orthoHalfHeight > 0;
+    const double pixel = ortho ? 2 * cam.orthoHalfHeight / cam.height
+                               : 2 * std::tan(cam.fovYDeg * M_PI / 360) / cam.height;
+    const double cxp = x + 0.5 - 0.5 * cam.width, cyp = y + 0.5 - 0.5 * cam.height;
+    const V3 off = sub(mul(right, cxp * pixel), mul(up, cyp * pixel));
+    if (ortho) {
+        origin = add(cam.eye, off);
+        dir = fwd;
+    } else {
+        origin = cam.eye;
+        dir = add(fwd, off);
+        dir = mul(dir, 1 / len(dir));
+    }
+}
+
+void renderPixel(const Ctx& cx, const V3& origin, const V3& dir, float* rgba, float* aux) {
+    const RenderSettings& s = cx.r.s;
+    const Mode mode = s.mode;
+    const Classify cls = cx.r.classify;
+    const Interval iv = rayInterval(cx.inv, cx.vol.dims, s, origin, dir);
+    const V3 o = iv.o, d = iv.d;
+    const double tn = iv.tn, tf = iv.tf;
+    const int capHit = iv.capHit;
     const std::array<double, 3>& bg = s.background;
     for (int c = 0; c < 3; ++c) rgba[c] = float(bg[size_t(c)]);
     rgba[3] = 0;
     aux[0] = -1, aux[1] = -1, aux[2] = 0, aux[3] = 0;
     if (tf <= tn) return;
 
-    const bool persp = !(s.camera.orthoHalfHeight > 0);
     V3 C{0, 0, 0};
     double A = 0, hitT = -1, samples = 0;
     double best = mode == Mode::MinIp ? 1e300 : -1e300, bestT = -1;
     double sum = 0, length = 0, prevV = 0, cvpMax = -1e300, midaMax = 0;
     bool havePrev = false, rising = false, done = false;
     const double ds = s.camera.stepVoxels / len(d);
-    (void)persp;
     if (s.capPlane >= 0 && capHit == s.capPlane) {
         const double g = cx.grey(cx.value(add(o, mul(d, tn))));
         C = {g, g, g};
@@ -160,7 +205,9 @@ void renderPixel(const Ctx& cx, const V3& origin, const V3& dir, float* rgba, fl
     auto cueFactor = [&](double t) {
         return std::exp(-s.depthCue * std::max(t - cx.r.cueOrigin, 0.0));
     };
-    for (double t = tn + 0.5 * ds; !done && t < tf; t += ds) {
+    for (int64_t k = 0; !done; ++k) {
+        const double t = tn + (double(k) + 0.5) * ds;
+        if (!(t < tf)) break;
         const V3 u = add(o, mul(d, t));
         const double v = cx.value(u);
         ++samples;
@@ -303,6 +350,14 @@ void renderPixel(const Ctx& cx, const V3& origin, const V3& dir, float* rgba, fl
 
 }  // namespace
 
+RayLattice referenceRayLattice(const StoreMeta& meta, const RenderSettings& s, uint32_t x,
+                               uint32_t y) {
+    V3 origin, dir;
+    cameraRay(s.camera, x, y, origin, dir);
+    const Interval iv = rayInterval(invertAffine(meta.affine), meta.dims, s, origin, dir);
+    return {iv.tn, iv.tf, s.camera.stepVoxels / len(iv.d)};
+}
+
 DenseVolume DenseVolume::load(const Store& store, uint64_t maxBytes) {
     const StoreMeta& m = store.meta();
     DenseVolume v;
@@ -360,18 +415,6 @@ RenderImage renderReference(const Store& store, const DenseVolume& volume,
     cx.drrK = r.drrScale * meta.valueScale / (r.windowHi - r.windowLo);
     cx.tfDist = r.tf.distanceMm;
 
-    // Camera: image row 0 at the top, rays through pixel centres (README "Camera").
-    V3 fwd = sub(cam.lookAt, cam.eye);
-    if (!(len(fwd) > 0)) throw UsageError("camera: eye and look-at coincide");
-    fwd = mul(fwd, 1 / len(fwd));
-    V3 right = cross(fwd, cam.up);
-    if (!(len(right) > 0)) throw UsageError("camera: up is parallel to the view direction");
-    right = mul(right, 1 / len(right));
-    const V3 up = cross(right, fwd);
-    const bool ortho = cam.orthoHalfHeight > 0;
-    const double pixel = ortho ? 2 * cam.orthoHalfHeight / cam.height
-                               : 2 * std::tan(cam.fovYDeg * M_PI / 360) / cam.height;
-
     RenderImage img;
     img.width = cam.width;
     img.height = cam.height;
@@ -381,17 +424,8 @@ RenderImage renderReference(const Store& store, const DenseVolume& volume,
     auto work = [&] {
         for (uint32_t y; (y = nextRow++) < cam.height;)
             for (uint32_t x = 0; x < cam.width; ++x) {
-                const double cxp = x + 0.5 - 0.5 * cam.width, cyp = y + 0.5 - 0.5 * cam.height;
-                const V3 off = sub(mul(right, cxp * pixel), mul(up, cyp * pixel));
                 V3 origin, dir;
-                if (ortho) {
-                    origin = add(cam.eye, off);
-                    dir = fwd;
-                } else {
-                    origin = cam.eye;
-                    dir = add(fwd, off);
-                    dir = mul(dir, 1 / len(dir));
-                }
+                cameraRay(cam, x, y, origin, dir);
                 const size_t i = (size_t(y) * cam.width + x) * 4;
                 renderPixel(cx, origin, dir, &img.rgba[i], &img.aux[i]);
             }

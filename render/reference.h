@@ -21,6 +21,14 @@ struct DenseVolume {
     double sample(double x, double y, double z) const;
 };
 
+/// The reference's ray of pixel (x, y): parametric range [tn, tf] (world mm; tf < tn: no
+/// hit) and its step ds; samples sit at tn + (k + 1/2) ds < tf.
+struct RayLattice {
+    double tn, tf, ds;
+};
+RayLattice referenceRayLattice(const StoreMeta& meta, const RenderSettings& s, uint32_t x,
+                               uint32_t y);
+
 /// Renders settings over the volume (threads: 0 = all cores).
 RenderImage renderReference(const Store& store, const DenseVolume& volume,
                             const RenderSettings& settings, int threads = 0);

@@ -367,16 +367,22 @@ void main() {
         }
     }
 
+    // Samples at t = base + k * ds on a lattice that restarts where the level (and so the
+    // step) changes: positions carry one rounding, not the drift of repeated additions.
     float t = tn;
-    bool first = true;
+    float base = tn, ds = 0.0, k = 0.0;
+    int lastWant = -1;
     uint steps = 0u;
     while (!done && steps < p.maxSteps) {
         int want = wantLevel(t, persp);
-        float ds = p.lod.z * exp2(float(want)) * invD;
-        if (first) {
-            t = tn + 0.5 * ds;
-            first = false;
+        if (want != lastWant) {
+            float dsNew = p.lod.z * exp2(float(want)) * invD;
+            base = lastWant < 0 ? tn + 0.5 * dsNew : t;
+            ds = dsNew;
+            k = 0.0;
+            lastWant = want;
         }
+        t = base + k * ds;
         if (t >= tf) break;
         ++steps;
         vec3 u = o + t * d;
@@ -389,7 +395,7 @@ void main() {
             run = max(1.0, ceil((min(tExit, tf) - t) / ds));
         }
         if (L.kind == REGION_NONE) {
-            t += ds;
+            k += 1.0;
             continue;
         }
         if (L.kind == REGION_SKIP) {
@@ -398,7 +404,7 @@ void main() {
                 break;
             }
             havePrev = false;
-            t += run * ds;
+            k += run;
             continue;
         }
         Sample s = sampleNode(L, u);
@@ -512,9 +518,10 @@ void main() {
         // (average and DRR have counted the whole run above).
         if (L.kind == REGION_CONST && (idempotent || MODE == BRICKRAY_MODE_AVERAGE ||
                                        MODE == BRICKRAY_MODE_DRR))
-            t += run * ds;
+            k += run;
         else
-            t += ds;
+            k += 1.0;
+        t = base + k * ds;
     }
 
     // Resolve per mode into colour (premultiplied) and the scalar result.
