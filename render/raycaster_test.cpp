@@ -414,7 +414,9 @@ TEST_F(Render, LevelOfDetailFollowsTheFootprint) {
         const double e = rmse(rc.render(s, 100), ref);
         std::printf("lod bias %5.1f: RMSE %.5f against level 0\n", bias, e);
         EXPECT_GE(e, prev * 0.9 - 1e-4) << "bias " << bias;
-        if (prev > 1e-3) EXPECT_LT(e, prev * 6) << "a jump, not a smooth growth, at " << bias;
+        if (prev > 1e-3) {
+            EXPECT_LT(e, prev * 6) << "a jump, not a smooth growth, at " << bias;
+        }
         prev = e;
     }
     EXPECT_GT(prev, 0.005) << "the coarsest bias must differ from level 0";

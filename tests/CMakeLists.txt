@@ -1,11 +1,11 @@
 # Cross-module tests: the CLI end to end on real data (Colin27 from mricron-data), bad inputs,
 # crash safety and corruption detection.
 add_executable(cli_tests cli_test.cpp)
-target_link_libraries(cli_tests PRIVATE brickray_ingest GTest::gtest_main NIFTI::niftiio)
+target_link_libraries(cli_tests PRIVATE brickray_ingest brickray_render GTest::gtest_main NIFTI::niftiio)
 target_compile_definitions(cli_tests PRIVATE BRICKRAY_EXE="$<TARGET_FILE:brickray>"
   BRICKRAY_TEMPLATES="/usr/share/mricron/templates")
 add_dependencies(cli_tests brickray)
-gtest_discover_tests(cli_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+gtest_discover_tests(cli_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300 ENVIRONMENT XDG_RUNTIME_DIR=/tmp)
 
 # The format spec is sufficient: an independent Python reader written from FORMAT.md decodes a
 # store of Colin27 and checks it against nibabel's reading of the NIfTI.

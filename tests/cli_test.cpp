@@ -17,6 +17,7 @@
 #include "ingest/brick_layout.h"
 #include "ingest/morton.h"
 #include "ingest/store_reader.h"
+#include "render/image_io.h"
 
 namespace brickray {
 namespace {
@@ -486,6 +487,76 @@ TEST_F(Cli, ZarrLargerThanTheBudgetIngestsWithinIt) {
         sb((std::istreambuf_iterator<char>(b)), {});
     EXPECT_EQ(sa.size(), 60u * 40 * 30 * 2);
     EXPECT_TRUE(sa == sb);
+}
+
+TEST_F(Cli, RenderWritesImagesMatchingTheReference) {
+    const std::string store = path("ch2.brk");
+    ASSERT_EQ(run("ingest " + kCh2 + " -o " + store + " -q").code, 0);
+    const std::string common = " --size 64x48 --lod-bias 0 --shade -q";
+    RunResult g = run("render " + store + " -o " + path("gpu.png") + common + " --stats -");
+    ASSERT_EQ(g.code, 0) << g.err;
+    auto st = nlohmann::json::parse(g.out);
+    EXPECT_EQ(st["variant"], "dvr/post/shade");
+    EXPECT_EQ(st["renderer"], "gpu");
+    EXPECT_TRUE(st["converged"].get<bool>());
+    EXPECT_GT(st["bricks_used_last_frame_per_level"][0].get<int>(), 0);
+    RunResult r = run("render " + store + " -o " + path("ref.png") + common + " --reference");
+    ASSERT_EQ(r.code, 0) << r.err;
+    uint32_t w = 0, h = 0, w2 = 0, h2 = 0;
+    std::vector<float> a = readImageRgb(path("gpu.png"), w, h);
+    std::vector<float> b = readImageRgb(path("ref.png"), w2, h2);
+    ASSERT_EQ(w, 64u);
+    ASSERT_EQ(h, 48u);
+    ASSERT_EQ(w2, w);
+    double maxDiff = 0, lit = 0, se = 0;
+    for (size_t i = 0; i < a.size(); ++i) {
+        maxDiff = std::max(maxDiff, double(std::abs(a[i] - b[i])));
+        se += double(a[i] - b[i]) * (a[i] - b[i]);
+        lit += b[i] > 0.1f;
+    }
+    const double psnr = 10 * std::log10(a.size() / std::max(se, 1e-30));
+    std::printf("ch2 GPU vs reference (8-bit PNGs): max %.1f/255, PSNR %.1f dB\n", maxDiff * 255,
+                psnr);
+    EXPECT_GT(lit, 300) << "the head must be visible";
+    EXPECT_TRUE(maxDiff <= 2.0 / 255 || psnr >= 45) << "GPU vs reference";
+    // 16-bit PNG and EXR (colour, alpha and depth channels).
+    EXPECT_EQ(run("render " + store + " -o " + path("d.png") +
+                  " --size 32x32 --mode depth "
+                  "--bits 16 -q")
+                  .code,
+              0);
+    EXPECT_EQ(run("render " + store + " -o " + path("m.exr") + " --size 32x32 --mode mip -q").code,
+              0);
+    EXPECT_TRUE(fs::exists(path("d.png")));
+    EXPECT_TRUE(fs::exists(path("m.exr")));
+}
+
+TEST_F(Cli, RenderBadInputsGiveOneLineErrors) {
+    const std::string store = path("ch2.brk");
+    ASSERT_EQ(run("ingest " + kCh2 + " -o " + store + " -q").code, 0);
+    const std::string out = path("x.png");
+    const std::string r = "render " + store + " -o " + out + " --size 16x16 ";
+    expectFailure(run(r + "--mode bogus"), 2, "bogus", out);
+    expectFailure(run(r + "--tf " + path("none.json")), 2, "none.json", out);
+    {
+        std::ofstream f(path("bad.json"));
+        f << "{\"points\": [[0, 1, 1]]}";
+    }
+    expectFailure(run(r + "--tf " + path("bad.json")), 2, "bad.json", out);
+    {
+        std::ofstream f(path("broken.json"));
+        f << "{\"points\": [[0, 1, 1, 1, 0.5]";
+    }
+    expectFailure(run(r + "--tf " + path("broken.json")), 2, "broken.json", out);
+    expectFailure(run("render " + store + " -o " + path("x.jpg")), 2, "x.jpg", path("x.jpg"));
+    expectFailure(run("render " + path("missing.brk") + " -o " + out), 1, "missing.brk", out);
+    expectFailure(run(r + "--clip 0,0,0,1"), 2, "--clip", out);
+    expectFailure(run(r + "--clip-box 0,0,0,1,1,1 --clip 1,0,0,0"), 2, "6 clip planes", out);
+    expectFailure(run(r + "--eye 1,2,3 --look-at 1,2,3"), 2, "coincide", out);
+    expectFailure(run(r + "--classify 2d"), 2, "gradient", out);
+    expectFailure(run(r + "--window 5,1"), 2, "--window", out);
+    expectFailure(run("render " + store + " -o " + out + " --size 0x16"), 2, "--size", out);
+    expectFailure(run(r + "--mode mip --classify preint"), 2, "preint", out);
 }
 
 }  // namespace
