@@ -5,16 +5,16 @@ find_program(SPIRV_VAL spirv-val REQUIRED)
 set(BRICKRAY_SHADER_OUT ${CMAKE_BINARY_DIR}/shaders)
 file(MAKE_DIRECTORY ${BRICKRAY_SHADER_OUT})
 
-# brickray_add_shader(<name> <source> <C array name>)
+# brickray_add_shader(<name> <source> <C array name> [glslang flags, e.g. -DNAME])
 function(brickray_add_shader NAME SRC VARNAME)
   set(src ${CMAKE_SOURCE_DIR}/shaders/${SRC})
   set(hdr ${BRICKRAY_SHADER_OUT}/${NAME}.spv.h)
   set(spv ${BRICKRAY_SHADER_OUT}/${NAME}.spv)
   add_custom_command(OUTPUT ${hdr} ${spv}
     COMMAND Vulkan::glslangValidator -V --target-env vulkan1.2 --quiet
-            --depfile ${spv}.d -o ${spv} ${src}
+            --depfile ${spv}.d ${ARGN} -o ${spv} ${src}
     COMMAND Vulkan::glslangValidator -V --target-env vulkan1.2 --quiet --vn ${VARNAME}
-            -o ${hdr} ${src}
+            ${ARGN} -o ${hdr} ${src}
     DEPENDS ${src} ${CMAKE_SOURCE_DIR}/shaders/include/paging_layout.h
             ${CMAKE_SOURCE_DIR}/shaders/include/render_layout.h
     DEPFILE ${spv}.d

@@ -97,6 +97,18 @@ std::string Raycaster::variantName(const ResolvedSettings& r) {
     return v;
 }
 
+std::vector<vk::SpecConstant> Raycaster::specialization(const ResolvedSettings& r) {
+    return {{0, uint32_t(gpuMode(r.s.mode))}, {1, uint32_t(gpuClassify(r.classify))},
+            {2, shaded(r) ? 1u : 0u},         {3, uint32_t(r.s.clips.size())},
+            {4, cued(r) ? 1u : 0u},           {5, r.s.capPlane >= 0 ? 1u : 0u}};
+}
+
+void Raycaster::bindShared(vk::ComputePipeline& p) const {
+    p.bindBuffer(5, mOutput);
+    p.bindBuffer(7, mParams);
+    p.bindBuffer(8, mTables);
+}
+
 vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r) {
     const std::string name = variantName(r);
     auto it = mPipelines.find(name);
@@ -110,12 +122,7 @@ vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r) {
          BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
          BindingType::SampledImage, BindingType::StorageBuffer, BindingType::StorageBuffer},
         0,
-        {{0, uint32_t(gpuMode(r.s.mode))},
-         {1, uint32_t(gpuClassify(r.classify))},
-         {2, shaded(r) ? 1u : 0u},
-         {3, uint32_t(r.s.clips.size())},
-         {4, cued(r) ? 1u : 0u},
-         {5, r.s.capPlane >= 0 ? 1u : 0u}}};
+        specialization(r)};
     auto p = std::make_unique<vk::ComputePipeline>(mCtx, desc);
     mPager->bindTraversal(*p);
     auto& ref = *p;

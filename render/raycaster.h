@@ -55,10 +55,18 @@ class Raycaster {
     /// The variant name for settings, e.g. "dvr/post/shade/clip2".
     static std::string variantName(const ResolvedSettings& r);
 
-  private:
+    /// For another pass over the same settings (the benchmark's dense baseline): resolves
+    /// settings, fills the render parameters and tables, sizes the output; then bindShared
+    /// binds them (7 params, 8 tables, 5 output) and readOutput reads the output back.
     void prepare(const RenderSettings& settings);
-    vk::ComputePipeline& pipeline(const ResolvedSettings& r);
+    void bindShared(vk::ComputePipeline& p) const;
     RenderImage readOutput(uint32_t w, uint32_t h);
+    const ResolvedSettings& resolved() const { return mResolved; }
+    /// Spec constants of the variant for settings (ids 0-5 of raycast.comp).
+    static std::vector<vk::SpecConstant> specialization(const ResolvedSettings& r);
+
+  private:
+    vk::ComputePipeline& pipeline(const ResolvedSettings& r);
 
     vk::Context& mCtx;
     const Store& mStore;

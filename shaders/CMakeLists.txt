@@ -1,5 +1,8 @@
 brickray_add_shader(page_traverse page_traverse.comp kPageTraverseSpv)
 brickray_add_shader(raycast raycast.comp kRaycastSpv)
+# The dense single-texture baseline of `brickray bench render` (benchmark only).
+brickray_add_shader(raycast_dense_baseline raycast.comp kRaycastDenseBaselineSpv
+  -DBRICKRAY_DENSE_BASELINE)
 
 get_property(_spirv GLOBAL PROPERTY BRICKRAY_SPIRV)
 add_custom_target(brickray_shaders ALL DEPENDS ${_spirv})

@@ -72,6 +72,18 @@ void nodeBox(vec3 u, int level, out vec3 lo, out vec3 hi) {
     hi = lo + size;
 }
 
+#ifdef BRICKRAY_DENSE_BASELINE
+// Benchmark baseline only (compiled separately, never in the product): binding 6 is one dense
+// 3D texture of the whole level 0; every sample reads it directly.
+Located locate(vec3 u, int want) {
+    Located r;
+    r.kind = REGION_SAMPLE;
+    r.node = 0u;
+    r.level = 0;
+    r.value = 0.0;
+    return r;
+}
+#else
 // Descends from the root towards level `want` at corner position u.
 Located locate(vec3 u, int want) {
     Located r;
@@ -122,6 +134,7 @@ Located locate(vec3 u, int want) {
     }
     return r;
 }
+#endif
 
 // locate() with the last answer kept while samples stay in the same brick of the wanted level.
 int cachedWant = -1;
@@ -245,6 +258,18 @@ Sample sampleNode(Located L, vec3 u) {
         }
         return s;
     }
+#ifdef BRICKRAY_DENSE_BASELINE
+    vec3 tc = u / p.dims0.xyz;
+    s.v = texelValue(tc);
+    if (NEEDS_GRADIENT) {
+        vec3 h = 0.5 / p.dims0.xyz;
+        vec3 g = vec3(texelValue(tc + vec3(h.x, 0, 0)) - texelValue(tc - vec3(h.x, 0, 0)),
+                      texelValue(tc + vec3(0, h.y, 0)) - texelValue(tc - vec3(0, h.y, 0)),
+                      texelValue(tc + vec3(0, 0, h.z)) - texelValue(tc - vec3(0, 0, h.z)));
+        s.grad = toWorldGradient(g, 0);
+    }
+    return s;
+#else
     GpuNode n = nodes[L.node];
     if ((n.childMask & BRICKRAY_NODE_CONSTANT) != 0u) {  // a constant ancestor as fallback
         s.v = n.constantValue;
@@ -267,6 +292,7 @@ Sample sampleNode(Located L, vec3 u) {
     }
     if (CLASSIFY == BRICKRAY_CLASSIFY_PRE) s.preColor = preClassified(n.slot, L.level, u);
     return s;
+#endif
 }
 
 // ---- Shading -----------------------------------------------------------------------------

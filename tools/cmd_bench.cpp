@@ -95,7 +95,7 @@ Run addBench(CLI::App& app) {
                      "camera path: orbit (around the volume) or fly (from "
                      "outside to the centre, ending inside)")
         ->capture_default_str();
-    return [o]() -> int {
+    Run pagingRun = [o]() -> int {
         if (o->path != "orbit" && o->path != "fly")
             throw UsageError(fmt::format("--path '{}': expected orbit or fly", o->path));
         auto store = Store::open(o->store);
@@ -204,6 +204,9 @@ Run addBench(CLI::App& app) {
         std::printf("%s\n", out.dump(2).c_str());
         return 0;
     };
+    Run renderRun = addBenchRender(app);
+    return
+        [paging, pagingRun, renderRun]() { return paging->parsed() ? pagingRun() : renderRun(); };
 }
 
 }  // namespace brickray::cli

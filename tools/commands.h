@@ -17,6 +17,8 @@ Run addExtract(CLI::App& app);
 Run addGenerate(CLI::App& app);
 Run addBench(CLI::App& app);
 Run addRender(CLI::App& app);
+/// `bench render` (registered by addBench on its app).
+Run addBenchRender(CLI::App& bench);
 
 /// Pager counters as JSON (bench and render --stats).
 nlohmann::json pagerStatsJson(const PagerStats& s);

@@ -1,0 +1,257 @@
+// brickray bench render STORE: frame time and samples/s per compositing mode of the octree
+// raycaster, against a dense single-3D-texture raycast of the same data, same shader code and
+// settings, in the same run (the baseline lives only here), and the error of each against
+// the CPU reference. Prints JSON (stdout). Medians over --repeats frames.
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "commands.h"
+#include "ingest/file_io.h"
+#include "ingest/log.h"
+#include "render/raycaster.h"
+#include "render/reference.h"
+#include "render/vk/vk_error.h"
+#include "shaders/include/render_layout.h"
+#include "shaders/raycast_dense_baseline.spv.h"
+
+namespace brickray::cli {
+
+namespace {
+
+double median(std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v.empty()      ? 0
+           : v.size() % 2 ? v[v.size() / 2]
+                          : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+}
+
+struct ErrorStats {
+    double maxAbs = 0, rmse = 0, psnr = 0;
+};
+
+ErrorStats errorAgainst(const RenderImage& a, const RenderImage& ref) {
+    ErrorStats e;
+    double se = 0;
+    size_t n = 0;
+    for (size_t i = 0; i < a.rgba.size(); ++i) {
+        if (i % 4 == 3) continue;
+        const double d = std::abs(double(a.rgba[i]) - ref.rgba[i]);
+        e.maxAbs = std::max(e.maxAbs, d);
+        se += d * d;
+        ++n;
+    }
+    e.rmse = std::sqrt(se / std::max<size_t>(n, 1));
+    e.psnr = e.rmse > 0 ? 20 * std::log10(1 / e.rmse) : 200;
+    return e;
+}
+
+nlohmann::json errorJson(const ErrorStats& e) {
+    return {{"max_abs", e.maxAbs}, {"rmse", e.rmse}, {"psnr_db", e.psnr}};
+}
+
+uint64_t samplesOf(const RenderImage& img) {
+    uint64_t s = 0;
+    for (size_t i = 3; i < img.aux.size(); i += 4) s += uint64_t(img.aux[i]);
+    return s;
+}
+
+VkFormat textureFormat(DType t) {
+    switch (t) {
+        case DType::UInt8:
+            return VK_FORMAT_R8_UNORM;
+        case DType::UInt16:
+        case DType::Int16:
+            return VK_FORMAT_R16_UNORM;
+        case DType::Float32:
+            return VK_FORMAT_R32_SFLOAT;
+    }
+    return VK_FORMAT_UNDEFINED;
+}
+
+/// The whole level 0 in one 3D texture, with the pass that raycasts it.
+struct DenseBaseline {
+    vk::Image3D texture;
+    vk::Buffer frameParams, dummy;
+    std::unique_ptr<vk::Commands> cmd;
+
+    DenseBaseline(vk::Context& ctx, const Store& store) {
+        const StoreMeta& m = store.meta();
+        const uint32_t limit = ctx.properties().limits.maxImageDimension3D;
+        for (int a = 0; a < 3; ++a)
+            if (uint32_t(m.dims[a]) > limit)
+                throw Error(
+                    fmt::format("dense baseline: {} voxels exceed the device's 3D "
+                                "texture limit {}",
+                                m.dims[a], limit));
+        const uint64_t n = uint64_t(m.dims[0]) * m.dims[1] * m.dims[2];
+        const uint64_t bytes = n * dtypeBytes(m.dtype);
+        vk::Buffer staging(ctx, vk::BufferDesc{bytes, VK_BUFFER_USAGE_TRANSFER_SRC_BIT,
+                                               vk::MemoryUse::Upload, "dense staging"});
+        store.readRegion(0, Box3{{0, 0, 0}, m.dims}, staging.mapped());
+        if (m.dtype == DType::Int16) {
+            uint16_t* p = staging.as<uint16_t>();
+            for (uint64_t i = 0; i < n; ++i) p[i] ^= 0x8000u;
+        }
+        staging.flush();
+        texture = vk::Image3D(ctx, {uint32_t(m.dims[0]), uint32_t(m.dims[1]), uint32_t(m.dims[2]),
+                                    textureFormat(m.dtype),
+                                    VK_IMAGE_USAGE_SAMPLED_BIT | VK_IMAGE_USAGE_TRANSFER_DST_BIT,
+                                    VK_FILTER_LINEAR, "dense volume"});
+        cmd = std::make_unique<vk::Commands>(ctx);
+        cmd->begin();
+        cmd->imageToTransferDst(texture);
+        cmd->copyBufferToImage(staging, 0, texture, 0, 0, 0, uint32_t(m.dims[0]),
+                               uint32_t(m.dims[1]), uint32_t(m.dims[2]));
+        cmd->imageToShaderRead(texture, false);
+        cmd->submitAndWait();
+        const VkBufferUsageFlags storage = VK_BUFFER_USAGE_STORAGE_BUFFER_BIT;
+        frameParams = vk::Buffer(ctx, vk::BufferDesc{sizeof(gpu::FrameParams), storage,
+                                                     vk::MemoryUse::Upload, "dense params"});
+        dummy = vk::Buffer(
+            ctx, vk::BufferDesc{256, storage, vk::MemoryUse::DeviceOnly, "dense unused tables"});
+    }
+};
+
+}  // namespace
+
+Run addBenchRender(CLI::App& bench) {
+    struct Opts {
+        std::string store, size = "512x512",
+                           modes = "dvr,mip,minip,average,drr,iso,cvp,mida,mip-dvr,depth";
+        std::string tf, gpuBudget = "1G", hostBudget = "2G", view = "anterior";
+        int repeats = 5;
+        bool shade = false, reference = true;
+    };
+    auto o = std::make_shared<Opts>();
+    CLI::App* app = bench.add_subcommand(
+        "render", "frame time per mode: octree vs a dense single-texture baseline (JSON)");
+    app->add_option("store", o->store, "brick store")->required();
+    app->add_option("--size", o->size, "image WxH")->capture_default_str();
+    app->add_option("--modes", o->modes, "comma-separated modes")->capture_default_str();
+    app->add_option("--tf", o->tf, "transfer function (default mri)");
+    app->add_option("--view", o->view, "camera side")->capture_default_str();
+    app->add_option("--repeats", o->repeats, "timed frames per setting (median)")
+        ->capture_default_str();
+    app->add_flag("--shade", o->shade, "shaded DVR, iso, MIDA and MIP-DVR");
+    app->add_flag("!--no-reference", o->reference, "skip the CPU reference (and the errors)");
+    app->add_option("--gpu-budget", o->gpuBudget, "GPU brick pool budget")->capture_default_str();
+    app->add_option("--host-budget", o->hostBudget, "host brick cache budget")
+        ->capture_default_str();
+    return [o]() -> int {
+        if (o->repeats < 1) throw UsageError("--repeats: at least 1");
+        auto store = Store::open(o->store);
+        const StoreMeta& m = store->meta();
+        auto sz = parseTriple(o->size + "x1", "--size");
+        std::vector<Mode> modes;
+        {
+            std::stringstream ss(o->modes);
+            for (std::string t; std::getline(ss, t, ',');) modes.push_back(parseMode(t));
+        }
+        PagerOptions po;
+        po.gpuBudgetBytes = parseByteSize(o->gpuBudget);
+        po.hostBudgetBytes = parseByteSize(o->hostBudget);
+        vk::Context ctx;
+        Raycaster rc(ctx, *store, po);
+        DenseBaseline dense(ctx, *store);
+        std::unique_ptr<DenseVolume> vol;
+        if (o->reference) vol = std::make_unique<DenseVolume>(DenseVolume::load(*store));
+        nlohmann::json out;
+        out["store"] = o->store;
+        out["device"] = ctx.deviceName();
+        out["image"] = {uint32_t(sz[0]), uint32_t(sz[1])};
+        out["repeats"] = o->repeats;
+        out["results"] = nlohmann::json::array();
+        for (Mode mode : modes) {
+            RenderSettings s;
+            s.mode = mode;
+            s.shade = o->shade;
+            if (!o->tf.empty()) s.tf = loadTransferFunction(o->tf, m);
+            s.camera = defaultCamera(m, o->view, uint32_t(sz[0]), uint32_t(sz[1]));
+            if (mode == Mode::Iso) s.shade = true;
+            std::unique_ptr<RenderImage> ref;
+            if (vol) {
+                RenderSettings r = s;
+                r.camera.lodBias = 0;
+                ref = std::make_unique<RenderImage>(renderReference(*store, *vol, r));
+            }
+            nlohmann::json row;
+            row["mode"] = modeName(mode);
+            for (double bias : {0.0, 1.0}) {
+                s.camera.lodBias = bias;
+                RenderStats st;
+                rc.render(s, 300, &st);
+                std::vector<double> ms;
+                RenderImage img;
+                for (int i = 0; i < o->repeats; ++i) {
+                    FrameStats fs;
+                    img = rc.frame(s, &fs);
+                    ms.push_back(fs.gpuMs);
+                }
+                const double med = median(ms);
+                const uint64_t samples = samplesOf(img);
+                nlohmann::json r = {{"frame_ms_median", med},
+                                    {"samples", samples},
+                                    {"samples_per_second", samples / std::max(med, 1e-9) * 1e3},
+                                    {"variant", st.variant},
+                                    {"converged", st.converged},
+                                    {"bricks_used_per_level", st.bricksUsed}};
+                if (ref) r["error_vs_reference"] = errorJson(errorAgainst(img, *ref));
+                row[bias == 0 ? "octree_level0" : "octree_lod"] = r;
+            }
+            // The dense baseline: the same shader with direct sampling of one texture.
+            s.camera.lodBias = 0;
+            rc.prepare(s);
+            vk::ComputePipeline pipe(
+                ctx, vk::ComputePipelineDesc{
+                         "dense baseline",
+                         kRaycastDenseBaselineSpv,
+                         sizeof(kRaycastDenseBaselineSpv),
+                         {vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
+                          vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
+                          vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
+                          vk::BindingType::SampledImage, vk::BindingType::StorageBuffer,
+                          vk::BindingType::StorageBuffer},
+                         0,
+                         Raycaster::specialization(rc.resolved())});
+            gpu::FrameParams fp = rc.pager().frameParams(s.camera);
+            std::memcpy(dense.frameParams.mapped(), &fp, sizeof fp);
+            dense.frameParams.flush();
+            pipe.bindBuffer(0, dense.frameParams);
+            for (uint32_t b = 1; b <= 4; ++b) pipe.bindBuffer(b, dense.dummy);
+            pipe.bindImage(6, dense.texture);
+            rc.bindShared(pipe);
+            std::vector<double> ms;
+            for (int i = 0; i < o->repeats + 1; ++i) {
+                dense.cmd->begin();
+                dense.cmd->dispatch(pipe, (s.camera.width + 7) / 8, (s.camera.height + 7) / 8, 1);
+                dense.cmd->barrier();
+                double t = 0;
+                for (const auto& [name, v] : dense.cmd->submitAndWait()) t += v;
+                if (i > 0) ms.push_back(t);  // the first run warms the pipeline
+            }
+            RenderImage img = rc.readOutput(s.camera.width, s.camera.height);
+            const double med = median(ms);
+            const uint64_t samples = samplesOf(img);
+            nlohmann::json d = {{"frame_ms_median", med},
+                                {"samples", samples},
+                                {"samples_per_second", samples / std::max(med, 1e-9) * 1e3}};
+            if (ref) d["error_vs_reference"] = errorJson(errorAgainst(img, *ref));
+            row["dense_baseline"] = d;
+            row["octree_over_dense_time"] =
+                row["octree_level0"]["frame_ms_median"].get<double>() / std::max(med, 1e-9);
+            row["lod_over_dense_time"] =
+                row["octree_lod"]["frame_ms_median"].get<double>() / std::max(med, 1e-9);
+            logInfo("{:8s} octree L0 {:7.1f} ms, LOD {:7.1f} ms, dense {:7.1f} ms", modeName(mode),
+                    row["octree_level0"]["frame_ms_median"].get<double>(),
+                    row["octree_lod"]["frame_ms_median"].get<double>(), med);
+            out["results"].push_back(row);
+        }
+        std::printf("%s\n", out.dump(2).c_str());
+        return 0;
+    };
+}
+
+}  // namespace brickray::cli
