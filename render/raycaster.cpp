@@ -59,16 +59,9 @@ int gpuClassify(Classify c) {
     return 0;
 }
 
-bool shaded(const ResolvedSettings& r) {
-    const Mode m = r.s.mode;
-    return r.s.shade && (m == Mode::Dvr || m == Mode::Mida || m == Mode::MipDvr || m == Mode::Iso);
-}
+bool shaded(const ResolvedSettings& r) { return r.s.shade && shadingApplies(r.s.mode); }
 
-bool cued(const ResolvedSettings& r) {
-    const Mode m = r.s.mode;
-    return r.s.depthCue > 0 &&
-           (m == Mode::Dvr || m == Mode::Mida || m == Mode::MipDvr || m == Mode::Iso);
-}
+bool cued(const ResolvedSettings& r) { return r.s.depthCue > 0 && shadingApplies(r.s.mode); }
 
 }  // namespace
 

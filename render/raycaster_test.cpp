@@ -192,6 +192,11 @@ TEST_F(Render, EveryModeMatchesTheReference) {
              s.mipWeight = 0.3;
          }},
         {"depth", [](RenderSettings& s) { s.mode = Mode::Depth; }},
+        {"depth-shade",  // --shade has no meaning in depth mode, for the reference too
+         [](RenderSettings& s) {
+             s.mode = Mode::Depth;
+             s.shade = true;
+         }},
     };
     Raycaster rc(*sCtx, *sMl, PagerOptions{});
     for (const Case& c : cases) {

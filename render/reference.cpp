@@ -201,7 +201,7 @@ void renderPixel(const Ctx& cx, const V3& origin, const V3& dir, float* rgba, fl
         hitT = tn;
         done = true;
     }
-    const bool cue = s.depthCue > 0;
+    const bool cue = s.depthCue > 0 && shadingApplies(mode);
     auto cueFactor = [&](double t) {
         return std::exp(-s.depthCue * std::max(t - cx.r.cueOrigin, 0.0));
     };
@@ -254,7 +254,8 @@ void renderPixel(const Ctx& cx, const V3& origin, const V3& dir, float* rgba, fl
         } else {
             Rgba k;
             V3 grad{0, 0, 0};
-            const bool needGrad = s.shade || cls == Classify::TwoD;
+            const bool shade = s.shade && shadingApplies(mode);
+            const bool needGrad = shade || cls == Classify::TwoD;
             if (needGrad) grad = cx.gradient(u);
             if (cls == Classify::PreIntegrated) {
                 const Rgba q =
@@ -271,7 +272,7 @@ void renderPixel(const Ctx& cx, const V3& origin, const V3& dir, float* rgba, fl
                 const double a = cx.correct(q[3], ds);
                 k = {q[0] * a, q[1] * a, q[2] * a, a};
             }
-            if (s.shade && k[3] > 0) {
+            if (shade && k[3] > 0) {
                 V3 col = cx.shade({k[0] / k[3], k[1] / k[3], k[2] / k[3]}, grad, dir);
                 k = {col[0] * k[3], col[1] * k[3], col[2] * k[3], k[3]};
             }

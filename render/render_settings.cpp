@@ -137,6 +137,10 @@ std::vector<ClipPlane> slabPlanes(const Vec3d& normal, double centre, double thi
     return {{n, -(centre - thickness / 2)}, {{-n[0], -n[1], -n[2]}, centre + thickness / 2}};
 }
 
+bool shadingApplies(Mode m) {
+    return m == Mode::Dvr || m == Mode::Mida || m == Mode::MipDvr || m == Mode::Iso;
+}
+
 ResolvedSettings resolveSettings(const RenderSettings& s, const StoreMeta& meta) {
     ResolvedSettings r;
     r.s = s;

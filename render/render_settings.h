@@ -60,6 +60,9 @@ struct ResolvedSettings {
     double cueOrigin = 0;  ///< distance (mm) from the eye where depth cueing starts
 };
 ResolvedSettings resolveSettings(const RenderSettings& s, const StoreMeta& meta);
+/// Whether --shade and --depth-cue act in a mode (dvr, mida, mip-dvr; iso is always shaded).
+/// The GPU variants and the reference both follow this.
+bool shadingApplies(Mode m);
 
 /// World bounding box of a store's level-0 voxel corners.
 std::array<Vec3d, 2> worldBounds(const StoreMeta& meta);
