@@ -74,11 +74,6 @@ SliceHeader readHeader(const std::string& file) {
     return h;
 }
 
-Vec3d cross(const Vec3d& a, const Vec3d& b) {
-    return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
-}
-double dot(const Vec3d& a, const Vec3d& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
-
 /// Rescaled voxels (raw * slope + intercept) from the decoded raw stream.
 class RescaledSource : public VolumeSource {
   public:

@@ -46,6 +46,17 @@ double castToDType(DType t, double v);
 using Vec3i = std::array<int64_t, 3>;
 using Vec3d = std::array<double, 3>;
 
+inline Vec3d add(const Vec3d& a, const Vec3d& b) { return {a[0] + b[0], a[1] + b[1], a[2] + b[2]}; }
+inline Vec3d sub(const Vec3d& a, const Vec3d& b) { return {a[0] - b[0], a[1] - b[1], a[2] - b[2]}; }
+inline Vec3d scale(const Vec3d& a, double s) { return {a[0] * s, a[1] * s, a[2] * s}; }
+inline double dot(const Vec3d& a, const Vec3d& b) {
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+inline double norm(const Vec3d& a) { return std::sqrt(dot(a, a)); }
+inline Vec3d cross(const Vec3d& a, const Vec3d& b) {
+    return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+}
+
 /// Half-open integer box [lo, hi) in some voxel or brick space.
 struct Box3 {
     Vec3i lo{0, 0, 0};
@@ -81,6 +92,8 @@ struct Mat4 {
     Vec3d transformPoint(const Vec3d& p) const;
     static Mat4 scale(double sx, double sy, double sz);
     static Mat4 translate(double tx, double ty, double tz);
+    /// Inverse of an affine [A t; 0 1] (= [A^-1, -A^-1 t]); throws Error when A is singular.
+    Mat4 inverseAffine() const;
 };
 
 /// Level l dims: ceil(dims0 / 2^l) per axis.

@@ -15,34 +15,7 @@ namespace brickray {
 
 namespace {
 
-Vec3d sub(const Vec3d& a, const Vec3d& b) { return {a[0] - b[0], a[1] - b[1], a[2] - b[2]}; }
-Vec3d cross(const Vec3d& a, const Vec3d& b) {
-    return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
-}
-double norm(const Vec3d& a) { return std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]); }
-Vec3d scale(const Vec3d& a, double s) { return {a[0] * s, a[1] * s, a[2] * s}; }
 gpu::vec4 v4(const Vec3d& a, double w) { return {float(a[0]), float(a[1]), float(a[2]), float(w)}; }
-
-Mat4 inverseAffine(const Mat4& m) {
-    // Inverse of [A t; 0 1] = [A^-1, -A^-1 t].
-    double a = m(0, 0), b = m(0, 1), c = m(0, 2), d = m(1, 0), e = m(1, 1), f = m(1, 2),
-           g = m(2, 0), h = m(2, 1), i = m(2, 2);
-    double det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g);
-    if (std::abs(det) < 1e-300) throw Error("volume affine is singular");
-    Mat4 r;
-    r(0, 0) = (e * i - f * h) / det;
-    r(0, 1) = (c * h - b * i) / det;
-    r(0, 2) = (b * f - c * e) / det;
-    r(1, 0) = (f * g - d * i) / det;
-    r(1, 1) = (a * i - c * g) / det;
-    r(1, 2) = (c * d - a * f) / det;
-    r(2, 0) = (d * h - e * g) / det;
-    r(2, 1) = (b * g - a * h) / det;
-    r(2, 2) = (a * e - b * d) / det;
-    for (int row = 0; row < 3; ++row)
-        r(row, 3) = -(r(row, 0) * m(0, 3) + r(row, 1) * m(1, 3) + r(row, 2) * m(2, 3));
-    return r;
-}
 
 VkFormat atlasFormat(DType t) {
     switch (t) {
@@ -336,7 +309,7 @@ gpu::FrameParams GpuPager::frameParams(const PagingView& v) const {
     p.forwardWorld = v4(fwd, pixel);
     p.rightWorld = v4(scale(right, pixel), 0);
     p.upWorld = v4(scale(up, pixel), 0);
-    Mat4 inv = inverseAffine(m.affine);
+    Mat4 inv = m.affine.inverseAffine();
     p.worldToVoxel0 = {float(inv(0, 0)), float(inv(0, 1)), float(inv(0, 2)), float(inv(0, 3))};
     p.worldToVoxel1 = {float(inv(1, 0)), float(inv(1, 1)), float(inv(1, 2)), float(inv(1, 3))};
     p.worldToVoxel2 = {float(inv(2, 0)), float(inv(2, 1)), float(inv(2, 2)), float(inv(2, 3))};

@@ -12,30 +12,13 @@ namespace brickray {
 
 namespace {
 
-using V3 = std::array<double, 3>;
+using V3 = Vec3d;
 
-V3 add(const V3& a, const V3& b) { return {a[0] + b[0], a[1] + b[1], a[2] + b[2]}; }
-V3 sub(const V3& a, const V3& b) { return {a[0] - b[0], a[1] - b[1], a[2] - b[2]}; }
-V3 mul(const V3& a, double s) { return {a[0] * s, a[1] * s, a[2] * s}; }
-double dot(const V3& a, const V3& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
-double len(const V3& a) { return std::sqrt(dot(a, a)); }
-V3 cross(const V3& a, const V3& b) {
-    return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
-}
-
-/// 3x4 inverse of an affine (world -> level-0 voxel).
+/// 3x4 rows of the inverse of an affine (world -> level-0 voxel).
 std::array<double, 12> invertAffine(const Mat4& m) {
-    const double a = m(0, 0), b = m(0, 1), c = m(0, 2), d = m(1, 0), e = m(1, 1), f = m(1, 2),
-                 g = m(2, 0), h = m(2, 1), i = m(2, 2);
-    const double det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g);
-    if (std::abs(det) < 1e-300) throw Error("volume affine is singular");
+    const Mat4 inv = m.inverseAffine();
     std::array<double, 12> r{};
-    r[0] = (e * i - f * h) / det, r[1] = (c * h - b * i) / det, r[2] = (b * f - c * e) / det;
-    r[4] = (f * g - d * i) / det, r[5] = (a * i - c * g) / det, r[6] = (c * d - a * f) / det;
-    r[8] = (d * h - e * g) / det, r[9] = (b * g - a * h) / det, r[10] = (a * e - b * d) / det;
-    for (int row = 0; row < 3; ++row)
-        r[size_t(row * 4 + 3)] = -(r[size_t(row * 4)] * m(0, 3) + r[size_t(row * 4 + 1)] * m(1, 3) +
-                                   r[size_t(row * 4 + 2)] * m(2, 3));
+    for (int i = 0; i < 12; ++i) r[size_t(i)] = inv.m[size_t(i)];
     return r;
 }
 
@@ -77,11 +60,11 @@ struct Ctx {
     }
     V3 shade(const V3& color, const V3& grad, const V3& dir) const {
         const RenderSettings& s = r.s;
-        const double gl = len(grad);
-        if (gl <= 1e-20) return mul(color, s.ambient + s.diffuse);
+        const double gl = norm(grad);
+        if (gl <= 1e-20) return brickray::scale(color, s.ambient + s.diffuse);
         const double nl = std::abs(dot(grad, dir)) / gl;
         const double spec = s.specular * std::pow(nl, s.shininess);
-        return add(mul(color, s.ambient + s.diffuse * nl), {spec, spec, spec});
+        return add(brickray::scale(color, s.ambient + s.diffuse * nl), {spec, spec, spec});
     }
     /// Classified then interpolated (premultiplied rgb, alpha).
     Rgba preClassified(const V3& u) const {
@@ -134,7 +117,7 @@ Interval rayInterval(const std::array<double, 12>& inv, const Vec3i& dims, const
     }
     for (size_t i = 0; i < s.clips.size(); ++i) {
         const V3 n = s.clips[i].normal;
-        const double l = len(n);
+        const double l = norm(n);
         const double f0 = dot(n, origin) / l + s.clips[i].offset / l, fd = dot(n, dir) / l;
         if (fd > 0) {
             const double te = -f0 / fd;
@@ -153,24 +136,24 @@ Interval rayInterval(const std::array<double, 12>& inv, const Vec3i& dims, const
 /// Camera ray of pixel (x, y): image row 0 at the top, through pixel centres.
 void cameraRay(const PagingView& cam, uint32_t x, uint32_t y, V3& origin, V3& dir) {
     V3 fwd = sub(cam.lookAt, cam.eye);
-    if (!(len(fwd) > 0)) throw UsageError("camera: eye and look-at coincide");
-    fwd = mul(fwd, 1 / len(fwd));
+    if (!(norm(fwd) > 0)) throw UsageError("camera: eye and look-at coincide");
+    fwd = scale(fwd, 1 / norm(fwd));
     V3 right = cross(fwd, cam.up);
-    if (!(len(right) > 0)) throw UsageError("camera: up is parallel to the view direction");
-    right = mul(right, 1 / len(right));
+    if (!(norm(right) > 0)) throw UsageError("camera: up is parallel to the view direction");
+    right = scale(right, 1 / norm(right));
     const V3 up = cross(right, fwd);
     const bool ortho = cam.orthoHalfHeight > 0;
     const double pixel = ortho ? 2 * cam.orthoHalfHeight / cam.height
                                : 2 * std::tan(cam.fovYDeg * M_PI / 360) / cam.height;
     const double cxp = x + 0.5 - 0.5 * cam.width, cyp = y + 0.5 - 0.5 * cam.height;
-    const V3 off = sub(mul(right, cxp * pixel), mul(up, cyp * pixel));
+    const V3 off = sub(scale(right, cxp * pixel), scale(up, cyp * pixel));
     if (ortho) {
         origin = add(cam.eye, off);
         dir = fwd;
     } else {
         origin = cam.eye;
         dir = add(fwd, off);
-        dir = mul(dir, 1 / len(dir));
+        dir = scale(dir, 1 / norm(dir));
     }
 }
 
@@ -193,9 +176,9 @@ void renderPixel(const Ctx& cx, const V3& origin, const V3& dir, float* rgba, fl
     double best = mode == Mode::MinIp ? 1e300 : -1e300, bestT = -1;
     double sum = 0, length = 0, prevV = 0, cvpMax = -1e300, midaMax = 0;
     bool havePrev = false, rising = false, done = false;
-    const double ds = s.camera.stepVoxels / len(d);
+    const double ds = s.camera.stepVoxels / norm(d);
     if (s.capPlane >= 0 && capHit == s.capPlane) {
-        const double g = cx.grey(cx.value(add(o, mul(d, tn))));
+        const double g = cx.grey(cx.value(add(o, scale(d, tn))));
         C = {g, g, g};
         A = 1;
         hitT = tn;
@@ -208,7 +191,7 @@ void renderPixel(const Ctx& cx, const V3& origin, const V3& dir, float* rgba, fl
     for (int64_t k = 0; !done; ++k) {
         const double t = tn + (double(k) + 0.5) * ds;
         if (!(t < tf)) break;
-        const V3 u = add(o, mul(d, t));
+        const V3 u = add(o, scale(d, t));
         const double v = cx.value(u);
         ++samples;
         if (mode == Mode::Mip) {
@@ -223,20 +206,20 @@ void renderPixel(const Ctx& cx, const V3& origin, const V3& dir, float* rgba, fl
         } else if (mode == Mode::Iso) {
             if (v >= cx.iso) {
                 double a = std::max(tn, t - ds), b = t;
-                const double fa = havePrev ? prevV : cx.value(add(o, mul(d, a)));
+                const double fa = havePrev ? prevV : cx.value(add(o, scale(d, a)));
                 if (fa >= cx.iso) {
                     b = a;
                 } else {
                     for (int k = 0; k < 60; ++k) {
                         const double m = 0.5 * (a + b);
-                        (cx.value(add(o, mul(d, m))) >= cx.iso ? b : a) = m;
+                        (cx.value(add(o, scale(d, m))) >= cx.iso ? b : a) = m;
                     }
                 }
                 hitT = b;
-                const V3 uh = add(o, mul(d, b));
+                const V3 uh = add(o, scale(d, b));
                 V3 col =
                     cx.shade({s.isoColor[0], s.isoColor[1], s.isoColor[2]}, cx.gradient(uh), dir);
-                if (cue) col = mul(col, cueFactor(b));
+                if (cue) col = scale(col, cueFactor(b));
                 C = col;
                 A = 1;
                 done = true;
@@ -268,7 +251,7 @@ void renderPixel(const Ctx& cx, const V3& origin, const V3& dir, float* rgba, fl
                 k = {q[0] * f, q[1] * f, q[2] * f, a};
             } else {
                 Rgba q = cx.tf(v);
-                if (cls == Classify::TwoD) q[3] *= cx.r.tf.gradientFactor(len(grad) * cx.scale);
+                if (cls == Classify::TwoD) q[3] *= cx.r.tf.gradientFactor(norm(grad) * cx.scale);
                 const double a = cx.correct(q[3], ds);
                 k = {q[0] * a, q[1] * a, q[2] * a, a};
             }
@@ -356,7 +339,7 @@ RayLattice referenceRayLattice(const StoreMeta& meta, const RenderSettings& s, u
     V3 origin, dir;
     cameraRay(s.camera, x, y, origin, dir);
     const Interval iv = rayInterval(invertAffine(meta.affine), meta.dims, s, origin, dir);
-    return {iv.tn, iv.tf, s.camera.stepVoxels / len(iv.d)};
+    return {iv.tn, iv.tf, s.camera.stepVoxels / norm(iv.d)};
 }
 
 DenseVolume DenseVolume::load(const Store& store, uint64_t maxBytes) {

@@ -18,8 +18,6 @@ constexpr ModeName kModes[] = {{Mode::Dvr, "dvr"},        {Mode::Mip, "mip"},
                                {Mode::Cvp, "cvp"},        {Mode::Mida, "mida"},
                                {Mode::MipDvr, "mip-dvr"}, {Mode::Depth, "depth"}};
 
-double norm(const Vec3d& a) { return std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]); }
-
 }  // namespace
 
 std::string modeList() {
