@@ -17,20 +17,30 @@ namespace {
 
 gpu::vec4 v4(const Vec3d& a, double w) { return {float(a[0]), float(a[1]), float(a[2]), float(w)}; }
 
-VkFormat atlasFormat(DType t) {
+}  // namespace
+
+VkFormat texelFormat(DType t) {
     switch (t) {
         case DType::UInt8:
             return VK_FORMAT_R8_UNORM;
         case DType::UInt16:
         case DType::Int16:
-            return VK_FORMAT_R16_UNORM;  // int16 is offset by 32768 on upload
+            return VK_FORMAT_R16_UNORM;
         case DType::Float32:
             return VK_FORMAT_R32_SFLOAT;
     }
     return VK_FORMAT_UNDEFINED;
 }
 
-}  // namespace
+void toTexels(DType t, const void* src, void* dst, uint64_t voxels) {
+    if (t == DType::Int16) {
+        const uint16_t* s16 = static_cast<const uint16_t*>(src);
+        uint16_t* d16 = static_cast<uint16_t*>(dst);
+        for (uint64_t i = 0; i < voxels; ++i) d16[i] = s16[i] ^ 0x8000u;
+    } else if (src != dst) {
+        std::memcpy(dst, src, voxels * dtypeBytes(t));
+    }
+}
 
 GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opts)
     : mCtx(ctx),
@@ -71,7 +81,7 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
     using vk::MemoryUse;
     const VkBufferUsageFlags storage =
         VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_DST_BIT;
-    mAtlas = vk::Image3D(ctx, {mSlotsX * E, mSlotsY * E, mSlotsZ * E, atlasFormat(m.dtype),
+    mAtlas = vk::Image3D(ctx, {mSlotsX * E, mSlotsY * E, mSlotsZ * E, texelFormat(m.dtype),
                                VK_IMAGE_USAGE_SAMPLED_BIT | VK_IMAGE_USAGE_TRANSFER_DST_BIT,
                                VK_FILTER_LINEAR, "brick atlas"});
     mParams = vk::Buffer(
@@ -257,14 +267,7 @@ void GpuPager::upload(std::vector<HostCache::Handle>& ready, vk::Commands& cmd, 
             ++mStats.droppedUploads;
             continue;
         }
-        char* dst = staging + uint64_t(used) * mBrickBytes;
-        if (m.dtype == DType::Int16) {
-            const uint16_t* src = reinterpret_cast<const uint16_t*>(h->data.data());
-            uint16_t* d16 = reinterpret_cast<uint16_t*>(dst);
-            for (size_t i = 0; i < h->data.size() / 2; ++i) d16[i] = src[i] ^ 0x8000u;
-        } else {
-            std::memcpy(dst, h->data.data(), mBrickBytes);
-        }
+        toTexels(m.dtype, h->data.data(), staging + uint64_t(used) * mBrickBytes, m.brickVoxels());
         if (!transitioned) {
             cmd.imageToTransferDst(mAtlas);
             transitioned = true;

@@ -22,6 +22,13 @@
 
 namespace brickray {
 
+/// The texture format voxels of a dtype are sampled as: uint8/uint16 normalised, int16 as
+/// uint16 offset by 32768 (see toTexels), float32 as is. FrameParams::valueMap undoes it.
+VkFormat texelFormat(DType t);
+/// Copies `voxels` voxels of dtype t from src into dst in the texel layout of texelFormat
+/// (src may equal dst: converts in place).
+void toTexels(DType t, const void* src, void* dst, uint64_t voxels);
+
 /// A camera for the traversal, in world millimetres. Image row 0 is the top; rays go through
 /// pixel centres.
 struct PagingView {

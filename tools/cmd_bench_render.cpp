@@ -58,19 +58,6 @@ uint64_t samplesOf(const RenderImage& img) {
     return s;
 }
 
-VkFormat textureFormat(DType t) {
-    switch (t) {
-        case DType::UInt8:
-            return VK_FORMAT_R8_UNORM;
-        case DType::UInt16:
-        case DType::Int16:
-            return VK_FORMAT_R16_UNORM;
-        case DType::Float32:
-            return VK_FORMAT_R32_SFLOAT;
-    }
-    return VK_FORMAT_UNDEFINED;
-}
-
 /// The whole level 0 in one 3D texture, with the pass that raycasts it.
 struct DenseBaseline {
     vk::Image3D texture;
@@ -91,13 +78,10 @@ struct DenseBaseline {
         vk::Buffer staging(ctx, vk::BufferDesc{bytes, VK_BUFFER_USAGE_TRANSFER_SRC_BIT,
                                                vk::MemoryUse::Upload, "dense staging"});
         store.readRegion(0, Box3{{0, 0, 0}, m.dims}, staging.mapped());
-        if (m.dtype == DType::Int16) {
-            uint16_t* p = staging.as<uint16_t>();
-            for (uint64_t i = 0; i < n; ++i) p[i] ^= 0x8000u;
-        }
+        toTexels(m.dtype, staging.mapped(), staging.mapped(), n);
         staging.flush();
         texture = vk::Image3D(ctx, {uint32_t(m.dims[0]), uint32_t(m.dims[1]), uint32_t(m.dims[2]),
-                                    textureFormat(m.dtype),
+                                    texelFormat(m.dtype),
                                     VK_IMAGE_USAGE_SAMPLED_BIT | VK_IMAGE_USAGE_TRANSFER_DST_BIT,
                                     VK_FILTER_LINEAR, "dense volume"});
         cmd = std::make_unique<vk::Commands>(ctx);
