@@ -65,6 +65,28 @@ bool cued(const ResolvedSettings& r) { return r.s.depthCue > 0 && shadingApplies
 
 }  // namespace
 
+uint64_t RenderImage::samples() const {
+    uint64_t s = 0;
+    for (size_t i = 3; i < aux.size(); i += 4) s += uint64_t(aux[i]);
+    return s;
+}
+
+ImageError imageError(const RenderImage& a, const RenderImage& ref) {
+    ImageError e;
+    double se = 0;
+    size_t n = 0;
+    for (size_t i = 0; i < a.rgba.size() && i < ref.rgba.size(); ++i) {
+        if (i % 4 == 3) continue;
+        const double d = std::abs(double(a.rgba[i]) - double(ref.rgba[i]));
+        e.maxAbs = std::max(e.maxAbs, d);
+        se += d * d;
+        ++n;
+    }
+    e.rmse = std::sqrt(se / double(std::max<size_t>(n, 1)));
+    e.psnr = e.rmse > 0 ? 20 * std::log10(1 / e.rmse) : 200;
+    return e;
+}
+
 Raycaster::Raycaster(vk::Context& ctx, const Store& store, const PagerOptions& opts)
     : mCtx(ctx), mStore(store) {
     if (!(store.meta().valueScale > 0))
@@ -256,8 +278,7 @@ RenderImage Raycaster::render(const RenderSettings& settings, int maxFrames, Ren
         s.gpuMsTotal = gpuTotal;
         s.lastFrameGpuMs = last.gpuMs;
         s.lastFrameMs = last.frameMs;
-        s.samples = 0;
-        for (size_t i = 0; i < img.aux.size(); i += 4) s.samples += uint64_t(img.aux[i + 3]);
+        s.samples = img.samples();
         s.bricksUsed = mPager->slotsUsedLastFrame();
         s.bricksRequested.assign(size_t(mStore.meta().levelCount()), 0);
         for (const BrickKey& k : mPager->everRequested()) ++s.bricksRequested[k.level];

@@ -26,7 +26,16 @@ struct RenderImage {
     float auxAt(uint32_t x, uint32_t y, int c) const {
         return aux[(size_t(y) * width + x) * 4 + c];
     }
+    /// Samples taken over all pixels.
+    uint64_t samples() const;
 };
+
+/// Colour (RGB) error of an image against a reference: the largest absolute difference, RMSE
+/// and PSNR (dB for a peak of 1; 200 when equal).
+struct ImageError {
+    double maxAbs = 0, rmse = 0, psnr = 0;
+};
+ImageError imageError(const RenderImage& a, const RenderImage& ref);
 
 struct RenderStats {
     std::string variant;

@@ -58,26 +58,6 @@ std::unique_ptr<Store> build(VolumeSource& src, const std::string& name, int B) 
     return Store::open(path);
 }
 
-struct Diff {
-    double maxAbs = 0, psnr = 0;
-};
-
-Diff compare(const RenderImage& a, const RenderImage& b) {
-    Diff d;
-    double se = 0;
-    size_t n = 0;
-    for (size_t i = 0; i < a.rgba.size(); ++i) {
-        if (i % 4 == 3) continue;
-        const double e = std::abs(double(a.rgba[i]) - double(b.rgba[i]));
-        d.maxAbs = std::max(d.maxAbs, e);
-        se += e * e;
-        ++n;
-    }
-    const double mse = se / std::max<size_t>(n, 1);
-    d.psnr = mse > 0 ? 10 * std::log10(1 / mse) : 200;
-    return d;
-}
-
 class Render : public testing::Test {
   protected:
     static void SetUpTestSuite() {
@@ -205,7 +185,7 @@ TEST_F(Render, EveryModeMatchesTheReference) {
         RenderStats st;
         RenderImage gpu = rc.render(s, 50, &st);
         RenderImage ref = renderReference(*sMl, *sMlVol, s);
-        Diff d = compare(gpu, ref);
+        ImageError d = imageError(gpu, ref);
         double covered = 0;
         for (size_t i = 3; i < ref.rgba.size(); i += 4) covered += ref.rgba[i] > 0.01;
         std::printf("%-14s %-22s max %.4f (%.2f/255)  PSNR %.1f dB  covered %.0f px\n", c.name,
@@ -314,14 +294,6 @@ TEST_F(Render, AnalyticBall) {
     EXPECT_LT(worstIso, 0.05);
 }
 
-double rmse(const RenderImage& a, const RenderImage& b) {
-    double se = 0;
-    size_t n = 0;
-    for (size_t i = 0; i < a.rgba.size(); ++i)
-        if (i % 4 != 3) se += std::pow(double(a.rgba[i]) - b.rgba[i], 2), ++n;
-    return std::sqrt(se / n);
-}
-
 TEST_F(Render, NoSeamsAcrossBrickFaces) {
     // Small bricks (B = 8): every ray crosses dozens of faces. At level 0 the bricked render
     // equals the reference within one 8-bit step.
@@ -349,7 +321,7 @@ TEST_F(Render, NoSeamsAcrossBrickFaces) {
                 for (int c = 0; c < 4; ++c) gpu.rgba[i + c] = ref.rgba[i + c];
             }
         EXPECT_LT(boundary, int(gpu.width * gpu.height / 50));
-        Diff d = compare(gpu, ref);
+        ImageError d = imageError(gpu, ref);
         std::printf("B=8 %-8s max %.2f/255 (%d rays with a boundary sample apart)\n", modeName(m),
                     d.maxAbs * 255, boundary);
         EXPECT_LE(d.maxAbs, 1.0 / 255) << modeName(m);
@@ -416,7 +388,7 @@ TEST_F(Render, LevelOfDetailFollowsTheFootprint) {
     double prev = 0;
     for (double bias : {0.0, 1.0, 2.0, 4.0, 8.0, 16.0}) {
         s.camera.lodBias = bias;
-        const double e = rmse(rc.render(s, 100), ref);
+        const double e = imageError(rc.render(s, 100), ref).rmse;
         std::printf("lod bias %5.1f: RMSE %.5f against level 0\n", bias, e);
         EXPECT_GE(e, prev * 0.9 - 1e-4) << "bias " << bias;
         if (prev > 1e-3) {
@@ -450,7 +422,7 @@ TEST_F(Render, OpacityCorrectionMakesTheStepIrrelevant) {
     RenderImage fine = rc.render(s, 50);
     s.camera.stepVoxels = 1.0;
     RenderImage coarse = rc.render(s, 50);
-    Diff d = compare(fine, coarse);
+    ImageError d = imageError(fine, coarse);
     double maxAlpha = 0;
     for (size_t i = 3; i < fine.rgba.size(); i += 4)
         maxAlpha = std::max<double>(maxAlpha, fine.rgba[i]);

@@ -28,34 +28,8 @@ double median(std::vector<double> v) {
                           : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
 }
 
-struct ErrorStats {
-    double maxAbs = 0, rmse = 0, psnr = 0;
-};
-
-ErrorStats errorAgainst(const RenderImage& a, const RenderImage& ref) {
-    ErrorStats e;
-    double se = 0;
-    size_t n = 0;
-    for (size_t i = 0; i < a.rgba.size(); ++i) {
-        if (i % 4 == 3) continue;
-        const double d = std::abs(double(a.rgba[i]) - ref.rgba[i]);
-        e.maxAbs = std::max(e.maxAbs, d);
-        se += d * d;
-        ++n;
-    }
-    e.rmse = std::sqrt(se / std::max<size_t>(n, 1));
-    e.psnr = e.rmse > 0 ? 20 * std::log10(1 / e.rmse) : 200;
-    return e;
-}
-
-nlohmann::json errorJson(const ErrorStats& e) {
+nlohmann::json errorJson(const ImageError& e) {
     return {{"max_abs", e.maxAbs}, {"rmse", e.rmse}, {"psnr_db", e.psnr}};
-}
-
-uint64_t samplesOf(const RenderImage& img) {
-    uint64_t s = 0;
-    for (size_t i = 3; i < img.aux.size(); i += 4) s += uint64_t(img.aux[i]);
-    return s;
 }
 
 /// The whole level 0 in one 3D texture, with the pass that raycasts it.
@@ -175,14 +149,14 @@ Run addBenchRender(CLI::App& bench) {
                     ms.push_back(fs.gpuMs);
                 }
                 const double med = median(ms);
-                const uint64_t samples = samplesOf(img);
+                const uint64_t samples = img.samples();
                 nlohmann::json r = {{"frame_ms_median", med},
                                     {"samples", samples},
                                     {"samples_per_second", samples / std::max(med, 1e-9) * 1e3},
                                     {"variant", st.variant},
                                     {"converged", st.converged},
                                     {"bricks_used_per_level", st.bricksUsed}};
-                if (ref) r["error_vs_reference"] = errorJson(errorAgainst(img, *ref));
+                if (ref) r["error_vs_reference"] = errorJson(imageError(img, *ref));
                 row[bias == 0 ? "octree_level0" : "octree_lod"] = r;
             }
             // The dense baseline: the same shader with direct sampling of one texture.
@@ -218,11 +192,11 @@ Run addBenchRender(CLI::App& bench) {
             }
             RenderImage img = rc.readOutput(s.camera.width, s.camera.height);
             const double med = median(ms);
-            const uint64_t samples = samplesOf(img);
+            const uint64_t samples = img.samples();
             nlohmann::json d = {{"frame_ms_median", med},
                                 {"samples", samples},
                                 {"samples_per_second", samples / std::max(med, 1e-9) * 1e3}};
-            if (ref) d["error_vs_reference"] = errorJson(errorAgainst(img, *ref));
+            if (ref) d["error_vs_reference"] = errorJson(imageError(img, *ref));
             row["dense_baseline"] = d;
             row["octree_over_dense_time"] =
                 row["octree_level0"]["frame_ms_median"].get<double>() / std::max(med, 1e-9);
