@@ -14,28 +14,15 @@ namespace {
 
 using V3 = Vec3d;
 
-/// 3x4 rows of the inverse of an affine (world -> level-0 voxel).
-std::array<double, 12> invertAffine(const Mat4& m) {
-    const Mat4 inv = m.inverseAffine();
-    std::array<double, 12> r{};
-    for (int i = 0; i < 12; ++i) r[size_t(i)] = inv.m[size_t(i)];
-    return r;
-}
-
 struct Ctx {
     const DenseVolume& vol;
     const StoreMeta& meta;
     const ResolvedSettings& r;
-    std::array<double, 12> inv;
+    Mat4 inv;              // world -> level-0 voxel
     double scale, offset;  // data = stored * scale + offset
-    double wlo, winv, iso, thr, drrLo, drrK, tfDist;
+    double wlo, winv, iso, thr, drrK, tfDist;
 
     double toData(double s) const { return s * scale + offset; }
-    V3 toVoxel(const V3& w) const {
-        return {inv[0] * w[0] + inv[1] * w[1] + inv[2] * w[2] + inv[3],
-                inv[4] * w[0] + inv[5] * w[1] + inv[6] * w[2] + inv[7],
-                inv[8] * w[0] + inv[9] * w[1] + inv[10] * w[2] + inv[11]};
-    }
     /// Value at corner coordinates u (= voxel + 0.5).
     double value(const V3& u) const { return vol.sample(u[0] - 0.5, u[1] - 0.5, u[2] - 0.5); }
     /// World gradient (stored units per mm): central differences at +-0.5 voxel.
@@ -47,9 +34,9 @@ struct Ctx {
             q[size_t(a)] -= 0.5;
             g[size_t(a)] = value(p) - value(q);
         }
-        return {g[0] * inv[0] + g[1] * inv[4] + g[2] * inv[8],
-                g[0] * inv[1] + g[1] * inv[5] + g[2] * inv[9],
-                g[0] * inv[2] + g[1] * inv[6] + g[2] * inv[10]};
+        return {g[0] * inv(0, 0) + g[1] * inv(1, 0) + g[2] * inv(2, 0),
+                g[0] * inv(0, 1) + g[1] * inv(1, 1) + g[2] * inv(2, 1),
+                g[0] * inv(0, 2) + g[1] * inv(1, 2) + g[2] * inv(2, 2)};
     }
     double grey(double v) const { return std::clamp((v - wlo) * winv, 0.0, 1.0); }
     Rgba tf(double v) const { return r.tf.eval(toData(v)); }
@@ -92,16 +79,11 @@ struct Interval {
     int capHit = -1;
 };
 
-Interval rayInterval(const std::array<double, 12>& inv, const Vec3i& dims, const RenderSettings& s,
+Interval rayInterval(const Mat4& worldToVoxel, const Vec3i& dims, const RenderSettings& s,
                      const V3& origin, const V3& dir) {
-    auto toVoxel = [&](const V3& w) {
-        return V3{inv[0] * w[0] + inv[1] * w[1] + inv[2] * w[2] + inv[3],
-                  inv[4] * w[0] + inv[5] * w[1] + inv[6] * w[2] + inv[7],
-                  inv[8] * w[0] + inv[9] * w[1] + inv[10] * w[2] + inv[11]};
-    };
     Interval r;
-    r.o = add(toVoxel(origin), {0.5, 0.5, 0.5});
-    r.d = sub(add(toVoxel(add(origin, dir)), {0.5, 0.5, 0.5}), r.o);
+    r.o = add(worldToVoxel.transformPoint(origin), {0.5, 0.5, 0.5});
+    r.d = sub(add(worldToVoxel.transformPoint(add(origin, dir)), {0.5, 0.5, 0.5}), r.o);
     double tn = 0, tf = 1e300;
     for (int a = 0; a < 3; ++a) {
         const double lo = 0, hi = dims[a];
@@ -202,7 +184,7 @@ void renderPixel(const Ctx& cx, const V3& origin, const V3& dir, float* rgba, fl
             sum += v * ds;
             length += ds;
         } else if (mode == Mode::Drr) {
-            sum += std::max(v - cx.drrLo, 0.0) * cx.drrK * ds;
+            sum += std::max(v - cx.wlo, 0.0) * cx.drrK * ds;
         } else if (mode == Mode::Iso) {
             if (v >= cx.iso) {
                 double a = std::max(tn, t - ds), b = t;
@@ -338,7 +320,7 @@ RayLattice referenceRayLattice(const StoreMeta& meta, const RenderSettings& s, u
                                uint32_t y) {
     V3 origin, dir;
     cameraRay(s.camera, x, y, origin, dir);
-    const Interval iv = rayInterval(invertAffine(meta.affine), meta.dims, s, origin, dir);
+    const Interval iv = rayInterval(meta.affine.inverseAffine(), meta.dims, s, origin, dir);
     return {iv.tn, iv.tf, s.camera.stepVoxels / norm(iv.d)};
 }
 
@@ -389,13 +371,12 @@ RenderImage renderReference(const Store& store, const DenseVolume& volume,
     const ResolvedSettings r = resolveSettings(settings, meta);
     const PagingView& cam = settings.camera;
     if (cam.width == 0 || cam.height == 0) throw UsageError("image size must be positive");
-    Ctx cx{volume, meta, r, invertAffine(meta.affine), meta.valueScale, meta.valueOffset};
+    Ctx cx{volume, meta, r, meta.affine.inverseAffine(), meta.valueScale, meta.valueOffset};
     auto toStored = [&](double v) { return (v - meta.valueOffset) / meta.valueScale; };
     cx.wlo = toStored(r.windowLo);
     cx.winv = 1 / (toStored(r.windowHi) - cx.wlo);
     cx.iso = toStored(r.iso);
     cx.thr = toStored(r.threshold);
-    cx.drrLo = cx.wlo;
     cx.drrK = r.drrScale * meta.valueScale / (r.windowHi - r.windowLo);
     cx.tfDist = r.tf.distanceMm;
 

@@ -31,8 +31,6 @@ layout(std430, binding = 8) readonly buffer Tables { vec4 tables[]; };
 
 const bool NEEDS_TF = CLASSIFY != BRICKRAY_CLASSIFY_NONE;
 const bool NEEDS_GRADIENT = SHADE || CLASSIFY == BRICKRAY_CLASSIFY_2D || MODE == BRICKRAY_MODE_ISO;
-const bool ACCUMULATES = MODE == BRICKRAY_MODE_DVR || MODE == BRICKRAY_MODE_MIDA ||
-                         MODE == BRICKRAY_MODE_MIPDVR || MODE == BRICKRAY_MODE_DEPTH;
 
 // ---- Octree location ---------------------------------------------------------------------
 
