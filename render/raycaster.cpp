@@ -153,13 +153,23 @@ void Raycaster::prepare(const RenderSettings& settings) {
     auto toStored = [&](double v) { return (v - m.valueOffset) / m.valueScale; };
     const bool preint = r.classify == Classify::PreIntegrated;
     const bool twoD = r.classify == Classify::TwoD;
-    TfTables t = buildTfTables(r.tf, m, preint, twoD);
-    const uint64_t tableBytes = t.data.size() * 16;
-    if (mTables.size() < tableBytes)
-        mTables = vk::Buffer(mCtx, vk::BufferDesc{tableBytes, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
-                                                  vk::MemoryUse::Upload, "tf tables"});
-    std::memcpy(mTables.mapped(), t.data.data(), tableBytes);
-    mTables.flush();
+    // Tables and node marks are rebuilt only when what they depend on changes (pre-integration
+    // alone is ~4M TF evaluations; frame() runs this every frame).
+    const std::string tablesKey = transferFunctionToJson(r.tf) + classifyName(r.classify);
+    if (tablesKey != mTablesKey) {
+        TfTables built = buildTfTables(r.tf, m, preint, twoD);
+        const uint64_t tableBytes = built.data.size() * 16;
+        if (mTables.size() < tableBytes)
+            mTables =
+                vk::Buffer(mCtx, vk::BufferDesc{tableBytes, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
+                                                vk::MemoryUse::Upload, "tf tables"});
+        std::memcpy(mTables.mapped(), built.data.data(), tableBytes);
+        mTables.flush();
+        built.data.clear();
+        mTableLayout = built;
+        mTablesKey = tablesKey;
+    }
+    const TfTables& t = mTableLayout;
 
     gpu::RenderParams p{};
     const double wlo = toStored(r.windowLo), whi = toStored(r.windowHi);
@@ -189,6 +199,8 @@ void Raycaster::prepare(const RenderSettings& settings) {
     // What cannot change the image under these settings (stored-unit subtree ranges).
     const double margin = (t.storedHi - t.storedLo) / (t.entries - 1);  // one table entry
     const double isoS = toStored(r.iso), thrS = toStored(r.threshold);
+    const std::string invisibleKey =
+        fmt::format("{}|{}|{}|{}|{}", modeName(settings.mode), tablesKey, isoS, thrS, wlo);
     std::function<bool(float, float)> invisible;
     switch (settings.mode) {
         case Mode::Dvr:
@@ -210,7 +222,10 @@ void Raycaster::prepare(const RenderSettings& settings) {
         default:
             break;  // MIP / MinIP skip dynamically; average, MIDA and MIP-DVR see everything
     }
-    mPager->setInvisible(invisible);
+    if (invisibleKey != mInvisibleKey) {
+        mPager->setInvisible(invisible);
+        mInvisibleKey = invisibleKey;
+    }
 
     mResolved = r;
     mCurrent = &pipeline(r);

@@ -84,6 +84,8 @@ class Raycaster {
     uint64_t mOutputPixels = 0;
     std::map<std::string, std::unique_ptr<vk::ComputePipeline>> mPipelines;
     ResolvedSettings mResolved;
+    TfTables mTableLayout;  ///< the uploaded tables' layout (data dropped after upload)
+    std::string mTablesKey, mInvisibleKey;
     vk::ComputePipeline* mCurrent = nullptr;
 };
 
