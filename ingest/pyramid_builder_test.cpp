@@ -11,36 +11,23 @@
 #include "ingest/brick_layout.h"
 #include "ingest/morton.h"
 #include "ingest/store_reader.h"
+#include "ingest/test_support.h"
 
 namespace brickray {
 namespace {
 
-std::string tempPath(const std::string& name) {
-    return testing::TempDir() + "/" + std::to_string(::getpid()) + "-" + name;
-}
+using testing_support::tempPath;
 
 /// A dense in-memory volume.
-class MemorySource : public VolumeSource {
+class MemorySource : public testing_support::FunctionSource {
   public:
-    MemorySource(Vec3i dims, DType t, std::vector<double> v) : mValues(std::move(v)) {
-        mInfo.dims = dims;
-        mInfo.dtype = t;
-        mInfo.sourcePath = "memory";
-        mInfo.sourceFormat = "memory";
-    }
-    const VolumeInfo& info() const override { return mInfo; }
-    void read(const Box3& box, void* dst) override {
-        dispatchDType(mInfo.dtype, [&](auto tag) {
-            using T = decltype(tag);
-            T* o = static_cast<T*>(dst);
-            for (int64_t z = box.lo[2]; z < box.hi[2]; ++z)
-                for (int64_t y = box.lo[1]; y < box.hi[1]; ++y)
-                    for (int64_t x = box.lo[0]; x < box.hi[0]; ++x)
-                        *o++ = T(mValues[size_t((z * mInfo.dims[1] + y) * mInfo.dims[0] + x)]);
-        });
-    }
-    VolumeInfo mInfo;
-    std::vector<double> mValues;
+    MemorySource(Vec3i dims, DType t, std::vector<double> v)
+        : FunctionSource(
+              dims, t,
+              [dims, v = std::move(v)](int64_t x, int64_t y, int64_t z) {
+                  return v[size_t((z * dims[1] + y) * dims[0] + x)];
+              },
+              "memory") {}
 };
 
 struct Level {

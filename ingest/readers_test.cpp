@@ -12,14 +12,13 @@
 #include <random>
 
 #include "ingest/synthetic_source.h"
+#include "ingest/test_support.h"
 #include "ingest/volume_source.h"
 
 namespace brickray {
 namespace {
 
-std::string tempPath(const std::string& name) {
-    return testing::TempDir() + "/" + std::to_string(::getpid()) + "-" + name;
-}
+using testing_support::tempPath;
 
 template <typename T>
 std::vector<T> pattern(const Vec3i& d, int seed) {

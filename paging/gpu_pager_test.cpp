@@ -10,18 +10,14 @@
 #include "ingest/morton.h"
 #include "ingest/pyramid_builder.h"
 #include "ingest/synthetic_source.h"
+#include "ingest/test_support.h"
 
 namespace brickray {
 namespace {
 
 std::string makeStore(const std::string& name, const std::string& spec, int B) {
-    std::string path = testing::TempDir() + "/" + std::to_string(::getpid()) + "-" + name;
     auto src = makeSynthetic(spec);
-    BuildOptions o;
-    o.brickEdge = B;
-    o.progress = false;
-    buildStore(*src, path, o);
-    return path;
+    return testing_support::buildTestStore(*src, name, B);
 }
 
 class GpuPaging : public testing::Test {

@@ -8,6 +8,7 @@
 #include "ingest/morton.h"
 #include "ingest/pyramid_builder.h"
 #include "ingest/synthetic_source.h"
+#include "ingest/test_support.h"
 #include "paging/brick_loader.h"
 #include "paging/coarse_pin.h"
 
@@ -15,14 +16,9 @@ namespace brickray {
 namespace {
 
 std::string makeStore(const std::string& name) {
-    std::string path = testing::TempDir() + "/" + std::to_string(::getpid()) + "-" + name;
     auto src = makeSynthetic("synthetic:marschner-lobb?dims=100x90x80&dtype=uint16");
-    BuildOptions o;
-    o.brickEdge = 16;
-    o.progress = false;
-    o.threads = 1;  // TBB's workers are not instrumented for TSan: build on this thread only
-    buildStore(*src, path, o);
-    return path;
+    // One thread: TBB's workers are not instrumented for TSan; build on this thread only.
+    return testing_support::buildTestStore(*src, name, 16, 1);
 }
 
 TEST(StorePaging, CorruptBrickIsReportedOnceAndTreatedAsMissing) {

@@ -12,50 +12,17 @@
 #include "ingest/morton.h"
 #include "ingest/pyramid_builder.h"
 #include "ingest/synthetic_source.h"
+#include "ingest/test_support.h"
 #include "render/reference.h"
 
 namespace brickray {
 namespace {
 
-std::string tempPath(const std::string& name) {
-    return testing::TempDir() + "/" + std::to_string(::getpid()) + "-" + name;
-}
-
-/// A volume given by a function of the level-0 voxel index.
-class FunctionSource : public VolumeSource {
-  public:
-    FunctionSource(Vec3i dims, DType t, std::function<double(double, double, double)> f,
-                   Mat4 affine = Mat4())
-        : mF(std::move(f)) {
-        mInfo.dims = dims;
-        mInfo.dtype = t;
-        mInfo.affine = affine;
-        mInfo.sourcePath = mInfo.sourceFormat = "function";
-    }
-    const VolumeInfo& info() const override { return mInfo; }
-    void read(const Box3& box, void* dst) override {
-        dispatchDType(mInfo.dtype, [&](auto tag) {
-            using T = decltype(tag);
-            T* o = static_cast<T*>(dst);
-            for (int64_t z = box.lo[2]; z < box.hi[2]; ++z)
-                for (int64_t y = box.lo[1]; y < box.hi[1]; ++y)
-                    for (int64_t x = box.lo[0]; x < box.hi[0]; ++x)
-                        *o++ = T(mF(double(x), double(y), double(z)));
-        });
-    }
-
-  private:
-    VolumeInfo mInfo;
-    std::function<double(double, double, double)> mF;
-};
+using testing_support::buildTestStore;
+using testing_support::FunctionSource;
 
 std::unique_ptr<Store> build(VolumeSource& src, const std::string& name, int B) {
-    const std::string path = tempPath(name);
-    BuildOptions o;
-    o.brickEdge = B;
-    o.progress = false;
-    buildStore(src, path, o);
-    return Store::open(path);
+    return Store::open(buildTestStore(src, name, B));
 }
 
 class Render : public testing::Test {
@@ -217,7 +184,7 @@ TEST_F(Render, AnalyticBall) {
     const int N = 72;
     const double c = (N - 1) / 2.0, R = 30;
     FunctionSource src({N, N, N}, DType::Float32,
-                       [&](double x, double y, double z) { return ball(x, y, z, c, R); });
+                       [&](int64_t x, int64_t y, int64_t z) { return ball(x, y, z, c, R); });
     auto store = build(src, "ball.brk", 16);
     Raycaster rc(*sCtx, *store, PagerOptions{});
     RenderSettings s;
@@ -406,7 +373,7 @@ TEST_F(Render, OpacityCorrectionMakesTheStepIrrelevant) {
     const int N = 48;
     const double c = (N - 1) / 2.0;
     FunctionSource src({N, N, N}, DType::Float32,
-                       [&](double x, double y, double z) { return ball(x, y, z, c, 18); });
+                       [&](int64_t x, int64_t y, int64_t z) { return ball(x, y, z, c, 18); });
     auto store = build(src, "ball-step.brk", 16);
     Raycaster rc(*sCtx, *store, PagerOptions{});
     RenderSettings s;
