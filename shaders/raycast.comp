@@ -174,30 +174,31 @@ vec4 tf1(float v) {
     return mix(tables[i], tables[i + 1], x - float(i));
 }
 
+// Bilinear lookup in a row-major table of RGBA at tables[base...] with `row` entries per row,
+// at fractional entry coordinates x (already clamped to the table).
+vec4 bilinear(int base, int row, vec2 x, ivec2 last) {
+    ivec2 i = min(ivec2(x), last - 1);
+    vec2 f = x - vec2(i);
+    int r0 = base + i.y * row + i.x, r1 = r0 + row;
+    return mix(mix(tables[r0], tables[r0 + 1], f.x), mix(tables[r1], tables[r1 + 1], f.x), f.y);
+}
+
 // Pre-integrated segment (front value sf, back value sb): premultiplied rgb, alpha, for the
 // TF's reference length.
 vec4 preint(float sf, float sb) {
     float n = float(R.preintEntries);
     float scale = R.tfDomain.y * (n - 1.0) / (R.tfDomain.z - 1.0);
     vec2 x = clamp((vec2(sf, sb) - R.tfDomain.x) * scale, 0.0, n - 1.0);
-    ivec2 i = min(ivec2(x), ivec2(int(n) - 2));
-    vec2 f = x - vec2(i);
-    int base = int(R.tfDomain.z), row = int(n);
-    vec4 a = mix(tables[base + i.y * row + i.x], tables[base + i.y * row + i.x + 1], f.x);
-    vec4 b = mix(tables[base + (i.y + 1) * row + i.x], tables[base + (i.y + 1) * row + i.x + 1], f.x);
-    return mix(a, b, f.y);
+    return bilinear(int(R.tfDomain.z), int(n), x, ivec2(int(n) - 1));
 }
 
+// 2D TF: value x gradient magnitude (stored units per mm).
 vec4 tf2(float v, float g) {
     float nv = R.tfDomain.z, ng = float(R.gradEntries);
-    float x = clamp((v - R.tfDomain.x) * R.tfDomain.y, 0.0, nv - 1.0);
-    float y = clamp(g / R.drr.w * (ng - 1.0), 0.0, ng - 1.0);
-    ivec2 i = min(ivec2(int(x), int(y)), ivec2(int(nv) - 2, int(ng) - 2));
-    vec2 f = vec2(x, y) - vec2(i);
-    int base = int(R.tfDomain.z) + int(R.preintEntries * R.preintEntries), row = int(nv);
-    vec4 a = mix(tables[base + i.y * row + i.x], tables[base + i.y * row + i.x + 1], f.x);
-    vec4 b = mix(tables[base + (i.y + 1) * row + i.x], tables[base + (i.y + 1) * row + i.x + 1], f.x);
-    return mix(a, b, f.y);
+    vec2 x = vec2(clamp((v - R.tfDomain.x) * R.tfDomain.y, 0.0, nv - 1.0),
+                  clamp(g / R.drr.w * (ng - 1.0), 0.0, ng - 1.0));
+    int base = int(R.tfDomain.z) + int(R.preintEntries * R.preintEntries);
+    return bilinear(base, int(nv), x, ivec2(int(nv) - 1, int(ng) - 1));
 }
 
 float grey(float v) { return clamp((v - R.window.x) * R.window.y, 0.0, 1.0); }
@@ -244,50 +245,46 @@ vec4 preClassified(uint slot, int level, vec3 u) {
     return acc;
 }
 
-Sample sampleNode(Located L, vec3 u) {
+// A value with no gradient: constant regions and constant ancestors.
+Sample constantSample(float v) {
     Sample s;
+    s.v = v;
     s.grad = vec3(0.0);
     s.preColor = vec4(0.0);
-    if (L.kind == REGION_CONST) {
-        s.v = L.value;
-        if (CLASSIFY == BRICKRAY_CLASSIFY_PRE) {
-            vec4 k = tf1(s.v);
-            s.preColor = vec4(k.rgb * k.a, k.a);
-        }
-        return s;
-    }
-#ifdef BRICKRAY_DENSE_BASELINE
-    vec3 tc = u / p.dims0.xyz;
-    s.v = texelValue(tc);
-    if (NEEDS_GRADIENT) {
-        vec3 h = 0.5 / p.dims0.xyz;
-        vec3 g = vec3(texelValue(tc + vec3(h.x, 0, 0)) - texelValue(tc - vec3(h.x, 0, 0)),
-                      texelValue(tc + vec3(0, h.y, 0)) - texelValue(tc - vec3(0, h.y, 0)),
-                      texelValue(tc + vec3(0, 0, h.z)) - texelValue(tc - vec3(0, 0, h.z)));
-        s.grad = toWorldGradient(g, 0);
+    if (CLASSIFY == BRICKRAY_CLASSIFY_PRE) {
+        vec4 k = tf1(v);
+        s.preColor = vec4(k.rgb * k.a, k.a);
     }
     return s;
-#else
-    GpuNode n = nodes[L.node];
-    if ((n.childMask & BRICKRAY_NODE_CONSTANT) != 0u) {  // a constant ancestor as fallback
-        s.v = n.constantValue;
-        if (CLASSIFY == BRICKRAY_CLASSIFY_PRE) {
-            vec4 k = tf1(s.v);
-            s.preColor = vec4(k.rgb * k.a, k.a);
-        }
-        return s;
-    }
-    slotUsedFrame[n.slot] = p.frame;
-    vec3 tc = atlasCoord(n.slot, L.level, u);
+}
+
+// The value at texture coordinate tc and, when needed, the world gradient from central
+// differences at +-h (texture units: half a voxel of the sampled level).
+Sample textureSample(vec3 tc, vec3 h, int level) {
+    Sample s;
     s.v = texelValue(tc);
+    s.grad = vec3(0.0);
+    s.preColor = vec4(0.0);
     if (NEEDS_GRADIENT) {
-        // Central differences at +-0.5 voxel of the sampled level: stays inside the apron.
-        vec3 h = 0.5 / (p.atlasSlots.xyz * p.atlasSlots.w);
         vec3 g = vec3(texelValue(tc + vec3(h.x, 0, 0)) - texelValue(tc - vec3(h.x, 0, 0)),
                       texelValue(tc + vec3(0, h.y, 0)) - texelValue(tc - vec3(0, h.y, 0)),
                       texelValue(tc + vec3(0, 0, h.z)) - texelValue(tc - vec3(0, 0, h.z)));
-        s.grad = toWorldGradient(g, L.level);
+        s.grad = toWorldGradient(g, level);
     }
+    return s;
+}
+
+Sample sampleNode(Located L, vec3 u) {
+    if (L.kind == REGION_CONST) return constantSample(L.value);
+#ifdef BRICKRAY_DENSE_BASELINE
+    return textureSample(u / p.dims0.xyz, 0.5 / p.dims0.xyz, 0);
+#else
+    GpuNode n = nodes[L.node];
+    if ((n.childMask & BRICKRAY_NODE_CONSTANT) != 0u) return constantSample(n.constantValue);
+    slotUsedFrame[n.slot] = p.frame;
+    // Half a voxel either side stays inside the brick's apron.
+    Sample s = textureSample(atlasCoord(n.slot, L.level, u),
+                             0.5 / (p.atlasSlots.xyz * p.atlasSlots.w), L.level);
     if (CLASSIFY == BRICKRAY_CLASSIFY_PRE) s.preColor = preClassified(n.slot, L.level, u);
     return s;
 #endif
