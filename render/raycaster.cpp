@@ -147,8 +147,6 @@ vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r) {
 
 void Raycaster::prepare(const RenderSettings& settings) {
     const StoreMeta& m = mStore.meta();
-    if (settings.camera.width == 0 || settings.camera.height == 0)
-        throw UsageError("image size must be positive");
     ResolvedSettings r = resolveSettings(settings, m);
     auto toStored = [&](double v) { return (v - m.valueOffset) / m.valueScale; };
     const bool preint = r.classify == Classify::PreIntegrated;

@@ -370,7 +370,6 @@ RenderImage renderReference(const Store& store, const DenseVolume& volume,
     const StoreMeta& meta = store.meta();
     const ResolvedSettings r = resolveSettings(settings, meta);
     const PagingView& cam = settings.camera;
-    if (cam.width == 0 || cam.height == 0) throw UsageError("image size must be positive");
     Ctx cx{volume, meta, r, meta.affine.inverseAffine(), meta.valueScale, meta.valueOffset};
     auto toStored = [&](double v) { return (v - meta.valueOffset) / meta.valueScale; };
     cx.wlo = toStored(r.windowLo);

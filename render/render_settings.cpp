@@ -184,6 +184,8 @@ ResolvedSettings resolveSettings(const RenderSettings& s, const StoreMeta& meta)
     for (const auto& c : s.clips)
         if (!(norm(c.normal) > 0)) throw UsageError("a clip plane has a zero normal");
     if (s.capPlane >= int(s.clips.size())) throw UsageError("cut plane index out of range");
+    if (s.camera.width == 0 || s.camera.height == 0)
+        throw UsageError("image size must be positive");
     if (!(s.camera.stepVoxels > 0)) throw UsageError("--step must be positive");
     if (!(s.camera.lodBias >= 0)) throw UsageError("--lod-bias must be >= 0");
     Vec3d c{(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, (lo[2] + hi[2]) / 2};

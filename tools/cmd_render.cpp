@@ -150,7 +150,7 @@ Run addRender(CLI::App& app) {
             s.clips.push_back(plane(o->cutPlane, "--cut-plane"));
             s.capPlane = int(s.clips.size()) - 1;
         }
-        (void)resolveSettings(s, m);  // usage errors before any GPU work
+        const ResolvedSettings resolved = resolveSettings(s, m);  // usage errors before GPU work
 
         RenderImage img;
         nlohmann::json st;
@@ -164,7 +164,7 @@ Run addRender(CLI::App& app) {
             img = renderReference(*store, vol, s);
             auto t3 = std::chrono::steady_clock::now();
             st["renderer"] = "reference";
-            st["variant"] = Raycaster::variantName(resolveSettings(s, m));
+            st["variant"] = Raycaster::variantName(resolved);
             st["load_ms"] = std::chrono::duration<double, std::milli>(t2 - t1).count();
             st["render_ms"] = std::chrono::duration<double, std::milli>(t3 - t2).count();
         } else {
