@@ -117,8 +117,6 @@ class GpuPager {
     /// Bricks resident in the pool now.
     std::vector<BrickKey> residentKeys() const;
     uint64_t slotCount() const { return mSlotCount; }
-    uint64_t nodeCount() const { return mNodes.size(); }
-    const Store& store() const { return mStore; }
     /// The frame parameters the shader sees for a view (exposed for CPU references).
     gpu::FrameParams frameParams(const PagingView& view) const;
 

@@ -46,9 +46,10 @@ Run addRender(CLI::App& app) {
     app.add_option("store", o->store, "brick store")->required();
     app.add_option("-o,--output", o->output, "output image (.png or .exr)")->required();
     app.add_option("--mode", o->mode, "compositing: " + modeList())->capture_default_str();
+    std::string presets;
+    for (const auto& p : transferFunctionPresets()) presets += (presets.empty() ? "" : ", ") + p;
     app.add_option("--tf", o->tf,
-                   "transfer function: JSON file or preset (ct-bone, ct-soft, ct-vessels, mri, "
-                   "mri-brain, grey, hot); default mri");
+                   "transfer function: JSON file or preset (" + presets + "); default mri");
     app.add_option("--classify", o->classify,
                    "post (default), preint, 2d (value x gradient), pre (comparison), none");
     app.add_option("--size", o->size, "image WxH")->capture_default_str();
