@@ -59,7 +59,11 @@ int gpuClassify(Classify c) {
     return 0;
 }
 
-bool shaded(const ResolvedSettings& r) { return r.s.shade && shadingApplies(r.s.mode); }
+/// The SHADE variant switch: iso shades its hit in every variant, so --shade adds nothing there
+/// (a second, identical pipeline otherwise).
+bool shaded(const ResolvedSettings& r) {
+    return r.s.shade && shadingApplies(r.s.mode) && r.s.mode != Mode::Iso;
+}
 
 bool cued(const ResolvedSettings& r) { return r.s.depthCue > 0 && shadingApplies(r.s.mode); }
 

@@ -128,7 +128,6 @@ Run addBenchRender(CLI::App& bench) {
             s.shade = o->shade;
             if (!o->tf.empty()) s.tf = loadTransferFunction(o->tf, m);
             s.camera = defaultCamera(m, o->view, uint32_t(sz[0]), uint32_t(sz[1]));
-            if (mode == Mode::Iso) s.shade = true;
             std::unique_ptr<RenderImage> ref;
             if (vol) {
                 RenderSettings r = s;
