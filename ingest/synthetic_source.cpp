@@ -85,7 +85,7 @@ class SyntheticSource : public VolumeSource {
         : mName(name) {
         mInfo.dims = {256, 256, 256};
         mInfo.dtype = DType::UInt8;
-        Vec3d spacing{1, 1, 1};
+        Vec3d spacing{1, 1, 1}, origin{0, 0, 0};
         uint32_t seed = 1;
         for (const auto& [k, v] : p) {
             if (k == "dims")
@@ -94,6 +94,8 @@ class SyntheticSource : public VolumeSource {
                 mInfo.dtype = parseDType(v);
             else if (k == "spacing")
                 spacing = parseTripleD(v, spec);
+            else if (k == "origin")
+                origin = parseTripleD(v, spec);
             else if (k == "seed")
                 seed = uint32_t(std::stoul(v));
             else if (k == "value" || k == "radius" || k == "count" || k == "octaves" ||
@@ -105,7 +107,8 @@ class SyntheticSource : public VolumeSource {
         validateDims(mInfo.dims, spec);
         mSeed = seed;
         mFull = fullValue(mInfo.dtype);
-        mInfo.affine = Mat4::scale(spacing[0], spacing[1], spacing[2]);
+        mInfo.affine = Mat4::translate(origin[0], origin[1], origin[2]) *
+                       Mat4::scale(spacing[0], spacing[1], spacing[2]);
         mInfo.sourcePath = spec;
         mInfo.sourceFormat = "synthetic";
         const double minDim = double(std::min({mInfo.dims[0], mInfo.dims[1], mInfo.dims[2]}));
@@ -126,10 +129,30 @@ class SyntheticSource : public VolumeSource {
                 b.peak = mFull * (0.5 + 0.5 * u(rng));
                 mBlobs.push_back(b);
             }
+        } else if (name == "pet") {
+            // Hot spots inside the central ellipsoid (semi-axes 0.42 dims), which holds a low
+            // smooth uptake; exactly 0 outside it.
+            for (int a = 0; a < 3; ++a) mSemi[a] = 0.42 * mInfo.dims[a];
+            int count = int(num("count", 6));
+            std::mt19937_64 rng(seed);
+            std::uniform_real_distribution<double> u(0, 1);
+            const double minSpacing = std::min({spacing[0], spacing[1], spacing[2]});
+            for (int i = 0; i < count; ++i) {
+                Blob b;
+                double r2;
+                do {
+                    for (int a = 0; a < 3; ++a) b.c[a] = 2 * u(rng) - 1;
+                    r2 = b.c[0] * b.c[0] + b.c[1] * b.c[1] + b.c[2] * b.c[2];
+                } while (r2 > 0.36);  // inside 0.6 of the ellipsoid
+                for (int a = 0; a < 3; ++a) b.c[a] = mCentre[a] + b.c[a] * mSemi[a];
+                b.r = (3 + 5 * u(rng)) / minSpacing;  // sigma 3..8 mm, in voxels
+                b.peak = mFull * (0.5 + 0.5 * u(rng));
+                mBlobs.push_back(b);
+            }
         } else if (name != "marschner-lobb" && name != "noise") {
             throw UsageError(fmt::format(
-                "'{}': unknown synthetic volume '{}' (sphere, marschner-lobb, noise, blobs)", spec,
-                name));
+                "'{}': unknown synthetic volume '{}' (sphere, marschner-lobb, noise, blobs, pet)",
+                spec, name));
         }
     }
 
@@ -138,6 +161,17 @@ class SyntheticSource : public VolumeSource {
 
     bool isBackground(const Box3& box) const override {
         if (mName == "sphere") return boxDistance(box, mCentre) > mRadius;
+        if (mName == "pet") {
+            // Outside the ellipsoid: the box's nearest point has an ellipsoid radius > 1.
+            double d2 = 0;
+            for (int a = 0; a < 3; ++a) {
+                double lo = double(box.lo[a]), hi = double(box.hi[a] - 1);
+                double c = mCentre[a];
+                double d = c < lo ? lo - c : c > hi ? c - hi : 0;
+                d2 += (d / mSemi[a]) * (d / mSemi[a]);
+            }
+            return d2 > 1;
+        }
         if (mName == "blobs") {
             for (const Blob& b : mBlobs)
                 if (boxDistance(box, b.c) < b.r) return false;
@@ -192,6 +226,22 @@ class SyntheticSource : public VolumeSource {
             double dx = x - mCentre[0], dy = y - mCentre[1], dz = z - mCentre[2];
             return dx * dx + dy * dy + dz * dz <= mRadius * mRadius ? mValue : 0.0;
         }
+        if (mName == "pet") {
+            double e = 0;
+            for (int a = 0; a < 3; ++a) {
+                double q = (double(a == 0 ? x : a == 1 ? y : z) - mCentre[a]) / mSemi[a];
+                e += q * q;
+            }
+            if (e > 1) return 0.0;
+            // Uptake falls smoothly to 0 at the ellipsoid; spots are Gaussians (sigma r).
+            const double edge = std::min(1.0, (1 - e) * 4);
+            double v = 0.1 * mFull * edge * edge * (3 - 2 * edge);
+            for (const Blob& b : mBlobs) {
+                const double dx = x - b.c[0], dy = y - b.c[1], dz = z - b.c[2];
+                v += b.peak * std::exp(-(dx * dx + dy * dy + dz * dz) / (2 * b.r * b.r)) * edge;
+            }
+            return std::min(v, mFull);
+        }
         if (mName == "marschner-lobb") {
             auto m = [](int64_t i, int64_t d) { return d > 1 ? 2.0 * i / double(d - 1) - 1 : 0.0; };
             return mFull *
@@ -237,6 +287,7 @@ class SyntheticSource : public VolumeSource {
     uint32_t mSeed = 1;
     double mFull = 1, mRadius = 0, mValue = 0;
     Vec3d mCentre{0, 0, 0};
+    Vec3d mSemi{1, 1, 1};  ///< pet: the ellipsoid semi-axes (voxels)
     std::vector<Blob> mBlobs;
 };
 

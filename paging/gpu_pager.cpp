@@ -46,6 +46,7 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
     : mCtx(ctx),
       mStore(store),
       mOpts(opts),
+      mWorldFromVoxel(opts.registration * store.meta().affine),
       mProvider(store),
       mCache(mProvider, opts.hostBudgetBytes),
       mLoader(mCache, opts.loaderThreads),
@@ -56,9 +57,7 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
     const uint64_t n = std::max<uint64_t>(mNodes.size(), 1);
     // Fixed GPU buffers count against the budget; the rest is brick pool.
     const uint64_t staging = uint64_t(opts.uploadBricksPerFrame) * mBrickBytes;
-    const uint64_t fixed = n * sizeof(gpu::GpuNode) + n * 4 +
-                           (opts.requestCapacity + BRICKRAY_REQUEST_HEADER_UINTS) * 4ull + staging +
-                           sizeof(gpu::FrameParams);
+    const uint64_t fixed = fixedBytes(store, opts);
     if (opts.gpuBudgetBytes < fixed + mBrickBytes)
         throw UsageError(
             fmt::format("--gpu-budget {} is too small: the node pool, request buffer "
@@ -68,10 +67,14 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
     uint64_t slots = (opts.gpuBudgetBytes - fixed) / (mBrickBytes + 4);  // + its usage stamp
     const uint32_t E = uint32_t(m.brickEdge + 2);
     const uint64_t perAxis = std::max<uint32_t>(1, ctx.properties().limits.maxImageDimension3D / E);
-    mSlotsX = uint32_t(std::min<uint64_t>(perAxis, slots));
-    mSlotsY = uint32_t(std::min<uint64_t>(perAxis, std::max<uint64_t>(1, slots / mSlotsX)));
-    mSlotsZ = uint32_t(
-        std::min<uint64_t>(perAxis, std::max<uint64_t>(1, slots / (uint64_t(mSlotsX) * mSlotsY))));
+    // The fewest layers (z), then rows (y), that hold `slots`; x fills them, so at most y*z-1
+    // slots of the budget go unused.
+    auto ceilDiv = [](uint64_t a, uint64_t b) { return (a + b - 1) / b; };
+    slots = std::max<uint64_t>(slots, 1);
+    mSlotsZ = uint32_t(std::min<uint64_t>(perAxis, ceilDiv(slots, perAxis * perAxis)));
+    mSlotsY = uint32_t(std::min<uint64_t>(perAxis, ceilDiv(slots, perAxis * mSlotsZ)));
+    mSlotsX = uint32_t(
+        std::min<uint64_t>(perAxis, std::max<uint64_t>(1, slots / (uint64_t(mSlotsY) * mSlotsZ))));
     mSlotCount = uint64_t(mSlotsX) * mSlotsY * mSlotsZ;
     mSlotNode.assign(mSlotCount, -1);
     mSlotPinned.assign(mSlotCount, false);
@@ -157,6 +160,25 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
 
 GpuPager::~GpuPager() = default;
 
+uint64_t GpuPager::fixedBytes(const Store& store, const PagerOptions& opts) {
+    const StoreMeta& m = store.meta();
+    uint64_t nodes = 0;
+    for (int l = 0; l < m.levelCount(); ++l) nodes += store.records(l).size();
+    nodes = std::max<uint64_t>(nodes, 1);
+    return nodes * sizeof(gpu::GpuNode) + nodes * 4 +
+           (opts.requestCapacity + BRICKRAY_REQUEST_HEADER_UINTS) * 4ull +
+           uint64_t(opts.uploadBricksPerFrame) * m.brickBytes() + sizeof(gpu::FrameParams);
+}
+
+uint64_t GpuPager::fullPoolBytes(const Store& store) {
+    const StoreMeta& m = store.meta();
+    uint64_t bricks = 0;
+    for (int l = 0; l < m.levelCount(); ++l)
+        for (const BrickRecord& r : store.records(l))
+            if (r.flags != kBrickConstant) ++bricks;
+    return std::max<uint64_t>(bricks, 1) * (m.brickBytes() + 4);
+}
+
 void GpuPager::buildNodes() {
     const StoreMeta& m = mStore.meta();
     const int L = m.levelCount();
@@ -203,7 +225,7 @@ void GpuPager::buildNodes() {
             double s = double(int64_t(1) << l);
             Vec3d v{(B * (b[0] + 0.5)) * s - 0.5, (B * (b[1] + 0.5)) * s - 0.5,
                     (B * (b[2] + 0.5)) * s - 0.5};
-            mNodeCentreWorld[idx] = m.affine.transformPoint(v);
+            mNodeCentreWorld[idx] = mWorldFromVoxel.transformPoint(v);
         }
     }
 }
@@ -312,7 +334,7 @@ gpu::FrameParams GpuPager::frameParams(const PagingView& v) const {
     p.forwardWorld = v4(fwd, pixel);
     p.rightWorld = v4(scale(right, pixel), 0);
     p.upWorld = v4(scale(up, pixel), 0);
-    Mat4 inv = m.affine.inverseAffine();
+    Mat4 inv = mWorldFromVoxel.inverseAffine();
     p.worldToVoxel0 = {float(inv(0, 0)), float(inv(0, 1)), float(inv(0, 2)), float(inv(0, 3))};
     p.worldToVoxel1 = {float(inv(1, 0)), float(inv(1, 1)), float(inv(1, 2)), float(inv(1, 3))};
     p.worldToVoxel2 = {float(inv(2, 0)), float(inv(2, 1)), float(inv(2, 2)), float(inv(2, 3))};
@@ -320,7 +342,8 @@ gpu::FrameParams GpuPager::frameParams(const PagingView& v) const {
     p.atlasSlots = {float(mSlotsX), float(mSlotsY), float(mSlotsZ), float(m.brickEdge + 2)};
     double voxel = std::numeric_limits<double>::infinity();
     for (int c = 0; c < 3; ++c)
-        voxel = std::min(voxel, std::hypot(m.affine(0, c), m.affine(1, c), m.affine(2, c)));
+        voxel = std::min(
+            voxel, std::hypot(mWorldFromVoxel(0, c), mWorldFromVoxel(1, c), mWorldFromVoxel(2, c)));
     p.lod = {float(v.lodBias), float(voxel), float(v.stepVoxels), float(m.levelCount())};
     float sc = m.dtype == DType::UInt8 ? 255.f : m.dtype == DType::Float32 ? 1.f : 65535.f;
     float off = m.dtype == DType::Int16 ? -32768.f : 0.f;
@@ -335,13 +358,18 @@ gpu::FrameParams GpuPager::frameParams(const PagingView& v) const {
     return p;
 }
 
-void GpuPager::bindTraversal(vk::ComputePipeline& pipeline) const {
-    pipeline.bindBuffer(0, mParams);
-    pipeline.bindBuffer(1, mNodeBuf);
-    pipeline.bindBuffer(2, mRequests);
-    pipeline.bindBuffer(3, mNodeStamps);
-    pipeline.bindBuffer(4, mSlotStamps);
-    pipeline.bindImage(6, mAtlas);
+void GpuPager::bindTraversal(vk::ComputePipeline& pipeline, uint32_t element,
+                             bool withParams) const {
+    if (withParams) pipeline.bindBuffer(0, mParams, element);
+    pipeline.bindBuffer(1, mNodeBuf, element);
+    pipeline.bindBuffer(2, mRequests, element);
+    pipeline.bindBuffer(3, mNodeStamps, element);
+    pipeline.bindBuffer(4, mSlotStamps, element);
+    pipeline.bindImage(6, mAtlas, element);
+}
+
+void GpuPager::waitForLoads(const FrameStats& fs) {
+    if (fs.requests > 0 && fs.uploads == 0 && mPending.empty()) mLoader.waitIdle();
 }
 
 void GpuPager::setInvisible(const std::function<bool(float, float)>& invisible) {
@@ -382,6 +410,19 @@ FrameStats GpuPager::frame(const PagingView& view, std::vector<float>* mip,
 FrameStats GpuPager::runFrame(const PagingView& view,
                               const std::function<void(vk::Commands&)>& record) {
     auto t0 = std::chrono::steady_clock::now();
+    mCmd->begin();
+    FrameStats fs = beginFrame(view, *mCmd);
+    mCmd->barrier();
+    record(*mCmd);
+    mCmd->barrier();
+    for (const auto& [name, ms] : mCmd->submitAndWait()) fs.gpuMs += ms;
+    endFrame(view, fs);
+    fs.frameMs =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    return fs;
+}
+
+FrameStats GpuPager::beginFrame(const PagingView& view, vk::Commands& cmd) {
     if (view.width == 0 || view.height == 0) throw UsageError("image size must be positive");
     ++mFrame;
     FrameStats fs;
@@ -389,9 +430,8 @@ FrameStats GpuPager::runFrame(const PagingView& view,
     // Finished loads join the upload queue; failures are drawn from ancestors for good.
     for (auto& h : mLoader.takeCompleted()) mPending.push_back(std::move(h));
     (void)mLoader.takeFailed();
-    mCmd->begin();
     const uint64_t evictionsBefore = mStats.evictions;
-    upload(mPending, *mCmd, fs, true);
+    upload(mPending, cmd, fs, true);
     fs.evictions = uint32_t(mStats.evictions - evictionsBefore);
     std::memcpy(mNodeBuf.mapped(), mNodes.data(), mNodes.size() * sizeof(gpu::GpuNode));
     mNodeBuf.flush();
@@ -400,11 +440,10 @@ FrameStats GpuPager::runFrame(const PagingView& view,
     mParams.flush();
     std::memset(mRequests.mapped(), 0, BRICKRAY_REQUEST_HEADER_UINTS * 4);
     mRequests.flush();
-    mCmd->barrier();
-    record(*mCmd);
-    mCmd->barrier();
-    for (const auto& [name, ms] : mCmd->submitAndWait()) fs.gpuMs += ms;
+    return fs;
+}
 
+void GpuPager::endFrame(const PagingView& view, FrameStats& fs) {
     mRequests.invalidate();
     const uint32_t* req = mRequests.as<uint32_t>();
     const uint32_t count = req[0];
@@ -443,9 +482,6 @@ FrameStats GpuPager::runFrame(const PagingView& view,
             if (!mSlotPinned[s] && mSlotNode[s] >= 0 && stamps[s] < mFrame) ++evictable;
     }
     fs.saturated = mSaturated = count > 0 && evictable == 0;
-    fs.frameMs =
-        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-    return fs;
 }
 
 int GpuPager::runUntilConverged(const PagingView& view, int maxFrames) {
@@ -460,7 +496,7 @@ int GpuPager::runUntilConverged(const std::function<FrameStats()>& runOne, int m
         // Saturated: the pool is full of bricks this view uses and nothing more can move in.
         saturated = fs.saturated && fs.uploads == 0 ? saturated + 1 : 0;
         if (saturated >= 2) return f;
-        if (fs.requests > 0 && fs.uploads == 0 && mPending.empty()) mLoader.waitIdle();
+        waitForLoads(fs);
     }
     return maxFrames;
 }

@@ -49,6 +49,9 @@ struct PagerOptions {
     int coarseLevels = 2;          ///< levels pinned from the root down (the fallback)
     uint32_t requestCapacity = 1 << 16;
     uint32_t loaderDelayUs = 0;  ///< artificial per-brick read delay (tests, demos)
+    /// Registration: a world -> world matrix applied after the store's affine (fusion's
+    /// --transform), so the volume's world = registration * affine * voxel.
+    Mat4 registration;
 };
 
 struct LevelCounters {
@@ -84,6 +87,10 @@ class GpuPager {
   public:
     GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opts);
     ~GpuPager();
+    /// GPU bytes a pager over store needs besides its brick pool (node pool, stamps, request
+    /// buffer, staging, parameters), and the bytes of a pool holding every stored brick.
+    static uint64_t fixedBytes(const Store& store, const PagerOptions& opts);
+    static uint64_t fullPoolBytes(const Store& store);
 
     /// Runs one frame for the view. mip (optional) receives width*height values: the maximum
     /// intensity along each ray (stored units), and finest the finest level sampled (-1: none).
@@ -94,9 +101,17 @@ class GpuPager {
     /// dispatches (bind the pager's resources with bindTraversal), submits, waits, then reads
     /// the requests back and hands them to the loader.
     FrameStats runFrame(const PagingView& view, const std::function<void(vk::Commands&)>& record);
+    /// runFrame in two halves, for a pass over several pagers in one submission (fusion):
+    /// beginFrame records this pager's uploads into cmd and refreshes its tables; after the
+    /// submission endFrame reads its requests back and hands them to the loader.
+    FrameStats beginFrame(const PagingView& view, vk::Commands& cmd);
+    void endFrame(const PagingView& view, FrameStats& fs);
     /// Binds the tables at the traversal bindings every pass shares: 0 frame params, 1 nodes,
-    /// 2 requests, 3 node stamps, 4 slot stamps, 6 the brick atlas.
-    void bindTraversal(vk::ComputePipeline& pipeline) const;
+    /// 2 requests, 3 node stamps, 4 slot stamps, 6 the brick atlas (array element `element`
+    /// of each binding, for passes over several pagers, which may take the frame parameters
+    /// from frameParams() instead: withParams false).
+    void bindTraversal(vk::ComputePipeline& pipeline, uint32_t element = 0,
+                       bool withParams = true) const;
     /// Marks nodes whose subtree value range [min, max] (stored units) cannot change the image
     /// (e.g. transparent under the transfer function): the shaders skip their boxes and never
     /// request them. nullptr clears the marks.
@@ -107,6 +122,9 @@ class GpuPager {
     /// The same for another pass: runOne runs one frame (through runFrame).
     int runUntilConverged(const std::function<FrameStats()>& runOne, int maxFrames);
     bool converged() const { return mConverged; }
+    /// After a frame that asked for bricks and could upload none: blocks until the loader has
+    /// finished what it has (converging loops only; interactive frames never call it).
+    void waitForLoads(const FrameStats& fs);
     /// The last frame was saturated (see FrameStats::saturated).
     bool saturated() const { return mSaturated; }
     PagerStats stats() const;
@@ -117,6 +135,9 @@ class GpuPager {
     /// Bricks resident in the pool now.
     std::vector<BrickKey> residentKeys() const;
     uint64_t slotCount() const { return mSlotCount; }
+    /// The volume's voxel -> world matrix (registration * store affine).
+    const Mat4& worldFromVoxel() const { return mWorldFromVoxel; }
+    const Store& store() const { return mStore; }
     /// The frame parameters the shader sees for a view (exposed for CPU references).
     gpu::FrameParams frameParams(const PagingView& view) const;
 
@@ -131,6 +152,7 @@ class GpuPager {
     vk::Context& mCtx;
     const Store& mStore;
     PagerOptions mOpts;
+    Mat4 mWorldFromVoxel;
     StoreBrickProvider mProvider;
     HostCache mCache;
     BrickLoader mLoader;

@@ -1,7 +1,7 @@
 # brickray_render: transfer functions, render settings, the GPU octree raycaster, the CPU
 # double-precision reference renderer and image output.
 add_library(brickray_render STATIC transfer_function.cpp render_settings.cpp raycaster.cpp
-  reference.cpp image_io.cpp)
+  reference.cpp image_io.cpp labels.cpp fusion.cpp)
 target_include_directories(brickray_render PUBLIC ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR})
 target_link_libraries(brickray_render PUBLIC brickray_paging
   PRIVATE OpenImageIO::OpenImageIO nlohmann_json::nlohmann_json)
@@ -13,5 +13,10 @@ if(BRICKRAY_BUILD_TESTS)
   target_link_libraries(render_tests PRIVATE brickray_render GTest::gtest_main)
   target_compile_options(render_tests PRIVATE -Wno-missing-field-initializers)
   gtest_discover_tests(render_tests DISCOVERY_TIMEOUT 60
+    PROPERTIES LABELS gpu TIMEOUT 900 ENVIRONMENT XDG_RUNTIME_DIR=/tmp)
+  add_executable(fusion_tests fusion_test.cpp)
+  target_link_libraries(fusion_tests PRIVATE brickray_render GTest::gtest_main)
+  target_compile_options(fusion_tests PRIVATE -Wno-missing-field-initializers)
+  gtest_discover_tests(fusion_tests DISCOVERY_TIMEOUT 60
     PROPERTIES LABELS gpu TIMEOUT 900 ENVIRONMENT XDG_RUNTIME_DIR=/tmp)
 endif()

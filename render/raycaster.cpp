@@ -91,14 +91,32 @@ ImageError imageError(const RenderImage& a, const RenderImage& ref) {
     return e;
 }
 
-Raycaster::Raycaster(vk::Context& ctx, const Store& store, const PagerOptions& opts)
-    : mCtx(ctx), mStore(store) {
+namespace {
+void checkRenderable(const Store& store) {
     if (!(store.meta().valueScale > 0))
         throw Error(
             fmt::format("'{}': negative or zero value scale is not supported by the "
                         "renderer",
                         store.path()));
-    mPager = std::make_unique<GpuPager>(ctx, store, opts);
+}
+}  // namespace
+
+Raycaster::Raycaster(vk::Context& ctx, const Store& store, const PagerOptions& opts)
+    : mCtx(ctx), mStore(store) {
+    checkRenderable(store);
+    mOwnedPager = std::make_unique<GpuPager>(ctx, store, opts);
+    mPager = mOwnedPager.get();
+    init();
+}
+
+Raycaster::Raycaster(vk::Context& ctx, GpuPager& pager)
+    : mCtx(ctx), mStore(pager.store()), mPager(&pager) {
+    checkRenderable(mStore);
+    init();
+}
+
+void Raycaster::init() {
+    vk::Context& ctx = mCtx;
     const VkBufferUsageFlags storage =
         VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_DST_BIT;
     mParams = vk::Buffer(ctx, vk::BufferDesc{sizeof(gpu::RenderParams), storage,
@@ -241,6 +259,11 @@ void Raycaster::prepare(const RenderSettings& settings) {
         mOutputPixels = pixels;
     }
     mCurrent->bindBuffer(5, mOutput);
+}
+
+void Raycaster::record(vk::Commands& cmd) const {
+    const PagingView& v = mResolved.s.camera;
+    cmd.dispatch(*mCurrent, (v.width + 7) / 8, (v.height + 7) / 8, 1);
 }
 
 RenderImage Raycaster::readOutput(uint32_t w, uint32_t h) {

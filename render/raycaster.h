@@ -52,6 +52,8 @@ struct RenderStats {
 class Raycaster {
   public:
     Raycaster(vk::Context& ctx, const Store& store, const PagerOptions& opts);
+    /// Over a pager someone else owns (fusion's overlays share the fused volumes' pagers).
+    Raycaster(vk::Context& ctx, GpuPager& pager);
     ~Raycaster();
 
     /// Frames until every brick the view wants is resident (or the pool is saturated, or
@@ -64,6 +66,9 @@ class Raycaster {
     /// The variant name for settings, e.g. "dvr/post/shade/clip2".
     static std::string variantName(const ResolvedSettings& r);
 
+    /// Records this render's dispatch (after prepare and the pager's beginFrame).
+    void record(vk::Commands& cmd) const;
+
     /// For another pass over the same settings (the benchmark's dense baseline): resolves
     /// settings, fills the render parameters and tables, sizes the output; then bindShared
     /// binds them (7 params, 8 tables, 5 output) and readOutput reads the output back.
@@ -75,11 +80,13 @@ class Raycaster {
     static std::vector<vk::SpecConstant> specialization(const ResolvedSettings& r);
 
   private:
+    void init();
     vk::ComputePipeline& pipeline(const ResolvedSettings& r);
 
     vk::Context& mCtx;
     const Store& mStore;
-    std::unique_ptr<GpuPager> mPager;
+    std::unique_ptr<GpuPager> mOwnedPager;
+    GpuPager* mPager = nullptr;
     vk::Buffer mParams, mTables, mOutput;
     uint64_t mOutputPixels = 0;
     std::map<std::string, std::unique_ptr<vk::ComputePipeline>> mPipelines;

@@ -365,12 +365,17 @@ double DenseVolume::sample(double x, double y, double z) const {
     return lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz);
 }
 
+void referenceCameraRay(const PagingView& cam, uint32_t x, uint32_t y, Vec3d& origin, Vec3d& dir) {
+    cameraRay(cam, x, y, origin, dir);
+}
+
 RenderImage renderReference(const Store& store, const DenseVolume& volume,
-                            const RenderSettings& settings, int threads) {
+                            const RenderSettings& settings, int threads, const Mat4& registration) {
     const StoreMeta& meta = store.meta();
     const ResolvedSettings r = resolveSettings(settings, meta);
     const PagingView& cam = settings.camera;
-    Ctx cx{volume, meta, r, meta.affine.inverseAffine(), meta.valueScale, meta.valueOffset};
+    Ctx cx{volume,          meta, r, (registration * meta.affine).inverseAffine(), meta.valueScale,
+           meta.valueOffset};
     auto toStored = [&](double v) { return (v - meta.valueOffset) / meta.valueScale; };
     cx.wlo = toStored(r.windowLo);
     cx.winv = 1 / (toStored(r.windowHi) - cx.wlo);

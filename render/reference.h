@@ -30,7 +30,13 @@ RayLattice referenceRayLattice(const StoreMeta& meta, const RenderSettings& s, u
                                uint32_t y);
 
 /// Renders settings over the volume (threads: 0 = all cores).
+/// registration: world -> world applied after the store's affine (fusion's --transform).
 RenderImage renderReference(const Store& store, const DenseVolume& volume,
-                            const RenderSettings& settings, int threads = 0);
+                            const RenderSettings& settings, int threads = 0,
+                            const Mat4& registration = Mat4());
+
+/// Camera ray of pixel (x, y) (image row 0 at the top, through pixel centres): origin and unit
+/// direction, in world mm.
+void referenceCameraRay(const PagingView& cam, uint32_t x, uint32_t y, Vec3d& origin, Vec3d& dir);
 
 }  // namespace brickray

@@ -1,5 +1,6 @@
 brickray_add_shader(page_traverse page_traverse.comp kPageTraverseSpv)
 brickray_add_shader(raycast raycast.comp kRaycastSpv)
+brickray_add_shader(fuse fuse.comp kFuseSpv)
 # The dense single-texture baseline of `brickray bench render` (benchmark only).
 brickray_add_shader(raycast_dense_baseline raycast.comp kRaycastDenseBaselineSpv
   -DBRICKRAY_DENSE_BASELINE)

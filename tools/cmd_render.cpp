@@ -1,13 +1,17 @@
-// brickray render STORE -o image.png: the octree raycaster (or, with --reference, the CPU
+// brickray render STORE... -o image.png: the octree raycaster (or, with --reference, the CPU
 // double-precision reference) in any compositing mode, with transfer functions, shading,
-// clipping and a camera in world millimetres. --stats writes the time breakdown, bricks per
-// level and the pipeline variant as JSON.
+// clipping and a camera in world millimetres; several stores are fused (intermixed per sample,
+// label volumes and masks, overlays). --stats writes the time breakdown, bricks per level and
+// the pipeline variant as JSON.
 #include <chrono>
+#include <filesystem>
 #include <fstream>
+#include <sstream>
 
 #include "commands.h"
 #include "ingest/file_io.h"
 #include "ingest/log.h"
+#include "render/fusion.h"
 #include "render/image_io.h"
 #include "render/raycaster.h"
 #include "render/reference.h"
@@ -28,11 +32,87 @@ ClipPlane plane(const std::string& s, const char* flag) {
     return {{v[0], v[1], v[2]}, v[3]};
 }
 
+/// Per-volume option values "NAME=VALUE" (NAME: a store's file stem or its 1-based index).
+struct Layers {
+    std::vector<std::string> names;
+
+    size_t index(const std::string& key, const char* flag) const {
+        for (size_t i = 0; i < names.size(); ++i)
+            if (names[i] == key || std::to_string(i + 1) == key) return i;
+        std::string known;
+        for (size_t i = 0; i < names.size(); ++i)
+            known += fmt::format("{}{} ({})", i ? ", " : "", names[i], i + 1);
+        throw UsageError(fmt::format("{} '{}': no such volume (volumes: {})", flag, key, known));
+    }
+    /// Splits "NAME=VALUE"; without a known NAME= prefix the value belongs to volume 1 when
+    /// defaultFirst, else the whole text names a volume and the value is "".
+    std::pair<size_t, std::string> split(const std::string& s, const char* flag,
+                                         bool defaultFirst) const {
+        const size_t eq = s.find('=');
+        if (eq != std::string::npos) {
+            const std::string key = s.substr(0, eq);
+            for (size_t i = 0; i < names.size(); ++i)
+                if (names[i] == key || std::to_string(i + 1) == key) return {i, s.substr(eq + 1)};
+            if (!defaultFirst) return {index(key, flag), ""};
+        }
+        if (defaultFirst) return {0, s};
+        return {index(s, flag), ""};
+    }
+};
+
+/// A 4x4 (or 3x4) world -> world matrix from a text file: 16 (or 12) numbers, row by row,
+/// separated by spaces, commas or new lines; '#' starts a comment.
+Mat4 readTransform(const std::string& path) {
+    std::ifstream in(path);
+    if (!in) throw UsageError(fmt::format("--transform: cannot open '{}'", path));
+    std::vector<double> v;
+    std::string line;
+    while (std::getline(in, line)) {
+        line = line.substr(0, line.find('#'));
+        for (char& c : line)
+            if (c == ',' || c == ';' || c == '[' || c == ']') c = ' ';
+        std::istringstream ls(line);
+        std::string tok;
+        while (ls >> tok) {
+            char* end = nullptr;
+            const double x = std::strtod(tok.c_str(), &end);
+            if (*end != 0 || !std::isfinite(x))
+                throw UsageError(fmt::format("--transform '{}': '{}' is not a number", path, tok));
+            v.push_back(x);
+        }
+    }
+    if (v.size() != 12 && v.size() != 16)
+        throw UsageError(fmt::format(
+            "--transform '{}': expected a 4x4 (16 numbers) or 3x4 (12) matrix, found {}", path,
+            v.size()));
+    if (v.size() == 16 && (v[12] != 0 || v[13] != 0 || v[14] != 0 || v[15] != 1))
+        throw UsageError(
+            fmt::format("--transform '{}': the last row must be 0 0 0 1 (an affine matrix)", path));
+    Mat4 m;
+    for (int i = 0; i < 12; ++i) m.m[size_t(i)] = v[size_t(i)];
+    double det = m(0, 0) * (m(1, 1) * m(2, 2) - m(1, 2) * m(2, 1)) -
+                 m(0, 1) * (m(1, 0) * m(2, 2) - m(1, 2) * m(2, 0)) +
+                 m(0, 2) * (m(1, 0) * m(2, 1) - m(1, 1) * m(2, 0));
+    if (!(std::abs(det) > 1e-12))
+        throw UsageError(fmt::format("--transform '{}': the matrix is singular", path));
+    return m;
+}
+
+double number(const std::string& s, const char* flag) {
+    char* end = nullptr;
+    const double x = std::strtod(s.c_str(), &end);
+    if (s.empty() || *end != 0 || !std::isfinite(x))
+        throw UsageError(fmt::format("{}: '{}' is not a number", flag, s));
+    return x;
+}
+
 }  // namespace
 
 Run addRender(CLI::App& app) {
     struct Opts {
-        std::string store, output, mode = "dvr", tf, classify, size = "512x512", view = "anterior";
+        std::vector<std::string> stores, tfs, weights, hide, transforms, labels, masks, selects,
+            outlines, labelOpacity, overlays, overlayIso;
+        std::string output, mode = "dvr", classify, size = "512x512", view = "anterior";
         std::string eye, lookAt, up, window, background, isoColor, clipBox, slab, cutPlane;
         std::string stats, hostBudget = "1G", gpuBudget = "512M";
         std::vector<std::string> clips;
@@ -43,13 +123,41 @@ Run addRender(CLI::App& app) {
         int bits = 8, maxFrames = 200;
     };
     auto o = std::make_shared<Opts>();
-    app.add_option("store", o->store, "brick store")->required();
+    app.add_option("stores", o->stores, "brick stores (several: fused in one world)")->required();
     app.add_option("-o,--output", o->output, "output image (.png or .exr)")->required();
     app.add_option("--mode", o->mode, "compositing: " + modeList())->capture_default_str();
     std::string presets;
     for (const auto& p : transferFunctionPresets()) presets += (presets.empty() ? "" : ", ") + p;
-    app.add_option("--tf", o->tf,
-                   "transfer function: JSON file or preset (" + presets + "); default mri");
+    app.add_option("--tf", o->tfs,
+                   "[VOL=]transfer function: JSON file or preset (" + presets +
+                       "); default mri (fused volumes after the first: hot)")
+        ->take_all();
+    app.add_option("--weight", o->weights, "VOL=W: opacity factor of a fused volume or overlay")
+        ->take_all();
+    app.add_option("--hide", o->hide, "VOL: leave a volume out")->take_all();
+    app.add_option("--transform", o->transforms,
+                   "VOL=FILE: registration, a 4x4 world matrix applied after the volume's affine")
+        ->take_all();
+    app.add_option("--labels", o->labels,
+                   "VOL[=LIST.txt]: a label volume (nearest ids, colours from the list and its "
+                   ".lut; default: the .txt beside the source)")
+        ->take_all();
+    app.add_option("--mask", o->masks,
+                   "VOL[=LIST.txt]: a label volume used as a mask: other volumes show only "
+                   "inside its selected labels")
+        ->take_all();
+    app.add_option("--select", o->selects, "VOL=A,B,...: labels shown (or masking) by name or id")
+        ->take_all();
+    app.add_option("--outline", o->outlines, "VOL: draw a label volume's boundaries only")
+        ->take_all();
+    app.add_option("--label-opacity", o->labelOpacity,
+                   "VOL=A: opacity of a 1 mm slab of a label (default 0.5)")
+        ->take_all();
+    app.add_option("--overlay", o->overlays,
+                   "VOL=MODE: draw a volume in its own mode (mip, iso, ...) over the others")
+        ->take_all();
+    app.add_option("--overlay-iso", o->overlayIso, "VOL=V: iso value of an iso overlay")
+        ->take_all();
     app.add_option("--classify", o->classify,
                    "post (default), preint, 2d (value x gradient), pre (comparison), none");
     app.add_option("--size", o->size, "image WxH")->capture_default_str();
@@ -100,12 +208,78 @@ Run addRender(CLI::App& app) {
         if (!endsWith(o->output, ".png") && !endsWith(o->output, ".exr"))
             throw UsageError(fmt::format("'{}': output must be .png or .exr", o->output));
         if (o->bits != 8 && o->bits != 16) throw UsageError("--bits: 8 or 16");
-        auto store = Store::open(o->store);
+        std::vector<std::unique_ptr<Store>> stores;
+        Layers names;
+        for (const auto& path : o->stores) {
+            stores.push_back(Store::open(path));
+            names.names.push_back(std::filesystem::path(path).stem().string());
+        }
+        const Store* store = stores[0].get();
         const StoreMeta& m = store->meta();
         RenderSettings s;
         s.mode = parseMode(o->mode);
         if (!o->classify.empty()) s.classify = parseClassify(o->classify);
-        if (!o->tf.empty()) s.tf = loadTransferFunction(o->tf, m);
+
+        // Per-volume settings (fusion).
+        std::vector<FusionLayer> layers(stores.size());
+        for (size_t i = 0; i < stores.size(); ++i) {
+            layers[i].store = stores[i].get();
+            layers[i].name = names.names[i];
+        }
+        for (const auto& t : o->tfs) {
+            auto [i, v] = names.split(t, "--tf", true);
+            layers[i].tf = loadTransferFunction(v, stores[i]->meta());
+        }
+        for (const auto& t : o->weights) {
+            auto [i, v] = names.split(t, "--weight", false);
+            layers[i].weight = number(v, "--weight");
+            if (layers[i].weight < 0) throw UsageError("--weight: must not be negative");
+        }
+        for (const auto& t : o->hide) layers[names.index(t, "--hide")].visible = false;
+        for (const auto& t : o->transforms) {
+            auto [i, v] = names.split(t, "--transform", false);
+            if (v.empty()) throw UsageError("--transform: VOL=FILE");
+            layers[i].registration = readTransform(v);
+        }
+        auto labelsFor = [&](const std::string& t, const char* flag, LayerRole role) {
+            auto [i, v] = names.split(t, flag, false);
+            FusionLayer& l = layers[i];
+            l.role = role;
+            std::string list = v.empty() ? LabelTable::findBeside(l.store->meta().sourcePath) : v;
+            l.labels = list.empty() ? LabelTable::generated(uint32_t(
+                                          std::clamp(l.store->meta().valueMax, 0.0, 65535.0)))
+                                    : LabelTable::load(list);
+        };
+        for (const auto& t : o->labels) labelsFor(t, "--labels", LayerRole::Label);
+        for (const auto& t : o->masks) labelsFor(t, "--mask", LayerRole::Mask);
+        for (const auto& t : o->selects) {
+            auto [i, v] = names.split(t, "--select", false);
+            if (layers[i].role == LayerRole::Intensity)
+                throw UsageError(
+                    fmt::format("--select {}: not a label volume (use --labels or "
+                                "--mask first)",
+                                names.names[i]));
+            std::stringstream ss(v);
+            for (std::string item; std::getline(ss, item, ',');) layers[i].select.push_back(item);
+            layers[i].labels.resolve(layers[i].select);  // unknown names: usage error now
+        }
+        for (const auto& t : o->outlines) layers[names.index(t, "--outline")].outline = true;
+        for (const auto& t : o->labelOpacity) {
+            auto [i, v] = names.split(t, "--label-opacity", false);
+            layers[i].labelOpacity = number(v, "--label-opacity");
+        }
+        for (const auto& t : o->overlays) {
+            auto [i, v] = names.split(t, "--overlay", false);
+            layers[i].overlay = parseMode(v.empty() ? "mip" : v);
+        }
+        for (const auto& t : o->overlayIso) {
+            auto [i, v] = names.split(t, "--overlay-iso", false);
+            layers[i].overlayIso = number(v, "--overlay-iso");
+        }
+        const bool fused = stores.size() > 1 || !o->labels.empty() || !o->masks.empty() ||
+                           !o->overlays.empty() || !o->transforms.empty() || !o->hide.empty() ||
+                           !o->weights.empty();
+        if (!fused && layers[0].tf) s.tf = layers[0].tf;
         auto sz = parseTriple(o->size + "x1", "--size");
         if (!(sz[0] >= 1 && sz[1] >= 1 && sz[0] <= 16384 && sz[1] <= 16384))
             throw UsageError(fmt::format("--size '{}': 1..16384 per side", o->size));
@@ -152,13 +326,61 @@ Run addRender(CLI::App& app) {
             s.capPlane = int(s.clips.size()) - 1;
         }
         const ResolvedSettings resolved = resolveSettings(s, m);  // usage errors before GPU work
+        FusionSettings fs{s, layers};
+        if (fused) (void)FusionRenderer::plan(fs);
 
         RenderImage img;
         nlohmann::json st;
-        st["store"] = o->store;
+        st["store"] =
+            o->stores.size() == 1 ? nlohmann::json(o->stores[0]) : nlohmann::json(o->stores);
         st["mode"] = modeName(s.mode);
         st["image"] = {s.camera.width, s.camera.height};
-        if (o->reference) {
+        if (fused && o->reference) {
+            auto t1 = std::chrono::steady_clock::now();
+            std::vector<DenseVolume> vols;
+            std::vector<const DenseVolume*> ptrs;
+            for (auto& st0 : stores) vols.push_back(DenseVolume::load(*st0));
+            for (auto& v : vols) ptrs.push_back(&v);
+            auto t2 = std::chrono::steady_clock::now();
+            img = renderFusionReference(fs, ptrs);
+            auto t3 = std::chrono::steady_clock::now();
+            st["renderer"] = "reference";
+            st["load_ms"] = std::chrono::duration<double, std::milli>(t2 - t1).count();
+            st["render_ms"] = std::chrono::duration<double, std::milli>(t3 - t2).count();
+        } else if (fused) {
+            PagerOptions po;
+            po.hostBudgetBytes = parseByteSize(o->hostBudget);
+            po.gpuBudgetBytes = parseByteSize(o->gpuBudget);
+            vk::Context ctx;
+            FusionRenderer fr(ctx, layers, po);
+            FusionStats rs;
+            img = fr.render(fs, o->maxFrames, &rs);
+            st["renderer"] = "gpu";
+            st["device"] = ctx.deviceName();
+            st["variant"] = rs.variant;
+            st["frames"] = rs.frames;
+            st["converged"] = rs.converged;
+            st["saturated"] = rs.saturated;
+            st["render_ms"] = rs.totalMs;
+            st["gpu_ms_total"] = rs.gpuMsTotal;
+            st["last_frame_gpu_ms"] = rs.lastFrameGpuMs;
+            st["samples_last_frame"] = rs.samples;
+            st["gpu_bytes"] = rs.gpuBytes;
+            st["gpu_budget_bytes"] = rs.gpuBudgetBytes;
+            st["host_peak_bytes_sum"] = rs.hostBytes;
+            st["host_budget_bytes"] = rs.hostBudgetBytes;
+            nlohmann::json ls = nlohmann::json::array();
+            for (size_t i = 0; i < layers.size(); ++i)
+                ls.push_back({{"name", layers[i].name},
+                              {"role", layerRoleName(layers[i].role)},
+                              {"visible", layers[i].visible},
+                              {"overlay", layers[i].overlay ? modeName(*layers[i].overlay) : ""},
+                              {"paging", pagerStatsJson(rs.layers[i])}});
+            st["layers"] = ls;
+            if (!rs.converged)
+                logWarn("{} frames without completing every wanted brick{}", rs.frames,
+                        rs.saturated ? " (GPU pool saturated: raise --gpu-budget)" : "");
+        } else if (o->reference) {
             auto t1 = std::chrono::steady_clock::now();
             DenseVolume vol = DenseVolume::load(*store);
             auto t2 = std::chrono::steady_clock::now();
@@ -200,8 +422,10 @@ Run addRender(CLI::App& app) {
         auto te = std::chrono::steady_clock::now();
         st["write_ms"] = std::chrono::duration<double, std::milli>(te - tw).count();
         st["total_ms"] = std::chrono::duration<double, std::milli>(te - t0).count();
+        if (fused && !st.contains("variant")) st["variant"] = FusionRenderer::variantName(fs);
         logInfo("{}: {} {}x{} ({}) in {:.0f} ms", o->output, modeName(s.mode), img.width,
-                img.height, st["variant"].get<std::string>(), st["total_ms"].get<double>());
+                img.height, st.value("variant", std::string("reference")),
+                st["total_ms"].get<double>());
         if (!o->stats.empty()) {
             if (o->stats == "-") {
                 std::printf("%s\n", st.dump(1).c_str());

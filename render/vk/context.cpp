@@ -126,9 +126,18 @@ Context::Context(const ContextDesc& desc) {
         qci.queueFamilyIndex = mQueueFamily;
         qci.queueCount = 1;
         qci.pQueuePriorities = &prio;
+        // Fusion indexes arrays of buffers and textures by volume (a dynamically uniform
+        // index); every Vulkan 1.2 implementation we target has both features.
+        VkPhysicalDeviceFeatures have{}, want{};
+        vkGetPhysicalDeviceFeatures(mPhysical, &have);
+        want.shaderStorageBufferArrayDynamicIndexing = have.shaderStorageBufferArrayDynamicIndexing;
+        want.shaderSampledImageArrayDynamicIndexing = have.shaderSampledImageArrayDynamicIndexing;
+        mArrayIndexing = have.shaderStorageBufferArrayDynamicIndexing &&
+                         have.shaderSampledImageArrayDynamicIndexing;
         VkDeviceCreateInfo dci{VK_STRUCTURE_TYPE_DEVICE_CREATE_INFO};
         dci.queueCreateInfoCount = 1;
         dci.pQueueCreateInfos = &qci;
+        dci.pEnabledFeatures = &want;
         check(vkCreateDevice(mPhysical, &dci, nullptr, &mDevice), "vkCreateDevice");
         vkGetDeviceQueue(mDevice, mQueueFamily, 0, &mQueue);
     } catch (...) {

@@ -29,6 +29,8 @@ class Context {
     VkQueue queue() const { return mQueue; }
     uint32_t queueFamily() const { return mQueueFamily; }
     const VkPhysicalDeviceProperties& properties() const { return mProps; }
+    /// Arrays of buffers and textures may be indexed by a dynamically uniform index (fusion).
+    bool arrayIndexing() const { return mArrayIndexing; }
     const VkPhysicalDeviceMemoryProperties& memoryProperties() const { return mMemProps; }
     std::string deviceName() const { return mProps.deviceName; }
     /// Memory type index with all of `required` (and preferably `preferred`) flags.
@@ -43,6 +45,7 @@ class Context {
     VkDevice mDevice = VK_NULL_HANDLE;
     VkQueue mQueue = VK_NULL_HANDLE;
     uint32_t mQueueFamily = 0;
+    bool mArrayIndexing = false;
     VkPhysicalDeviceProperties mProps{};
     VkPhysicalDeviceMemoryProperties mMemProps{};
 };

@@ -18,14 +18,14 @@ ComputePipeline::ComputePipeline(const Context& ctx, const ComputePipelineDesc& 
         for (uint32_t i = 0; i < desc.bindings.size(); ++i) {
             VkDescriptorSetLayoutBinding b{};
             b.binding = i;
-            b.descriptorCount = 1;
+            b.descriptorCount = i < desc.counts.size() ? desc.counts[i] : 1;
             b.stageFlags = VK_SHADER_STAGE_COMPUTE_BIT;
             if (desc.bindings[i] == BindingType::StorageBuffer) {
                 b.descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
-                ++nBuf;
+                nBuf += b.descriptorCount;
             } else {
                 b.descriptorType = VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER;
-                ++nImg;
+                nImg += b.descriptorCount;
             }
             lb.push_back(b);
         }
@@ -90,23 +90,25 @@ ComputePipeline::~ComputePipeline() {
     mModule = VK_NULL_HANDLE;
 }
 
-void ComputePipeline::bindBuffer(uint32_t binding, const Buffer& buffer) {
+void ComputePipeline::bindBuffer(uint32_t binding, const Buffer& buffer, uint32_t element) {
     VkDescriptorBufferInfo bi{buffer.handle(), 0, VK_WHOLE_SIZE};
     VkWriteDescriptorSet w{VK_STRUCTURE_TYPE_WRITE_DESCRIPTOR_SET};
     w.dstSet = mSet;
     w.dstBinding = binding;
+    w.dstArrayElement = element;
     w.descriptorCount = 1;
     w.descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
     w.pBufferInfo = &bi;
     vkUpdateDescriptorSets(mDevice, 1, &w, 0, nullptr);
 }
 
-void ComputePipeline::bindImage(uint32_t binding, const Image3D& image) {
+void ComputePipeline::bindImage(uint32_t binding, const Image3D& image, uint32_t element) {
     VkDescriptorImageInfo ii{image.sampler(), image.view(),
                              VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL};
     VkWriteDescriptorSet w{VK_STRUCTURE_TYPE_WRITE_DESCRIPTOR_SET};
     w.dstSet = mSet;
     w.dstBinding = binding;
+    w.dstArrayElement = element;
     w.descriptorCount = 1;
     w.descriptorType = VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER;
     w.pImageInfo = &ii;

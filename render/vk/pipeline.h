@@ -25,6 +25,8 @@ struct ComputePipelineDesc {
     std::vector<BindingType> bindings;  ///< binding i of set 0
     uint32_t pushConstantBytes = 0;
     std::vector<SpecConstant> specialization;
+    /// Descriptor count per binding (arrays); missing entries are 1.
+    std::vector<uint32_t> counts;
 };
 
 class ComputePipeline {
@@ -34,8 +36,9 @@ class ComputePipeline {
     ComputePipeline(const ComputePipeline&) = delete;
     ComputePipeline& operator=(const ComputePipeline&) = delete;
 
-    void bindBuffer(uint32_t binding, const Buffer& buffer);
-    void bindImage(uint32_t binding, const Image3D& image);
+    /// Binds element `element` of binding (0 unless the binding is an array).
+    void bindBuffer(uint32_t binding, const Buffer& buffer, uint32_t element = 0);
+    void bindImage(uint32_t binding, const Image3D& image, uint32_t element = 0);
     VkPipeline handle() const { return mPipeline; }
     VkPipelineLayout layout() const { return mLayout; }
     VkDescriptorSet set() const { return mSet; }

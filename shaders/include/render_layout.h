@@ -56,7 +56,35 @@ struct RenderPixel {
     vec4 aux;
 };
 
+// ---- Fusion (shaders/fuse.comp) ----------------------------------------------------------
+
+// Volumes one fused pass intermixes: 4 storage-buffer arrays of this size plus 3 buffers stay
+// within maxPerStageDescriptorStorageBuffers = 32 (lavapipe; the spec's minimum is 4).
+#define BRICKRAY_MAX_FUSED 7
+#define BRICKRAY_FUSED_INTENSITY 0
+#define BRICKRAY_FUSED_LABEL 1  // nearest-sampled ids through a colour lookup table
+#define BRICKRAY_FUSED_MASK 2   // nearest-sampled ids; only selected ids let intensities show
+
+/// One fused volume. Its paging tables are element v of bindings 1-4 and 6.
+struct FusedVolume {
+    vec4 tfDomain;  // intensity: x table value low (stored), y entries / (high - low),
+                    // z entries, w TF reference length (mm); label/mask: z LUT entries
+    vec4 info;      // x kind, y weight (opacity factor), z first table entry, w outline (0/1)
+    vec4 window;    // MIP without a TF: x grey window low (stored), y 1 / (high - low), z 1
+};
+
+struct FuseParams {
+    vec4 background;  // rgb unused (the host composes the background); w: early termination
+    vec4 light;       // ambient, diffuse, specular, shininess
+    vec4 clip[BRICKRAY_MAX_CLIP_PLANES];
+    uint clipCount, volumeCount, pad0, pad1;
+    FusedVolume vol[BRICKRAY_MAX_FUSED];
+    FrameParams frame[BRICKRAY_MAX_FUSED];  // each volume's pager parameters this frame
+};
+
 #ifdef __cplusplus
+static_assert(sizeof(FusedVolume) == 48);
+static_assert(sizeof(FuseParams) == 8 * 16 + 16 + BRICKRAY_MAX_FUSED * (48 + 208));
 static_assert(sizeof(RenderParams) == 13 * 16 + 16);
 static_assert(sizeof(RenderPixel) == 32);
 }  // namespace brickray::gpu

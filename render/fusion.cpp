@@ -1,0 +1,796 @@
+#include "render/fusion.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <numeric>
+#include <thread>
+
+#include "ingest/error.h"
+#include "shaders/fuse.spv.h"
+#include "shaders/include/render_layout.h"
+
+namespace brickray {
+
+const char* layerRoleName(LayerRole r) {
+    switch (r) {
+        case LayerRole::Intensity:
+            return "intensity";
+        case LayerRole::Label:
+            return "labels";
+        case LayerRole::Mask:
+            return "mask";
+    }
+    return "?";
+}
+
+std::vector<uint64_t> splitBudget(uint64_t budget, const std::vector<uint64_t>& needs) {
+    std::vector<uint64_t> out(needs.size(), 0);
+    std::vector<size_t> open(needs.size());
+    std::iota(open.begin(), open.end(), 0);
+    uint64_t left = budget;
+    while (!open.empty() && left > 0) {
+        const uint64_t share = left / open.size();
+        std::vector<size_t> still;
+        uint64_t given = 0;
+        for (size_t i : open) {
+            const uint64_t want = needs[i] - out[i];
+            if (want <= share) {
+                out[i] += want;
+                given += want;
+            } else {
+                still.push_back(i);
+            }
+        }
+        if (still.size() == open.size()) {  // nobody is satisfied: equal shares of the rest
+            for (size_t i : open) out[i] += share;
+            break;
+        }
+        left -= given;
+        open.swap(still);
+    }
+    return out;
+}
+
+namespace {
+
+gpu::vec4 v4(double x, double y, double z, double w) {
+    return {float(x), float(y), float(z), float(w)};
+}
+
+bool integerLabels(const StoreMeta& m) {
+    return m.dtype != DType::Float32 && m.valueScale == 1 && m.valueOffset == 0;
+}
+
+/// Per id: its RGBA (alpha: opacity per mm for labels; 1 = selected for masks).
+std::vector<std::array<float, 4>> labelLut(const FusionLayer& l) {
+    const StoreMeta& m = l.store->meta();
+    const uint32_t maxId = uint32_t(std::clamp(m.valueMax, 0.0, 65535.0));
+    std::vector<std::array<float, 4>> lut(size_t(maxId) + 1, {0, 0, 0, 0});
+    std::set<uint32_t> ids = l.labels.resolve(l.select);
+    const bool all = l.select.empty();
+    const double a = l.role == LayerRole::Mask ? 1.0 : std::clamp(l.labelOpacity, 0.0, 1.0);
+    for (uint32_t id = 0; id <= maxId; ++id) {
+        if (!(all ? id != 0 : ids.count(id) > 0)) continue;
+        const auto c = l.labels.color(id);
+        lut[id] = {float(c[0]), float(c[1]), float(c[2]), float(a)};
+    }
+    return lut;
+}
+
+/// The per-layer settings of an intensity layer: the base with the layer's TF (default: the
+/// mode's for the first intensity layer, "hot" for the others).
+RenderSettings layerSettings(const FusionSettings& fs, size_t i, bool first) {
+    const FusionLayer& l = fs.layers[i];
+    RenderSettings s = fs.base;
+    s.tf = l.tf;
+    if (!s.tf && !first) s.tf = loadTransferFunction("hot", l.store->meta());
+    s.clips = fs.base.clips;
+    return s;
+}
+
+}  // namespace
+
+FusionRenderer::FusionRenderer(vk::Context& ctx, const std::vector<FusionLayer>& layers,
+                               const PagerOptions& opts)
+    : mCtx(ctx), mLayers(layers) {
+    if (layers.empty()) throw UsageError("fusion: no volumes");
+    std::vector<uint64_t> gpuNeeds, hostNeeds;
+    for (const FusionLayer& l : layers) {
+        if (!l.store) throw UsageError("fusion: a layer has no store");
+        const StoreMeta& m = l.store->meta();
+        if (!(m.valueScale > 0))
+            throw Error(
+                fmt::format("'{}': negative or zero value scale is not supported by "
+                            "the renderer",
+                            l.store->path()));
+        if (l.role != LayerRole::Intensity && !integerLabels(m))
+            throw UsageError(
+                fmt::format("'{}': a label volume must hold integer ids (uint8, "
+                            "uint16 or int16 without scaling), not {}",
+                            l.store->path(), dtypeName(m.dtype)));
+        gpuNeeds.push_back(GpuPager::fixedBytes(*l.store, opts) +
+                           GpuPager::fullPoolBytes(*l.store));
+        hostNeeds.push_back(GpuPager::fullPoolBytes(*l.store));
+    }
+    const std::vector<uint64_t> gpu = splitBudget(opts.gpuBudgetBytes, gpuNeeds);
+    const std::vector<uint64_t> host = splitBudget(opts.hostBudgetBytes, hostNeeds);
+    mGpuBudget = opts.gpuBudgetBytes;
+    mHostBudget = opts.hostBudgetBytes;
+    for (size_t i = 0; i < layers.size(); ++i) {
+        PagerOptions o = opts;
+        o.gpuBudgetBytes = gpu[i];
+        o.hostBudgetBytes = host[i];
+        o.registration = layers[i].registration;
+        try {
+            mPagers.push_back(std::make_unique<GpuPager>(ctx, *layers[i].store, o));
+        } catch (const UsageError& e) {
+            throw UsageError(fmt::format("'{}' (its share {} of the budget): {}",
+                                         layers[i].store->path(), formatBytes(double(gpu[i])),
+                                         e.what()));
+        }
+        mSingle.emplace_back();
+    }
+    mCmd = std::make_unique<vk::Commands>(ctx);
+    mParams =
+        vk::Buffer(ctx, vk::BufferDesc{sizeof(gpu::FuseParams), VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
+                                       vk::MemoryUse::Upload, "fuse params"});
+}
+
+FusionRenderer::~FusionRenderer() = default;
+
+FusionRenderer::Plan FusionRenderer::plan(const FusionSettings& fs) {
+    Plan p;
+    p.settings.resize(fs.layers.size());
+    p.resolved.resize(fs.layers.size());
+    std::vector<size_t> masks, others;
+    bool firstIntensity = true;
+    for (size_t i = 0; i < fs.layers.size(); ++i) {
+        const FusionLayer& l = fs.layers[i];
+        if (!l.visible) continue;
+        if (l.overlay) {
+            if (l.role != LayerRole::Intensity)
+                throw UsageError(
+                    fmt::format("--overlay {}: only intensity volumes can be "
+                                "overlays",
+                                l.name));
+            RenderSettings s = fs.base;
+            s.mode = *l.overlay;
+            s.tf = l.tf;
+            if (l.overlayIso) s.iso = l.overlayIso;
+            if (!s.tf && !firstIntensity && *l.overlay != Mode::Iso)
+                s.tf = loadTransferFunction("hot", l.store->meta());
+            s.background = {0, 0, 0};
+            p.settings[i] = s;
+            p.resolved[i] = resolveSettings(s, l.store->meta());
+            p.overlays.push_back(i);
+            continue;
+        }
+        if (l.role == LayerRole::Mask) {
+            masks.push_back(i);
+            continue;
+        }
+        if (l.role == LayerRole::Intensity) {
+            p.settings[i] = layerSettings(fs, i, firstIntensity);
+            p.settings[i].background = {0, 0, 0};
+            p.resolved[i] = resolveSettings(p.settings[i], l.store->meta());
+            firstIntensity = false;
+        }
+        others.push_back(i);
+    }
+    p.masked = !masks.empty();
+    p.fused = masks;
+    p.fused.insert(p.fused.end(), others.begin(), others.end());
+    if (others.empty() && p.overlays.empty())
+        throw UsageError("fusion: nothing visible (every volume is hidden, or only masks)");
+    if (others.empty()) p.fused.clear();  // masks alone hide nothing
+    p.single = p.fused.size() == 1 && fs.layers[p.fused[0]].role == LayerRole::Intensity;
+    if (p.fused.size() > BRICKRAY_MAX_FUSED)
+        throw UsageError(fmt::format("fusion: at most {} volumes intermix in one pass ({} given)",
+                                     BRICKRAY_MAX_FUSED, p.fused.size()));
+    if (!p.fused.empty() && !p.single && fs.base.mode != Mode::Dvr && fs.base.mode != Mode::Mip)
+        throw UsageError(fmt::format(
+            "--mode {}: fused volumes intermix in dvr or mip; draw others with --overlay",
+            modeName(fs.base.mode)));
+    if (!p.fused.empty() && !p.single &&
+        (fs.base.classify && *fs.base.classify != Classify::Post &&
+         *fs.base.classify != Classify::None))
+        throw UsageError("--classify: fused volumes use post-classification");
+    if (fs.base.capPlane >= 0 && !p.single)
+        throw UsageError("--cut-plane: not available with several volumes");
+    return p;
+}
+
+std::string FusionRenderer::variantName(const FusionSettings& settings) {
+    const Plan p = plan(settings);
+    std::string v;
+    if (p.single) {
+        v = Raycaster::variantName(p.resolved[p.fused[0]]);
+    } else if (!p.fused.empty()) {
+        v = fmt::format("fuse{}/{}", p.fused.size(), modeName(settings.base.mode));
+        if (settings.base.shade && settings.base.mode == Mode::Dvr) v += "/shade";
+        if (!settings.base.clips.empty()) v += fmt::format("/clip{}", settings.base.clips.size());
+        if (p.masked) v += "/mask";
+    }
+    for (size_t i : p.overlays) {
+        if (!v.empty()) v += '+';
+        v += Raycaster::variantName(p.resolved[i]);
+    }
+    return v;
+}
+
+vk::ComputePipeline& FusionRenderer::pipeline(const Plan& p, const RenderSettings& base) {
+    const bool shade = base.shade && base.mode == Mode::Dvr;
+    const size_t clips = base.clips.size();
+    const std::string name =
+        fmt::format("fuse{}/{}{}/clip{}{}", p.fused.size(), modeName(base.mode),
+                    shade ? "/shade" : "", clips, p.masked ? "/mask" : "");
+    auto it = mPipelines.find(name);
+    if (it != mPipelines.end()) return *it->second;
+    using vk::BindingType;
+    const uint32_t V = BRICKRAY_MAX_FUSED;
+    vk::ComputePipelineDesc desc{
+        name,
+        kFuseSpv,
+        sizeof(kFuseSpv),
+        {BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
+         BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
+         BindingType::SampledImage, BindingType::StorageBuffer, BindingType::StorageBuffer},
+        0,
+        {{0, uint32_t(base.mode == Mode::Mip ? BRICKRAY_MODE_MIP : BRICKRAY_MODE_DVR)},
+         {2, shade ? 1u : 0u},
+         {3, uint32_t(clips)},
+         {6, uint32_t(p.fused.size())},
+         {7, p.masked ? 1u : 0u}},
+        {1, V, V, V, V, 1, V, 1, 1}};
+    auto pl = std::make_unique<vk::ComputePipeline>(mCtx, desc);
+    auto& ref = *pl;
+    mPipelines[name] = std::move(pl);
+    return ref;
+}
+
+void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
+    const RenderSettings& base = fs.base;
+    // Overlays and the single layer: the Raycaster over the layer's pager.
+    std::vector<size_t> singles = p.overlays;
+    if (p.single) singles.push_back(p.fused[0]);
+    for (size_t i : singles) {
+        if (!mSingle[i]) mSingle[i] = std::make_unique<Raycaster>(mCtx, *mPagers[i]);
+        mSingle[i]->prepare(p.settings[i]);
+    }
+    const uint64_t pixels = uint64_t(base.camera.width) * base.camera.height;
+    if (p.single || p.fused.empty()) return;
+
+    // Tables: per fused layer its 1D TF (intensity) or lookup table (labels, masks).
+    std::vector<std::array<float, 4>> tables;
+    gpu::FuseParams fp{};
+    std::string key;
+    for (size_t e = 0; e < p.fused.size(); ++e) {
+        const size_t i = p.fused[e];
+        const FusionLayer& l = fs.layers[i];
+        const StoreMeta& m = l.store->meta();
+        gpu::FusedVolume& fv = fp.vol[e];
+        const uint32_t first = uint32_t(tables.size());
+        if (l.role == LayerRole::Intensity) {
+            const ResolvedSettings& r = p.resolved[i];
+            TfTables t = buildTfTables(r.tf, m, false, false);
+            tables.insert(tables.end(), t.data.begin(), t.data.end());
+            fv.tfDomain = v4(t.storedLo, (t.entries - 1) / (t.storedHi - t.storedLo), t.entries,
+                             r.tf.distanceMm);
+            fv.info = v4(BRICKRAY_FUSED_INTENSITY, l.weight, first, 0);
+            if (base.mode == Mode::Mip && r.classify == Classify::None) {
+                const double lo = (r.windowLo - m.valueOffset) / m.valueScale;
+                const double hi = (r.windowHi - m.valueOffset) / m.valueScale;
+                fv.window = v4(lo, 1 / (hi - lo), 1, 0);
+            }
+            key += transferFunctionToJson(r.tf);
+        } else {
+            auto lut = labelLut(l);
+            tables.insert(tables.end(), lut.begin(), lut.end());
+            fv.tfDomain = v4(0, 1, double(lut.size()), 1);
+            fv.info = v4(l.role == LayerRole::Label ? BRICKRAY_FUSED_LABEL : BRICKRAY_FUSED_MASK,
+                         l.weight, first, l.outline ? 1 : 0);
+            key += fmt::format("L{}", l.labelOpacity);
+            for (const auto& s : l.select) key += "," + s;
+        }
+        key += fmt::format("|{}|{}|{}|", layerRoleName(l.role), l.weight, l.outline);
+    }
+    key += modeName(base.mode);
+    fp.background = v4(0, 0, 0, base.terminateOpacity);
+    fp.light = v4(base.ambient, base.diffuse, base.specular, base.shininess);
+    for (size_t c = 0; c < base.clips.size(); ++c) {
+        const ClipPlane& cp = base.clips[c];
+        const double l = norm(cp.normal);
+        if (!(l > 0)) throw UsageError("--clip: the normal is zero");
+        fp.clip[c] = v4(cp.normal[0] / l, cp.normal[1] / l, cp.normal[2] / l, cp.offset / l);
+    }
+    fp.clipCount = uint32_t(base.clips.size());
+    fp.volumeCount = uint32_t(p.fused.size());
+    mFuse = fp;
+    const uint64_t bytes = tables.size() * 16;
+    if (mTables.size() < bytes)
+        mTables = vk::Buffer(mCtx, vk::BufferDesc{bytes, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
+                                                  vk::MemoryUse::Upload, "fuse tables"});
+    if (key != mTablesKey) {
+        std::memcpy(mTables.mapped(), tables.data(), bytes);
+        mTables.flush();
+    }
+
+    // Node marks: what cannot change the image, per layer (never requested).
+    if (key != mInvisibleKey) {
+        for (size_t e = 0; e < p.fused.size(); ++e) {
+            const size_t i = p.fused[e];
+            const FusionLayer& l = fs.layers[i];
+            const StoreMeta& m = l.store->meta();
+            if (l.role == LayerRole::Intensity) {
+                if (base.mode == Mode::Mip) {
+                    mPagers[i]->setInvisible(l.weight > 0 ? nullptr
+                                                          : std::function<bool(float, float)>(
+                                                                [](float, float) { return true; }));
+                    continue;
+                }
+                const TransferFunction tf = p.resolved[i].tf;
+                const double margin = (m.valueMax - m.valueMin) / 4095 / m.valueScale;
+                const double w = l.weight;
+                mPagers[i]->setInvisible([tf, margin, w, m](float lo, float hi) {
+                    return w <= 0 || tf.maxAlpha((lo - margin) * m.valueScale + m.valueOffset,
+                                                 (hi + margin) * m.valueScale + m.valueOffset) <= 0;
+                });
+            } else {
+                // No visible (selected) id in the subtree's range.
+                auto lut = labelLut(l);
+                std::vector<uint32_t> prefix(lut.size() + 1, 0);
+                for (size_t id = 0; id < lut.size(); ++id)
+                    prefix[id + 1] = prefix[id] + (lut[id][3] > 0 ? 1 : 0);
+                const bool none = l.role == LayerRole::Label && l.weight <= 0;
+                mPagers[i]->setInvisible([prefix, none](float lo, float hi) {
+                    if (none) return true;
+                    const double n = double(prefix.size() - 1);
+                    const double a = std::clamp(std::ceil(double(lo) - 1e-3), 0.0, n);
+                    const double b = std::clamp(std::floor(double(hi) + 1e-3) + 1, 0.0, n);
+                    return b <= a || prefix[size_t(b)] == prefix[size_t(a)];
+                });
+            }
+        }
+        mInvisibleKey = key;
+    }
+    mTablesKey = key;
+
+    mCurrent = &pipeline(p, base);
+    for (uint32_t e = 0; e < BRICKRAY_MAX_FUSED; ++e)
+        mPagers[p.fused[e < p.fused.size() ? e : 0]]->bindTraversal(*mCurrent, e, false);
+    mCurrent->bindBuffer(0, mParams);  // unused by fuse.comp (its frames are in FuseParams)
+    if (pixels != mOutputPixels) {
+        mOutput = vk::Buffer(mCtx, vk::BufferDesc{pixels * sizeof(gpu::RenderPixel),
+                                                  VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
+                                                  vk::MemoryUse::Readback, "fuse output"});
+        mOutputPixels = pixels;
+    }
+    mCurrent->bindBuffer(5, mOutput);
+    mCurrent->bindBuffer(7, mParams);
+    mCurrent->bindBuffer(8, mTables);
+}
+
+std::vector<FrameStats> FusionRenderer::runOne(const FusionSettings& fs, const Plan& p) {
+    const PagingView& v = fs.base.camera;
+    const std::vector<size_t> used = p.used();
+    std::vector<FrameStats> stats(mPagers.size());
+    mCmd->begin();
+    for (size_t i : used) stats[i] = mPagers[i]->beginFrame(v, *mCmd);
+    if (!p.single && !p.fused.empty()) {
+        for (size_t e = 0; e < p.fused.size(); ++e)
+            mFuse.frame[e] = mPagers[p.fused[e]]->frameParams(v);
+        std::memcpy(mParams.mapped(), &mFuse, sizeof mFuse);
+        mParams.flush();
+    }
+    mCmd->barrier();
+    if (!p.single && !p.fused.empty())
+        mCmd->dispatch(*mCurrent, (v.width + 7) / 8, (v.height + 7) / 8, 1);
+    if (p.single) mSingle[p.fused[0]]->record(*mCmd);
+    for (size_t i : p.overlays) mSingle[i]->record(*mCmd);
+    mCmd->barrier();
+    double gpuMs = 0;
+    for (const auto& [name, ms] : mCmd->submitAndWait()) gpuMs += ms;
+    for (size_t i : used) {
+        mPagers[i]->endFrame(v, stats[i]);
+        stats[i].gpuMs = gpuMs;
+    }
+    return stats;
+}
+
+RenderImage FusionRenderer::compose(const FusionSettings& fs, const Plan& p) {
+    const PagingView& v = fs.base.camera;
+    RenderImage img;
+    if (p.single) {
+        img = mSingle[p.fused[0]]->readOutput(v.width, v.height);
+    } else if (!p.fused.empty()) {
+        img.width = v.width;
+        img.height = v.height;
+        mOutput.invalidate();
+        const float* o = mOutput.as<float>();
+        const size_t n = size_t(v.width) * v.height;
+        img.rgba.resize(n * 4);
+        img.aux.resize(n * 4);
+        for (size_t i = 0; i < n; ++i) {
+            std::memcpy(&img.rgba[i * 4], o + i * 8, 16);
+            std::memcpy(&img.aux[i * 4], o + i * 8 + 4, 16);
+        }
+    } else {
+        img.width = v.width;
+        img.height = v.height;
+        img.rgba.assign(size_t(v.width) * v.height * 4, 0.f);
+        img.aux.assign(size_t(v.width) * v.height * 4, 0.f);
+        for (size_t i = 0; i < img.aux.size(); i += 4) img.aux[i] = img.aux[i + 1] = -1;
+    }
+    for (size_t li : p.overlays) {
+        const RenderImage o = mSingle[li]->readOutput(v.width, v.height);
+        const float w = float(std::clamp(fs.layers[li].weight, 0.0, 1.0));
+        for (size_t i = 0; i < img.rgba.size(); i += 4) {
+            const float ao = w * o.rgba[i + 3];
+            for (int c = 0; c < 3; ++c)
+                img.rgba[i + c] = w * o.rgba[i + c] + (1 - ao) * img.rgba[i + c];
+            img.rgba[i + 3] = ao + (1 - ao) * img.rgba[i + 3];
+        }
+    }
+    const auto& bg = fs.base.background;
+    for (size_t i = 0; i < img.rgba.size(); i += 4)
+        for (int c = 0; c < 3; ++c) img.rgba[i + c] += (1 - img.rgba[i + 3]) * float(bg[c]);
+    return img;
+}
+
+RenderImage FusionRenderer::frame(const FusionSettings& fs, FrameStats* out) {
+    if (fs.layers.size() != mLayers.size())
+        throw UsageError("fusion: the settings name another number of volumes");
+    const Plan p = plan(fs);
+    prepare(fs, p);
+    std::vector<FrameStats> stats = runOne(fs, p);
+    if (out) {
+        FrameStats sum;
+        for (size_t i : p.used()) {
+            const FrameStats& s = stats[i];
+            sum.frame = s.frame;
+            sum.requests += s.requests;
+            sum.uploads += s.uploads;
+            sum.evictions += s.evictions;
+            sum.bytesUploaded += s.bytesUploaded;
+            sum.gpuMs = s.gpuMs;
+        }
+        *out = sum;
+    }
+    return compose(fs, p);
+}
+
+RenderImage FusionRenderer::render(const FusionSettings& fs, int maxFrames, FusionStats* stats) {
+    auto t0 = std::chrono::steady_clock::now();
+    if (fs.layers.size() != mLayers.size())
+        throw UsageError("fusion: the settings name another number of volumes");
+    const Plan p = plan(fs);
+    prepare(fs, p);
+    const std::vector<size_t> used = p.used();
+    int frames = 0, saturatedRun = 0;
+    double gpuTotal = 0, lastGpu = 0;
+    bool converged = false, saturated = false;
+    for (int f = 1; f <= std::max(1, maxFrames); ++f) {
+        std::vector<FrameStats> s = runOne(fs, p);
+        frames = f;
+        lastGpu = s[used[0]].gpuMs;
+        gpuTotal += lastGpu;
+        converged = true;
+        bool stuck = true;
+        saturated = false;
+        for (size_t i : used) {
+            if (mPagers[i]->converged()) continue;
+            converged = false;
+            if (!(s[i].saturated && s[i].uploads == 0)) stuck = false;
+            saturated = saturated || s[i].saturated;
+        }
+        if (converged) break;
+        saturatedRun = stuck ? saturatedRun + 1 : 0;
+        if (saturatedRun >= 2) break;
+        for (size_t i : used) mPagers[i]->waitForLoads(s[i]);
+    }
+    RenderImage img = compose(fs, p);
+    if (stats) {
+        FusionStats& st = *stats;
+        st.variant = variantName(fs);
+        st.frames = frames;
+        st.converged = converged;
+        st.saturated = saturated;
+        st.gpuMsTotal = gpuTotal;
+        st.lastFrameGpuMs = lastGpu;
+        st.samples = img.samples();
+        st.layers.clear();
+        st.gpuBytes = st.hostBytes = 0;
+        for (auto& pg : mPagers) {
+            st.layers.push_back(pg->stats());
+            st.gpuBytes += st.layers.back().gpuBytes;
+            st.hostBytes += st.layers.back().host.peakResidentBytes;
+        }
+        st.gpuBudgetBytes = mGpuBudget;
+        st.hostBudgetBytes = mHostBudget;
+        st.totalMs =
+            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
+                .count();
+    }
+    return img;
+}
+
+// ---- Reference ---------------------------------------------------------------------------
+
+namespace {
+
+struct RefLayer {
+    const FusionLayer* l;
+    const DenseVolume* vol;
+    LayerRole role;
+    Mat4 inv;  // world -> level-0 voxel
+    TransferFunction tf;
+    std::vector<std::array<float, 4>> lut;
+    double scale, offset;
+    bool grey = false;  // MIP without a TF: the grey window
+    double wlo = 0, winv = 1;
+};
+
+double labelId(const DenseVolume& v, const Vec3d& u, int dx, int dy, int dz) {
+    auto idx = [](double c, int o, int n) {
+        return std::clamp<int64_t>(int64_t(std::floor(c)) + o, 0, n - 1);
+    };
+    return std::round(
+        v.at(idx(u[0], dx, v.dims[0]), idx(u[1], dy, v.dims[1]), idx(u[2], dz, v.dims[2])));
+}
+
+std::array<double, 4> lutAt(const RefLayer& r, double id) {
+    if (id < 0 || id >= double(r.lut.size())) return {0, 0, 0, 0};
+    const auto& e = r.lut[size_t(id)];
+    return {e[0], e[1], e[2], e[3]};
+}
+
+double correctAlpha(double a, double ds, double refMm) {
+    if (a <= 0) return 0;
+    if (a >= 1) return 1;
+    return 1 - std::pow(1 - a, ds / refMm);
+}
+
+void fusedPixel(const FusionSettings& fs, const std::vector<RefLayer>& L, const Vec3d& origin,
+                const Vec3d& dir, float* rgba, float* aux) {
+    const RenderSettings& b = fs.base;
+    const size_t n = L.size();
+    std::vector<Vec3d> o(n), d(n);
+    std::vector<double> vn(n), vf(n);
+    double tn = 1e300, tf = -1e300, ds = 1e300;
+    for (size_t v = 0; v < n; ++v) {
+        o[v] = add(L[v].inv.transformPoint(origin), {0.5, 0.5, 0.5});
+        d[v] = sub(add(L[v].inv.transformPoint(add(origin, dir)), {0.5, 0.5, 0.5}), o[v]);
+        double a = 0, z = 1e300;
+        for (int c = 0; c < 3; ++c) {
+            const double oc = o[v][size_t(c)], dc = d[v][size_t(c)], hi = L[v].vol->dims[c];
+            if (dc == 0) {
+                if (oc < 0 || oc > hi) z = -1;
+                continue;
+            }
+            double t0 = -oc / dc, t1 = (hi - oc) / dc;
+            if (t0 > t1) std::swap(t0, t1);
+            a = std::max(a, t0);
+            z = std::min(z, t1);
+        }
+        vn[v] = a;
+        vf[v] = z;
+        ds = std::min(ds, b.camera.stepVoxels / norm(d[v]));
+        if (z > a && L[v].role != LayerRole::Mask) tn = std::min(tn, a), tf = std::max(tf, z);
+    }
+    for (const ClipPlane& c : b.clips) {
+        const double l = norm(c.normal);
+        const double f0 = (dot(c.normal, origin) + c.offset) / l, fd = dot(c.normal, dir) / l;
+        if (fd > 0)
+            tn = std::max(tn, -f0 / fd);
+        else if (fd < 0)
+            tf = std::min(tf, -f0 / fd);
+        else if (f0 < 0)
+            tf = -1;
+    }
+    Vec3d C{0, 0, 0};
+    double A = 0, hitT = -1, samples = 0;
+    std::vector<double> best(n, -1e300);
+    std::vector<bool> seen(n, false);
+    const bool mip = b.mode == Mode::Mip;
+    const bool shadeOn = b.shade && !mip;
+    for (int64_t k = 0; tf > tn; ++k) {
+        const double t = tn + (double(k) + 0.5) * ds;
+        if (!(t < tf)) break;
+        bool masked = false;
+        double alpha = 0, aSum = 0;
+        Vec3d cSum{0, 0, 0};
+        struct Hit {
+            size_t v;
+            double value;
+            Vec3d grad;
+        };
+        std::vector<Hit> live;
+        for (size_t v = 0; v < n; ++v) {
+            const RefLayer& r = L[v];
+            if (masked && r.role != LayerRole::Mask) continue;
+            if (t < vn[v] || t >= vf[v]) {
+                if (r.role == LayerRole::Mask) masked = true;
+                continue;
+            }
+            const Vec3d u = add(o[v], scale(d[v], t));
+            if (r.role == LayerRole::Intensity) {
+                const double s = r.vol->sample(u[0] - 0.5, u[1] - 0.5, u[2] - 0.5);
+                Vec3d g{0, 0, 0};
+                if (shadeOn) {
+                    Vec3d gv;
+                    for (int a = 0; a < 3; ++a) {
+                        Vec3d p = u, q = u;
+                        p[size_t(a)] += 0.5;
+                        q[size_t(a)] -= 0.5;
+                        gv[size_t(a)] = r.vol->sample(p[0] - 0.5, p[1] - 0.5, p[2] - 0.5) -
+                                        r.vol->sample(q[0] - 0.5, q[1] - 0.5, q[2] - 0.5);
+                    }
+                    for (int c = 0; c < 3; ++c)
+                        g[size_t(c)] =
+                            gv[0] * r.inv(0, c) + gv[1] * r.inv(1, c) + gv[2] * r.inv(2, c);
+                }
+                live.push_back({v, s, g});
+                continue;
+            }
+            double id = labelId(*r.vol, u, 0, 0, 0);
+            if (r.role == LayerRole::Mask) {
+                if (lutAt(r, id)[3] <= 0) masked = true;
+                continue;
+            }
+            if (r.l->outline) {
+                bool edge = false;
+                for (int a = 0; a < 6; ++a) {
+                    int off[3] = {0, 0, 0};
+                    off[a >> 1] = (a & 1) ? 1 : -1;
+                    edge = edge || labelId(*r.vol, u, off[0], off[1], off[2]) != id;
+                }
+                if (!edge) id = -1;
+            }
+            live.push_back({v, id, {0, 0, 0}});
+        }
+        if (masked) continue;
+        for (const Hit& h : live) {
+            const RefLayer& r = L[h.v];
+            ++samples;
+            seen[h.v] = true;
+            if (mip) {
+                if (r.role == LayerRole::Intensity && h.value > best[h.v]) {
+                    best[h.v] = h.value;
+                    if (h.v == 0) hitT = t;
+                }
+                continue;
+            }
+            Rgba q;
+            double refMm = 1;
+            if (r.role == LayerRole::Intensity) {
+                q = r.tf.eval(h.value * r.scale + r.offset);
+                refMm = r.tf.distanceMm;
+            } else {
+                q = lutAt(r, h.value);
+            }
+            const double a = correctAlpha(std::min(1.0, q[3] * r.l->weight), ds, refMm);
+            if (a <= 0) continue;
+            Vec3d col{q[0], q[1], q[2]};
+            if (shadeOn && r.role == LayerRole::Intensity) {
+                const double gl = norm(h.grad);
+                if (gl <= 1e-20) {
+                    col = scale(col, b.ambient + b.diffuse);
+                } else {
+                    const double nl = std::abs(dot(h.grad, dir)) / gl;
+                    const double sp = b.specular * std::pow(nl, b.shininess);
+                    col = add(scale(col, b.ambient + b.diffuse * nl), {sp, sp, sp});
+                }
+            }
+            alpha += a * (1 - alpha);
+            aSum += a;
+            cSum = add(cSum, scale(col, a));
+        }
+        if (!mip && aSum > 0) {
+            C = add(C, scale(cSum, (1 - A) * alpha / aSum));
+            A += (1 - A) * alpha;
+            if (hitT < 0 && A >= 0.5) hitT = t;
+            if (A >= b.terminateOpacity) break;
+        }
+    }
+    if (mip) {
+        double alpha = 0, aSum = 0;
+        Vec3d cSum{0, 0, 0};
+        for (size_t v = 0; v < n; ++v) {
+            if (!seen[v] || L[v].role != LayerRole::Intensity) continue;
+            Rgba q;
+            if (L[v].grey) {
+                const double g = std::clamp((best[v] - L[v].wlo) * L[v].winv, 0.0, 1.0);
+                q = {1, 1, 1, g};
+            } else {
+                q = L[v].tf.eval(best[v] * L[v].scale + L[v].offset);
+            }
+            const double a = std::clamp(q[3] * L[v].l->weight, 0.0, 1.0);
+            alpha += a * (1 - alpha);
+            aSum += a;
+            cSum = add(cSum, scale({q[0], q[1], q[2]}, a));
+        }
+        A = alpha;
+        C = aSum > 0 ? scale(cSum, A / aSum) : Vec3d{0, 0, 0};
+    }
+    for (int c = 0; c < 3; ++c) rgba[c] = float(C[size_t(c)]);
+    rgba[3] = float(A);
+    aux[0] = float(hitT), aux[1] = samples > 0 ? 0.f : -1.f, aux[2] = float(A);
+    aux[3] = float(samples);
+}
+
+}  // namespace
+
+RenderImage renderFusionReference(const FusionSettings& fs,
+                                  const std::vector<const DenseVolume*>& volumes, int threads) {
+    if (volumes.size() != fs.layers.size())
+        throw UsageError("fusion reference: one dense volume per layer is needed");
+    const FusionRenderer::Plan p = FusionRenderer::plan(fs);
+    const PagingView& cam = fs.base.camera;
+    RenderImage img;
+    img.width = cam.width;
+    img.height = cam.height;
+    img.rgba.assign(size_t(cam.width) * cam.height * 4, 0.f);
+    img.aux.assign(size_t(cam.width) * cam.height * 4, 0.f);
+    if (p.single) {
+        const size_t i = p.fused[0];
+        img = renderReference(*fs.layers[i].store, *volumes[i], p.settings[i], threads,
+                              fs.layers[i].registration);
+    } else if (!p.fused.empty()) {
+        std::vector<RefLayer> L;
+        for (size_t i : p.fused) {
+            const FusionLayer& l = fs.layers[i];
+            const StoreMeta& m = l.store->meta();
+            RefLayer r{&l,
+                       volumes[i],
+                       l.role,
+                       (l.registration * m.affine).inverseAffine(),
+                       l.role == LayerRole::Intensity ? p.resolved[i].tf : TransferFunction{},
+                       l.role == LayerRole::Intensity ? decltype(RefLayer::lut){} : labelLut(l),
+                       m.valueScale,
+                       m.valueOffset};
+            if (l.role == LayerRole::Intensity && fs.base.mode == Mode::Mip &&
+                p.resolved[i].classify == Classify::None) {
+                r.grey = true;
+                r.wlo = (p.resolved[i].windowLo - m.valueOffset) / m.valueScale;
+                r.winv = 1 / ((p.resolved[i].windowHi - m.valueOffset) / m.valueScale - r.wlo);
+            }
+            L.push_back(std::move(r));
+        }
+        std::atomic<uint32_t> nextRow{0};
+        auto work = [&] {
+            for (uint32_t y; (y = nextRow++) < cam.height;)
+                for (uint32_t x = 0; x < cam.width; ++x) {
+                    Vec3d origin, dir;
+                    referenceCameraRay(cam, x, y, origin, dir);
+                    const size_t i = (size_t(y) * cam.width + x) * 4;
+                    fusedPixel(fs, L, origin, dir, &img.rgba[i], &img.aux[i]);
+                }
+        };
+        const int n =
+            threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
+        std::vector<std::thread> pool;
+        for (int i = 1; i < n; ++i) pool.emplace_back(work);
+        work();
+        for (auto& t : pool) t.join();
+    }
+    for (size_t li : p.overlays) {
+        const RenderImage o = renderReference(*fs.layers[li].store, *volumes[li], p.settings[li],
+                                              threads, fs.layers[li].registration);
+        const float w = float(std::clamp(fs.layers[li].weight, 0.0, 1.0));
+        for (size_t i = 0; i < img.rgba.size(); i += 4) {
+            const float ao = w * o.rgba[i + 3];
+            for (int c = 0; c < 3; ++c)
+                img.rgba[i + c] = w * o.rgba[i + c] + (1 - ao) * img.rgba[i + c];
+            img.rgba[i + 3] = ao + (1 - ao) * img.rgba[i + 3];
+        }
+    }
+    const auto& bg = fs.base.background;
+    for (size_t i = 0; i < img.rgba.size(); i += 4)
+        for (int c = 0; c < 3; ++c) img.rgba[i + c] += (1 - img.rgba[i + 3]) * float(bg[c]);
+    return img;
+}
+
+}  // namespace brickray

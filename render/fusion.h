@@ -1,0 +1,134 @@
+#pragma once
+/// Fusion: several co-registered volumes in one world (each with its own dims, spacing, affine,
+/// an optional registration matrix, transfer function, weight and visibility) rendered under
+/// one paging budget. Intensity, label and label-mask layers are intermixed per sample along
+/// the ray (shaders/fuse.comp); overlay layers are rendered in their own mode (e.g. MIP or iso
+/// of a PET over DVR of an MRI) and composed over the fused image. One intensity layer and
+/// nothing else renders through the single-volume Raycaster (the same pipeline variant).
+///
+/// Intermixing rule, per sample, over the layers that contribute there: each intensity layer
+/// gives colour c_i and opacity a_i = correct(min(1, w_i * tf_i(v).a), ds) (its TF and
+/// weight); each label layer the colour and opacity of its lookup table at the id of the
+/// nearest voxel (hidden and unselected ids are transparent; with outlines only voxels with a
+/// different face neighbour count). The sample's opacity is 1 - prod(1 - a_i) and its colour
+/// the opacity-weighted mean sum(a_i c_i) / sum(a_i). A mask layer hides every intensity and
+/// label layer where its nearest id is not selected (and outside its box). MIP: each intensity
+/// layer's maximum (inside the mask) through its TF, mixed by the same rule (no correction).
+/// Overlays, in order: C = w C_o + (1 - w A_o) C, A = w A_o + (1 - w A_o) A (premultiplied
+/// "over", the overlay drawn on top with weight w); the background is added last.
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "render/labels.h"
+#include "render/raycaster.h"
+#include "render/reference.h"
+#include "shaders/include/render_layout.h"
+
+namespace brickray {
+
+enum class LayerRole { Intensity, Label, Mask };
+const char* layerRoleName(LayerRole r);
+
+struct FusionLayer {
+    const Store* store = nullptr;
+    std::string name;  ///< for options and stats: the store's file stem
+    LayerRole role = LayerRole::Intensity;
+    Mat4 registration;                   ///< world -> world, applied after the store's affine
+    std::optional<TransferFunction> tf;  ///< default: the mode's (first layer), "hot" (others)
+    double weight = 1;                   ///< opacity factor (overlays: the "over" weight)
+    bool visible = true;
+    // Labels and masks.
+    LabelTable labels;                ///< names and colours (ids only when empty)
+    std::vector<std::string> select;  ///< names or ids; empty: every non-zero id
+    double labelOpacity = 0.5;        ///< opacity of a 1 mm slab of a visible label
+    bool outline = false;             ///< draw only voxels on a label boundary
+    // Image-level overlay in its own mode (any single-volume mode), with its own settings.
+    std::optional<Mode> overlay;
+    std::optional<double> overlayIso;
+};
+
+struct FusionSettings {
+    /// Camera, mode (dvr or mip when layers intermix), step, LOD bias, shading, lights,
+    /// clipping, early termination and background; its tf applies to no layer (see layers).
+    RenderSettings base;
+    std::vector<FusionLayer> layers;
+};
+
+struct FusionStats {
+    std::string variant;  ///< the fused pass ("fuse3/dvr/shade"), or the single pipeline's
+    int frames = 0;
+    bool converged = false, saturated = false;
+    double totalMs = 0, gpuMsTotal = 0, lastFrameGpuMs = 0;
+    uint64_t samples = 0;
+    uint64_t gpuBytes = 0, gpuBudgetBytes = 0, hostBytes = 0, hostBudgetBytes = 0;
+    std::vector<PagerStats> layers;  ///< per layer, in the order given
+};
+
+/// Splits a budget between consumers by need: each gets at most what it needs, and what the
+/// modest ones leave is shared among the rest equally (water filling). Sum <= budget.
+std::vector<uint64_t> splitBudget(uint64_t budget, const std::vector<uint64_t>& needs);
+
+class FusionRenderer {
+  public:
+    /// One pager per layer; the host and GPU budgets of opts are shared by all layers (split
+    /// by need, see splitBudget), so their sum never exceeds them. Registrations come from
+    /// the layers.
+    FusionRenderer(vk::Context& ctx, const std::vector<FusionLayer>& layers,
+                   const PagerOptions& opts);
+    ~FusionRenderer();
+
+    /// Frames until every layer converged (or saturated, or maxFrames); the last image.
+    RenderImage render(const FusionSettings& settings, int maxFrames = 200,
+                       FusionStats* stats = nullptr);
+    /// One progressive frame over all layers (one submission).
+    RenderImage frame(const FusionSettings& settings, FrameStats* fs = nullptr);
+    GpuPager& pager(size_t layer) { return *mPagers[layer]; }
+    size_t layerCount() const { return mPagers.size(); }
+    /// The pass name for settings, e.g. "fuse3/dvr/shade+mip" ("dvr/post" for one layer).
+    static std::string variantName(const FusionSettings& settings);
+
+    /// Which layers intermix, which are overlays, their resolved settings (validates).
+    struct Plan {
+        std::vector<size_t> fused;             ///< layers intermixed by fuse.comp (masks first)
+        std::vector<size_t> overlays;          ///< layers drawn in their own mode on top
+        bool single = false;                   ///< one intensity layer, no labels: the Raycaster
+        std::vector<RenderSettings> settings;  ///< per layer (intensity and overlays)
+        std::vector<ResolvedSettings> resolved;
+        bool masked = false;
+        std::vector<size_t> used() const {
+            std::vector<size_t> u = fused;
+            u.insert(u.end(), overlays.begin(), overlays.end());
+            return u;
+        }
+    };
+    static Plan plan(const FusionSettings& settings);
+
+  private:
+    void prepare(const FusionSettings& settings, const Plan& plan);
+    vk::ComputePipeline& pipeline(const Plan& plan, const RenderSettings& base);
+    RenderImage compose(const FusionSettings& settings, const Plan& plan);
+    std::vector<FrameStats> runOne(const FusionSettings& settings, const Plan& plan);
+
+    vk::Context& mCtx;
+    std::vector<FusionLayer> mLayers;
+    std::vector<std::unique_ptr<GpuPager>> mPagers;
+    std::vector<std::unique_ptr<Raycaster>> mSingle;  ///< per layer, for overlays and 1 layer
+    std::unique_ptr<vk::Commands> mCmd;
+    vk::Buffer mParams, mTables, mOutput;
+    gpu::FuseParams mFuse{};
+    uint64_t mOutputPixels = 0;
+    std::string mTablesKey, mInvisibleKey;
+    std::map<std::string, std::unique_ptr<vk::ComputePipeline>> mPipelines;
+    vk::ComputePipeline* mCurrent = nullptr;
+    uint64_t mHostBudget = 0, mGpuBudget = 0;
+};
+
+/// The CPU double-precision reference of a fused render (level 0 of every layer, no LOD, no
+/// paging, no skipping; overlays through renderReference). volumes[i] is layer i's level 0.
+RenderImage renderFusionReference(const FusionSettings& settings,
+                                  const std::vector<const DenseVolume*>& volumes, int threads = 0);
+
+}  // namespace brickray

@@ -1,0 +1,384 @@
+// Fusion: budgets split by need, label lists, registration (a marker lands on its predicted
+// pixel), fused renders of real data (Colin27 + AAL, + a PET-like volume) against the CPU
+// double-precision reference, label ids never blended, the shared budget never exceeded, and
+// one fused volume costing nothing extra.
+#include "render/fusion.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include "ingest/synthetic_source.h"
+#include "ingest/test_support.h"
+
+namespace brickray {
+namespace {
+
+using testing_support::buildTestStore;
+using testing_support::FunctionSource;
+using testing_support::tempPath;
+
+const char* kTemplates = "/usr/share/mricron/templates/";
+
+TEST(SplitBudget, GivesEachItsNeedAndSharesTheRest) {
+    auto s = splitBudget(100, {10, 80, 80});
+    EXPECT_EQ(s[0], 10u);
+    EXPECT_EQ(s[1], 45u);
+    EXPECT_EQ(s[2], 45u);
+    s = splitBudget(1000, {10, 20});
+    EXPECT_EQ(s[0], 10u);
+    EXPECT_EQ(s[1], 20u);
+    s = splitBudget(9, {100, 100, 100, 100});
+    uint64_t sum = 0;
+    for (auto v : s) sum += v;
+    EXPECT_LE(sum, 9u);
+    EXPECT_EQ(s[0], 2u);
+}
+
+TEST(LabelTable, ReadsListsAndSelectsByNameOrId) {
+    const std::string txt = tempPath("labels.txt");
+    {
+        std::ofstream f(txt);
+        f << "0\tUnclassified\n1 Precentral_L 2001\n2 Precentral_R 2002\n200 Far_Away\n";
+    }
+    LabelTable t = LabelTable::load(txt);
+    EXPECT_EQ(t.labels.size(), 4u);
+    EXPECT_EQ(t.name(200), "Far_Away");
+    auto ids = t.resolve({"precentral_r", "1", "Far_Away"});
+    EXPECT_EQ(ids, (std::set<uint32_t>{1, 2, 200}));
+    EXPECT_THROW(t.resolve({"Hippocampus"}), UsageError);
+    {
+        std::ofstream f(txt);
+        f << "x Bad\n";
+    }
+    try {
+        LabelTable::load(txt);
+        FAIL();
+    } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find("line 1"), std::string::npos) << e.what();
+    }
+    if (std::filesystem::exists(std::string(kTemplates) + "aal.nii.gz")) {
+        const std::string beside = LabelTable::findBeside(std::string(kTemplates) + "aal.nii.gz");
+        ASSERT_FALSE(beside.empty());
+        LabelTable aal = LabelTable::load(beside);
+        EXPECT_EQ(aal.resolve({"Hippocampus_L"}), (std::set<uint32_t>{37}));
+    }
+}
+
+class Fusion : public testing::Test {
+  protected:
+    static void SetUpTestSuite() {
+        if (!vk::Context::available()) return;
+        sCtx = new vk::Context();
+    }
+    static void TearDownTestSuite() {
+        delete sCtx;
+        sCtx = nullptr;
+    }
+    void SetUp() override {
+        if (!sCtx) GTEST_SKIP() << "no Vulkan device";
+    }
+    static std::unique_ptr<Store> build(VolumeSource& src, const std::string& name, int B) {
+        return Store::open(buildTestStore(src, name, B));
+    }
+    static std::unique_ptr<Store> ingest(const std::string& spec, const std::string& name,
+                                         int B = 32) {
+        auto src = openSource(spec, SourceOptions{});
+        return build(*src, name, B);
+    }
+    static vk::Context* sCtx;
+};
+vk::Context* Fusion::sCtx = nullptr;
+
+/// An orthographic camera looking down -z at centre, `half` mm half height.
+PagingView topCamera(const Vec3d& centre, double half, uint32_t size) {
+    PagingView v;
+    v.eye = {centre[0], centre[1], centre[2] + 500};
+    v.lookAt = centre;
+    v.up = {0, 1, 0};
+    v.orthoHalfHeight = half;
+    v.width = v.height = size;
+    v.lodBias = 0;
+    v.stepVoxels = 0.25;
+    return v;
+}
+
+/// The pixel a world point projects to under an orthographic view (column, row).
+std::array<double, 2> project(const PagingView& v, const Vec3d& p) {
+    Vec3d fwd = sub(v.lookAt, v.eye);
+    fwd = scale(fwd, 1 / norm(fwd));
+    Vec3d right = cross(fwd, v.up);
+    right = scale(right, 1 / norm(right));
+    const Vec3d up = cross(right, fwd);
+    const double pixel = 2 * v.orthoHalfHeight / v.height;
+    const Vec3d d = sub(p, v.eye);
+    return {dot(d, right) / pixel + v.width / 2.0 - 0.5,
+            -dot(d, up) / pixel + v.height / 2.0 - 0.5};
+}
+
+std::array<uint32_t, 2> brightest(const RenderImage& img) {
+    std::array<uint32_t, 2> at{0, 0};
+    float best = -1;
+    for (uint32_t y = 0; y < img.height; ++y)
+        for (uint32_t x = 0; x < img.width; ++x)
+            if (img.at(x, y, 0) > best) best = img.at(x, y, 0), at = {x, y};
+    return at;
+}
+
+TEST_F(Fusion, MarkerPlacedByATransformProjectsToThePredictedPixel) {
+    const Vec3i marker{5, 11, 7};
+    const Mat4 affine = Mat4::translate(-10, 4, 2) * Mat4::scale(1.5, 1.0, 2.0);
+    FunctionSource src(
+        {20, 18, 16}, DType::UInt8,
+        [&](int64_t x, int64_t y, int64_t z) {
+            return x == marker[0] && y == marker[1] && z == marker[2] ? 255 : 0;
+        },
+        "marker", affine);
+    auto store = build(src, "marker.brk", 8);
+    // Registration: 30 degrees about z, then a shift.
+    const double a = 30 * M_PI / 180;
+    Mat4 rot;
+    rot(0, 0) = std::cos(a), rot(0, 1) = -std::sin(a);
+    rot(1, 0) = std::sin(a), rot(1, 1) = std::cos(a);
+    const Mat4 reg = Mat4::translate(12, -7, 4) * rot;
+    const Vec3d world = (reg * affine).transformPoint({5, 11, 7});
+
+    // A second, empty-looking volume of another spacing makes it a fused (two-volume) pass.
+    FunctionSource other(
+        {9, 9, 9}, DType::UInt8, [](int64_t, int64_t, int64_t) { return 10; }, "other",
+        Mat4::scale(3, 3, 3));
+    auto otherStore = build(other, "other.brk", 8);
+
+    for (int volumes = 1; volumes <= 2; ++volumes) {
+        FusionSettings fs;
+        fs.base.mode = Mode::Mip;
+        fs.base.camera = topCamera({0, 0, 0}, 40, 96);
+        FusionLayer l;
+        l.store = store.get();
+        l.name = "marker";
+        l.registration = reg;
+        fs.layers.push_back(l);
+        if (volumes == 2) {
+            FusionLayer o;
+            o.store = otherStore.get();
+            o.name = "other";
+            o.weight = 0;  // present, drawn transparent
+            fs.layers.push_back(o);
+        }
+        FusionRenderer fr(*sCtx, fs.layers, PagerOptions{});
+        FusionStats st;
+        RenderImage img = fr.render(fs, 50, &st);
+        const auto want = project(fs.base.camera, world);
+        const auto got = brightest(img);
+        SCOPED_TRACE(st.variant);
+        EXPECT_EQ(volumes == 1 ? "mip/none" : "fuse2/mip", st.variant);
+        EXPECT_GT(img.at(got[0], got[1], 0), 0.1f) << "the marker must be visible";
+        EXPECT_LE(std::abs(double(got[0]) - want[0]), 1.0) << want[0] << " vs " << got[0];
+        EXPECT_LE(std::abs(double(got[1]) - want[1]), 1.0) << want[1] << " vs " << got[1];
+    }
+}
+
+TEST_F(Fusion, LabelIdsAreNeverBlended) {
+    // Ids 1 and 200 meet at x = 12; a blend would produce ids between (drawn green).
+    FunctionSource src(
+        {24, 20, 20}, DType::UInt8, [](int64_t x, int64_t, int64_t) { return x < 12 ? 1 : 200; },
+        "labels");
+    auto store = build(src, "labels.brk", 8);
+    FusionLayer l;
+    l.store = store.get();
+    l.name = "labels";
+    l.role = LayerRole::Label;
+    for (uint32_t id = 1; id <= 200; ++id) l.labels.labels[id] = {std::to_string(id), {0, 1, 0}};
+    l.labels.labels[1].rgb = {1, 0, 0};
+    l.labels.labels[200].rgb = {0, 0, 1};
+    l.labelOpacity = 0.3;
+    FusionSettings fs;
+    fs.base.camera = topCamera({12, 10, 10}, 14, 48);
+    fs.base.camera.eye = {12.3, 10.2, 510};  // rays between voxel centres
+    fs.base.camera.lookAt = {12.3, 10.2, 10};
+    fs.base.camera.lodBias = 8;  // intensities would be drawn coarse; labels never are
+    fs.layers = {l};
+    FusionRenderer fr(*sCtx, fs.layers, PagerOptions{});
+    // Every frame, from the first (only the coarse, averaged levels resident) to the last.
+    RenderImage first = fr.frame(fs);
+    RenderImage img = fr.render(fs, 50);
+    for (const RenderImage* im : {&first, &img})
+        for (size_t i = 0; i < im->rgba.size(); i += 4)
+            ASSERT_LT(im->rgba[i + 1], 1e-6f) << "a blended id (green) at pixel " << i / 4;
+    int red = 0, blue = 0;
+    for (size_t i = 0; i < img.rgba.size(); i += 4)
+        red += img.rgba[i] > 0.5, blue += img.rgba[i + 2] > 0.5;
+    EXPECT_GT(red, 200);
+    EXPECT_GT(blue, 200);
+    // And the reference agrees.
+    DenseVolume vol = DenseVolume::load(*store);
+    RenderImage ref = renderFusionReference(fs, {&vol});
+    ImageError e = imageError(img, ref);
+    EXPECT_LT(e.maxAbs, 2.0 / 255) << e.psnr;
+}
+
+class RealData : public Fusion {
+  protected:
+    static void SetUpTestSuite() {
+        Fusion::SetUpTestSuite();
+        if (!sCtx || !std::filesystem::exists(std::string(kTemplates) + "ch2.nii.gz")) return;
+        sCh2 = ingest(std::string(kTemplates) + "ch2.nii.gz", "ch2.brk").release();
+        sAal = ingest(std::string(kTemplates) + "aal.nii.gz", "aal.brk").release();
+        // PET-like: 2 mm, its grid offset from the MRI's by (3, -1, 1) mm.
+        sPet = ingest("synthetic:pet?dims=91x109x91&spacing=2x2x2&origin=-87,-126,-70&dtype=uint16",
+                      "pet.brk")
+                   .release();
+        for (const Store* s : {sCh2, sAal, sPet})
+            sVols.push_back(new DenseVolume(DenseVolume::load(*s)));
+    }
+    static void TearDownTestSuite() {
+        for (auto* v : sVols) delete v;
+        sVols.clear();
+        delete sCh2;
+        delete sAal;
+        delete sPet;
+        sCh2 = sAal = sPet = nullptr;
+        Fusion::TearDownTestSuite();
+    }
+    void SetUp() override {
+        Fusion::SetUp();
+        if (!sCh2) GTEST_SKIP() << "mricron-data is not installed";
+    }
+    static FusionLayer layer(const Store* s, const std::string& name) {
+        FusionLayer l;
+        l.store = s;
+        l.name = name;
+        return l;
+    }
+    static FusionSettings scene(uint32_t size) {
+        FusionSettings fs;
+        fs.base.camera = defaultCamera(sCh2->meta(), "anterior", size, size, 30);
+        fs.base.camera.eye = {fs.base.camera.eye[0] + 120, fs.base.camera.eye[1],
+                              fs.base.camera.eye[2] + 90};
+        fs.base.camera.lodBias = 0;
+        fs.base.camera.stepVoxels = 0.5;
+        return fs;
+    }
+    static void expectMatchesReference(const FusionSettings& fs,
+                                       const std::vector<const DenseVolume*>& vols,
+                                       const char* what, int minCovered) {
+        FusionRenderer fr(*sCtx, fs.layers, PagerOptions{});
+        FusionStats st;
+        RenderImage gpu = fr.render(fs, 100, &st);
+        RenderImage ref = renderFusionReference(fs, vols);
+        const ImageError d = imageError(gpu, ref);
+        int covered = 0;
+        for (size_t i = 3; i < ref.rgba.size(); i += 4) covered += ref.rgba[i] > 0.05f;
+        std::printf("[ fusion ] %-28s %-22s frames %d max %.4f (%.1f/255) PSNR %.1f dB, %d px\n",
+                    what, st.variant.c_str(), st.frames, d.maxAbs, d.maxAbs * 255, d.psnr, covered);
+        EXPECT_TRUE(st.converged) << what;
+        EXPECT_GT(covered, minCovered) << what << ": the scene must show something";
+        // The raycaster's bound against the reference.
+        EXPECT_TRUE(d.maxAbs <= 2.0 / 255 || d.psnr >= 45) << what << " PSNR " << d.psnr;
+    }
+    static const Store *sCh2, *sAal, *sPet;
+    static std::vector<DenseVolume*> sVols;
+};
+const Store* RealData::sCh2 = nullptr;
+const Store* RealData::sAal = nullptr;
+const Store* RealData::sPet = nullptr;
+std::vector<DenseVolume*> RealData::sVols;
+
+TEST_F(RealData, Ch2WithAHighlightedAalRegionMatchesTheReference) {
+    FusionSettings fs = scene(64);
+    FusionLayer mri = layer(sCh2, "ch2"), aal = layer(sAal, "aal");
+    mri.weight = 0.25;
+    aal.role = LayerRole::Label;
+    aal.labels = LabelTable::load(LabelTable::findBeside(std::string(kTemplates) + "aal.nii.gz"));
+    aal.select = {"Precentral_L", "Hippocampus_R"};
+    aal.labelOpacity = 0.8;
+    fs.base.shade = true;
+    fs.layers = {mri, aal};
+    expectMatchesReference(fs, {sVols[0], sVols[1]}, "ch2 + aal (2 regions)", 600);
+    fs.layers[1].outline = true;
+    expectMatchesReference(fs, {sVols[0], sVols[1]}, "ch2 + aal outlines", 600);
+    // Masked MIP: ch2 only inside the superior frontal gyri.
+    fs.base.mode = Mode::Mip;
+    fs.base.shade = false;
+    fs.layers[1].role = LayerRole::Mask;
+    fs.layers[1].outline = false;
+    fs.layers[1].select = {"Frontal_Sup_L", "Frontal_Sup_R"};
+    fs.layers[0].weight = 1;
+    expectMatchesReference(fs, {sVols[0], sVols[1]}, "ch2 MIP masked by aal", 100);
+}
+
+TEST_F(RealData, Ch2WithThePetLikeVolumeMatchesTheReference) {
+    FusionSettings fs = scene(64);
+    FusionLayer mri = layer(sCh2, "ch2"), pet = layer(sPet, "pet");
+    mri.weight = 0.4;
+    pet.tf = loadTransferFunction("hot", sPet->meta());
+    pet.registration = Mat4::translate(1.5, -2, 0.5);
+    fs.layers = {mri, pet};
+    expectMatchesReference(fs, {sVols[0], sVols[2]}, "ch2 + pet intermixed", 600);
+    // Hot spots as a MIP overlay over the DVR of the anatomy.
+    fs.layers[1].overlay = Mode::Mip;
+    fs.layers[1].weight = 0.8;
+    fs.layers[0].weight = 1;
+    expectMatchesReference(fs, {sVols[0], sVols[2]}, "pet MIP over ch2 DVR", 600);
+    fs.base.mode = Mode::Mip;
+    fs.layers[1].overlay.reset();
+    expectMatchesReference(fs, {sVols[0], sVols[2]}, "ch2 + pet fused MIP", 600);
+}
+
+TEST_F(RealData, TheSharedBudgetIsNeverExceeded) {
+    FusionSettings fs = scene(96);
+    fs.base.camera.lodBias = 1;
+    FusionLayer mri = layer(sCh2, "ch2"), aal = layer(sAal, "aal"), pet = layer(sPet, "pet");
+    aal.role = LayerRole::Label;
+    aal.select = {"37", "38"};
+    fs.layers = {mri, pet, aal};
+    PagerOptions po;
+    po.gpuBudgetBytes = 9 << 20;  // far less than the three need together
+    po.hostBudgetBytes = 6 << 20;
+    po.uploadBricksPerFrame = 16;
+    FusionRenderer fr(*sCtx, fs.layers, po);
+    for (int orbit = 0; orbit < 3; ++orbit) {
+        fs.base.camera.eye = {400 * std::cos(orbit * 2.1), 400 * std::sin(orbit * 2.1), 50};
+        FusionStats st;
+        fr.render(fs, 30, &st);
+        EXPECT_LE(st.gpuBytes, po.gpuBudgetBytes);
+        EXPECT_LE(st.hostBytes, po.hostBudgetBytes) << "sum of the layers' peaks";
+        uint64_t gpu = 0;
+        for (const PagerStats& p : st.layers) {
+            gpu += p.gpuBytes;
+            EXPECT_LE(p.host.peakResidentBytes, p.host.budgetBytes);
+        }
+        EXPECT_EQ(gpu, st.gpuBytes);
+        EXPECT_GT(st.layers[0].uploads, 0u);
+        EXPECT_GT(st.layers[2].uploads, 0u);
+    }
+}
+
+TEST_F(RealData, OneFusedVolumeIsTheSingleVolumePipeline) {
+    FusionSettings fs = scene(64);
+    fs.base.shade = true;
+    fs.layers = {layer(sCh2, "ch2")};
+    FusionRenderer fr(*sCtx, fs.layers, PagerOptions{});
+    FusionStats st;
+    RenderImage fused = fr.render(fs, 100, &st);
+    // The same pool (the layer's share of the budget): the same atlas layout, the same texels.
+    PagerOptions po;
+    po.gpuBudgetBytes = st.layers[0].gpuBudgetBytes;
+    po.hostBudgetBytes = st.layers[0].host.budgetBytes;
+    Raycaster rc(*sCtx, *sCh2, po);
+    RenderStats rs;
+    RenderImage single = rc.render(fs.base, 100, &rs);
+    EXPECT_EQ(st.variant, rs.variant);
+    EXPECT_EQ(st.variant, "dvr/post/shade");
+    // Same pipeline and pool; only where each brick landed in the atlas differs (the loader's
+    // completion order), which moves texture coordinates by float roundings that the 8-bit
+    // subtexel weights of hardware trilinear filtering can turn into one grey level.
+    const ImageError e = imageError(fused, single);
+    EXPECT_LT(e.maxAbs, 2.0 / 255) << "frames " << st.frames << " " << rs.frames;
+    EXPECT_GT(e.psnr, 55);
+}
+
+}  // namespace
+}  // namespace brickray

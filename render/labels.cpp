@@ -1,0 +1,139 @@
+#include "render/labels.h"
+
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "ingest/error.h"
+
+namespace brickray {
+
+std::array<double, 3> generatedLabelColor(uint32_t id) {
+    const double h = std::fmod(double(id) * 0.618033988749895, 1.0) * 6;
+    const double s = 0.75, v = 0.95;
+    const int i = int(h) % 6;
+    const double f = h - std::floor(h);
+    const double p = v * (1 - s), q = v * (1 - s * f), t = v * (1 - s * (1 - f));
+    switch (i) {
+        case 0:
+            return {v, t, p};
+        case 1:
+            return {q, v, p};
+        case 2:
+            return {p, v, t};
+        case 3:
+            return {p, q, v};
+        case 4:
+            return {t, p, v};
+        default:
+            return {v, p, q};
+    }
+}
+
+LabelTable LabelTable::load(const std::string& txtPath) {
+    std::ifstream in(txtPath);
+    if (!in) throw Error(fmt::format("'{}': cannot open the label list", txtPath));
+    LabelTable t;
+    t.source = txtPath;
+    std::string line;
+    int lineNo = 0;
+    while (std::getline(in, line)) {
+        ++lineNo;
+        if (!line.empty() && line.back() == '\r') line.pop_back();
+        std::istringstream ls(line);
+        std::string idText, name;
+        if (!(ls >> idText) || idText[0] == '#') continue;
+        char* end = nullptr;
+        const unsigned long id = std::strtoul(idText.c_str(), &end, 10);
+        if (*end != 0 || id > 0xffffffffu)
+            throw Error(
+                fmt::format("'{}' line {}: '{}' is not a label id", txtPath, lineNo, idText));
+        if (!(ls >> name)) name = idText;
+        t.labels[uint32_t(id)] = {name, generatedLabelColor(uint32_t(id))};
+    }
+    if (t.labels.empty()) throw Error(fmt::format("'{}': no labels in the file", txtPath));
+    // The palette beside it: X.txt -> X.lut.
+    std::filesystem::path lut = std::filesystem::path(txtPath).replace_extension(".lut");
+    std::ifstream pl(lut, std::ios::binary);
+    if (pl) {
+        std::vector<unsigned char> rgb(768);
+        if (pl.read(reinterpret_cast<char*>(rgb.data()), 768) && pl.gcount() == 768) {
+            for (auto& [id, e] : t.labels)
+                if (id < 256)
+                    e.rgb = {rgb[id] / 255.0, rgb[256 + id] / 255.0, rgb[512 + id] / 255.0};
+        }
+    }
+    return t;
+}
+
+std::string LabelTable::findBeside(const std::string& volumePath) {
+    namespace fs = std::filesystem;
+    fs::path p(volumePath);
+    std::vector<fs::path> tries;
+    if (p.extension() == ".gz") p.replace_extension();
+    tries.push_back(fs::path(p).concat(".txt"));  // aal.nii -> aal.nii.txt
+    tries.push_back(fs::path(p).replace_extension(".txt"));
+    for (const auto& t : tries)
+        if (fs::is_regular_file(t)) return t.string();
+    return "";
+}
+
+LabelTable LabelTable::generated(uint32_t maxId) {
+    LabelTable t;
+    for (uint32_t id = 1; id <= maxId; ++id)
+        t.labels[id] = {std::to_string(id), generatedLabelColor(id)};
+    return t;
+}
+
+namespace {
+std::string lower(std::string s) {
+    for (char& c : s) c = char(std::tolower(static_cast<unsigned char>(c)));
+    return s;
+}
+}  // namespace
+
+std::set<uint32_t> LabelTable::resolve(const std::vector<std::string>& items) const {
+    std::set<uint32_t> ids;
+    for (const std::string& item : items) {
+        if (item.empty()) continue;
+        char* end = nullptr;
+        const unsigned long id = std::strtoul(item.c_str(), &end, 10);
+        if (*end == 0 && std::isdigit(static_cast<unsigned char>(item[0]))) {
+            ids.insert(uint32_t(id));
+            continue;
+        }
+        bool found = false;
+        for (const auto& [i, e] : labels)
+            if (e.name == item) ids.insert(i), found = true;
+        if (!found)
+            for (const auto& [i, e] : labels)
+                if (lower(e.name) == lower(item)) ids.insert(i), found = true;
+        if (!found) {
+            std::string some;
+            int n = 0;
+            for (const auto& [i, e] : labels) {
+                if (n++ == 6) break;
+                some += (some.empty() ? "" : ", ") + e.name;
+            }
+            throw UsageError(fmt::format("--select: no label named '{}'{}{}", item,
+                                         source.empty() ? "" : " in '" + source + "'",
+                                         some.empty() ? "" : " (labels: " + some + ", ...)"));
+        }
+    }
+    return ids;
+}
+
+std::array<double, 3> LabelTable::color(uint32_t id) const {
+    auto it = labels.find(id);
+    return it != labels.end() ? it->second.rgb : generatedLabelColor(id);
+}
+
+std::string LabelTable::name(uint32_t id) const {
+    auto it = labels.find(id);
+    return it != labels.end() ? it->second.name : std::to_string(id);
+}
+
+}  // namespace brickray

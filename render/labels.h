@@ -1,0 +1,42 @@
+#pragma once
+/// Label volumes: a table of label ids with names and colours (read from the MRIcron-style
+/// `.txt` beside an atlas, `id name [code]` per line, and its `.lut` palette of 256 RGB
+/// entries stored as 256 reds, 256 greens, 256 blues), and the selection of labels by name or
+/// id. Ids are voxel values; label 0 is the background and never drawn unless selected.
+#include <array>
+#include <cstdint>
+#include <map>
+#include <set>
+#include <string>
+#include <vector>
+
+namespace brickray {
+
+struct LabelTable {
+    struct Entry {
+        std::string name;
+        std::array<double, 3> rgb{1, 1, 1};
+    };
+    std::map<uint32_t, Entry> labels;
+    std::string source;  ///< the .txt read, or "" (ids only)
+
+    /// Reads a label list (and the .lut beside it when there is one); errors name the file
+    /// and line.
+    static LabelTable load(const std::string& txtPath);
+    /// The label list beside a volume file (`X.nii.gz` -> `X.nii.txt`, `X.txt`), or "".
+    static std::string findBeside(const std::string& volumePath);
+    /// Ids 1..maxId with generated names ("1", ...) and distinct colours.
+    static LabelTable generated(uint32_t maxId);
+
+    /// Ids for selection items, each an id or a name (exact, then case-insensitive); an
+    /// unknown name is a UsageError listing a few known ones.
+    std::set<uint32_t> resolve(const std::vector<std::string>& items) const;
+    /// The colour of an id: the table's, else a generated one.
+    std::array<double, 3> color(uint32_t id) const;
+    std::string name(uint32_t id) const;
+};
+
+/// A distinct colour for id (golden-ratio hues), for ids without a palette entry.
+std::array<double, 3> generatedLabelColor(uint32_t id);
+
+}  // namespace brickray

@@ -1,0 +1,474 @@
+#version 450
+// Fusion: one ray marches several co-registered volumes (each with its own dims, affine,
+// pyramid, paging tables and transfer function) and mixes their optical properties per sample
+// (accumulation-level intermixing). Per sample every volume picks its own level from the pixel
+// footprint (label volumes: level 0, nearest), the step is the finest any volume needs, and
+// when no volume can contribute (absent, transparent, masked out) the ray jumps to the nearest
+// box exit among them (a multi-volume brick DDA). Equations: README "Fusion"; the CPU
+// reference (render/fusion.cpp, renderFusionReference) implements the same ones in double.
+#extension GL_GOOGLE_include_directive : require
+#include "include/render_layout.h"
+
+layout(local_size_x = 8, local_size_y = 8) in;
+
+layout(constant_id = 0) const int MODE = BRICKRAY_MODE_DVR;  // DVR or MIP
+layout(constant_id = 2) const bool SHADE = false;
+layout(constant_id = 3) const int CLIPS = 0;
+layout(constant_id = 6) const int VOLUMES = 2;
+layout(constant_id = 7) const bool MASKED = false;  // some volume is a label mask
+
+layout(std430, binding = 1) readonly buffer Nodes { GpuNode n[]; } N[BRICKRAY_MAX_FUSED];
+layout(std430, binding = 2) buffer Requests {
+    uint header[BRICKRAY_REQUEST_HEADER_UINTS];
+    uint list[];
+} Q[BRICKRAY_MAX_FUSED];
+layout(std430, binding = 3) buffer NodeStamps { uint requestedFrame[]; } NS[BRICKRAY_MAX_FUSED];
+layout(std430, binding = 4) buffer SlotStamps { uint slotUsedFrame[]; } SS[BRICKRAY_MAX_FUSED];
+layout(std430, binding = 5) writeonly buffer Output { RenderPixel pixels[]; };
+layout(binding = 6) uniform sampler3D atlas[BRICKRAY_MAX_FUSED];
+layout(std430, binding = 7) readonly buffer Fuse { FuseParams F; };
+layout(std430, binding = 8) readonly buffer Tables { vec4 tables[]; };
+
+const int REGION_SAMPLE = 0, REGION_CONST = 1, REGION_SKIP = 2, REGION_NONE = 3;
+
+struct Located {
+    int kind;
+    uint node;
+    int level;
+    float value;
+    vec3 lo, hi;
+};
+
+float best[BRICKRAY_MAX_FUSED];  // running MIP maximum per volume
+
+void request(int v, uint node) {
+    if (atomicExchange(NS[v].requestedFrame[node], F.frame[v].frame) != F.frame[v].frame) {
+        uint i = atomicAdd(Q[v].header[0], 1u);
+        if (i < F.frame[v].requestCapacity) Q[v].list[i] = node;
+    }
+}
+
+void nodeBox(vec3 u, int level, float B, out vec3 lo, out vec3 hi) {
+    float size = exp2(float(level)) * B;
+    lo = floor(u / size) * size;
+    hi = lo + size;
+}
+
+// Volume v's octree descended towards level `want` at corner position u (see raycast.comp).
+Located locate(int v, vec3 u, int want) {
+    float B = F.frame[v].dims0.w;
+    int levels = int(F.frame[v].lod.w);
+    Located r;
+    r.kind = REGION_NONE;
+    r.node = BRICKRAY_NO_SLOT;
+    r.level = levels - 1;
+    r.value = 0.0;
+    uint node = 0u;
+    int level = levels - 1;
+    while (true) {
+        GpuNode n = N[v].n[node];
+        bool dyn = MODE == BRICKRAY_MODE_MIP && n.subtreeMax <= best[v];
+        if ((n.childMask & BRICKRAY_NODE_INVISIBLE) != 0u || dyn) {
+            r.kind = REGION_SKIP;
+            nodeBox(u, level, B, r.lo, r.hi);
+            return r;
+        }
+        bool constant = (n.childMask & BRICKRAY_NODE_CONSTANT) != 0u;
+        if (n.slot != BRICKRAY_NO_SLOT || constant) {
+            r.kind = REGION_SAMPLE;
+            r.node = node;
+            r.level = level;
+        }
+        if (level == want) {
+            if (constant) {
+                r.kind = REGION_CONST;
+                r.value = n.constantValue;
+                nodeBox(u, level, B, r.lo, r.hi);
+            } else if (n.slot == BRICKRAY_NO_SLOT) {
+                request(v, node);
+            }
+            return r;
+        }
+        float sParent = exp2(float(level)), sChild = exp2(float(level - 1));
+        uvec3 bp = uvec3(floor(u / (sParent * B)));
+        uvec3 bc = uvec3(floor(u / (sChild * B)));
+        uvec3 ci = min(bc - 2u * bp, uvec3(1u));
+        uint bit = ci.x + 2u * ci.y + 4u * ci.z;
+        uint mask = n.childMask & 0xffu;
+        if ((mask & (1u << bit)) == 0u) {
+            r.kind = REGION_CONST;
+            r.value = F.frame[v].valueMap.z;
+            nodeBox(u, level - 1, B, r.lo, r.hi);
+            return r;
+        }
+        node = n.firstChild + bitCount(mask & ((1u << bit) - 1u));
+        --level;
+    }
+    return r;
+}
+
+// locate() with the answer kept while the samples of volume v stay in one brick of a level.
+int cWant[BRICKRAY_MAX_FUSED];
+uvec3 cBrick[BRICKRAY_MAX_FUSED];
+Located cLoc[BRICKRAY_MAX_FUSED];
+
+Located locateCached(int v, vec3 u, int want) {
+    uvec3 b = uvec3(floor(u / (exp2(float(want)) * F.frame[v].dims0.w)));
+    if (want == cWant[v] && b == cBrick[v]) return cLoc[v];
+    Located r = locate(v, u, want);
+    cWant[v] = r.kind == REGION_SAMPLE ? want : -1;
+    cBrick[v] = b;
+    cLoc[v] = r;
+    return r;
+}
+
+uvec3 slotCoord(int v, uint slot) {
+    vec4 a = F.frame[v].atlasSlots;
+    return uvec3(slot % uint(a.x), (slot / uint(a.x)) % uint(a.y), slot / (uint(a.x) * uint(a.y)));
+}
+
+vec3 atlasCoord(int v, uint slot, int level, vec3 u) {
+    float B = F.frame[v].dims0.w, E = F.frame[v].atlasSlots.w;
+    vec3 ul = u / exp2(float(level));
+    vec3 local = ul - B * floor(ul / B) + 1.0;
+    return (vec3(slotCoord(v, slot)) * E + local) / (F.frame[v].atlasSlots.xyz * E);
+}
+
+// The atlases by constant index: lavapipe samples a dynamically indexed sampler array through
+// a generic path whose filtering differs from the constant-index one by up to ~1/4 of a grey
+// level per sample (measured: 12x the mean error against the reference). v is uniform, so the
+// switch costs a real GPU nothing.
+vec4 sampleAtlas(int v, vec3 tc) {
+    switch (v) {
+        case 0: return texture(atlas[0], tc);
+        case 1: return texture(atlas[1], tc);
+        case 2: return texture(atlas[2], tc);
+        case 3: return texture(atlas[3], tc);
+        case 4: return texture(atlas[4], tc);
+        case 5: return texture(atlas[5], tc);
+        default: return texture(atlas[6], tc);
+    }
+}
+
+vec4 fetchAtlas(int v, ivec3 c) {
+    switch (v) {
+        case 0: return texelFetch(atlas[0], c, 0);
+        case 1: return texelFetch(atlas[1], c, 0);
+        case 2: return texelFetch(atlas[2], c, 0);
+        case 3: return texelFetch(atlas[3], c, 0);
+        case 4: return texelFetch(atlas[4], c, 0);
+        case 5: return texelFetch(atlas[5], c, 0);
+        default: return texelFetch(atlas[6], c, 0);
+    }
+}
+
+float texelValue(int v, vec3 tc) {
+    return sampleAtlas(v, tc).r * F.frame[v].valueMap.x + F.frame[v].valueMap.y;
+}
+
+// The id of the level-0 voxel containing corner position u (u inside the node's brick), and
+// whether a face neighbour (inside the apron) holds another id.
+float labelAt(int v, uint slot, vec3 u, out bool edge) {
+    float B = F.frame[v].dims0.w, E = F.frame[v].atlasSlots.w;
+    ivec3 local = ivec3(floor(u - B * floor(u / B))) + 1;
+    ivec3 base = ivec3(slotCoord(v, slot)) * int(E);
+    vec2 vm = F.frame[v].valueMap.xy;
+    float id = round(fetchAtlas(v, base + local).r * vm.x + vm.y);
+    edge = false;
+    if (F.vol[v].info.w > 0.5) {
+        for (int a = 0; a < 6; ++a) {
+            ivec3 o = ivec3(0);
+            o[a >> 1] = (a & 1) == 0 ? -1 : 1;
+            float nb = round(fetchAtlas(v, base + local + o).r * vm.x + vm.y);
+            edge = edge || nb != id;
+        }
+    }
+    return id;
+}
+
+vec4 tf1(int v, float s) {
+    vec4 d = F.vol[v].tfDomain;
+    float x = clamp((s - d.x) * d.y, 0.0, d.z - 1.0);
+    int i = min(int(x), int(d.z) - 2);
+    int b = int(F.vol[v].info.z);
+    return mix(tables[b + i], tables[b + i + 1], x - float(i));
+}
+
+vec4 lut(int v, float id) {
+    float n = F.vol[v].tfDomain.z;
+    if (id < 0.0 || id >= n) return vec4(0.0);
+    return tables[int(F.vol[v].info.z) + int(id)];
+}
+
+float correctAlpha(float a, float ds, float refMm) {
+    if (a <= 0.0) return 0.0;
+    if (a >= 1.0) return 1.0;
+    return 1.0 - exp(log(1.0 - a) * ds / refMm);
+}
+
+vec3 shade(vec3 color, vec3 grad, vec3 dir) {
+    float gl = length(grad);
+    if (gl <= 1e-20) return color * (F.light.x + F.light.y);
+    float nl = abs(dot(grad / gl, dir));
+    return color * (F.light.x + F.light.y * nl) + vec3(F.light.z * pow(nl, F.light.w));
+}
+
+vec3 toVoxel(int v, vec3 w) {
+    vec4 h = vec4(w, 1.0);
+    return vec3(dot(F.frame[v].worldToVoxel0, h), dot(F.frame[v].worldToVoxel1, h),
+                dot(F.frame[v].worldToVoxel2, h));
+}
+
+int wantLevel(int v, float t, bool persp) {
+    if (F.vol[v].info.x != float(BRICKRAY_FUSED_INTENSITY)) return 0;
+    FrameParams q = F.frame[v];
+    float footprint = (persp ? t * q.forwardWorld.w : q.forwardWorld.w) * q.lod.x;
+    return int(clamp(floor(log2(max(footprint / q.lod.y, 1e-30))), 0.0, q.lod.w - 1.0));
+}
+
+// First t >= 0 where the ray leaves the box [lo, hi] of corner coordinates.
+float boxExit(vec3 o, vec3 d, vec3 lo, vec3 hi) {
+    vec3 te = (mix(lo, hi, greaterThan(d, vec3(0.0))) - o) / d;
+    return min(min(d.x != 0.0 ? te.x : 3e38, d.y != 0.0 ? te.y : 3e38), d.z != 0.0 ? te.z : 3e38);
+}
+
+void main() {
+    uvec2 px = gl_GlobalInvocationID.xy;
+    FrameParams p0 = F.frame[0];
+    if (px.x >= p0.width || px.y >= p0.height) return;
+    uint pix = px.y * p0.width + px.x;
+    vec2 c = vec2(px) + 0.5 - 0.5 * vec2(p0.width, p0.height);
+    vec3 dir, origin;
+    bool persp = p0.eyeWorld.w > 0.5;
+    if (persp) {
+        origin = p0.eyeWorld.xyz;
+        dir = normalize(p0.forwardWorld.xyz + c.x * p0.rightWorld.xyz - c.y * p0.upWorld.xyz);
+    } else {
+        origin = p0.eyeWorld.xyz + c.x * p0.rightWorld.xyz - c.y * p0.upWorld.xyz;
+        dir = p0.forwardWorld.xyz;
+    }
+
+    // Each volume's ray in its level-0 corner coordinates, its box interval, and the union.
+    vec3 o[BRICKRAY_MAX_FUSED], d[BRICKRAY_MAX_FUSED];
+    float vn[BRICKRAY_MAX_FUSED], vf[BRICKRAY_MAX_FUSED], invD[BRICKRAY_MAX_FUSED];
+    float tn = 3e38, tf = -3e38;
+    for (int v = 0; v < VOLUMES; ++v) {
+        o[v] = toVoxel(v, origin) + 0.5;
+        d[v] = toVoxel(v, origin + dir) + 0.5 - o[v];
+        vec3 inv = 1.0 / d[v];
+        vec3 t0 = -o[v] * inv, t1 = (F.frame[v].dims0.xyz - o[v]) * inv;
+        vec3 a = min(t0, t1), b = max(t0, t1);
+        vn[v] = max(max(a.x, a.y), max(a.z, 0.0));
+        vf[v] = min(min(b.x, b.y), b.z);
+        invD[v] = 1.0 / length(d[v]);
+        cWant[v] = -1;
+        best[v] = -3.0e38;
+        if (vf[v] > vn[v] && F.vol[v].info.x != float(BRICKRAY_FUSED_MASK)) {
+            tn = min(tn, vn[v]);
+            tf = max(tf, vf[v]);
+        }
+    }
+    for (int i = 0; i < CLIPS; ++i) {
+        vec4 pl = F.clip[i];
+        float f0 = dot(pl.xyz, origin) + pl.w, fd = dot(pl.xyz, dir);
+        if (fd > 0.0)
+            tn = max(tn, -f0 / fd);
+        else if (fd < 0.0)
+            tf = min(tf, -f0 / fd);
+        else if (f0 < 0.0)
+            tf = -1.0;
+    }
+
+    RenderPixel outp;
+    outp.color = vec4(0.0);
+    outp.aux = vec4(-1.0, -1.0, 0.0, 0.0);
+    if (tf <= tn) {
+        pixels[pix] = outp;
+        return;
+    }
+
+    vec3 C = vec3(0.0);
+    float A = 0.0, hitT = -1.0, finest = -1.0, nSamples = 0.0;
+    bool seen[BRICKRAY_MAX_FUSED];
+    for (int v = 0; v < VOLUMES; ++v) seen[v] = false;
+    float t = tn, base = tn, ds = 0.0, k = 0.0;
+    uint steps = 0u;
+    uint maxSteps = p0.maxSteps * uint(VOLUMES);
+    while (steps < maxSteps) {
+        // The step: the finest any volume wants here (each by its own LOD rule).
+        float dsNew = 3e38;
+        int want[BRICKRAY_MAX_FUSED];
+        for (int v = 0; v < VOLUMES; ++v) {
+            want[v] = wantLevel(v, t, persp);
+            dsNew = min(dsNew, F.frame[v].lod.z * exp2(float(want[v])) * invD[v]);
+        }
+        if (dsNew != ds) {
+            base = ds == 0.0 ? tn + 0.5 * dsNew : t;
+            ds = dsNew;
+            k = 0.0;
+        }
+        t = base + k * ds;
+        if (t >= tf) break;
+        ++steps;
+
+        // Per volume: where nothing can change until tEmpty (absent, transparent, outside).
+        float tQuiet = 3e38;  // the nearest point where some empty volume may change
+        bool allEmpty = true, masked = false, pending = false;
+        float sv[BRICKRAY_MAX_FUSED];
+        vec3 sg[BRICKRAY_MAX_FUSED];
+        bool live[BRICKRAY_MAX_FUSED];
+        for (int v = 0; v < VOLUMES; ++v) {
+            live[v] = false;
+            sg[v] = vec3(0.0);
+            sv[v] = 0.0;
+            float kind = F.vol[v].info.x;
+            if (MASKED && masked && kind != float(BRICKRAY_FUSED_MASK)) continue;
+            if (t < vn[v] || t >= vf[v]) {
+                if (t < vn[v] && vf[v] > vn[v]) tQuiet = min(tQuiet, vn[v]);
+                if (kind == float(BRICKRAY_FUSED_MASK)) masked = true;
+                continue;
+            }
+            vec3 u = o[v] + t * d[v];
+            Located L = locateCached(v, u, want[v]);
+            if (L.kind == REGION_NONE) {
+                pending = true;
+                continue;
+            }
+            bool empty = L.kind == REGION_SKIP;
+            if (L.kind == REGION_CONST) {
+                // A constant box: empty when the constant contributes nothing.
+                if (kind == float(BRICKRAY_FUSED_INTENSITY)) {
+                    sv[v] = L.value;
+                    empty = MODE == BRICKRAY_MODE_MIP ? L.value <= best[v]
+                                                      : tf1(v, L.value).a <= 0.0;
+                } else {
+                    sv[v] = round(L.value);
+                    empty = lut(v, sv[v]).a <= 0.0 || F.vol[v].info.w > 0.5;
+                }
+            }
+            if (empty) {
+                tQuiet = min(tQuiet, boxExit(o[v], d[v], L.lo, L.hi));
+                if (kind == float(BRICKRAY_FUSED_MASK)) masked = true;
+                continue;
+            }
+            allEmpty = false;
+            if (L.kind == REGION_SAMPLE) {
+                GpuNode n = N[v].n[L.node];
+                if ((n.childMask & BRICKRAY_NODE_CONSTANT) != 0u) {
+                    sv[v] = kind == float(BRICKRAY_FUSED_INTENSITY) ? n.constantValue
+                                                                    : round(n.constantValue);
+                } else {
+                    SS[v].slotUsedFrame[n.slot] = F.frame[v].frame;
+                    finest = finest < 0.0 ? float(L.level) : min(finest, float(L.level));
+                    if (kind == float(BRICKRAY_FUSED_INTENSITY)) {
+                        vec3 tc = atlasCoord(v, n.slot, L.level, u);
+                        sv[v] = texelValue(v, tc);
+                        if (SHADE) {
+                            vec3 h = 0.5 / (F.frame[v].atlasSlots.xyz * F.frame[v].atlasSlots.w);
+                            vec3 g = vec3(texelValue(v, tc + vec3(h.x, 0, 0)) -
+                                              texelValue(v, tc - vec3(h.x, 0, 0)),
+                                          texelValue(v, tc + vec3(0, h.y, 0)) -
+                                              texelValue(v, tc - vec3(0, h.y, 0)),
+                                          texelValue(v, tc + vec3(0, 0, h.z)) -
+                                              texelValue(v, tc - vec3(0, 0, h.z)));
+                            g /= exp2(float(L.level));
+                            FrameParams q = F.frame[v];
+                            sg[v] = g.x * q.worldToVoxel0.xyz + g.y * q.worldToVoxel1.xyz +
+                                    g.z * q.worldToVoxel2.xyz;
+                        }
+                    } else if (L.level != 0) {
+                        // Only level 0 holds ids (coarser levels average them): until it is
+                        // resident the label draws nothing and the mask hides everything.
+                        sv[v] = -1.0;
+                        pending = true;
+                    } else {
+                        bool edge;
+                        sv[v] = labelAt(v, n.slot, u, edge);
+                        if (F.vol[v].info.w > 0.5 && !edge) sv[v] = -1.0;  // outline only
+                    }
+                }
+            }
+            if (kind == float(BRICKRAY_FUSED_MASK)) {
+                // Outside the selection here, perhaps not at the next sample: one step only.
+                if (lut(v, sv[v]).a <= 0.0) {
+                    masked = true;
+                    tQuiet = t;
+                }
+                continue;
+            }
+            live[v] = true;
+        }
+        if (MASKED && masked) allEmpty = true;
+        if (allEmpty && !pending) {
+            // Nothing can change before the nearest exit: cross to it in one move.
+            float run = max(1.0, ceil((min(tQuiet, tf) - t) / ds));
+            k += run;
+            continue;
+        }
+
+        // Intermix: alpha = 1 - prod(1 - a_i) (accumulated as alpha += a_i (1 - alpha), exact
+        // for one contribution), colour = the opacity-weighted mean of the colours.
+        float alpha = 0.0, aSum = 0.0;
+        vec3 cSum = vec3(0.0);
+        for (int v = 0; v < VOLUMES; ++v) {
+            if (!live[v]) continue;
+            ++nSamples;
+            seen[v] = true;
+            float kind = F.vol[v].info.x, w = F.vol[v].info.y;
+            if (MODE == BRICKRAY_MODE_MIP) {
+                if (kind == float(BRICKRAY_FUSED_INTENSITY) && sv[v] > best[v]) {
+                    best[v] = sv[v];
+                    if (v == 0) hitT = t;
+                }
+                continue;
+            }
+            vec4 q;
+            float refMm = 1.0;
+            if (kind == float(BRICKRAY_FUSED_INTENSITY)) {
+                q = tf1(v, sv[v]);
+                refMm = F.vol[v].tfDomain.w;
+            } else {
+                q = lut(v, sv[v]);
+            }
+            float a = correctAlpha(min(1.0, q.a * w), ds, refMm);
+            if (a <= 0.0) continue;
+            vec3 col = q.rgb;
+            if (SHADE && kind == float(BRICKRAY_FUSED_INTENSITY)) col = shade(col, sg[v], dir);
+            alpha += a * (1.0 - alpha);
+            aSum += a;
+            cSum += a * col;
+        }
+        if (MODE != BRICKRAY_MODE_MIP && aSum > 0.0) {
+            C += (1.0 - A) * cSum * (alpha / aSum);
+            A += (1.0 - A) * alpha;
+            if (hitT < 0.0 && A >= 0.5) hitT = t;
+            if (A >= F.background.w) break;
+        }
+        k += 1.0;
+    }
+
+    if (MODE == BRICKRAY_MODE_MIP) {
+        // Each volume's maximum through its TF, mixed by the same rule.
+        float alpha = 0.0, aSum = 0.0;
+        vec3 cSum = vec3(0.0);
+        for (int v = 0; v < VOLUMES; ++v) {
+            if (!seen[v] || F.vol[v].info.x != float(BRICKRAY_FUSED_INTENSITY)) continue;
+            vec4 q;
+            if (F.vol[v].window.z > 0.5) {
+                float g = clamp((best[v] - F.vol[v].window.x) * F.vol[v].window.y, 0.0, 1.0);
+                q = vec4(1.0, 1.0, 1.0, g);  // grey: colour g premultiplied below
+            } else {
+                q = tf1(v, best[v]);
+            }
+            float a = clamp(q.a * F.vol[v].info.y, 0.0, 1.0);
+            alpha += a * (1.0 - alpha);
+            aSum += a;
+            cSum += a * q.rgb;
+        }
+        A = alpha;
+        C = aSum > 0.0 ? cSum * (A / aSum) : vec3(0.0);
+    }
+    outp.color = vec4(C, A);
+    outp.aux = vec4(hitT, finest, A, nSamples);
+    pixels[pix] = outp;
+}
