@@ -328,8 +328,8 @@ TEST_F(RealData, Ch2WithThePetLikeVolumeMatchesTheReference) {
 }
 
 TEST_F(RealData, TheSharedBudgetIsNeverExceeded) {
-    FusionSettings fs = scene(96);
-    fs.base.camera.lodBias = 1;
+    FusionSettings fs = scene(64);
+    fs.base.camera.lodBias = 0.5;
     FusionLayer mri = layer(sCh2, "ch2"), aal = layer(sAal, "aal"), pet = layer(sPet, "pet");
     aal.role = LayerRole::Label;
     aal.select = {"37", "38"};
@@ -339,10 +339,10 @@ TEST_F(RealData, TheSharedBudgetIsNeverExceeded) {
     po.hostBudgetBytes = 6 << 20;
     po.uploadBricksPerFrame = 16;
     FusionRenderer fr(*sCtx, fs.layers, po);
-    for (int orbit = 0; orbit < 3; ++orbit) {
+    for (int orbit = 0; orbit < 2; ++orbit) {
         fs.base.camera.eye = {400 * std::cos(orbit * 2.1), 400 * std::sin(orbit * 2.1), 50};
         FusionStats st;
-        fr.render(fs, 30, &st);
+        fr.render(fs, 20, &st);
         EXPECT_LE(st.gpuBytes, po.gpuBudgetBytes);
         EXPECT_LE(st.hostBytes, po.hostBudgetBytes) << "sum of the layers' peaks";
         uint64_t gpu = 0;

@@ -39,8 +39,6 @@ struct Located {
     vec3 lo, hi;
 };
 
-float best[BRICKRAY_MAX_FUSED];  // running MIP maximum per volume
-
 void request(int v, uint node) {
     if (atomicExchange(NS[v].requestedFrame[node], F.frame[v].frame) != F.frame[v].frame) {
         uint i = atomicAdd(Q[v].header[0], 1u);
@@ -55,7 +53,7 @@ void nodeBox(vec3 u, int level, float B, out vec3 lo, out vec3 hi) {
 }
 
 // Volume v's octree descended towards level `want` at corner position u (see raycast.comp).
-Located locate(int v, vec3 u, int want) {
+Located locate(int v, vec3 u, int want, float best) {
     float B = F.frame[v].dims0.w;
     int levels = int(F.frame[v].lod.w);
     Located r;
@@ -67,7 +65,7 @@ Located locate(int v, vec3 u, int want) {
     int level = levels - 1;
     while (true) {
         GpuNode n = N[v].n[node];
-        bool dyn = MODE == BRICKRAY_MODE_MIP && n.subtreeMax <= best[v];
+        bool dyn = MODE == BRICKRAY_MODE_MIP && n.subtreeMax <= best;
         if ((n.childMask & BRICKRAY_NODE_INVISIBLE) != 0u || dyn) {
             r.kind = REGION_SKIP;
             nodeBox(u, level, B, r.lo, r.hi);
@@ -107,18 +105,33 @@ Located locate(int v, vec3 u, int want) {
     return r;
 }
 
-// locate() with the answer kept while the samples of volume v stay in one brick of a level.
-int cWant[BRICKRAY_MAX_FUSED];
-uvec3 cBrick[BRICKRAY_MAX_FUSED];
-Located cLoc[BRICKRAY_MAX_FUSED];
+// Everything one volume carries along the ray. Each volume's state is its own variable and
+// every function gets v as a literal (see EACH below): after inlining all indexing into the
+// binding arrays and per-volume state is constant, which keeps CPU implementations (lavapipe)
+// from spilling per-lane arrays to memory, and costs a GPU nothing.
+struct Vol {
+    vec3 o, d;         // the ray in level-0 corner coordinates (per world mm)
+    float vn, vf;      // its box interval
+    float invD;        // world mm per level-0 voxel along the ray
+    int cWant;         // the locate cache: wanted level (-1: none), brick, answer
+    uvec3 cBrick;
+    Located cLoc;
+    float best;        // running MIP maximum
+    bool seen;         // sampled at least once
+    int want;          // this sample: the wanted level, value, gradient, contributes
+    float sv;
+    vec3 sg;
+    bool live;
+};
 
-Located locateCached(int v, vec3 u, int want) {
+// locate() with the answer kept while the samples stay in one brick of the wanted level.
+Located locateCached(int v, inout Vol s, vec3 u, int want) {
     uvec3 b = uvec3(floor(u / (exp2(float(want)) * F.frame[v].dims0.w)));
-    if (want == cWant[v] && b == cBrick[v]) return cLoc[v];
-    Located r = locate(v, u, want);
-    cWant[v] = r.kind == REGION_SAMPLE ? want : -1;
-    cBrick[v] = b;
-    cLoc[v] = r;
+    if (want == s.cWant && b == s.cBrick) return s.cLoc;
+    Located r = locate(v, u, want, s.best);
+    s.cWant = r.kind == REGION_SAMPLE ? want : -1;
+    s.cBrick = b;
+    s.cLoc = r;
     return r;
 }
 
@@ -232,6 +245,171 @@ float boxExit(vec3 o, vec3 d, vec3 lo, vec3 hi) {
     return min(min(d.x != 0.0 ? te.x : 3e38, d.y != 0.0 ? te.y : 3e38), d.z != 0.0 ? te.z : 3e38);
 }
 
+// Sets up volume v's ray; widens the union interval [tn, tf] (masks do not extend it).
+void setupVol(int v, inout Vol s, vec3 origin, vec3 dir, inout float tn, inout float tf) {
+    s.o = toVoxel(v, origin) + 0.5;
+    s.d = toVoxel(v, origin + dir) + 0.5 - s.o;
+    vec3 inv = 1.0 / s.d;
+    vec3 t0 = -s.o * inv, t1 = (F.frame[v].dims0.xyz - s.o) * inv;
+    vec3 a = min(t0, t1), b = max(t0, t1);
+    s.vn = max(max(a.x, a.y), max(a.z, 0.0));
+    s.vf = min(min(b.x, b.y), b.z);
+    s.invD = 1.0 / length(s.d);
+    s.cWant = -1;
+    s.best = -3.0e38;
+    s.seen = false;
+    if (s.vf > s.vn && F.vol[v].info.x != float(BRICKRAY_FUSED_MASK)) {
+        tn = min(tn, s.vn);
+        tf = max(tf, s.vf);
+    }
+}
+
+// The step volume v wants at t (its own LOD rule).
+float stepFor(int v, inout Vol s, float t, bool persp) {
+    s.want = wantLevel(v, t, persp);
+    return F.frame[v].lod.z * exp2(float(s.want)) * s.invD;
+}
+
+// Samples volume v at t. Empty volumes (nothing can change until tQuiet) leave allEmpty alone.
+void sampleVol(int v, inout Vol s, float t, inout float tQuiet, inout bool allEmpty,
+               inout bool masked, inout bool pending, inout float finest) {
+    s.live = false;
+    s.sg = vec3(0.0);
+    s.sv = 0.0;
+    float kind = F.vol[v].info.x;
+    if (MASKED && masked && kind != float(BRICKRAY_FUSED_MASK)) return;
+    if (t < s.vn || t >= s.vf) {
+        if (t < s.vn && s.vf > s.vn) tQuiet = min(tQuiet, s.vn);
+        if (kind == float(BRICKRAY_FUSED_MASK)) masked = true;
+        return;
+    }
+    vec3 u = s.o + t * s.d;
+    Located L = locateCached(v, s, u, s.want);
+    if (L.kind == REGION_NONE) {
+        pending = true;
+        return;
+    }
+    bool empty = L.kind == REGION_SKIP;
+    if (L.kind == REGION_CONST) {
+        // A constant box: empty when the constant contributes nothing.
+        if (kind == float(BRICKRAY_FUSED_INTENSITY)) {
+            s.sv = L.value;
+            empty = MODE == BRICKRAY_MODE_MIP ? L.value <= s.best : tf1(v, L.value).a <= 0.0;
+        } else {
+            s.sv = round(L.value);
+            empty = lut(v, s.sv).a <= 0.0 || F.vol[v].info.w > 0.5;
+        }
+    }
+    if (empty) {
+        tQuiet = min(tQuiet, boxExit(s.o, s.d, L.lo, L.hi));
+        if (kind == float(BRICKRAY_FUSED_MASK)) masked = true;
+        return;
+    }
+    allEmpty = false;
+    if (L.kind == REGION_SAMPLE) {
+        GpuNode n = N[v].n[L.node];
+        if ((n.childMask & BRICKRAY_NODE_CONSTANT) != 0u) {
+            s.sv = kind == float(BRICKRAY_FUSED_INTENSITY) ? n.constantValue
+                                                           : round(n.constantValue);
+        } else {
+            SS[v].slotUsedFrame[n.slot] = F.frame[v].frame;
+            finest = finest < 0.0 ? float(L.level) : min(finest, float(L.level));
+            if (kind == float(BRICKRAY_FUSED_INTENSITY)) {
+                vec3 tc = atlasCoord(v, n.slot, L.level, u);
+                s.sv = texelValue(v, tc);
+                if (SHADE) {
+                    vec3 h = 0.5 / (F.frame[v].atlasSlots.xyz * F.frame[v].atlasSlots.w);
+                    vec3 g = vec3(texelValue(v, tc + vec3(h.x, 0, 0)) -
+                                      texelValue(v, tc - vec3(h.x, 0, 0)),
+                                  texelValue(v, tc + vec3(0, h.y, 0)) -
+                                      texelValue(v, tc - vec3(0, h.y, 0)),
+                                  texelValue(v, tc + vec3(0, 0, h.z)) -
+                                      texelValue(v, tc - vec3(0, 0, h.z)));
+                    g /= exp2(float(L.level));
+                    FrameParams q = F.frame[v];
+                    s.sg = g.x * q.worldToVoxel0.xyz + g.y * q.worldToVoxel1.xyz +
+                           g.z * q.worldToVoxel2.xyz;
+                }
+            } else if (L.level != 0) {
+                // Only level 0 holds ids (coarser levels average them): until it is resident
+                // the label draws nothing and the mask hides everything.
+                s.sv = -1.0;
+                pending = true;
+            } else {
+                bool edge;
+                s.sv = labelAt(v, n.slot, u, edge);
+                if (F.vol[v].info.w > 0.5 && !edge) s.sv = -1.0;  // outline only
+            }
+        }
+    }
+    if (kind == float(BRICKRAY_FUSED_MASK)) {
+        // Outside the selection here, perhaps not at the next sample: one step only.
+        if (lut(v, s.sv).a <= 0.0) {
+            masked = true;
+            tQuiet = t;
+        }
+        return;
+    }
+    s.live = true;
+}
+
+// Adds volume v's contribution at this sample (alpha += a (1 - alpha); colour sums).
+void mixVol(int v, inout Vol s, float t, float ds, vec3 dir, inout float alpha, inout float aSum,
+            inout vec3 cSum, inout float nSamples, inout float hitT) {
+    if (!s.live) return;
+    ++nSamples;
+    s.seen = true;
+    float kind = F.vol[v].info.x, w = F.vol[v].info.y;
+    if (MODE == BRICKRAY_MODE_MIP) {
+        if (kind == float(BRICKRAY_FUSED_INTENSITY) && s.sv > s.best) {
+            s.best = s.sv;
+            if (v == 0) hitT = t;
+        }
+        return;
+    }
+    vec4 q;
+    float refMm = 1.0;
+    if (kind == float(BRICKRAY_FUSED_INTENSITY)) {
+        q = tf1(v, s.sv);
+        refMm = F.vol[v].tfDomain.w;
+    } else {
+        q = lut(v, s.sv);
+    }
+    float a = correctAlpha(min(1.0, q.a * w), ds, refMm);
+    if (a <= 0.0) return;
+    vec3 col = q.rgb;
+    if (SHADE && kind == float(BRICKRAY_FUSED_INTENSITY)) col = shade(col, s.sg, dir);
+    alpha += a * (1.0 - alpha);
+    aSum += a;
+    cSum += a * col;
+}
+
+// MIP: volume v's maximum through its TF (or grey window), mixed by the same rule.
+void mipVol(int v, inout Vol s, inout float alpha, inout float aSum, inout vec3 cSum) {
+    if (!s.seen || F.vol[v].info.x != float(BRICKRAY_FUSED_INTENSITY)) return;
+    vec4 q;
+    if (F.vol[v].window.z > 0.5) {
+        float g = clamp((s.best - F.vol[v].window.x) * F.vol[v].window.y, 0.0, 1.0);
+        q = vec4(1.0, 1.0, 1.0, g);
+    } else {
+        q = tf1(v, s.best);
+    }
+    float a = clamp(q.a * F.vol[v].info.y, 0.0, 1.0);
+    alpha += a * (1.0 - alpha);
+    aSum += a;
+    cSum += a * q.rgb;
+}
+
+// X(v, state) for every volume, v a literal.
+#define EACH(X)                    \
+    X(0, V0);                      \
+    if (VOLUMES > 1) X(1, V1);     \
+    if (VOLUMES > 2) X(2, V2);     \
+    if (VOLUMES > 3) X(3, V3);     \
+    if (VOLUMES > 4) X(4, V4);     \
+    if (VOLUMES > 5) X(5, V5);     \
+    if (VOLUMES > 6) X(6, V6)
+
 void main() {
     uvec2 px = gl_GlobalInvocationID.xy;
     FrameParams p0 = F.frame[0];
@@ -248,26 +426,11 @@ void main() {
         dir = p0.forwardWorld.xyz;
     }
 
-    // Each volume's ray in its level-0 corner coordinates, its box interval, and the union.
-    vec3 o[BRICKRAY_MAX_FUSED], d[BRICKRAY_MAX_FUSED];
-    float vn[BRICKRAY_MAX_FUSED], vf[BRICKRAY_MAX_FUSED], invD[BRICKRAY_MAX_FUSED];
+    Vol V0, V1, V2, V3, V4, V5, V6;
     float tn = 3e38, tf = -3e38;
-    for (int v = 0; v < VOLUMES; ++v) {
-        o[v] = toVoxel(v, origin) + 0.5;
-        d[v] = toVoxel(v, origin + dir) + 0.5 - o[v];
-        vec3 inv = 1.0 / d[v];
-        vec3 t0 = -o[v] * inv, t1 = (F.frame[v].dims0.xyz - o[v]) * inv;
-        vec3 a = min(t0, t1), b = max(t0, t1);
-        vn[v] = max(max(a.x, a.y), max(a.z, 0.0));
-        vf[v] = min(min(b.x, b.y), b.z);
-        invD[v] = 1.0 / length(d[v]);
-        cWant[v] = -1;
-        best[v] = -3.0e38;
-        if (vf[v] > vn[v] && F.vol[v].info.x != float(BRICKRAY_FUSED_MASK)) {
-            tn = min(tn, vn[v]);
-            tf = max(tf, vf[v]);
-        }
-    }
+    uint maxSteps = 0u;
+#define SETUP(v, s) setupVol(v, s, origin, dir, tn, tf); maxSteps += F.frame[v].maxSteps
+    EACH(SETUP);
     for (int i = 0; i < CLIPS; ++i) {
         vec4 pl = F.clip[i];
         float f0 = dot(pl.xyz, origin) + pl.w, fd = dot(pl.xyz, dir);
@@ -289,19 +452,14 @@ void main() {
 
     vec3 C = vec3(0.0);
     float A = 0.0, hitT = -1.0, finest = -1.0, nSamples = 0.0;
-    bool seen[BRICKRAY_MAX_FUSED];
-    for (int v = 0; v < VOLUMES; ++v) seen[v] = false;
     float t = tn, base = tn, ds = 0.0, k = 0.0;
     uint steps = 0u;
-    uint maxSteps = p0.maxSteps * uint(VOLUMES);
     while (steps < maxSteps) {
-        // The step: the finest any volume wants here (each by its own LOD rule).
+        // The step: the finest any volume wants here (each by its own LOD rule); the lattice
+        // t = base + k ds restarts where it changes.
         float dsNew = 3e38;
-        int want[BRICKRAY_MAX_FUSED];
-        for (int v = 0; v < VOLUMES; ++v) {
-            want[v] = wantLevel(v, t, persp);
-            dsNew = min(dsNew, F.frame[v].lod.z * exp2(float(want[v])) * invD[v]);
-        }
+#define STEP(v, s) dsNew = min(dsNew, stepFor(v, s, t, persp))
+        EACH(STEP);
         if (dsNew != ds) {
             base = ds == 0.0 ? tn + 0.5 * dsNew : t;
             ds = dsNew;
@@ -311,133 +469,22 @@ void main() {
         if (t >= tf) break;
         ++steps;
 
-        // Per volume: where nothing can change until tEmpty (absent, transparent, outside).
-        float tQuiet = 3e38;  // the nearest point where some empty volume may change
+        float tQuiet = 3e38;  // the nearest point where an empty volume may change
         bool allEmpty = true, masked = false, pending = false;
-        float sv[BRICKRAY_MAX_FUSED];
-        vec3 sg[BRICKRAY_MAX_FUSED];
-        bool live[BRICKRAY_MAX_FUSED];
-        for (int v = 0; v < VOLUMES; ++v) {
-            live[v] = false;
-            sg[v] = vec3(0.0);
-            sv[v] = 0.0;
-            float kind = F.vol[v].info.x;
-            if (MASKED && masked && kind != float(BRICKRAY_FUSED_MASK)) continue;
-            if (t < vn[v] || t >= vf[v]) {
-                if (t < vn[v] && vf[v] > vn[v]) tQuiet = min(tQuiet, vn[v]);
-                if (kind == float(BRICKRAY_FUSED_MASK)) masked = true;
-                continue;
-            }
-            vec3 u = o[v] + t * d[v];
-            Located L = locateCached(v, u, want[v]);
-            if (L.kind == REGION_NONE) {
-                pending = true;
-                continue;
-            }
-            bool empty = L.kind == REGION_SKIP;
-            if (L.kind == REGION_CONST) {
-                // A constant box: empty when the constant contributes nothing.
-                if (kind == float(BRICKRAY_FUSED_INTENSITY)) {
-                    sv[v] = L.value;
-                    empty = MODE == BRICKRAY_MODE_MIP ? L.value <= best[v]
-                                                      : tf1(v, L.value).a <= 0.0;
-                } else {
-                    sv[v] = round(L.value);
-                    empty = lut(v, sv[v]).a <= 0.0 || F.vol[v].info.w > 0.5;
-                }
-            }
-            if (empty) {
-                tQuiet = min(tQuiet, boxExit(o[v], d[v], L.lo, L.hi));
-                if (kind == float(BRICKRAY_FUSED_MASK)) masked = true;
-                continue;
-            }
-            allEmpty = false;
-            if (L.kind == REGION_SAMPLE) {
-                GpuNode n = N[v].n[L.node];
-                if ((n.childMask & BRICKRAY_NODE_CONSTANT) != 0u) {
-                    sv[v] = kind == float(BRICKRAY_FUSED_INTENSITY) ? n.constantValue
-                                                                    : round(n.constantValue);
-                } else {
-                    SS[v].slotUsedFrame[n.slot] = F.frame[v].frame;
-                    finest = finest < 0.0 ? float(L.level) : min(finest, float(L.level));
-                    if (kind == float(BRICKRAY_FUSED_INTENSITY)) {
-                        vec3 tc = atlasCoord(v, n.slot, L.level, u);
-                        sv[v] = texelValue(v, tc);
-                        if (SHADE) {
-                            vec3 h = 0.5 / (F.frame[v].atlasSlots.xyz * F.frame[v].atlasSlots.w);
-                            vec3 g = vec3(texelValue(v, tc + vec3(h.x, 0, 0)) -
-                                              texelValue(v, tc - vec3(h.x, 0, 0)),
-                                          texelValue(v, tc + vec3(0, h.y, 0)) -
-                                              texelValue(v, tc - vec3(0, h.y, 0)),
-                                          texelValue(v, tc + vec3(0, 0, h.z)) -
-                                              texelValue(v, tc - vec3(0, 0, h.z)));
-                            g /= exp2(float(L.level));
-                            FrameParams q = F.frame[v];
-                            sg[v] = g.x * q.worldToVoxel0.xyz + g.y * q.worldToVoxel1.xyz +
-                                    g.z * q.worldToVoxel2.xyz;
-                        }
-                    } else if (L.level != 0) {
-                        // Only level 0 holds ids (coarser levels average them): until it is
-                        // resident the label draws nothing and the mask hides everything.
-                        sv[v] = -1.0;
-                        pending = true;
-                    } else {
-                        bool edge;
-                        sv[v] = labelAt(v, n.slot, u, edge);
-                        if (F.vol[v].info.w > 0.5 && !edge) sv[v] = -1.0;  // outline only
-                    }
-                }
-            }
-            if (kind == float(BRICKRAY_FUSED_MASK)) {
-                // Outside the selection here, perhaps not at the next sample: one step only.
-                if (lut(v, sv[v]).a <= 0.0) {
-                    masked = true;
-                    tQuiet = t;
-                }
-                continue;
-            }
-            live[v] = true;
-        }
+#define SAMPLE(v, s) sampleVol(v, s, t, tQuiet, allEmpty, masked, pending, finest)
+        EACH(SAMPLE);
         if (MASKED && masked) allEmpty = true;
         if (allEmpty && !pending) {
             // Nothing can change before the nearest exit: cross to it in one move.
-            float run = max(1.0, ceil((min(tQuiet, tf) - t) / ds));
-            k += run;
+            k += max(1.0, ceil((min(tQuiet, tf) - t) / ds));
             continue;
         }
 
-        // Intermix: alpha = 1 - prod(1 - a_i) (accumulated as alpha += a_i (1 - alpha), exact
-        // for one contribution), colour = the opacity-weighted mean of the colours.
+        // Intermix: alpha = 1 - prod(1 - a_i), colour = the opacity-weighted mean colour.
         float alpha = 0.0, aSum = 0.0;
         vec3 cSum = vec3(0.0);
-        for (int v = 0; v < VOLUMES; ++v) {
-            if (!live[v]) continue;
-            ++nSamples;
-            seen[v] = true;
-            float kind = F.vol[v].info.x, w = F.vol[v].info.y;
-            if (MODE == BRICKRAY_MODE_MIP) {
-                if (kind == float(BRICKRAY_FUSED_INTENSITY) && sv[v] > best[v]) {
-                    best[v] = sv[v];
-                    if (v == 0) hitT = t;
-                }
-                continue;
-            }
-            vec4 q;
-            float refMm = 1.0;
-            if (kind == float(BRICKRAY_FUSED_INTENSITY)) {
-                q = tf1(v, sv[v]);
-                refMm = F.vol[v].tfDomain.w;
-            } else {
-                q = lut(v, sv[v]);
-            }
-            float a = correctAlpha(min(1.0, q.a * w), ds, refMm);
-            if (a <= 0.0) continue;
-            vec3 col = q.rgb;
-            if (SHADE && kind == float(BRICKRAY_FUSED_INTENSITY)) col = shade(col, sg[v], dir);
-            alpha += a * (1.0 - alpha);
-            aSum += a;
-            cSum += a * col;
-        }
+#define MIX(v, s) mixVol(v, s, t, ds, dir, alpha, aSum, cSum, nSamples, hitT)
+        EACH(MIX);
         if (MODE != BRICKRAY_MODE_MIP && aSum > 0.0) {
             C += (1.0 - A) * cSum * (alpha / aSum);
             A += (1.0 - A) * alpha;
@@ -448,23 +495,10 @@ void main() {
     }
 
     if (MODE == BRICKRAY_MODE_MIP) {
-        // Each volume's maximum through its TF, mixed by the same rule.
         float alpha = 0.0, aSum = 0.0;
         vec3 cSum = vec3(0.0);
-        for (int v = 0; v < VOLUMES; ++v) {
-            if (!seen[v] || F.vol[v].info.x != float(BRICKRAY_FUSED_INTENSITY)) continue;
-            vec4 q;
-            if (F.vol[v].window.z > 0.5) {
-                float g = clamp((best[v] - F.vol[v].window.x) * F.vol[v].window.y, 0.0, 1.0);
-                q = vec4(1.0, 1.0, 1.0, g);  // grey: colour g premultiplied below
-            } else {
-                q = tf1(v, best[v]);
-            }
-            float a = clamp(q.a * F.vol[v].info.y, 0.0, 1.0);
-            alpha += a * (1.0 - alpha);
-            aSum += a;
-            cSum += a * q.rgb;
-        }
+#define MIPMIX(v, s) mipVol(v, s, alpha, aSum, cSum)
+        EACH(MIPMIX);
         A = alpha;
         C = aSum > 0.0 ? cSum * (A / aSum) : vec3(0.0);
     }

@@ -205,8 +205,11 @@ Run addBench(CLI::App& app) {
         return 0;
     };
     Run renderRun = addBenchRender(app);
-    return
-        [paging, pagingRun, renderRun]() { return paging->parsed() ? pagingRun() : renderRun(); };
+    Run fusionRun = addBenchFusion(app);
+    return [&app, paging, pagingRun, renderRun, fusionRun]() {
+        if (paging->parsed()) return pagingRun();
+        return app.got_subcommand("fusion") ? fusionRun() : renderRun();
+    };
 }
 
 }  // namespace brickray::cli

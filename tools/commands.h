@@ -19,6 +19,7 @@ Run addBench(CLI::App& app);
 Run addRender(CLI::App& app);
 /// `bench render` (registered by addBench on its app).
 Run addBenchRender(CLI::App& bench);
+Run addBenchFusion(CLI::App& bench);
 
 /// Pager counters as JSON (bench and render --stats).
 nlohmann::json pagerStatsJson(const PagerStats& s);
