@@ -219,6 +219,79 @@ TEST_F(Fusion, LabelIdsAreNeverBlended) {
     EXPECT_LT(e.maxAbs, 2.0 / 255) << e.psnr;
 }
 
+TEST_F(Fusion, FourIntensityVolumesAndALabelVolumeMatchTheReference) {
+    // Different dims, dtypes, spacings, origins and a rotated registration, overlapping.
+    auto ml = openSource("synthetic:marschner-lobb?dims=24x20x22&dtype=uint16&spacing=1x1x1.2",
+                         SourceOptions{});
+    auto ball = openSource(
+        "synthetic:sphere?dims=16x16x16&dtype=float32&spacing=1.5x1.5x1.5"
+        "&origin=-3,2,1",
+        SourceOptions{});
+    auto noise =
+        openSource("synthetic:noise?dims=20x20x20&spacing=1.1x1.1x1.1&period=8", SourceOptions{});
+    auto pet = openSource("synthetic:pet?dims=12x11x13&dtype=uint16&spacing=2x2x2&origin=-1,-1,0",
+                          SourceOptions{});
+    FunctionSource lab(
+        {10, 9, 11}, DType::UInt16,
+        [](int64_t x, int64_t y, int64_t z) {
+            return x < 3 ? 0 : x < 6 ? 7 : (y + z) % 2 ? 300 : 0;
+        },
+        "lab", Mat4::translate(2, 1, 3) * Mat4::scale(2, 2, 2));
+    std::vector<std::unique_ptr<Store>> stores;
+    stores.push_back(build(*ml, "f-ml.brk", 8));
+    stores.push_back(build(*ball, "f-ball.brk", 8));
+    stores.push_back(build(*noise, "f-noise.brk", 8));
+    stores.push_back(build(*pet, "f-pet.brk", 8));
+    stores.push_back(build(lab, "f-lab.brk", 8));
+    FusionSettings fs;
+    fs.base.camera = topCamera({12, 10, 12}, 18, 48);
+    fs.base.camera.eye = {40, -30, 50};
+    fs.base.camera.up = {0, 0, 1};
+    fs.base.camera.orthoHalfHeight = 0;
+    fs.base.camera.fovYDeg = 40;
+    fs.base.shade = true;
+    const char* names[] = {"ml", "ball", "noise", "pet", "lab"};
+    const char* tfs[] = {"mri", "hot", "grey", "hot", ""};
+    const double weights[] = {0.6, 0.3, 0.15, 1.0, 1.0};
+    for (size_t i = 0; i < stores.size(); ++i) {
+        FusionLayer l;
+        l.store = stores[i].get();
+        l.name = names[i];
+        l.weight = weights[i];
+        if (i < 4) l.tf = loadTransferFunction(tfs[i], l.store->meta());
+        fs.layers.push_back(l);
+    }
+    const double a = 20 * M_PI / 180;
+    Mat4 rot;
+    rot(0, 0) = std::cos(a), rot(0, 2) = std::sin(a);
+    rot(2, 0) = -std::sin(a), rot(2, 2) = std::cos(a);
+    fs.layers[2].registration = Mat4::translate(3, 0, -2) * rot;
+    fs.layers[4].role = LayerRole::Label;
+    fs.layers[4].labels = LabelTable::generated(300);
+    fs.layers[4].select = {"7", "300"};
+    std::vector<DenseVolume> vols;
+    for (auto& s : stores) vols.push_back(DenseVolume::load(*s));
+    std::vector<const DenseVolume*> ptrs;
+    for (auto& v : vols) ptrs.push_back(&v);
+    FusionRenderer fr(*sCtx, fs.layers, PagerOptions{});
+    for (Mode mode : {Mode::Dvr, Mode::Mip}) {
+        fs.base.mode = mode;
+        FusionStats st;
+        RenderImage gpu = fr.render(fs, 60, &st);
+        RenderImage ref = renderFusionReference(fs, ptrs);
+        const ImageError d = imageError(gpu, ref);
+        int covered = 0;
+        for (size_t i = 3; i < ref.rgba.size(); i += 4) covered += ref.rgba[i] > 0.05f;
+        std::printf("[ fusion ] 4 intensity + labels %-14s max %.4f PSNR %.1f dB, %d px\n",
+                    st.variant.c_str(), d.maxAbs, d.psnr, covered);
+        EXPECT_EQ(st.variant,
+                  std::string("fuse5/") + modeName(mode) + (mode == Mode::Dvr ? "/shade" : ""));
+        EXPECT_TRUE(st.converged);
+        EXPECT_GT(covered, 500);
+        EXPECT_TRUE(d.maxAbs <= 2.0 / 255 || d.psnr >= 45) << d.psnr;
+    }
+}
+
 class RealData : public Fusion {
   protected:
     static void SetUpTestSuite() {
@@ -307,6 +380,21 @@ TEST_F(RealData, Ch2WithAHighlightedAalRegionMatchesTheReference) {
     fs.layers[1].select = {"Frontal_Sup_L", "Frontal_Sup_R"};
     fs.layers[0].weight = 1;
     expectMatchesReference(fs, {sVols[0], sVols[1]}, "ch2 MIP masked by aal", 100);
+}
+
+TEST_F(RealData, Ch2WithThe2mmJhuAtlasLinesUpByTheAffines) {
+    const std::string jhu = std::string(kTemplates) + "JHU-WhiteMatter-labels-2mm.nii.gz";
+    if (!std::filesystem::exists(jhu)) GTEST_SKIP() << "no JHU atlas";
+    auto store = ingest(jhu, "jhu.brk");
+    DenseVolume vol = DenseVolume::load(*store);
+    FusionSettings fs = scene(64);
+    FusionLayer mri = layer(sCh2, "ch2"), lab = layer(store.get(), "jhu");
+    mri.weight = 0.2;
+    lab.role = LayerRole::Label;
+    lab.labels = LabelTable::load(LabelTable::findBeside(jhu));
+    lab.labelOpacity = 0.6;
+    fs.layers = {mri, lab};
+    expectMatchesReference(fs, {sVols[0], &vol}, "ch2 (1 mm) + JHU (2 mm)", 600);
 }
 
 TEST_F(RealData, Ch2WithThePetLikeVolumeMatchesTheReference) {

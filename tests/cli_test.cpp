@@ -531,6 +531,87 @@ TEST_F(Cli, RenderWritesImagesMatchingTheReference) {
     EXPECT_TRUE(fs::exists(path("m.exr")));
 }
 
+TEST_F(Cli, FusedRenderOfCh2AalAndAPetLikeVolumeMatchesTheReference) {
+    const std::string ch2 = path("ch2.brk"), aal = path("aal.brk"), pet = path("pet.brk");
+    ASSERT_EQ(run("ingest " + kCh2 + " -o " + ch2 + " -q").code, 0);
+    ASSERT_EQ(run("ingest /usr/share/mricron/templates/aal.nii.gz -o " + aal + " -q").code, 0);
+    ASSERT_EQ(run("ingest 'synthetic:pet?dims=91x109x91&spacing=2x2x2&origin=-87,-126,-70"
+                  "&dtype=uint16' -o " +
+                  pet + " -q")
+                  .code,
+              0);
+    {
+        std::ofstream f(path("shift.txt"));
+        f << "# 2 mm right, 1 mm up\n1 0 0 2\n0 1 0 0\n0 0 1 1\n0 0 0 1\n";
+    }
+    const std::string scene = ch2 + " " + aal + " " + pet +
+                              " --labels aal --select aal=Hippocampus_L,Precentral_R "
+                              "--weight ch2=0.3 --overlay pet=mip --weight pet=0.7 "
+                              "--transform pet=" +
+                              path("shift.txt") + " --size 48x48 --lod-bias 0 -q";
+    RunResult g = run("render " + scene + " -o " + path("gpu.png") + " --stats -");
+    ASSERT_EQ(g.code, 0) << g.err;
+    auto st = nlohmann::json::parse(g.out);
+    EXPECT_EQ(st["variant"], "fuse2/dvr+mip/post");
+    EXPECT_TRUE(st["converged"].get<bool>());
+    EXPECT_LE(st["gpu_bytes"].get<uint64_t>(), st["gpu_budget_bytes"].get<uint64_t>());
+    ASSERT_EQ(st["layers"].size(), 3u);
+    EXPECT_EQ(st["layers"][1]["role"], "labels");
+    EXPECT_EQ(st["layers"][2]["overlay"], "mip");
+    RunResult r = run("render " + scene + " -o " + path("ref.png") + " --reference");
+    ASSERT_EQ(r.code, 0) << r.err;
+    uint32_t w = 0, h = 0, w2 = 0, h2 = 0;
+    std::vector<float> a = readImageRgb(path("gpu.png"), w, h);
+    std::vector<float> b = readImageRgb(path("ref.png"), w2, h2);
+    ASSERT_EQ(w, 48u);
+    ASSERT_EQ(w2, w);
+    double maxDiff = 0, se = 0, lit = 0;
+    for (size_t i = 0; i < a.size(); ++i) {
+        maxDiff = std::max(maxDiff, double(std::abs(a[i] - b[i])));
+        se += double(a[i] - b[i]) * (a[i] - b[i]);
+        lit += b[i] > 0.1f;
+    }
+    const double psnr = 10 * std::log10(a.size() / std::max(se, 1e-30));
+    std::printf("fused ch2 + aal + pet GPU vs reference: max %.1f/255, PSNR %.1f dB\n",
+                maxDiff * 255, psnr);
+    EXPECT_GT(lit, 300);
+    EXPECT_TRUE(maxDiff <= 2.0 / 255 || psnr >= 45);
+}
+
+TEST_F(Cli, FusionBadInputsGiveOneLineErrors) {
+    const std::string ch2 = path("ch2.brk"), pet = path("pet.brk");
+    ASSERT_EQ(run("ingest " + kCh2 + " -o " + ch2 + " -q").code, 0);
+    ASSERT_EQ(run("ingest 'synthetic:pet?dims=20x20x20&dtype=float32' -o " + pet + " -q").code, 0);
+    const std::string out = path("x.png");
+    const std::string r = "render " + ch2 + " " + pet + " -o " + out + " --size 16x16 ";
+    expectFailure(run(r + "--weight nosuch=1"), 2, "nosuch", out);
+    expectFailure(run(r + "--weight pet=heavy"), 2, "heavy", out);
+    expectFailure(run(r + "--transform pet=" + path("none.txt")), 2, "none.txt", out);
+    {
+        std::ofstream f(path("short.txt"));
+        f << "1 0 0 0\n0 1 0 0\n";
+    }
+    expectFailure(run(r + "--transform pet=" + path("short.txt")), 2, "short.txt", out);
+    {
+        std::ofstream f(path("flat.txt"));
+        f << "1 0 0 0  0 1 0 0  0 0 0 0  0 0 0 1\n";
+    }
+    expectFailure(run(r + "--transform pet=" + path("flat.txt")), 2, "singular", out);
+    expectFailure(run(r + "--labels pet"), 2, "integer ids", out);
+    expectFailure(run(r + "--select ch2=Hippocampus_L"), 2, "not a label volume", out);
+    expectFailure(run(r + "--mode drr"), 2, "--overlay", out);
+    expectFailure(run(r + "--hide ch2 --hide pet"), 2, "nothing visible", out);
+    expectFailure(run(r + "--overlay pet=bogus"), 2, "bogus", out);
+    const std::string aal = path("aal.brk");
+    ASSERT_EQ(run("ingest /usr/share/mricron/templates/aal.nii.gz -o " + aal + " -q").code, 0);
+    expectFailure(run("render " + ch2 + " " + aal + " -o " + out +
+                      " --size 16x16 --labels aal --select aal=Hippocampus_X"),
+                  2, "Hippocampus_X", out);
+    std::string many = "render";
+    for (int i = 0; i < 8; ++i) many += " " + ch2;
+    expectFailure(run(many + " -o " + out + " --size 16x16"), 2, "at most 7", out);
+}
+
 TEST_F(Cli, RenderBadInputsGiveOneLineErrors) {
     const std::string store = path("ch2.brk");
     ASSERT_EQ(run("ingest " + kCh2 + " -o " + store + " -q").code, 0);
