@@ -43,7 +43,7 @@ VulkanError::VulkanError(const std::string& step, VkResult r)
     : Error(fmt::format("Vulkan: {} failed: {} ({})", step, resultName(r), int(r))), mResult(r) {}
 
 namespace {
-VkInstance createInstance(bool validation) {
+VkInstance createInstance(bool validation, const std::vector<const char*>& extensions = {}) {
     VkApplicationInfo app{VK_STRUCTURE_TYPE_APPLICATION_INFO};
     app.pApplicationName = "brickray";
     app.apiVersion = VK_API_VERSION_1_2;
@@ -61,6 +61,8 @@ VkInstance createInstance(bool validation) {
     ci.pApplicationInfo = &app;
     ci.enabledLayerCount = uint32_t(layers.size());
     ci.ppEnabledLayerNames = layers.data();
+    ci.enabledExtensionCount = uint32_t(extensions.size());
+    ci.ppEnabledExtensionNames = extensions.data();
     VkInstance inst = VK_NULL_HANDLE;
     check(vkCreateInstance(&ci, nullptr, &inst), "vkCreateInstance");
     return inst;
@@ -85,7 +87,7 @@ bool Context::available(std::string* reason) {
 Context::Context(const ContextDesc& desc) {
     bool validation = desc.validation;
     if (const char* v = std::getenv("BRICKRAY_VALIDATION")) validation = std::atoi(v) != 0;
-    mInstance = createInstance(validation);
+    mInstance = createInstance(validation, desc.instanceExtensions);
     try {
         uint32_t n = 0;
         check(vkEnumeratePhysicalDevices(mInstance, &n, nullptr), "vkEnumeratePhysicalDevices");
@@ -138,6 +140,11 @@ Context::Context(const ContextDesc& desc) {
         dci.queueCreateInfoCount = 1;
         dci.pQueueCreateInfos = &qci;
         dci.pEnabledFeatures = &want;
+        const char* swapchain = VK_KHR_SWAPCHAIN_EXTENSION_NAME;
+        if (!desc.instanceExtensions.empty()) {
+            dci.enabledExtensionCount = 1;
+            dci.ppEnabledExtensionNames = &swapchain;
+        }
         check(vkCreateDevice(mPhysical, &dci, nullptr, &mDevice), "vkCreateDevice");
         vkGetDeviceQueue(mDevice, mQueueFamily, 0, &mQueue);
     } catch (...) {

@@ -1,17 +1,21 @@
 #pragma once
 /// The Vulkan instance, the chosen physical device, one compute queue and the logical device.
-/// Headless (no surface). The only owner of VkInstance/VkDevice; everything else in render/vk
+/// Headless unless instance extensions for a surface are asked for (the viewer). The only owner of VkInstance/VkDevice; everything else in render/vk
 /// borrows it. Move-only.
 #include <vulkan/vulkan.h>
 
 #include <memory>
 #include <string>
+#include <vector>
 
 namespace brickray::vk {
 
 struct ContextDesc {
     bool validation = false;  ///< enable VK_LAYER_KHRONOS_validation when installed
     int deviceIndex = -1;     ///< -1: first discrete, then integrated, then any (BRICKRAY_DEVICE)
+    /// For a window (the viewer): instance extensions the windowing system needs (surface
+    /// ones); the device then also enables VK_KHR_swapchain.
+    std::vector<const char*> instanceExtensions;
 };
 
 class Context {
