@@ -2,11 +2,9 @@
 // double-precision reference) in any compositing mode, with transfer functions, shading,
 // clipping and a camera in world millimetres; several stores are fused (intermixed per sample,
 // label volumes and masks, overlays). --stats writes the time breakdown, bricks per level and
-// the pipeline variant as JSON.
+// the pipeline variant as JSON. The scene options live in scene.cpp (shared with `view`).
 #include <chrono>
-#include <filesystem>
 #include <fstream>
-#include <sstream>
 
 #include "commands.h"
 #include "ingest/file_io.h"
@@ -15,192 +13,24 @@
 #include "render/image_io.h"
 #include "render/raycaster.h"
 #include "render/reference.h"
+#include "tools/scene.h"
 
 namespace brickray::cli {
 
-namespace {
-
-Vec3d vec3(const std::string& s, const char* flag) {
-    auto v = parseTriple(s, flag);
-    return {v[0], v[1], v[2]};
-}
-
-ClipPlane plane(const std::string& s, const char* flag) {
-    auto v = parseNumbers(s, 4, flag);
-    if (v[0] == 0 && v[1] == 0 && v[2] == 0)
-        throw UsageError(fmt::format("{} '{}': the normal is zero", flag, s));
-    return {{v[0], v[1], v[2]}, v[3]};
-}
-
-/// Per-volume option values "NAME=VALUE" (NAME: a store's file stem or its 1-based index).
-struct Layers {
-    std::vector<std::string> names;
-
-    size_t index(const std::string& key, const char* flag) const {
-        for (size_t i = 0; i < names.size(); ++i)
-            if (names[i] == key || std::to_string(i + 1) == key) return i;
-        std::string known;
-        for (size_t i = 0; i < names.size(); ++i)
-            known += fmt::format("{}{} ({})", i ? ", " : "", names[i], i + 1);
-        throw UsageError(fmt::format("{} '{}': no such volume (volumes: {})", flag, key, known));
-    }
-    /// Splits "NAME=VALUE"; without a known NAME= prefix the value belongs to volume 1 when
-    /// defaultFirst, else the whole text names a volume and the value is "".
-    std::pair<size_t, std::string> split(const std::string& s, const char* flag,
-                                         bool defaultFirst) const {
-        const size_t eq = s.find('=');
-        if (eq != std::string::npos) {
-            const std::string key = s.substr(0, eq);
-            for (size_t i = 0; i < names.size(); ++i)
-                if (names[i] == key || std::to_string(i + 1) == key) return {i, s.substr(eq + 1)};
-            if (!defaultFirst) return {index(key, flag), ""};
-        }
-        if (defaultFirst) return {0, s};
-        return {index(s, flag), ""};
-    }
-};
-
-/// A 4x4 (or 3x4) world -> world matrix from a text file: 16 (or 12) numbers, row by row,
-/// separated by spaces, commas or new lines; '#' starts a comment.
-Mat4 readTransform(const std::string& path) {
-    std::ifstream in(path);
-    if (!in) throw UsageError(fmt::format("--transform: cannot open '{}'", path));
-    std::vector<double> v;
-    std::string line;
-    while (std::getline(in, line)) {
-        line = line.substr(0, line.find('#'));
-        for (char& c : line)
-            if (c == ',' || c == ';' || c == '[' || c == ']') c = ' ';
-        std::istringstream ls(line);
-        std::string tok;
-        while (ls >> tok) {
-            char* end = nullptr;
-            const double x = std::strtod(tok.c_str(), &end);
-            if (*end != 0 || !std::isfinite(x))
-                throw UsageError(fmt::format("--transform '{}': '{}' is not a number", path, tok));
-            v.push_back(x);
-        }
-    }
-    if (v.size() != 12 && v.size() != 16)
-        throw UsageError(fmt::format(
-            "--transform '{}': expected a 4x4 (16 numbers) or 3x4 (12) matrix, found {}", path,
-            v.size()));
-    if (v.size() == 16 && (v[12] != 0 || v[13] != 0 || v[14] != 0 || v[15] != 1))
-        throw UsageError(
-            fmt::format("--transform '{}': the last row must be 0 0 0 1 (an affine matrix)", path));
-    Mat4 m;
-    for (int i = 0; i < 12; ++i) m.m[size_t(i)] = v[size_t(i)];
-    double det = m(0, 0) * (m(1, 1) * m(2, 2) - m(1, 2) * m(2, 1)) -
-                 m(0, 1) * (m(1, 0) * m(2, 2) - m(1, 2) * m(2, 0)) +
-                 m(0, 2) * (m(1, 0) * m(2, 1) - m(1, 1) * m(2, 0));
-    if (!(std::abs(det) > 1e-12))
-        throw UsageError(fmt::format("--transform '{}': the matrix is singular", path));
-    return m;
-}
-
-double number(const std::string& s, const char* flag) {
-    char* end = nullptr;
-    const double x = std::strtod(s.c_str(), &end);
-    if (s.empty() || *end != 0 || !std::isfinite(x))
-        throw UsageError(fmt::format("{}: '{}' is not a number", flag, s));
-    return x;
-}
-
-}  // namespace
-
 Run addRender(CLI::App& app) {
     struct Opts {
-        std::vector<std::string> stores, tfs, weights, hide, transforms, labels, masks, selects,
-            outlines, labelOpacity, overlays, overlayIso;
-        std::string output, mode = "dvr", classify, size = "512x512", view = "anterior";
-        std::string eye, lookAt, up, window, background, isoColor, clipBox, slab, cutPlane;
-        std::string stats, hostBudget = "1G", gpuBudget = "512M";
-        std::vector<std::string> clips;
-        double fov = 30, ortho = 0, lodBias = 1, step = 0.5, gamma = 0, blend = 0.5;
-        double depthCue = 0, ert = 0.99, depthOpacity = 0.5;
-        std::optional<double> iso, threshold, drrScale;
-        bool shade = false, reference = false;
+        SceneOptions scene;
+        std::string output, stats;
+        bool reference = false;
         int bits = 8, maxFrames = 200;
     };
     auto o = std::make_shared<Opts>();
-    app.add_option("stores", o->stores, "brick stores (several: fused in one world)")->required();
+    addSceneOptions(app, o->scene);
     app.add_option("-o,--output", o->output, "output image (.png or .exr)")->required();
-    app.add_option("--mode", o->mode, "compositing: " + modeList())->capture_default_str();
-    std::string presets;
-    for (const auto& p : transferFunctionPresets()) presets += (presets.empty() ? "" : ", ") + p;
-    app.add_option("--tf", o->tfs,
-                   "[VOL=]transfer function: JSON file or preset (" + presets +
-                       "); default mri (fused volumes after the first: hot)")
-        ->take_all();
-    app.add_option("--weight", o->weights, "VOL=W: opacity factor of a fused volume or overlay")
-        ->take_all();
-    app.add_option("--hide", o->hide, "VOL: leave a volume out")->take_all();
-    app.add_option("--transform", o->transforms,
-                   "VOL=FILE: registration, a 4x4 world matrix applied after the volume's affine")
-        ->take_all();
-    app.add_option("--labels", o->labels,
-                   "VOL[=LIST.txt]: a label volume (nearest ids, colours from the list and its "
-                   ".lut; default: the .txt beside the source)")
-        ->take_all();
-    app.add_option("--mask", o->masks,
-                   "VOL[=LIST.txt]: a label volume used as a mask: other volumes show only "
-                   "inside its selected labels")
-        ->take_all();
-    app.add_option("--select", o->selects, "VOL=A,B,...: labels shown (or masking) by name or id")
-        ->take_all();
-    app.add_option("--outline", o->outlines, "VOL: draw a label volume's boundaries only")
-        ->take_all();
-    app.add_option("--label-opacity", o->labelOpacity,
-                   "VOL=A: opacity of a 1 mm slab of a label (default 0.5)")
-        ->take_all();
-    app.add_option("--overlay", o->overlays,
-                   "VOL=MODE: draw a volume in its own mode (mip, iso, ...) over the others")
-        ->take_all();
-    app.add_option("--overlay-iso", o->overlayIso, "VOL=V: iso value of an iso overlay")
-        ->take_all();
-    app.add_option("--classify", o->classify,
-                   "post (default), preint, 2d (value x gradient), pre (comparison), none");
-    app.add_option("--size", o->size, "image WxH")->capture_default_str();
-    app.add_option("--view", o->view,
-                   "default camera side: anterior, posterior, left, right, superior, inferior")
-        ->capture_default_str();
-    app.add_option("--eye", o->eye, "camera position X,Y,Z (world mm)");
-    app.add_option("--look-at", o->lookAt, "point looked at X,Y,Z (world mm)");
-    app.add_option("--up", o->up, "up direction X,Y,Z");
-    app.add_option("--fov", o->fov, "vertical field of view (degrees)")->capture_default_str();
-    app.add_option("--ortho", o->ortho, "orthographic: half the image height in world mm");
-    app.add_option("--lod-bias", o->lodBias, "footprint multiplier: > 1 coarser, 0 finest level")
-        ->capture_default_str();
-    app.add_option("--step", o->step, "sample step in voxels of the sampled level")
-        ->capture_default_str();
-    app.add_option("--window", o->window, "grey window LO,HI (data units); default data range");
-    app.add_option("--iso", o->iso, "iso value (data units) for iso mode");
-    app.add_option("--threshold", o->threshold, "cvp threshold (data units)");
-    app.add_option("--gamma", o->gamma, "mida: -1 DVR .. 0 MIDA .. 1 MIP")->capture_default_str();
-    app.add_option("--blend", o->blend, "mip-dvr: weight of the MIP")->capture_default_str();
-    app.add_option("--drr-scale", o->drrScale,
-                   "drr: attenuation per mm at the window's top (default 4 / diagonal)");
-    app.add_flag("--shade", o->shade, "Blinn-Phong shading from central-difference gradients");
-    app.add_option("--depth-cue", o->depthCue, "depth cueing rate p of exp(-p d), 1/mm");
-    app.add_option("--ert", o->ert, "early ray termination opacity")->capture_default_str();
-    app.add_option("--depth-opacity", o->depthOpacity,
-                   "accumulated opacity that defines a pixel's depth")
-        ->capture_default_str();
-    app.add_option("--background", o->background, "background colour R,G,B in [0, 1]");
-    app.add_option("--iso-color", o->isoColor, "iso surface colour R,G,B");
-    app.add_option("--clip", o->clips, "clip plane A,B,C,D keeping A x + B y + C z + D >= 0")
-        ->take_all();
-    app.add_option("--clip-box", o->clipBox, "keep the world box X0,Y0,Z0,X1,Y1,Z1");
-    app.add_option("--slab", o->slab, "keep the slab NX,NY,NZ,CENTRE,THICKNESS (world mm)");
-    app.add_option("--cut-plane", o->cutPlane,
-                   "clip at plane A,B,C,D and show the original intensities on the cut");
     app.add_option("--bits", o->bits, "PNG bits per channel (8 or 16)")->capture_default_str();
     app.add_option("--stats", o->stats, "write timing and paging statistics as JSON ('-': stdout)");
     app.add_flag("--reference", o->reference,
                  "CPU double-precision reference renderer (level 0, no paging)");
-    app.add_option("--host-budget", o->hostBudget, "host brick cache budget")
-        ->capture_default_str();
-    app.add_option("--gpu-budget", o->gpuBudget, "GPU brick pool budget")->capture_default_str();
     app.add_option("--max-frames", o->maxFrames, "progressive frames at most")
         ->capture_default_str();
     return [o]() -> int {
@@ -208,131 +38,19 @@ Run addRender(CLI::App& app) {
         if (!endsWith(o->output, ".png") && !endsWith(o->output, ".exr"))
             throw UsageError(fmt::format("'{}': output must be .png or .exr", o->output));
         if (o->bits != 8 && o->bits != 16) throw UsageError("--bits: 8 or 16");
-        std::vector<std::unique_ptr<Store>> stores;
-        Layers names;
-        for (const auto& path : o->stores) {
-            stores.push_back(Store::open(path));
-            names.names.push_back(std::filesystem::path(path).stem().string());
-        }
-        const Store* store = stores[0].get();
-        const StoreMeta& m = store->meta();
-        RenderSettings s;
-        s.mode = parseMode(o->mode);
-        if (!o->classify.empty()) s.classify = parseClassify(o->classify);
-
-        // Per-volume settings (fusion).
-        std::vector<FusionLayer> layers(stores.size());
-        for (size_t i = 0; i < stores.size(); ++i) {
-            layers[i].store = stores[i].get();
-            layers[i].name = names.names[i];
-        }
-        for (const auto& t : o->tfs) {
-            auto [i, v] = names.split(t, "--tf", true);
-            layers[i].tf = loadTransferFunction(v, stores[i]->meta());
-        }
-        for (const auto& t : o->weights) {
-            auto [i, v] = names.split(t, "--weight", false);
-            layers[i].weight = number(v, "--weight");
-            if (layers[i].weight < 0) throw UsageError("--weight: must not be negative");
-        }
-        for (const auto& t : o->hide) layers[names.index(t, "--hide")].visible = false;
-        for (const auto& t : o->transforms) {
-            auto [i, v] = names.split(t, "--transform", false);
-            if (v.empty()) throw UsageError("--transform: VOL=FILE");
-            layers[i].registration = readTransform(v);
-        }
-        auto labelsFor = [&](const std::string& t, const char* flag, LayerRole role) {
-            auto [i, v] = names.split(t, flag, false);
-            FusionLayer& l = layers[i];
-            l.role = role;
-            std::string list = v.empty() ? LabelTable::findBeside(l.store->meta().sourcePath) : v;
-            l.labels = list.empty() ? LabelTable::generated(uint32_t(
-                                          std::clamp(l.store->meta().valueMax, 0.0, 65535.0)))
-                                    : LabelTable::load(list);
-        };
-        for (const auto& t : o->labels) labelsFor(t, "--labels", LayerRole::Label);
-        for (const auto& t : o->masks) labelsFor(t, "--mask", LayerRole::Mask);
-        for (const auto& t : o->selects) {
-            auto [i, v] = names.split(t, "--select", false);
-            if (layers[i].role == LayerRole::Intensity)
-                throw UsageError(
-                    fmt::format("--select {}: not a label volume (use --labels or "
-                                "--mask first)",
-                                names.names[i]));
-            std::stringstream ss(v);
-            for (std::string item; std::getline(ss, item, ',');) layers[i].select.push_back(item);
-            layers[i].labels.resolve(layers[i].select);  // unknown names: usage error now
-        }
-        for (const auto& t : o->outlines) layers[names.index(t, "--outline")].outline = true;
-        for (const auto& t : o->labelOpacity) {
-            auto [i, v] = names.split(t, "--label-opacity", false);
-            layers[i].labelOpacity = number(v, "--label-opacity");
-        }
-        for (const auto& t : o->overlays) {
-            auto [i, v] = names.split(t, "--overlay", false);
-            layers[i].overlay = parseMode(v.empty() ? "mip" : v);
-        }
-        for (const auto& t : o->overlayIso) {
-            auto [i, v] = names.split(t, "--overlay-iso", false);
-            layers[i].overlayIso = number(v, "--overlay-iso");
-        }
-        const bool fused = stores.size() > 1 || !o->labels.empty() || !o->masks.empty() ||
-                           !o->overlays.empty() || !o->transforms.empty() || !o->hide.empty() ||
-                           !o->weights.empty();
-        if (!fused && layers[0].tf) s.tf = layers[0].tf;
-        auto sz = parseTriple(o->size + "x1", "--size");
-        if (!(sz[0] >= 1 && sz[1] >= 1 && sz[0] <= 16384 && sz[1] <= 16384))
-            throw UsageError(fmt::format("--size '{}': 1..16384 per side", o->size));
-        s.camera = defaultCamera(m, o->view, uint32_t(sz[0]), uint32_t(sz[1]), o->fov);
-        if (!o->eye.empty()) s.camera.eye = vec3(o->eye, "--eye");
-        if (!o->lookAt.empty()) s.camera.lookAt = vec3(o->lookAt, "--look-at");
-        if (!o->up.empty()) s.camera.up = vec3(o->up, "--up");
-        if (!(o->fov > 0 && o->fov < 180)) throw UsageError("--fov: degrees in (0, 180)");
-        if (o->ortho < 0) throw UsageError("--ortho: a positive half height in mm");
-        s.camera.fovYDeg = o->fov;
-        s.camera.orthoHalfHeight = o->ortho;
-        s.camera.lodBias = o->lodBias;
-        s.camera.stepVoxels = o->step;
-        if (!o->window.empty()) {
-            auto w = parseNumbers(o->window, 2, "--window");
-            s.window = std::array<double, 2>{w[0], w[1]};
-        }
-        s.iso = o->iso;
-        s.threshold = o->threshold;
-        s.midaGamma = o->gamma;
-        s.mipWeight = o->blend;
-        s.drrScale = o->drrScale;
-        s.shade = o->shade;
-        s.depthCue = o->depthCue;
-        if (!(o->ert > 0 && o->ert <= 1)) throw UsageError("--ert: in (0, 1]");
-        s.terminateOpacity = o->ert;
-        s.depthOpacity = o->depthOpacity;
-        if (!o->background.empty()) {
-            auto b = parseTriple(o->background, "--background");
-            s.background = b;
-        }
-        if (!o->isoColor.empty()) s.isoColor = parseTriple(o->isoColor, "--iso-color");
-        for (const auto& c : o->clips) s.clips.push_back(plane(c, "--clip"));
-        if (!o->clipBox.empty()) {
-            auto b = parseNumbers(o->clipBox, 6, "--clip-box");
-            for (auto& p : boxPlanes({b[0], b[1], b[2]}, {b[3], b[4], b[5]})) s.clips.push_back(p);
-        }
-        if (!o->slab.empty()) {
-            auto b = parseNumbers(o->slab, 5, "--slab");
-            for (auto& p : slabPlanes({b[0], b[1], b[2]}, b[3], b[4])) s.clips.push_back(p);
-        }
-        if (!o->cutPlane.empty()) {
-            s.clips.push_back(plane(o->cutPlane, "--cut-plane"));
-            s.capPlane = int(s.clips.size()) - 1;
-        }
-        const ResolvedSettings resolved = resolveSettings(s, m);  // usage errors before GPU work
-        FusionSettings fs{s, layers};
-        if (fused) (void)FusionRenderer::plan(fs);
+        Scene sc = buildScene(o->scene);
+        const Store* store = sc.stores[0].get();
+        const RenderSettings& s = sc.fusion.base;
+        const ResolvedSettings resolved = resolveSettings(s, store->meta());
+        const FusionSettings& fs = sc.fusion;
+        const std::vector<FusionLayer>& layers = fs.layers;
+        const bool fused = sc.fused;
+        const auto& stores = sc.stores;
 
         RenderImage img;
         nlohmann::json st;
-        st["store"] =
-            o->stores.size() == 1 ? nlohmann::json(o->stores[0]) : nlohmann::json(o->stores);
+        st["store"] = o->scene.stores.size() == 1 ? nlohmann::json(o->scene.stores[0])
+                                                  : nlohmann::json(o->scene.stores);
         st["mode"] = modeName(s.mode);
         st["image"] = {s.camera.width, s.camera.height};
         if (fused && o->reference) {
@@ -348,11 +66,8 @@ Run addRender(CLI::App& app) {
             st["load_ms"] = std::chrono::duration<double, std::milli>(t2 - t1).count();
             st["render_ms"] = std::chrono::duration<double, std::milli>(t3 - t2).count();
         } else if (fused) {
-            PagerOptions po;
-            po.hostBudgetBytes = parseByteSize(o->hostBudget);
-            po.gpuBudgetBytes = parseByteSize(o->gpuBudget);
             vk::Context ctx;
-            FusionRenderer fr(ctx, layers, po);
+            FusionRenderer fr(ctx, layers, sc.pager);
             FusionStats rs;
             img = fr.render(fs, o->maxFrames, &rs);
             st["renderer"] = "gpu";
@@ -391,11 +106,8 @@ Run addRender(CLI::App& app) {
             st["load_ms"] = std::chrono::duration<double, std::milli>(t2 - t1).count();
             st["render_ms"] = std::chrono::duration<double, std::milli>(t3 - t2).count();
         } else {
-            PagerOptions po;
-            po.hostBudgetBytes = parseByteSize(o->hostBudget);
-            po.gpuBudgetBytes = parseByteSize(o->gpuBudget);
             vk::Context ctx;
-            Raycaster rc(ctx, *store, po);
+            Raycaster rc(ctx, *store, sc.pager);
             RenderStats rs;
             img = rc.render(s, o->maxFrames, &rs);
             st["renderer"] = "gpu";

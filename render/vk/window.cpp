@@ -39,9 +39,10 @@ std::vector<const char*> Window::instanceExtensions() {
     if (!glfwInit()) {
         const char* why = nullptr;
         glfwGetError(&why);
-        throw Error(fmt::format("window: cannot initialise GLFW ({}); is DISPLAY set (run under "
-                                "xvfb-run for a virtual one)?",
-                                why ? why : "no reason given"));
+        throw Error(
+            fmt::format("window: cannot initialise GLFW ({}); is DISPLAY set (run under "
+                        "xvfb-run for a virtual one)?",
+                        why ? why : "no reason given"));
     }
     if (!glfwVulkanSupported()) throw Error("window: GLFW finds no Vulkan loader");
     uint32_t n = 0;
@@ -296,8 +297,7 @@ void Window::beginUi() {
     mUiStarted = true;
 }
 
-void Window::present(const std::vector<uint8_t>& rgba, bool drawUi,
-                     std::vector<uint8_t>* capture) {
+void Window::present(const std::vector<uint8_t>& rgba, bool drawUi, std::vector<uint8_t>* capture) {
     VkDevice dev = mCtx.device();
     const size_t n = size_t(mExtent.width) * mExtent.height;
     if (rgba.size() != n * 4)
@@ -321,8 +321,8 @@ void Window::present(const std::vector<uint8_t>& rgba, bool drawUi,
     mUpload.flush();
 
     uint32_t index = 0;
-    VkResult ar = vkAcquireNextImageKHR(dev, mSwapchain, UINT64_MAX, mAcquired, VK_NULL_HANDLE,
-                                        &index);
+    VkResult ar =
+        vkAcquireNextImageKHR(dev, mSwapchain, UINT64_MAX, mAcquired, VK_NULL_HANDLE, &index);
     if (ar == VK_ERROR_OUT_OF_DATE_KHR) {
         mResized = true;
         return;  // recreated by the next pollEvents
@@ -357,8 +357,8 @@ void Window::present(const std::vector<uint8_t>& rgba, bool drawUi,
                      VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, VK_ACCESS_COLOR_ATTACHMENT_WRITE_BIT,
                      VK_ACCESS_TRANSFER_READ_BIT, VK_PIPELINE_STAGE_COLOR_ATTACHMENT_OUTPUT_BIT,
                      VK_PIPELINE_STAGE_TRANSFER_BIT);
-        vkCmdCopyImageToBuffer(mCmd, img, VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL,
-                               mReadback.handle(), 1, &copy);
+        vkCmdCopyImageToBuffer(mCmd, img, VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, mReadback.handle(),
+                               1, &copy);
         imageBarrier(mCmd, img, VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL,
                      VK_IMAGE_LAYOUT_PRESENT_SRC_KHR, VK_ACCESS_TRANSFER_READ_BIT, 0,
                      VK_PIPELINE_STAGE_TRANSFER_BIT, VK_PIPELINE_STAGE_BOTTOM_OF_PIPE_BIT);

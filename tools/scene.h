@@ -1,0 +1,44 @@
+#pragma once
+/// The scene options `render` and `view` share: stores (several are fused), camera, mode,
+/// transfer functions, shading, clipping, per-volume fusion settings and budgets; and the
+/// scene they describe, validated before any GPU work.
+#include <CLI/CLI.hpp>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "render/fusion.h"
+
+namespace brickray::cli {
+
+struct SceneOptions {
+    std::vector<std::string> stores, tfs, weights, hide, transforms, labels, masks, selects,
+        outlines, labelOpacity, overlays, overlayIso;
+    std::string mode = "dvr", classify, size = "512x512", view = "anterior";
+    std::string eye, lookAt, up, window, background, isoColor, clipBox, slab, cutPlane;
+    std::string hostBudget = "1G", gpuBudget = "512M";
+    std::vector<std::string> clips;
+    double fov = 30, ortho = 0, lodBias = 1, step = 0.5, gamma = 0, blend = 0.5;
+    double depthCue = 0, ert = 0.99, depthOpacity = 0.5;
+    std::optional<double> iso, threshold, drrScale;
+    bool shade = false;
+};
+
+/// Registers the stores (positional) and every scene option on app.
+void addSceneOptions(CLI::App& app, SceneOptions& o);
+
+struct Scene {
+    std::vector<std::unique_ptr<Store>> stores;
+    std::vector<std::string> paths;
+    FusionSettings fusion;  ///< base settings and one layer per store
+    /// Several stores or any fusion option: render through FusionRenderer (else the
+    /// single-volume Raycaster with fusion.base).
+    bool fused = false;
+    PagerOptions pager;
+};
+
+/// Opens the stores and builds the validated scene (usage errors name the option).
+Scene buildScene(const SceneOptions& o);
+
+}  // namespace brickray::cli
