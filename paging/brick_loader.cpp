@@ -91,6 +91,11 @@ bool BrickLoader::idle() const {
     return mQueue.empty() && mInFlight.empty();
 }
 
+uint64_t BrickLoader::pending() const {
+    std::lock_guard<std::mutex> lock(mMutex);
+    return mQueue.size() + mInFlight.size();
+}
+
 void BrickLoader::waitIdle() {
     std::unique_lock<std::mutex> lock(mMutex);
     mIdle.wait(lock, [&] { return mQueue.empty() && mInFlight.empty(); });

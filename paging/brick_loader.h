@@ -39,6 +39,8 @@ class BrickLoader {
     std::vector<std::pair<BrickKey, ErrorCode>> takeFailed();
     /// True when nothing is queued or being read.
     bool idle() const;
+    /// Requests queued or being read now.
+    uint64_t pending() const;
     /// Blocks until idle (tests and offline rendering only).
     void waitIdle();
     Stats stats() const;

@@ -523,6 +523,7 @@ PagerStats GpuPager::stats() const {
     PagerStats s = mStats;
     s.host = mCache.stats();
     s.loader = mLoader.stats();
+    s.loadsPending = mLoader.pending();
     s.bytesRead = mProvider.bytesRead();
     s.residentSlots = 0;
     for (auto& l : s.levels) l.resident = 0;

@@ -79,6 +79,7 @@ struct PagerStats {
     uint64_t gpuBytes = 0, gpuBudgetBytes = 0;
     HostCache::Stats host;
     BrickLoader::Stats loader;
+    uint64_t loadsPending = 0;  ///< bricks queued or being read now
     uint64_t bytesRead = 0;
     std::vector<LevelCounters> levels;
 };

@@ -8,6 +8,12 @@ target_link_libraries(brickray_render PUBLIC brickray_paging
 target_compile_options(brickray_render PRIVATE -Wno-missing-field-initializers)
 add_dependencies(brickray_render brickray_shaders)
 
+# brickray_viewer: the streaming viewer (window, HUD, panel, scripts); links GLFW and ImGui.
+add_library(brickray_viewer STATIC viewer.cpp)
+target_link_libraries(brickray_viewer PUBLIC brickray_render brickray_window
+  PRIVATE nlohmann_json::nlohmann_json)
+target_compile_options(brickray_viewer PRIVATE -Wno-missing-field-initializers)
+
 if(BRICKRAY_BUILD_TESTS)
   add_executable(render_tests raycaster_test.cpp)
   target_link_libraries(render_tests PRIVATE brickray_render GTest::gtest_main)

@@ -446,6 +446,12 @@ RenderImage FusionRenderer::frame(const FusionSettings& fs, FrameStats* out) {
     const Plan p = plan(fs);
     prepare(fs, p);
     std::vector<FrameStats> stats = runOne(fs, p);
+    mConverged = true;
+    mSaturated = false;
+    for (size_t i : p.used()) {
+        if (!mPagers[i]->converged()) mConverged = false;
+        if (stats[i].saturated) mSaturated = true;
+    }
     if (out) {
         FrameStats sum;
         for (size_t i : p.used()) {
@@ -486,6 +492,8 @@ RenderImage FusionRenderer::render(const FusionSettings& fs, int maxFrames, Fusi
             if (!(s[i].saturated && s[i].uploads == 0)) stuck = false;
             saturated = saturated || s[i].saturated;
         }
+        mConverged = converged;
+        mSaturated = saturated;
         if (converged) break;
         saturatedRun = stuck ? saturatedRun + 1 : 0;
         if (saturatedRun >= 2) break;

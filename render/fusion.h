@@ -86,6 +86,9 @@ class FusionRenderer {
     /// One progressive frame over all layers (one submission).
     RenderImage frame(const FusionSettings& settings, FrameStats* fs = nullptr);
     GpuPager& pager(size_t layer) { return *mPagers[layer]; }
+    /// After frame(): every layer it drew has all it wants resident (or its pool is full).
+    bool converged() const { return mConverged; }
+    bool saturated() const { return mSaturated; }
     size_t layerCount() const { return mPagers.size(); }
     /// The pass name for settings, e.g. "fuse3/dvr/shade+mip" ("dvr/post" for one layer).
     static std::string variantName(const FusionSettings& settings);
@@ -124,6 +127,7 @@ class FusionRenderer {
     std::map<std::string, std::unique_ptr<vk::ComputePipeline>> mPipelines;
     vk::ComputePipeline* mCurrent = nullptr;
     uint64_t mHostBudget = 0, mGpuBudget = 0;
+    bool mConverged = false, mSaturated = false;
 };
 
 /// The CPU double-precision reference of a fused render (level 0 of every layer, no LOD, no

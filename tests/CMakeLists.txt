@@ -27,3 +27,28 @@ add_test(NAME paging_bench_blobs1024
           $<IF:$<BOOL:${BRICKRAY_SANITIZE}>,-1,200>)
 set_tests_properties(paging_bench_blobs1024 PROPERTIES FIXTURES_REQUIRED blobs_store LABELS gpu
   TIMEOUT 600 ENVIRONMENT XDG_RUNTIME_DIR=/tmp)
+
+# The viewer under Xvfb (window, swapchain, HUD): scripted sessions on Colin27 and on the
+# generated 1024^3 store; screenshots against headless renders of the same cameras; a slow
+# loader (artificial delay per brick) never stalls a frame. X11 and the driver keep
+# allocations until exit, so sanitizer builds skip the leak check for these.
+set(_viewer_env XDG_RUNTIME_DIR=/tmp)
+set(_viewer_delay 100)
+if(BRICKRAY_SANITIZE)
+  list(APPEND _viewer_env ASAN_OPTIONS=detect_leaks=0)
+  set(_viewer_delay 300)
+endif()
+foreach(_case ch2 blobs delay)
+  if(_case STREQUAL "blobs")
+    set(_store ${CMAKE_CURRENT_BINARY_DIR}/fixture_blobs1024.brk)
+    set(_fixture blobs_store)
+  else()
+    set(_store ${CMAKE_CURRENT_BINARY_DIR}/fixture_ch2.brk)
+    set(_fixture ch2_store)
+  endif()
+  add_test(NAME viewer_${_case}
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_viewer.py $<TARGET_FILE:brickray>
+            ${CMAKE_CURRENT_BINARY_DIR}/viewer_${_case} ${_case} ${_store} ${_viewer_delay})
+  set_tests_properties(viewer_${_case} PROPERTIES FIXTURES_REQUIRED ${_fixture} LABELS gpu
+    TIMEOUT 600 ENVIRONMENT "${_viewer_env}")
+endforeach()

@@ -612,6 +612,57 @@ TEST_F(Cli, FusionBadInputsGiveOneLineErrors) {
     expectFailure(run(many + " -o " + out + " --size 16x16"), 2, "at most 7", out);
 }
 
+TEST_F(Cli, ViewRunsAScriptOffscreenAndRejectsBadScripts) {
+    const std::string store = path("ch2.brk");
+    ASSERT_EQ(run("ingest " + kCh2 + " -o " + store + " -q").code, 0);
+    {
+        std::ofstream f(path("s.json"));
+        f << "{\"steps\": [{\"view\": \"left\", \"hold\": 100, \"screenshot\": \"" << path("v.png")
+          << "\"}, {\"eye\": [200, 200, 50], \"look_at\": [0, 0, 0], \"frames\": 4, "
+             "\"mode\": \"mip\", \"hold\": 100, \"screenshot\": \""
+          << path("m.png") << "\"}]}";
+    }
+    RunResult r = run("view " + store + " --offscreen --script " + path("s.json") +
+                      " --size 48x40 --frame-stats - -q");
+    ASSERT_EQ(r.code, 0) << r.err;
+    auto j = nlohmann::json::parse(r.out);
+    EXPECT_FALSE(j["window"].get<bool>());
+    EXPECT_TRUE(j["summary"]["converged_at_end"].get<bool>());
+    ASSERT_GT(j["frames"].size(), 4u);
+    int moving = 0;
+    for (const auto& f : j["frames"]) moving += f["moving"].get<bool>();
+    EXPECT_EQ(moving, 4) << "the four interpolated frames render coarse";
+    EXPECT_GT(j["frames"].back()["resident_bricks"].get<int>(), 0);
+    // The offscreen screenshot is the headless render of the same camera.
+    ASSERT_EQ(run("render " + store + " --view left --size 48x40 -o " + path("r.png") + " -q").code,
+              0);
+    uint32_t w = 0, h = 0, w2 = 0, h2 = 0;
+    std::vector<float> a = readImageRgb(path("v.png"), w, h);
+    std::vector<float> b = readImageRgb(path("r.png"), w2, h2);
+    ASSERT_EQ(w, 48u);
+    ASSERT_EQ(h2, 40u);
+    double maxDiff = 0;
+    for (size_t i = 0; i < a.size(); ++i)
+        maxDiff = std::max(maxDiff, double(std::abs(a[i] - b[i])));
+    EXPECT_LE(maxDiff, 2.0 / 255);
+    EXPECT_TRUE(fs::exists(path("m.png")));
+
+    const std::string v = "view " + store + " --offscreen --size 16x16 --script ";
+    expectFailure(run("view " + store + " --offscreen"), 2, "--script", "");
+    expectFailure(run(v + path("none.json")), 2, "none.json", "");
+    auto bad = [&](const std::string& text, const std::string& needle) {
+        std::ofstream(path("b.json")) << text;
+        expectFailure(run(v + path("b.json")), 2, needle, "");
+    };
+    bad("{\"steps\": [", "not JSON");
+    bad("{\"steps\": []}", "no steps");
+    bad("{\"steps\": [{\"eye\": [1, 2]}]}", "[x, y, z]");
+    bad("{\"steps\": [{\"zoom\": 2}]}", "zoom");
+    bad("{\"steps\": [{\"hold\": -1}]}", ">= 0");
+    bad("{\"steps\": [{\"mode\": \"bogus\"}]}", "bogus");
+    bad("{\"steps\": [{\"hide\": [\"nosuch\"]}]}", "nosuch");
+}
+
 TEST_F(Cli, RenderBadInputsGiveOneLineErrors) {
     const std::string store = path("ch2.brk");
     ASSERT_EQ(run("ingest " + kCh2 + " -o " + store + " -q").code, 0);

@@ -17,6 +17,7 @@ Run addExtract(CLI::App& app);
 Run addGenerate(CLI::App& app);
 Run addBench(CLI::App& app);
 Run addRender(CLI::App& app);
+Run addView(CLI::App& app);
 /// `bench render` (registered by addBench on its app).
 Run addBenchRender(CLI::App& bench);
 Run addBenchFusion(CLI::App& bench);

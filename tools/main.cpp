@@ -29,6 +29,7 @@ int main(int argc, char** argv) {
     add("generate", "write a procedural volume to .raw/.nii", brickray::cli::addGenerate);
     add("render", "render a store to an image (GPU raycaster or CPU reference)",
         brickray::cli::addRender);
+    add("view", "the streaming viewer (window), or a scripted session", brickray::cli::addView);
     add("bench", "benchmarks (JSON on stdout)", brickray::cli::addBench);
     try {
         app.parse(argc, argv);

@@ -1,0 +1,107 @@
+#pragma once
+/// The streaming viewer: renders a scene (one store or several fused) frame after frame from
+/// whatever bricks are resident, never waiting for the disk, and refines progressively: while
+/// the camera moves it renders coarser (LOD bias and step times the moving factors), when it
+/// stops it renders at the user's settings until the view has every brick it wants (or the
+/// budget is full), then idles. In a window (vk::Window) it draws a HUD (frame time, resident
+/// bricks per level, pending requests, host/GPU memory against the budgets, bytes/s streamed)
+/// and a panel (mode, TF preset and editor over the histogram, LOD bias, step, a clip plane,
+/// volume visibility); without one it runs scripts offscreen.
+///
+/// Script (JSON): {"steps": [{"eye": [x,y,z], "look_at": [x,y,z], "up": [x,y,z] | "view":
+/// "anterior", "frames": N (move there over N frames; 0 jumps), "hold": M (still frames after,
+/// ending early once converged), "screenshot": "file.png" (the image without the UI unless
+/// "screenshot_ui": true; offscreen: the rendered image), "mode": "mip", "tf": "hot",
+/// "lod_bias": 1, "step": 0.5, "shade": true, "hide": ["vol"], "show": ["vol"]}, ...]}.
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "render/fusion.h"
+
+namespace brickray {
+
+namespace vk {
+class Window;
+}
+
+struct ViewerStep {
+    std::optional<Vec3d> eye, lookAt, up;
+    std::string view;  ///< a --view side instead of eye/look_at
+    int frames = 0, hold = 0;
+    std::string screenshot;
+    bool screenshotUi = false;  ///< the screenshot shows the HUD and panel too
+    std::optional<Mode> mode;
+    std::string tf;
+    std::optional<double> lodBias, step;
+    std::optional<bool> shade;
+    std::vector<std::string> hide, show;
+};
+
+struct ViewerScript {
+    std::vector<ViewerStep> steps;
+};
+/// Parses a script; errors name `source` and the problem.
+ViewerScript parseViewerScript(const std::string& json, const std::string& source);
+
+struct ViewerOptions {
+    double movingLodFactor = 4;   ///< LOD bias multiplier while the camera moves
+    double movingStepFactor = 2;  ///< step multiplier while the camera moves
+    bool hud = true;
+};
+
+/// One frame's record (the script's per-frame stats).
+struct ViewerFrame {
+    uint64_t frame = 0;
+    int step = -1;  ///< script step (-1: interactive)
+    bool moving = false, converged = false, presented = false;
+    double frameMs = 0, gpuMs = 0;
+    uint64_t resident = 0;  ///< bricks resident on the GPU, all volumes
+    std::vector<uint64_t> residentPerLevel;
+    uint32_t requests = 0, uploads = 0;  ///< bricks wanted but missing / uploaded this frame
+    uint64_t loadsPending = 0;           ///< submitted to the loaders and not finished
+    uint64_t bytesRead = 0, bytesReadTotal = 0, hostBytes = 0, gpuBytes = 0;
+    nlohmann::json toJson() const;
+};
+
+class Viewer {
+  public:
+    Viewer(vk::Context& ctx, const FusionSettings& scene, const PagerOptions& pager,
+           const ViewerOptions& opts);
+    ~Viewer();
+
+    /// The interactive loop until the window closes.
+    void run(vk::Window& window);
+    /// Runs a script in the window or offscreen (window == nullptr); returns every frame.
+    std::vector<ViewerFrame> runScript(const ViewerScript& script, vk::Window* window);
+
+    const FusionSettings& scene() const { return mScene; }
+
+  private:
+    struct Ui;
+    ViewerFrame renderFrame(bool moving, vk::Window* window, bool drawUi,
+                            std::vector<uint8_t>* capture);
+    void buildUi(const ViewerFrame& last);
+    void applyStep(const ViewerStep& s);
+    void writeScreenshot(const std::string& path, const std::vector<uint8_t>* captured);
+
+    vk::Context& mCtx;
+    FusionSettings mScene;
+    PagerOptions mPagerOptions;
+    ViewerOptions mOpts;
+    std::unique_ptr<FusionRenderer> mRenderer;
+    RenderImage mLast;
+    std::vector<uint8_t> mLastRgba;
+    uint64_t mFrame = 0, mBytesReadBefore = 0;
+    double mLastFrameTime = 0, mStreamRate = 0;
+    std::unique_ptr<Ui> mUi;
+};
+
+/// PagingView helpers for the viewer's camera: orbit about the look-at point, pan, dolly, fly.
+void orbitCamera(PagingView& v, double yawRad, double pitchRad);
+void panCamera(PagingView& v, double dxMm, double dyMm);
+void dollyCamera(PagingView& v, double factor);
+void flyCamera(PagingView& v, double forwardMm, double rightMm, double upMm);
+
+}  // namespace brickray

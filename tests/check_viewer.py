@@ -1,0 +1,169 @@
+#!/usr/bin/python3
+"""Runs `brickray view` with scripts under Xvfb and checks the viewer's contract:
+
+- frames are presented (window mode), and each screenshot is not empty and matches the headless
+  `brickray render` of the same camera within the raycaster's bound (max |diff| <= 2/255 or
+  PSNR >= 45 dB; both draw the converged view from the same pyramid);
+- with an artificial loader delay (100 ms per brick by default) no frame waits for a load: the longest
+  frame stays under 4x the delay (a frame that waited for its bricks would take the whole
+  batch, seconds), many frames are drawn while loads are pending, and the view still
+  converges to the same image.
+
+Usage: check_viewer.py BRICKRAY WORKDIR ch2 STORE | blobs STORE | delay STORE [DELAY_MS]
+(sanitizer builds pass a longer delay: their frames are slower)
+"""
+import json
+import math
+import os
+import struct
+import subprocess
+import sys
+import zlib
+
+exe, work, case, store = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4]
+os.makedirs(work, exist_ok=True)
+SIZE = "128x128"
+errors = []
+
+
+def read_png(path):
+    """8-bit RGB/RGBA non-interlaced PNG -> (w, h, list of RGB tuples)."""
+    data = open(path, "rb").read()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n", f"{path}: not a PNG"
+    pos, idat, w = 8, b"", 0
+    while pos < len(data):
+        n, kind = struct.unpack(">I4s", data[pos:pos + 8])
+        body = data[pos + 8:pos + 8 + n]
+        if kind == b"IHDR":
+            w, h, depth, ctype, _, _, interlace = struct.unpack(">IIBBBBB", body)
+            assert depth == 8 and ctype in (2, 6) and interlace == 0, f"{path}: unsupported PNG"
+            ch = 3 if ctype == 2 else 4
+        elif kind == b"IDAT":
+            idat += body
+        pos += 12 + n
+    raw = zlib.decompress(idat)
+    stride = w * ch
+    rows, prev = [], bytearray(stride)
+    for y in range(h):
+        f = raw[y * (stride + 1)]
+        line = bytearray(raw[y * (stride + 1) + 1:(y + 1) * (stride + 1)])
+        for i in range(stride):
+            a = line[i - ch] if i >= ch else 0
+            b = prev[i]
+            c = prev[i - ch] if i >= ch else 0
+            if f == 1:
+                line[i] = (line[i] + a) & 255
+            elif f == 2:
+                line[i] = (line[i] + b) & 255
+            elif f == 3:
+                line[i] = (line[i] + (a + b) // 2) & 255
+            elif f == 4:
+                p = a + b - c
+                pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
+                line[i] = (line[i] + (a if pa <= pb and pa <= pc else b if pb <= pc else c)) & 255
+        rows.append(line)
+        prev = line
+    px = [tuple(r[x * ch:x * ch + 3]) for r in rows for x in range(w)]
+    return w, h, px
+
+
+def compare(shot, ref, what):
+    w, h, a = read_png(shot)
+    w2, h2, b = read_png(ref)
+    if (w, h) != (w2, h2):
+        errors.append(f"{what}: screenshot {w}x{h}, headless {w2}x{h2}")
+        return
+    lit = sum(1 for p in a if max(p) > 10)
+    se, mx = 0.0, 0
+    for p, q in zip(a, b):
+        for c in range(3):
+            d = abs(p[c] - q[c])
+            mx = max(mx, d)
+            se += (d / 255.0) ** 2
+    psnr = 10 * math.log10(len(a) * 3 / se) if se > 0 else 200
+    print(f"{what}: {lit} lit pixels, max {mx}/255, PSNR {psnr:.1f} dB vs headless render")
+    if lit < 0.05 * len(a):
+        errors.append(f"{what}: screenshot nearly empty ({lit} lit pixels)")
+    if not (mx <= 2 or psnr >= 45):
+        errors.append(f"{what}: max {mx}/255, PSNR {psnr:.1f} dB against the headless render")
+
+
+def view(script, name, extra=()):
+    path = os.path.join(work, name + ".json")
+    with open(path, "w") as f:
+        json.dump({"steps": script}, f)
+    stats = os.path.join(work, name + "-frames.json")
+    cmd = ["xvfb-run", "-a", "-s", "-screen 0 640x480x24", exe, "view", store, "--script", path,
+           "--size", SIZE, "--frame-stats", stats, "-q", *extra]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        sys.exit(f"{' '.join(cmd)} failed ({r.returncode}): {r.stderr.strip()}")
+    return json.load(open(stats))
+
+
+def headless(step, out):
+    cmd = [exe, "render", store, "-o", out, "--size", SIZE, "-q"]
+    if "view" in step:
+        cmd += ["--view", step["view"]]
+    for key, flag in (("eye", "--eye"), ("look_at", "--look-at"), ("up", "--up")):
+        if key in step:
+            cmd += [flag, ",".join(str(v) for v in step[key])]
+    subprocess.run(cmd, check=True)
+
+
+def check_session(script, name, extra=()):
+    j = view(script, name, extra)
+    s = j["summary"]
+    print(f"{name}: {s['frames']} frames, {s['presented']} presented, median "
+          f"{s['median_frame_ms']:.1f} ms, longest {s['max_frame_ms']:.1f} ms")
+    if s["presented"] != s["frames"] or s["frames"] == 0:
+        errors.append(f"{name}: {s['presented']} of {s['frames']} frames presented")
+    for i, step in enumerate(script):
+        if "screenshot" in step:
+            ref = step["screenshot"].replace(".png", "-headless.png")
+            headless(step, ref)
+            compare(step["screenshot"], ref, f"{name} step {i}")
+    return j
+
+
+def shot(name):
+    return os.path.join(work, name + ".png")
+
+
+if case == "ch2":
+    check_session([
+        {"view": "anterior", "hold": 200, "screenshot": shot("ch2-front")},
+        {"eye": [320, 280, 120], "look_at": [0, -18, 18], "up": [0, 0, 1], "frames": 8,
+         "hold": 200, "screenshot": shot("ch2-orbit")},
+        # Fly inside the head (the eye in the volume).
+        {"eye": [0, -40, 20], "look_at": [0, 60, 20], "up": [0, 0, 1], "frames": 8,
+         "hold": 200, "screenshot": shot("ch2-inside")},
+    ], "ch2")
+elif case == "blobs":
+    check_session([
+        {"view": "anterior", "hold": 200, "screenshot": shot("blobs-front")},
+        {"eye": [512, -200, 512], "look_at": [512, 512, 512], "up": [0, 0, 1], "frames": 10,
+         "hold": 200, "screenshot": shot("blobs-near")},
+    ], "blobs")
+elif case == "delay":
+    delay_ms = int(sys.argv[5]) if len(sys.argv) > 5 else 100
+    script = [{"view": "anterior", "hold": 2000, "screenshot": shot("delay-front")}]
+    j = check_session(script, "delay", ["--loader-delay-us", str(delay_ms * 1000)])
+    frames = j["frames"]
+    pending = sum(1 for f in frames if f["loads_pending"] > 0)
+    longest = j["summary"]["max_frame_ms"]
+    loads = j["summary"]["bytes_read"]
+    print(f"delay {delay_ms} ms/brick: {len(frames)} frames, {pending} with loads pending, "
+          f"longest {longest:.1f} ms, converged {j['summary']['converged_at_end']}")
+    if longest > 4 * delay_ms:
+        errors.append(f"a frame took {longest:.0f} ms: it waited for loads")
+    if pending < 10:
+        errors.append(f"only {pending} frames drawn while loads were pending")
+    if not j["summary"]["converged_at_end"]:
+        errors.append("the view did not converge with the slow loader")
+else:
+    sys.exit(f"unknown case {case}")
+
+for e in errors:
+    print("FAIL:", e)
+sys.exit(1 if errors else 0)

@@ -1,0 +1,110 @@
+// brickray view STORE...: the streaming viewer (window, HUD, panel; see render/viewer.h), or a
+// scripted session in the window or offscreen that writes per-frame statistics as JSON and
+// screenshots. The scene options are render's (scene.cpp).
+#include <algorithm>
+#include <fstream>
+#include <sstream>
+
+#include "commands.h"
+#include "ingest/log.h"
+#include "render/viewer.h"
+#include "render/vk/window.h"
+#include "tools/scene.h"
+
+namespace brickray::cli {
+
+Run addView(CLI::App& app) {
+    struct Opts {
+        SceneOptions scene;
+        std::string script, frameStats;
+        bool offscreen = false, noHud = false;
+        uint32_t loaderDelayUs = 0;
+        double movingLod = 4, movingStep = 2;
+    };
+    auto o = std::make_shared<Opts>();
+    addSceneOptions(app, o->scene);
+    app.add_option("--script", o->script,
+                   "scripted session (JSON: steps with eye/look_at/view, frames, hold, "
+                   "screenshot, mode, tf, lod_bias, step, shade, hide, show)");
+    app.add_flag("--offscreen", o->offscreen, "run the script without a window");
+    app.add_option("--frame-stats", o->frameStats,
+                   "write per-frame statistics of a script as JSON ('-': stdout)");
+    app.add_flag("--no-hud", o->noHud, "hide the HUD and panel");
+    app.add_option("--loader-delay-us", o->loaderDelayUs,
+                   "artificial delay per brick read (a slow disk; tests and demos)");
+    app.add_option("--moving-lod", o->movingLod, "LOD bias factor while the camera moves")
+        ->capture_default_str();
+    app.add_option("--moving-step", o->movingStep, "step factor while the camera moves")
+        ->capture_default_str();
+    return [o]() -> int {
+        if (o->offscreen && o->script.empty())
+            throw UsageError("--offscreen needs --script (there is nothing to interact with)");
+        if (!(o->movingLod >= 1) || !(o->movingStep >= 1))
+            throw UsageError("--moving-lod and --moving-step must be >= 1");
+        std::optional<ViewerScript> script;
+        if (!o->script.empty()) {
+            std::ifstream f(o->script);
+            if (!f) throw UsageError(fmt::format("--script: cannot open '{}'", o->script));
+            std::stringstream ss;
+            ss << f.rdbuf();
+            script = parseViewerScript(ss.str(), o->script);
+        }
+        Scene sc = buildScene(o->scene);
+        sc.pager.loaderDelayUs = o->loaderDelayUs;
+        ViewerOptions vo;
+        vo.hud = !o->noHud;
+        vo.movingLodFactor = o->movingLod;
+        vo.movingStepFactor = o->movingStep;
+        vk::ContextDesc cd;
+        if (!o->offscreen) cd.instanceExtensions = vk::Window::instanceExtensions();
+        vk::Context ctx(cd);
+        std::unique_ptr<vk::Window> window;
+        if (!o->offscreen)
+            window = std::make_unique<vk::Window>(
+                ctx, vk::Window::Desc{sc.fusion.base.camera.width, sc.fusion.base.camera.height,
+                                      "brickray " + sc.paths[0]});
+        Viewer viewer(ctx, sc.fusion, sc.pager, vo);
+        if (!script) {
+            viewer.run(*window);
+            return 0;
+        }
+        std::vector<ViewerFrame> frames = viewer.runScript(*script, window.get());
+        nlohmann::json out;
+        out["device"] = ctx.deviceName();
+        out["window"] = !o->offscreen;
+        out["loader_delay_us"] = o->loaderDelayUs;
+        std::vector<double> ms;
+        uint64_t presented = 0;
+        nlohmann::json list = nlohmann::json::array();
+        for (const auto& f : frames) {
+            list.push_back(f.toJson());
+            ms.push_back(f.frameMs);
+            presented += f.presented;
+        }
+        std::vector<double> sorted = ms;
+        std::sort(sorted.begin(), sorted.end());
+        out["summary"] = {{"frames", frames.size()},
+                          {"presented", presented},
+                          {"max_frame_ms", sorted.empty() ? 0 : sorted.back()},
+                          {"median_frame_ms", sorted.empty() ? 0 : sorted[sorted.size() / 2]},
+                          {"converged_at_end", !frames.empty() && frames.back().converged},
+                          {"bytes_read", frames.empty() ? 0 : frames.back().bytesReadTotal}};
+        out["frames"] = list;
+        logInfo("{} frames ({} presented), median {:.1f} ms, longest {:.1f} ms", frames.size(),
+                presented, sorted.empty() ? 0.0 : sorted[sorted.size() / 2],
+                sorted.empty() ? 0.0 : sorted.back());
+        if (!o->frameStats.empty()) {
+            if (o->frameStats == "-") {
+                std::printf("%s\n", out.dump(1).c_str());
+            } else {
+                std::ofstream f(o->frameStats);
+                f << out.dump(1) << "\n";
+                if (!f)
+                    throw IoError(fmt::format("'{}': cannot write the statistics", o->frameStats));
+            }
+        }
+        return 0;
+    };
+}
+
+}  // namespace brickray::cli
