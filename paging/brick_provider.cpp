@@ -44,6 +44,13 @@ Result<Unit> StoreBrickProvider::read(const BrickKey& key, void* dst) {
     const BrickRecord* r = mStore.find(int(key.level), mortonDecode(key.morton));
     if (!r) return Result<Unit>::failure(ErrorCode::NotFound, "background brick");
     if (uint32_t d = mDelayUs.load()) std::this_thread::sleep_for(std::chrono::microseconds(d));
+    if (mFaults) {
+        const ErrorCode c = mFaults(key);
+        if (c != ErrorCode::Ok)
+            return Result<Unit>::failure(c, fmt::format("injected fault reading brick level {} "
+                                                        "morton {}",
+                                                        key.level, key.morton));
+    }
     try {
         mStore.readBrick(int(key.level), *r, dst);
         mBytesRead += r->size;

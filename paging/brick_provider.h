@@ -48,12 +48,18 @@ class StoreBrickProvider : public BrickProvider {
     uint64_t brickBytes() const override { return mStore.meta().brickBytes(); }
     Result<Unit> read(const BrickKey& key, void* dst) override;
     void setDelayMicroseconds(uint32_t us) { mDelayUs = us; }
+    /// Fault injection (tests): called before each read; a failure code other than Ok makes
+    /// the read fail with it (Io: a read error, retried by the pager; Corrupt: a bad brick).
+    void setFaults(std::function<ErrorCode(const BrickKey&)> faults) {
+        mFaults = std::move(faults);
+    }
     uint64_t bytesRead() const { return mBytesRead; }
     uint64_t badBricks() const;
 
   private:
     const Store& mStore;
     std::atomic<uint32_t> mDelayUs{0};
+    std::function<ErrorCode(const BrickKey&)> mFaults;
     std::atomic<uint64_t> mBytesRead{0};
     mutable std::mutex mBadMutex;
     std::set<BrickKey> mBad;

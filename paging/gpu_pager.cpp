@@ -52,6 +52,7 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
       mLoader(mCache, opts.loaderThreads),
       mBrickBytes(store.meta().brickBytes()) {
     mProvider.setDelayMicroseconds(opts.loaderDelayUs);
+    if (opts.faults) mProvider.setFaults(opts.faults);
     buildNodes();
     const StoreMeta& m = store.meta();
     const uint64_t n = std::max<uint64_t>(mNodes.size(), 1);
@@ -194,6 +195,8 @@ void GpuPager::buildNodes() {
     mNodeCentreWorld.resize(total);
     mNodeEverRequested.assign(total, false);
     mNodeRequestedFrame.assign(total, 0);
+    mNodeReadErrors.assign(total, 0);
+    mNodeUnreadable.assign(total, false);
     for (int l = L - 1; l >= 0; --l) {
         const auto& recs = mStore.records(l);
         const std::vector<BrickRecord>* child = l > 0 ? &mStore.records(l - 1) : nullptr;
@@ -429,7 +432,19 @@ FrameStats GpuPager::beginFrame(const PagingView& view, vk::Commands& cmd) {
     fs.frame = mFrame;
     // Finished loads join the upload queue; failures are drawn from ancestors for good.
     for (auto& h : mLoader.takeCompleted()) mPending.push_back(std::move(h));
-    (void)mLoader.takeFailed();
+    for (const auto& [key, code] : mLoader.takeFailed()) {
+        auto it = mNodeIndex.find(key);
+        if (it == mNodeIndex.end() || mNodeUnreadable[it->second]) continue;
+        ++mReadErrors;
+        // Read errors may pass (retried when asked again); corrupt bricks stay corrupt.
+        if (code == ErrorCode::Io && ++mNodeReadErrors[it->second] < mOpts.readRetries) continue;
+        mNodeUnreadable[it->second] = true;
+        mUnreadable.push_back(key);
+        logWarn(
+            "'{}': brick level {} morton {} is unreadable ({}); its ancestors are drawn "
+            "instead",
+            mStore.path(), key.level, key.morton, errorCodeName(code));
+    }
     const uint64_t evictionsBefore = mStats.evictions;
     upload(mPending, cmd, fs, true);
     fs.evictions = uint32_t(mStats.evictions - evictionsBefore);
@@ -456,6 +471,10 @@ void GpuPager::endFrame(const PagingView& view, FrameStats& fs) {
         uint32_t node = req[BRICKRAY_REQUEST_HEADER_UINTS + i];
         if (node >= mNodes.size()) continue;
         const BrickKey& key = mNodeKeys[node];
+        if (mNodeUnreadable[node]) {
+            ++fs.requestsUnreadable;
+            continue;
+        }
         mNodeRequestedFrame[node] = mFrame;
         // Already in host memory (e.g. dropped earlier for want of a slot): upload from there.
         if (auto h = mCache.tryGet(key))
@@ -472,16 +491,18 @@ void GpuPager::endFrame(const PagingView& view, FrameStats& fs) {
     mStats.requests += count;
     ++mStats.frames;
     fs.loaderIdle = mLoader.idle();
-    mConverged = count == 0 && mPending.empty() && fs.loaderIdle;
+    // Requests for unreadable bricks are answered: their ancestors are the best there is.
+    const uint32_t wanted = count - std::min(count, fs.requestsUnreadable);
+    mConverged = wanted == 0 && mPending.empty() && fs.loaderIdle;
     // Saturated: bricks are wanted but no slot is free or unused by this frame.
     uint64_t evictable = mFreeSlots.size();
-    if (count > 0 && evictable == 0) {
+    if (wanted > 0 && evictable == 0) {
         mSlotStamps.invalidate();
         const uint32_t* stamps = mSlotStamps.as<uint32_t>();
         for (uint64_t s = 0; s < mSlotCount && evictable == 0; ++s)
             if (!mSlotPinned[s] && mSlotNode[s] >= 0 && stamps[s] < mFrame) ++evictable;
     }
-    fs.saturated = mSaturated = count > 0 && evictable == 0;
+    fs.saturated = mSaturated = wanted > 0 && evictable == 0;
 }
 
 int GpuPager::runUntilConverged(const PagingView& view, int maxFrames) {
@@ -524,6 +545,8 @@ PagerStats GpuPager::stats() const {
     s.host = mCache.stats();
     s.loader = mLoader.stats();
     s.loadsPending = mLoader.pending();
+    s.readErrors = mReadErrors;
+    s.unreadable = mUnreadable;
     s.bytesRead = mProvider.bytesRead();
     s.residentSlots = 0;
     for (auto& l : s.levels) l.resident = 0;

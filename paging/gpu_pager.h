@@ -49,6 +49,10 @@ struct PagerOptions {
     int coarseLevels = 2;          ///< levels pinned from the root down (the fallback)
     uint32_t requestCapacity = 1 << 16;
     uint32_t loaderDelayUs = 0;  ///< artificial per-brick read delay (tests, demos)
+    /// Fault injection (tests): see StoreBrickProvider::setFaults.
+    std::function<ErrorCode(const BrickKey&)> faults;
+    /// Read errors (Io) of one brick tolerated before it counts as unreadable.
+    int readRetries = 3;
     /// Registration: a world -> world matrix applied after the store's affine (fusion's
     /// --transform), so the volume's world = registration * affine * voxel.
     Mat4 registration;
@@ -60,8 +64,9 @@ struct LevelCounters {
 
 struct FrameStats {
     uint64_t frame = 0;
-    uint32_t requests = 0;          ///< distinct nodes the shader asked for this frame
-    uint32_t requestsOverflow = 0;  ///< requests beyond the buffer's capacity (dropped)
+    uint32_t requests = 0;            ///< distinct nodes the shader asked for this frame
+    uint32_t requestsOverflow = 0;    ///< requests beyond the buffer's capacity (dropped)
+    uint32_t requestsUnreadable = 0;  ///< requests for bricks that cannot be read (not loaded)
     uint32_t uploads = 0, evictions = 0, uploadsDeferred = 0, uploadsNoSlot = 0;
     uint32_t uploadsStale = 0;  ///< finished loads no longer wanted (dropped, still cached)
     uint64_t bytesUploaded = 0;
@@ -80,6 +85,10 @@ struct PagerStats {
     HostCache::Stats host;
     BrickLoader::Stats loader;
     uint64_t loadsPending = 0;  ///< bricks queued or being read now
+    uint64_t readErrors = 0;    ///< failed reads (injected or real), retries included
+    /// Bricks that could not be read (corrupt, or read errors beyond the retries): never asked
+    /// for again; the renderer draws their ancestors.
+    std::vector<BrickKey> unreadable;
     uint64_t bytesRead = 0;
     std::vector<LevelCounters> levels;
 };
@@ -185,6 +194,10 @@ class GpuPager {
     std::vector<BrickKey> mEverRequested;
     std::vector<bool> mNodeEverRequested;
     std::vector<uint64_t> mNodeRequestedFrame;  ///< last frame that asked for each node
+    std::vector<uint8_t> mNodeReadErrors;       ///< failed reads per node
+    std::vector<bool> mNodeUnreadable;
+    std::vector<BrickKey> mUnreadable;
+    uint64_t mReadErrors = 0;
 };
 
 }  // namespace brickray

@@ -15,7 +15,7 @@ target_link_libraries(brickray_viewer PUBLIC brickray_render brickray_window
 target_compile_options(brickray_viewer PRIVATE -Wno-missing-field-initializers)
 
 if(BRICKRAY_BUILD_TESTS)
-  add_executable(render_tests raycaster_test.cpp)
+  add_executable(render_tests raycaster_test.cpp fault_test.cpp)
   target_link_libraries(render_tests PRIVATE brickray_render GTest::gtest_main)
   target_compile_options(render_tests PRIVATE -Wno-missing-field-initializers)
   gtest_discover_tests(render_tests DISCOVERY_TIMEOUT 60

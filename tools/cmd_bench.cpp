@@ -45,6 +45,8 @@ nlohmann::json pagerStatsJson(const PagerStats& s) {
             {"dropped_uploads", s.droppedUploads},
             {"bytes_uploaded", s.bytesUploaded},
             {"bytes_read", s.bytesRead},
+            {"read_errors", s.readErrors},
+            {"unreadable_bricks", s.unreadable.size()},
             {"gpu_slots", s.slots},
             {"gpu_resident_slots", s.residentSlots},
             {"gpu_pinned_slots", s.pinnedSlots},
