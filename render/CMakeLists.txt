@@ -20,6 +20,11 @@ if(BRICKRAY_BUILD_TESTS)
   target_compile_options(render_tests PRIVATE -Wno-missing-field-initializers)
   gtest_discover_tests(render_tests DISCOVERY_TIMEOUT 60
     PROPERTIES LABELS gpu TIMEOUT 900 ENVIRONMENT XDG_RUNTIME_DIR=/tmp)
+  add_executable(stability_tests stability_test.cpp)
+  target_link_libraries(stability_tests PRIVATE brickray_render GTest::gtest_main)
+  target_compile_options(stability_tests PRIVATE -Wno-missing-field-initializers)
+  gtest_discover_tests(stability_tests DISCOVERY_TIMEOUT 60
+    PROPERTIES LABELS gpu TIMEOUT 900 ENVIRONMENT XDG_RUNTIME_DIR=/tmp)
   add_executable(fusion_tests fusion_test.cpp)
   target_link_libraries(fusion_tests PRIVATE brickray_render GTest::gtest_main)
   target_compile_options(fusion_tests PRIVATE -Wno-missing-field-initializers)

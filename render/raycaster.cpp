@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <limits>
 
 #include "ingest/error.h"
 #include "shaders/include/render_layout.h"
@@ -175,9 +176,16 @@ void Raycaster::prepare(const RenderSettings& settings) {
     const bool twoD = r.classify == Classify::TwoD;
     // Tables and node marks are rebuilt only when what they depend on changes (pre-integration
     // alone is ~4M TF evaluations; frame() runs this every frame).
-    const std::string tablesKey = transferFunctionToJson(r.tf) + classifyName(r.classify);
+    // The pre-integrated table is for segments of the finest step: the step at level 0 along
+    // the finest voxel axis (ds of a level-0 sample is at least this).
+    double voxelMm = std::numeric_limits<double>::infinity();
+    const Mat4& w = mPager->worldFromVoxel();
+    for (int c = 0; c < 3; ++c) voxelMm = std::min(voxelMm, std::hypot(w(0, c), w(1, c), w(2, c)));
+    const double segmentMm = preint ? settings.camera.stepVoxels * voxelMm : 0;
+    const std::string tablesKey =
+        transferFunctionToJson(r.tf) + classifyName(r.classify) + fmt::format("|{}", segmentMm);
     if (tablesKey != mTablesKey) {
-        TfTables built = buildTfTables(r.tf, m, preint, twoD);
+        TfTables built = buildTfTables(r.tf, m, preint, twoD, 4096, 256, 64, segmentMm);
         const uint64_t tableBytes = built.data.size() * 16;
         if (mTables.size() < tableBytes)
             mTables =
@@ -202,7 +210,8 @@ void Raycaster::prepare(const RenderSettings& settings) {
     p.cue = v4(settings.depthCue, r.cueOrigin, settings.midaGamma, settings.mipWeight);
     p.drr = v4(wlo, r.drrScale * m.valueScale / (r.windowHi - r.windowLo), settings.depthOpacity,
                t.gradHi);
-    p.isoColor = v4(settings.isoColor[0], settings.isoColor[1], settings.isoColor[2], 0);
+    p.isoColor = v4(settings.isoColor[0], settings.isoColor[1], settings.isoColor[2],
+                    t.preintLengthMm > 0 ? t.preintLengthMm : r.tf.distanceMm);
     for (size_t i = 0; i < settings.clips.size(); ++i) {
         const ClipPlane& c = settings.clips[i];
         double l = std::sqrt(c.normal[0] * c.normal[0] + c.normal[1] * c.normal[1] +

@@ -203,13 +203,19 @@ Rgba preintegrate(const TransferFunction& tf, double sf, double sb, double lengt
 }
 
 TfTables buildTfTables(const TransferFunction& tf, const StoreMeta& meta, bool preintegrated,
-                       bool twoD, uint32_t entries, uint32_t preintEntries, uint32_t gradEntries) {
+                       bool twoD, uint32_t entries, uint32_t preintEntries, uint32_t gradEntries,
+                       double preintLengthMm) {
     TfTables t;
     if (!(meta.valueScale != 0)) throw Error("store value scale is zero");
     auto toStored = [&](double v) { return (v - meta.valueOffset) / meta.valueScale; };
     auto toData = [&](double s) { return s * meta.valueScale + meta.valueOffset; };
     double a = toStored(tf.lo()), b = toStored(tf.hi());
     if (a > b) std::swap(a, b);
+    if (preintegrated) {
+        double lo = toStored(meta.valueMin), hi = toStored(meta.valueMax);
+        if (lo > hi) std::swap(lo, hi);
+        if (std::isfinite(lo) && std::isfinite(hi)) a = std::min(a, lo), b = std::max(b, hi);
+    }
     if (!(b > a)) {
         a -= 0.5;
         b += 0.5;
@@ -225,10 +231,11 @@ TfTables buildTfTables(const TransferFunction& tf, const StoreMeta& meta, bool p
     }
     if (preintegrated) {
         t.preintEntries = std::max<uint32_t>(preintEntries, 2);
+        t.preintLengthMm = preintLengthMm > 0 ? preintLengthMm : tf.distanceMm;
         for (uint32_t j = 0; j < t.preintEntries; ++j)        // back value
             for (uint32_t i = 0; i < t.preintEntries; ++i) {  // front value
                 Rgba k = preintegrate(tf, valueAt(i, t.preintEntries), valueAt(j, t.preintEntries),
-                                      tf.distanceMm, 64);
+                                      t.preintLengthMm, 64);
                 t.data.push_back({float(k[0]), float(k[1]), float(k[2]), float(k[3])});
             }
     }

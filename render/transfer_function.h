@@ -55,13 +55,18 @@ double histogramPercentile(const StoreMeta& meta, double fraction, bool excludeB
 /// entries x gradEntries over |g| in [0, gradHi] (stored units per mm).
 struct TfTables {
     double storedLo = 0, storedHi = 1;
+    double preintLengthMm = 0;  ///< the segment length the pre-integrated table is for
     uint32_t entries = 0, preintEntries = 0, gradEntries = 0;
     double gradHi = 1;
     std::vector<std::array<float, 4>> data;  ///< 1D, then pre-integrated, then 2D
 };
+/// With pre-integration the tables span the data range too (a segment's end values must not
+/// be clamped to the TF's points: that would change how much of it lies in a narrow feature),
+/// and the square table is integrated for segments of preintLengthMm (0: the TF's distance),
+/// the renderer's finest step, so only coarser steps are opacity-corrected.
 TfTables buildTfTables(const TransferFunction& tf, const StoreMeta& meta, bool preintegrated,
                        bool twoD, uint32_t entries = 4096, uint32_t preintEntries = 256,
-                       uint32_t gradEntries = 64);
+                       uint32_t gradEntries = 64, double preintLengthMm = 0);
 
 /// Pre-integrated colour (premultiplied) and alpha of a segment of length lengthMm whose value
 /// goes linearly from sf to sb (data units), integrated numerically in double (steps substeps).

@@ -129,7 +129,7 @@ Located locateCached(int v, inout Vol s, vec3 u, int want) {
     uvec3 b = uvec3(floor(u / (exp2(float(want)) * F.frame[v].dims0.w)));
     if (want == s.cWant && b == s.cBrick) return s.cLoc;
     Located r = locate(v, u, want, s.best);
-    s.cWant = r.kind == REGION_SAMPLE ? want : -1;
+    s.cWant = r.kind == REGION_SAMPLE || r.kind == REGION_CONST ? want : -1;
     s.cBrick = b;
     s.cLoc = r;
     return r;
@@ -213,10 +213,13 @@ vec4 lut(int v, float id) {
     return tables[int(F.vol[v].info.z) + int(id)];
 }
 
+// 1 - (1 - a)^(ds / refMm) with series for small values (see raycast.comp).
 float correctAlpha(float a, float ds, float refMm) {
     if (a <= 0.0) return 0.0;
     if (a >= 1.0) return 1.0;
-    return 1.0 - exp(log(1.0 - a) * ds / refMm);
+    float l = a < 1e-3 ? -a * (1.0 + a * (0.5 + a / 3.0)) : log(1.0 - a);
+    float x = l * ds / refMm;
+    return x > -1e-3 ? -x * (1.0 + x * (0.5 + x / 6.0)) : 1.0 - exp(x);
 }
 
 vec3 shade(vec3 color, vec3 grad, vec3 dir) {
@@ -452,6 +455,8 @@ void main() {
 
     vec3 C = vec3(0.0);
     float A = 0.0, hitT = -1.0, finest = -1.0, nSamples = 0.0;
+    vec3 cC = vec3(0.0);
+    float cA = 0.0;
     float t = tn, base = tn, ds = 0.0, k = 0.0;
     uint steps = 0u;
     while (steps < maxSteps) {
@@ -486,8 +491,15 @@ void main() {
 #define MIX(v, s) mixVol(v, s, t, ds, dir, alpha, aSum, cSum, nSamples, hitT)
         EACH(MIX);
         if (MODE != BRICKRAY_MODE_MIP && aSum > 0.0) {
-            C += (1.0 - A) * cSum * (alpha / aSum);
-            A += (1.0 - A) * alpha;
+            // Compensated (Kahan) front-to-back sums, as in raycast.comp.
+            precise vec3 yc = (1.0 - A) * cSum * (alpha / aSum) - cC;
+            precise vec3 tc = C + yc;
+            cC = (tc - C) - yc;
+            C = tc;
+            precise float ya = (1.0 - A) * alpha - cA;
+            precise float ta = A + ya;
+            cA = (ta - A) - ya;
+            A = ta;
             if (hitT < 0.0 && A >= 0.5) hitT = t;
             if (A >= F.background.w) break;
         }

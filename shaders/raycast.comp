@@ -143,7 +143,9 @@ Located locateCached(vec3 u, int want) {
     uvec3 b = uvec3(floor(u / (exp2(float(want)) * B)));
     if (want == cachedWant && b == cachedBrick) return cached;
     Located r = locate(u, want);
-    if (r.kind == REGION_SAMPLE) {
+    // Constant boxes cover the whole brick of the wanted level too. (Fewer descents also
+    // matter on lavapipe, which ends a shader's loops after 65535 iterations in all.)
+    if (r.kind == REGION_SAMPLE || r.kind == REGION_CONST) {
         cachedWant = want;
         cachedBrick = b;
         cached = r;
@@ -203,11 +205,30 @@ vec4 tf2(float v, float g) {
 
 float grey(float v) { return clamp((v - R.window.x) * R.window.y, 0.0, 1.0); }
 
-// Opacity for a step of ds mm from an alpha defined per reference length.
-float correctAlpha(float a, float ds) {
+// Opacity for a step of ds mm from an alpha defined per reference length:
+// 1 - (1 - a)^(ds / d0) = -expm1(log1p(-a) ds / d0), with series where float exp/log lose
+// the small values (a nearly transparent medium over 10^4 steps: 7% error otherwise).
+float correctAlphaTo(float a, float ds, float refMm) {
     if (a <= 0.0) return 0.0;
     if (a >= 1.0) return 1.0;
-    return 1.0 - exp(log(1.0 - a) * ds / R.tfDomain.w);
+    float l = a < 1e-3 ? -a * (1.0 + a * (0.5 + a / 3.0)) : log(1.0 - a);  // log1p(-a)
+    float x = l * ds / refMm;                                               // <= 0
+    return x > -1e-3 ? -x * (1.0 + x * (0.5 + x / 6.0)) : 1.0 - exp(x);     // -expm1(x)
+}
+
+float correctAlpha(float a, float ds) { return correctAlphaTo(a, ds, R.tfDomain.w); }
+
+// Front-to-back "over" with compensated (Kahan) sums: thousands of tiny contributions keep
+// their digits. `precise` keeps the compiler from reassociating the compensation away.
+void over(inout vec3 C, inout float A, inout vec3 cC, inout float cA, vec4 k) {
+    precise vec3 yc = (1.0 - A) * k.rgb - cC;
+    precise vec3 tc = C + yc;
+    cC = (tc - C) - yc;
+    C = tc;
+    precise float ya = (1.0 - A) * k.a - cA;
+    precise float ta = A + ya;
+    cA = (ta - A) - ya;
+    A = ta;
 }
 
 // ---- Samples -----------------------------------------------------------------------------
@@ -373,6 +394,8 @@ void main() {
     float cvpMax = -3.0e38;
     bool cvpRising = false, done = false;
     float midaMax = 0.0;
+    vec3 cC = vec3(0.0);  // compensation of the colour and opacity sums (see over())
+    float cA = 0.0;
     float invD = 1.0 / length(d);  // world mm per level-0 voxel along the ray
 
     if (CAP && capHit == int(R.capPlane)) {
@@ -500,8 +523,9 @@ void main() {
             // DVR, MIDA, MIP-DVR, depth: classify, correct, shade, composite front to back.
             vec4 k;  // premultiplied rgb, alpha for this step
             if (CLASSIFY == BRICKRAY_CLASSIFY_PREINT) {
+                // The table is for segments of the finest step: exact there, corrected above.
                 vec4 q = preint(havePrev ? prevV : v, v);
-                float a = correctAlpha(q.a, ds);
+                float a = ds == R.isoColor.w ? q.a : correctAlphaTo(q.a, ds, R.isoColor.w);
                 k = vec4(q.a > 0.0 ? q.rgb * (a / q.a) : vec3(0.0), a);
             } else if (CLASSIFY == BRICKRAY_CLASSIFY_PRE) {
                 float a = correctAlpha(s.preColor.a, ds);
@@ -524,8 +548,7 @@ void main() {
                 A = beta * A + (1.0 - beta * A) * k.a;
                 if (v > best) best = v;
             } else {
-                C += (1.0 - A) * k.rgb;
-                A += (1.0 - A) * k.a;
+                over(C, A, cC, cA, k);
                 if (MODE == BRICKRAY_MODE_MIPDVR && v > best) best = v;
                 if (hitT < 0.0 && A >= R.drr.z) hitT = t;
                 if (MODE == BRICKRAY_MODE_DEPTH && hitT >= 0.0) done = true;

@@ -42,7 +42,8 @@ struct RenderParams {
                       // w: mip-dvr weight of the MIP
     vec4 drr;         // x: mu low (stored), y: mu per mm at 1/(window) above low; z: depth opacity
                       // threshold; w: gradient-magnitude table high (2D TF, data units per mm)
-    vec4 isoColor;    // rgb surface colour of iso mode; w: unused
+    vec4 isoColor;    // rgb surface colour of iso mode; w: segment length (mm) of the
+                      // pre-integrated table
     vec4 clip[BRICKRAY_MAX_CLIP_PLANES];                   // world planes n.x + w >= 0 are kept
     uint clipCount, capPlane, preintEntries, gradEntries;  // capPlane: plane index drawn as a
                                                            // cut face, or 0xffffffff
