@@ -102,6 +102,50 @@ void checkRenderable(const Store& store) {
 }
 }  // namespace
 
+double imageSsim(const RenderImage& a, const RenderImage& ref) {
+    const uint32_t w = std::min(a.width, ref.width), h = std::min(a.height, ref.height);
+    const int win = 8;
+    if (w < uint32_t(win) || h < uint32_t(win)) return imageError(a, ref).rmse == 0 ? 1 : 0;
+    auto luma = [](const RenderImage& im, uint32_t x, uint32_t y) {
+        return 0.299 * im.at(x, y, 0) + 0.587 * im.at(x, y, 1) + 0.114 * im.at(x, y, 2);
+    };
+    std::vector<double> la(size_t(w) * h), lb(size_t(w) * h);
+    for (uint32_t y = 0; y < h; ++y)
+        for (uint32_t x = 0; x < w; ++x) {
+            la[size_t(y) * w + x] = luma(a, x, y);
+            lb[size_t(y) * w + x] = luma(ref, x, y);
+        }
+    const double c1 = 0.01 * 0.01, c2 = 0.03 * 0.03;
+    double sum = 0;
+    size_t n = 0;
+    for (uint32_t y = 0; y + win <= h; ++y)
+        for (uint32_t x = 0; x + win <= w; ++x) {
+            double ma = 0, mb = 0, va = 0, vb = 0, cov = 0;
+            for (int j = 0; j < win; ++j)
+                for (int i = 0; i < win; ++i) {
+                    const size_t k = size_t(y + j) * w + x + i;
+                    ma += la[k];
+                    mb += lb[k];
+                }
+            ma /= win * win;
+            mb /= win * win;
+            for (int j = 0; j < win; ++j)
+                for (int i = 0; i < win; ++i) {
+                    const size_t k = size_t(y + j) * w + x + i;
+                    va += (la[k] - ma) * (la[k] - ma);
+                    vb += (lb[k] - mb) * (lb[k] - mb);
+                    cov += (la[k] - ma) * (lb[k] - mb);
+                }
+            va /= win * win - 1;
+            vb /= win * win - 1;
+            cov /= win * win - 1;
+            sum +=
+                (2 * ma * mb + c1) * (2 * cov + c2) / ((ma * ma + mb * mb + c1) * (va + vb + c2));
+            ++n;
+        }
+    return sum / double(n);
+}
+
 Raycaster::Raycaster(vk::Context& ctx, const Store& store, const PagerOptions& opts)
     : mCtx(ctx), mStore(store) {
     checkRenderable(store);
@@ -132,13 +176,15 @@ std::string Raycaster::variantName(const ResolvedSettings& r) {
     if (!r.s.clips.empty()) v += fmt::format("/clip{}", r.s.clips.size());
     if (cued(r)) v += "/cue";
     if (r.s.capPlane >= 0) v += "/cut";
+    if (r.s.nearest) v += "/nearest";
     return v;
 }
 
 std::vector<vk::SpecConstant> Raycaster::specialization(const ResolvedSettings& r) {
     return {{0, uint32_t(gpuMode(r.s.mode))}, {1, uint32_t(gpuClassify(r.classify))},
             {2, shaded(r) ? 1u : 0u},         {3, uint32_t(r.s.clips.size())},
-            {4, cued(r) ? 1u : 0u},           {5, r.s.capPlane >= 0 ? 1u : 0u}};
+            {4, cued(r) ? 1u : 0u},           {5, r.s.capPlane >= 0 ? 1u : 0u},
+            {6, r.s.nearest ? 1u : 0u}};
 }
 
 void Raycaster::bindShared(vk::ComputePipeline& p) const {

@@ -36,6 +36,9 @@ struct ImageError {
     double maxAbs = 0, rmse = 0, psnr = 0;
 };
 ImageError imageError(const RenderImage& a, const RenderImage& ref);
+/// Structural similarity (Wang et al. 2004) of the luminance, 8x8 windows at every pixel,
+/// C1 = 0.01^2, C2 = 0.03^2 for values in [0, 1]; 1 when equal.
+double imageSsim(const RenderImage& a, const RenderImage& ref);
 
 struct RenderStats {
     std::string variant;

@@ -24,7 +24,15 @@ struct Ctx {
 
     double toData(double s) const { return s * scale + offset; }
     /// Value at corner coordinates u (= voxel + 0.5).
-    double value(const V3& u) const { return vol.sample(u[0] - 0.5, u[1] - 0.5, u[2] - 0.5); }
+    double value(const V3& u) const {
+        if (r.s.nearest) {
+            auto i = [](double c, int n) {
+                return std::clamp<int64_t>(int64_t(std::floor(c)), 0, n - 1);
+            };
+            return vol.at(i(u[0], vol.dims[0]), i(u[1], vol.dims[1]), i(u[2], vol.dims[2]));
+        }
+        return vol.sample(u[0] - 0.5, u[1] - 0.5, u[2] - 0.5);
+    }
     /// World gradient (stored units per mm): central differences at +-0.5 voxel.
     V3 gradient(const V3& u) const {
         V3 g;

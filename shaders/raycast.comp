@@ -18,6 +18,7 @@ layout(constant_id = 2) const bool SHADE = false;
 layout(constant_id = 3) const int CLIPS = 0;
 layout(constant_id = 4) const bool DEPTH_CUE = false;
 layout(constant_id = 5) const bool CAP = false;
+layout(constant_id = 6) const bool NEAREST = false;  // nearest-neighbour samples (comparison)
 
 layout(std430, binding = 0) readonly buffer Params { FrameParams p; };
 layout(std430, binding = 1) readonly buffer Nodes { GpuNode nodes[]; };
@@ -165,7 +166,13 @@ vec3 atlasCoord(uint slot, int level, vec3 u) {
     return (vec3(sc) * E + local) / (p.atlasSlots.xyz * E);
 }
 
-float texelValue(vec3 tc) { return texture(atlas, tc).r * p.valueMap.x + p.valueMap.y; }
+float texelValue(vec3 tc) {
+    if (NEAREST) {
+        ivec3 i = ivec3(floor(tc * vec3(textureSize(atlas, 0))));
+        return texelFetch(atlas, i, 0).r * p.valueMap.x + p.valueMap.y;
+    }
+    return texture(atlas, tc).r * p.valueMap.x + p.valueMap.y;
+}
 
 // ---- Classification ----------------------------------------------------------------------
 

@@ -52,3 +52,11 @@ foreach(_case ch2 blobs delay)
   set_tests_properties(viewer_${_case} PROPERTIES FIXTURES_REQUIRED ${_fixture} LABELS gpu
     TIMEOUT 600 ENVIRONMENT "${_viewer_env}")
 endforeach()
+
+# The error-against-time benchmark end to end, small: outputs exist, every knob is swept,
+# errors are finite and ordered as they must be, the Pareto front is consistent.
+add_test(NAME bench_error_time_ch2
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_error_time.py $<TARGET_FILE:brickray>
+          ${CMAKE_CURRENT_BINARY_DIR}/fixture_ch2.brk ${CMAKE_CURRENT_BINARY_DIR}/error_time_ch2)
+set_tests_properties(bench_error_time_ch2 PROPERTIES FIXTURES_REQUIRED ch2_store LABELS gpu
+  TIMEOUT 600 ENVIRONMENT XDG_RUNTIME_DIR=/tmp)

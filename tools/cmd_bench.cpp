@@ -208,8 +208,10 @@ Run addBench(CLI::App& app) {
     };
     Run renderRun = addBenchRender(app);
     Run fusionRun = addBenchFusion(app);
-    return [&app, paging, pagingRun, renderRun, fusionRun]() {
+    Run errorRun = addBenchErrorTime(app);
+    return [&app, paging, pagingRun, renderRun, fusionRun, errorRun]() {
         if (paging->parsed()) return pagingRun();
+        if (app.got_subcommand("error-time")) return errorRun();
         return app.got_subcommand("fusion") ? fusionRun() : renderRun();
     };
 }

@@ -21,6 +21,7 @@ Run addView(CLI::App& app);
 /// `bench render` (registered by addBench on its app).
 Run addBenchRender(CLI::App& bench);
 Run addBenchFusion(CLI::App& bench);
+Run addBenchErrorTime(CLI::App& bench);
 
 /// Pager counters as JSON (bench and render --stats).
 nlohmann::json pagerStatsJson(const PagerStats& s);

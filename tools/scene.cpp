@@ -156,6 +156,8 @@ void addSceneOptions(CLI::App& app, SceneOptions& o) {
     app.add_option("--blend", o.blend, "mip-dvr: weight of the MIP")->capture_default_str();
     app.add_option("--drr-scale", o.drrScale,
                    "drr: attenuation per mm at the window's top (default 4 / diagonal)");
+    app.add_option("--interp", o.interp, "sampling: linear (trilinear) or nearest (comparison)")
+        ->capture_default_str();
     app.add_flag("--shade", o.shade, "Blinn-Phong shading from central-difference gradients");
     app.add_option("--depth-cue", o.depthCue, "depth cueing rate p of exp(-p d), 1/mm");
     app.add_option("--ert", o.ert, "early ray termination opacity")->capture_default_str();
@@ -272,6 +274,9 @@ Scene buildScene(const SceneOptions& o) {
     s.mipWeight = o.blend;
     s.drrScale = o.drrScale;
     s.shade = o.shade;
+    if (o.interp != "linear" && o.interp != "nearest")
+        throw UsageError(fmt::format("--interp: '{}' (linear or nearest)", o.interp));
+    s.nearest = o.interp == "nearest";
     s.depthCue = o.depthCue;
     if (!(o.ert > 0 && o.ert <= 1)) throw UsageError("--ert: in (0, 1]");
     s.terminateOpacity = o.ert;

@@ -17,7 +17,7 @@ struct SceneOptions {
         outlines, labelOpacity, overlays, overlayIso;
     std::string mode = "dvr", classify, size = "512x512", view = "anterior";
     std::string eye, lookAt, up, window, background, isoColor, clipBox, slab, cutPlane;
-    std::string hostBudget = "1G", gpuBudget = "512M";
+    std::string hostBudget = "1G", gpuBudget = "512M", interp = "linear";
     std::vector<std::string> clips;
     double fov = 30, ortho = 0, lodBias = 1, step = 0.5, gamma = 0, blend = 0.5;
     double depthCue = 0, ert = 0.99, depthOpacity = 0.5;

@@ -1,0 +1,253 @@
+// brickray bench error-time STORE: what each quality knob buys and costs. Sweeps the step, the
+// LOD bias, the early-termination threshold, the interpolation, the classification and the GPU
+// budget one at a time around a base setting; for each: median GPU frame time over repeats
+// (after the view converged), error against the CPU double-precision reference at full
+// resolution (RMSE, PSNR, SSIM, max abs), bricks and bytes read. Writes CSV, JSON and a PNG
+// plot of error against time with the Pareto front marked.
+#include <algorithm>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "commands.h"
+#include "ingest/file_io.h"
+#include "ingest/log.h"
+#include "render/raycaster.h"
+#include "render/reference.h"
+#include "tools/plot.h"
+
+namespace brickray::cli {
+
+namespace {
+
+double medianMs(std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v.empty()      ? 0
+           : v.size() % 2 ? v[v.size() / 2]
+                          : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+}
+
+struct Knob {
+    std::string knob, value;
+    RenderSettings settings;
+    uint64_t gpuBudget;
+};
+
+}  // namespace
+
+Run addBenchErrorTime(CLI::App& bench) {
+    struct Opts {
+        std::string store, size = "256x256", view = "anterior", eye, lookAt, up, tf, out;
+        std::string mode = "dvr", gpuBudget = "512M", hostBudget = "1G";
+        double fov = 30, referenceStep = 0.125;
+        int repeats = 3;
+        bool shade = false;
+    };
+    auto o = std::make_shared<Opts>();
+    CLI::App* app = bench.add_subcommand(
+        "error-time", "error against run time of every quality knob (CSV, JSON, PNG plot)");
+    app->add_option("store", o->store, "brick store")->required();
+    app->add_option("--out", o->out, "output prefix: PREFIX.csv, PREFIX.json, PREFIX.png")
+        ->required();
+    app->add_option("--size", o->size, "image WxH")->capture_default_str();
+    app->add_option("--view", o->view, "camera side")->capture_default_str();
+    app->add_option("--eye", o->eye, "camera position X,Y,Z (world mm)");
+    app->add_option("--look-at", o->lookAt, "point looked at X,Y,Z");
+    app->add_option("--up", o->up, "up direction X,Y,Z");
+    app->add_option("--fov", o->fov, "vertical field of view (degrees)")->capture_default_str();
+    app->add_option("--mode", o->mode, "compositing mode")->capture_default_str();
+    app->add_option("--tf", o->tf, "transfer function (default: the mode's)");
+    app->add_flag("--shade", o->shade, "shaded");
+    app->add_option("--repeats", o->repeats, "timed frames per setting (median)")
+        ->capture_default_str();
+    app->add_option("--reference-step", o->referenceStep,
+                    "step (voxels) of the reference every setting is compared with")
+        ->capture_default_str();
+    app->add_option("--gpu-budget", o->gpuBudget, "GPU budget of the base setting")
+        ->capture_default_str();
+    app->add_option("--host-budget", o->hostBudget, "host budget")->capture_default_str();
+    return [o]() -> int {
+        if (o->repeats < 1) throw UsageError("--repeats: at least 1");
+        if (!(o->referenceStep > 0)) throw UsageError("--reference-step: must be positive");
+        auto store = Store::open(o->store);
+        const StoreMeta& m = store->meta();
+        auto sz = parseTriple(o->size + "x1", "--size");
+        RenderSettings base;
+        base.mode = parseMode(o->mode);
+        base.shade = o->shade;
+        if (!o->tf.empty()) base.tf = loadTransferFunction(o->tf, m);
+        base.camera = defaultCamera(m, o->view, uint32_t(sz[0]), uint32_t(sz[1]), o->fov);
+        if (!o->eye.empty()) base.camera.eye = parseTriple(o->eye, "--eye");
+        if (!o->lookAt.empty()) base.camera.lookAt = parseTriple(o->lookAt, "--look-at");
+        if (!o->up.empty()) base.camera.up = parseTriple(o->up, "--up");
+        base.camera.lodBias = 1;
+        base.camera.stepVoxels = 0.5;
+        (void)resolveSettings(base, m);
+        PagerOptions po;
+        po.gpuBudgetBytes = parseByteSize(o->gpuBudget);
+        po.hostBudgetBytes = parseByteSize(o->hostBudget);
+
+        // The truth: level 0, a fine step, no early termination, trilinear, post-classified.
+        logInfo("reference (step {} voxels, level 0, no early termination)...", o->referenceStep);
+        DenseVolume vol = DenseVolume::load(*store);
+        RenderSettings truthSettings = base;
+        truthSettings.camera.lodBias = 0;
+        truthSettings.camera.stepVoxels = o->referenceStep;
+        truthSettings.terminateOpacity = 1;
+        const RenderImage truth = renderReference(*store, vol, truthSettings);
+
+        std::vector<Knob> knobs;
+        auto add = [&](const std::string& k, const std::string& v, RenderSettings s,
+                       uint64_t budget) {
+            knobs.push_back({k, v, std::move(s), budget});
+        };
+        for (double step : {0.125, 0.25, 0.5, 1.0, 2.0, 4.0}) {
+            RenderSettings s = base;
+            s.camera.stepVoxels = step;
+            add("step", fmt::format("{}", step), s, po.gpuBudgetBytes);
+        }
+        for (double bias : {0.0, 0.5, 1.0, 2.0, 4.0, 8.0}) {
+            RenderSettings s = base;
+            s.camera.lodBias = bias;
+            add("lod_bias", fmt::format("{}", bias), s, po.gpuBudgetBytes);
+        }
+        for (double ert : {0.8, 0.9, 0.95, 0.99, 1.0}) {
+            RenderSettings s = base;
+            s.terminateOpacity = ert;
+            add("ert", fmt::format("{}", ert), s, po.gpuBudgetBytes);
+        }
+        for (bool nearest : {true, false}) {
+            RenderSettings s = base;
+            s.nearest = nearest;
+            add("interp", nearest ? "nearest" : "linear", s, po.gpuBudgetBytes);
+        }
+        if (base.mode == Mode::Dvr)
+            for (Classify c : {Classify::Pre, Classify::Post, Classify::PreIntegrated}) {
+                RenderSettings s = base;
+                s.classify = c;
+                add("classify", classifyName(c), s, po.gpuBudgetBytes);
+            }
+        // Budgets relative to what the base view uses: 2x, 1x, 1/2, 1/4 of its bricks (below 1x
+        // the pool saturates and coarser levels stand in).
+        vk::Context ctx;
+        uint64_t used = 0;
+        {
+            Raycaster rc(ctx, *store, po);
+            RenderStats st;
+            rc.render(base, 300, &st);
+            for (uint64_t n : st.bricksUsed) used += n;
+        }
+        const uint64_t fixed = GpuPager::fixedBytes(*store, po), brick = m.brickBytes() + 4;
+        for (double f : {2.0, 1.0, 0.5, 0.25}) {
+            const uint64_t b = fixed + std::max<uint64_t>(uint64_t(double(used) * f), 16) * brick;
+            add("gpu_budget", fmt::format("{}x", f), base, b);
+        }
+
+        struct Row {
+            const Knob* k;
+            std::string variant;
+            double ms;
+            ImageError e;
+            double ssim;
+            uint64_t bricks, bytes;
+            int frames;
+            bool converged, saturated, front = false;
+        };
+        std::vector<Row> rows;
+        for (const Knob& k : knobs) {
+            PagerOptions p = po;
+            p.gpuBudgetBytes = k.gpuBudget;
+            Raycaster rc(ctx, *store, p);
+            RenderStats st;
+            rc.render(k.settings, 300, &st);
+            std::vector<double> ms;
+            RenderImage img;
+            for (int i = 0; i < o->repeats; ++i) {
+                FrameStats fs;
+                img = rc.frame(k.settings, &fs);
+                ms.push_back(fs.gpuMs);
+            }
+            const PagerStats ps = rc.pager().stats();
+            Row r{&k,
+                  st.variant,
+                  medianMs(ms),
+                  imageError(img, truth),
+                  imageSsim(img, truth),
+                  ps.host.loads,
+                  ps.bytesRead,
+                  st.frames,
+                  st.converged,
+                  st.saturated};
+            logInfo("{:10s} {:>8s}: {:8.1f} ms  PSNR {:5.1f} dB  SSIM {:.4f}  {} bricks", k.knob,
+                    k.value, r.ms, r.e.psnr, r.ssim, r.bricks);
+            rows.push_back(r);
+        }
+        // Pareto front over (time, RMSE): nothing else is both faster and more accurate.
+        for (auto& r : rows) {
+            r.front = true;
+            for (const auto& q : rows)
+                if (&q != &r && q.ms <= r.ms && q.e.rmse <= r.e.rmse &&
+                    (q.ms < r.ms || q.e.rmse < r.e.rmse)) {
+                    r.front = false;
+                    break;
+                }
+        }
+        nlohmann::json out;
+        out["store"] = o->store;
+        out["device"] = ctx.deviceName();
+        out["image"] = {base.camera.width, base.camera.height};
+        out["mode"] = modeName(base.mode);
+        out["repeats"] = o->repeats;
+        out["reference"] = {{"step_voxels", o->referenceStep},
+                            {"lod", 0},
+                            {"early_termination", false},
+                            {"interp", "linear"},
+                            {"classify", "post"}};
+        out["base"] = {
+            {"step", 0.5},        {"lod_bias", 1},      {"ert", base.terminateOpacity},
+            {"interp", "linear"}, {"classify", "post"}, {"gpu_budget_bytes", po.gpuBudgetBytes}};
+        out["results"] = nlohmann::json::array();
+        std::ofstream csv(o->out + ".csv");
+        csv << "knob,value,variant,frame_ms_median,rmse,psnr_db,ssim,max_abs,bricks_read,"
+               "bytes_read,frames,converged,saturated,pareto\n";
+        std::vector<std::string> groups;
+        std::vector<PlotPoint> pts;
+        for (const auto& r : rows) {
+            auto g = std::find(groups.begin(), groups.end(), r.k->knob);
+            if (g == groups.end()) g = groups.insert(groups.end(), r.k->knob);
+            pts.push_back({r.ms, r.e.psnr, int(g - groups.begin()), r.front});
+            csv << fmt::format("{},{},{},{:.3f},{:.6g},{:.2f},{:.5f},{:.6g},{},{},{},{},{},{}\n",
+                               r.k->knob, r.k->value, r.variant, r.ms, r.e.rmse, r.e.psnr, r.ssim,
+                               r.e.maxAbs, r.bricks, r.bytes, r.frames, r.converged ? 1 : 0,
+                               r.saturated ? 1 : 0, r.front ? 1 : 0);
+            out["results"].push_back({{"knob", r.k->knob},
+                                      {"value", r.k->value},
+                                      {"variant", r.variant},
+                                      {"frame_ms_median", r.ms},
+                                      {"rmse", r.e.rmse},
+                                      {"psnr_db", r.e.psnr},
+                                      {"ssim", r.ssim},
+                                      {"max_abs", r.e.maxAbs},
+                                      {"bricks_read", r.bricks},
+                                      {"bytes_read", r.bytes},
+                                      {"frames", r.frames},
+                                      {"converged", r.converged},
+                                      {"saturated", r.saturated},
+                                      {"pareto", r.front}});
+        }
+        if (!csv) throw IoError(fmt::format("'{}.csv': cannot write", o->out));
+        csv.close();
+        {
+            std::ofstream j(o->out + ".json");
+            j << out.dump(1) << "\n";
+            if (!j) throw IoError(fmt::format("'{}.json': cannot write", o->out));
+        }
+        writeScatterPlot(o->out + ".png", pts, groups,
+                         fmt::format("ERROR VS TIME  {} {}X{}", modeName(base.mode),
+                                     base.camera.width, base.camera.height),
+                         "GPU FRAME MS (LOG)", "PSNR DB", true);
+        logInfo("wrote {0}.csv, {0}.json, {0}.png", o->out);
+        return 0;
+    };
+}
+
+}  // namespace brickray::cli
