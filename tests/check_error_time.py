@@ -14,8 +14,8 @@ import subprocess
 import sys
 
 exe, store, out = sys.argv[1], sys.argv[2], sys.argv[3]
-subprocess.run([exe, "bench", "error-time", store, "--out", out, "--size", "48x48",
-                "--repeats", "1", "-q"], check=True)
+subprocess.run([exe, "-q", "bench", "error-time", store, "--out", out, "--size", "48x48",
+                "--repeats", "1"], check=True)
 errors = []
 for ext in ("csv", "json", "png"):
     if not os.path.getsize(f"{out}.{ext}") > 0:
