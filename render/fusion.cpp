@@ -56,6 +56,22 @@ std::vector<uint64_t> splitBudget(uint64_t budget, const std::vector<uint64_t>& 
 
 namespace {
 
+/// The overlay rule: C = w Co + (1 - w Ao) C, A = w Ao + (1 - w Ao) A (premultiplied).
+void composeOver(RenderImage& img, const RenderImage& o, double weight) {
+    const float w = float(std::clamp(weight, 0.0, 1.0));
+    for (size_t i = 0; i < img.rgba.size(); i += 4) {
+        const float ao = w * o.rgba[i + 3];
+        for (int c = 0; c < 3; ++c)
+            img.rgba[i + c] = w * o.rgba[i + c] + (1 - ao) * img.rgba[i + c];
+        img.rgba[i + 3] = ao + (1 - ao) * img.rgba[i + 3];
+    }
+}
+
+void addBackground(RenderImage& img, const std::array<double, 3>& bg) {
+    for (size_t i = 0; i < img.rgba.size(); i += 4)
+        for (int c = 0; c < 3; ++c) img.rgba[i + c] += (1 - img.rgba[i + 3]) * float(bg[c]);
+}
+
 gpu::vec4 v4(double x, double y, double z, double w) {
     return {float(x), float(y), float(z), float(w)};
 }
@@ -406,17 +422,7 @@ RenderImage FusionRenderer::compose(const FusionSettings& fs, const Plan& p) {
     if (p.single) {
         img = mSingle[p.fused[0]]->readOutput(v.width, v.height);
     } else if (!p.fused.empty()) {
-        img.width = v.width;
-        img.height = v.height;
-        mOutput.invalidate();
-        const float* o = mOutput.as<float>();
-        const size_t n = size_t(v.width) * v.height;
-        img.rgba.resize(n * 4);
-        img.aux.resize(n * 4);
-        for (size_t i = 0; i < n; ++i) {
-            std::memcpy(&img.rgba[i * 4], o + i * 8, 16);
-            std::memcpy(&img.aux[i * 4], o + i * 8 + 4, 16);
-        }
+        img = readRenderPixels(mOutput, v.width, v.height);
     } else {
         img.width = v.width;
         img.height = v.height;
@@ -424,19 +430,9 @@ RenderImage FusionRenderer::compose(const FusionSettings& fs, const Plan& p) {
         img.aux.assign(size_t(v.width) * v.height * 4, 0.f);
         for (size_t i = 0; i < img.aux.size(); i += 4) img.aux[i] = img.aux[i + 1] = -1;
     }
-    for (size_t li : p.overlays) {
-        const RenderImage o = mSingle[li]->readOutput(v.width, v.height);
-        const float w = float(std::clamp(fs.layers[li].weight, 0.0, 1.0));
-        for (size_t i = 0; i < img.rgba.size(); i += 4) {
-            const float ao = w * o.rgba[i + 3];
-            for (int c = 0; c < 3; ++c)
-                img.rgba[i + c] = w * o.rgba[i + c] + (1 - ao) * img.rgba[i + c];
-            img.rgba[i + 3] = ao + (1 - ao) * img.rgba[i + 3];
-        }
-    }
-    const auto& bg = fs.base.background;
-    for (size_t i = 0; i < img.rgba.size(); i += 4)
-        for (int c = 0; c < 3; ++c) img.rgba[i + c] += (1 - img.rgba[i + 3]) * float(bg[c]);
+    for (size_t li : p.overlays)
+        composeOver(img, mSingle[li]->readOutput(v.width, v.height), fs.layers[li].weight);
+    addBackground(img, fs.base.background);
     return img;
 }
 
@@ -767,37 +763,18 @@ RenderImage renderFusionReference(const FusionSettings& fs,
             }
             L.push_back(std::move(r));
         }
-        std::atomic<uint32_t> nextRow{0};
-        auto work = [&] {
-            for (uint32_t y; (y = nextRow++) < cam.height;)
-                for (uint32_t x = 0; x < cam.width; ++x) {
-                    Vec3d origin, dir;
-                    referenceCameraRay(cam, x, y, origin, dir);
-                    const size_t i = (size_t(y) * cam.width + x) * 4;
-                    fusedPixel(fs, L, origin, dir, &img.rgba[i], &img.aux[i]);
-                }
-        };
-        const int n =
-            threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
-        std::vector<std::thread> pool;
-        for (int i = 1; i < n; ++i) pool.emplace_back(work);
-        work();
-        for (auto& t : pool) t.join();
+        forEachPixel(cam, threads,
+                     [&](uint32_t x, uint32_t y, const Vec3d& origin, const Vec3d& dir) {
+                         const size_t i = (size_t(y) * cam.width + x) * 4;
+                         fusedPixel(fs, L, origin, dir, &img.rgba[i], &img.aux[i]);
+                     });
     }
-    for (size_t li : p.overlays) {
-        const RenderImage o = renderReference(*fs.layers[li].store, *volumes[li], p.settings[li],
-                                              threads, fs.layers[li].registration);
-        const float w = float(std::clamp(fs.layers[li].weight, 0.0, 1.0));
-        for (size_t i = 0; i < img.rgba.size(); i += 4) {
-            const float ao = w * o.rgba[i + 3];
-            for (int c = 0; c < 3; ++c)
-                img.rgba[i + c] = w * o.rgba[i + c] + (1 - ao) * img.rgba[i + c];
-            img.rgba[i + 3] = ao + (1 - ao) * img.rgba[i + 3];
-        }
-    }
-    const auto& bg = fs.base.background;
-    for (size_t i = 0; i < img.rgba.size(); i += 4)
-        for (int c = 0; c < 3; ++c) img.rgba[i + c] += (1 - img.rgba[i + 3]) * float(bg[c]);
+    for (size_t li : p.overlays)
+        composeOver(img,
+                    renderReference(*fs.layers[li].store, *volumes[li], p.settings[li], threads,
+                                    fs.layers[li].registration),
+                    fs.layers[li].weight);
+    addBackground(img, fs.base.background);
     return img;
 }
 

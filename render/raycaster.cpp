@@ -321,12 +321,12 @@ void Raycaster::record(vk::Commands& cmd) const {
     cmd.dispatch(*mCurrent, (v.width + 7) / 8, (v.height + 7) / 8, 1);
 }
 
-RenderImage Raycaster::readOutput(uint32_t w, uint32_t h) {
+RenderImage readRenderPixels(const vk::Buffer& pixels, uint32_t w, uint32_t h) {
     RenderImage img;
     img.width = w;
     img.height = h;
-    mOutput.invalidate();
-    const float* o = mOutput.as<float>();
+    pixels.invalidate();
+    const float* o = pixels.as<float>();
     const size_t n = size_t(w) * h;
     img.rgba.resize(n * 4);
     img.aux.resize(n * 4);
@@ -335,6 +335,10 @@ RenderImage Raycaster::readOutput(uint32_t w, uint32_t h) {
         std::memcpy(&img.aux[i * 4], o + i * 8 + 4, 16);
     }
     return img;
+}
+
+RenderImage Raycaster::readOutput(uint32_t w, uint32_t h) {
+    return readRenderPixels(mOutput, w, h);
 }
 
 RenderImage Raycaster::frame(const RenderSettings& settings, FrameStats* fsOut) {

@@ -30,6 +30,9 @@ struct RenderImage {
     uint64_t samples() const;
 };
 
+/// An image from a buffer of gpu::RenderPixel (colour, aux) written by a render pass.
+RenderImage readRenderPixels(const vk::Buffer& pixels, uint32_t width, uint32_t height);
+
 /// Colour (RGB) error of an image against a reference: the largest absolute difference, RMSE
 /// and PSNR (dB for a peak of 1; 200 when equal).
 struct ImageError {

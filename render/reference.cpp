@@ -377,6 +377,25 @@ void referenceCameraRay(const PagingView& cam, uint32_t x, uint32_t y, Vec3d& or
     cameraRay(cam, x, y, origin, dir);
 }
 
+void forEachPixel(
+    const PagingView& cam, int threads,
+    const std::function<void(uint32_t, uint32_t, const Vec3d&, const Vec3d&)>& pixel) {
+    std::atomic<uint32_t> nextRow{0};
+    auto work = [&] {
+        for (uint32_t y; (y = nextRow++) < cam.height;)
+            for (uint32_t x = 0; x < cam.width; ++x) {
+                V3 origin, dir;
+                cameraRay(cam, x, y, origin, dir);
+                pixel(x, y, origin, dir);
+            }
+    };
+    const int n = threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
+    std::vector<std::thread> pool;
+    for (int i = 1; i < n; ++i) pool.emplace_back(work);
+    work();
+    for (auto& t : pool) t.join();
+}
+
 RenderImage renderReference(const Store& store, const DenseVolume& volume,
                             const RenderSettings& settings, int threads, const Mat4& registration) {
     const StoreMeta& meta = store.meta();
@@ -397,21 +416,10 @@ RenderImage renderReference(const Store& store, const DenseVolume& volume,
     img.height = cam.height;
     img.rgba.assign(size_t(cam.width) * cam.height * 4, 0);
     img.aux.assign(size_t(cam.width) * cam.height * 4, 0);
-    std::atomic<uint32_t> nextRow{0};
-    auto work = [&] {
-        for (uint32_t y; (y = nextRow++) < cam.height;)
-            for (uint32_t x = 0; x < cam.width; ++x) {
-                V3 origin, dir;
-                cameraRay(cam, x, y, origin, dir);
-                const size_t i = (size_t(y) * cam.width + x) * 4;
-                renderPixel(cx, origin, dir, &img.rgba[i], &img.aux[i]);
-            }
-    };
-    const int n = threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
-    std::vector<std::thread> pool;
-    for (int i = 1; i < n; ++i) pool.emplace_back(work);
-    work();
-    for (auto& t : pool) t.join();
+    forEachPixel(cam, threads, [&](uint32_t x, uint32_t y, const V3& origin, const V3& dir) {
+        const size_t i = (size_t(y) * cam.width + x) * 4;
+        renderPixel(cx, origin, dir, &img.rgba[i], &img.aux[i]);
+    });
     return img;
 }
 

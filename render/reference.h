@@ -2,6 +2,8 @@
 /// The CPU reference renderer: double precision, the raycaster's equations on the full-
 /// resolution (level 0) data, with no level of detail, no paging and no skipping. Tests and the
 /// error-vs-time benchmark compare the GPU renderer against it. It holds level 0 in memory.
+#include <functional>
+
 #include "ingest/store_reader.h"
 #include "render/raycaster.h"
 #include "render/render_settings.h"
@@ -34,6 +36,11 @@ RayLattice referenceRayLattice(const StoreMeta& meta, const RenderSettings& s, u
 RenderImage renderReference(const Store& store, const DenseVolume& volume,
                             const RenderSettings& settings, int threads = 0,
                             const Mat4& registration = Mat4());
+
+/// Calls pixel(x, y, origin, dir) for every pixel of the camera from `threads` threads
+/// (0 = all cores), rows handed out in turn.
+void forEachPixel(const PagingView& cam, int threads,
+                  const std::function<void(uint32_t, uint32_t, const Vec3d&, const Vec3d&)>& pixel);
 
 /// Camera ray of pixel (x, y) (image row 0 at the top, through pixel centres): origin and unit
 /// direction, in world mm.

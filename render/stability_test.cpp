@@ -96,7 +96,8 @@ TEST_F(Stability, StiffTransferFunctions) {
     // flips a pixel, and a few pixels do differ. Pre-integration integrates the band between
     // samples and is stable: GPU and reference then agree.
     TransferFunction shell;
-    shell.points = {{149, 1, 0.8, 0.5, 0}, {150, 1, 0.8, 0.5, 1}, {151, 1, 0.8, 0.5, 0}};
+    shell.points =
+        std::vector<TfPoint>{{149, 1, 0.8, 0.5, 0}, {150, 1, 0.8, 0.5, 1}, {151, 1, 0.8, 0.5, 0}};
     s.tf = shell;
     RenderImage gpu, ref;
     compare(*store, s, "thin opaque shell, post-classified", &gpu, &ref);
@@ -110,10 +111,10 @@ TEST_F(Stability, StiffTransferFunctions) {
     // Extinction so high that alpha is ~1 per step: alpha 0.999 per micrometre.
     TransferFunction wall;
     wall.distanceMm = 0.001;
-    wall.points = {{0, 0, 0, 0, 0},
-                   {99, 0, 0, 0, 0},
-                   {100, 0.2, 0.9, 0.4, 0.999},
-                   {255, 0.2, 0.9, 0.4, 0.999}};
+    wall.points = std::vector<TfPoint>{{0, 0, 0, 0, 0},
+                                       {99, 0, 0, 0, 0},
+                                       {100, 0.2, 0.9, 0.4, 0.999},
+                                       {255, 0.2, 0.9, 0.4, 0.999}};
     s.tf = wall;
     s.classify = Classify::Post;
     s.camera.stepVoxels = 0.5;
@@ -144,7 +145,7 @@ TEST_F(Stability, NearlyTransparentOverTenThousandSteps) {
     s.camera.lodBias = 0;
     TransferFunction tf;
     const double a = 1e-4;
-    tf.points = {{0, 1, 1, 1, a}, {255, 1, 1, 1, a}};
+    tf.points = std::vector<TfPoint>{{0, 1, 1, 1, a}, {255, 1, 1, 1, a}};
     s.tf = tf;
     s.terminateOpacity = 1;
     Raycaster rc(*sCtx, *store, PagerOptions{});
@@ -170,7 +171,8 @@ TEST_F(Stability, StepSizesFromOneHundredthToFourVoxels) {
     auto store = build(src, "steps.brk");
     RenderSettings s = settingsFor(*store, "anterior", 32);
     TransferFunction tf;
-    tf.points = {{500, 0.3, 0.5, 1, 0}, {2000, 1, 0.6, 0.3, 0.2}, {4000, 1, 1, 0.9, 0.6}};
+    tf.points = std::vector<TfPoint>{
+        {500, 0.3, 0.5, 1, 0}, {2000, 1, 0.6, 0.3, 0.2}, {4000, 1, 1, 0.9, 0.6}};
     s.tf = tf;
     for (double step : {0.01, 0.1, 0.5, 1.0, 2.0, 4.0}) {
         s.camera.stepVoxels = step;
@@ -198,7 +200,7 @@ TEST_F(Stability, OpacityCorrectionAtTheLimits) {
         for (double step : {0.0025, 0.01, 1.0, 4.0}) {
             TransferFunction tf;
             tf.distanceMm = 20;  // per 20 mm: over the 64 mm slab the result stays below 1
-            tf.points = {{0, 1, 1, 1, alpha}, {255, 1, 1, 1, alpha}};
+            tf.points = std::vector<TfPoint>{{0, 1, 1, 1, alpha}, {255, 1, 1, 1, alpha}};
             s.tf = tf;
             s.camera.stepVoxels = step;
             Raycaster rc(*sCtx, *store, PagerOptions{});
@@ -225,7 +227,7 @@ TEST_F(Stability, PreIntegrationOfEqualFrontAndBack) {
     auto store = build(src, "preint.brk");
     RenderSettings s = settingsFor(*store, "anterior", 24);
     TransferFunction tf;
-    tf.points = {
+    tf.points = std::vector<TfPoint>{
         {0, 0, 0, 0, 0}, {100, 0.9, 0.3, 0.2, 0.05}, {140, 0.2, 0.9, 0.3, 0.3}, {255, 1, 1, 1, 1}};
     s.tf = tf;
     s.classify = Classify::PreIntegrated;
@@ -262,7 +264,8 @@ TEST_F(Stability, ExtremeFloatsFollowThePolicyEndToEnd) {
     EXPECT_GT(store->meta().infCount, 0u);
     RenderSettings s = settingsFor(*store, "anterior", 32);
     TransferFunction tf;
-    tf.points = {{0.0, 0, 0, 0, 0}, {0.5, 1, 0.5, 0.2, 0.1}, {1.0, 1, 1, 1, 0.4}};
+    tf.points =
+        std::vector<TfPoint>{{0.0, 0, 0, 0, 0}, {0.5, 1, 0.5, 0.2, 0.1}, {1.0, 1, 1, 1, 0.4}};
     s.tf = tf;
     ImageError e = compare(*store, s, "floats +-1e30, denormals, NaN, Inf (dvr)");
     EXPECT_TRUE(e.maxAbs <= 2.0 / 255 || e.psnr >= 45) << e.psnr;
@@ -294,7 +297,8 @@ TEST_F(Stability, Uint16FullRange) {
     EXPECT_NEAR(top, refTop, 2.0) << "MIP maximum (stored units) against the reference";
     s.mode = Mode::Dvr;
     TransferFunction tf;
-    tf.points = {{0, 0, 0, 1, 0}, {32768, 0, 1, 0, 0.05}, {65535, 1, 0, 0, 0.3}};
+    tf.points =
+        std::vector<TfPoint>{{0, 0, 0, 1, 0}, {32768, 0, 1, 0, 0.05}, {65535, 1, 0, 0, 0.3}};
     s.tf = tf;
     e = compare(*store, s, "uint16 ramp 0..65535 (dvr)");
     EXPECT_TRUE(e.maxAbs <= 2.0 / 255 || e.psnr >= 45) << e.psnr;
@@ -353,7 +357,8 @@ TEST_F(Stability, AwkwardCameras) {
         [](int64_t x, int64_t y, int64_t z) { return ball(x, y, z, 15.5, 240); }, "ball");
     auto store = build(src, "cams.brk");
     TransferFunction tf;
-    tf.points = {{30, 0.3, 0.5, 1, 0}, {120, 1, 0.6, 0.3, 0.1}, {240, 1, 1, 0.9, 0.5}};
+    tf.points =
+        std::vector<TfPoint>{{30, 0.3, 0.5, 1, 0}, {120, 1, 0.6, 0.3, 0.1}, {240, 1, 1, 0.9, 0.5}};
     RenderSettings s;
     s.tf = tf;
     s.camera.width = s.camera.height = 40;
@@ -396,7 +401,8 @@ TEST_F(Stability, VeryAnisotropicVoxels) {
     RenderSettings s = settingsFor(*store, "anterior", 40);
     s.camera.eye = {s.camera.eye[0] + 20, s.camera.eye[1], s.camera.eye[2] + 40};
     TransferFunction tf;
-    tf.points = {{30, 0.3, 0.5, 1, 0}, {150, 1, 0.6, 0.3, 0.1}, {250, 1, 1, 0.9, 0.5}};
+    tf.points =
+        std::vector<TfPoint>{{30, 0.3, 0.5, 1, 0}, {150, 1, 0.6, 0.3, 0.1}, {250, 1, 1, 0.9, 0.5}};
     s.tf = tf;
     ImageError e = compare(*store, s, "0.1 x 0.1 x 5 mm voxels (dvr)");
     EXPECT_TRUE(e.maxAbs <= 2.0 / 255 || e.psnr >= 45) << e.psnr;

@@ -30,6 +30,13 @@ void dropPageCache(const std::string& path) {
 
 }  // namespace
 
+double median(std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v.empty()      ? 0
+           : v.size() % 2 ? v[v.size() / 2]
+                          : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+}
+
 nlohmann::json pagerStatsJson(const PagerStats& s) {
     nlohmann::json levels = nlohmann::json::array();
     for (size_t l = 0; l < s.levels.size(); ++l)

@@ -19,13 +19,6 @@ namespace brickray::cli {
 
 namespace {
 
-double medianMs(std::vector<double> v) {
-    std::sort(v.begin(), v.end());
-    return v.empty()      ? 0
-           : v.size() % 2 ? v[v.size() / 2]
-                          : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
-}
-
 struct Knob {
     std::string knob, value;
     RenderSettings settings;
@@ -169,7 +162,7 @@ Run addBenchErrorTime(CLI::App& bench) {
             const PagerStats ps = rc.pager().stats();
             Row r{&k,
                   st.variant,
-                  medianMs(ms),
+                  median(ms),
                   imageError(img, truth),
                   imageSsim(img, truth),
                   ps.host.loads,

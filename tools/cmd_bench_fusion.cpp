@@ -13,16 +13,7 @@
 
 namespace brickray::cli {
 
-namespace {
-
-double medianOf(std::vector<double> v) {
-    std::sort(v.begin(), v.end());
-    return v.empty()      ? 0
-           : v.size() % 2 ? v[v.size() / 2]
-                          : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
-}
-
-}  // namespace
+namespace {}  // namespace
 
 Run addBenchFusion(CLI::App& bench) {
     struct Opts {
@@ -115,7 +106,7 @@ Run addBenchFusion(CLI::App& bench) {
                 img = fr.frame(fs, &f);
                 ms.push_back(f.gpuMs);
             }
-            const double med = medianOf(ms);
+            const double med = median(ms);
             if (n == counts.front()) oneMs = med;
             nlohmann::json r = {{"volumes", n},
                                 {"variant", st.variant},

@@ -21,13 +21,6 @@ namespace brickray::cli {
 
 namespace {
 
-double median(std::vector<double> v) {
-    std::sort(v.begin(), v.end());
-    return v.empty()      ? 0
-           : v.size() % 2 ? v[v.size() / 2]
-                          : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
-}
-
 nlohmann::json errorJson(const ImageError& e) {
     return {{"max_abs", e.maxAbs}, {"rmse", e.rmse}, {"psnr_db", e.psnr}};
 }

@@ -52,6 +52,22 @@ Run addRender(CLI::App& app) {
         st["store"] = o->scene.stores.size() == 1 ? nlohmann::json(o->scene.stores[0])
                                                   : nlohmann::json(o->scene.stores);
         st["mode"] = modeName(s.mode);
+        // The statistics every GPU render reports (single or fused).
+        auto gpuStats = [&](const vk::Context& ctx, const auto& rs) {
+            st["renderer"] = "gpu";
+            st["device"] = ctx.deviceName();
+            st["variant"] = rs.variant;
+            st["frames"] = rs.frames;
+            st["converged"] = rs.converged;
+            st["saturated"] = rs.saturated;
+            st["render_ms"] = rs.totalMs;
+            st["gpu_ms_total"] = rs.gpuMsTotal;
+            st["last_frame_gpu_ms"] = rs.lastFrameGpuMs;
+            st["samples_last_frame"] = rs.samples;
+            if (!rs.converged)
+                logWarn("{} frames without completing every wanted brick{}", rs.frames,
+                        rs.saturated ? " (GPU pool saturated: raise --gpu-budget)" : "");
+        };
         st["image"] = {s.camera.width, s.camera.height};
         if (fused && o->reference) {
             auto t1 = std::chrono::steady_clock::now();
@@ -70,16 +86,7 @@ Run addRender(CLI::App& app) {
             FusionRenderer fr(ctx, layers, sc.pager);
             FusionStats rs;
             img = fr.render(fs, o->maxFrames, &rs);
-            st["renderer"] = "gpu";
-            st["device"] = ctx.deviceName();
-            st["variant"] = rs.variant;
-            st["frames"] = rs.frames;
-            st["converged"] = rs.converged;
-            st["saturated"] = rs.saturated;
-            st["render_ms"] = rs.totalMs;
-            st["gpu_ms_total"] = rs.gpuMsTotal;
-            st["last_frame_gpu_ms"] = rs.lastFrameGpuMs;
-            st["samples_last_frame"] = rs.samples;
+            gpuStats(ctx, rs);
             st["gpu_bytes"] = rs.gpuBytes;
             st["gpu_budget_bytes"] = rs.gpuBudgetBytes;
             st["host_peak_bytes_sum"] = rs.hostBytes;
@@ -92,9 +99,6 @@ Run addRender(CLI::App& app) {
                               {"overlay", layers[i].overlay ? modeName(*layers[i].overlay) : ""},
                               {"paging", pagerStatsJson(rs.layers[i])}});
             st["layers"] = ls;
-            if (!rs.converged)
-                logWarn("{} frames without completing every wanted brick{}", rs.frames,
-                        rs.saturated ? " (GPU pool saturated: raise --gpu-budget)" : "");
         } else if (o->reference) {
             auto t1 = std::chrono::steady_clock::now();
             DenseVolume vol = DenseVolume::load(*store);
@@ -110,23 +114,11 @@ Run addRender(CLI::App& app) {
             Raycaster rc(ctx, *store, sc.pager);
             RenderStats rs;
             img = rc.render(s, o->maxFrames, &rs);
-            st["renderer"] = "gpu";
-            st["device"] = ctx.deviceName();
-            st["variant"] = rs.variant;
-            st["frames"] = rs.frames;
-            st["converged"] = rs.converged;
-            st["saturated"] = rs.saturated;
-            st["render_ms"] = rs.totalMs;
-            st["gpu_ms_total"] = rs.gpuMsTotal;
-            st["last_frame_gpu_ms"] = rs.lastFrameGpuMs;
+            gpuStats(ctx, rs);
             st["last_frame_ms"] = rs.lastFrameMs;
-            st["samples_last_frame"] = rs.samples;
             st["bricks_used_last_frame_per_level"] = rs.bricksUsed;
             st["bricks_requested_per_level"] = rs.bricksRequested;
             st["paging"] = pagerStatsJson(rs.pager);
-            if (!rs.converged)
-                logWarn("{} frames without completing every wanted brick{}", rs.frames,
-                        rs.saturated ? " (GPU pool saturated: raise --gpu-budget)" : "");
         }
         auto tw = std::chrono::steady_clock::now();
         writeImage(o->output, img, o->bits,

@@ -21,6 +21,8 @@ Run addView(CLI::App& app);
 /// `bench render` (registered by addBench on its app).
 Run addBenchRender(CLI::App& bench);
 Run addBenchFusion(CLI::App& bench);
+/// The median of a sample (0 when empty): benchmarks report medians over repeats.
+double median(std::vector<double> v);
 Run addBenchErrorTime(CLI::App& bench);
 
 /// Pager counters as JSON (bench and render --stats).
