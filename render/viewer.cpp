@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <map>
 
 #include "ingest/error.h"
 #include "ingest/log.h"
@@ -198,7 +199,8 @@ struct Viewer::Ui {
     int clipAxis = 2;
     float clipOffset = 0;
     std::string error;  ///< the last refused change
-    bool dragging = false, hKey = false;
+    bool dragging = false;
+    std::map<int, bool> keys;  ///< last state of the one-shot keys
     double lastX = 0, lastY = 0;
     Clock::time_point lastMove = Clock::now() - std::chrono::seconds(10);
     std::vector<ClipPlane> baseClips;  ///< from the command line
@@ -393,14 +395,7 @@ void Viewer::buildUi(const ViewerFrame& last) {
     auto [lo, hi] = worldBounds(mScene.layers[0].store->meta());
     ImGui::SliderFloat("offset (mm)", &ui.clipOffset, float(lo[size_t(ui.clipAxis)]),
                        float(hi[size_t(ui.clipAxis)]));
-    b.clips = ui.baseClips;
-    if (ui.clipOn && b.clips.size() < BRICKRAY_MAX_CLIP_PLANES) {
-        ClipPlane p;
-        p.normal = {0, 0, 0};
-        p.normal[size_t(ui.clipAxis)] = ui.clipFlip ? -1 : 1;
-        p.offset = ui.clipFlip ? ui.clipOffset : -ui.clipOffset;
-        b.clips.push_back(p);
-    }
+    applyClip();
     // Volumes.
     for (size_t i = 0; i < mScene.layers.size(); ++i) {
         FusionLayer& l = mScene.layers[i];
@@ -476,6 +471,7 @@ void Viewer::buildUi(const ViewerFrame& last) {
     }
     if (!ui.error.empty()) ImGui::TextColored(ImVec4(1, 0.4f, 0.3f, 1), "%s", ui.error.c_str());
     ImGui::Text("drag: orbit  right drag: pan  wheel: zoom  WASD/QE: fly  R: reset  Esc: quit");
+    ImGui::Text("M: mode  T: TF preset  +/-: LOD bias  [/]: step  C: clip  1-9: volumes  H: UI");
     ImGui::End();
     // A change the renderer refuses (e.g. a mode fused volumes cannot intermix) is undone.
     try {
@@ -484,6 +480,19 @@ void Viewer::buildUi(const ViewerFrame& last) {
     } catch (const UsageError& e) {
         ui.error = e.what();
         mScene = before;
+    }
+}
+
+void Viewer::applyClip() {
+    const Ui& ui = *mUi;
+    RenderSettings& b = mScene.base;
+    b.clips = ui.baseClips;
+    if (ui.clipOn && b.clips.size() < BRICKRAY_MAX_CLIP_PLANES) {
+        ClipPlane p;
+        p.normal = {0, 0, 0};
+        p.normal[size_t(ui.clipAxis)] = ui.clipFlip ? -1 : 1;
+        p.offset = ui.clipFlip ? ui.clipOffset : -ui.clipOffset;
+        b.clips.push_back(p);
     }
 }
 
@@ -546,9 +555,64 @@ void Viewer::run(vk::Window& window) {
                       (key(GLFW_KEY_E) - key(GLFW_KEY_Q)) * speed);
             if (key(GLFW_KEY_R)) cam = home;
             if (key(GLFW_KEY_ESCAPE)) window.requestClose();
-            const bool h = key(GLFW_KEY_H);
-            if (h && !ui.hKey) mOpts.hud = !mOpts.hud;
-            ui.hKey = h;
+            // One-shot keys (on press): H HUD, M mode, T TF preset of the edited volume, +/-
+            // LOD bias, [/] step, C clip plane, 1-9 volume visibility.
+            auto pressed = [&](int k) {
+                const bool down = key(k), was = ui.keys[k];
+                ui.keys[k] = down;
+                return down && !was;
+            };
+            if (pressed(GLFW_KEY_H)) mOpts.hud = !mOpts.hud;
+            RenderSettings& b = mScene.base;
+            if (pressed(GLFW_KEY_M)) {
+                static const Mode cycle[] = {Mode::Dvr,    Mode::Mip,  Mode::MinIp, Mode::Average,
+                                             Mode::Drr,    Mode::Iso,  Mode::Cvp,   Mode::Mida,
+                                             Mode::MipDvr, Mode::Depth};
+                size_t i = 0;
+                while (i < 10 && cycle[i] != b.mode) ++i;
+                const FusionSettings keep = mScene;
+                for (size_t n = 1; n <= 10; ++n) {  // the next mode the scene allows
+                    b.mode = cycle[(i + n) % 10];
+                    try {
+                        (void)FusionRenderer::plan(mScene);
+                        break;
+                    } catch (const UsageError&) {
+                        mScene = keep;
+                    }
+                }
+            }
+            if (pressed(GLFW_KEY_T)) {
+                FusionLayer& l =
+                    mScene
+                        .layers[size_t(std::clamp(ui.selected, 0, int(mScene.layers.size()) - 1))];
+                if (l.role == LayerRole::Intensity) {
+                    const auto presets = transferFunctionPresets();
+                    size_t i = 0;
+                    while (l.tf && i < presets.size() && presets[i] != l.tf->name) ++i;
+                    l.tf = loadTransferFunction(presets[l.tf ? (i + 1) % presets.size() : 0],
+                                                l.store->meta());
+                    if (mScene.layers.size() == 1) b.tf = l.tf;
+                }
+            }
+            if (pressed(GLFW_KEY_EQUAL) || pressed(GLFW_KEY_KP_ADD))
+                b.camera.lodBias = std::min(8.0, std::max(b.camera.lodBias, 0.125) * 2);
+            if (pressed(GLFW_KEY_MINUS) || pressed(GLFW_KEY_KP_SUBTRACT))
+                b.camera.lodBias = b.camera.lodBias <= 0.125 ? 0 : b.camera.lodBias / 2;
+            if (pressed(GLFW_KEY_RIGHT_BRACKET))
+                b.camera.stepVoxels = std::min(4.0, b.camera.stepVoxels * 2);
+            if (pressed(GLFW_KEY_LEFT_BRACKET))
+                b.camera.stepVoxels = std::max(0.0625, b.camera.stepVoxels / 2);
+            if (pressed(GLFW_KEY_C)) ui.clipOn = !ui.clipOn;
+            applyClip();
+            for (int d = 1; d <= 9; ++d)
+                if (pressed(GLFW_KEY_0 + d) && size_t(d) <= mScene.layers.size()) {
+                    mScene.layers[size_t(d - 1)].visible = !mScene.layers[size_t(d - 1)].visible;
+                    try {
+                        (void)FusionRenderer::plan(mScene);
+                    } catch (const UsageError&) {  // e.g. nothing left visible
+                        mScene.layers[size_t(d - 1)].visible = true;
+                    }
+                }
         }
         const bool moved = before.eye != cam.eye || before.lookAt != cam.lookAt ||
                            before.up != cam.up || before.orthoHalfHeight != cam.orthoHalfHeight;

@@ -84,6 +84,7 @@ class Viewer {
                             std::vector<uint8_t>* capture);
     void buildUi(const ViewerFrame& last);
     void applyStep(const ViewerStep& s);
+    void applyClip();  ///< the command line's clip planes plus the panel's
     void writeScreenshot(const std::string& path, const std::vector<uint8_t>* captured);
 
     vk::Context& mCtx;
