@@ -149,6 +149,7 @@ FusionRenderer::FusionRenderer(vk::Context& ctx, const std::vector<FusionLayer>&
         }
         mSingle.emplace_back();
     }
+    mMarkedByFusion.assign(layers.size(), false);
     mCmd = std::make_unique<vk::Commands>(ctx);
     mParams =
         vk::Buffer(ctx, vk::BufferDesc{sizeof(gpu::FuseParams), VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
@@ -272,10 +273,16 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
     // Overlays and the single layer: the Raycaster over the layer's pager.
     std::vector<size_t> singles = p.overlays;
     if (p.single) singles.push_back(p.fused[0]);
+    // A pager's node marks belong to whichever pass marked it last: a layer that moves between
+    // the fused pass and a Raycaster (hidden neighbours, overlays toggled) is marked afresh.
     for (size_t i : singles) {
         if (!mSingle[i]) mSingle[i] = std::make_unique<Raycaster>(mCtx, *mPagers[i]);
+        if (mMarkedByFusion[i]) mSingle[i]->invalidateMarks();
+        mMarkedByFusion[i] = false;
         mSingle[i]->prepare(p.settings[i]);
     }
+    for (size_t i : p.fused)
+        if (!p.single && !mMarkedByFusion[i]) mInvisibleKey.clear();
     const uint64_t pixels = uint64_t(base.camera.width) * base.camera.height;
     if (p.single || p.fused.empty()) return;
 
@@ -371,6 +378,7 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
             }
         }
         mInvisibleKey = key;
+        for (size_t i : p.fused) mMarkedByFusion[i] = true;
     }
     mTablesKey = key;
 

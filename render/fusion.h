@@ -124,6 +124,7 @@ class FusionRenderer {
     gpu::FuseParams mFuse{};
     uint64_t mOutputPixels = 0;
     std::string mTablesKey, mInvisibleKey;
+    std::vector<bool> mMarkedByFusion;  ///< whose node marks each pager holds
     std::map<std::string, std::unique_ptr<vk::ComputePipeline>> mPipelines;
     vk::ComputePipeline* mCurrent = nullptr;
     uint64_t mHostBudget = 0, mGpuBudget = 0;

@@ -292,6 +292,54 @@ TEST_F(Fusion, FourIntensityVolumesAndALabelVolumeMatchTheReference) {
     }
 }
 
+TEST_F(Fusion, ALayerMovingBetweenPassesIsMarkedAfresh) {
+    // Node marks ("cannot change the image") depend on the pass: fused with weight 0 every
+    // node of A is invisible; alone (B hidden), A renders through the Raycaster and must not
+    // inherit those marks.
+    FunctionSource a(
+        {24, 24, 24}, DType::UInt8,
+        [](int64_t x, int64_t y, int64_t z) {
+            const double r = std::sqrt((x - 11.5) * (x - 11.5) + (y - 11.5) * (y - 11.5) +
+                                       (z - 11.5) * (z - 11.5));
+            return std::clamp(250 - 18 * r, 0.0, 250.0);
+        },
+        "a");
+    FunctionSource b(
+        {12, 12, 12}, DType::UInt8, [](int64_t, int64_t, int64_t) { return 90; }, "b",
+        Mat4::scale(2, 2, 2));
+    auto sa = build(a, "move-a.brk", 8), sb = build(b, "move-b.brk", 8);
+    FusionSettings fs;
+    fs.base.camera = topCamera({12, 12, 12}, 14, 40);
+    TransferFunction tf;
+    tf.points = std::vector<TfPoint>{{20, 1, 0.7, 0.4, 0}, {250, 1, 1, 1, 0.5}};
+    FusionLayer la, lb;
+    la.store = sa.get();
+    la.name = "a";
+    la.tf = tf;
+    la.weight = 0;
+    lb.store = sb.get();
+    lb.name = "b";
+    lb.tf = tf;
+    fs.layers = {la, lb};
+    FusionRenderer fr(*sCtx, fs.layers, PagerOptions{});
+    fs.base.tf = tf;
+    fs.layers[1].visible = false;  // A alone: the single-volume pipeline marks A's nodes
+    fr.render(fs, 50);
+    fs.layers[1].visible = true;  // fused, A at weight 0: the fused pass marks them all
+    fr.render(fs, 50);
+    fs.layers[1].visible = false;  // alone again
+    FusionStats st;
+    RenderImage alone = fr.render(fs, 50, &st);
+    EXPECT_EQ(st.variant, "dvr/post");
+    Raycaster rc(*sCtx, *sa, PagerOptions{});
+    RenderImage plain = rc.render(fs.base, 50);
+    const ImageError e = imageError(alone, plain);
+    float lit = 0;
+    for (size_t i = 3; i < plain.rgba.size(); i += 4) lit = std::max(lit, plain.rgba[i]);
+    EXPECT_GT(lit, 0.3f);
+    EXPECT_LT(e.maxAbs, 2.0 / 255) << "stale node marks from the fused pass";
+}
+
 class RealData : public Fusion {
   protected:
     static void SetUpTestSuite() {

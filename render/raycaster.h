@@ -72,6 +72,9 @@ class Raycaster {
     /// The variant name for settings, e.g. "dvr/post/shade/clip2".
     static std::string variantName(const ResolvedSettings& r);
 
+    /// Forgets which node marks the pager holds (another pass marked it since): the next
+    /// prepare marks it again.
+    void invalidateMarks() { mInvisibleKey.clear(); }
     /// Records this render's dispatch (after prepare and the pager's beginFrame).
     void record(vk::Commands& cmd) const;
 
