@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <map>
 #include <numeric>
 #include <thread>
 
@@ -286,65 +287,82 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
     const uint64_t pixels = uint64_t(base.camera.width) * base.camera.height;
     if (p.single || p.fused.empty()) return;
 
-    // Tables: per fused layer its 1D TF (intensity) or lookup table (labels, masks).
-    std::vector<std::array<float, 4>> tables;
-    gpu::FuseParams fp{};
-    std::string key;
-    for (size_t e = 0; e < p.fused.size(); ++e) {
-        const size_t i = p.fused[e];
+    // What the tables and node marks depend on: each fused layer (which one, its TF or label
+    // selection, weight, role) and the mode. Unchanged frames rebuild nothing.
+    std::string key = modeName(base.mode);
+    for (size_t i : p.fused) {
         const FusionLayer& l = fs.layers[i];
-        const StoreMeta& m = l.store->meta();
-        gpu::FusedVolume& fv = fp.vol[e];
-        const uint32_t first = uint32_t(tables.size());
+        key += fmt::format("|{}:{}:{}:{}:", i, layerRoleName(l.role), l.weight, l.outline);
         if (l.role == LayerRole::Intensity) {
             const ResolvedSettings& r = p.resolved[i];
-            TfTables t = buildTfTables(r.tf, m, false, false);
-            tables.insert(tables.end(), t.data.begin(), t.data.end());
-            fv.tfDomain = v4(t.storedLo, (t.entries - 1) / (t.storedHi - t.storedLo), t.entries,
-                             r.tf.distanceMm);
-            fv.info = v4(BRICKRAY_FUSED_INTENSITY, l.weight, first, 0);
-            if (base.mode == Mode::Mip && r.classify == Classify::None) {
-                const double lo = (r.windowLo - m.valueOffset) / m.valueScale;
-                const double hi = (r.windowHi - m.valueOffset) / m.valueScale;
-                fv.window = v4(lo, 1 / (hi - lo), 1, 0);
-            }
             key += transferFunctionToJson(r.tf);
+            if (r.classify == Classify::None) key += fmt::format("w{},{}", r.windowLo, r.windowHi);
         } else {
-            auto lut = labelLut(l);
-            tables.insert(tables.end(), lut.begin(), lut.end());
-            fv.tfDomain = v4(0, 1, double(lut.size()), 1);
-            fv.info = v4(l.role == LayerRole::Label ? BRICKRAY_FUSED_LABEL : BRICKRAY_FUSED_MASK,
-                         l.weight, first, l.outline ? 1 : 0);
             key += fmt::format("L{}", l.labelOpacity);
-            for (const auto& s : l.select) key += "," + s;
+            for (const auto& sel : l.select) key += "," + sel;
         }
-        key += fmt::format("|{}|{}|{}|", layerRoleName(l.role), l.weight, l.outline);
     }
-    key += modeName(base.mode);
-    fp.background = v4(0, 0, 0, base.terminateOpacity);
-    fp.light = v4(base.ambient, base.diffuse, base.specular, base.shininess);
+    std::map<size_t, std::vector<std::array<float, 4>>> luts;  // built at most once here
+    auto lutOf = [&](size_t i) -> const std::vector<std::array<float, 4>>& {
+        auto it = luts.find(i);
+        return it != luts.end() ? it->second
+                                : luts.emplace(i, labelLut(fs.layers[i])).first->second;
+    };
+
+    // Tables: per fused layer its 1D TF (intensity) or lookup table (labels, masks).
+    if (key != mTablesKey) {
+        std::vector<std::array<float, 4>> tables;
+        for (size_t e = 0; e < p.fused.size(); ++e) {
+            const size_t i = p.fused[e];
+            const FusionLayer& l = fs.layers[i];
+            const StoreMeta& m = l.store->meta();
+            gpu::FusedVolume& fv = mFuse.vol[e];
+            fv = gpu::FusedVolume{};
+            const uint32_t first = uint32_t(tables.size());
+            if (l.role == LayerRole::Intensity) {
+                const ResolvedSettings& r = p.resolved[i];
+                TfTables t = buildTfTables(r.tf, m, false, false);
+                tables.insert(tables.end(), t.data.begin(), t.data.end());
+                fv.tfDomain = v4(t.storedLo, (t.entries - 1) / (t.storedHi - t.storedLo), t.entries,
+                                 r.tf.distanceMm);
+                fv.info = v4(BRICKRAY_FUSED_INTENSITY, l.weight, first, 0);
+                if (base.mode == Mode::Mip && r.classify == Classify::None) {
+                    const double lo = (r.windowLo - m.valueOffset) / m.valueScale;
+                    const double hi = (r.windowHi - m.valueOffset) / m.valueScale;
+                    fv.window = v4(lo, 1 / (hi - lo), 1, 0);
+                }
+            } else {
+                const auto& lut = lutOf(i);
+                tables.insert(tables.end(), lut.begin(), lut.end());
+                fv.tfDomain = v4(0, 1, double(lut.size()), 1);
+                fv.info =
+                    v4(l.role == LayerRole::Label ? BRICKRAY_FUSED_LABEL : BRICKRAY_FUSED_MASK,
+                       l.weight, first, l.outline ? 1 : 0);
+            }
+        }
+        const uint64_t bytes = tables.size() * 16;
+        if (mTables.size() < bytes)
+            mTables = vk::Buffer(mCtx, vk::BufferDesc{bytes, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
+                                                      vk::MemoryUse::Upload, "fuse tables"});
+        std::memcpy(mTables.mapped(), tables.data(), bytes);
+        mTables.flush();
+        mTablesKey = key;
+    }
+    // Per-frame parameters (the pagers' frames are added by runOne).
+    mFuse.background = v4(0, 0, 0, base.terminateOpacity);
+    mFuse.light = v4(base.ambient, base.diffuse, base.specular, base.shininess);
     for (size_t c = 0; c < base.clips.size(); ++c) {
         const ClipPlane& cp = base.clips[c];
         const double l = norm(cp.normal);
         if (!(l > 0)) throw UsageError("--clip: the normal is zero");
-        fp.clip[c] = v4(cp.normal[0] / l, cp.normal[1] / l, cp.normal[2] / l, cp.offset / l);
+        mFuse.clip[c] = v4(cp.normal[0] / l, cp.normal[1] / l, cp.normal[2] / l, cp.offset / l);
     }
-    fp.clipCount = uint32_t(base.clips.size());
-    fp.volumeCount = uint32_t(p.fused.size());
-    mFuse = fp;
-    const uint64_t bytes = tables.size() * 16;
-    if (mTables.size() < bytes)
-        mTables = vk::Buffer(mCtx, vk::BufferDesc{bytes, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
-                                                  vk::MemoryUse::Upload, "fuse tables"});
-    if (key != mTablesKey) {
-        std::memcpy(mTables.mapped(), tables.data(), bytes);
-        mTables.flush();
-    }
+    mFuse.clipCount = uint32_t(base.clips.size());
+    mFuse.volumeCount = uint32_t(p.fused.size());
 
     // Node marks: what cannot change the image, per layer (never requested).
     if (key != mInvisibleKey) {
-        for (size_t e = 0; e < p.fused.size(); ++e) {
-            const size_t i = p.fused[e];
+        for (size_t i : p.fused) {
             const FusionLayer& l = fs.layers[i];
             const StoreMeta& m = l.store->meta();
             if (l.role == LayerRole::Intensity) {
@@ -363,7 +381,7 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
                 });
             } else {
                 // No visible (selected) id in the subtree's range.
-                auto lut = labelLut(l);
+                const auto& lut = lutOf(i);
                 std::vector<uint32_t> prefix(lut.size() + 1, 0);
                 for (size_t id = 0; id < lut.size(); ++id)
                     prefix[id + 1] = prefix[id] + (lut[id][3] > 0 ? 1 : 0);
@@ -380,7 +398,6 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
         mInvisibleKey = key;
         for (size_t i : p.fused) mMarkedByFusion[i] = true;
     }
-    mTablesKey = key;
 
     mCurrent = &pipeline(p, base);
     for (uint32_t e = 0; e < BRICKRAY_MAX_FUSED; ++e)

@@ -69,16 +69,22 @@ Run addRender(CLI::App& app) {
                         rs.saturated ? " (GPU pool saturated: raise --gpu-budget)" : "");
         };
         st["image"] = {s.camera.width, s.camera.height};
-        if (fused && o->reference) {
+        if (o->reference) {
+            // Level 0 of every store drawn (hidden layers are not read), then the CPU render.
             auto t1 = std::chrono::steady_clock::now();
-            std::vector<DenseVolume> vols;
-            std::vector<const DenseVolume*> ptrs;
-            for (auto& st0 : stores) vols.push_back(DenseVolume::load(*st0));
-            for (auto& v : vols) ptrs.push_back(&v);
+            std::vector<std::unique_ptr<DenseVolume>> vols(stores.size());
+            std::vector<const DenseVolume*> ptrs(stores.size(), nullptr);
+            for (size_t i = 0; i < stores.size(); ++i)
+                if (fused ? layers[i].visible : i == 0) {
+                    vols[i] = std::make_unique<DenseVolume>(DenseVolume::load(*stores[i]));
+                    ptrs[i] = vols[i].get();
+                }
             auto t2 = std::chrono::steady_clock::now();
-            img = renderFusionReference(fs, ptrs);
+            img = fused ? renderFusionReference(fs, ptrs) : renderReference(*store, *ptrs[0], s);
             auto t3 = std::chrono::steady_clock::now();
             st["renderer"] = "reference";
+            st["variant"] =
+                fused ? FusionRenderer::variantName(fs) : Raycaster::variantName(resolved);
             st["load_ms"] = std::chrono::duration<double, std::milli>(t2 - t1).count();
             st["render_ms"] = std::chrono::duration<double, std::milli>(t3 - t2).count();
         } else if (fused) {
@@ -99,16 +105,6 @@ Run addRender(CLI::App& app) {
                               {"overlay", layers[i].overlay ? modeName(*layers[i].overlay) : ""},
                               {"paging", pagerStatsJson(rs.layers[i])}});
             st["layers"] = ls;
-        } else if (o->reference) {
-            auto t1 = std::chrono::steady_clock::now();
-            DenseVolume vol = DenseVolume::load(*store);
-            auto t2 = std::chrono::steady_clock::now();
-            img = renderReference(*store, vol, s);
-            auto t3 = std::chrono::steady_clock::now();
-            st["renderer"] = "reference";
-            st["variant"] = Raycaster::variantName(resolved);
-            st["load_ms"] = std::chrono::duration<double, std::milli>(t2 - t1).count();
-            st["render_ms"] = std::chrono::duration<double, std::milli>(t3 - t2).count();
         } else {
             vk::Context ctx;
             Raycaster rc(ctx, *store, sc.pager);
@@ -126,10 +122,8 @@ Run addRender(CLI::App& app) {
         auto te = std::chrono::steady_clock::now();
         st["write_ms"] = std::chrono::duration<double, std::milli>(te - tw).count();
         st["total_ms"] = std::chrono::duration<double, std::milli>(te - t0).count();
-        if (fused && !st.contains("variant")) st["variant"] = FusionRenderer::variantName(fs);
         logInfo("{}: {} {}x{} ({}) in {:.0f} ms", o->output, modeName(s.mode), img.width,
-                img.height, st.value("variant", std::string("reference")),
-                st["total_ms"].get<double>());
+                img.height, st["variant"].get<std::string>(), st["total_ms"].get<double>());
         if (!o->stats.empty()) {
             if (o->stats == "-") {
                 std::printf("%s\n", st.dump(1).c_str());
