@@ -15,19 +15,15 @@ target_link_libraries(brickray_viewer PUBLIC brickray_render brickray_window
 target_compile_options(brickray_viewer PRIVATE -Wno-missing-field-initializers)
 
 if(BRICKRAY_BUILD_TESTS)
-  add_executable(render_tests raycaster_test.cpp fault_test.cpp)
-  target_link_libraries(render_tests PRIVATE brickray_render GTest::gtest_main)
-  target_compile_options(render_tests PRIVATE -Wno-missing-field-initializers)
-  gtest_discover_tests(render_tests DISCOVERY_TIMEOUT 60
-    PROPERTIES LABELS gpu TIMEOUT 900 ENVIRONMENT XDG_RUNTIME_DIR=/tmp)
-  add_executable(stability_tests stability_test.cpp)
-  target_link_libraries(stability_tests PRIVATE brickray_render GTest::gtest_main)
-  target_compile_options(stability_tests PRIVATE -Wno-missing-field-initializers)
-  gtest_discover_tests(stability_tests DISCOVERY_TIMEOUT 60
-    PROPERTIES LABELS gpu TIMEOUT 900 ENVIRONMENT XDG_RUNTIME_DIR=/tmp)
-  add_executable(fusion_tests fusion_test.cpp)
-  target_link_libraries(fusion_tests PRIVATE brickray_render GTest::gtest_main)
-  target_compile_options(fusion_tests PRIVATE -Wno-missing-field-initializers)
-  gtest_discover_tests(fusion_tests DISCOVERY_TIMEOUT 60
-    PROPERTIES LABELS gpu TIMEOUT 900 ENVIRONMENT XDG_RUNTIME_DIR=/tmp)
+  # A GPU test executable over brickray_render (runs on lavapipe when there is no GPU).
+  function(brickray_render_test name)
+    add_executable(${name} ${ARGN})
+    target_link_libraries(${name} PRIVATE brickray_render GTest::gtest_main)
+    target_compile_options(${name} PRIVATE -Wno-missing-field-initializers)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
+      PROPERTIES LABELS gpu TIMEOUT 900 ENVIRONMENT XDG_RUNTIME_DIR=/tmp)
+  endfunction()
+  brickray_render_test(render_tests raycaster_test.cpp fault_test.cpp)
+  brickray_render_test(stability_tests stability_test.cpp)
+  brickray_render_test(fusion_tests fusion_test.cpp)
 endif()

@@ -83,6 +83,27 @@ double fractionDiffering(const RenderImage& a, const RenderImage& b, double tol)
     return double(n) / double(a.rgba.size() / 4);
 }
 
+/// A uniform slab seen orthographically along -z from above its centre (cx, cy).
+PagingView slabCamera(double cx, double cy, double eyeZ, double halfHeight, uint32_t size) {
+    PagingView v;
+    v.eye = {cx, cy, eyeZ};
+    v.lookAt = {cx, cy, 0};
+    v.up = {0, 1, 0};
+    v.orthoHalfHeight = halfHeight;
+    v.width = v.height = size;
+    v.lodBias = 0;
+    return v;
+}
+
+/// The closed form of a uniform medium along pixel (x, y): the reference lattice takes n
+/// samples of ds mm, so A = 1 - (1 - alpha)^(n ds / d0). Returns A and n.
+std::pair<double, double> slabOpacity(const Store& store, const RenderSettings& s, uint32_t x,
+                                      uint32_t y, double alpha, double d0) {
+    const RayLattice lat = referenceRayLattice(store.meta(), s, x, y);
+    const double n = std::ceil((lat.tf - lat.tn) / lat.ds - 0.5);
+    return {1 - std::pow(1 - alpha, n * lat.ds / d0), n};
+}
+
 TEST_F(Stability, StiffTransferFunctions) {
     FunctionSource src(
         {40, 40, 40}, DType::UInt8,
@@ -136,13 +157,8 @@ TEST_F(Stability, NearlyTransparentOverTenThousandSteps) {
         {24, 24, 128}, DType::UInt8, [](int64_t, int64_t, int64_t) { return 200; }, "slab");
     auto store = build(src, "transparent.brk");
     RenderSettings s;
-    s.camera.eye = {12, 12, 400};
-    s.camera.lookAt = {12, 12, 0};
-    s.camera.up = {0, 1, 0};
-    s.camera.orthoHalfHeight = 8;
-    s.camera.width = s.camera.height = 16;
+    s.camera = slabCamera(12, 12, 400, 8, 16);
     s.camera.stepVoxels = 0.01;
-    s.camera.lodBias = 0;
     TransferFunction tf;
     const double a = 1e-4;
     tf.points = std::vector<TfPoint>{{0, 1, 1, 1, a}, {255, 1, 1, 1, a}};
@@ -153,9 +169,7 @@ TEST_F(Stability, NearlyTransparentOverTenThousandSteps) {
     double worst = 0;
     for (uint32_t y = 0; y < 16; ++y)
         for (uint32_t x = 0; x < 16; ++x) {
-            const RayLattice lat = referenceRayLattice(store->meta(), s, x, y);
-            const double n = std::ceil((lat.tf - lat.tn) / lat.ds - 0.5);
-            const double exact = 1 - std::pow(1 - a, n * lat.ds / tf.distanceMm);
+            const double exact = slabOpacity(*store, s, x, y, a, tf.distanceMm).first;
             worst = std::max(worst, std::abs(gpu.at(x, y, 3) - exact) / exact);
             EXPECT_GT(gpu.auxAt(x, y, 3), 12000) << "samples";
         }
@@ -188,11 +202,7 @@ TEST_F(Stability, OpacityCorrectionAtTheLimits) {
         {16, 16, 64}, DType::UInt8, [](int64_t, int64_t, int64_t) { return 100; }, "slab");
     auto store = build(src, "limits.brk");
     RenderSettings s;
-    s.camera.eye = {8, 8, 300};
-    s.camera.lookAt = {8, 8, 0};
-    s.camera.orthoHalfHeight = 4;
-    s.camera.width = s.camera.height = 8;
-    s.camera.lodBias = 0;
+    s.camera = slabCamera(8, 8, 300, 4, 8);
     s.terminateOpacity = 1;
     for (double alpha : {0.5, 0.99, 1 - 1e-6}) {
         // 0.0025 voxels: 25600 samples per ray. (lavapipe ends a shader's loops after 65535
@@ -205,9 +215,7 @@ TEST_F(Stability, OpacityCorrectionAtTheLimits) {
             s.camera.stepVoxels = step;
             Raycaster rc(*sCtx, *store, PagerOptions{});
             RenderImage gpu = rc.render(s, 50);
-            const RayLattice lat = referenceRayLattice(store->meta(), s, 4, 4);
-            const double n = std::ceil((lat.tf - lat.tn) / lat.ds - 0.5);
-            const double exact = 1 - std::pow(1 - alpha, n * lat.ds / tf.distanceMm);
+            const auto [exact, n] = slabOpacity(*store, s, 4, 4, alpha, tf.distanceMm);
             const double got = gpu.at(4, 4, 3);
             std::printf(
                 "[ stability ] alpha %.6f step %5.3f: A %.7f exact %.7f (%.0f of %.0f "

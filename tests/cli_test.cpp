@@ -53,6 +53,26 @@ RunResult run(const std::string& args, const std::string& prefix = "") {
     return r;
 }
 
+/// Two PNGs compared channel by channel (RGB in [0, 1]): sizes, the largest difference, PSNR,
+/// and how many channels of the second exceed 0.1 ("lit").
+struct PngDiff {
+    uint32_t w = 0, h = 0, w2 = 0, h2 = 0;
+    double maxAbs = 0, psnr = 0, lit = 0;
+};
+PngDiff comparePngs(const std::string& a, const std::string& ref) {
+    PngDiff d;
+    std::vector<float> x = readImageRgb(a, d.w, d.h);
+    std::vector<float> y = readImageRgb(ref, d.w2, d.h2);
+    double se = 0;
+    for (size_t i = 0; i < x.size() && i < y.size(); ++i) {
+        d.maxAbs = std::max(d.maxAbs, double(std::abs(x[i] - y[i])));
+        se += double(x[i] - y[i]) * (x[i] - y[i]);
+        d.lit += y[i] > 0.1f;
+    }
+    d.psnr = 10 * std::log10(double(x.size()) / std::max(se, 1e-30));
+    return d;
+}
+
 class Cli : public testing::Test {
   protected:
     void SetUp() override {
@@ -502,23 +522,14 @@ TEST_F(Cli, RenderWritesImagesMatchingTheReference) {
     EXPECT_GT(st["bricks_used_last_frame_per_level"][0].get<int>(), 0);
     RunResult r = run("render " + store + " -o " + path("ref.png") + common + " --reference");
     ASSERT_EQ(r.code, 0) << r.err;
-    uint32_t w = 0, h = 0, w2 = 0, h2 = 0;
-    std::vector<float> a = readImageRgb(path("gpu.png"), w, h);
-    std::vector<float> b = readImageRgb(path("ref.png"), w2, h2);
-    ASSERT_EQ(w, 64u);
-    ASSERT_EQ(h, 48u);
-    ASSERT_EQ(w2, w);
-    double maxDiff = 0, lit = 0, se = 0;
-    for (size_t i = 0; i < a.size(); ++i) {
-        maxDiff = std::max(maxDiff, double(std::abs(a[i] - b[i])));
-        se += double(a[i] - b[i]) * (a[i] - b[i]);
-        lit += b[i] > 0.1f;
-    }
-    const double psnr = 10 * std::log10(a.size() / std::max(se, 1e-30));
-    std::printf("ch2 GPU vs reference (8-bit PNGs): max %.1f/255, PSNR %.1f dB\n", maxDiff * 255,
-                psnr);
-    EXPECT_GT(lit, 300) << "the head must be visible";
-    EXPECT_TRUE(maxDiff <= 2.0 / 255 || psnr >= 45) << "GPU vs reference";
+    const PngDiff d = comparePngs(path("gpu.png"), path("ref.png"));
+    ASSERT_EQ(d.w, 64u);
+    ASSERT_EQ(d.h, 48u);
+    ASSERT_EQ(d.w2, d.w);
+    std::printf("ch2 GPU vs reference (8-bit PNGs): max %.1f/255, PSNR %.1f dB\n", d.maxAbs * 255,
+                d.psnr);
+    EXPECT_GT(d.lit, 300) << "the head must be visible";
+    EXPECT_TRUE(d.maxAbs <= 2.0 / 255 || d.psnr >= 45) << "GPU vs reference";
     // 16-bit PNG and EXR (colour, alpha and depth channels).
     EXPECT_EQ(run("render " + store + " -o " + path("d.png") +
                   " --size 32x32 --mode depth "
@@ -560,22 +571,13 @@ TEST_F(Cli, FusedRenderOfCh2AalAndAPetLikeVolumeMatchesTheReference) {
     EXPECT_EQ(st["layers"][2]["overlay"], "mip");
     RunResult r = run("render " + scene + " -o " + path("ref.png") + " --reference");
     ASSERT_EQ(r.code, 0) << r.err;
-    uint32_t w = 0, h = 0, w2 = 0, h2 = 0;
-    std::vector<float> a = readImageRgb(path("gpu.png"), w, h);
-    std::vector<float> b = readImageRgb(path("ref.png"), w2, h2);
-    ASSERT_EQ(w, 48u);
-    ASSERT_EQ(w2, w);
-    double maxDiff = 0, se = 0, lit = 0;
-    for (size_t i = 0; i < a.size(); ++i) {
-        maxDiff = std::max(maxDiff, double(std::abs(a[i] - b[i])));
-        se += double(a[i] - b[i]) * (a[i] - b[i]);
-        lit += b[i] > 0.1f;
-    }
-    const double psnr = 10 * std::log10(a.size() / std::max(se, 1e-30));
+    const PngDiff d = comparePngs(path("gpu.png"), path("ref.png"));
+    ASSERT_EQ(d.w, 48u);
+    ASSERT_EQ(d.w2, d.w);
     std::printf("fused ch2 + aal + pet GPU vs reference: max %.1f/255, PSNR %.1f dB\n",
-                maxDiff * 255, psnr);
-    EXPECT_GT(lit, 300);
-    EXPECT_TRUE(maxDiff <= 2.0 / 255 || psnr >= 45);
+                d.maxAbs * 255, d.psnr);
+    EXPECT_GT(d.lit, 300);
+    EXPECT_TRUE(d.maxAbs <= 2.0 / 255 || d.psnr >= 45);
 }
 
 TEST_F(Cli, FusionBadInputsGiveOneLineErrors) {
@@ -636,15 +638,10 @@ TEST_F(Cli, ViewRunsAScriptOffscreenAndRejectsBadScripts) {
     // The offscreen screenshot is the headless render of the same camera.
     ASSERT_EQ(run("render " + store + " --view left --size 48x40 -o " + path("r.png") + " -q").code,
               0);
-    uint32_t w = 0, h = 0, w2 = 0, h2 = 0;
-    std::vector<float> a = readImageRgb(path("v.png"), w, h);
-    std::vector<float> b = readImageRgb(path("r.png"), w2, h2);
-    ASSERT_EQ(w, 48u);
-    ASSERT_EQ(h2, 40u);
-    double maxDiff = 0;
-    for (size_t i = 0; i < a.size(); ++i)
-        maxDiff = std::max(maxDiff, double(std::abs(a[i] - b[i])));
-    EXPECT_LE(maxDiff, 2.0 / 255);
+    const PngDiff d = comparePngs(path("v.png"), path("r.png"));
+    ASSERT_EQ(d.w, 48u);
+    ASSERT_EQ(d.h2, 40u);
+    EXPECT_LE(d.maxAbs, 2.0 / 255);
     EXPECT_TRUE(fs::exists(path("m.png")));
 
     const std::string v = "view " + store + " --offscreen --size 16x16 --script ";

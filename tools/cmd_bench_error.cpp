@@ -152,17 +152,13 @@ Run addBenchErrorTime(CLI::App& bench) {
             Raycaster rc(ctx, *store, p);
             RenderStats st;
             rc.render(k.settings, 300, &st);
-            std::vector<double> ms;
             RenderImage img;
-            for (int i = 0; i < o->repeats; ++i) {
-                FrameStats fs;
-                img = rc.frame(k.settings, &fs);
-                ms.push_back(fs.gpuMs);
-            }
+            const double med = medianFrameMs(
+                o->repeats, [&](FrameStats* fst) { return rc.frame(k.settings, fst); }, img);
             const PagerStats ps = rc.pager().stats();
             Row r{&k,
                   st.variant,
-                  median(ms),
+                  med,
                   imageError(img, truth),
                   imageSsim(img, truth),
                   ps.host.loads,

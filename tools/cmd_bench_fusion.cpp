@@ -99,14 +99,9 @@ Run addBenchFusion(CLI::App& bench) {
             FusionRenderer fr(ctx, fs.layers, po);
             FusionStats st;
             fr.render(fs, 300, &st);
-            std::vector<double> ms;
             RenderImage img;
-            for (int i = 0; i < o->repeats; ++i) {
-                FrameStats f;
-                img = fr.frame(fs, &f);
-                ms.push_back(f.gpuMs);
-            }
-            const double med = median(ms);
+            const double med = medianFrameMs(
+                o->repeats, [&](FrameStats* fst) { return fr.frame(fs, fst); }, img);
             if (n == counts.front()) oneMs = med;
             nlohmann::json r = {{"volumes", n},
                                 {"variant", st.variant},

@@ -133,14 +133,9 @@ Run addBenchRender(CLI::App& bench) {
                 s.camera.lodBias = bias;
                 RenderStats st;
                 rc.render(s, 300, &st);
-                std::vector<double> ms;
                 RenderImage img;
-                for (int i = 0; i < o->repeats; ++i) {
-                    FrameStats fs;
-                    img = rc.frame(s, &fs);
-                    ms.push_back(fs.gpuMs);
-                }
-                const double med = median(ms);
+                const double med = medianFrameMs(
+                    o->repeats, [&](FrameStats* fst) { return rc.frame(s, fst); }, img);
                 const uint64_t samples = img.samples();
                 nlohmann::json r = {{"frame_ms_median", med},
                                     {"samples", samples},

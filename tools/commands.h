@@ -23,6 +23,18 @@ Run addBenchRender(CLI::App& bench);
 Run addBenchFusion(CLI::App& bench);
 /// The median of a sample (0 when empty): benchmarks report medians over repeats.
 double median(std::vector<double> v);
+/// Runs frame(&stats) `repeats` times on a converged view; returns the median GPU ms and
+/// leaves the last image in `last`.
+template <typename Frame, typename Image>
+double medianFrameMs(int repeats, Frame&& frame, Image& last) {
+    std::vector<double> ms;
+    for (int i = 0; i < repeats; ++i) {
+        FrameStats fs;
+        last = frame(&fs);
+        ms.push_back(fs.gpuMs);
+    }
+    return median(std::move(ms));
+}
 Run addBenchErrorTime(CLI::App& bench);
 
 /// Pager counters as JSON (bench and render --stats).
