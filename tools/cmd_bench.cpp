@@ -4,8 +4,10 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <fstream>
 #include <nlohmann/json.hpp>
 #include <set>
 
@@ -29,6 +31,16 @@ void dropPageCache(const std::string& path) {
 }
 
 }  // namespace
+
+void writeStatsJson(const std::string& path, const nlohmann::json& j) {
+    if (path == "-") {
+        std::printf("%s\n", j.dump(1).c_str());
+        return;
+    }
+    std::ofstream f(path);
+    f << j.dump(1) << "\n";
+    if (!f) throw IoError(fmt::format("'{}': cannot write the statistics", path));
+}
 
 double median(std::vector<double> v) {
     std::sort(v.begin(), v.end());

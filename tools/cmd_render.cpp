@@ -4,7 +4,6 @@
 // label volumes and masks, overlays). --stats writes the time breakdown, bricks per level and
 // the pipeline variant as JSON. The scene options live in scene.cpp (shared with `view`).
 #include <chrono>
-#include <fstream>
 
 #include "commands.h"
 #include "ingest/file_io.h"
@@ -125,13 +124,7 @@ Run addRender(CLI::App& app) {
         logInfo("{}: {} {}x{} ({}) in {:.0f} ms", o->output, modeName(s.mode), img.width,
                 img.height, st["variant"].get<std::string>(), st["total_ms"].get<double>());
         if (!o->stats.empty()) {
-            if (o->stats == "-") {
-                std::printf("%s\n", st.dump(1).c_str());
-            } else {
-                std::ofstream f(o->stats);
-                f << st.dump(1) << "\n";
-                if (!f) throw IoError(fmt::format("'{}': cannot write the statistics", o->stats));
-            }
+            writeStatsJson(o->stats, st);
         }
         return 0;
     };

@@ -94,14 +94,7 @@ Run addView(CLI::App& app) {
                 presented, sorted.empty() ? 0.0 : sorted[sorted.size() / 2],
                 sorted.empty() ? 0.0 : sorted.back());
         if (!o->frameStats.empty()) {
-            if (o->frameStats == "-") {
-                std::printf("%s\n", out.dump(1).c_str());
-            } else {
-                std::ofstream f(o->frameStats);
-                f << out.dump(1) << "\n";
-                if (!f)
-                    throw IoError(fmt::format("'{}': cannot write the statistics", o->frameStats));
-            }
+            writeStatsJson(o->frameStats, out);
         }
         return 0;
     };

@@ -21,6 +21,8 @@ Run addView(CLI::App& app);
 /// `bench render` (registered by addBench on its app).
 Run addBenchRender(CLI::App& bench);
 Run addBenchFusion(CLI::App& bench);
+/// Writes JSON statistics to a file, or to stdout for "-"; IoError names the file.
+void writeStatsJson(const std::string& path, const nlohmann::json& j);
 /// The median of a sample (0 when empty): benchmarks report medians over repeats.
 double median(std::vector<double> v);
 /// Runs frame(&stats) `repeats` times on a converged view; returns the median GPU ms and
