@@ -5,6 +5,7 @@
 #include <gdcmImageReader.h>
 #include <gdcmReader.h>
 #include <gdcmStringFilter.h>
+#include <gdcmTrace.h>
 
 #include <algorithm>
 #include <cmath>
@@ -12,7 +13,9 @@
 #include <fstream>
 #include <limits>
 #include <map>
+#include <sstream>
 
+#include "log.h"
 #include "raster_source.h"
 
 namespace brickray {
@@ -20,6 +23,67 @@ namespace brickray {
 namespace {
 
 namespace fs = std::filesystem;
+
+/// GDCM's diagnostics while a folder is read: GDCM prints each to stderr, once per slice
+/// (hundreds for one series). In this scope they are captured instead, and on leaving it each
+/// distinct message is logged once through our logging (info: -q silences them) with how
+/// often it came. Scopes nest (openDicom lists the series first); the outermost one logs.
+/// Outside every scope GDCM prints nothing.
+class GdcmDiagnostics {
+  public:
+    explicit GdcmDiagnostics(std::string what) : mWhat(std::move(what)) {
+        if (sDepth++ == 0) {
+            sCaptured.str("");
+            gdcm::Trace::SetStream(sCaptured);
+        }
+    }
+    ~GdcmDiagnostics() {
+        if (--sDepth > 0) return;
+        gdcm::Trace::SetStream(sDiscard);
+        report(mWhat, sCaptured.str());
+    }
+    GdcmDiagnostics(const GdcmDiagnostics&) = delete;
+    GdcmDiagnostics& operator=(const GdcmDiagnostics&) = delete;
+
+  private:
+    /// GDCM's messages are blocks "Warning: In FILE, line N, function F\nTEXT\n\n".
+    static void report(const std::string& what, const std::string& text) {
+        std::vector<std::pair<std::string, int>> messages;  // in order of first appearance
+        std::istringstream in(text);
+        std::string line, kind, body;
+        auto flush = [&] {
+            if (!body.empty()) {
+                const std::string m = kind + body;
+                auto it = std::find_if(messages.begin(), messages.end(),
+                                       [&](const auto& e) { return e.first == m; });
+                if (it == messages.end())
+                    messages.emplace_back(m, 1);
+                else
+                    ++it->second;
+            }
+            kind.clear();
+            body.clear();
+        };
+        while (std::getline(in, line)) {
+            if (line.empty()) {
+                flush();
+                continue;
+            }
+            const size_t at = line.find(": In ");
+            if (kind.empty() && body.empty() && at != std::string::npos && at < 8) {
+                kind = line.substr(0, at) + ": ";  // "Warning: ", "Error: "
+                continue;
+            }
+            body += (body.empty() ? "" : " ") + line;
+        }
+        flush();
+        for (const auto& [m, n] : messages)
+            logInfo("'{}': GDCM {}{}", what, m, n > 1 ? fmt::format(" ({} times)", n) : "");
+    }
+    std::string mWhat;
+    static inline int sDepth = 0;
+    static inline std::ostringstream sCaptured, sDiscard;
+};
 
 bool hasDicomPreamble(const std::string& path) {
     std::ifstream f(path, std::ios::binary);
@@ -46,6 +110,10 @@ struct SliceHeader {
 };
 
 SliceHeader readHeader(const std::string& file) {
+    // GDCM versions differ on a classic MR image's RescaleSlope/Intercept (older ones return
+    // 1/0, leaving the values silently wrong; 3.0.21 applies them with a warning per slice):
+    // always read them.
+    gdcm::ImageHelper::SetForceRescaleInterceptSlope(true);
     gdcm::Reader r;
     r.SetFileName(file.c_str());
     if (!r.ReadUpToTag(gdcm::Tag(0x7fe0, 0x0010)))
@@ -146,6 +214,7 @@ bool looksLikeDicomFolder(const std::string& dir) {
 }
 
 std::vector<DicomSeriesInfo> listDicomSeries(const std::string& dir) {
+    GdcmDiagnostics diagnostics(dir);
     std::map<std::string, DicomSeriesInfo> bySeries;
     for (const std::string& file : candidateFiles(dir)) {
         SliceHeader h = readHeader(file);
@@ -168,6 +237,7 @@ std::vector<DicomSeriesInfo> listDicomSeries(const std::string& dir) {
 
 std::unique_ptr<VolumeSource> openDicom(const std::string& dir, const SourceOptions& opts,
                                         const DicomOptions& dopts) {
+    GdcmDiagnostics diagnostics(dir);
     std::vector<DicomSeriesInfo> series = listDicomSeries(dir);
     if (series.empty()) throw FormatError(fmt::format("'{}': no DICOM files", dir));
     const DicomSeriesInfo* chosen = nullptr;

@@ -268,6 +268,11 @@ uint64_t peakRssBytes() {
     return uint64_t(ru.ru_maxrss) * 1024;
 }
 
+uint64_t physicalMemoryBytes() {
+    const long pages = sysconf(_SC_PHYS_PAGES), page = sysconf(_SC_PAGESIZE);
+    return pages > 0 && page > 0 ? uint64_t(pages) * uint64_t(page) : (uint64_t(8) << 30);
+}
+
 uint64_t currentRssBytes() {
     FILE* f = std::fopen("/proc/self/statm", "r");
     if (!f) return 0;

@@ -127,21 +127,41 @@ void downsampleRegion(const T* child, const Box3& cb, const Vec3i& cd, Downsampl
     });
 }
 
-/// Replaces NaN by background and +-Inf by +-max float in region; counts them inside `owned`.
+/// What sanitizeFloats counts in the voxels a call owns: NaN and +-Inf replaced, and the range
+/// of the finite input values (the clamped infinities left out), which the histogram spans.
+struct FloatCensus {
+    std::atomic<uint64_t> nans{0}, infs{0};
+    std::mutex mutex;
+    double finiteMin = std::numeric_limits<double>::infinity();
+    double finiteMax = -std::numeric_limits<double>::infinity();
+    void addRange(double lo, double hi) {
+        if (!(lo <= hi)) return;
+        std::lock_guard<std::mutex> lock(mutex);
+        finiteMin = std::min(finiteMin, lo);
+        finiteMax = std::max(finiteMax, hi);
+    }
+};
+
+/// Replaces NaN by background and +-Inf by +-max float in region; counts them (and the finite
+/// range) inside `owned` into census (nullptr: count nothing).
 void sanitizeFloats(float* data, const Box3& region, const Box3& owned, float background,
-                    std::atomic<uint64_t>& nanCount, std::atomic<uint64_t>& infCount) {
+                    FloatCensus* census) {
     const int64_t rx = region.extent(0), ry = region.extent(1);
     tbb::parallel_for(region.lo[2], region.hi[2], [&](int64_t z) {
         uint64_t nans = 0, infs = 0;
+        float lo = std::numeric_limits<float>::infinity(), hi = -lo;
         for (int64_t y = region.lo[1]; y < region.hi[1]; ++y) {
             float* row = data + (size_t(z - region.lo[2]) * ry + size_t(y - region.lo[1])) * rx;
             bool rowInside =
                 z >= owned.lo[2] && z < owned.hi[2] && y >= owned.lo[1] && y < owned.hi[1];
             for (int64_t x = 0; x < rx; ++x) {
                 float& v = row[x];
-                if (std::isfinite(v)) continue;
                 bool inside =
                     rowInside && x + region.lo[0] >= owned.lo[0] && x + region.lo[0] < owned.hi[0];
+                if (std::isfinite(v)) {
+                    if (inside) lo = std::min(lo, v), hi = std::max(hi, v);
+                    continue;
+                }
                 if (std::isnan(v)) {
                     v = background;
                     nans += inside;
@@ -152,8 +172,10 @@ void sanitizeFloats(float* data, const Box3& region, const Box3& owned, float ba
                 }
             }
         }
-        nanCount += nans;
-        infCount += infs;
+        if (!census) return;
+        census->nans += nans;
+        census->infs += infs;
+        census->addRange(lo, hi);
     });
 }
 
@@ -315,7 +337,7 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
         levels.back()->dims = levelDims(info.dims, l);
         levels.back()->bricks = brickGridDims(levels.back()->dims, B);
     }
-    std::atomic<uint64_t> nanCount{0}, infCount{0};
+    FloatCensus census;
     Level0Histogram hist0(dtype);
     ProgressReporter progress(opts.progress);
     const size_t threads = size_t(tbb::this_task_arena::max_concurrency());
@@ -410,7 +432,7 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
                         if (dtype == DType::Float32) {
                             Box3 owned = childBox(interior, child.dims);
                             sanitizeFloats(reinterpret_cast<float*>(childRegion.data()), cb, owned,
-                                           float(background), nanCount, infCount);
+                                           float(background), &census);
                         }
                     } else {
                         assembleRegion(
@@ -529,7 +551,7 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
         src.read(all, region.data());
         if (dtype == DType::Float32)
             sanitizeFloats(reinterpret_cast<float*>(region.data()), all, all, float(background),
-                           nanCount, infCount);
+                           &census);
         std::vector<char> buf;
         BrickRecord rec;
         if (classify(region.data(), all, {0, 0, 0}, info.dims, false, buf, rec)) {
@@ -575,8 +597,18 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
         }
         meta.valueMin = meta.histogram.lo = mn;
         meta.valueMax = meta.histogram.hi = mx;
+        // The histogram (and so every default window and TF placed by it) spans the finite
+        // input values: one clamped +-Inf voxel must not squeeze the data into one bin. The
+        // clamped voxels count in the end bins.
+        if (census.infs > 0 && census.finiteMin <= census.finiteMax) {
+            double lo = census.finiteMin, hi = census.finiteMax;
+            if (summary.levels[0].empty > 0 || l0.records.empty())
+                lo = std::min(lo, background), hi = std::max(hi, background);
+            meta.histogram.lo = lo;
+            meta.histogram.hi = hi;
+        }
     }
-    const double hmn = meta.valueMin, hmx = meta.valueMax;
+    const double hmn = meta.histogram.lo, hmx = meta.histogram.hi;
     const bool isFloat = dtype == DType::Float32;
     auto binOf = [&](double v) -> size_t {
         if (hmx <= hmn) return 0;
@@ -680,11 +712,9 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
         }
         region.resize(rb.count() * eb);
         src.read(rb, region.data());
-        if (dtype == DType::Float32) {
-            std::atomic<uint64_t> n1{0}, n2{0};  // already counted in pass 1
-            sanitizeFloats(reinterpret_cast<float*>(region.data()), rb, rb, float(background), n1,
-                           n2);
-        }
+        if (dtype == DType::Float32)  // counted in pass 1
+            sanitizeFloats(reinterpret_cast<float*>(region.data()), rb, rb, float(background),
+                           nullptr);
         const size_t count = recordCursor - begin;
         encoded.resize(std::max(encoded.size(), count));
         tbb::parallel_for(size_t(0), count, [&](size_t n) {
@@ -750,8 +780,8 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
         }
         meta.histogram.counts[binOf(background)] += totalVoxels - counted;
     }
-    meta.nanCount = nanCount;
-    meta.infCount = infCount;
+    meta.nanCount = census.nans;
+    meta.infCount = census.infs;
     std::string metaText = metaToJson(meta);
     BRICKRAY_CHECK_LE(metaText.size(), metaReserved);
     metaText.append(metaReserved - metaText.size(), ' ');
@@ -789,13 +819,8 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
 
     summary.fileBytes = pre.fileSize;
     summary.denseBytes = totalVoxels * eb;
-    summary.nanCount = nanCount;
-    summary.infCount = infCount;
-    if (summary.nanCount || summary.infCount)
-        summary.notes.push_back(
-            fmt::format("{} NaN voxels set to the background value, {} "
-                        "infinite voxels clamped to the float range",
-                        summary.nanCount, summary.infCount));
+    summary.nanCount = census.nans;
+    summary.infCount = census.infs;
     summary.seconds = secondsSince(t0);
     summary.peakRssBytes = peakRssBytes();
     return summary;

@@ -65,6 +65,13 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
                         "and staging need {} plus at least one brick of {}",
                         formatBytes(double(opts.gpuBudgetBytes)), formatBytes(double(fixed)),
                         formatBytes(double(mBrickBytes))));
+    const uint64_t minHost = minHostBudgetBytes(store, opts);
+    if (opts.hostBudgetBytes < minHost)
+        throw UsageError(
+            fmt::format("--host-budget {} is too small to render '{}': it needs at least {} (the "
+                        "root brick and one brick per loader thread and upload, {} each)",
+                        formatBytes(double(opts.hostBudgetBytes)), store.path(),
+                        formatBytes(double(minHost)), formatBytes(double(mBrickBytes))));
     uint64_t slots = (opts.gpuBudgetBytes - fixed) / (mBrickBytes + 4);  // + its usage stamp
     const uint32_t E = uint32_t(m.brickEdge + 2);
     const uint64_t perAxis = std::max<uint32_t>(1, ctx.properties().limits.maxImageDimension3D / E);
@@ -169,6 +176,13 @@ uint64_t GpuPager::fixedBytes(const Store& store, const PagerOptions& opts) {
     return nodes * sizeof(gpu::GpuNode) + nodes * 4 +
            (opts.requestCapacity + BRICKRAY_REQUEST_HEADER_UINTS) * 4ull +
            uint64_t(opts.uploadBricksPerFrame) * m.brickBytes() + sizeof(gpu::FrameParams);
+}
+
+uint64_t GpuPager::minHostBudgetBytes(const Store& store, const PagerOptions& opts) {
+    const StoreMeta& m = store.meta();
+    uint64_t root = 0;
+    for (const BrickRecord& r : store.records(m.levelCount() - 1)) root += r.flags == kBrickStored;
+    return (root + uint64_t(std::max(1, opts.loaderThreads)) + 1) * m.brickBytes();
 }
 
 uint64_t GpuPager::fullPoolBytes(const Store& store) {
@@ -331,10 +345,15 @@ gpu::FrameParams GpuPager::frameParams(const PagingView& v) const {
     right = scale(right, 1 / rl);
     Vec3d up = cross(right, fwd);
     const bool ortho = v.orthoHalfHeight > 0;
-    double pixel = ortho ? 2 * v.orthoHalfHeight / v.height
-                         : 2 * std::tan(v.fovYDeg * M_PI / 360) / v.height;  // at unit distance
-    p.eyeWorld = v4(v.eye, ortho ? 0 : 1);
-    p.forwardWorld = v4(fwd, pixel);
+    double pixel = ortho ? 2 * v.orthoHalfHeight / v.imageHeight()
+                         : 2 * std::tan(v.fovYDeg * M_PI / 360) / v.imageHeight();  // at unit distance
+    // A tile: the shader's pixel offsets from the tile's centre, moved to the image's centre
+    // (the eye moves for orthographic views, the central ray turns for perspective ones).
+    const double offX = v.tileX + 0.5 * v.width - 0.5 * v.imageWidth();
+    const double offY = v.tileY + 0.5 * v.height - 0.5 * v.imageHeight();
+    const Vec3d shift = sub(scale(right, offX * pixel), scale(up, offY * pixel));
+    p.eyeWorld = v4(ortho ? add(v.eye, shift) : v.eye, ortho ? 0 : 1);
+    p.forwardWorld = v4(ortho ? fwd : add(fwd, shift), pixel);
     p.rightWorld = v4(scale(right, pixel), 0);
     p.upWorld = v4(scale(up, pixel), 0);
     Mat4 inv = mWorldFromVoxel.inverseAffine();
@@ -435,6 +454,16 @@ FrameStats GpuPager::beginFrame(const PagingView& view, vk::Commands& cmd) {
     for (const auto& [key, code] : mLoader.takeFailed()) {
         auto it = mNodeIndex.find(key);
         if (it == mNodeIndex.end() || mNodeUnreadable[it->second]) continue;
+        if (code == ErrorCode::OverBudget) {
+            // Does not fit now (the host cache is full of bricks waiting for upload): not a
+            // fault; the shader asks again and the load succeeds once uploads free room.
+            if (mLoadsOverHostBudget++ == 0)
+                logInfo(
+                    "'{}': the host budget ({}) is full of bricks waiting for upload; loads "
+                    "wait for room (a larger --host-budget converges in fewer frames)",
+                    mStore.path(), formatBytes(double(mOpts.hostBudgetBytes)));
+            continue;
+        }
         ++mReadErrors;
         // Read errors may pass (retried when asked again); corrupt bricks stay corrupt.
         if (code == ErrorCode::Io && ++mNodeReadErrors[it->second] < mOpts.readRetries) continue;
@@ -546,6 +575,7 @@ PagerStats GpuPager::stats() const {
     s.loader = mLoader.stats();
     s.loadsPending = mLoader.pending();
     s.readErrors = mReadErrors;
+    s.loadsOverHostBudget = mLoadsOverHostBudget;
     s.unreadable = mUnreadable;
     s.bytesRead = mProvider.bytesRead();
     s.residentSlots = 0;

@@ -36,6 +36,11 @@ struct PagingView {
     double fovYDeg = 40;         ///< perspective vertical field of view
     double orthoHalfHeight = 0;  ///< > 0: orthographic with this half image height (mm)
     uint32_t width = 128, height = 128;
+    /// A tile of a larger image: this view draws pixels [tileX, tileX + width) x [tileY,
+    /// tileY + height) of a fullWidth x fullHeight image (0: the view is the whole image).
+    uint32_t tileX = 0, tileY = 0, fullWidth = 0, fullHeight = 0;
+    uint32_t imageWidth() const { return fullWidth ? fullWidth : width; }
+    uint32_t imageHeight() const { return fullHeight ? fullHeight : height; }
     double lodBias = 1.0;     ///< multiplies the footprint (> 1: coarser)
     double stepVoxels = 0.5;  ///< sample spacing in level-0 voxels
 };
@@ -86,6 +91,9 @@ struct PagerStats {
     BrickLoader::Stats loader;
     uint64_t loadsPending = 0;  ///< bricks queued or being read now
     uint64_t readErrors = 0;    ///< failed reads (injected or real), retries included
+    /// Loads that found the host cache full of bricks waiting for upload ("does not fit", not a
+    /// read error): the brick is asked for again once room frees up.
+    uint64_t loadsOverHostBudget = 0;
     /// Bricks that could not be read (corrupt, or read errors beyond the retries): never asked
     /// for again; the renderer draws their ancestors.
     std::vector<BrickKey> unreadable;
@@ -101,6 +109,9 @@ class GpuPager {
     /// buffer, staging, parameters), and the bytes of a pool holding every stored brick.
     static uint64_t fixedBytes(const Store& store, const PagerOptions& opts);
     static uint64_t fullPoolBytes(const Store& store);
+    /// The smallest host budget a pager over store can render with: the root level's bricks
+    /// and one brick in flight per loader thread and for upload.
+    static uint64_t minHostBudgetBytes(const Store& store, const PagerOptions& opts);
 
     /// Runs one frame for the view. mip (optional) receives width*height values: the maximum
     /// intensity along each ray (stored units), and finest the finest level sampled (-1: none).
@@ -198,6 +209,7 @@ class GpuPager {
     std::vector<bool> mNodeUnreadable;
     std::vector<BrickKey> mUnreadable;
     uint64_t mReadErrors = 0;
+    uint64_t mLoadsOverHostBudget = 0;
 };
 
 }  // namespace brickray

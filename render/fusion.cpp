@@ -373,7 +373,8 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
                     continue;
                 }
                 const TransferFunction tf = p.resolved[i].tf;
-                const double margin = (m.valueMax - m.valueMin) / 4095 / m.valueScale;
+                // One table entry of the stored range (the finite data the histogram spans).
+                const double margin = (m.histogram.hi - m.histogram.lo) / 4095;
                 const double w = l.weight;
                 mPagers[i]->setInvisible([tf, margin, w, m](float lo, float hi) {
                     return w <= 0 || tf.maxAlpha((lo - margin) * m.valueScale + m.valueOffset,

@@ -133,9 +133,10 @@ void cameraRay(const PagingView& cam, uint32_t x, uint32_t y, V3& origin, V3& di
     right = scale(right, 1 / norm(right));
     const V3 up = cross(right, fwd);
     const bool ortho = cam.orthoHalfHeight > 0;
-    const double pixel = ortho ? 2 * cam.orthoHalfHeight / cam.height
-                               : 2 * std::tan(cam.fovYDeg * M_PI / 360) / cam.height;
-    const double cxp = x + 0.5 - 0.5 * cam.width, cyp = y + 0.5 - 0.5 * cam.height;
+    const double pixel = ortho ? 2 * cam.orthoHalfHeight / cam.imageHeight()
+                               : 2 * std::tan(cam.fovYDeg * M_PI / 360) / cam.imageHeight();
+    const double cxp = cam.tileX + x + 0.5 - 0.5 * cam.imageWidth();
+    const double cyp = cam.tileY + y + 0.5 - 0.5 * cam.imageHeight();
     const V3 off = sub(scale(right, cxp * pixel), scale(up, cyp * pixel));
     if (ortho) {
         origin = add(cam.eye, off);

@@ -160,8 +160,9 @@ ResolvedSettings resolveSettings(const RenderSettings& s, const StoreMeta& meta)
     r.tf = s.tf ? *s.tf : loadTransferFunction("mri", meta);
     if (r.classify == Classify::TwoD && r.tf.gradient.empty())
         throw UsageError("--classify 2d: the transfer function has no \"gradient\" ramp");
-    const double dataMin = meta.valueMin * meta.valueScale + meta.valueOffset;
-    const double dataMax = meta.valueMax * meta.valueScale + meta.valueOffset;
+    // The histogram's span: the finite data (a clamped +-Inf voxel would swamp value_range).
+    const double dataMin = meta.histogram.lo * meta.valueScale + meta.valueOffset;
+    const double dataMax = meta.histogram.hi * meta.valueScale + meta.valueOffset;
     if (s.window) {
         r.windowLo = (*s.window)[0];
         r.windowHi = (*s.window)[1];

@@ -212,7 +212,7 @@ TfTables buildTfTables(const TransferFunction& tf, const StoreMeta& meta, bool p
     double a = toStored(tf.lo()), b = toStored(tf.hi());
     if (a > b) std::swap(a, b);
     if (preintegrated) {
-        double lo = toStored(meta.valueMin), hi = toStored(meta.valueMax);
+        double lo = meta.histogram.lo, hi = meta.histogram.hi;  // stored units, finite data
         if (lo > hi) std::swap(lo, hi);
         if (std::isfinite(lo) && std::isfinite(hi)) a = std::min(a, lo), b = std::max(b, hi);
     }

@@ -65,6 +65,7 @@ nlohmann::json pagerStatsJson(const PagerStats& s) {
             {"bytes_uploaded", s.bytesUploaded},
             {"bytes_read", s.bytesRead},
             {"read_errors", s.readErrors},
+            {"loads_over_host_budget", s.loadsOverHostBudget},
             {"unreadable_bricks", s.unreadable.size()},
             {"gpu_slots", s.slots},
             {"gpu_resident_slots", s.residentSlots},

@@ -48,11 +48,7 @@ std::vector<double> parseNumbers(const std::string& text, size_t n, const char* 
 
 namespace {
 
-uint64_t defaultBudget() {
-    long pages = sysconf(_SC_PHYS_PAGES), page = sysconf(_SC_PAGESIZE);
-    uint64_t ram = pages > 0 && page > 0 ? uint64_t(pages) * uint64_t(page) : (uint64_t(8) << 30);
-    return std::min<uint64_t>(uint64_t(2) << 30, ram / 4);
-}
+uint64_t defaultBudget() { return std::min<uint64_t>(uint64_t(2) << 30, physicalMemoryBytes() / 4); }
 
 }  // namespace
 
@@ -155,7 +151,12 @@ Run addIngest(CLI::App& app) {
                 vi.dims[2], dtypeName(vi.dtype), vi.sourceFormat, o->output);
         BuildSummary s = buildStore(*src, o->output, bo);
         s.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        for (const auto& n : s.notes) logWarn("{}: {}", o->input, n);
+        // Conversions the reader applied are information; replaced voxels are a warning.
+        for (const auto& n : s.notes) logInfo("{}: {}", o->input, n);
+        if (s.nanCount || s.infCount)
+            logWarn("{}: {} NaN voxels set to the background value, {} infinite voxels clamped "
+                    "to the float range",
+                    o->input, s.nanCount, s.infCount);
 
         uint64_t stored = 0, constant = 0, empty = 0;
         for (const auto& l : s.levels) {

@@ -12,9 +12,27 @@
 #include "render/image_io.h"
 #include "render/raycaster.h"
 #include "render/reference.h"
+#include "render/tiles.h"
 #include "tools/scene.h"
 
 namespace brickray::cli {
+
+namespace {
+
+/// Adds one tile's render statistics to the image's (frames, times and samples summed).
+template <typename Stats>
+void addTileStats(Stats& total, const Stats& tile) {
+    total.variant = tile.variant;
+    total.converged = (total.frames == 0 || total.converged) && tile.converged;
+    total.saturated = total.saturated || tile.saturated;
+    total.frames += tile.frames;
+    total.totalMs += tile.totalMs;
+    total.gpuMsTotal += tile.gpuMsTotal;
+    total.lastFrameGpuMs = tile.lastFrameGpuMs;
+    total.samples += tile.samples;
+}
+
+}  // namespace
 
 Run addRender(CLI::App& app) {
     struct Opts {
@@ -46,6 +64,18 @@ Run addRender(CLI::App& app) {
         const bool fused = sc.fused;
         const auto& stores = sc.stores;
 
+        // The image must fit host memory; on the GPU it is drawn in tiles that fit the device.
+        const uint64_t imageBytes = imageHostBytes(s.camera.width, s.camera.height);
+        if (imageBytes > physicalMemoryBytes() / 2)
+            throw UsageError(fmt::format(
+                "--size {}x{}: the image needs {} of host memory, more than half of this "
+                "machine's {}",
+                s.camera.width, s.camera.height, formatBytes(double(imageBytes)),
+                formatBytes(double(physicalMemoryBytes()))));
+        ProgressReporter progress(logLevel() <= LogLevel::Info);
+        auto tileEdge = [](const vk::Context& ctx) {
+            return maxTileEdge(ctx.properties().limits.maxStorageBufferRange);
+        };
         RenderImage img;
         nlohmann::json st;
         st["store"] = o->scene.stores.size() == 1 ? nlohmann::json(o->scene.stores[0])
@@ -90,7 +120,19 @@ Run addRender(CLI::App& app) {
             vk::Context ctx;
             FusionRenderer fr(ctx, layers, sc.pager);
             FusionStats rs;
-            img = fr.render(fs, o->maxFrames, &rs);
+            FusionSettings tileSettings = fs;
+            img = renderInTiles(s.camera, tileEdge(ctx), progress, [&](const PagingView& t) {
+                tileSettings.base.camera = t;
+                FusionStats ts;
+                RenderImage ti = fr.render(tileSettings, o->maxFrames, &ts);
+                addTileStats(rs, ts);
+                rs.gpuBytes = ts.gpuBytes;
+                rs.gpuBudgetBytes = ts.gpuBudgetBytes;
+                rs.hostBytes = ts.hostBytes;
+                rs.hostBudgetBytes = ts.hostBudgetBytes;
+                rs.layers = ts.layers;
+                return ti;
+            });
             gpuStats(ctx, rs);
             st["gpu_bytes"] = rs.gpuBytes;
             st["gpu_budget_bytes"] = rs.gpuBudgetBytes;
@@ -108,7 +150,18 @@ Run addRender(CLI::App& app) {
             vk::Context ctx;
             Raycaster rc(ctx, *store, sc.pager);
             RenderStats rs;
-            img = rc.render(s, o->maxFrames, &rs);
+            RenderSettings tileSettings = s;
+            img = renderInTiles(s.camera, tileEdge(ctx), progress, [&](const PagingView& t) {
+                tileSettings.camera = t;
+                RenderStats ts;
+                RenderImage ti = rc.render(tileSettings, o->maxFrames, &ts);
+                addTileStats(rs, ts);
+                rs.lastFrameMs = ts.lastFrameMs;
+                rs.bricksUsed = ts.bricksUsed;
+                rs.bricksRequested = ts.bricksRequested;
+                rs.pager = ts.pager;
+                return ti;
+            });
             gpuStats(ctx, rs);
             st["last_frame_ms"] = rs.lastFrameMs;
             st["bricks_used_last_frame_per_level"] = rs.bricksUsed;

@@ -96,8 +96,9 @@ Run addInfo(CLI::App& app) {
         double gmax = 0;
         for (double v : g) gmax = std::max(gmax, std::log1p(v));
         for (double v : g) spark += ramp[gmax > 0 ? int(std::log1p(v) / gmax * 9) : 0];
-        std::printf("histogram  [%s] over [%g, %g]\n", spark.c_str(), m.histogram.lo,
-                    m.histogram.hi);
+        std::printf("histogram  [%s] over [%g, %g]%s\n", spark.c_str(), m.histogram.lo,
+                    m.histogram.hi,
+                    m.infCount ? " (the finite values; clamped Inf in the end bins)" : "");
         if (!m.notes.empty())
             for (const auto& n : m.notes) std::printf("note       %s\n", n.c_str());
         return 0;
