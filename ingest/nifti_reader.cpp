@@ -4,7 +4,9 @@
 #include <nifti/nifti1_io.h>
 #include <unistd.h>
 
+#include <cctype>
 #include <cstdio>
+#include <cstring>
 #include <memory>
 
 #include "raster_source.h"
@@ -38,10 +40,38 @@ class SilenceStderr {
     int mSaved = -1;
 };
 
+/// Checks the magic of the NIfTI-1 header of path (gzip or not): "n+1" for a single file,
+/// "ni1" for a .hdr of a .hdr/.img pair; a .hdr without magic is ANALYZE 7.5 (returns false:
+/// no orientation). niftilib reads a wrong magic as ANALYZE and silently drops the sform and
+/// qform, so a .nii without "n+1" is refused (nibabel refuses it too).
+bool checkNiftiMagic(const std::string& path) {
+    znzFile f = znzopen(path.c_str(), "rb", endsWith(path, ".gz") ? 1 : 0);
+    if (znz_isnull(f)) throw IoError(fmt::format("open '{}': cannot read the header", path));
+    char hdr[348] = {};
+    const size_t n = znzread(hdr, 1, sizeof hdr, f);
+    znzclose(f);
+    if (n != sizeof hdr)
+        throw FormatError(fmt::format("'{}': {} bytes, shorter than a NIfTI-1 header (348)", path, n));
+    const std::string magic(hdr + 344, strnlen(hdr + 344, 4));
+    const bool pair = endsWith(path, ".hdr") || endsWith(path, ".hdr.gz");
+    if (magic == (pair ? "ni1" : "n+1")) return true;
+    if (pair && magic.empty()) return false;
+    std::string shown;
+    for (int i = 344; i < 348; ++i)
+        shown += std::isprint(static_cast<unsigned char>(hdr[i]))
+                     ? std::string(1, hdr[i])
+                     : fmt::format("\\x{:02x}", static_cast<unsigned char>(hdr[i]));
+    throw FormatError(fmt::format(
+        "'{}': bad NIfTI-1 magic \"{}\" at byte 344 (expected \"{}\"): not a NIfTI-1 file, or a "
+        "damaged one",
+        path, shown, pair ? "ni1" : "n+1"));
+}
+
 }  // namespace
 
 std::unique_ptr<VolumeSource> openNifti(const std::string& path, const SourceOptions& opts) {
     if (!fileExists(path)) throw IoError(fmt::format("open '{}': No such file or directory", path));
+    const bool nifti = checkNiftiMagic(path);
     nifti_set_debug_level(0);
     std::unique_ptr<nifti_image, void (*)(nifti_image*)> nim(nullptr, nifti_image_free);
     {
@@ -109,7 +139,9 @@ std::unique_ptr<VolumeSource> openNifti(const std::string& path, const SourceOpt
     } else {
         info.affine = Mat4::scale(nim->dx > 0 ? nim->dx : 1, nim->dy > 0 ? nim->dy : 1,
                                   nim->dz > 0 ? nim->dz : 1);
-        info.notes.push_back("NIfTI has neither sform nor qform; affine from pixdim");
+        info.notes.push_back(nifti ? "NIfTI has neither sform nor qform; affine from pixdim"
+                                   : "ANALYZE 7.5 header (no NIfTI magic): no orientation, "
+                                     "affine from pixdim");
     }
     // scl_slope/scl_inter are kept as metadata: stored voxels stay the raw file values.
     if (nim->scl_slope != 0 && std::isfinite(nim->scl_slope) && std::isfinite(nim->scl_inter) &&

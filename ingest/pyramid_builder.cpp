@@ -267,12 +267,30 @@ class Level0Histogram {
 
 }  // namespace
 
-BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const BuildOptions& opts) {
+BuildSummary buildStore(VolumeSource& source, const std::string& outPath,
+                        const BuildOptions& opts) {
     auto now = [] { return std::chrono::steady_clock::now(); };
     auto secondsSince = [&](auto t) { return std::chrono::duration<double>(now() - t).count(); };
     auto t0 = now();
+    validateDims(source.info().dims, source.info().sourcePath);
+    // The background: the user's, the format's own, or the value the volume's edges hold.
+    std::string backgroundNote;
+    std::optional<double> chosen = opts.background;
+    if (chosen && !(std::isfinite(*chosen) && castToDType(source.info().dtype, *chosen) == *chosen))
+        throw UsageError(fmt::format("--background-value {}: not a {} value of '{}'", *chosen,
+                                     dtypeName(source.info().dtype), source.info().sourcePath));
+    if (!chosen && !source.backgroundKnown()) {
+        chosen = edgeBackground(source);
+        if (chosen && *chosen != source.info().background)
+            backgroundNote = fmt::format("background {} (the value of most of the volume's edge "
+                                         "voxels; --background-value overrides)",
+                                         castToDType(source.info().dtype, *chosen));
+    }
+    std::optional<BackgroundOverride> overridden;
+    if (chosen && castToDType(source.info().dtype, *chosen) != source.info().background)
+        overridden.emplace(source, castToDType(source.info().dtype, *chosen));
+    VolumeSource& src = overridden ? static_cast<VolumeSource&>(*overridden) : source;
     const VolumeInfo& info = src.info();
-    validateDims(info.dims, info.sourcePath);
     const int B = opts.brickEdge;
     if (B < 8 || B > 256) throw UsageError(fmt::format("--brick {} is out of range (8..256)", B));
     if (!std::isfinite(info.background))
@@ -331,6 +349,7 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
     BuildSummary summary;
     summary.levels.resize(size_t(L));
     summary.notes = info.notes;
+    if (!backgroundNote.empty()) summary.notes.push_back(backgroundNote);
     std::vector<std::unique_ptr<LevelState>> levels;
     for (int l = 0; l < L; ++l) {
         levels.push_back(std::make_unique<LevelState>());
@@ -582,7 +601,8 @@ BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const Bui
     meta.sourceFile = info.sourceFile;
     meta.sourceChecksum = sourceChecksum;
     meta.sourceBytes = sourceBytes;
-    meta.notes = info.notes;
+    meta.notes = summary.notes;
+    meta.gridClass = info.gridClass;
     meta.toolVersion = toolVersion();
     meta.created = isoNow();
     {

@@ -3,6 +3,7 @@
 /// level from the one below it (mean of the 2x2x2 children, clamped at odd edges), up to a
 /// single-brick root. Work is done in tiles sized to the memory budget, on all cores, and the
 /// store is written crash-safe (see FORMAT.md).
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -22,6 +23,10 @@ struct BuildOptions {
     Codec compression = Codec::Lz4;
     int threads = 0;       ///< 0 = all cores
     bool progress = true;  ///< progress bar on stderr (only when it is a terminal)
+    /// The background value (absent bricks; NaN becomes it): this value when set; else the
+    /// source's own where its format defines one (VolumeSource::backgroundKnown); else the
+    /// value that dominates the volume's edges (edgeBackground), else the source's (0).
+    std::optional<double> background;
 };
 
 struct LevelSummary {

@@ -229,6 +229,7 @@ class CubesSource : public VolumeSource {
     }
     const VolumeInfo& info() const override { return mInfo; }
     bool threadSafe() const override { return true; }
+    bool backgroundKnown() const override { return true; }
     bool isBackground(const Box3& box) const override {
         for (const Box3& c : mCubes)
             if (!c.intersect(box).empty()) return false;

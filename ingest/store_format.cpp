@@ -63,6 +63,7 @@ std::string metaToJson(const StoreMeta& m, int indent) {
     j["nan_count"] = m.nanCount;
     j["inf_count"] = m.infCount;
     j["notes"] = m.notes;
+    if (!m.gridClass.empty()) j["grid_class"] = m.gridClass;
     j["tool"] = m.toolVersion;
     j["created"] = m.created;
     return j.dump(indent);
@@ -112,6 +113,7 @@ StoreMeta metaFromJson(const std::string& text, const std::string& path) {
         m.nanCount = j.at("nan_count");
         m.infCount = j.at("inf_count");
         m.notes = j.at("notes").get<std::vector<std::string>>();
+        m.gridClass = j.value("grid_class", std::string());
         m.toolVersion = j.at("tool");
         m.created = j.at("created");
     } catch (const json::exception& e) {

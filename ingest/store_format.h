@@ -11,7 +11,7 @@ namespace brickray {
 constexpr char kStoreMagic[8] = {'B', 'R', 'I', 'C', 'K', 'R', 'A', 'Y'};
 constexpr char kTrailerMagic[8] = {'B', 'R', 'K', 'E', 'N', 'D', '\0', '\0'};
 constexpr uint32_t kFormatMajor = 1;
-constexpr uint32_t kFormatMinor = 0;
+constexpr uint32_t kFormatMinor = 1;
 constexpr uint64_t kPreambleBytes = 64;
 constexpr uint64_t kTrailerBytes = 16;
 constexpr uint64_t kDataAlignment = 4096;
@@ -91,6 +91,9 @@ struct StoreMeta {
     std::string sourceChecksum;  ///< "xxh3-64:<16 hex>" of the source file bytes, or ""
     uint64_t nanCount = 0, infCount = 0;
     std::vector<std::string> notes;
+    /// What the values are: "" (intensities), or "level_set" (signed distances in world mm,
+    /// negative inside; the surface is the zero crossing). Format 1.1.
+    std::string gridClass;
     std::string toolVersion;
     std::string created;
 

@@ -157,6 +157,7 @@ class SyntheticSource : public VolumeSource {
     }
 
     const VolumeInfo& info() const override { return mInfo; }
+    bool backgroundKnown() const override { return true; }  // 0 by definition
     bool threadSafe() const override { return true; }
 
     bool isBackground(const Box3& box) const override {

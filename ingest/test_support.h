@@ -28,6 +28,7 @@ class FunctionSource : public VolumeSource {
         mInfo.sourcePath = mInfo.sourceFormat = name;
     }
     const VolumeInfo& info() const override { return mInfo; }
+    bool backgroundKnown() const override { return true; }  // tests set what they expect
     void read(const Box3& box, void* dst) override {
         dispatchDType(mInfo.dtype, [&](auto tag) {
             using T = decltype(tag);

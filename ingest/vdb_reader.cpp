@@ -33,11 +33,15 @@ class VdbSource : public VolumeSource {
         mInfo.sourcePath = path;
         mInfo.sourceFormat = "vdb";
         mInfo.sourceFile = path;
-        if (mGrid->getGridClass() == openvdb::GRID_LEVEL_SET)
-            mInfo.notes.push_back("level-set grid: values are signed distances");
+        if (mGrid->getGridClass() == openvdb::GRID_LEVEL_SET) {
+            mInfo.notes.push_back(
+                "level-set grid: values are signed distances (rendered as the zero surface)");
+            mInfo.gridClass = "level_set";
+        }
     }
     const VolumeInfo& info() const override { return mInfo; }
     bool threadSafe() const override { return true; }
+    bool backgroundKnown() const override { return true; }
 
     void read(const Box3& box, void* dst) override {
         auto acc = mGrid->getConstAccessor();

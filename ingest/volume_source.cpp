@@ -3,6 +3,8 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cmath>
+#include <map>
 
 #include "log.h"
 
@@ -17,6 +19,49 @@ void validateDims(const Vec3i& dims, const std::string& path) {
             throw FormatError(fmt::format("'{}': dims {}x{}x{} exceed the limit of {} per axis",
                                           path, dims[0], dims[1], dims[2], kMaxDim));
     }
+}
+
+std::optional<double> edgeBackground(VolumeSource& src, double minFraction) {
+    const VolumeInfo& vi = src.info();
+    const Vec3i& d = vi.dims;
+    std::map<double, uint64_t> counts;
+    uint64_t total = 0;
+    std::vector<char> buf;
+    // The four lines along each axis through the volume's corners.
+    for (int axis = 0; axis < 3; ++axis)
+        for (int corner = 0; corner < 4; ++corner) {
+            Box3 line;
+            for (int a = 0, bit = 0; a < 3; ++a) {
+                if (a == axis) {
+                    line.lo[a] = 0, line.hi[a] = d[a];
+                    continue;
+                }
+                const int64_t at = (corner >> bit++) & 1 ? d[a] - 1 : 0;
+                line.lo[a] = at, line.hi[a] = at + 1;
+            }
+            buf.resize(line.count() * dtypeBytes(vi.dtype));
+            src.read(line, buf.data());
+            dispatchDType(vi.dtype, [&](auto tag) {
+                using T = decltype(tag);
+                const T* v = reinterpret_cast<const T*>(buf.data());
+                for (uint64_t i = 0; i < line.count(); ++i) {
+                    if constexpr (std::is_floating_point_v<T>)
+                        if (!std::isfinite(v[i])) continue;
+                    ++counts[double(v[i])];
+                    ++total;
+                }
+            });
+        }
+    if (total == 0) return std::nullopt;
+    auto best = std::max_element(counts.begin(), counts.end(),
+                                 [](const auto& a, const auto& b) { return a.second < b.second; });
+    if (double(best->second) < minFraction * double(total)) return std::nullopt;
+    return best->first;
+}
+
+BackgroundOverride::BackgroundOverride(VolumeSource& src, double background)
+    : mSrc(src), mInfo(src.info()) {
+    mInfo.background = background;
 }
 
 SpilledStream::SpilledStream(uint64_t expectedBytes, uint64_t budgetBytes,

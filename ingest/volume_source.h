@@ -2,6 +2,7 @@
 /// The input side of ingest: a volume that can be read box by box, whatever its file format.
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -22,6 +23,7 @@ struct VolumeInfo {
     std::string sourceFormat;        ///< "nifti", "nrrd", "raw", "tiff", "vdb", "synthetic"
     std::string sourceFile;          ///< file to checksum ("" when there is none, e.g. synthetic)
     std::vector<std::string> notes;  ///< conversions applied, reported in the summary
+    std::string gridClass;           ///< "level_set" for signed distances (StoreMeta::gridClass)
 };
 
 /// Voxels of a volume in level-0 voxel space. read() may be called from several threads at
@@ -36,6 +38,28 @@ class VolumeSource {
     /// Cheap hint: true only if every voxel in box is certainly the background value.
     virtual bool isBackground(const Box3& box) const { return false; }
     virtual bool threadSafe() const { return false; }
+    /// True when the format itself defines the background (an OpenVDB grid's background, a
+    /// procedural volume's zero); otherwise ingest chooses it from the data (edgeBackground).
+    virtual bool backgroundKnown() const { return false; }
+};
+
+/// The value most of the voxels on the volume's 12 edges hold, when at least minFraction of
+/// them (NaN left out) hold it: the air of a CT (-1024) or the zero around an MRI. Reads
+/// 4 * (X + Y + Z) voxels; nullopt when no value dominates.
+std::optional<double> edgeBackground(VolumeSource& src, double minFraction = 0.5);
+
+/// A source seen with another background value: its emptiness hint is dropped (the source's
+/// own hint refers to its own background), everything else is the source's.
+class BackgroundOverride : public VolumeSource {
+  public:
+    BackgroundOverride(VolumeSource& src, double background);
+    const VolumeInfo& info() const override { return mInfo; }
+    void read(const Box3& box, void* dst) override { mSrc.read(box, dst); }
+    bool threadSafe() const override { return mSrc.threadSafe(); }
+
+  private:
+    VolumeSource& mSrc;
+    VolumeInfo mInfo;
 };
 
 /// Options that select and interpret an input.

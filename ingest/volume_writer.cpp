@@ -119,6 +119,11 @@ void writeVolume(const std::string& path, const Vec3i& dims, DType dtype, const 
                  double valueScale, double valueOffset,
                  const std::function<void(int64_t, int64_t, void*)>& readSlab,
                  uint64_t slabBudgetBytes) {
+    if (!endsWith(path, ".raw") && !endsWith(path, ".nii") && !endsWith(path, ".nii.gz") &&
+        !endsWith(path, ".zarr"))
+        throw UsageError(fmt::format(
+            "'{}': cannot write this format; the output must end in .raw, .nii, .nii.gz or .zarr",
+            path));
     if (endsWith(path, ".zarr")) return writeZarr(path, dims, dtype, affine, readSlab);
     const size_t eb = dtypeBytes(dtype);
     const uint64_t planeBytes = uint64_t(dims[0]) * dims[1] * eb;

@@ -9,7 +9,8 @@
 namespace brickray {
 
 /// Writes a volume of dims/dtype to path (.raw, .nii, .nii.gz or .zarr by name), pulling z-slabs
-/// from readSlab(z0, nz, dst). Written crash-safe (temporary name, then rename). Throws IoError.
+/// from readSlab(z0, nz, dst). Written crash-safe (temporary name, then rename). Throws IoError;
+/// UsageError for a name of any other format (checked before anything is written).
 void writeVolume(const std::string& path, const Vec3i& dims, DType dtype, const Mat4& affine,
                  double valueScale, double valueOffset,
                  const std::function<void(int64_t z0, int64_t nz, void* dst)>& readSlab,

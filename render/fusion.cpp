@@ -704,16 +704,7 @@ void fusedPixel(const FusionSettings& fs, const std::vector<RefLayer>& L, const 
             const double a = correctAlpha(std::min(1.0, q[3] * r.l->weight), ds, refMm);
             if (a <= 0) continue;
             Vec3d col{q[0], q[1], q[2]};
-            if (shadeOn && r.role == LayerRole::Intensity) {
-                const double gl = norm(h.grad);
-                if (gl <= 1e-20) {
-                    col = scale(col, b.ambient + b.diffuse);
-                } else {
-                    const double nl = std::abs(dot(h.grad, dir)) / gl;
-                    const double sp = b.specular * std::pow(nl, b.shininess);
-                    col = add(scale(col, b.ambient + b.diffuse * nl), {sp, sp, sp});
-                }
-            }
+            if (shadeOn && r.role == LayerRole::Intensity) col = shadeHeadlight(b, col, h.grad, dir);
             alpha += a * (1 - alpha);
             aSum += a;
             cSum = add(cSum, scale(col, a));

@@ -102,6 +102,13 @@ std::set<uint32_t> LabelTable::resolve(const std::vector<std::string>& items) co
         char* end = nullptr;
         const unsigned long id = std::strtoul(item.c_str(), &end, 10);
         if (*end == 0 && std::isdigit(static_cast<unsigned char>(item[0]))) {
+            if (!labels.count(uint32_t(id)))
+                throw UsageError(fmt::format(
+                    "--select: no label with id {}{}{}", item,
+                    source.empty() ? "" : " in '" + source + "'",
+                    labels.empty() ? std::string(" (the table is empty)")
+                                   : fmt::format(" (ids {}..{})", labels.begin()->first,
+                                                 labels.rbegin()->first)));
             ids.insert(uint32_t(id));
             continue;
         }

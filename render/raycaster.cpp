@@ -286,7 +286,9 @@ void Raycaster::prepare(const RenderSettings& settings) {
             };
             break;
         case Mode::Iso:
-            invisible = [isoS](float, float hi) { return hi < isoS; };
+            // Wholly on one side of the iso value: no crossing inside (the shader knows the
+            // side from the range; the apron puts a crossing at a box face in both boxes).
+            invisible = [isoS](float lo, float hi) { return hi < isoS || lo >= isoS; };
             break;
         case Mode::Cvp:
             invisible = [thrS](float, float hi) { return hi < thrS; };

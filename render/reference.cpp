@@ -10,6 +10,16 @@
 
 namespace brickray {
 
+Vec3d shadeHeadlight(const RenderSettings& s, const Vec3d& color, const Vec3d& grad,
+                     const Vec3d& dir) {
+    const double gl = norm(grad);
+    const double nl = gl <= 1e-20 ? 1 : std::abs(dot(grad, dir)) / gl;  // no normal: unlit
+    const double spec = gl <= 1e-20 ? 0 : s.specular * std::pow(nl, s.shininess);
+    Vec3d c = add(scale(color, s.ambient + s.diffuse * nl), {spec, spec, spec});
+    for (double& v : c) v = std::min(v, 1.0);
+    return c;
+}
+
 namespace {
 
 using V3 = Vec3d;
@@ -53,13 +63,9 @@ struct Ctx {
         if (a >= 1) return 1;
         return 1 - std::pow(1 - a, ds / tfDist);
     }
+    /// Blinn-Phong headlight, clamped to [0, 1] (premultiplied colour stays <= alpha).
     V3 shade(const V3& color, const V3& grad, const V3& dir) const {
-        const RenderSettings& s = r.s;
-        const double gl = norm(grad);
-        if (gl <= 1e-20) return brickray::scale(color, s.ambient + s.diffuse);
-        const double nl = std::abs(dot(grad, dir)) / gl;
-        const double spec = s.specular * std::pow(nl, s.shininess);
-        return add(brickray::scale(color, s.ambient + s.diffuse * nl), {spec, spec, spec});
+        return shadeHeadlight(r.s, color, grad, dir);
     }
     /// Classified then interpolated (premultiplied rgb, alpha).
     Rgba preClassified(const V3& u) const {
@@ -195,16 +201,13 @@ void renderPixel(const Ctx& cx, const V3& origin, const V3& dir, float* rgba, fl
         } else if (mode == Mode::Drr) {
             sum += std::max(v - cx.wlo, 0.0) * cx.drrK * ds;
         } else if (mode == Mode::Iso) {
-            if (v >= cx.iso) {
-                double a = std::max(tn, t - ds), b = t;
-                const double fa = havePrev ? prevV : cx.value(add(o, scale(d, a)));
-                if (fa >= cx.iso) {
-                    b = a;
-                } else {
-                    for (int k = 0; k < 60; ++k) {
-                        const double m = 0.5 * (a + b);
-                        (cx.value(add(o, scale(d, m))) >= cx.iso ? b : a) = m;
-                    }
+            // The first change of side of the iso value along the ray, in either direction.
+            const bool above = v >= cx.iso;
+            if (havePrev && above != (prevV >= cx.iso)) {
+                double a = t - ds, b = t;
+                for (int it = 0; it < 60; ++it) {
+                    const double m = 0.5 * (a + b);
+                    ((cx.value(add(o, scale(d, m))) >= cx.iso) == above ? b : a) = m;
                 }
                 hitT = b;
                 const V3 uh = add(o, scale(d, b));

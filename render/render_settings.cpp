@@ -172,7 +172,10 @@ ResolvedSettings resolveSettings(const RenderSettings& s, const StoreMeta& meta)
         r.windowHi = std::max(histogramPercentile(meta, 0.999, true), r.windowLo);
         if (!(r.windowHi > r.windowLo)) r.windowHi = r.windowLo + 1;
     }
-    r.iso = s.iso ? *s.iso : (r.windowLo + r.windowHi) / 2;
+    // A level set's surface is its zero crossing; other volumes: the middle of the window.
+    r.iso = s.iso                            ? *s.iso
+            : meta.gridClass == "level_set" ? 0.0
+                                             : (r.windowLo + r.windowHi) / 2;
     r.threshold = s.threshold ? *s.threshold : (r.windowLo + r.windowHi) / 2;
     auto [lo, hi] = worldBounds(meta);
     const double diag = norm({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]});

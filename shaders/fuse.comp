@@ -222,11 +222,13 @@ float correctAlpha(float a, float ds, float refMm) {
     return x > -1e-3 ? -x * (1.0 + x * (0.5 + x / 6.0)) : 1.0 - exp(x);
 }
 
+// Clamped to [0, 1] (premultiplied output keeps colour <= alpha), as in raycast.comp.
 vec3 shade(vec3 color, vec3 grad, vec3 dir) {
     float gl = length(grad);
-    if (gl <= 1e-20) return color * (F.light.x + F.light.y);
+    if (gl <= 1e-20) return min(color * (F.light.x + F.light.y), vec3(1.0));
     float nl = abs(dot(grad / gl, dir));
-    return color * (F.light.x + F.light.y * nl) + vec3(F.light.z * pow(nl, F.light.w));
+    return min(color * (F.light.x + F.light.y * nl) + vec3(F.light.z * pow(nl, F.light.w)),
+               vec3(1.0));
 }
 
 vec3 toVoxel(int v, vec3 w) {

@@ -46,6 +46,7 @@ struct Located {
     int level;
     float value;  // REGION_CONST
     vec3 lo, hi;  // the box (level-0 corner coordinates) of CONST and SKIP regions
+    float rangeLo;  // REGION_SKIP: the skipped subtree's smallest value (iso: which side it is on)
 };
 
 float B;      // brick edge
@@ -80,6 +81,7 @@ Located locate(vec3 u, int want) {
     r.node = 0u;
     r.level = 0;
     r.value = 0.0;
+    r.rangeLo = 0.0;
     return r;
 }
 #else
@@ -90,12 +92,14 @@ Located locate(vec3 u, int want) {
     r.node = BRICKRAY_NO_SLOT;
     r.level = levels - 1;
     r.value = 0.0;
+    r.rangeLo = 0.0;
     uint node = 0u;
     int level = levels - 1;
     while (true) {
         GpuNode n = nodes[node];
         if ((n.childMask & BRICKRAY_NODE_INVISIBLE) != 0u || dynamicSkip(n)) {
             r.kind = REGION_SKIP;
+            r.rangeLo = n.subtreeMin;
             nodeBox(u, level, r.lo, r.hi);
             return r;
         }
@@ -320,11 +324,62 @@ Sample sampleNode(Located L, vec3 u) {
 
 // ---- Shading -----------------------------------------------------------------------------
 
+// The lit colour is clamped to [0, 1], so premultiplied output keeps colour <= alpha.
 vec3 shade(vec3 color, vec3 grad, vec3 dir) {
     float gl = length(grad);
-    if (gl <= 1e-20) return color * (R.light.x + R.light.y);  // no normal: unlit
+    if (gl <= 1e-20) return min(color * (R.light.x + R.light.y), vec3(1.0));  // no normal: unlit
     float nl = abs(dot(grad / gl, dir));  // headlight, two-sided: L = V = -dir, H = L
-    return color * (R.light.x + R.light.y * nl) + vec3(R.light.z * pow(nl, R.light.w));
+    return min(color * (R.light.x + R.light.y * nl) + vec3(R.light.z * pow(nl, R.light.w)),
+               vec3(1.0));
+}
+
+// ---- Iso surfaces ------------------------------------------------------------------------
+// The surface is where the value crosses the iso value in either direction (a CT's bone from
+// the air, a level set's zero from its positive outside): the first change of side along the
+// ray.
+
+// Which side of the iso value position u is on (+1 at or above, -1 below), from a sample, or
+// from the range of a box skipped there; sampled says whether v holds a value.
+float isoSideAt(vec3 u, int want, out bool sampled, out float v) {
+    Located L = locateCached(u, want);
+    sampled = L.kind == REGION_SAMPLE || L.kind == REGION_CONST;
+    v = sampled ? sampleNode(L, u).v : 0.0;
+    if (L.kind == REGION_SKIP) return L.rangeLo >= R.window.z ? 1.0 : -1.0;
+    return v >= R.window.z ? 1.0 : -1.0;
+}
+
+// The crossing between ray parameters a (on side `from`, value fa when faKnown) and b (the
+// other side): bisection over what is resident, then one secant step where both ends hold
+// samples.
+float isoCrossing(vec3 o, vec3 d, int want, float from, float a, float b, float fa, bool faKnown,
+                  float fb, bool fbKnown) {
+    for (int it = 0; it < 12; ++it) {
+        float m = 0.5 * (a + b);
+        bool sampled;
+        float fm;
+        if (isoSideAt(o + m * d, want, sampled, fm) == from) {
+            a = m;
+            fa = fm;
+            faKnown = sampled;
+        } else {
+            b = m;
+            fb = fm;
+            fbKnown = sampled;
+        }
+    }
+    if (faKnown && fbKnown && fb != fa)
+        b = a + (b - a) * clamp((R.window.z - fa) / (fb - fa), 0.0, 1.0);
+    return b;
+}
+
+// The shaded surface colour at ray parameter t (unlit where no brick is sampled there).
+vec3 isoColorAt(vec3 o, vec3 d, int want, float t, vec3 dir) {
+    vec3 u = o + t * d;
+    Located L = locateCached(u, want);
+    vec3 col = shade(R.isoColor.rgb, L.kind == REGION_SAMPLE ? sampleNode(L, u).grad : vec3(0.0),
+                     dir);
+    if (DEPTH_CUE) col *= exp(-R.cue.x * max(t - R.cue.y, 0.0));
+    return col;
 }
 
 // ---- Main --------------------------------------------------------------------------------
@@ -398,6 +453,8 @@ void main() {
     float sum = 0.0, len = 0.0;  // average, drr
     float prevV = 0.0;
     bool havePrev = false;
+    float isoSide = 0.0;    // iso: +1 the ray so far is at or above the value, -1 below, 0 unknown
+    float isoKnownT = tn;   // iso: the last position known to be on isoSide
     float cvpMax = -3.0e38;
     bool cvpRising = false, done = false;
     float midaMax = 0.0;
@@ -454,6 +511,20 @@ void main() {
                 done = true;  // values fall below the threshold: the maximum was local
                 break;
             }
+            if (MODE == BRICKRAY_MODE_ISO) {
+                // A skipped box lies wholly on one side of the iso value (see Raycaster). A ray
+                // that arrives from the other side crossed just before it.
+                float side = L.rangeLo >= R.window.z ? 1.0 : -1.0;
+                if (isoSide != 0.0 && side != isoSide) {
+                    hitT = isoCrossing(o, d, want, isoSide, isoKnownT, t, prevV, havePrev, 0.0,
+                                       false);
+                    C = isoColorAt(o, d, want, hitT, dir);
+                    A = 1.0;
+                    break;
+                }
+                isoSide = side;
+                isoKnownT = min(t + (run - 1.0) * ds, tf);
+            }
             havePrev = false;
             k += run;
             continue;
@@ -483,37 +554,16 @@ void main() {
         } else if (MODE == BRICKRAY_MODE_DRR) {
             sum += max(v - R.drr.x, 0.0) * R.drr.y * ds * run;
         } else if (MODE == BRICKRAY_MODE_ISO) {
-            if (v >= R.window.z) {
-                // Bisection on [t - ds, t] (the previous sample was below), then one secant step.
-                float a = max(tn, t - ds), b = t;
-                float fa = havePrev ? prevV : sampleNode(locateCached(o + a * d, want), o + a * d).v;
-                float fb = v;
-                if (fa >= R.window.z) {
-                    b = a;
-                } else {
-                    for (int k = 0; k < 12; ++k) {
-                        float m = 0.5 * (a + b);
-                        float fm = sampleNode(locateCached(o + m * d, want), o + m * d).v;
-                        if (fm >= R.window.z) {
-                            b = m;
-                            fb = fm;
-                        } else {
-                            a = m;
-                            fa = fm;
-                        }
-                    }
-                    b = fb > fa ? a + (b - a) * clamp((R.window.z - fa) / (fb - fa), 0.0, 1.0) : b;
-                }
-                hitT = b;
-                vec3 uh = o + b * d;
-                Located Lh = locateCached(uh, want);
-                Sample sh = sampleNode(Lh, uh);
-                vec3 col = shade(R.isoColor.rgb, sh.grad, dir);
-                if (DEPTH_CUE) col *= exp(-R.cue.x * max(b - R.cue.y, 0.0));
-                C = col;
+            float side = v >= R.window.z ? 1.0 : -1.0;
+            if (isoSide == 0.0) {
+                isoSide = side;  // the first sample tells which side the ray starts on
+            } else if (side != isoSide) {
+                hitT = isoCrossing(o, d, want, isoSide, isoKnownT, t, prevV, havePrev, v, true);
+                C = isoColorAt(o, d, want, hitT, dir);
                 A = 1.0;
                 done = true;
             }
+            isoKnownT = L.kind == REGION_CONST ? min(t + (run - 1.0) * ds, tf) : t;
         } else if (MODE == BRICKRAY_MODE_CVP) {
             if (v >= R.window.w) {
                 if (v < cvpMax) {

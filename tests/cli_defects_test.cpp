@@ -14,6 +14,9 @@
 #include "tests/cli_support.h"
 
 namespace brickray {
+
+void writeLevelSetSphere(const std::string& path, float radiusMm, float voxelMm);
+
 namespace {
 
 /// Mean of the RGB channels of a PNG.
@@ -94,6 +97,35 @@ TEST_F(Cli, GdcmDiagnosticsGoThroughOurLoggingOncePerSeriesAndQuietSilencesThem)
     auto j = nlohmann::json::parse(run("info --json " + path("mr.brk")).out);
     EXPECT_EQ(j["dtype"], "float32");
     EXPECT_DOUBLE_EQ(j["value_range"][0].get<double>(), 1.5 * 0 - 10);
+}
+
+TEST_F(Cli, ALevelSetRendersAsItsZeroSurfaceByDefault) {
+    // An OpenVDB level-set sphere of radius 10 mm (0.5 mm voxels): outside, the signed distance
+    // is above 0, so a first-hit-above iso drew the whole box face.
+    writeLevelSetSphere(path("ls.vdb"), 10.f, 0.5f);
+    const std::string store = path("ls.brk");
+    ASSERT_EQ(run("ingest " + path("ls.vdb") + " -o " + store + " -q").code, 0);
+    auto j = nlohmann::json::parse(run("info --json " + store).out);
+    EXPECT_EQ(j["grid_class"], "level_set");
+    // Orthographic, 12 mm half height: the disc of radius 10 covers pi 100 / 576 of the image.
+    const std::string cam = " --size 48x48 --view anterior --ortho 12 -q";
+    RunResult g = run("render " + store + " -o " + path("gpu.png") + cam + " --stats -");
+    ASSERT_EQ(g.code, 0) << g.err;
+    EXPECT_EQ(nlohmann::json::parse(g.out)["variant"].get<std::string>().rfind("iso/", 0), 0u);
+    ASSERT_EQ(run("render " + store + " -o " + path("ref.png") + cam + " --reference").code, 0);
+    const PngDiff d = comparePngs(path("gpu.png"), path("ref.png"));
+    uint32_t w, h;
+    std::vector<float> px = readImageRgb(path("gpu.png"), w, h);
+    double lit = 0;
+    for (size_t i = 0; i < px.size(); i += 3) lit += px[i] > 0.02f;
+    const double expected = M_PI * 100 / 576 * w * h;
+    EXPECT_NEAR(lit, expected, 0.08 * expected);
+    EXPECT_GT(d.psnr, 30) << "GPU against the CPU reference";
+    // The same surface from inside: the eye at the centre sees the sphere all round.
+    RunResult in = run("render " + store + " -o " + path("in.png") +
+                       " --size 16x16 --eye 0,0,0 --look-at 0,1,0 --up 0,0,1 --fov 60 -q");
+    ASSERT_EQ(in.code, 0) << in.err;
+    EXPECT_GT(meanRgb(path("in.png")), 0.1);
 }
 
 }  // namespace

@@ -298,7 +298,8 @@ TEST_F(Cli, NonFiniteFloatsPolicyIsAppliedAndCounted) {
     v[302] = -INFINITY;
     writeNiftiRaw(path("f.nii"), d, DT_FLOAT32, v.data(), v.size() * 4);
     std::string store = path("f.brk");
-    RunResult r = run("ingest " + path("f.nii") + " -o " + store);
+    // (Its edges are all 2.5, which would be the chosen background; NaN becomes the background.)
+    RunResult r = run("ingest " + path("f.nii") + " -o " + store + " --background-value 0");
     ASSERT_EQ(r.code, 0) << r.err;
     EXPECT_NE(r.err.find("2 NaN"), std::string::npos) << r.err;
     auto j = nlohmann::json::parse(run("info --json " + store).out);

@@ -46,6 +46,12 @@ std::vector<double> parseNumbers(const std::string& text, size_t n, const char* 
     return v;
 }
 
+void refuseUnless(const CLI::App& app, const std::string& flag, bool applies,
+                  const std::string& why) {
+    if (!applies && given(app, flag))
+        throw UsageError(fmt::format("{} does not apply {}", flag, why));
+}
+
 namespace {
 
 uint64_t defaultBudget() { return std::min<uint64_t>(uint64_t(2) << 30, physicalMemoryBytes() / 4); }
@@ -61,6 +67,7 @@ Run addIngest(CLI::App& app) {
         std::string series;
         bool allowUneven = false;
         uint64_t offset = 0;
+        std::optional<double> background;
         bool force = false, json = false, quiet = false;
     };
     auto o = std::make_shared<Opts>();
@@ -95,9 +102,12 @@ Run addIngest(CLI::App& app) {
     app.add_option("--series", o->series,
                    "DICOM input: SeriesInstanceUID (brickray info DIR lists them)");
     app.add_flag("--allow-uneven", o->allowUneven, "DICOM input: accept uneven slice spacing");
+    app.add_option("--background-value", o->background,
+                   "value of empty voxels (absent bricks); default: what most of the volume's "
+                   "edge voxels hold (e.g. -1024 in CT), else the format's own");
     app.add_flag("-f,--force", o->force, "replace an existing output file");
     app.add_flag("--json", o->json, "print the summary as JSON on stdout");
-    return [o]() -> int {
+    return [o, &app]() -> int {
         bool quiet = logLevel() >= LogLevel::Warn;
         SourceOptions so;
         so.memoryBudgetBytes = o->budget.empty() ? defaultBudget() : parseByteSize(o->budget);
@@ -139,6 +149,7 @@ Run addIngest(CLI::App& app) {
         bo.downsample = parseDownsample(o->downsample);
         bo.compression = parseCodec(o->compress);
         bo.threads = o->threads;
+        bo.background = o->background;
         bo.progress = !quiet;
         if (fileExists(o->output) && !o->force)
             throw UsageError(
@@ -147,6 +158,15 @@ Run addIngest(CLI::App& app) {
         auto t0 = std::chrono::steady_clock::now();
         auto src = openSource(o->input, so);
         const VolumeInfo& vi = src->info();
+        // Reader options of another format would change nothing: refused, not ignored.
+        const std::string fmtName = vi.sourceFormat, as = "to " + fmtName + " input";
+        for (const char* f : {"--endian", "--offset"}) refuseUnless(app, f, fmtName == "raw", as);
+        refuseUnless(app, "--spacing", fmtName == "raw" || fmtName == "tiff" || fmtName == "zarr",
+                     as + " (it carries its own spacing)");
+        refuseUnless(app, "--vdb-grid", fmtName == "vdb", as);
+        for (const char* f : {"--channel", "--time"}) refuseUnless(app, f, fmtName == "zarr", as);
+        for (const char* f : {"--series", "--allow-uneven"})
+            refuseUnless(app, f, fmtName == "dicom", as);
         logInfo("ingest '{}': {}x{}x{} {} ({}) -> '{}'", o->input, vi.dims[0], vi.dims[1],
                 vi.dims[2], dtypeName(vi.dtype), vi.sourceFormat, o->output);
         BuildSummary s = buildStore(*src, o->output, bo);

@@ -50,11 +50,13 @@ Run addRender(CLI::App& app) {
                  "CPU double-precision reference renderer (level 0, no paging)");
     app.add_option("--max-frames", o->maxFrames, "progressive frames at most")
         ->capture_default_str();
-    return [o]() -> int {
+    return [o, &app]() -> int {
         auto t0 = std::chrono::steady_clock::now();
         if (!endsWith(o->output, ".png") && !endsWith(o->output, ".exr"))
             throw UsageError(fmt::format("'{}': output must be .png or .exr", o->output));
         if (o->bits != 8 && o->bits != 16) throw UsageError("--bits: 8 or 16");
+        // (GPU knobs stay allowed with --reference: "the same scene on the CPU" is the use.)
+        refuseUnless(app, "--bits", endsWith(o->output, ".png"), "to EXR output (always float)");
         Scene sc = buildScene(o->scene);
         const Store* store = sc.stores[0].get();
         const RenderSettings& s = sc.fusion.base;

@@ -23,6 +23,7 @@ Run addView(CLI::App& app) {
     };
     auto o = std::make_shared<Opts>();
     addSceneOptions(app, o->scene);
+    o->scene.modeFixed = false;  // M cycles the modes: options of every mode may apply
     app.add_option("--script", o->script,
                    "scripted session (JSON: steps with eye/look_at/view, frames, hold, "
                    "screenshot, mode, tf, lod_bias, step, shade, hide, show)");

@@ -44,6 +44,13 @@ nlohmann::json pagerStatsJson(const PagerStats& s);
 /// Parses "a,b,...": exactly n numbers; throws UsageError naming the flag.
 std::vector<double> parseNumbers(const std::string& text, size_t n, const char* flag);
 
+/// Whether the user gave `flag` on app's command line.
+inline bool given(const CLI::App& app, const std::string& flag) { return app.count(flag) > 0; }
+/// Refuses a flag the user gave where it has no effect: UsageError "FLAG does not apply
+/// WHY" (e.g. "--iso does not apply to --mode dvr (iso only)"); nothing when it applies.
+void refuseUnless(const CLI::App& app, const std::string& flag, bool applies,
+                  const std::string& why);
+
 /// Parses "a,b,c" (or "axbxc") into three numbers; throws UsageError naming the flag.
 std::array<double, 3> parseTriple(const std::string& text, const char* flag);
 

@@ -98,11 +98,53 @@ double number(const std::string& s, const char* flag) {
     return x;
 }
 
+/// Refuses options the user gave that would change nothing in this scene (a wrong picture the
+/// user trusts is worse than an error): options of another mode, a TF where none is used, the
+/// field of view of an orthographic camera, label options on an intensity volume.
+void refuseInapplicable(const SceneOptions& o, Mode mode, const std::vector<FusionLayer>& layers,
+                        bool fused) {
+    if (!o.app) return;
+    const CLI::App& app = *o.app;
+    const std::string inMode = fmt::format("to --mode {} ", modeName(mode));
+    if (o.modeFixed) {
+        bool isoOverlay = false;
+        for (const auto& l : layers) isoOverlay |= l.overlay && *l.overlay == Mode::Iso;
+        const bool colour = mode == Mode::Dvr || mode == Mode::Mida || mode == Mode::MipDvr ||
+                            mode == Mode::Depth;
+        refuseUnless(app, "--iso", mode == Mode::Iso, inMode + "(iso only)");
+        refuseUnless(app, "--threshold", mode == Mode::Cvp, inMode + "(cvp only)");
+        refuseUnless(app, "--gamma", mode == Mode::Mida, inMode + "(mida only)");
+        refuseUnless(app, "--blend", mode == Mode::MipDvr, inMode + "(mip-dvr only)");
+        refuseUnless(app, "--drr-scale", mode == Mode::Drr, inMode + "(drr only)");
+        refuseUnless(app, "--iso-color", mode == Mode::Iso || isoOverlay,
+                     inMode + "(iso and iso overlays only)");
+        refuseUnless(app, "--depth-opacity", colour,
+                     inMode + "(dvr, mida, mip-dvr and depth only)");
+        refuseUnless(app, "--ert", mode == Mode::Dvr || mode == Mode::Depth || fused,
+                     inMode + "(rays end early in dvr and depth only)");
+        refuseUnless(app, "--shade", shadingApplies(mode),
+                     inMode + "(dvr, mida, mip-dvr and iso only)");
+        refuseUnless(app, "--depth-cue", shadingApplies(mode),
+                     inMode + "(dvr, mida, mip-dvr and iso only)");
+        refuseUnless(app, "--window",
+                     !(mode == Mode::Dvr || mode == Mode::Iso || mode == Mode::Depth) ||
+                         !o.cutPlane.empty() || fused,
+                     inMode + "(no grey window there; it maps MIP-like modes and the cut plane)");
+        refuseUnless(app, "--tf", !(mode == Mode::Iso || mode == Mode::Drr) || fused,
+                     inMode + "(it uses no transfer function; see --iso-color, --window)");
+    }
+    refuseUnless(app, "--fov", !(o.ortho > 0), "with --ortho (an orthographic camera)");
+    refuseUnless(app, "--view", !(given(app, "--eye") && given(app, "--look-at") && given(app, "--up")),
+                 "with --eye, --look-at and --up all given");
+}
+
 }  // namespace
 
 void addSceneOptions(CLI::App& app, SceneOptions& o) {
+    o.app = &app;
     app.add_option("stores", o.stores, "brick stores (several: fused in one world)")->required();
-    app.add_option("--mode", o.mode, "compositing: " + modeList())->capture_default_str();
+    app.add_option("--mode", o.mode,
+                   "compositing: " + modeList() + " (default dvr; iso for a level set)");
     std::string presets;
     for (const auto& p : transferFunctionPresets()) presets += (presets.empty() ? "" : ", ") + p;
     app.add_option("--tf", o.tfs,
@@ -188,7 +230,8 @@ Scene buildScene(const SceneOptions& o) {
     const Store* store = stores[0].get();
     const StoreMeta& m = store->meta();
     RenderSettings s;
-    s.mode = parseMode(o.mode);
+    // Default mode: the surface of a level set, else DVR.
+    s.mode = parseMode(!o.mode.empty() ? o.mode : m.gridClass == "level_set" ? "iso" : "dvr");
     if (!o.classify.empty()) s.classify = parseClassify(o.classify);
 
     // Per-volume settings (fusion).
@@ -223,20 +266,33 @@ Scene buildScene(const SceneOptions& o) {
     };
     for (const auto& t : o.labels) labelsFor(t, "--labels", LayerRole::Label);
     for (const auto& t : o.masks) labelsFor(t, "--mask", LayerRole::Mask);
+    for (const auto& t : o.tfs) {
+        const size_t i = names.split(t, "--tf", true).first;
+        if (layers[i].role != LayerRole::Intensity)
+            throw UsageError(fmt::format(
+                "--tf {}: a label volume is coloured by its label list, not a transfer function",
+                names.names[i]));
+    }
+    auto requireLabels = [&](size_t i, const char* flag) {
+        if (layers[i].role == LayerRole::Intensity)
+            throw UsageError(fmt::format("{} {}: not a label volume (use --labels or --mask first)",
+                                         flag, names.names[i]));
+    };
     for (const auto& t : o.selects) {
         auto [i, v] = names.split(t, "--select", false);
-        if (layers[i].role == LayerRole::Intensity)
-            throw UsageError(
-                fmt::format("--select {}: not a label volume (use --labels or "
-                            "--mask first)",
-                            names.names[i]));
+        requireLabels(i, "--select");
         std::stringstream ss(v);
         for (std::string item; std::getline(ss, item, ',');) layers[i].select.push_back(item);
         layers[i].labels.resolve(layers[i].select);  // unknown names: usage error now
     }
-    for (const auto& t : o.outlines) layers[names.index(t, "--outline")].outline = true;
+    for (const auto& t : o.outlines) {
+        const size_t i = names.index(t, "--outline");
+        requireLabels(i, "--outline");
+        layers[i].outline = true;
+    }
     for (const auto& t : o.labelOpacity) {
         auto [i, v] = names.split(t, "--label-opacity", false);
+        requireLabels(i, "--label-opacity");
         layers[i].labelOpacity = number(v, "--label-opacity");
     }
     for (const auto& t : o.overlays) {
@@ -245,6 +301,10 @@ Scene buildScene(const SceneOptions& o) {
     }
     for (const auto& t : o.overlayIso) {
         auto [i, v] = names.split(t, "--overlay-iso", false);
+        if (!(layers[i].overlay && *layers[i].overlay == Mode::Iso))
+            throw UsageError(fmt::format(
+                "--overlay-iso {}: the volume is not drawn as an iso overlay (--overlay {}=iso)",
+                names.names[i], names.names[i]));
         layers[i].overlayIso = number(v, "--overlay-iso");
     }
     const bool fused = stores.size() > 1 || !o.labels.empty() || !o.masks.empty() ||
@@ -299,6 +359,7 @@ Scene buildScene(const SceneOptions& o) {
         s.clips.push_back(plane(o.cutPlane, "--cut-plane"));
         s.capPlane = int(s.clips.size()) - 1;
     }
+    refuseInapplicable(o, s.mode, layers, fused);
     (void)resolveSettings(s, m);  // usage errors before any GPU work
     sc.fusion = FusionSettings{s, layers};
     sc.fused = fused;

@@ -15,7 +15,7 @@ namespace brickray::cli {
 struct SceneOptions {
     std::vector<std::string> stores, tfs, weights, hide, transforms, labels, masks, selects,
         outlines, labelOpacity, overlays, overlayIso;
-    std::string mode = "dvr", classify, size = "512x512", view = "anterior";
+    std::string mode, classify, size = "512x512", view = "anterior";  ///< mode "": the default
     std::string eye, lookAt, up, window, background, isoColor, clipBox, slab, cutPlane;
     std::string hostBudget = "1G", gpuBudget = "512M", interp = "linear";
     std::vector<std::string> clips;
@@ -23,6 +23,11 @@ struct SceneOptions {
     double depthCue = 0, ert = 0.99, depthOpacity = 0.5;
     std::optional<double> iso, threshold, drrScale;
     bool shade = false;
+    /// The command line the options came from (set by addSceneOptions): which were given.
+    const CLI::App* app = nullptr;
+    /// render: the mode is fixed, so options of other modes are refused; view: the mode can
+    /// change in the window, so they are kept for when it does.
+    bool modeFixed = true;
 };
 
 /// Registers the stores (positional) and every scene option on app.
