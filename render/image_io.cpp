@@ -65,19 +65,26 @@ void writeImage(const std::string& path, const RenderImage& img, int bits, Image
     }
 }
 
-std::vector<float> readImageRgb(const std::string& path, uint32_t& width, uint32_t& height) {
+std::vector<float> readImageChannels(const std::string& path, uint32_t& width, uint32_t& height,
+                                     int& channels) {
     auto in = OIIO::ImageInput::open(path);
     if (!in) throw IoError(fmt::format("'{}': cannot open image: {}", path, OIIO::geterror()));
     const OIIO::ImageSpec& spec = in->spec();
     width = uint32_t(spec.width);
     height = uint32_t(spec.height);
+    channels = spec.nchannels;
     std::vector<float> all(size_t(spec.width) * spec.height * spec.nchannels);
     if (!in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, all.data()))
         throw IoError(fmt::format("'{}': cannot read image: {}", path, in->geterror()));
+    return all;
+}
+
+std::vector<float> readImageRgb(const std::string& path, uint32_t& width, uint32_t& height) {
+    int n = 0;
+    const std::vector<float> all = readImageChannels(path, width, height, n);
     std::vector<float> rgb(size_t(width) * height * 3);
     for (size_t i = 0; i < size_t(width) * height; ++i)
-        for (int c = 0; c < 3; ++c)
-            rgb[i * 3 + c] = all[i * spec.nchannels + std::min(c, spec.nchannels - 1)];
+        for (int c = 0; c < 3; ++c) rgb[i * 3 + c] = all[i * size_t(n) + size_t(std::min(c, n - 1))];
     return rgb;
 }
 

@@ -15,6 +15,10 @@ enum class ImageKind { Colour, Depth };
 void writeImage(const std::string& path, const RenderImage& img, int bits = 8,
                 ImageKind kind = ImageKind::Colour);
 
+/// Every channel of an image, interleaved (tests and tools): channels receives how many.
+std::vector<float> readImageChannels(const std::string& path, uint32_t& width, uint32_t& height,
+                                     int& channels);
+
 /// Decodes an 8/16-bit PNG (for tests and comparisons) into RGB floats in [0, 1].
 std::vector<float> readImageRgb(const std::string& path, uint32_t& width, uint32_t& height);
 

@@ -2,7 +2,7 @@
 # crash safety and corruption detection.
 add_executable(cli_tests cli_test.cpp cli_defects_test.cpp levelset_fixture.cpp)
 target_link_libraries(cli_tests PRIVATE brickray_ingest brickray_render GTest::gtest_main NIFTI::niftiio
-  GDCM::gdcm OpenVDB::openvdb OpenImageIO::OpenImageIO)
+  GDCM::gdcm OpenVDB::openvdb)
 target_compile_definitions(cli_tests PRIVATE BRICKRAY_EXE="$<TARGET_FILE:brickray>"
   BRICKRAY_TEMPLATES="/usr/share/mricron/templates")
 add_dependencies(cli_tests brickray)

@@ -11,6 +11,7 @@
 #include <gdcmTrace.h>
 
 #include "ingest/dicom_test_support.h"
+#include "ingest/file_io.h"
 #include "tests/cli_support.h"
 
 namespace brickray {
@@ -73,7 +74,7 @@ TEST_F(Cli, GdcmDiagnosticsGoThroughOurLoggingOncePerSeriesAndQuietSilencesThem)
     const std::string dir = path("mr");
     gdcm::Trace::WarningOff();  // the writer here comments too
     dicom_test::writeSeries(dir, mr);
-    for (const std::string cmd : {"ingest " + dir + " -f -o " + path("mr.brk"), "info " + dir}) {
+    for (const std::string& cmd : {"ingest " + dir + " -f -o " + path("mr.brk"), "info " + dir}) {
         RunResult quiet = run(cmd + " -q");
         ASSERT_EQ(quiet.code, 0) << quiet.err;
         EXPECT_EQ(quiet.err, "") << cmd;
@@ -126,6 +127,167 @@ TEST_F(Cli, ALevelSetRendersAsItsZeroSurfaceByDefault) {
                        " --size 16x16 --eye 0,0,0 --look-at 0,1,0 --up 0,0,1 --fov 60 -q");
     ASSERT_EQ(in.code, 0) << in.err;
     EXPECT_GT(meanRgb(path("in.png")), 0.1);
+}
+
+TEST_F(Cli, BudgetsTooSmallAreRefusedAndAFullHostCacheIsNotAReadError) {
+    const std::string store = path("ch2.brk");
+    ASSERT_EQ(run("ingest " + kCh2 + " -o " + store + " -q").code, 0);
+    const std::string out = path("x.png");
+    expectFailure(run("render " + store + " -o " + out + " --host-budget 0"), 2, "--host-budget",
+                  out);
+    // A host budget that holds only a few bricks at a time: the render converges to the same
+    // image, with no brick reported unreadable and no read error.
+    const std::string cam = " --size 48x48 --mode mip -q --stats - -o ";
+    RunResult small = run("render " + store + cam + path("small.png") + " --host-budget 300K");
+    ASSERT_EQ(small.code, 0) << small.err;
+    EXPECT_EQ(small.err.find("unreadable"), std::string::npos) << small.err;
+    auto st = nlohmann::json::parse(small.out);
+    EXPECT_TRUE(st["converged"].get<bool>());
+    EXPECT_EQ(st["paging"]["read_errors"], 0);
+    EXPECT_EQ(st["paging"]["unreadable_bricks"], 0);
+    EXPECT_GT(st["paging"]["loads_over_host_budget"].get<int>(), 0);
+    ASSERT_EQ(run("render " + store + cam + path("big.png")).code, 0);
+    EXPECT_EQ(comparePngs(path("small.png"), path("big.png")).maxAbs, 0);
+}
+
+TEST_F(Cli, ImagesLargerThanATileAreDrawnInTilesAndHugeOnesRefusedAtTheDoor) {
+    const std::string store = path("ch2.brk");
+    ASSERT_EQ(run("ingest " + kCh2 + " -o " + store + " -q").code, 0);
+    // 1100 x 40 is two tiles (at most 1024 a side): perspective and orthographic, both seamless
+    // against the CPU reference of the whole image.
+    for (const std::string cam : {" --view left", " --view superior --ortho 90"}) {
+        const std::string common = " --size 1100x40 --mode mip --lod-bias 0 -q" + cam;
+        RunResult g = run("render " + store + " -o " + path("g.png") + common + " --stats -");
+        ASSERT_EQ(g.code, 0) << g.err;
+        ASSERT_EQ(run("render " + store + " -o " + path("r.png") + common + " --reference").code,
+                  0);
+        const PngDiff d = comparePngs(path("g.png"), path("r.png"));
+        EXPECT_EQ(d.w, 1100u);
+        EXPECT_GT(d.lit, 1000) << cam;
+        EXPECT_GT(d.psnr, 40) << cam;
+    }
+    // Larger than half this machine's memory: one line at the door, no file.
+    const double hugeBytes = 16384.0 * 16384.0 * 52;
+    if (double(physicalMemoryBytes()) / 2 < hugeBytes)
+        expectFailure(run("render " + store + " -o " + path("h.png") + " --size 16384x16384"), 2,
+                      "--size 16384x16384", path("h.png"));
+}
+
+TEST_F(Cli, WritersRefuseExtensionsTheyDoNotWrite) {
+    expectFailure(run("generate 'synthetic:sphere?dims=8x8x8' -o " + path("x.png")), 2, "x.png",
+                  path("x.png"));
+    const std::string store = path("s.brk");
+    ASSERT_EQ(run("ingest 'synthetic:sphere?dims=16x16x16' -o " + store + " -q").code, 0);
+    expectFailure(run("extract " + store + " --level 0 -o " + path("l0.png")), 2, "l0.png",
+                  path("l0.png"));
+    EXPECT_EQ(run("extract " + store + " --level 0 -o " + path("l0.raw")).code, 0);
+}
+
+TEST_F(Cli, ShadedExrKeepsPremultipliedColourAtMostAlpha) {
+    const std::string store = path("ch2.brk");
+    ASSERT_EQ(run("ingest " + kCh2 + " -o " + store + " -q").code, 0);
+    for (const std::string extra : {"", " --reference"}) {
+        const std::string exr = path("s.exr");
+        ASSERT_EQ(run("render " + store + " --shade --size 48x48 -q -o " + exr + extra).code, 0);
+        uint32_t w, h;
+        int n;
+        const std::vector<float> px = readImageChannels(exr, w, h, n);
+        ASSERT_GE(n, 4);
+        double worst = -1, lit = 0;
+        for (size_t i = 0; i < px.size(); i += size_t(n)) {
+            for (int c = 0; c < 3; ++c) worst = std::max(worst, double(px[i + c] - px[i + 3]));
+            lit += px[i + 3] > 0.5f;
+        }
+        EXPECT_LE(worst, 1e-6) << "colour above alpha" << extra;
+        EXPECT_GT(lit, 100);
+    }
+}
+
+TEST_F(Cli, OptionsThatChangeNothingAreRefused) {
+    const std::string ch2 = path("ch2.brk"), aal = path("aal.brk"), out = path("x.png");
+    ASSERT_EQ(run("ingest " + kCh2 + " -o " + ch2 + " -q").code, 0);
+    ASSERT_EQ(run("ingest " BRICKRAY_TEMPLATES "/aal.nii.gz -o " + aal + " -q").code, 0);
+    const std::string r = "render " + ch2 + " -o " + out + " --size 16x16 ";
+    expectFailure(run("render " + ch2 + " " + aal + " --labels aal --select aal=999 -o " + out),
+                  2, "999", out);
+    expectFailure(run(r + "--iso 90"), 2, "--iso", out);
+    expectFailure(run(r + "--mode mip --threshold 3"), 2, "--threshold", out);
+    expectFailure(run(r + "--mode mip --shade"), 2, "--shade", out);
+    expectFailure(run(r + "--mode iso --tf mri"), 2, "--tf", out);
+    expectFailure(run(r + "--ortho 50 --fov 20"), 2, "--fov", out);
+    expectFailure(run("render " + ch2 + " -o " + path("x.exr") + " --bits 16"), 2, "--bits",
+                  path("x.exr"));
+    expectFailure(run("render " + ch2 + " " + aal + " --outline ch2 -o " + out), 2, "--outline",
+                  out);
+    expectFailure(run("ingest " + kCh2 + " -o " + path("v.brk") + " --vdb-grid density"), 2,
+                  "--vdb-grid", path("v.brk"));
+    expectFailure(run("ingest " + kCh2 + " -o " + path("v.brk") + " --spacing 1,1,1"), 2,
+                  "--spacing", path("v.brk"));
+    // What applies stays accepted: the iso value in iso mode, a label by its id.
+    EXPECT_EQ(run(r + "--mode iso --iso 90 -q").code, 0);
+    EXPECT_EQ(run("render " + ch2 + " " + aal + " --labels aal --select aal=37 --size 16x16 -q -o " +
+                  out)
+                  .code,
+              0);
+}
+
+TEST_F(Cli, TheBackgroundIsChosenFromTheDataSoAirBricksAreEmpty) {
+    // A CT-like volume: air -1024 everywhere but a ball of 400.
+    const Vec3i d{96, 96, 96};
+    std::vector<int16_t> v(size_t(d[0] * d[1] * d[2]), -1024);
+    for (int64_t z = 0; z < d[2]; ++z)
+        for (int64_t y = 0; y < d[1]; ++y)
+            for (int64_t x = 0; x < d[0]; ++x)
+                if (std::hypot(x - 48, y - 48, z - 48) < 20) v[size_t((z * d[1] + y) * d[0] + x)] = 400;
+    std::ofstream(path("ct.raw"), std::ios::binary)
+        .write(reinterpret_cast<const char*>(v.data()), std::streamsize(v.size() * 2));
+    const std::string raw = "ingest " + path("ct.raw") + " --dims 96,96,96 --dtype int16 -q -o ";
+    ASSERT_EQ(run(raw + path("ct.brk")).code, 0);
+    auto j = nlohmann::json::parse(run("info --json " + path("ct.brk")).out);
+    EXPECT_EQ(j["background"], -1024);
+    // 27 level-0 bricks, of which the ball touches 7 (3x3x3 grid of 32^3): the rest are empty.
+    EXPECT_EQ(j["levels"][0]["record_count"], 7);
+    EXPECT_EQ(j["levels"][0]["constant_bricks"], 0);
+    // The flag overrides: with background 0 every air brick is stored as a constant brick.
+    ASSERT_EQ(run(raw + path("ct0.brk") + " --background-value 0").code, 0);
+    auto j0 = nlohmann::json::parse(run("info --json " + path("ct0.brk")).out);
+    EXPECT_EQ(j0["background"], 0);
+    EXPECT_EQ(j0["levels"][0]["record_count"], 27);
+    expectFailure(run(raw + path("bad.brk") + " --background-value 40000"), 2,
+                  "--background-value", path("bad.brk"));
+}
+
+TEST_F(Cli, ANiftiWithAWrongMagicIsRefused) {
+    std::vector<uint8_t> v(8 * 8 * 8, 7);
+    writeNiftiRaw(path("ok.nii"), {8, 8, 8}, DT_UINT8, v.data(), v.size());
+    ASSERT_EQ(run("ingest " + path("ok.nii") + " -q -o " + path("ok.brk")).code, 0);
+    {
+        std::fstream f(path("ok.nii"), std::ios::in | std::ios::out | std::ios::binary);
+        f.seekp(344);
+        f.write("XY1\0", 4);
+    }
+    expectFailure(run("ingest " + path("ok.nii") + " -o " + path("bad.brk")), 1, "magic",
+                  path("bad.brk"));
+}
+
+TEST_F(Cli, AnEmptyImageGetsAWarningThatSaysWhy) {
+    const std::string store = path("ch2.brk");
+    ASSERT_EQ(run("ingest " + kCh2 + " -o " + store + " -q").code, 0);
+    {
+        std::ofstream f(path("high.json"));
+        f << "{\"points\": [[300, 1, 1, 1, 0], [400, 1, 1, 1, 1]]}";
+    }
+    const std::string r = "render " + store + " --size 24x24 -o " + path("e.png") + " ";
+    RunResult tf = run(r + "--tf " + path("high.json"));
+    EXPECT_EQ(tf.code, 0);
+    EXPECT_NE(tf.err.find("transparent over the data's values [0, 254]"), std::string::npos)
+        << tf.err;
+    RunResult iso = run(r + "--mode iso --iso 500");
+    EXPECT_NE(iso.err.find("iso value 500 lies outside"), std::string::npos) << iso.err;
+    RunResult away = run(r + "--eye 0,0,1000 --look-at 0,1,2000");
+    EXPECT_NE(away.err.find("no ray meets the volume"), std::string::npos) << away.err;
+    RunResult fine = run(r);
+    EXPECT_EQ(fine.err.find("shows nothing"), std::string::npos) << fine.err;
 }
 
 }  // namespace

@@ -8,6 +8,7 @@
 #include "commands.h"
 #include "ingest/file_io.h"
 #include "ingest/log.h"
+#include "render/diagnostics.h"
 #include "render/fusion.h"
 #include "render/image_io.h"
 #include "render/raycaster.h"
@@ -170,6 +171,9 @@ Run addRender(CLI::App& app) {
             st["bricks_requested_per_level"] = rs.bricksRequested;
             st["paging"] = pagerStatsJson(rs.pager);
         }
+        if (imageIsEmpty(img))
+            logWarn("'{}': the image shows nothing: {}", o->output,
+                    emptyImageReason(resolved, store->meta(), img.samples()));
         auto tw = std::chrono::steady_clock::now();
         writeImage(o->output, img, o->bits,
                    s.mode == Mode::Depth ? ImageKind::Depth : ImageKind::Colour);
