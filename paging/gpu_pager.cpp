@@ -42,6 +42,11 @@ void toTexels(DType t, const void* src, void* dst, uint64_t voxels) {
     }
 }
 
+double minStepVoxels(const Vec3i& d) {
+    const double diag = norm({double(d[0]), double(d[1]), double(d[2])});
+    return std::max(1e-3, (diag * 2 + 16) / kMaxRaySteps);
+}
+
 GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opts)
     : mCtx(ctx),
       mStore(store),
@@ -180,9 +185,14 @@ uint64_t GpuPager::fixedBytes(const Store& store, const PagerOptions& opts) {
 
 uint64_t GpuPager::minHostBudgetBytes(const Store& store, const PagerOptions& opts) {
     const StoreMeta& m = store.meta();
-    uint64_t root = 0;
+    uint64_t root = 0, stored = 0;
     for (const BrickRecord& r : store.records(m.levelCount() - 1)) root += r.flags == kBrickStored;
-    return (root + uint64_t(std::max(1, opts.loaderThreads)) + 1) * m.brickBytes();
+    for (int l = 0; l < m.levelCount(); ++l)
+        for (const BrickRecord& r : store.records(l)) stored += r.flags == kBrickStored;
+    // (A budget that holds every stored brick always suffices.)
+    return std::min(root + uint64_t(std::max(1, opts.loaderThreads)) + 1,
+                    std::max<uint64_t>(stored, 1)) *
+           m.brickBytes();
 }
 
 uint64_t GpuPager::fullPoolBytes(const Store& store) {
@@ -376,7 +386,7 @@ gpu::FrameParams GpuPager::frameParams(const PagingView& v) const {
     p.requestCapacity = mOpts.requestCapacity;
     p.nodeCount = uint32_t(mNodes.size());
     double diag = norm({double(m.dims[0]), double(m.dims[1]), double(m.dims[2])});
-    p.maxSteps = uint32_t(std::min(4.0e6, diag / std::max(v.stepVoxels, 1e-3) * 2 + 16));
+    p.maxSteps = uint32_t(std::min(kMaxRaySteps, diag / std::max(v.stepVoxels, 1e-3) * 2 + 16));
     return p;
 }
 

@@ -45,6 +45,11 @@ struct PagingView {
     double stepVoxels = 0.5;  ///< sample spacing in level-0 voxels
 };
 
+/// Steps a ray may take (a bound that also keeps a shader's loop finite), and the smallest
+/// --step (level-0 voxels) with which a ray crosses a volume of dims0 within it.
+constexpr double kMaxRaySteps = 4.0e6;
+double minStepVoxels(const Vec3i& dims0);
+
 struct PagerOptions {
     uint64_t hostBudgetBytes = uint64_t(512) << 20;
     uint64_t gpuBudgetBytes = uint64_t(256) << 20;
@@ -110,7 +115,8 @@ class GpuPager {
     static uint64_t fixedBytes(const Store& store, const PagerOptions& opts);
     static uint64_t fullPoolBytes(const Store& store);
     /// The smallest host budget a pager over store can render with: the root level's bricks
-    /// and one brick in flight per loader thread and for upload.
+    /// and one brick in flight per loader thread and for upload (or every stored brick, if
+    /// that is less).
     static uint64_t minHostBudgetBytes(const Store& store, const PagerOptions& opts);
 
     /// Runs one frame for the view. mip (optional) receives width*height values: the maximum

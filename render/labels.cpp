@@ -102,13 +102,11 @@ std::set<uint32_t> LabelTable::resolve(const std::vector<std::string>& items) co
         char* end = nullptr;
         const unsigned long id = std::strtoul(item.c_str(), &end, 10);
         if (*end == 0 && std::isdigit(static_cast<unsigned char>(item[0]))) {
-            if (!labels.count(uint32_t(id)))
-                throw UsageError(fmt::format(
-                    "--select: no label with id {}{}{}", item,
-                    source.empty() ? "" : " in '" + source + "'",
-                    labels.empty() ? std::string(" (the table is empty)")
-                                   : fmt::format(" (ids {}..{})", labels.begin()->first,
-                                                 labels.rbegin()->first)));
+            // (An empty table knows no ids to check against: any id may be in the volume.)
+            if (!labels.empty() && !labels.count(uint32_t(id)))
+                throw UsageError(fmt::format("--select: no label with id {}{} (ids {}..{})", item,
+                                             source.empty() ? "" : " in '" + source + "'",
+                                             labels.begin()->first, labels.rbegin()->first));
             ids.insert(uint32_t(id));
             continue;
         }

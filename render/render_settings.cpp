@@ -191,6 +191,18 @@ ResolvedSettings resolveSettings(const RenderSettings& s, const StoreMeta& meta)
     if (s.camera.width == 0 || s.camera.height == 0)
         throw UsageError("image size must be positive");
     if (!(s.camera.stepVoxels > 0)) throw UsageError("--step must be positive");
+    if (s.camera.stepVoxels < minStepVoxels(meta.dims))
+        throw UsageError(fmt::format(
+            "--step {:g}: a ray could not cross the volume within its {:g} steps; at least {:.3g} "
+            "voxels here",
+            s.camera.stepVoxels, kMaxRaySteps, minStepVoxels(meta.dims)));
+    if (!(s.depthOpacity > 0 && s.depthOpacity <= 1))
+        throw UsageError("--depth-opacity must be in (0, 1]");
+    for (const auto& [name, c] : {std::pair<const char*, const Vec3d*>{"--background", &s.background},
+                                  {"--iso-color", &s.isoColor}})
+        for (double v : *c)
+            if (!(v >= 0 && v <= 1))
+                throw UsageError(fmt::format("{}: colour components must be in [0, 1]", name));
     if (!(s.camera.lodBias >= 0)) throw UsageError("--lod-bias must be >= 0");
     Vec3d c{(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, (lo[2] + hi[2]) / 2};
     const Vec3d& e = s.camera.eye;

@@ -290,5 +290,19 @@ TEST_F(Cli, AnEmptyImageGetsAWarningThatSaysWhy) {
     EXPECT_EQ(fine.err.find("shows nothing"), std::string::npos) << fine.err;
 }
 
+TEST_F(Cli, TheSweepsFindingsAreRefusedAtTheDoor) {
+    // Found by the sweep over every render option: values that gave a wrong or empty picture
+    // with exit 0.
+    const std::string store = path("ch2.brk");
+    ASSERT_EQ(run("ingest " + kCh2 + " -o " + store + " -q").code, 0);
+    const std::string out = path("x.png");
+    const std::string r = "render " + store + " -o " + out + " --size 16x16 ";
+    expectFailure(run(r + "--background 2,2,2"), 2, "--background", out);
+    expectFailure(run(r + "--mode iso --iso-color 5,0,0"), 2, "--iso-color", out);
+    expectFailure(run(r + "--mode depth --depth-opacity 3"), 2, "--depth-opacity", out);
+    expectFailure(run(r + "--step 1e-9"), 2, "--step", out);
+    expectFailure(run(r + "--max-frames 0"), 2, "--max-frames", out);
+}
+
 }  // namespace
 }  // namespace brickray

@@ -56,6 +56,7 @@ Run addRender(CLI::App& app) {
         if (!endsWith(o->output, ".png") && !endsWith(o->output, ".exr"))
             throw UsageError(fmt::format("'{}': output must be .png or .exr", o->output));
         if (o->bits != 8 && o->bits != 16) throw UsageError("--bits: 8 or 16");
+        if (o->maxFrames < 1) throw UsageError("--max-frames must be at least 1");
         // (GPU knobs stay allowed with --reference: "the same scene on the CPU" is the use.)
         refuseUnless(app, "--bits", endsWith(o->output, ".png"), "to EXR output (always float)");
         Scene sc = buildScene(o->scene);
