@@ -548,7 +548,8 @@ int GpuPager::runUntilConverged(const PagingView& view, int maxFrames) {
     return runUntilConverged([&] { return frame(view); }, maxFrames);
 }
 
-int GpuPager::runUntilConverged(const std::function<FrameStats()>& runOne, int maxFrames) {
+int GpuPager::runUntilConverged(const std::function<FrameStats()>& runOne, int maxFrames,
+                                bool drainLoads) {
     int saturated = 0;
     for (int f = 1; f <= maxFrames; ++f) {
         FrameStats fs = runOne();
@@ -556,9 +557,26 @@ int GpuPager::runUntilConverged(const std::function<FrameStats()>& runOne, int m
         // Saturated: the pool is full of bricks this view uses and nothing more can move in.
         saturated = fs.saturated && fs.uploads == 0 ? saturated + 1 : 0;
         if (saturated >= 2) return f;
-        waitForLoads(fs);
+        if (drainLoads)
+            uploadAllRequested();
+        else
+            waitForLoads(fs);
     }
     return maxFrames;
+}
+
+void GpuPager::uploadAllRequested() {
+    mLoader.waitIdle();
+    for (auto& h : mLoader.takeCompleted()) mPending.push_back(std::move(h));
+    // Every pending brick was asked for by the frame just drawn; batches of the staging ring.
+    while (!mPending.empty()) {
+        const size_t before = mPending.size();
+        FrameStats fs;
+        mCmd->begin();
+        upload(mPending, *mCmd, fs, false);
+        mCmd->submitAndWait();
+        if (mPending.size() == before) break;  // no slot free: the next frame evicts
+    }
 }
 
 std::vector<uint64_t> GpuPager::slotsUsedLastFrame() const {

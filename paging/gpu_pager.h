@@ -147,7 +147,14 @@ class GpuPager {
     /// (returns the number of frames run; converged() tells which).
     int runUntilConverged(const PagingView& view, int maxFrames);
     /// The same for another pass: runOne runs one frame (through runFrame).
-    int runUntilConverged(const std::function<FrameStats()>& runOne, int maxFrames);
+    /// drainLoads (offline renders): between frames, wait for every load the frame asked for
+    /// and upload them all, so the next frame sees them (else the per-frame upload budget
+    /// applies and frames never wait for the disk: the viewer).
+    int runUntilConverged(const std::function<FrameStats()>& runOne, int maxFrames,
+                          bool drainLoads = false);
+    /// Waits for the loader, then uploads every finished load (in batches of the staging
+    /// ring), so the next frame has everything asked for so far.
+    void uploadAllRequested();
     bool converged() const { return mConverged; }
     /// After a frame that asked for bricks and could upload none: blocks until the loader has
     /// finished what it has (converging loops only; interactive frames never call it).

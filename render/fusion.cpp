@@ -519,7 +519,8 @@ RenderImage FusionRenderer::render(const FusionSettings& fs, int maxFrames, Fusi
         if (converged) break;
         saturatedRun = stuck ? saturatedRun + 1 : 0;
         if (saturatedRun >= 2) break;
-        for (size_t i : used) mPagers[i]->waitForLoads(s[i]);
+        // Offline: everything this frame asked for is loaded and uploaded before the next.
+        for (size_t i : used) mPagers[i]->uploadAllRequested();
     }
     RenderImage img = compose(fs, p);
     if (stats) {

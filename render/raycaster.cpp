@@ -191,6 +191,7 @@ void Raycaster::bindShared(vk::ComputePipeline& p) const {
     p.bindBuffer(5, mOutput);
     p.bindBuffer(7, mParams);
     p.bindBuffer(8, mTables);
+    p.bindBuffer(9, mTiles);
 }
 
 vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r) {
@@ -204,7 +205,8 @@ vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r) {
         sizeof(kRaycastSpv),
         {BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
          BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
-         BindingType::SampledImage, BindingType::StorageBuffer, BindingType::StorageBuffer},
+         BindingType::SampledImage, BindingType::StorageBuffer, BindingType::StorageBuffer,
+         BindingType::StorageBuffer},
         0,
         specialization(r)};
     auto p = std::make_unique<vk::ComputePipeline>(mCtx, desc);
@@ -315,12 +317,47 @@ void Raycaster::prepare(const RenderSettings& settings) {
                                                   vk::MemoryUse::Readback, "render output"});
         mOutputPixels = pixels;
     }
+    const uint32_t tiles = tileCount(settings.camera);
+    if (tiles != mTileCount) {
+        mTiles = vk::Buffer(mCtx, vk::BufferDesc{uint64_t(tiles) * 2 * 4,
+                                                 VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
+                                                 vk::MemoryUse::Readback, "render tiles"});
+        mTileCount = tiles;
+    }
     mCurrent->bindBuffer(5, mOutput);
+    mCurrent->bindBuffer(9, mTiles);
+    setAllTiles();
+}
+
+uint32_t Raycaster::tileCount(const PagingView& v) {
+    return ((v.width + 7) / 8) * ((v.height + 7) / 8);
+}
+
+void Raycaster::setTiles(const std::vector<uint32_t>& list) {
+    uint32_t* t = mTiles.as<uint32_t>();
+    std::memcpy(t, list.data(), list.size() * 4);
+    std::memset(t + mTileCount, 0, mTileCount * 4);  // no tile has missed anything yet
+    mTiles.flush();
+    mDispatchTiles = uint32_t(list.size());
+}
+
+void Raycaster::setAllTiles() {
+    std::vector<uint32_t> all(mTileCount);
+    for (uint32_t i = 0; i < mTileCount; ++i) all[i] = i;
+    setTiles(all);
+}
+
+std::vector<uint32_t> Raycaster::missedTiles(uint64_t frame) const {
+    mTiles.invalidate();
+    const uint32_t* stamps = mTiles.as<uint32_t>() + mTileCount;
+    std::vector<uint32_t> out;
+    for (uint32_t i = 0; i < mTileCount; ++i)
+        if (stamps[i] == uint32_t(frame)) out.push_back(i);
+    return out;
 }
 
 void Raycaster::record(vk::Commands& cmd) const {
-    const PagingView& v = mResolved.s.camera;
-    cmd.dispatch(*mCurrent, (v.width + 7) / 8, (v.height + 7) / 8, 1);
+    if (mDispatchTiles > 0) cmd.dispatch(*mCurrent, mDispatchTiles, 1, 1);
 }
 
 RenderImage readRenderPixels(const vk::Buffer& pixels, uint32_t w, uint32_t h) {
@@ -346,27 +383,61 @@ RenderImage Raycaster::readOutput(uint32_t w, uint32_t h) {
 RenderImage Raycaster::frame(const RenderSettings& settings, FrameStats* fsOut) {
     prepare(settings);
     const PagingView& v = settings.camera;
-    FrameStats fs = mPager->runFrame(v, [&](vk::Commands& cmd) {
-        cmd.dispatch(*mCurrent, (v.width + 7) / 8, (v.height + 7) / 8, 1);
-    });
+    FrameStats fs = mPager->runFrame(v, [&](vk::Commands& cmd) { record(cmd); });
     if (fsOut) *fsOut = fs;
     return readOutput(v.width, v.height);
 }
 
+PagingView probeView(const PagingView& v, uint32_t k) {
+    PagingView p = v;
+    auto down = [k](uint32_t n) { return std::max(1u, (n + k - 1) / k); };
+    p.width = down(v.width);
+    p.height = down(v.height);
+    if (v.fullWidth) {
+        p.fullWidth = down(v.fullWidth);
+        p.fullHeight = down(v.fullHeight);
+        p.tileX = v.tileX / k;
+        p.tileY = v.tileY / k;
+    }
+    // Pixels exactly k times larger, and the LOD bias k times smaller: the same levels.
+    const double grow = double(k) * p.imageHeight() / v.imageHeight();
+    if (v.orthoHalfHeight > 0)
+        p.orthoHalfHeight = v.orthoHalfHeight * grow;
+    else
+        p.fovYDeg = 2 * std::atan(std::tan(v.fovYDeg * M_PI / 360) * grow) * 360 / M_PI;
+    p.lodBias = v.lodBias / k;
+    return p;
+}
+
 RenderImage Raycaster::render(const RenderSettings& settings, int maxFrames, RenderStats* stats) {
     auto t0 = std::chrono::steady_clock::now();
+    double gpuTotal = 0;
+    int probeFrames = 0;
+    // Discovery: one ray per 8x8 pixels at the same levels asks for (nearly) every brick the
+    // image needs for 1/64 of a frame; all of it is loaded and uploaded before the first full
+    // frame. (Skipped when nothing is missing, e.g. a render after a render of the same view.)
+    {
+        RenderSettings probe = settings;
+        probe.camera = probeView(settings.camera, 8);
+        prepare(probe);
+        FrameStats pf = mPager->runFrame(probe.camera, [&](vk::Commands& cmd) { record(cmd); });
+        gpuTotal += pf.gpuMs;
+        ++probeFrames;
+        if (pf.requests > 0) mPager->uploadAllRequested();
+    }
     prepare(settings);
     const PagingView& v = settings.camera;
-    double gpuTotal = 0;
     FrameStats last;
+    // One full frame; then, with everything it asked for loaded and uploaded, only the tiles
+    // whose rays met a missing brick are drawn again (the others are final).
     auto runOne = [&] {
-        last = mPager->runFrame(v, [&](vk::Commands& cmd) {
-            cmd.dispatch(*mCurrent, (v.width + 7) / 8, (v.height + 7) / 8, 1);
-        });
+        if (last.frame > 0) setTiles(missedTiles(last.frame));
+        last = mPager->runFrame(v, [&](vk::Commands& cmd) { record(cmd); });
         gpuTotal += last.gpuMs;
         return last;
     };
-    const int frames = mPager->runUntilConverged(runOne, std::max(1, maxFrames));
+    const int frames =
+        probeFrames + mPager->runUntilConverged(runOne, std::max(1, maxFrames), true);
     RenderImage img = readOutput(v.width, v.height);
     if (stats) {
         RenderStats& s = *stats;

@@ -55,6 +55,10 @@ struct RenderStats {
     PagerStats pager;
 };
 
+/// The view with one ray per k x k pixels of v, at the levels v's rays choose (pixels k times
+/// larger, LOD bias k times smaller): a cheap frame that asks for the bricks v will want.
+PagingView probeView(const PagingView& v, uint32_t k);
+
 class Raycaster {
   public:
     Raycaster(vk::Context& ctx, const Store& store, const PagerOptions& opts);
@@ -75,8 +79,15 @@ class Raycaster {
     /// Forgets which node marks the pager holds (another pass marked it since): the next
     /// prepare marks it again.
     void invalidateMarks() { mInvisibleKey.clear(); }
-    /// Records this render's dispatch (after prepare and the pager's beginFrame).
+    /// Records this render's dispatch (after prepare and the pager's beginFrame): the tiles
+    /// set last (setAllTiles after prepare).
     void record(vk::Commands& cmd) const;
+    /// The 8x8 tiles the next dispatch draws (indices row-major over the image), or all.
+    void setTiles(const std::vector<uint32_t>& tiles);
+    void setAllTiles();
+    /// Tiles whose rays met a missing brick in frame `frame` (read back after it).
+    std::vector<uint32_t> missedTiles(uint64_t frame) const;
+    static uint32_t tileCount(const PagingView& v);
 
     /// For another pass over the same settings (the benchmark's dense baseline): resolves
     /// settings, fills the render parameters and tables, sizes the output; then bindShared
@@ -96,8 +107,9 @@ class Raycaster {
     const Store& mStore;
     std::unique_ptr<GpuPager> mOwnedPager;
     GpuPager* mPager = nullptr;
-    vk::Buffer mParams, mTables, mOutput;
+    vk::Buffer mParams, mTables, mOutput, mTiles;
     uint64_t mOutputPixels = 0;
+    uint32_t mTileCount = 0, mDispatchTiles = 0;
     std::map<std::string, std::unique_ptr<vk::ComputePipeline>> mPipelines;
     ResolvedSettings mResolved;
     TfTables mTableLayout;  ///< the uploaded tables' layout (data dropped after upload)

@@ -29,6 +29,10 @@ layout(std430, binding = 5) writeonly buffer Output { RenderPixel pixels[]; };
 layout(binding = 6) uniform sampler3D atlas;
 layout(std430, binding = 7) readonly buffer Render { RenderParams R; };
 layout(std430, binding = 8) readonly buffer Tables { vec4 tables[]; };
+// The 8x8 tiles to draw: tiles[0 .. dispatched) are tile indices (row-major over the image);
+// tiles[tileCount + i] is stamped with the frame when a ray of tile i met a missing brick, so
+// the next frame of an offline render redraws only those (README "convergence").
+layout(std430, binding = 9) buffer Tiles { uint tiles[]; };
 
 const bool NEEDS_TF = CLASSIFY != BRICKRAY_CLASSIFY_NONE;
 const bool NEEDS_GRADIENT = SHADE || CLASSIFY == BRICKRAY_CLASSIFY_2D || MODE == BRICKRAY_MODE_ISO;
@@ -51,9 +55,11 @@ struct Located {
 
 float B;      // brick edge
 int levels;   // pyramid levels
+bool missed;  // this ray met a brick it wanted and found missing
 float best;   // running MIP maximum / MinIP minimum (stored units), for dynamic skipping
 
 void request(uint node) {
+    missed = true;
     if (atomicExchange(requestedFrame[node], p.frame) != p.frame) {
         uint i = atomicAdd(header[0], 1u);
         if (i < p.requestCapacity) requests[i] = node;
@@ -395,8 +401,11 @@ int wantLevel(float t, bool persp) {
 }
 
 void main() {
-    uvec2 px = gl_GlobalInvocationID.xy;
+    uint tilesX = (p.width + 7u) / 8u, tileCount = tilesX * ((p.height + 7u) / 8u);
+    uint tile = tiles[gl_WorkGroupID.x];
+    uvec2 px = uvec2(tile % tilesX, tile / tilesX) * 8u + gl_LocalInvocationID.xy;
     if (px.x >= p.width || px.y >= p.height) return;
+    missed = false;
     uint pix = px.y * p.width + px.x;
     B = p.dims0.w;
     levels = int(p.lod.w);
@@ -670,4 +679,5 @@ void main() {
     outp.color = vec4(C + (1.0 - A) * R.background.rgb, A);
     outp.aux = vec4(hitT, finest, scalar, nSamples);
     pixels[pix] = outp;
+    if (missed) tiles[tileCount + tile] = p.frame;
 }

@@ -158,7 +158,7 @@ Run addBenchRender(CLI::App& bench) {
                           vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
                           vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
                           vk::BindingType::SampledImage, vk::BindingType::StorageBuffer,
-                          vk::BindingType::StorageBuffer},
+                          vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer},
                          0,
                          Raycaster::specialization(rc.resolved())});
             gpu::FrameParams fp = rc.pager().frameParams(s.camera);
@@ -171,7 +171,7 @@ Run addBenchRender(CLI::App& bench) {
             std::vector<double> ms;
             for (int i = 0; i < o->repeats + 1; ++i) {
                 dense.cmd->begin();
-                dense.cmd->dispatch(pipe, (s.camera.width + 7) / 8, (s.camera.height + 7) / 8, 1);
+                dense.cmd->dispatch(pipe, Raycaster::tileCount(s.camera), 1, 1);  // all tiles
                 dense.cmd->barrier();
                 double t = 0;
                 for (const auto& [name, v] : dense.cmd->submitAndWait()) t += v;

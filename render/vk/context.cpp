@@ -1,7 +1,13 @@
 #include "render/vk/context.h"
 
+#include <unistd.h>
+
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <vector>
 
 #include "render/vk/vk_error.h"
@@ -147,15 +153,69 @@ Context::Context(const ContextDesc& desc) {
         }
         check(vkCreateDevice(mPhysical, &dci, nullptr, &mDevice), "vkCreateDevice");
         vkGetDeviceQueue(mDevice, mQueueFamily, 0, &mQueue);
+        const char* off = std::getenv("BRICKRAY_PIPELINE_CACHE");
+        if (desc.pipelineCache && !(off && std::strcmp(off, "0") == 0)) openPipelineCache();
     } catch (...) {
         vkDestroyInstance(mInstance, nullptr);
         throw;
     }
 }
 
+void Context::openPipelineCache() {
+    // One file per device and driver version (the driver also checks the header's UUID and
+    // ignores data that is not its own).
+    namespace fs = std::filesystem;
+    const char* xdg = std::getenv("XDG_CACHE_HOME");
+    const char* home = std::getenv("HOME");
+    fs::path dir = xdg && *xdg ? fs::path(xdg) : home && *home ? fs::path(home) / ".cache" : fs::path();
+    if (dir.empty()) return;
+    dir /= "brickray";
+    char name[96];
+    std::snprintf(name, sizeof name, "pipelines-%04x-%04x-%08x.bin", mProps.vendorID,
+                  mProps.deviceID, mProps.driverVersion);
+    mPipelineCachePath = (dir / name).string();
+    std::vector<char> data;
+    if (std::ifstream in{mPipelineCachePath, std::ios::binary})
+        data.assign(std::istreambuf_iterator<char>(in), {});
+    VkPipelineCacheCreateInfo ci{VK_STRUCTURE_TYPE_PIPELINE_CACHE_CREATE_INFO};
+    ci.initialDataSize = data.size();
+    ci.pInitialData = data.empty() ? nullptr : data.data();
+    if (vkCreatePipelineCache(mDevice, &ci, nullptr, &mPipelineCache) != VK_SUCCESS) {
+        ci.initialDataSize = 0;  // unusable data: start empty
+        ci.pInitialData = nullptr;
+        if (vkCreatePipelineCache(mDevice, &ci, nullptr, &mPipelineCache) != VK_SUCCESS)
+            mPipelineCache = VK_NULL_HANDLE;
+    }
+}
+
+void Context::savePipelineCache() {
+    // Best effort: a cache that cannot be written costs the next run its compile time only.
+    if (!mPipelineCache || mPipelineCachePath.empty()) return;
+    size_t size = 0;
+    if (vkGetPipelineCacheData(mDevice, mPipelineCache, &size, nullptr) != VK_SUCCESS || !size)
+        return;
+    std::vector<char> data(size);
+    if (vkGetPipelineCacheData(mDevice, mPipelineCache, &size, data.data()) != VK_SUCCESS) return;
+    std::error_code ec;
+    std::filesystem::create_directories(std::filesystem::path(mPipelineCachePath).parent_path(),
+                                        ec);
+    const std::string tmp = mPipelineCachePath + ".tmp-" + std::to_string(::getpid());
+    {
+        std::ofstream out(tmp, std::ios::binary);
+        out.write(data.data(), std::streamsize(size));
+        if (!out) {
+            std::remove(tmp.c_str());
+            return;
+        }
+    }
+    if (std::rename(tmp.c_str(), mPipelineCachePath.c_str()) != 0) std::remove(tmp.c_str());
+}
+
 Context::~Context() {
     if (mDevice) {
         vkDeviceWaitIdle(mDevice);  // teardown only
+        savePipelineCache();
+        if (mPipelineCache) vkDestroyPipelineCache(mDevice, mPipelineCache, nullptr);
         vkDestroyDevice(mDevice, nullptr);
     }
     if (mInstance) vkDestroyInstance(mInstance, nullptr);

@@ -16,6 +16,10 @@ struct ContextDesc {
     /// For a window (the viewer): instance extensions the windowing system needs (surface
     /// ones); the device then also enables VK_KHR_swapchain.
     std::vector<const char*> instanceExtensions;
+    /// Keep compiled pipelines on disk between runs (VkPipelineCache in
+    /// $XDG_CACHE_HOME/brickray or ~/.cache/brickray, one file per device and driver);
+    /// BRICKRAY_PIPELINE_CACHE=0 turns it off.
+    bool pipelineCache = true;
 };
 
 class Context {
@@ -42,12 +46,18 @@ class Context {
                             VkMemoryPropertyFlags preferred = 0) const;
     /// True when a Vulkan device exists (cheap probe used by tests to skip).
     static bool available(std::string* reason = nullptr);
+    /// The pipeline cache pipelines are created through (VK_NULL_HANDLE: none).
+    VkPipelineCache pipelineCache() const { return mPipelineCache; }
 
   private:
+    void openPipelineCache();
+    void savePipelineCache();
     VkInstance mInstance = VK_NULL_HANDLE;
     VkPhysicalDevice mPhysical = VK_NULL_HANDLE;
     VkDevice mDevice = VK_NULL_HANDLE;
     VkQueue mQueue = VK_NULL_HANDLE;
+    VkPipelineCache mPipelineCache = VK_NULL_HANDLE;
+    std::string mPipelineCachePath;  ///< where the cache is loaded from and saved to
     uint32_t mQueueFamily = 0;
     bool mArrayIndexing = false;
     VkPhysicalDeviceProperties mProps{};

@@ -56,7 +56,7 @@ ComputePipeline::ComputePipeline(const Context& ctx, const ComputePipelineDesc& 
         ci.stage.pName = "main";
         ci.stage.pSpecializationInfo = entries.empty() ? nullptr : &spec;
         ci.layout = mLayout;
-        check(vkCreateComputePipelines(mDevice, VK_NULL_HANDLE, 1, &ci, nullptr, &mPipeline),
+        check(vkCreateComputePipelines(mDevice, ctx.pipelineCache(), 1, &ci, nullptr, &mPipeline),
               ("vkCreateComputePipelines '" + mName + "'").c_str());
         std::vector<VkDescriptorPoolSize> sizes;
         if (nBuf) sizes.push_back({VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, nBuf});
