@@ -4,6 +4,8 @@ brickray_add_shader(fuse fuse.comp kFuseSpv)
 # The dense single-texture baseline of `brickray bench render` (benchmark only).
 brickray_add_shader(raycast_dense_baseline raycast.comp kRaycastDenseBaselineSpv
   -DBRICKRAY_DENSE_BASELINE)
+# The bare-fetch ceiling of `brickray bench render` (benchmark only).
+brickray_add_shader(bare_fetch bare_fetch.comp kBareFetchSpv)
 
 get_property(_spirv GLOBAL PROPERTY BRICKRAY_SPIRV)
 add_custom_target(brickray_shaders ALL DEPENDS ${_spirv})

@@ -36,6 +36,13 @@ layout(std430, binding = 9) buffer Tiles { uint tiles[]; };
 
 const bool NEEDS_TF = CLASSIFY != BRICKRAY_CLASSIFY_NONE;
 const bool NEEDS_GRADIENT = SHADE || CLASSIFY == BRICKRAY_CLASSIFY_2D || MODE == BRICKRAY_MODE_ISO;
+// Variants whose samples inside a brick need nothing but the fetch, the TF and the composite
+// (MIP, MinIP, and unshaded, uncued post-classified DVR with trilinear samples) march each
+// brick segment in a tight loop (see main).
+const bool TIGHT = !NEAREST && !CAP && ((MODE == BRICKRAY_MODE_MIP || MODE == BRICKRAY_MODE_MINIP) &&
+                                           CLASSIFY == BRICKRAY_CLASSIFY_NONE ||
+                                       MODE == BRICKRAY_MODE_DVR && CLASSIFY == BRICKRAY_CLASSIFY_POST &&
+                                           !SHADE && !DEPTH_CUE);
 
 // ---- Octree location ---------------------------------------------------------------------
 
@@ -51,6 +58,12 @@ struct Located {
     float value;  // REGION_CONST
     vec3 lo, hi;  // the box (level-0 corner coordinates) of CONST and SKIP regions
     float rangeLo;  // REGION_SKIP: the skipped subtree's smallest value (iso: which side it is on)
+    // REGION_SAMPLE, computed once per brick (the samples in it need no node, slot or level
+    // arithmetic): a constant node's value, or the atlas texture coordinate tc = u * tcScale +
+    // tcOffset of level-0 corner position u.
+    bool constant;
+    uint slot;
+    vec3 tcScale, tcOffset;
 };
 
 float B;      // brick edge
@@ -88,9 +101,30 @@ Located locate(vec3 u, int want) {
     r.level = 0;
     r.value = 0.0;
     r.rangeLo = 0.0;
+    r.constant = false;
+    r.slot = 0u;
+    r.tcScale = 1.0 / p.dims0.xyz;
+    r.tcOffset = vec3(0.0);
     return r;
 }
 #else
+// The sampled node's per-brick constants (see Located), and its slot stamped as used.
+void bindSample(inout Located r, GpuNode n, int level, vec3 u) {
+    r.constant = (n.childMask & BRICKRAY_NODE_CONSTANT) != 0u;
+    r.value = n.constantValue;
+    r.slot = n.slot;
+    if (r.constant) return;
+    slotUsedFrame[n.slot] = p.frame;
+    float E = p.atlasSlots.w;
+    vec3 texels = p.atlasSlots.xyz * E;  // atlas size in texels
+    uvec3 sc = uvec3(n.slot % uint(p.atlasSlots.x), (n.slot / uint(p.atlasSlots.x)) % uint(p.atlasSlots.y),
+                     n.slot / (uint(p.atlasSlots.x) * uint(p.atlasSlots.y)));
+    float size = exp2(float(level));
+    vec3 brick = floor(u / (size * B));  // the node's brick coordinate at its level
+    r.tcScale = 1.0 / (size * texels);
+    r.tcOffset = (vec3(sc) * E + 1.0 - B * brick) / texels;
+}
+
 // Descends from the root towards level `want` at corner position u.
 Located locate(vec3 u, int want) {
     Located r;
@@ -99,8 +133,13 @@ Located locate(vec3 u, int want) {
     r.level = levels - 1;
     r.value = 0.0;
     r.rangeLo = 0.0;
+    r.constant = false;
+    r.slot = BRICKRAY_NO_SLOT;
+    r.tcScale = vec3(0.0);
+    r.tcOffset = vec3(0.0);
     uint node = 0u;
     int level = levels - 1;
+    GpuNode sampled;  // the deepest resident (or constant) node on the path so far
     while (true) {
         GpuNode n = nodes[node];
         if ((n.childMask & BRICKRAY_NODE_INVISIBLE) != 0u || dynamicSkip(n)) {
@@ -114,14 +153,16 @@ Located locate(vec3 u, int want) {
             r.kind = REGION_SAMPLE;
             r.node = node;
             r.level = level;
+            sampled = n;
         }
         if (level == want) {
             if (constant) {
                 r.kind = REGION_CONST;
                 r.value = n.constantValue;
                 nodeBox(u, level, r.lo, r.hi);
-            } else if (n.slot == BRICKRAY_NO_SLOT) {
-                request(node);
+            } else {
+                if (n.slot == BRICKRAY_NO_SLOT) request(node);
+                if (r.kind == REGION_SAMPLE) bindSample(r, sampled, r.level, u);
             }
             return r;
         }
@@ -164,16 +205,6 @@ Located locateCached(vec3 u, int want) {
         cachedWant = -1;
     }
     return r;
-}
-
-// Texel coordinate (normalised atlas coordinates) of corner position u in the node's slot.
-vec3 atlasCoord(uint slot, int level, vec3 u) {
-    vec3 ul = u / exp2(float(level));
-    vec3 local = ul - B * floor(ul / B) + 1.0;
-    float E = p.atlasSlots.w;
-    uvec3 sc = uvec3(slot % uint(p.atlasSlots.x), (slot / uint(p.atlasSlots.x)) % uint(p.atlasSlots.y),
-                     slot / (uint(p.atlasSlots.x) * uint(p.atlasSlots.y)));
-    return (vec3(sc) * E + local) / (p.atlasSlots.xyz * E);
 }
 
 float texelValue(vec3 tc) {
@@ -317,13 +348,11 @@ Sample sampleNode(Located L, vec3 u) {
 #ifdef BRICKRAY_DENSE_BASELINE
     return textureSample(u / p.dims0.xyz, 0.5 / p.dims0.xyz, 0);
 #else
-    GpuNode n = nodes[L.node];
-    if ((n.childMask & BRICKRAY_NODE_CONSTANT) != 0u) return constantSample(n.constantValue);
-    slotUsedFrame[n.slot] = p.frame;
+    if (L.constant) return constantSample(L.value);
     // Half a voxel either side stays inside the brick's apron.
-    Sample s = textureSample(atlasCoord(n.slot, L.level, u),
+    Sample s = textureSample(u * L.tcScale + L.tcOffset,
                              0.5 / (p.atlasSlots.xyz * p.atlasSlots.w), L.level);
-    if (CLASSIFY == BRICKRAY_CLASSIFY_PRE) s.preColor = preClassified(n.slot, L.level, u);
+    if (CLASSIFY == BRICKRAY_CLASSIFY_PRE) s.preColor = preClassified(L.slot, L.level, u);
     return s;
 #endif
 }
@@ -398,6 +427,20 @@ vec3 toVoxel(vec3 w) {
 int wantLevel(float t, bool persp) {
     float footprint = (persp ? t * p.forwardWorld.w : p.forwardWorld.w) * p.lod.x;
     return int(clamp(floor(log2(max(footprint / p.lod.y, 1e-30))), 0.0, float(levels - 1)));
+}
+
+// The ray parameter where wantLevel leaves level `want` (the footprint t * pixel * bias
+// reaches 2^(want+1) voxels); never for orthographic views or the coarsest level.
+float levelEnd(int want, bool persp) {
+    float perT = p.forwardWorld.w * p.lod.x;
+    if (!persp || want >= levels - 1 || perT <= 0.0) return 3e38;
+    return exp2(float(want + 1)) * p.lod.y / perT;
+}
+
+// Where the ray o + t d leaves the box [lo, hi] (level-0 corner coordinates).
+float boxExit(vec3 lo, vec3 hi, vec3 o, vec3 d, vec3 inv) {
+    vec3 te = (mix(lo, hi, greaterThan(d, vec3(0.0))) - o) * inv;
+    return min(min(d.x != 0.0 ? te.x : 3e38, d.y != 0.0 ? te.y : 3e38), d.z != 0.0 ? te.z : 3e38);
 }
 
 void main() {
@@ -488,29 +531,39 @@ void main() {
     // step) changes: positions carry one rounding, not the drift of repeated additions.
     float t = tn;
     float base = tn, ds = 0.0, k = 0.0;
-    int lastWant = -1;
+    int lastWant = -1, want = 0;
     uint steps = 0u;
+    // Brick segments: the wanted level holds until tLevelEnd and the located region (a brick
+    // of that level, or a constant or skipped box) until tRegionEnd, so the samples between
+    // take no level choice, descent or atlas arithmetic: fetch, classify, composite.
+    float tLevelEnd = -1.0, tRegionEnd = -1.0;
+    Located L;
     while (!done && steps < p.maxSteps) {
-        int want = wantLevel(t, persp);
-        if (want != lastWant) {
-            float dsNew = p.lod.z * exp2(float(want)) * invD;
-            base = lastWant < 0 ? tn + 0.5 * dsNew : t;
-            ds = dsNew;
-            k = 0.0;
-            lastWant = want;
+        if (t >= tLevelEnd) {
+            want = wantLevel(t, persp);
+            tLevelEnd = levelEnd(want, persp);
+            if (want != lastWant) {
+                float dsNew = p.lod.z * exp2(float(want)) * invD;
+                base = lastWant < 0 ? tn + 0.5 * dsNew : t;
+                ds = dsNew;
+                k = 0.0;
+                lastWant = want;
+                tRegionEnd = -1.0;
+            }
         }
         t = base + k * ds;
         if (t >= tf) break;
         ++steps;
         vec3 u = o + t * d;
-        Located L = locateCached(u, want);
-        float run = 1.0;  // lattice samples this region covers (including this one)
-        if (L.kind == REGION_CONST || L.kind == REGION_SKIP) {
-            vec3 te = (mix(L.lo, L.hi, greaterThan(d, vec3(0.0))) - o) * inv;
-            float tExit = min(min(d.x != 0.0 ? te.x : 3e38, d.y != 0.0 ? te.y : 3e38),
-                              d.z != 0.0 ? te.z : 3e38);
-            run = max(1.0, ceil((min(tExit, tf) - t) / ds));
+        if (t >= tRegionEnd) {
+            L = locate(u, want);
+            vec3 lo = L.lo, hi = L.hi;
+            if (L.kind == REGION_SAMPLE) nodeBox(u, want, lo, hi);
+            tRegionEnd = L.kind == REGION_NONE ? t : boxExit(lo, hi, o, d, inv);
         }
+        float run = 1.0;  // lattice samples this region covers (including this one)
+        if (L.kind == REGION_CONST || L.kind == REGION_SKIP)
+            run = max(1.0, ceil((min(tRegionEnd, tf) - t) / ds));
         if (L.kind == REGION_NONE) {
             k += 1.0;
             continue;
@@ -536,6 +589,59 @@ void main() {
             }
             havePrev = false;
             k += run;
+            continue;
+        }
+        if (TIGHT && (L.kind == REGION_SAMPLE || L.kind == REGION_CONST)) {
+            // The tight loop of a brick segment: fetch, classify, composite, terminate. A
+            // constant region is the same loop without the fetch, skipped when it cannot
+            // change the result.
+            bool constant = L.kind == REGION_CONST || L.constant;
+            float v = L.value;
+            if (constant) {
+                bool idle = MODE == BRICKRAY_MODE_MIP     ? v <= best
+                            : MODE == BRICKRAY_MODE_MINIP ? v >= best
+                                                          : tf1(v).a <= 0.0;
+                if (idle) {
+                    k += run;
+                    prevV = v;
+                    havePrev = true;
+                    continue;
+                }
+            }
+            float tEnd = min(tRegionEnd, tf);
+            float vScale = p.valueMap.x, vOffset = p.valueMap.y;
+            vec3 tc = u * L.tcScale + L.tcOffset, dtc = ds * d * L.tcScale;
+            float n0 = nSamples;
+            // (One outer iteration per segment: lavapipe's loop limiter, 65535 iterations per
+            // invocation in all, also counts each entry of this loop.)
+            while (t < tEnd && steps < p.maxSteps) {
+                if (!constant) v = texture(atlas, tc).r * vScale + vOffset;
+                ++nSamples;
+                if (MODE == BRICKRAY_MODE_MIP) {
+                    if (v > best) best = v, bestT = t;
+                } else if (MODE == BRICKRAY_MODE_MINIP) {
+                    if (v < best) best = v, bestT = t;
+                } else {
+                    vec4 q = tf1(v);
+                    float a = correctAlpha(q.a, ds);
+                    over(C, A, cC, cA, vec4(q.rgb * a, a));
+                    if (hitT < 0.0 && A >= R.drr.z) hitT = t;
+                    if (A >= R.background.w) {
+                        done = true;
+                        break;
+                    }
+                }
+                ++steps;
+                k += 1.0;
+                t = base + k * ds;
+                tc += dtc;
+            }
+            if (nSamples > n0) {
+                if (L.kind == REGION_SAMPLE)
+                    finest = finest < 0.0 ? float(L.level) : min(finest, float(L.level));
+                prevV = v;
+                havePrev = true;
+            }
             continue;
         }
         Sample s = sampleNode(L, u);

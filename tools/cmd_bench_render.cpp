@@ -15,6 +15,7 @@
 #include "render/reference.h"
 #include "render/vk/vk_error.h"
 #include "shaders/include/render_layout.h"
+#include "shaders/bare_fetch.spv.h"
 #include "shaders/raycast_dense_baseline.spv.h"
 
 namespace brickray::cli {
@@ -66,13 +67,60 @@ struct DenseBaseline {
     }
 };
 
+/// Median GPU ms of `repeats` runs of a recorded pass (after one warm-up run).
+double medianPassMs(vk::Commands& cmd, int repeats, const std::function<void()>& record) {
+    std::vector<double> ms;
+    for (int i = 0; i < repeats + 1; ++i) {
+        cmd.begin();
+        record();
+        cmd.barrier();
+        double t = 0;
+        for (const auto& [name, v] : cmd.submitAndWait()) t += v;
+        if (i > 0) ms.push_back(t);  // the first run warms the pipeline
+    }
+    return median(ms);
+}
+
+/// The bare-fetch ceiling: the same rays and level-0 lattice through the dense texture, only
+/// fetching. Returns {median ms, samples}.
+std::pair<double, uint64_t> bareFetch(vk::Context& ctx, DenseBaseline& dense,
+                                      const gpu::FrameParams& fp, int repeats) {
+    vk::ComputePipeline pipe(
+        ctx, vk::ComputePipelineDesc{"bare fetch",
+                                     kBareFetchSpv,
+                                     sizeof(kBareFetchSpv),
+                                     {vk::BindingType::StorageBuffer,
+                                      vk::BindingType::StorageBuffer,
+                                      vk::BindingType::SampledImage},
+                                     0,
+                                     {}});
+    vk::Buffer params(ctx, vk::BufferDesc{sizeof fp, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
+                                          vk::MemoryUse::Upload, "bare fetch params"});
+    std::memcpy(params.mapped(), &fp, sizeof fp);
+    params.flush();
+    const uint64_t pixels = uint64_t(fp.width) * fp.height;
+    vk::Buffer out(ctx, vk::BufferDesc{pixels * 8, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
+                                       vk::MemoryUse::Readback, "bare fetch output"});
+    pipe.bindBuffer(0, params);
+    pipe.bindBuffer(1, out);
+    pipe.bindImage(2, dense.texture);
+    const double ms = medianPassMs(*dense.cmd, repeats, [&] {
+        dense.cmd->dispatch(pipe, (fp.width + 7) / 8, (fp.height + 7) / 8, 1);
+    });
+    out.invalidate();
+    uint64_t samples = 0;
+    for (uint64_t i = 0; i < pixels; ++i) samples += uint64_t(out.as<float>()[2 * i + 1]);
+    return {ms, samples};
+}
+
 }  // namespace
 
 Run addBenchRender(CLI::App& bench) {
     struct Opts {
         std::string store, size = "512x512",
                            modes = "dvr,mip,minip,average,drr,iso,cvp,mida,mip-dvr,depth";
-        std::string tf, gpuBudget = "1G", hostBudget = "2G", view = "anterior";
+        std::string tf, gpuBudget = "1G", hostBudget = "2G", view = "anterior", steps = "0.5";
+        double ortho = 0;
         int repeats = 5;
         bool shade = false, reference = true;
     };
@@ -84,6 +132,9 @@ Run addBenchRender(CLI::App& bench) {
     app->add_option("--modes", o->modes, "comma-separated modes")->capture_default_str();
     app->add_option("--tf", o->tf, "transfer function (default mri)");
     app->add_option("--view", o->view, "camera side")->capture_default_str();
+    app->add_option("--ortho", o->ortho, "orthographic: half the image height in mm");
+    app->add_option("--steps", o->steps, "comma-separated steps (voxels) to measure")
+        ->capture_default_str();
     app->add_option("--repeats", o->repeats, "timed frames per setting (median)")
         ->capture_default_str();
     app->add_flag("--shade", o->shade, "shaded DVR, iso, MIDA and MIP-DVR");
@@ -101,6 +152,12 @@ Run addBenchRender(CLI::App& bench) {
             std::stringstream ss(o->modes);
             for (std::string t; std::getline(ss, t, ',');) modes.push_back(parseMode(t));
         }
+        std::vector<double> steps;
+        {
+            std::stringstream ss(o->steps);
+            for (std::string t; std::getline(ss, t, ',');) steps.push_back(std::stod(t));
+        }
+        if (!(o->ortho >= 0)) throw UsageError("--ortho: a positive half height in mm");
         PagerOptions po;
         po.gpuBudgetBytes = parseByteSize(o->gpuBudget);
         po.hostBudgetBytes = parseByteSize(o->hostBudget);
@@ -115,12 +172,39 @@ Run addBenchRender(CLI::App& bench) {
         out["image"] = {uint32_t(sz[0]), uint32_t(sz[1])};
         out["repeats"] = o->repeats;
         out["results"] = nlohmann::json::array();
-        for (Mode mode : modes) {
+        out["ceiling"] = nlohmann::json::array();
+        for (double step : steps)
+          for (Mode mode : modes) {
             RenderSettings s;
             s.mode = mode;
             s.shade = o->shade;
             if (!o->tf.empty()) s.tf = loadTransferFunction(o->tf, m);
             s.camera = defaultCamera(m, o->view, uint32_t(sz[0]), uint32_t(sz[1]));
+            s.camera.orthoHalfHeight = o->ortho;
+            s.camera.stepVoxels = step;
+            // The bare-fetch ceiling of this camera and step (once per step).
+            double ceilingRate = 0;
+            {
+                gpu::FrameParams fp = rc.pager().frameParams(s.camera);
+                auto [ms, samples] = bareFetch(ctx, dense, fp, o->repeats);
+                ceilingRate = samples / std::max(ms, 1e-9) * 1e3;
+                if (mode == modes.front())
+                    out["ceiling"].push_back({{"step", step},
+                                              {"frame_ms_median", ms},
+                                              {"samples", samples},
+                                              {"samples_per_second", ceilingRate}});
+            }
+            // One-shot render from a cold pager: frames, their GPU time summed, wall time.
+            nlohmann::json oneShot;
+            {
+                Raycaster cold(ctx, *store, po);
+                RenderStats st;
+                cold.render(s, 300, &st);
+                oneShot = {{"frames", st.frames},
+                           {"gpu_ms_total", st.gpuMsTotal},
+                           {"render_ms", st.totalMs},
+                           {"converged", st.converged}};
+            }
             std::unique_ptr<RenderImage> ref;
             if (vol) {
                 RenderSettings r = s;
@@ -129,6 +213,8 @@ Run addBenchRender(CLI::App& bench) {
             }
             nlohmann::json row;
             row["mode"] = modeName(mode);
+            row["step"] = step;
+            row["one_shot"] = oneShot;
             for (double bias : {0.0, 1.0}) {
                 s.camera.lodBias = bias;
                 RenderStats st;
@@ -144,6 +230,8 @@ Run addBenchRender(CLI::App& bench) {
                                     {"converged", st.converged},
                                     {"bricks_used_per_level", st.bricksUsed}};
                 if (ref) r["error_vs_reference"] = errorJson(imageError(img, *ref));
+                r["samples_per_second_over_ceiling"] =
+                    samples / std::max(med, 1e-9) * 1e3 / std::max(ceilingRate, 1e-9);
                 row[bias == 0 ? "octree_level0" : "octree_lod"] = r;
             }
             // The dense baseline: the same shader with direct sampling of one texture.
@@ -168,17 +256,10 @@ Run addBenchRender(CLI::App& bench) {
             for (uint32_t b = 1; b <= 4; ++b) pipe.bindBuffer(b, dense.dummy);
             pipe.bindImage(6, dense.texture);
             rc.bindShared(pipe);
-            std::vector<double> ms;
-            for (int i = 0; i < o->repeats + 1; ++i) {
-                dense.cmd->begin();
+            const double med = medianPassMs(*dense.cmd, o->repeats, [&] {
                 dense.cmd->dispatch(pipe, Raycaster::tileCount(s.camera), 1, 1);  // all tiles
-                dense.cmd->barrier();
-                double t = 0;
-                for (const auto& [name, v] : dense.cmd->submitAndWait()) t += v;
-                if (i > 0) ms.push_back(t);  // the first run warms the pipeline
-            }
+            });
             RenderImage img = rc.readOutput(s.camera.width, s.camera.height);
-            const double med = median(ms);
             const uint64_t samples = img.samples();
             nlohmann::json d = {{"frame_ms_median", med},
                                 {"samples", samples},
@@ -189,11 +270,12 @@ Run addBenchRender(CLI::App& bench) {
                 row["octree_level0"]["frame_ms_median"].get<double>() / std::max(med, 1e-9);
             row["lod_over_dense_time"] =
                 row["octree_lod"]["frame_ms_median"].get<double>() / std::max(med, 1e-9);
-            logInfo("{:8s} octree L0 {:7.1f} ms, LOD {:7.1f} ms, dense {:7.1f} ms", modeName(mode),
+            logInfo("{:8s} step {:g}: octree L0 {:7.1f} ms, LOD {:7.1f} ms, dense {:7.1f} ms",
+                    modeName(mode), step,
                     row["octree_level0"]["frame_ms_median"].get<double>(),
                     row["octree_lod"]["frame_ms_median"].get<double>(), med);
             out["results"].push_back(row);
-        }
+          }
         std::printf("%s\n", out.dump(2).c_str());
         return 0;
     };

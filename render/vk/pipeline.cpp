@@ -6,7 +6,9 @@ namespace brickray::vk {
 
 ComputePipeline::ComputePipeline(const Context& ctx, const ComputePipelineDesc& desc)
     : mDevice(ctx.device()), mName(desc.name), mBindings(desc.bindings) {
-    auto cleanup = [&] { this->~ComputePipeline(); };
+    // A failed step releases the handles made so far (the members' own destructors still run
+    // as the exception leaves the constructor: calling ~ComputePipeline here freed them twice).
+    auto cleanup = [&] { release(); };
     try {
         VkShaderModuleCreateInfo mi{VK_STRUCTURE_TYPE_SHADER_MODULE_CREATE_INFO};
         mi.codeSize = desc.spirvBytes;
@@ -77,7 +79,9 @@ ComputePipeline::ComputePipeline(const Context& ctx, const ComputePipelineDesc& 
     }
 }
 
-ComputePipeline::~ComputePipeline() {
+ComputePipeline::~ComputePipeline() { release(); }
+
+void ComputePipeline::release() {
     if (mPool) vkDestroyDescriptorPool(mDevice, mPool, nullptr);
     if (mPipeline) vkDestroyPipeline(mDevice, mPipeline, nullptr);
     if (mLayout) vkDestroyPipelineLayout(mDevice, mLayout, nullptr);

@@ -45,6 +45,7 @@ class ComputePipeline {
     const std::string& name() const { return mName; }
 
   private:
+    void release();  ///< destroys the Vulkan handles made so far
     VkDevice mDevice;
     std::string mName;
     VkShaderModule mModule = VK_NULL_HANDLE;
