@@ -34,8 +34,9 @@ inline int16_t rawValue(uint32_t x, uint32_t y, uint32_t z) {
     return int16_t((x * 37 + y * 11 + z * 101) % 3000);
 }
 
-inline void writeSlice(const std::string& path, const SeriesSpec& s, uint32_t z, const double* origin,
-                const double* rowDir, const double* colDir, uint32_t cols, uint32_t rows) {
+inline void writeSlice(const std::string& path, const SeriesSpec& s, uint32_t z,
+                       const double* origin, const double* rowDir, const double* colDir,
+                       uint32_t cols, uint32_t rows) {
     gdcm::ImageWriter w;
     gdcm::Image& im = w.GetImage();
     im.SetNumberOfDimensions(2);
@@ -112,7 +113,7 @@ inline void writeSlice(const std::string& path, const SeriesSpec& s, uint32_t z,
 }
 
 inline void writeSeries(const std::string& dir, const SeriesSpec& s, int skip = -1, int tilt = -1,
-                 int resize = -1) {
+                        int resize = -1) {
     std::filesystem::create_directories(dir);
     double n[3] = {s.rowDir[1] * s.colDir[2] - s.rowDir[2] * s.colDir[1],
                    s.rowDir[2] * s.colDir[0] - s.rowDir[0] * s.colDir[2],

@@ -51,7 +51,8 @@ bool checkNiftiMagic(const std::string& path) {
     const size_t n = znzread(hdr, 1, sizeof hdr, f);
     znzclose(f);
     if (n != sizeof hdr)
-        throw FormatError(fmt::format("'{}': {} bytes, shorter than a NIfTI-1 header (348)", path, n));
+        throw FormatError(
+            fmt::format("'{}': {} bytes, shorter than a NIfTI-1 header (348)", path, n));
     const std::string magic(hdr + 344, strnlen(hdr + 344, 4));
     const bool pair = endsWith(path, ".hdr") || endsWith(path, ".hdr.gz");
     if (magic == (pair ? "ni1" : "n+1")) return true;

@@ -282,9 +282,10 @@ BuildSummary buildStore(VolumeSource& source, const std::string& outPath,
     if (!chosen && !source.backgroundKnown()) {
         chosen = edgeBackground(source);
         if (chosen && *chosen != source.info().background)
-            backgroundNote = fmt::format("background {} (the value of most of the volume's edge "
-                                         "voxels; --background-value overrides)",
-                                         castToDType(source.info().dtype, *chosen));
+            backgroundNote = fmt::format(
+                "background {} (the value of most of the volume's edge "
+                "voxels; --background-value overrides)",
+                castToDType(source.info().dtype, *chosen));
     }
     std::optional<BackgroundOverride> overridden;
     if (chosen && castToDType(source.info().dtype, *chosen) != source.info().background)

@@ -355,8 +355,9 @@ gpu::FrameParams GpuPager::frameParams(const PagingView& v) const {
     right = scale(right, 1 / rl);
     Vec3d up = cross(right, fwd);
     const bool ortho = v.orthoHalfHeight > 0;
-    double pixel = ortho ? 2 * v.orthoHalfHeight / v.imageHeight()
-                         : 2 * std::tan(v.fovYDeg * M_PI / 360) / v.imageHeight();  // at unit distance
+    double pixel =
+        ortho ? 2 * v.orthoHalfHeight / v.imageHeight()
+              : 2 * std::tan(v.fovYDeg * M_PI / 360) / v.imageHeight();  // at unit distance
     // A tile: the shader's pixel offsets from the tile's centre, moved to the image's centre
     // (the eye moves for orthographic views, the central ray turns for perspective ones).
     const double offX = v.tileX + 0.5 * v.width - 0.5 * v.imageWidth();

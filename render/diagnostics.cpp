@@ -22,27 +22,28 @@ std::string emptyImageReason(const ResolvedSettings& r, const StoreMeta& meta, u
     const bool colour =
         mode == Mode::Dvr || mode == Mode::Depth || mode == Mode::Mida || mode == Mode::MipDvr;
     if (colour && r.tf.maxAlpha(lo, hi) <= 0)
-        return fmt::format("the transfer function is transparent over {} (it is visible over "
-                           "[{:g}, {:g}]; see --tf)",
-                           range, r.tf.lo(), r.tf.hi());
+        return fmt::format(
+            "the transfer function is transparent over {} (it is visible over "
+            "[{:g}, {:g}]; see --tf)",
+            range, r.tf.lo(), r.tf.hi());
     if (mode == Mode::Iso && (r.iso > hi || r.iso < lo))
         return fmt::format("the iso value {:g} lies outside {} (see --iso)", r.iso, range);
     if (mode == Mode::Cvp && r.threshold > hi)
         return fmt::format("the threshold {:g} lies above {} (see --threshold)", r.threshold,
                            range);
-    const bool grey = mode == Mode::Mip || mode == Mode::MinIp || mode == Mode::Average ||
-                      mode == Mode::Drr;
+    const bool grey =
+        mode == Mode::Mip || mode == Mode::MinIp || mode == Mode::Average || mode == Mode::Drr;
     if (grey && r.classify == Classify::None && r.windowLo >= hi)
         return fmt::format("the window [{:g}, {:g}] lies above {} (see --window)", r.windowLo,
                            r.windowHi, range);
     if (grey && r.classify != Classify::None && r.tf.maxAlpha(lo, hi) <= 0)
         return fmt::format("the transfer function is transparent over {} (see --tf)", range);
     // (Boxes invisible under the settings are never sampled, so this test comes after those.)
-    if (samples == 0)
-        return "no ray meets the volume (check --eye, --look-at and the clip planes)";
-    return fmt::format("nothing in view is visible under these settings ({}; see --tf, "
-                       "--window, --iso and the camera)",
-                       range);
+    if (samples == 0) return "no ray meets the volume (check --eye, --look-at and the clip planes)";
+    return fmt::format(
+        "nothing in view is visible under these settings ({}; see --tf, "
+        "--window, --iso and the camera)",
+        range);
 }
 
 }  // namespace brickray

@@ -705,7 +705,8 @@ void fusedPixel(const FusionSettings& fs, const std::vector<RefLayer>& L, const 
             const double a = correctAlpha(std::min(1.0, q[3] * r.l->weight), ds, refMm);
             if (a <= 0) continue;
             Vec3d col{q[0], q[1], q[2]};
-            if (shadeOn && r.role == LayerRole::Intensity) col = shadeHeadlight(b, col, h.grad, dir);
+            if (shadeOn && r.role == LayerRole::Intensity)
+                col = shadeHeadlight(b, col, h.grad, dir);
             alpha += a * (1 - alpha);
             aSum += a;
             cSum = add(cSum, scale(col, a));

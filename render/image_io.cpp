@@ -84,7 +84,8 @@ std::vector<float> readImageRgb(const std::string& path, uint32_t& width, uint32
     const std::vector<float> all = readImageChannels(path, width, height, n);
     std::vector<float> rgb(size_t(width) * height * 3);
     for (size_t i = 0; i < size_t(width) * height; ++i)
-        for (int c = 0; c < 3; ++c) rgb[i * 3 + c] = all[i * size_t(n) + size_t(std::min(c, n - 1))];
+        for (int c = 0; c < 3; ++c)
+            rgb[i * 3 + c] = all[i * size_t(n) + size_t(std::min(c, n - 1))];
     return rgb;
 }
 

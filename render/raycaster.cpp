@@ -319,9 +319,9 @@ void Raycaster::prepare(const RenderSettings& settings) {
     }
     const uint32_t tiles = tileCount(settings.camera);
     if (tiles != mTileCount) {
-        mTiles = vk::Buffer(mCtx, vk::BufferDesc{uint64_t(tiles) * 2 * 4,
-                                                 VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
-                                                 vk::MemoryUse::Readback, "render tiles"});
+        mTiles = vk::Buffer(
+            mCtx, vk::BufferDesc{uint64_t(tiles) * 2 * 4, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
+                                 vk::MemoryUse::Readback, "render tiles"});
         mTileCount = tiles;
     }
     mCurrent->bindBuffer(5, mOutput);

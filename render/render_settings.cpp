@@ -173,9 +173,7 @@ ResolvedSettings resolveSettings(const RenderSettings& s, const StoreMeta& meta)
         if (!(r.windowHi > r.windowLo)) r.windowHi = r.windowLo + 1;
     }
     // A level set's surface is its zero crossing; other volumes: the middle of the window.
-    r.iso = s.iso                            ? *s.iso
-            : meta.gridClass == "level_set" ? 0.0
-                                             : (r.windowLo + r.windowHi) / 2;
+    r.iso = s.iso ? *s.iso : meta.gridClass == "level_set" ? 0.0 : (r.windowLo + r.windowHi) / 2;
     r.threshold = s.threshold ? *s.threshold : (r.windowLo + r.windowHi) / 2;
     auto [lo, hi] = worldBounds(meta);
     const double diag = norm({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]});
@@ -198,8 +196,9 @@ ResolvedSettings resolveSettings(const RenderSettings& s, const StoreMeta& meta)
             s.camera.stepVoxels, kMaxRaySteps, minStepVoxels(meta.dims)));
     if (!(s.depthOpacity > 0 && s.depthOpacity <= 1))
         throw UsageError("--depth-opacity must be in (0, 1]");
-    for (const auto& [name, c] : {std::pair<const char*, const Vec3d*>{"--background", &s.background},
-                                  {"--iso-color", &s.isoColor}})
+    for (const auto& [name, c] :
+         {std::pair<const char*, const Vec3d*>{"--background", &s.background},
+          {"--iso-color", &s.isoColor}})
         for (double v : *c)
             if (!(v >= 0 && v <= 1))
                 throw UsageError(fmt::format("{}: colour components must be in [0, 1]", name));

@@ -1,14 +1,13 @@
 // CLI tests of the defects a new user met (issue 13): each case gave a wrong result with exit 0,
 // an error from deep inside, or diagnostics that ignored -q. Each test fails on the code before
 // the fix and passes after.
+#include <gdcmTrace.h>
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
 #include <limits>
 #include <set>
-
-#include <gdcmTrace.h>
 
 #include "ingest/dicom_test_support.h"
 #include "ingest/file_io.h"
@@ -89,7 +88,8 @@ TEST_F(Cli, GdcmDiagnosticsGoThroughOurLoggingOncePerSeriesAndQuietSilencesThem)
                         line.rfind("'" + dir, 0) == 0 || line.rfind("warning: ", 0) == 0)
                 << "not our logging: " << line;
             EXPECT_TRUE(seen.insert(line).second) << "repeated: " << line;
-            gdcmLines += line.find("GDCM Warning: No PhotometricInterpretation") != std::string::npos;
+            gdcmLines +=
+                line.find("GDCM Warning: No PhotometricInterpretation") != std::string::npos;
         }
         // Once per series, with its count (ingest decodes every slice; info reads headers).
         EXPECT_EQ(gdcmLines, cmd.rfind("ingest", 0) == 0 ? 1 : 0) << loud.err;
@@ -208,8 +208,8 @@ TEST_F(Cli, OptionsThatChangeNothingAreRefused) {
     ASSERT_EQ(run("ingest " + kCh2 + " -o " + ch2 + " -q").code, 0);
     ASSERT_EQ(run("ingest " BRICKRAY_TEMPLATES "/aal.nii.gz -o " + aal + " -q").code, 0);
     const std::string r = "render " + ch2 + " -o " + out + " --size 16x16 ";
-    expectFailure(run("render " + ch2 + " " + aal + " --labels aal --select aal=999 -o " + out),
-                  2, "999", out);
+    expectFailure(run("render " + ch2 + " " + aal + " --labels aal --select aal=999 -o " + out), 2,
+                  "999", out);
     expectFailure(run(r + "--iso 90"), 2, "--iso", out);
     expectFailure(run(r + "--mode mip --threshold 3"), 2, "--threshold", out);
     expectFailure(run(r + "--mode mip --shade"), 2, "--shade", out);
@@ -225,10 +225,10 @@ TEST_F(Cli, OptionsThatChangeNothingAreRefused) {
                   "--spacing", path("v.brk"));
     // What applies stays accepted: the iso value in iso mode, a label by its id.
     EXPECT_EQ(run(r + "--mode iso --iso 90 -q").code, 0);
-    EXPECT_EQ(run("render " + ch2 + " " + aal + " --labels aal --select aal=37 --size 16x16 -q -o " +
-                  out)
-                  .code,
-              0);
+    EXPECT_EQ(
+        run("render " + ch2 + " " + aal + " --labels aal --select aal=37 --size 16x16 -q -o " + out)
+            .code,
+        0);
 }
 
 TEST_F(Cli, TheBackgroundIsChosenFromTheDataSoAirBricksAreEmpty) {
@@ -238,7 +238,8 @@ TEST_F(Cli, TheBackgroundIsChosenFromTheDataSoAirBricksAreEmpty) {
     for (int64_t z = 0; z < d[2]; ++z)
         for (int64_t y = 0; y < d[1]; ++y)
             for (int64_t x = 0; x < d[0]; ++x)
-                if (std::hypot(x - 48, y - 48, z - 48) < 20) v[size_t((z * d[1] + y) * d[0] + x)] = 400;
+                if (std::hypot(x - 48, y - 48, z - 48) < 20)
+                    v[size_t((z * d[1] + y) * d[0] + x)] = 400;
     std::ofstream(path("ct.raw"), std::ios::binary)
         .write(reinterpret_cast<const char*>(v.data()), std::streamsize(v.size() * 2));
     const std::string raw = "ingest " + path("ct.raw") + " --dims 96,96,96 --dtype int16 -q -o ";
@@ -253,8 +254,8 @@ TEST_F(Cli, TheBackgroundIsChosenFromTheDataSoAirBricksAreEmpty) {
     auto j0 = nlohmann::json::parse(run("info --json " + path("ct0.brk")).out);
     EXPECT_EQ(j0["background"], 0);
     EXPECT_EQ(j0["levels"][0]["record_count"], 27);
-    expectFailure(run(raw + path("bad.brk") + " --background-value 40000"), 2,
-                  "--background-value", path("bad.brk"));
+    expectFailure(run(raw + path("bad.brk") + " --background-value 40000"), 2, "--background-value",
+                  path("bad.brk"));
 }
 
 TEST_F(Cli, ANiftiWithAWrongMagicIsRefused) {

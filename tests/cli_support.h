@@ -134,7 +134,8 @@ inline std::vector<uint8_t> readNiftiU8(const std::string& p, Vec3i& dims) {
     return v;
 }
 
-inline void writeNiftiRaw(const std::string& p, const Vec3i& d, int dt, const void* data, size_t bytes) {
+inline void writeNiftiRaw(const std::string& p, const Vec3i& d, int dt, const void* data,
+                          size_t bytes) {
     int dims[8] = {3, int(d[0]), int(d[1]), int(d[2]), 1, 1, 1, 1};
     nifti_image* nim = nifti_make_new_nim(dims, dt, 0);
     nim->data = const_cast<void*>(data);

@@ -14,8 +14,8 @@
 #include "render/raycaster.h"
 #include "render/reference.h"
 #include "render/vk/vk_error.h"
-#include "shaders/include/render_layout.h"
 #include "shaders/bare_fetch.spv.h"
+#include "shaders/include/render_layout.h"
 #include "shaders/raycast_dense_baseline.spv.h"
 
 namespace brickray::cli {
@@ -85,15 +85,14 @@ double medianPassMs(vk::Commands& cmd, int repeats, const std::function<void()>&
 /// fetching. Returns {median ms, samples}.
 std::pair<double, uint64_t> bareFetch(vk::Context& ctx, DenseBaseline& dense,
                                       const gpu::FrameParams& fp, int repeats) {
-    vk::ComputePipeline pipe(
-        ctx, vk::ComputePipelineDesc{"bare fetch",
-                                     kBareFetchSpv,
-                                     sizeof(kBareFetchSpv),
-                                     {vk::BindingType::StorageBuffer,
-                                      vk::BindingType::StorageBuffer,
-                                      vk::BindingType::SampledImage},
-                                     0,
-                                     {}});
+    vk::ComputePipeline pipe(ctx, vk::ComputePipelineDesc{"bare fetch",
+                                                          kBareFetchSpv,
+                                                          sizeof(kBareFetchSpv),
+                                                          {vk::BindingType::StorageBuffer,
+                                                           vk::BindingType::StorageBuffer,
+                                                           vk::BindingType::SampledImage},
+                                                          0,
+                                                          {}});
     vk::Buffer params(ctx, vk::BufferDesc{sizeof fp, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
                                           vk::MemoryUse::Upload, "bare fetch params"});
     std::memcpy(params.mapped(), &fp, sizeof fp);
@@ -174,108 +173,107 @@ Run addBenchRender(CLI::App& bench) {
         out["results"] = nlohmann::json::array();
         out["ceiling"] = nlohmann::json::array();
         for (double step : steps)
-          for (Mode mode : modes) {
-            RenderSettings s;
-            s.mode = mode;
-            s.shade = o->shade;
-            if (!o->tf.empty()) s.tf = loadTransferFunction(o->tf, m);
-            s.camera = defaultCamera(m, o->view, uint32_t(sz[0]), uint32_t(sz[1]));
-            s.camera.orthoHalfHeight = o->ortho;
-            s.camera.stepVoxels = step;
-            // The bare-fetch ceiling of this camera and step (once per step).
-            double ceilingRate = 0;
-            {
+            for (Mode mode : modes) {
+                RenderSettings s;
+                s.mode = mode;
+                s.shade = o->shade;
+                if (!o->tf.empty()) s.tf = loadTransferFunction(o->tf, m);
+                s.camera = defaultCamera(m, o->view, uint32_t(sz[0]), uint32_t(sz[1]));
+                s.camera.orthoHalfHeight = o->ortho;
+                s.camera.stepVoxels = step;
+                // The bare-fetch ceiling of this camera and step (once per step).
+                double ceilingRate = 0;
+                {
+                    gpu::FrameParams fp = rc.pager().frameParams(s.camera);
+                    auto [ms, samples] = bareFetch(ctx, dense, fp, o->repeats);
+                    ceilingRate = samples / std::max(ms, 1e-9) * 1e3;
+                    if (mode == modes.front())
+                        out["ceiling"].push_back({{"step", step},
+                                                  {"frame_ms_median", ms},
+                                                  {"samples", samples},
+                                                  {"samples_per_second", ceilingRate}});
+                }
+                // One-shot render from a cold pager: frames, their GPU time summed, wall time.
+                nlohmann::json oneShot;
+                {
+                    Raycaster cold(ctx, *store, po);
+                    RenderStats st;
+                    cold.render(s, 300, &st);
+                    oneShot = {{"frames", st.frames},
+                               {"gpu_ms_total", st.gpuMsTotal},
+                               {"render_ms", st.totalMs},
+                               {"converged", st.converged}};
+                }
+                std::unique_ptr<RenderImage> ref;
+                if (vol) {
+                    RenderSettings r = s;
+                    r.camera.lodBias = 0;
+                    ref = std::make_unique<RenderImage>(renderReference(*store, *vol, r));
+                }
+                nlohmann::json row;
+                row["mode"] = modeName(mode);
+                row["step"] = step;
+                row["one_shot"] = oneShot;
+                for (double bias : {0.0, 1.0}) {
+                    s.camera.lodBias = bias;
+                    RenderStats st;
+                    rc.render(s, 300, &st);
+                    RenderImage img;
+                    const double med = medianFrameMs(
+                        o->repeats, [&](FrameStats* fst) { return rc.frame(s, fst); }, img);
+                    const uint64_t samples = img.samples();
+                    nlohmann::json r = {{"frame_ms_median", med},
+                                        {"samples", samples},
+                                        {"samples_per_second", samples / std::max(med, 1e-9) * 1e3},
+                                        {"variant", st.variant},
+                                        {"converged", st.converged},
+                                        {"bricks_used_per_level", st.bricksUsed}};
+                    if (ref) r["error_vs_reference"] = errorJson(imageError(img, *ref));
+                    r["samples_per_second_over_ceiling"] =
+                        samples / std::max(med, 1e-9) * 1e3 / std::max(ceilingRate, 1e-9);
+                    row[bias == 0 ? "octree_level0" : "octree_lod"] = r;
+                }
+                // The dense baseline: the same shader with direct sampling of one texture.
+                s.camera.lodBias = 0;
+                rc.prepare(s);
+                vk::ComputePipeline pipe(
+                    ctx, vk::ComputePipelineDesc{
+                             "dense baseline",
+                             kRaycastDenseBaselineSpv,
+                             sizeof(kRaycastDenseBaselineSpv),
+                             {vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
+                              vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
+                              vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
+                              vk::BindingType::SampledImage, vk::BindingType::StorageBuffer,
+                              vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer},
+                             0,
+                             Raycaster::specialization(rc.resolved())});
                 gpu::FrameParams fp = rc.pager().frameParams(s.camera);
-                auto [ms, samples] = bareFetch(ctx, dense, fp, o->repeats);
-                ceilingRate = samples / std::max(ms, 1e-9) * 1e3;
-                if (mode == modes.front())
-                    out["ceiling"].push_back({{"step", step},
-                                              {"frame_ms_median", ms},
-                                              {"samples", samples},
-                                              {"samples_per_second", ceilingRate}});
-            }
-            // One-shot render from a cold pager: frames, their GPU time summed, wall time.
-            nlohmann::json oneShot;
-            {
-                Raycaster cold(ctx, *store, po);
-                RenderStats st;
-                cold.render(s, 300, &st);
-                oneShot = {{"frames", st.frames},
-                           {"gpu_ms_total", st.gpuMsTotal},
-                           {"render_ms", st.totalMs},
-                           {"converged", st.converged}};
-            }
-            std::unique_ptr<RenderImage> ref;
-            if (vol) {
-                RenderSettings r = s;
-                r.camera.lodBias = 0;
-                ref = std::make_unique<RenderImage>(renderReference(*store, *vol, r));
-            }
-            nlohmann::json row;
-            row["mode"] = modeName(mode);
-            row["step"] = step;
-            row["one_shot"] = oneShot;
-            for (double bias : {0.0, 1.0}) {
-                s.camera.lodBias = bias;
-                RenderStats st;
-                rc.render(s, 300, &st);
-                RenderImage img;
-                const double med = medianFrameMs(
-                    o->repeats, [&](FrameStats* fst) { return rc.frame(s, fst); }, img);
+                std::memcpy(dense.frameParams.mapped(), &fp, sizeof fp);
+                dense.frameParams.flush();
+                pipe.bindBuffer(0, dense.frameParams);
+                for (uint32_t b = 1; b <= 4; ++b) pipe.bindBuffer(b, dense.dummy);
+                pipe.bindImage(6, dense.texture);
+                rc.bindShared(pipe);
+                const double med = medianPassMs(*dense.cmd, o->repeats, [&] {
+                    dense.cmd->dispatch(pipe, Raycaster::tileCount(s.camera), 1, 1);  // all tiles
+                });
+                RenderImage img = rc.readOutput(s.camera.width, s.camera.height);
                 const uint64_t samples = img.samples();
-                nlohmann::json r = {{"frame_ms_median", med},
+                nlohmann::json d = {{"frame_ms_median", med},
                                     {"samples", samples},
-                                    {"samples_per_second", samples / std::max(med, 1e-9) * 1e3},
-                                    {"variant", st.variant},
-                                    {"converged", st.converged},
-                                    {"bricks_used_per_level", st.bricksUsed}};
-                if (ref) r["error_vs_reference"] = errorJson(imageError(img, *ref));
-                r["samples_per_second_over_ceiling"] =
-                    samples / std::max(med, 1e-9) * 1e3 / std::max(ceilingRate, 1e-9);
-                row[bias == 0 ? "octree_level0" : "octree_lod"] = r;
+                                    {"samples_per_second", samples / std::max(med, 1e-9) * 1e3}};
+                if (ref) d["error_vs_reference"] = errorJson(imageError(img, *ref));
+                row["dense_baseline"] = d;
+                row["octree_over_dense_time"] =
+                    row["octree_level0"]["frame_ms_median"].get<double>() / std::max(med, 1e-9);
+                row["lod_over_dense_time"] =
+                    row["octree_lod"]["frame_ms_median"].get<double>() / std::max(med, 1e-9);
+                logInfo("{:8s} step {:g}: octree L0 {:7.1f} ms, LOD {:7.1f} ms, dense {:7.1f} ms",
+                        modeName(mode), step, row["octree_level0"]["frame_ms_median"].get<double>(),
+                        row["octree_lod"]["frame_ms_median"].get<double>(), med);
+                out["results"].push_back(row);
             }
-            // The dense baseline: the same shader with direct sampling of one texture.
-            s.camera.lodBias = 0;
-            rc.prepare(s);
-            vk::ComputePipeline pipe(
-                ctx, vk::ComputePipelineDesc{
-                         "dense baseline",
-                         kRaycastDenseBaselineSpv,
-                         sizeof(kRaycastDenseBaselineSpv),
-                         {vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
-                          vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
-                          vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
-                          vk::BindingType::SampledImage, vk::BindingType::StorageBuffer,
-                          vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer},
-                         0,
-                         Raycaster::specialization(rc.resolved())});
-            gpu::FrameParams fp = rc.pager().frameParams(s.camera);
-            std::memcpy(dense.frameParams.mapped(), &fp, sizeof fp);
-            dense.frameParams.flush();
-            pipe.bindBuffer(0, dense.frameParams);
-            for (uint32_t b = 1; b <= 4; ++b) pipe.bindBuffer(b, dense.dummy);
-            pipe.bindImage(6, dense.texture);
-            rc.bindShared(pipe);
-            const double med = medianPassMs(*dense.cmd, o->repeats, [&] {
-                dense.cmd->dispatch(pipe, Raycaster::tileCount(s.camera), 1, 1);  // all tiles
-            });
-            RenderImage img = rc.readOutput(s.camera.width, s.camera.height);
-            const uint64_t samples = img.samples();
-            nlohmann::json d = {{"frame_ms_median", med},
-                                {"samples", samples},
-                                {"samples_per_second", samples / std::max(med, 1e-9) * 1e3}};
-            if (ref) d["error_vs_reference"] = errorJson(imageError(img, *ref));
-            row["dense_baseline"] = d;
-            row["octree_over_dense_time"] =
-                row["octree_level0"]["frame_ms_median"].get<double>() / std::max(med, 1e-9);
-            row["lod_over_dense_time"] =
-                row["octree_lod"]["frame_ms_median"].get<double>() / std::max(med, 1e-9);
-            logInfo("{:8s} step {:g}: octree L0 {:7.1f} ms, LOD {:7.1f} ms, dense {:7.1f} ms",
-                    modeName(mode), step,
-                    row["octree_level0"]["frame_ms_median"].get<double>(),
-                    row["octree_lod"]["frame_ms_median"].get<double>(), med);
-            out["results"].push_back(row);
-          }
         std::printf("%s\n", out.dump(2).c_str());
         return 0;
     };

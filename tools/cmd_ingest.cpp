@@ -54,7 +54,9 @@ void refuseUnless(const CLI::App& app, const std::string& flag, bool applies,
 
 namespace {
 
-uint64_t defaultBudget() { return std::min<uint64_t>(uint64_t(2) << 30, physicalMemoryBytes() / 4); }
+uint64_t defaultBudget() {
+    return std::min<uint64_t>(uint64_t(2) << 30, physicalMemoryBytes() / 4);
+}
 
 }  // namespace
 
@@ -174,9 +176,10 @@ Run addIngest(CLI::App& app) {
         // Conversions the reader applied are information; replaced voxels are a warning.
         for (const auto& n : s.notes) logInfo("{}: {}", o->input, n);
         if (s.nanCount || s.infCount)
-            logWarn("{}: {} NaN voxels set to the background value, {} infinite voxels clamped "
-                    "to the float range",
-                    o->input, s.nanCount, s.infCount);
+            logWarn(
+                "{}: {} NaN voxels set to the background value, {} infinite voxels clamped "
+                "to the float range",
+                o->input, s.nanCount, s.infCount);
 
         uint64_t stored = 0, constant = 0, empty = 0;
         for (const auto& l : s.levels) {

@@ -109,8 +109,8 @@ void refuseInapplicable(const SceneOptions& o, Mode mode, const std::vector<Fusi
     if (o.modeFixed) {
         bool isoOverlay = false;
         for (const auto& l : layers) isoOverlay |= l.overlay && *l.overlay == Mode::Iso;
-        const bool colour = mode == Mode::Dvr || mode == Mode::Mida || mode == Mode::MipDvr ||
-                            mode == Mode::Depth;
+        const bool colour =
+            mode == Mode::Dvr || mode == Mode::Mida || mode == Mode::MipDvr || mode == Mode::Depth;
         refuseUnless(app, "--iso", mode == Mode::Iso, inMode + "(iso only)");
         refuseUnless(app, "--threshold", mode == Mode::Cvp, inMode + "(cvp only)");
         refuseUnless(app, "--gamma", mode == Mode::Mida, inMode + "(mida only)");
@@ -134,7 +134,8 @@ void refuseInapplicable(const SceneOptions& o, Mode mode, const std::vector<Fusi
                      inMode + "(it uses no transfer function; see --iso-color, --window)");
     }
     refuseUnless(app, "--fov", !(o.ortho > 0), "with --ortho (an orthographic camera)");
-    refuseUnless(app, "--view", !(given(app, "--eye") && given(app, "--look-at") && given(app, "--up")),
+    refuseUnless(app, "--view",
+                 !(given(app, "--eye") && given(app, "--look-at") && given(app, "--up")),
                  "with --eye, --look-at and --up all given");
 }
 

@@ -24,12 +24,14 @@ Commands::Commands(const Context& ctx, uint32_t maxTimestamps)
         qi.queryCount = maxTimestamps;
         check(vkCreateQueryPool(dev, &qi, nullptr, &mQueries), "vkCreateQueryPool");
     } catch (...) {
-        this->~Commands();
+        release();  // (not ~Commands: the members' destructors run as the exception leaves)
         throw;
     }
 }
 
-Commands::~Commands() {
+Commands::~Commands() { release(); }
+
+void Commands::release() {
     VkDevice dev = mCtx.device();
     if (mQueries) vkDestroyQueryPool(dev, mQueries, nullptr);
     if (mFence) vkDestroyFence(dev, mFence, nullptr);

@@ -37,6 +37,7 @@ class Commands {
     std::vector<std::pair<std::string, double>> submitAndWait();
 
   private:
+    void release();  ///< destroys the Vulkan handles made so far
     void stamp(const std::string& name);
     const Context& mCtx;
     VkCommandPool mPool = VK_NULL_HANDLE;

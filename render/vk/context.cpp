@@ -167,7 +167,9 @@ void Context::openPipelineCache() {
     namespace fs = std::filesystem;
     const char* xdg = std::getenv("XDG_CACHE_HOME");
     const char* home = std::getenv("HOME");
-    fs::path dir = xdg && *xdg ? fs::path(xdg) : home && *home ? fs::path(home) / ".cache" : fs::path();
+    fs::path dir = xdg && *xdg     ? fs::path(xdg)
+                   : home && *home ? fs::path(home) / ".cache"
+                                   : fs::path();
     if (dir.empty()) return;
     dir /= "brickray";
     char name[96];

@@ -53,7 +53,8 @@ std::vector<const char*> Window::instanceExtensions() {
 
 Window::Window(Context& ctx, const Desc& desc) : mCtx(ctx) {
     VkDevice dev = ctx.device();
-    auto cleanup = [&] { this->~Window(); };
+    // (Not ~Window: the members' destructors run as the exception leaves the constructor.)
+    auto cleanup = [&] { release(); };
     try {
         glfwWindowHint(GLFW_CLIENT_API, GLFW_NO_API);
         mWindow = glfwCreateWindow(int(desc.width), int(desc.height), desc.title.c_str(), nullptr,
@@ -243,7 +244,9 @@ void Window::destroySwapchain() {
     mSwapchain = VK_NULL_HANDLE;
 }
 
-Window::~Window() {
+Window::~Window() { release(); }
+
+void Window::release() {
     VkDevice dev = mCtx.device();
     if (dev) vkDeviceWaitIdle(dev);
     if (mImgui) {

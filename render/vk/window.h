@@ -50,6 +50,7 @@ class Window {
     uint64_t framesPresented() const { return mPresented; }
 
   private:
+    void release();  ///< destroys what was made so far (window, swapchain, ImGui, handles)
     void createSwapchain();
     void destroySwapchain();
 
