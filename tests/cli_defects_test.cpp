@@ -147,7 +147,9 @@ TEST_F(Cli, BudgetsTooSmallAreRefusedAndAFullHostCacheIsNotAReadError) {
     EXPECT_EQ(st["paging"]["unreadable_bricks"], 0);
     EXPECT_GT(st["paging"]["loads_over_host_budget"].get<int>(), 0);
     ASSERT_EQ(run("render " + store + cam + path("big.png")).code, 0);
-    EXPECT_EQ(comparePngs(path("small.png"), path("big.png")).maxAbs, 0);
+    // The same image; bricks land in other atlas slots (load order), which moves texture
+    // coordinates by float roundings that 8-bit sub-texel filtering can turn into one level.
+    EXPECT_LE(comparePngs(path("small.png"), path("big.png")).maxAbs, 1.5 / 255);
 }
 
 TEST_F(Cli, ImagesLargerThanATileAreDrawnInTilesAndHugeOnesRefusedAtTheDoor) {

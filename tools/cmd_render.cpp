@@ -20,17 +20,18 @@ namespace brickray::cli {
 
 namespace {
 
-/// Adds one tile's render statistics to the image's (frames, times and samples summed).
+/// Adds one tile's render statistics to the image's: frames, times and samples summed,
+/// converged only if every tile did; the rest (paging counters, budgets) is the last tile's.
 template <typename Stats>
 void addTileStats(Stats& total, const Stats& tile) {
-    total.variant = tile.variant;
-    total.converged = (total.frames == 0 || total.converged) && tile.converged;
-    total.saturated = total.saturated || tile.saturated;
-    total.frames += tile.frames;
-    total.totalMs += tile.totalMs;
-    total.gpuMsTotal += tile.gpuMsTotal;
-    total.lastFrameGpuMs = tile.lastFrameGpuMs;
-    total.samples += tile.samples;
+    Stats sum = tile;
+    sum.converged = (total.frames == 0 || total.converged) && tile.converged;
+    sum.saturated = total.saturated || tile.saturated;
+    sum.frames += total.frames;
+    sum.totalMs += total.totalMs;
+    sum.gpuMsTotal += total.gpuMsTotal;
+    sum.samples += total.samples;
+    total = std::move(sum);
 }
 
 }  // namespace
@@ -130,11 +131,6 @@ Run addRender(CLI::App& app) {
                 FusionStats ts;
                 RenderImage ti = fr.render(tileSettings, o->maxFrames, &ts);
                 addTileStats(rs, ts);
-                rs.gpuBytes = ts.gpuBytes;
-                rs.gpuBudgetBytes = ts.gpuBudgetBytes;
-                rs.hostBytes = ts.hostBytes;
-                rs.hostBudgetBytes = ts.hostBudgetBytes;
-                rs.layers = ts.layers;
                 return ti;
             });
             gpuStats(ctx, rs);
@@ -160,10 +156,6 @@ Run addRender(CLI::App& app) {
                 RenderStats ts;
                 RenderImage ti = rc.render(tileSettings, o->maxFrames, &ts);
                 addTileStats(rs, ts);
-                rs.lastFrameMs = ts.lastFrameMs;
-                rs.bricksUsed = ts.bricksUsed;
-                rs.bricksRequested = ts.bricksRequested;
-                rs.pager = ts.pager;
                 return ti;
             });
             gpuStats(ctx, rs);
