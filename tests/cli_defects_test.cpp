@@ -130,8 +130,8 @@ TEST_F(Cli, ALevelSetRendersAsItsZeroSurfaceByDefault) {
 }
 
 TEST_F(Cli, BudgetsTooSmallAreRefusedAndAFullHostCacheIsNotAReadError) {
-    const std::string store = path("ch2.brk");
-    ASSERT_EQ(run("ingest " + kCh2 + " -o " + store + " -q").code, 0);
+    const std::string store = ingestCh2();
+    ASSERT_FALSE(store.empty());
     const std::string out = path("x.png");
     expectFailure(run("render " + store + " -o " + out + " --host-budget 0"), 2, "--host-budget",
                   out);
@@ -153,8 +153,8 @@ TEST_F(Cli, BudgetsTooSmallAreRefusedAndAFullHostCacheIsNotAReadError) {
 }
 
 TEST_F(Cli, ImagesLargerThanATileAreDrawnInTilesAndHugeOnesRefusedAtTheDoor) {
-    const std::string store = path("ch2.brk");
-    ASSERT_EQ(run("ingest " + kCh2 + " -o " + store + " -q").code, 0);
+    const std::string store = ingestCh2();
+    ASSERT_FALSE(store.empty());
     // 1100 x 40 is two tiles (at most 1024 a side): perspective and orthographic, both seamless
     // against the CPU reference of the whole image.
     for (const std::string cam : {" --view left", " --view superior --ortho 90"}) {
@@ -186,8 +186,8 @@ TEST_F(Cli, WritersRefuseExtensionsTheyDoNotWrite) {
 }
 
 TEST_F(Cli, ShadedExrKeepsPremultipliedColourAtMostAlpha) {
-    const std::string store = path("ch2.brk");
-    ASSERT_EQ(run("ingest " + kCh2 + " -o " + store + " -q").code, 0);
+    const std::string store = ingestCh2();
+    ASSERT_FALSE(store.empty());
     for (const std::string extra : {"", " --reference"}) {
         const std::string exr = path("s.exr");
         ASSERT_EQ(run("render " + store + " --shade --size 48x48 -q -o " + exr + extra).code, 0);
@@ -274,8 +274,8 @@ TEST_F(Cli, ANiftiWithAWrongMagicIsRefused) {
 }
 
 TEST_F(Cli, AnEmptyImageGetsAWarningThatSaysWhy) {
-    const std::string store = path("ch2.brk");
-    ASSERT_EQ(run("ingest " + kCh2 + " -o " + store + " -q").code, 0);
+    const std::string store = ingestCh2();
+    ASSERT_FALSE(store.empty());
     {
         std::ofstream f(path("high.json"));
         f << "{\"points\": [[300, 1, 1, 1, 0], [400, 1, 1, 1, 1]]}";
@@ -296,8 +296,8 @@ TEST_F(Cli, AnEmptyImageGetsAWarningThatSaysWhy) {
 TEST_F(Cli, TheSweepsFindingsAreRefusedAtTheDoor) {
     // Found by the sweep over every render option: values that gave a wrong or empty picture
     // with exit 0.
-    const std::string store = path("ch2.brk");
-    ASSERT_EQ(run("ingest " + kCh2 + " -o " + store + " -q").code, 0);
+    const std::string store = ingestCh2();
+    ASSERT_FALSE(store.empty());
     const std::string out = path("x.png");
     const std::string r = "render " + store + " -o " + out + " --size 16x16 ";
     expectFailure(run(r + "--background 2,2,2"), 2, "--background", out);

@@ -71,6 +71,8 @@ inline PngDiff comparePngs(const std::string& a, const std::string& ref) {
     return d;
 }
 
+inline const std::string kCh2 = BRICKRAY_TEMPLATES "/ch2.nii.gz";
+
 class Cli : public testing::Test {
   protected:
     void SetUp() override {
@@ -89,6 +91,14 @@ class Cli : public testing::Test {
                           " --force --json -q --memory-budget " + budget);
         EXPECT_EQ(r.code, 0) << r.err;
         return nlohmann::json::parse(r.out)["peak_rss_bytes"].get<double>() / (1 << 20);
+    }
+    /// Colin27 ingested into this test's folder as ch2.brk: its path ("" if ingest failed,
+    /// which is reported).
+    std::string ingestCh2() {
+        const std::string store = path("ch2.brk");
+        RunResult r = run("ingest " + kCh2 + " -o " + store + " -q");
+        EXPECT_EQ(r.code, 0) << r.err;
+        return r.code == 0 ? store : "";
     }
     std::vector<std::string> listDir() const {
         std::vector<std::string> v;
@@ -121,8 +131,6 @@ class Cli : public testing::Test {
     }
     std::string mDir;
 };
-
-inline const std::string kCh2 = BRICKRAY_TEMPLATES "/ch2.nii.gz";
 
 inline std::vector<uint8_t> readNiftiU8(const std::string& p, Vec3i& dims) {
     nifti_image* nim = nifti_image_read(p.c_str(), 1);

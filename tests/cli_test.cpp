@@ -387,8 +387,8 @@ TEST_F(Cli, ZarrLargerThanTheBudgetIngestsWithinIt) {
 }
 
 TEST_F(Cli, RenderWritesImagesMatchingTheReference) {
-    const std::string store = path("ch2.brk");
-    ASSERT_EQ(run("ingest " + kCh2 + " -o " + store + " -q").code, 0);
+    const std::string store = ingestCh2();
+    ASSERT_FALSE(store.empty());
     const std::string common = " --size 64x48 --lod-bias 0 --shade -q";
     RunResult g = run("render " + store + " -o " + path("gpu.png") + common + " --stats -");
     ASSERT_EQ(g.code, 0) << g.err;
@@ -492,8 +492,8 @@ TEST_F(Cli, FusionBadInputsGiveOneLineErrors) {
 }
 
 TEST_F(Cli, ViewRunsAScriptOffscreenAndRejectsBadScripts) {
-    const std::string store = path("ch2.brk");
-    ASSERT_EQ(run("ingest " + kCh2 + " -o " + store + " -q").code, 0);
+    const std::string store = ingestCh2();
+    ASSERT_FALSE(store.empty());
     {
         std::ofstream f(path("s.json"));
         f << "{\"steps\": [{\"view\": \"left\", \"hold\": 100, \"screenshot\": \"" << path("v.png")
@@ -538,8 +538,8 @@ TEST_F(Cli, ViewRunsAScriptOffscreenAndRejectsBadScripts) {
 }
 
 TEST_F(Cli, RenderBadInputsGiveOneLineErrors) {
-    const std::string store = path("ch2.brk");
-    ASSERT_EQ(run("ingest " + kCh2 + " -o " + store + " -q").code, 0);
+    const std::string store = ingestCh2();
+    ASSERT_FALSE(store.empty());
     const std::string out = path("x.png");
     const std::string r = "render " + store + " -o " + out + " --size 16x16 ";
     expectFailure(run(r + "--mode bogus"), 2, "bogus", out);
