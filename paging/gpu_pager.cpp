@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <limits>
 
 #include "ingest/log.h"
 #include "ingest/morton.h"
@@ -64,7 +65,7 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
     // Fixed GPU buffers count against the budget; the rest is brick pool.
     const uint64_t staging = uint64_t(opts.uploadBricksPerFrame) * mBrickBytes;
     const uint64_t fixed = fixedBytes(store, opts);
-    if (opts.gpuBudgetBytes < fixed + mBrickBytes)
+    if (opts.gpuBudgetBytes < fixed + slotBytes(m))
         throw UsageError(
             fmt::format("--gpu-budget {} is too small: the node pool, request buffer "
                         "and staging need {} plus at least one brick of {}",
@@ -77,7 +78,7 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
                         "root brick and one brick per loader thread and upload, {} each)",
                         formatBytes(double(opts.hostBudgetBytes)), store.path(),
                         formatBytes(double(minHost)), formatBytes(double(mBrickBytes))));
-    uint64_t slots = (opts.gpuBudgetBytes - fixed) / (mBrickBytes + 4);  // + its usage stamp
+    uint64_t slots = (opts.gpuBudgetBytes - fixed) / slotBytes(m);
     const uint32_t E = uint32_t(m.brickEdge + 2);
     const uint64_t perAxis = std::max<uint32_t>(1, ctx.properties().limits.maxImageDimension3D / E);
     // The fewest layers (z), then rows (y), that hold `slots`; x fills them, so at most y*z-1
@@ -113,6 +114,12 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
     mStaging = vk::Buffer(
         ctx, BufferDesc{staging, VK_BUFFER_USAGE_TRANSFER_SRC_BIT, MemoryUse::Upload, "staging"});
     std::memset(mSlotStamps.mapped(), 0, mSlotCount * 4);
+    mCellEdge = cellEdge(m.brickEdge);
+    mCellsPerAxis = uint32_t(m.brickEdge) / mCellEdge;
+    mCellRanges = vk::Buffer(
+        ctx, BufferDesc{mSlotCount * mCellsPerAxis * mCellsPerAxis * mCellsPerAxis *
+                            sizeof(gpu::CellRange),
+                        VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, MemoryUse::Upload, "cell ranges"});
     mPipeline = std::make_unique<vk::ComputePipeline>(
         ctx,
         vk::ComputePipelineDesc{"page_traverse",
@@ -201,7 +208,57 @@ uint64_t GpuPager::fullPoolBytes(const Store& store) {
     for (int l = 0; l < m.levelCount(); ++l)
         for (const BrickRecord& r : store.records(l))
             if (r.flags != kBrickConstant) ++bricks;
-    return std::max<uint64_t>(bricks, 1) * (m.brickBytes() + 4);
+    return std::max<uint64_t>(bricks, 1) * slotBytes(m);
+}
+
+uint32_t GpuPager::cellEdge(int brickEdge) {
+    return brickEdge % 8 == 0 ? 8u : uint32_t(std::max(brickEdge, 1));
+}
+
+uint64_t GpuPager::slotBytes(const StoreMeta& m) {
+    const uint64_t c = uint64_t(m.brickEdge) / cellEdge(m.brickEdge);
+    return m.brickBytes() + 4 + c * c * c * sizeof(gpu::CellRange);
+}
+
+namespace {
+
+/// Cell value ranges of one brick ((B+2)^3 voxels of dtype t, apron included): cell c spans
+/// stored voxels [c*e, (c+1)*e + 1] per axis (its voxels and one either side).
+template <typename T>
+void cellRangesOf(const T* v, uint32_t E, uint32_t e, uint32_t n, gpu::CellRange* out) {
+    for (uint32_t cz = 0; cz < n; ++cz)
+        for (uint32_t cy = 0; cy < n; ++cy)
+            for (uint32_t cx = 0; cx < n; ++cx) {
+                float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+                for (uint32_t z = cz * e; z <= (cz + 1) * e + 1; ++z)
+                    for (uint32_t y = cy * e; y <= (cy + 1) * e + 1; ++y) {
+                        const T* row = v + (uint64_t(z) * E + y) * E;
+                        for (uint32_t x = cx * e; x <= (cx + 1) * e + 1; ++x) {
+                            const float f = float(row[x]);
+                            lo = std::min(lo, f);
+                            hi = std::max(hi, f);
+                        }
+                    }
+                // NaN voxels compare false above: a cell of only NaN keeps lo > hi and is
+                // never skipped by the shaders' tests (which compare lo and hi separately).
+                *out++ = {lo, hi};
+            }
+}
+
+}  // namespace
+
+void computeCellRanges(DType t, const void* brick, uint32_t brickEdge, gpu::CellRange* out) {
+    const uint32_t E = brickEdge + 2, e = GpuPager::cellEdge(int(brickEdge)), n = brickEdge / e;
+    switch (t) {
+        case DType::UInt8:
+            return cellRangesOf(static_cast<const uint8_t*>(brick), E, e, n, out);
+        case DType::UInt16:
+            return cellRangesOf(static_cast<const uint16_t*>(brick), E, e, n, out);
+        case DType::Int16:
+            return cellRangesOf(static_cast<const int16_t*>(brick), E, e, n, out);
+        case DType::Float32:
+            return cellRangesOf(static_cast<const float*>(brick), E, e, n, out);
+    }
 }
 
 void GpuPager::buildNodes() {
@@ -316,6 +373,9 @@ void GpuPager::upload(std::vector<HostCache::Handle>& ready, vk::Commands& cmd, 
             ++mStats.droppedUploads;
             continue;
         }
+        const uint64_t cells = uint64_t(mCellsPerAxis) * mCellsPerAxis * mCellsPerAxis;
+        computeCellRanges(m.dtype, h->data.data(), uint32_t(m.brickEdge),
+                          mCellRanges.as<gpu::CellRange>() + slot * cells);
         toTexels(m.dtype, h->data.data(), staging + uint64_t(used) * mBrickBytes, m.brickVoxels());
         if (!transitioned) {
             cmd.imageToTransferDst(mAtlas);
@@ -338,6 +398,7 @@ void GpuPager::upload(std::vector<HostCache::Handle>& ready, vk::Commands& cmd, 
     }
     mStaging.flush();
     mSlotStamps.flush();
+    mCellRanges.flush();
     if (transitioned) cmd.imageToShaderRead(mAtlas, false);
     ready.swap(keep);
 }
@@ -388,6 +449,8 @@ gpu::FrameParams GpuPager::frameParams(const PagingView& v) const {
     p.nodeCount = uint32_t(mNodes.size());
     double diag = norm({double(m.dims[0]), double(m.dims[1]), double(m.dims[2])});
     p.maxSteps = uint32_t(std::min(kMaxRaySteps, diag / std::max(v.stepVoxels, 1e-3) * 2 + 16));
+    p.cellEdge = mCellEdge;
+    p.cellsPerAxis = mCellsPerAxis;
     return p;
 }
 

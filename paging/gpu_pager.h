@@ -28,6 +28,9 @@ VkFormat texelFormat(DType t);
 /// Copies `voxels` voxels of dtype t from src into dst in the texel layout of texelFormat
 /// (src may equal dst: converts in place).
 void toTexels(DType t, const void* src, void* dst, uint64_t voxels);
+/// The min/max cells of one brick of dtype t (edge brickEdge + its apron, as stored): writes
+/// (brickEdge / GpuPager::cellEdge)^3 ranges (see gpu::CellRange).
+void computeCellRanges(DType t, const void* brick, uint32_t brickEdge, gpu::CellRange* out);
 
 /// A camera for the traversal, in world millimetres. Image row 0 is the top; rays go through
 /// pixel centres.
@@ -114,6 +117,12 @@ class GpuPager {
     /// buffer, staging, parameters), and the bytes of a pool holding every stored brick.
     static uint64_t fixedBytes(const Store& store, const PagerOptions& opts);
     static uint64_t fullPoolBytes(const Store& store);
+    /// GPU bytes per brick-pool slot: the brick, its usage stamp and its cell ranges.
+    static uint64_t slotBytes(const StoreMeta& m);
+    /// Edge (voxels) of the min/max cells of a brick of edge B: 8 where it divides B, else B.
+    static uint32_t cellEdge(int brickEdge);
+    /// Each resident brick's cell value ranges (gpu::CellRange per cell, by slot).
+    const vk::Buffer& cellRanges() const { return mCellRanges; }
     /// The smallest host budget a pager over store can render with: the root level's bricks
     /// and one brick in flight per loader thread and for upload (or every stored brick, if
     /// that is less).
@@ -206,6 +215,8 @@ class GpuPager {
 
     vk::Image3D mAtlas;
     vk::Buffer mParams, mNodeBuf, mRequests, mNodeStamps, mSlotStamps, mOutput, mStaging;
+    vk::Buffer mCellRanges;
+    uint32_t mCellEdge = 1, mCellsPerAxis = 1;
     std::unique_ptr<vk::ComputePipeline> mPipeline;
     std::unique_ptr<vk::Commands> mCmd;
     uint32_t mOutputPixels = 0;

@@ -20,6 +20,33 @@ std::string makeStore(const std::string& name, const std::string& spec, int B) {
     return testing_support::buildTestStore(*src, name, B);
 }
 
+TEST(CellRanges, CoverEachCellAndTheVoxelAroundItOnly) {
+    // One brick of edge 16 (+ apron): cells of 8, 2 per axis. A spike just outside cell
+    // (0,0,0) (stored index 9 = the first voxel of the next cell) belongs to both cells'
+    // ranges; one two voxels away (index 10) to the next cell only.
+    const uint32_t B = 16, E = B + 2;
+    ASSERT_EQ(GpuPager::cellEdge(int(B)), 8u);
+    ASSERT_EQ(GpuPager::cellEdge(12), 12u);  // no 8 divides it: one cell per brick
+    std::vector<int16_t> v(size_t(E) * E * E, -5);
+    auto at = [&](uint32_t x, uint32_t y, uint32_t z) -> int16_t& {
+        return v[(size_t(z) * E + y) * E + x];
+    };
+    at(9, 3, 3) = 700;
+    at(3, 10, 3) = 900;
+    at(17, 17, 17) = -300;  // the far apron corner: the last cell only
+    std::vector<gpu::CellRange> c(8);
+    computeCellRanges(DType::Int16, v.data(), B, c.data());
+    EXPECT_EQ(c[0].lo, -5);
+    EXPECT_EQ(c[0].hi, 700);  // (9,3,3) is one voxel past cell 0's last
+    EXPECT_EQ(c[1].hi, 700);  // and inside cell (1,0,0)
+    EXPECT_EQ(c[2].hi, 900);  // (3,10,3) only in cell (0,1,0)
+    EXPECT_EQ(c[7].lo, -300);
+    for (int i = 3; i < 7; ++i) {
+        EXPECT_EQ(c[size_t(i)].lo, -5) << i;
+        EXPECT_EQ(c[size_t(i)].hi, -5) << i;
+    }
+}
+
 class GpuPaging : public testing::Test {
   protected:
     void SetUp() override {

@@ -192,6 +192,7 @@ void Raycaster::bindShared(vk::ComputePipeline& p) const {
     p.bindBuffer(7, mParams);
     p.bindBuffer(8, mTables);
     p.bindBuffer(9, mTiles);
+    p.bindBuffer(10, mPager->cellRanges());
 }
 
 vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r) {
@@ -206,11 +207,12 @@ vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r) {
         {BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
          BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
          BindingType::SampledImage, BindingType::StorageBuffer, BindingType::StorageBuffer,
-         BindingType::StorageBuffer},
+         BindingType::StorageBuffer, BindingType::StorageBuffer},
         0,
         specialization(r)};
     auto p = std::make_unique<vk::ComputePipeline>(mCtx, desc);
     mPager->bindTraversal(*p);
+    p->bindBuffer(10, mPager->cellRanges());
     auto& ref = *p;
     mPipelines[name] = std::move(p);
     return ref;
@@ -234,6 +236,14 @@ void Raycaster::prepare(const RenderSettings& settings) {
         transferFunctionToJson(r.tf) + classifyName(r.classify) + fmt::format("|{}", segmentMm);
     if (tablesKey != mTablesKey) {
         TfTables built = buildTfTables(r.tf, m, preint, twoD, 4096, 256, 64, segmentMm);
+        // Then the running count of visible 1D entries, for the shader's cell test.
+        const size_t visible = built.data.size();
+        float count = 0;
+        for (uint32_t i = 0; i <= built.entries; ++i) {
+            built.data.push_back({count, 0, 0, 0});
+            if (i < built.entries && built.data[i][3] > 0) ++count;
+        }
+        built.visibleTable = uint32_t(visible);
         const uint64_t tableBytes = built.data.size() * 16;
         if (mTables.size() < tableBytes)
             mTables =
@@ -270,6 +280,8 @@ void Raycaster::prepare(const RenderSettings& settings) {
     p.capPlane = settings.capPlane >= 0 ? uint32_t(settings.capPlane) : 0xffffffffu;
     p.preintEntries = t.preintEntries;
     p.gradEntries = t.gradEntries;
+    p.visibleTable = t.visibleTable;
+    p.skipCells = settings.skipCells ? 1u : 0u;
     std::memcpy(mParams.mapped(), &p, sizeof p);
     mParams.flush();
 

@@ -42,6 +42,8 @@ struct RenderSettings {
     std::optional<double> drrScale;  ///< mu per mm at the window's top; default 4 / diagonal
     bool shade = false;
     bool nearest = false;  ///< nearest-neighbour sampling instead of trilinear (comparison)
+    /// Skip the min/max cells inside bricks that cannot change the image (off: comparison).
+    bool skipCells = true;
     double ambient = 0.3, diffuse = 0.7, specular = 0.25, shininess = 24;
     double depthCue = 0;             ///< p of T0 * exp(-p d), 1/mm; 0 = off
     double terminateOpacity = 0.99;  ///< early ray termination (DVR, depth)

@@ -425,5 +425,71 @@ TEST_F(Stability, VeryAnisotropicVoxels) {
     EXPECT_TRUE(e.maxAbs <= 2.0 / 255 || e.psnr >= 45) << e.psnr;
 }
 
+TEST_F(Stability, InBrickCellSkippingNeverRemovesAVisibleSample) {
+    // Skipping min/max cells inside bricks must change no pixel (beyond 1/255) and must take
+    // fewer samples where it applies: the thin opaque shell (a 2-unit-wide TF band), thin
+    // bright tubes one voxel across in a dim, noisy volume, and the same under MIP and MinIP.
+    FunctionSource shellSrc(
+        {64, 64, 64}, DType::UInt8,
+        [](int64_t x, int64_t y, int64_t z) { return ball(x, y, z, 31.5, 250); }, "ball");
+    FunctionSource tubes(
+        {64, 64, 64}, DType::UInt16,
+        [](int64_t x, int64_t y, int64_t z) {
+            // A one-voxel tube along x at (y, z) = (21, 40), one along the diagonal of y and
+            // z, and deterministic noise of 0..60 elsewhere.
+            if ((y == 21 && z == 40) || (y == z && x == 44)) return 3000.0;
+            return double((x * 7919 + y * 104729 + z * 1299709) % 61);
+        },
+        "tubes");
+    auto shell = build(shellSrc, "cells-shell.brk", 32);
+    auto thin = build(tubes, "cells-tubes.brk", 32);
+    struct Case {
+        const Store* store;
+        const char* what;
+        Mode mode;
+        std::optional<TransferFunction> tf;
+        bool mustSkip;
+    };
+    TransferFunction band;
+    band.points =
+        std::vector<TfPoint>{{149, 1, 0.8, 0.5, 0}, {150, 1, 0.8, 0.5, 1}, {151, 1, 0.8, 0.5, 0}};
+    TransferFunction bright;
+    bright.points =
+        std::vector<TfPoint>{{0, 1, 1, 1, 0}, {100, 1, 1, 1, 0}, {3000, 1, 0.9, 0.6, 0.9}};
+    const std::vector<Case> cases = {
+        {shell.get(), "thin shell, dvr", Mode::Dvr, band, false},
+        {shell.get(), "ball, mip", Mode::Mip, std::nullopt, true},
+        {shell.get(), "ball, minip", Mode::MinIp, std::nullopt, true},
+        {thin.get(), "one-voxel tubes, dvr", Mode::Dvr, bright, true},
+        {thin.get(), "one-voxel tubes, mip", Mode::Mip, std::nullopt, false},
+        {thin.get(), "one-voxel tubes, minip", Mode::MinIp, std::nullopt, false},
+    };
+    for (const Case& c : cases)
+        for (const char* side : {"anterior", "left", "superior"}) {
+            RenderSettings s = settingsFor(*c.store, side, 64);
+            s.mode = c.mode;
+            s.tf = c.tf;
+            s.camera.lodBias = 0;
+            s.camera.stepVoxels = 0.5;
+            Raycaster rc(*sCtx, *c.store, PagerOptions{});
+            RenderStats on, off;
+            RenderImage a = rc.render(s, 50, &on);
+            s.skipCells = false;
+            RenderImage b = rc.render(s, 50, &off);
+            const ImageError e = imageError(a, b);
+            std::printf("[ stability ] cells %-24s %-9s max %.5f, samples %llu vs %llu\n", c.what,
+                        side, e.maxAbs, (unsigned long long)a.samples(),
+                        (unsigned long long)b.samples());
+            EXPECT_TRUE(on.converged && off.converged) << c.what;
+            EXPECT_LE(e.maxAbs, 1.0 / 255) << c.what << " " << side;
+            for (size_t i = 0; i < a.aux.size(); i += 4)
+                if (a.aux[i] >= 0 || b.aux[i] >= 0)  // where the first hit is the same
+                    ASSERT_NEAR(a.aux[i], b.aux[i], 1e-3 + 1e-4 * std::abs(b.aux[i]))
+                        << c.what << " " << side << " pixel " << i / 4;
+            if (c.mustSkip) EXPECT_LT(a.samples(), b.samples() * 0.8) << c.what << " " << side;
+            EXPECT_LE(a.samples(), b.samples()) << c.what << " " << side;
+        }
+}
+
 }  // namespace
 }  // namespace brickray

@@ -33,14 +33,18 @@ layout(std430, binding = 8) readonly buffer Tables { vec4 tables[]; };
 // tiles[tileCount + i] is stamped with the frame when a ray of tile i met a missing brick, so
 // the next frame of an offline render redraws only those (README "convergence").
 layout(std430, binding = 9) buffer Tiles { uint tiles[]; };
+layout(std430, binding = 10) readonly buffer Cells { CellRange cellRanges[]; };
 
 const bool NEEDS_TF = CLASSIFY != BRICKRAY_CLASSIFY_NONE;
 const bool NEEDS_GRADIENT = SHADE || CLASSIFY == BRICKRAY_CLASSIFY_2D || MODE == BRICKRAY_MODE_ISO;
 // Variants whose samples inside a brick need nothing but the fetch, the TF and the composite
-// (MIP, MinIP, and unshaded, uncued post-classified DVR with trilinear samples) march each
-// brick segment in a tight loop (see main).
-const bool TIGHT = !NEAREST && !CAP && ((MODE == BRICKRAY_MODE_MIP || MODE == BRICKRAY_MODE_MINIP) &&
-                                           CLASSIFY == BRICKRAY_CLASSIFY_NONE ||
+// (MIP and MinIP, whose TF if any classifies only the result, and unshaded, uncued
+// post-classified DVR with trilinear samples) march each brick segment in a tight loop (see
+// main).
+// (Named parts: glslang 11 emits an undefined id for a nested || inside && here.)
+const bool EXTREMUM = MODE == BRICKRAY_MODE_MIP || MODE == BRICKRAY_MODE_MINIP;
+const bool RESULT_CLASSIFIED = CLASSIFY == BRICKRAY_CLASSIFY_NONE || CLASSIFY == BRICKRAY_CLASSIFY_POST;
+const bool TIGHT = !NEAREST && !CAP && (EXTREMUM && RESULT_CLASSIFIED ||
                                        MODE == BRICKRAY_MODE_DVR && CLASSIFY == BRICKRAY_CLASSIFY_POST &&
                                            !SHADE && !DEPTH_CUE);
 
@@ -64,6 +68,8 @@ struct Located {
     bool constant;
     uint slot;
     vec3 tcScale, tcOffset;
+    vec3 brickLo;     // the brick's lowest corner (level-0 corner coordinates)
+    float cellSize;   // edge of its min/max cells in level-0 voxels
 };
 
 float B;      // brick edge
@@ -105,6 +111,8 @@ Located locate(vec3 u, int want) {
     r.slot = 0u;
     r.tcScale = 1.0 / p.dims0.xyz;
     r.tcOffset = vec3(0.0);
+    r.brickLo = vec3(0.0);
+    r.cellSize = 0.0;
     return r;
 }
 #else
@@ -123,6 +131,8 @@ void bindSample(inout Located r, GpuNode n, int level, vec3 u) {
     vec3 brick = floor(u / (size * B));  // the node's brick coordinate at its level
     r.tcScale = 1.0 / (size * texels);
     r.tcOffset = (vec3(sc) * E + 1.0 - B * brick) / texels;
+    r.brickLo = brick * (size * B);
+    r.cellSize = size * float(p.cellEdge);
 }
 
 // Descends from the root towards level `want` at corner position u.
@@ -137,6 +147,8 @@ Located locate(vec3 u, int want) {
     r.slot = BRICKRAY_NO_SLOT;
     r.tcScale = vec3(0.0);
     r.tcOffset = vec3(0.0);
+    r.brickLo = vec3(0.0);
+    r.cellSize = 0.0;
     uint node = 0u;
     int level = levels - 1;
     GpuNode sampled;  // the deepest resident (or constant) node on the path so far
@@ -277,6 +289,29 @@ void over(inout vec3 C, inout float A, inout vec3 cC, inout float cA, vec4 k) {
     precise float ta = A + ya;
     cA = (ta - A) - ya;
     A = ta;
+}
+
+// ---- Cells ---------------------------------------------------------------------------------
+
+#ifdef BRICKRAY_DENSE_BASELINE
+const bool CELLS = false;
+#else
+const bool CELLS = TIGHT;
+#endif
+
+// Whether no sample inside a cell of value range c can change the result: under the TF every
+// entry its values reach is transparent (DVR), or it cannot beat the running MIP / MinIP. The
+// range is widened by the float roundings of texel conversion and filtering.
+bool cellIdle(CellRange c) {
+    if (!(c.lo <= c.hi)) return false;  // no finite voxels recorded: always sampled
+    float pad = 1e-6 * (abs(c.lo) + abs(c.hi) + abs(p.valueMap.x) + abs(p.valueMap.y));
+    if (MODE == BRICKRAY_MODE_MIP) return c.hi + pad <= best;
+    if (MODE == BRICKRAY_MODE_MINIP) return c.lo - pad >= best;
+    float n = R.tfDomain.z;
+    int a = int(clamp((c.lo - pad - R.tfDomain.x) * R.tfDomain.y, 0.0, n - 1.0));
+    int b = int(ceil(clamp((c.hi + pad - R.tfDomain.x) * R.tfDomain.y, 0.0, n - 1.0)));
+    // tf1 of a value between gives weight only to entries a .. b.
+    return tables[R.visibleTable + uint(b) + 1u].x == tables[R.visibleTable + uint(a)].x;
 }
 
 // ---- Samples -----------------------------------------------------------------------------
@@ -612,9 +647,28 @@ void main() {
             float vScale = p.valueMap.x, vOffset = p.valueMap.y;
             vec3 tc = u * L.tcScale + L.tcOffset, dtc = ds * d * L.tcScale;
             float n0 = nSamples;
+            // In-brick empty-space skipping: the min/max cell of each sample's position is
+            // tested once on entry; an idle cell's samples are stepped over on the lattice.
+            bool cells = CELLS && !constant && R.skipCells != 0u;
+            uint cpa = p.cellsPerAxis, cellBase = L.slot * cpa * cpa * cpa;
+            float tCellEnd = -1.0;
             // (One outer iteration per segment: lavapipe's loop limiter, 65535 iterations per
             // invocation in all, also counts each entry of this loop.)
             while (t < tEnd && steps < p.maxSteps) {
+                if (cells && t >= tCellEnd) {
+                    vec3 uc = o + t * d;
+                    vec3 ci = clamp(floor((uc - L.brickLo) / L.cellSize), vec3(0.0), vec3(float(cpa - 1u)));
+                    vec3 clo = L.brickLo + ci * L.cellSize;
+                    tCellEnd = boxExit(clo, clo + L.cellSize, o, d, inv);
+                    uvec3 cu = uvec3(ci);
+                    if (cellIdle(cellRanges[cellBase + cu.x + cpa * (cu.y + cpa * cu.z)])) {
+                        k = max(k + 1.0, ceil((min(tCellEnd, tEnd) - base) / ds));
+                        t = base + k * ds;
+                        tc = (o + t * d) * L.tcScale + L.tcOffset;
+                        ++steps;
+                        continue;
+                    }
+                }
                 if (!constant) v = texture(atlas, tc).r * vScale + vOffset;
                 ++nSamples;
                 if (MODE == BRICKRAY_MODE_MIP) {

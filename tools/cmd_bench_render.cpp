@@ -182,11 +182,12 @@ Run addBenchRender(CLI::App& bench) {
                 s.camera.orthoHalfHeight = o->ortho;
                 s.camera.stepVoxels = step;
                 // The bare-fetch ceiling of this camera and step (once per step).
-                double ceilingRate = 0;
+                double ceilingRate = 0, ceilingMs = 0;
                 {
                     gpu::FrameParams fp = rc.pager().frameParams(s.camera);
                     auto [ms, samples] = bareFetch(ctx, dense, fp, o->repeats);
                     ceilingRate = samples / std::max(ms, 1e-9) * 1e3;
+                    ceilingMs = ms;
                     if (mode == modes.front())
                         out["ceiling"].push_back({{"step", step},
                                                   {"frame_ms_median", ms},
@@ -231,6 +232,20 @@ Run addBenchRender(CLI::App& bench) {
                     if (ref) r["error_vs_reference"] = errorJson(imageError(img, *ref));
                     r["samples_per_second_over_ceiling"] =
                         samples / std::max(med, 1e-9) * 1e3 / std::max(ceilingRate, 1e-9);
+                    r["frame_ms_over_ceiling_ms"] = med / std::max(ceilingMs, 1e-9);
+                    if (bias > 0) {
+                        // The same frame without in-brick cell skipping: its cost, and that
+                        // skipping changes no pixel beyond filtering roundings.
+                        RenderSettings off = s;
+                        off.skipCells = false;
+                        RenderImage all;
+                        rc.render(off, 300, &st);
+                        const double msOff = medianFrameMs(
+                            o->repeats, [&](FrameStats* fst) { return rc.frame(off, fst); }, all);
+                        r["no_cell_skip"] = {{"frame_ms_median", msOff},
+                                             {"samples", all.samples()},
+                                             {"skip_vs_no_skip", errorJson(imageError(img, all))}};
+                    }
                     row[bias == 0 ? "octree_level0" : "octree_lod"] = r;
                 }
                 // The dense baseline: the same shader with direct sampling of one texture.
@@ -245,7 +260,8 @@ Run addBenchRender(CLI::App& bench) {
                               vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
                               vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
                               vk::BindingType::SampledImage, vk::BindingType::StorageBuffer,
-                              vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer},
+                              vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
+                              vk::BindingType::StorageBuffer},
                              0,
                              Raycaster::specialization(rc.resolved())});
                 gpu::FrameParams fp = rc.pager().frameParams(s.camera);

@@ -202,6 +202,9 @@ void addSceneOptions(CLI::App& app, SceneOptions& o) {
     app.add_option("--interp", o.interp, "sampling: linear (trilinear) or nearest (comparison)")
         ->capture_default_str();
     app.add_flag("--shade", o.shade, "Blinn-Phong shading from central-difference gradients");
+    app.add_flag("--no-skip-cells", o.noSkipCells,
+                 "sample inside bricks where their min/max cells show nothing visible "
+                 "(comparison; default skips them)");
     app.add_option("--depth-cue", o.depthCue, "depth cueing rate p of exp(-p d), 1/mm");
     app.add_option("--ert", o.ert, "early ray termination opacity")->capture_default_str();
     app.add_option("--depth-opacity", o.depthOpacity,
@@ -335,6 +338,7 @@ Scene buildScene(const SceneOptions& o) {
     s.mipWeight = o.blend;
     s.drrScale = o.drrScale;
     s.shade = o.shade;
+    s.skipCells = !o.noSkipCells;
     if (o.interp != "linear" && o.interp != "nearest")
         throw UsageError(fmt::format("--interp: '{}' (linear or nearest)", o.interp));
     s.nearest = o.interp == "nearest";

@@ -22,7 +22,7 @@ struct SceneOptions {
     double fov = 30, ortho = 0, lodBias = 1, step = 0.5, gamma = 0, blend = 0.5;
     double depthCue = 0, ert = 0.99, depthOpacity = 0.5;
     std::optional<double> iso, threshold, drrScale;
-    bool shade = false;
+    bool shade = false, noSkipCells = false;
     /// The command line the options came from (set by addSceneOptions): which were given.
     const CLI::App* app = nullptr;
     /// render: the mode is fixed, so options of other modes are refused; view: the mode can

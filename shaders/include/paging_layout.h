@@ -47,7 +47,17 @@ struct FrameParams {
     vec4 lod;         // x: lod bias, y: finest voxel size (mm), z: step (level-0 voxels), w: levels
     vec4 valueMap;    // stored = texel * x + y; z: background (stored units)
     uint width, height, frame, requestCapacity;
-    uint nodeCount, maxSteps, pad0, pad1;
+    uint nodeCount, maxSteps;
+    uint cellEdge;      // edge (voxels of the brick's level) of its min/max cells (see CellRange)
+    uint cellsPerAxis;  // brick edge / cellEdge
+};
+
+/// Value range of one cell of a resident brick: the voxels trilinear samples inside the cell
+/// can read (the cell and one voxel around it, apron included), stored units. Slot s's cells
+/// are cellRanges[s * cellsPerAxis^3 ...] in x-fastest order; the shaders skip cells whose
+/// range cannot change the image (transparent under the TF, below the running MIP...).
+struct CellRange {
+    float lo, hi;
 };
 
 /// Request list: count, then node indices (deduplicated per frame).
@@ -58,6 +68,7 @@ static_assert(sizeof(GpuNode) == 32);
 static_assert(offsetof(GpuNode, subtreeMin) == 16);
 static_assert(sizeof(FrameParams) == 11 * 16 + 32);
 static_assert(offsetof(FrameParams, width) == 176);
+static_assert(sizeof(CellRange) == 8);
 }  // namespace brickray::gpu
 #endif
 

@@ -47,6 +47,9 @@ struct RenderParams {
     vec4 clip[BRICKRAY_MAX_CLIP_PLANES];                   // world planes n.x + w >= 0 are kept
     uint clipCount, capPlane, preintEntries, gradEntries;  // capPlane: plane index drawn as a
                                                            // cut face, or 0xffffffff
+    uint visibleTable;  // tables[visibleTable + i].x: 1D TF entries before i with alpha > 0
+    uint skipCells;     // 1: skip brick cells whose value range cannot change the image
+    uint pad0, pad1;
 };
 
 /// One output pixel: colour (premultiplied over the background, alpha = coverage) and the raw
@@ -86,7 +89,7 @@ struct FuseParams {
 #ifdef __cplusplus
 static_assert(sizeof(FusedVolume) == 48);
 static_assert(sizeof(FuseParams) == 8 * 16 + 16 + BRICKRAY_MAX_FUSED * (48 + 208));
-static_assert(sizeof(RenderParams) == 13 * 16 + 16);
+static_assert(sizeof(RenderParams) == 13 * 16 + 32);
 static_assert(sizeof(RenderPixel) == 32);
 }  // namespace brickray::gpu
 #endif
