@@ -282,6 +282,7 @@ void Raycaster::prepare(const RenderSettings& settings) {
     p.gradEntries = t.gradEntries;
     p.visibleTable = t.visibleTable;
     p.skipCells = settings.skipCells ? 1u : 0u;
+    p.experiment = settings.experiment;
     std::memcpy(mParams.mapped(), &p, sizeof p);
     mParams.flush();
 

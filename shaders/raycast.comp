@@ -135,7 +135,17 @@ void bindSample(inout Located r, GpuNode n, int level, vec3 u) {
     r.cellSize = size * float(p.cellEdge);
 }
 
-// Descends from the root towards level `want` at corner position u.
+// The last descent's node at some level (the parent of the level it wanted) and the deepest
+// resident ancestor above it: the next descent to a brick under the same parent starts there
+// instead of at the root. (Nodes and marks do not change within a frame; an ancestor that the
+// running MIP could now skip is merely descended through.)
+int parentLevel = -1;
+uvec3 parentBrick;
+uint parentNode;
+int parentKind, parentSampledLevel;
+uint parentSampledNode;
+
+// Descends from the root (or the cached parent) towards level `want` at corner position u.
 Located locate(vec3 u, int want) {
     Located r;
     r.kind = REGION_NONE;
@@ -151,8 +161,27 @@ Located locate(vec3 u, int want) {
     r.cellSize = 0.0;
     uint node = 0u;
     int level = levels - 1;
-    GpuNode sampled;  // the deepest resident (or constant) node on the path so far
+    const int pl = want + 1;
+    uvec3 pb = uvec3(0u);
+    if (pl < levels) {
+        pb = uvec3(floor(u / (exp2(float(pl)) * B)));
+        if (pl == parentLevel && pb == parentBrick) {
+            node = parentNode;
+            level = pl;
+            r.kind = parentKind;
+            r.node = parentSampledNode;
+            r.level = parentSampledLevel;
+        }
+    }
     while (true) {
+        if (level == pl) {
+            parentLevel = pl;
+            parentBrick = pb;
+            parentNode = node;
+            parentKind = r.kind;
+            parentSampledNode = r.node;
+            parentSampledLevel = r.level;
+        }
         GpuNode n = nodes[node];
         if ((n.childMask & BRICKRAY_NODE_INVISIBLE) != 0u || dynamicSkip(n)) {
             r.kind = REGION_SKIP;
@@ -165,7 +194,6 @@ Located locate(vec3 u, int want) {
             r.kind = REGION_SAMPLE;
             r.node = node;
             r.level = level;
-            sampled = n;
         }
         if (level == want) {
             if (constant) {
@@ -174,7 +202,7 @@ Located locate(vec3 u, int want) {
                 nodeBox(u, level, r.lo, r.hi);
             } else {
                 if (n.slot == BRICKRAY_NO_SLOT) request(node);
-                if (r.kind == REGION_SAMPLE) bindSample(r, sampled, r.level, u);
+                if (r.kind == REGION_SAMPLE) bindSample(r, nodes[r.node], r.level, u);
             }
             return r;
         }
@@ -647,49 +675,53 @@ void main() {
             float vScale = p.valueMap.x, vOffset = p.valueMap.y;
             vec3 tc = u * L.tcScale + L.tcOffset, dtc = ds * d * L.tcScale;
             float n0 = nSamples;
+            // The segment's lattice samples k .. kEnd - 1 (at least this one; within the
+            // ray's step bound). The loop counts lattice indices: t is computed only where a
+            // result needs it.
+            float k0 = k;
+            float kEnd = min(max(k + 1.0, ceil((tEnd - base) / ds)), k + float(p.maxSteps - steps));
             // In-brick empty-space skipping: the min/max cell of each sample's position is
-            // tested once on entry; an idle cell's samples are stepped over on the lattice.
+            // tested once on entry (kCell: the first index past the tested cell); an idle
+            // cell's samples are stepped over on the lattice.
             bool cells = CELLS && !constant && R.skipCells != 0u;
             uint cpa = p.cellsPerAxis, cellBase = L.slot * cpa * cpa * cpa;
-            float tCellEnd = -1.0;
+            float kCell = k;
             // (One outer iteration per segment: lavapipe's loop limiter, 65535 iterations per
             // invocation in all, also counts each entry of this loop.)
-            while (t < tEnd && steps < p.maxSteps) {
-                if (cells && t >= tCellEnd) {
-                    vec3 uc = o + t * d;
+            while (k < kEnd) {
+                if (cells && k >= kCell) {
+                    vec3 uc = o + (base + k * ds) * d;
                     vec3 ci = clamp(floor((uc - L.brickLo) / L.cellSize), vec3(0.0), vec3(float(cpa - 1u)));
                     vec3 clo = L.brickLo + ci * L.cellSize;
-                    tCellEnd = boxExit(clo, clo + L.cellSize, o, d, inv);
+                    kCell = max(k + 1.0, ceil((boxExit(clo, clo + L.cellSize, o, d, inv) - base) / ds));
                     uvec3 cu = uvec3(ci);
                     if (cellIdle(cellRanges[cellBase + cu.x + cpa * (cu.y + cpa * cu.z)])) {
-                        k = max(k + 1.0, ceil((min(tCellEnd, tEnd) - base) / ds));
-                        t = base + k * ds;
-                        tc = (o + t * d) * L.tcScale + L.tcOffset;
-                        ++steps;
+                        k = kCell;
+                        tc = (o + (base + k * ds) * d) * L.tcScale + L.tcOffset;
                         continue;
                     }
                 }
                 if (!constant) v = texture(atlas, tc).r * vScale + vOffset;
                 ++nSamples;
                 if (MODE == BRICKRAY_MODE_MIP) {
-                    if (v > best) best = v, bestT = t;
+                    if (v > best) best = v, bestT = base + k * ds;
                 } else if (MODE == BRICKRAY_MODE_MINIP) {
-                    if (v < best) best = v, bestT = t;
+                    if (v < best) best = v, bestT = base + k * ds;
                 } else {
                     vec4 q = tf1(v);
                     float a = correctAlpha(q.a, ds);
                     over(C, A, cC, cA, vec4(q.rgb * a, a));
-                    if (hitT < 0.0 && A >= R.drr.z) hitT = t;
+                    if (hitT < 0.0 && A >= R.drr.z) hitT = base + k * ds;
                     if (A >= R.background.w) {
                         done = true;
                         break;
                     }
                 }
-                ++steps;
                 k += 1.0;
-                t = base + k * ds;
                 tc += dtc;
             }
+            steps += uint(k - k0);
+            t = base + k * ds;
             if (nSamples > n0) {
                 if (L.kind == REGION_SAMPLE)
                     finest = finest < 0.0 ? float(L.level) : min(finest, float(L.level));

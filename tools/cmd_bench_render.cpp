@@ -121,7 +121,7 @@ Run addBenchRender(CLI::App& bench) {
         std::string tf, gpuBudget = "1G", hostBudget = "2G", view = "anterior", steps = "0.5";
         double ortho = 0;
         int repeats = 5;
-        bool shade = false, reference = true;
+        bool shade = false, reference = true, ab = false;
     };
     auto o = std::make_shared<Opts>();
     CLI::App* app = bench.add_subcommand(
@@ -138,6 +138,9 @@ Run addBenchRender(CLI::App& bench) {
         ->capture_default_str();
     app->add_flag("--shade", o->shade, "shaded DVR, iso, MIDA and MIP-DVR");
     app->add_flag("!--no-reference", o->reference, "skip the CPU reference (and the errors)");
+    app->add_flag("--ab", o->ab,
+                  "development: also time the shader path under evaluation against the "
+                  "current one, frames alternated in this run (octree_lod.ab)");
     app->add_option("--gpu-budget", o->gpuBudget, "GPU brick pool budget")->capture_default_str();
     app->add_option("--host-budget", o->hostBudget, "host brick cache budget")
         ->capture_default_str();
@@ -245,6 +248,27 @@ Run addBenchRender(CLI::App& bench) {
                         r["no_cell_skip"] = {{"frame_ms_median", msOff},
                                              {"samples", all.samples()},
                                              {"skip_vs_no_skip", errorJson(imageError(img, all))}};
+                    }
+                    if (bias > 0 && o->ab) {
+                        // Alternate frames so both paths see the same host load.
+                        RenderSettings b = s;
+                        b.experiment = 1;
+                        std::vector<double> msA, msB;
+                        RenderImage imgB;
+                        rc.render(b, 300, &st);
+                        for (int i = 0; i < o->repeats; ++i)
+                            for (RenderSettings* x : {&s, &b}) {
+                                FrameStats fs;
+                                RenderImage im = rc.frame(*x, &fs);
+                                (x == &s ? msA : msB).push_back(fs.gpuMs);
+                                if (x == &b) imgB = std::move(im);
+                            }
+                        const double a = median(msA), bm = median(msB);
+                        r["ab"] = {{"current_ms", a},
+                                   {"experiment_ms", bm},
+                                   {"experiment_over_current", bm / std::max(a, 1e-9)},
+                                   {"experiment_samples", imgB.samples()},
+                                   {"experiment_vs_current", errorJson(imageError(imgB, img))}};
                     }
                     row[bias == 0 ? "octree_level0" : "octree_lod"] = r;
                 }
