@@ -177,6 +177,7 @@ std::string Raycaster::variantName(const ResolvedSettings& r) {
     if (cued(r)) v += "/cue";
     if (r.s.capPlane >= 0) v += "/cut";
     if (r.s.nearest) v += "/nearest";
+    if (r.s.experiment) v += fmt::format("/x{}", r.s.experiment);
     return v;
 }
 
@@ -184,7 +185,7 @@ std::vector<vk::SpecConstant> Raycaster::specialization(const ResolvedSettings& 
     return {{0, uint32_t(gpuMode(r.s.mode))}, {1, uint32_t(gpuClassify(r.classify))},
             {2, shaded(r) ? 1u : 0u},         {3, uint32_t(r.s.clips.size())},
             {4, cued(r) ? 1u : 0u},           {5, r.s.capPlane >= 0 ? 1u : 0u},
-            {6, r.s.nearest ? 1u : 0u}};
+            {6, r.s.nearest ? 1u : 0u},       {7, r.s.experiment}};
 }
 
 void Raycaster::bindShared(vk::ComputePipeline& p) const {
@@ -282,7 +283,6 @@ void Raycaster::prepare(const RenderSettings& settings) {
     p.gradEntries = t.gradEntries;
     p.visibleTable = t.visibleTable;
     p.skipCells = settings.skipCells ? 1u : 0u;
-    p.experiment = settings.experiment;
     std::memcpy(mParams.mapped(), &p, sizeof p);
     mParams.flush();
 

@@ -44,8 +44,8 @@ struct RenderSettings {
     bool nearest = false;  ///< nearest-neighbour sampling instead of trilinear (comparison)
     /// Skip the min/max cells inside bricks that cannot change the image (off: comparison).
     bool skipCells = true;
-    /// Development only (bench render --ab): selects a shader path under evaluation; 0 in
-    /// the product.
+    /// Development only (bench render --ab): the raycaster's EXPERIMENT specialization
+    /// constant, a shader path under evaluation; 0 in the product.
     uint32_t experiment = 0;
     double ambient = 0.3, diffuse = 0.7, specular = 0.25, shininess = 24;
     double depthCue = 0;             ///< p of T0 * exp(-p d), 1/mm; 0 = off

@@ -19,6 +19,9 @@ layout(constant_id = 3) const int CLIPS = 0;
 layout(constant_id = 4) const bool DEPTH_CUE = false;
 layout(constant_id = 5) const bool CAP = false;
 layout(constant_id = 6) const bool NEAREST = false;  // nearest-neighbour samples (comparison)
+// Development only: a path under evaluation, compiled as its own variant where nonzero
+// (`bench render --ab --experiment N` times it against 0, frames alternated); 0 in the product.
+layout(constant_id = 7) const uint EXPERIMENT = 0u;
 
 layout(std430, binding = 0) readonly buffer Params { FrameParams p; };
 layout(std430, binding = 1) readonly buffer Nodes { GpuNode nodes[]; };
@@ -97,6 +100,21 @@ void nodeBox(vec3 u, int level, out vec3 lo, out vec3 hi) {
     hi = lo + size;
 }
 
+// A slot's position (x, y, z) in the atlas's grid of slots, x fastest. Float quotients
+// (SIMD CPUs have no vector integer division) corrected to the exact integer ones.
+uint divExact(uint a, uint b, float invB) {
+    uint q = uint(float(a) * invB);
+    if (q * b > a) --q;
+    else if ((q + 1u) * b <= a) ++q;
+    return q;
+}
+uvec3 slotCorner(uint slot) {
+    uint X = uint(p.atlasSlots.x), Y = uint(p.atlasSlots.y);
+    uint row = divExact(slot, X, 1.0 / p.atlasSlots.x);
+    uint layer = divExact(row, Y, 1.0 / p.atlasSlots.y);
+    return uvec3(slot - row * X, row - layer * Y, layer);
+}
+
 #ifdef BRICKRAY_DENSE_BASELINE
 // Benchmark baseline only (compiled separately, never in the product): binding 6 is one dense
 // 3D texture of the whole level 0; every sample reads it directly.
@@ -125,8 +143,7 @@ void bindSample(inout Located r, GpuNode n, int level, vec3 u) {
     slotUsedFrame[n.slot] = p.frame;
     float E = p.atlasSlots.w;
     vec3 texels = p.atlasSlots.xyz * E;  // atlas size in texels
-    uvec3 sc = uvec3(n.slot % uint(p.atlasSlots.x), (n.slot / uint(p.atlasSlots.x)) % uint(p.atlasSlots.y),
-                     n.slot / (uint(p.atlasSlots.x) * uint(p.atlasSlots.y)));
+    uvec3 sc = slotCorner(n.slot);
     float size = exp2(float(level));
     vec3 brick = floor(u / (size * B));  // the node's brick coordinate at its level
     r.tcScale = 1.0 / (size * texels);
@@ -363,8 +380,7 @@ vec4 preClassified(uint slot, int level, vec3 u) {
     vec3 f = fract(local);
     ivec3 i0 = ivec3(floor(local));
     float E = p.atlasSlots.w;
-    ivec3 sc = ivec3(slot % uint(p.atlasSlots.x), (slot / uint(p.atlasSlots.x)) % uint(p.atlasSlots.y),
-                     slot / (uint(p.atlasSlots.x) * uint(p.atlasSlots.y))) * int(E);
+    ivec3 sc = ivec3(slotCorner(slot)) * int(E);
     vec4 acc = vec4(0.0);
     for (int c = 0; c < 8; ++c) {
         ivec3 o = ivec3(c & 1, (c >> 1) & 1, c >> 2);
@@ -730,6 +746,9 @@ void main() {
             }
             continue;
         }
+        // Tight variants never get here (the tight loop took the sample); saying so lets the
+        // compiler drop the generic path from them (in one run: DVR 0.92x, MIP 0.97x).
+        if (TIGHT) continue;
         Sample s = sampleNode(L, u);
         ++nSamples;
         finest = L.kind == REGION_CONST ? finest

@@ -122,6 +122,7 @@ Run addBenchRender(CLI::App& bench) {
         double ortho = 0;
         int repeats = 5;
         bool shade = false, reference = true, ab = false;
+        uint32_t experiment = 1;
     };
     auto o = std::make_shared<Opts>();
     CLI::App* app = bench.add_subcommand(
@@ -141,6 +142,8 @@ Run addBenchRender(CLI::App& bench) {
     app->add_flag("--ab", o->ab,
                   "development: also time the shader path under evaluation against the "
                   "current one, frames alternated in this run (octree_lod.ab)");
+    app->add_option("--experiment", o->experiment, "development: the path --ab evaluates")
+        ->capture_default_str();
     app->add_option("--gpu-budget", o->gpuBudget, "GPU brick pool budget")->capture_default_str();
     app->add_option("--host-budget", o->hostBudget, "host brick cache budget")
         ->capture_default_str();
@@ -252,7 +255,7 @@ Run addBenchRender(CLI::App& bench) {
                     if (bias > 0 && o->ab) {
                         // Alternate frames so both paths see the same host load.
                         RenderSettings b = s;
-                        b.experiment = 1;
+                        b.experiment = o->experiment;
                         std::vector<double> msA, msB;
                         RenderImage imgB;
                         rc.render(b, 300, &st);

@@ -49,8 +49,7 @@ struct RenderParams {
                                                            // cut face, or 0xffffffff
     uint visibleTable;  // tables[visibleTable + i].x: 1D TF entries before i with alpha > 0
     uint skipCells;     // 1: skip brick cells whose value range cannot change the image
-    uint experiment;    // development: a path under evaluation (bench render --ab); 0
-    uint pad1;
+    uint pad0, pad1;
 };
 
 /// One output pixel: colour (premultiplied over the background, alpha = coverage) and the raw
