@@ -23,7 +23,7 @@ if(BRICKRAY_BUILD_TESTS)
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
       PROPERTIES LABELS gpu TIMEOUT 900 ENVIRONMENT XDG_RUNTIME_DIR=/tmp)
   endfunction()
-  brickray_render_test(render_tests raycaster_test.cpp fault_test.cpp)
+  brickray_render_test(render_tests raycaster_test.cpp fault_test.cpp image_io_test.cpp)
   brickray_render_test(stability_tests stability_test.cpp)
   brickray_render_test(fusion_tests fusion_test.cpp)
 endif()

@@ -89,4 +89,40 @@ std::vector<float> readImageRgb(const std::string& path, uint32_t& width, uint32
     return rgb;
 }
 
+RenderImage resizeImage(const RenderImage& img, uint32_t width, uint32_t height) {
+    RenderImage out;
+    out.width = width;
+    out.height = height;
+    out.rgba.resize(size_t(width) * height * 4);
+    out.aux.resize(out.rgba.size());
+    if (img.width == 0 || img.height == 0) return out;
+    const double sx = double(img.width) / width, sy = double(img.height) / height;
+    auto clampTo = [](double v, uint32_t n) { return std::clamp(v, 0.0, double(n - 1)); };
+    for (uint32_t y = 0; y < height; ++y) {
+        const double fy = clampTo((y + 0.5) * sy - 0.5, img.height);
+        const uint32_t y0 = uint32_t(fy), y1 = std::min(y0 + 1, img.height - 1);
+        const float wy = float(fy - y0);
+        for (uint32_t x = 0; x < width; ++x) {
+            const double fx = clampTo((x + 0.5) * sx - 0.5, img.width);
+            const uint32_t x0 = uint32_t(fx), x1 = std::min(x0 + 1, img.width - 1);
+            const float wx = float(fx - x0);
+            const size_t o = (size_t(y) * width + x) * 4;
+            for (int c = 0; c < 4; ++c) {
+                auto at = [&](uint32_t xx, uint32_t yy) {
+                    return img.rgba[(size_t(yy) * img.width + xx) * 4 + c];
+                };
+                const float top = at(x0, y0) + (at(x1, y0) - at(x0, y0)) * wx;
+                const float bottom = at(x0, y1) + (at(x1, y1) - at(x0, y1)) * wx;
+                out.rgba[o + size_t(c)] = top + (bottom - top) * wy;
+            }
+            const uint32_t nx = std::min(uint32_t((x + 0.5) * sx), img.width - 1);
+            const uint32_t ny = std::min(uint32_t((y + 0.5) * sy), img.height - 1);
+            if (!img.aux.empty())
+                for (int c = 0; c < 4; ++c)
+                    out.aux[o + size_t(c)] = img.aux[(size_t(ny) * img.width + nx) * 4 + c];
+        }
+    }
+    return out;
+}
+
 }  // namespace brickray

@@ -15,6 +15,10 @@ enum class ImageKind { Colour, Depth };
 void writeImage(const std::string& path, const RenderImage& img, int bits = 8,
                 ImageKind kind = ImageKind::Colour);
 
+/// img resampled to width x height: colour bilinearly between pixel centres (edges clamped),
+/// aux from the nearest pixel.
+RenderImage resizeImage(const RenderImage& img, uint32_t width, uint32_t height);
+
 /// Every channel of an image, interleaved (tests and tools): channels receives how many.
 std::vector<float> readImageChannels(const std::string& path, uint32_t& width, uint32_t& height,
                                      int& channels);

@@ -180,6 +180,7 @@ nlohmann::json ViewerFrame::toJson() const {
             {"presented", presented},
             {"frame_ms", frameMs},
             {"gpu_ms", gpuMs},
+            {"render_size", {renderWidth, renderHeight}},
             {"resident_bricks", resident},
             {"resident_per_level", residentPerLevel},
             {"requests", requests},
@@ -224,15 +225,26 @@ ViewerFrame Viewer::renderFrame(bool moving, vk::Window* window, bool drawUi,
         fs.base.camera.width = window->width();
         fs.base.camera.height = window->height();
     }
+    const uint32_t fullW = fs.base.camera.width, fullH = fs.base.camera.height;
+    const bool reduced = moving && mOpts.movingDivisor > 1;
     if (moving) {
         fs.base.camera.lodBias = std::max(fs.base.camera.lodBias, 0.25) * mOpts.movingLodFactor;
         fs.base.camera.stepVoxels *= mOpts.movingStepFactor;
     }
+    if (reduced) {
+        // Fewer, larger pixels over the same view (the footprint rule coarsens with them).
+        const double d = mOpts.movingDivisor;
+        fs.base.camera.width = std::max(1u, uint32_t(std::lround(fullW / d)));
+        fs.base.camera.height = std::max(1u, uint32_t(std::lround(fullH / d)));
+    }
     FrameStats f;
     mLast = mRenderer->frame(fs, &f);
+    if (reduced) mLast = resizeImage(mLast, fullW, fullH);
     ViewerFrame r;
     r.frame = ++mFrame;
     r.moving = moving;
+    r.renderWidth = fs.base.camera.width;
+    r.renderHeight = fs.base.camera.height;
     r.converged = mRenderer->converged() && !moving;
     r.gpuMs = f.gpuMs;
     r.requests = f.requests;

@@ -46,8 +46,12 @@ struct ViewerScript {
 ViewerScript parseViewerScript(const std::string& json, const std::string& source);
 
 struct ViewerOptions {
-    double movingLodFactor = 4;   ///< LOD bias multiplier while the camera moves
-    double movingStepFactor = 2;  ///< step multiplier while the camera moves
+    /// While the camera moves: render at 1/movingDivisor of the resolution per axis (upscaled
+    /// bilinearly to the window), and multiply LOD bias (on top of the larger pixels'
+    /// footprint) and step.
+    int movingDivisor = 2;
+    double movingLodFactor = 2;
+    double movingStepFactor = 2;
     bool hud = true;
 };
 
@@ -57,7 +61,8 @@ struct ViewerFrame {
     int step = -1;  ///< script step (-1: interactive)
     bool moving = false, converged = false, presented = false;
     double frameMs = 0, gpuMs = 0;
-    uint64_t resident = 0;  ///< bricks resident on the GPU, all volumes
+    uint32_t renderWidth = 0, renderHeight = 0;  ///< what was rendered (then upscaled)
+    uint64_t resident = 0;                       ///< bricks resident on the GPU, all volumes
     std::vector<uint64_t> residentPerLevel;
     uint32_t requests = 0, uploads = 0;  ///< bricks wanted but missing / uploaded this frame
     uint64_t loadsPending = 0;           ///< submitted to the loaders and not finished

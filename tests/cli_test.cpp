@@ -509,7 +509,15 @@ TEST_F(Cli, ViewRunsAScriptOffscreenAndRejectsBadScripts) {
     EXPECT_TRUE(j["summary"]["converged_at_end"].get<bool>());
     ASSERT_GT(j["frames"].size(), 4u);
     int moving = 0;
-    for (const auto& f : j["frames"]) moving += f["moving"].get<bool>();
+    for (const auto& f : j["frames"]) {
+        moving += f["moving"].get<bool>();
+        // Moving frames render at half the resolution per axis (then upscaled), still ones
+        // at the full size.
+        const auto size = f["render_size"].get<std::vector<int>>();
+        const std::vector<int> want =
+            f["moving"].get<bool>() ? std::vector<int>{24, 20} : std::vector<int>{48, 40};
+        EXPECT_EQ(size, want);
+    }
     EXPECT_EQ(moving, 4) << "the four interpolated frames render coarse";
     EXPECT_GT(j["frames"].back()["resident_bricks"].get<int>(), 0);
     // The offscreen screenshot is the headless render of the same camera.
@@ -524,6 +532,7 @@ TEST_F(Cli, ViewRunsAScriptOffscreenAndRejectsBadScripts) {
     const std::string v = "view " + store + " --offscreen --size 16x16 --script ";
     expectFailure(run("view " + store + " --offscreen"), 2, "--script", "");
     expectFailure(run(v + path("none.json")), 2, "none.json", "");
+    expectFailure(run(v + path("s.json") + " --moving-resolution 0"), 2, "--moving-resolution", "");
     auto bad = [&](const std::string& text, const std::string& needle) {
         std::ofstream(path("b.json")) << text;
         expectFailure(run(v + path("b.json")), 2, needle, "");

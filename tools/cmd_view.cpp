@@ -19,7 +19,8 @@ Run addView(CLI::App& app) {
         std::string script, frameStats;
         bool offscreen = false, noHud = false;
         uint32_t loaderDelayUs = 0;
-        double movingLod = 4, movingStep = 2;
+        double movingLod = 2, movingStep = 2;
+        int movingDivisor = 2;
     };
     auto o = std::make_shared<Opts>();
     addSceneOptions(app, o->scene);
@@ -33,7 +34,12 @@ Run addView(CLI::App& app) {
     app.add_flag("--no-hud", o->noHud, "hide the HUD and panel");
     app.add_option("--loader-delay-us", o->loaderDelayUs,
                    "artificial delay per brick read (a slow disk; tests and demos)");
-    app.add_option("--moving-lod", o->movingLod, "LOD bias factor while the camera moves")
+    app.add_option("--moving-resolution", o->movingDivisor,
+                   "while the camera moves, render at 1/N of the resolution per axis "
+                   "(upscaled; 1: full)")
+        ->capture_default_str();
+    app.add_option("--moving-lod", o->movingLod,
+                   "LOD bias factor while the camera moves (on top of the reduced resolution)")
         ->capture_default_str();
     app.add_option("--moving-step", o->movingStep, "step factor while the camera moves")
         ->capture_default_str();
@@ -42,6 +48,9 @@ Run addView(CLI::App& app) {
             throw UsageError("--offscreen needs --script (there is nothing to interact with)");
         if (!(o->movingLod >= 1) || !(o->movingStep >= 1))
             throw UsageError("--moving-lod and --moving-step must be >= 1");
+        if (o->movingDivisor < 1 || o->movingDivisor > 8)
+            throw UsageError(
+                fmt::format("--moving-resolution {}: 1 (full) to 8", o->movingDivisor));
         std::optional<ViewerScript> script;
         if (!o->script.empty()) {
             std::ifstream f(o->script);
@@ -55,6 +64,7 @@ Run addView(CLI::App& app) {
         ViewerOptions vo;
         vo.hud = !o->noHud;
         vo.movingLodFactor = o->movingLod;
+        vo.movingDivisor = o->movingDivisor;
         vo.movingStepFactor = o->movingStep;
         vk::ContextDesc cd;
         if (!o->offscreen) cd.instanceExtensions = vk::Window::instanceExtensions();
