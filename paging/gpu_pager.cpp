@@ -373,6 +373,9 @@ void GpuPager::upload(std::vector<HostCache::Handle>& ready, vk::Commands& cmd, 
             ++mStats.droppedUploads;
             continue;
         }
+        // The slot's cell ranges are written now, from the host: frames are synchronous, so
+        // no frame that could still read the slot's old ranges is in flight (two frames in
+        // flight would need them double-buffered or copied on the GPU like the bricks).
         const uint64_t cells = uint64_t(mCellsPerAxis) * mCellsPerAxis * mCellsPerAxis;
         computeCellRanges(m.dtype, h->data.data(), uint32_t(m.brickEdge),
                           mCellRanges.as<gpu::CellRange>() + slot * cells);
