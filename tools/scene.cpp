@@ -132,6 +132,15 @@ void refuseInapplicable(const SceneOptions& o, Mode mode, const std::vector<Fusi
                      inMode + "(no grey window there; it maps MIP-like modes and the cut plane)");
         refuseUnless(app, "--tf", !(mode == Mode::Iso || mode == Mode::Drr) || fused,
                      inMode + "(it uses no transfer function; see --iso-color, --window)");
+        // Cells are skipped in the raycaster's tight variants only.
+        const bool plainDvr = mode == Mode::Dvr && !o.shade && o.depthCue == 0 &&
+                              (o.classify.empty() || o.classify == "post");
+        refuseUnless(app, "--no-skip-cells",
+                     !fused && o.interp == "linear" && o.cutPlane.empty() &&
+                         (mode == Mode::Mip || mode == Mode::MinIp || plainDvr),
+                     inMode +
+                         "here (cells are skipped only by single-volume MIP, MinIP and "
+                         "unshaded post-classified DVR with trilinear samples)");
     }
     refuseUnless(app, "--fov", !(o.ortho > 0), "with --ortho (an orthographic camera)");
     refuseUnless(app, "--view",
