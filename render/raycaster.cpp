@@ -213,7 +213,6 @@ vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r) {
         specialization(r)};
     auto p = std::make_unique<vk::ComputePipeline>(mCtx, desc);
     mPager->bindTraversal(*p);
-    p->bindBuffer(10, mPager->cellRanges());
     auto& ref = *p;
     mPipelines[name] = std::move(p);
     return ref;
@@ -244,7 +243,7 @@ void Raycaster::prepare(const RenderSettings& settings) {
             built.data.push_back({count, 0, 0, 0});
             if (i < built.entries && built.data[i][3] > 0) ++count;
         }
-        built.visibleTable = uint32_t(visible);
+        mVisibleTable = uint32_t(visible);
         const uint64_t tableBytes = built.data.size() * 16;
         if (mTables.size() < tableBytes)
             mTables =
@@ -281,7 +280,7 @@ void Raycaster::prepare(const RenderSettings& settings) {
     p.capPlane = settings.capPlane >= 0 ? uint32_t(settings.capPlane) : 0xffffffffu;
     p.preintEntries = t.preintEntries;
     p.gradEntries = t.gradEntries;
-    p.visibleTable = t.visibleTable;
+    p.visibleTable = mVisibleTable;
     p.skipCells = settings.skipCells ? 1u : 0u;
     std::memcpy(mParams.mapped(), &p, sizeof p);
     mParams.flush();
@@ -321,8 +320,6 @@ void Raycaster::prepare(const RenderSettings& settings) {
 
     mResolved = r;
     mCurrent = &pipeline(r);
-    mCurrent->bindBuffer(7, mParams);
-    mCurrent->bindBuffer(8, mTables);
     const uint64_t pixels = uint64_t(settings.camera.width) * settings.camera.height;
     if (pixels != mOutputPixels) {
         mOutput = vk::Buffer(mCtx, vk::BufferDesc{pixels * sizeof(gpu::RenderPixel),
@@ -337,8 +334,7 @@ void Raycaster::prepare(const RenderSettings& settings) {
                                  vk::MemoryUse::Readback, "render tiles"});
         mTileCount = tiles;
     }
-    mCurrent->bindBuffer(5, mOutput);
-    mCurrent->bindBuffer(9, mTiles);
+    bindShared(*mCurrent);
     setAllTiles();
 }
 

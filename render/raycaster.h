@@ -112,7 +112,8 @@ class Raycaster {
     uint32_t mTileCount = 0, mDispatchTiles = 0;
     std::map<std::string, std::unique_ptr<vk::ComputePipeline>> mPipelines;
     ResolvedSettings mResolved;
-    TfTables mTableLayout;  ///< the uploaded tables' layout (data dropped after upload)
+    TfTables mTableLayout;       ///< the uploaded tables' layout (data dropped after upload)
+    uint32_t mVisibleTable = 0;  ///< where the visible-entry counts follow the TF tables
     std::string mTablesKey, mInvisibleKey;
     vk::ComputePipeline* mCurrent = nullptr;
 };

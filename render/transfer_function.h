@@ -58,7 +58,6 @@ struct TfTables {
     double preintLengthMm = 0;  ///< the segment length the pre-integrated table is for
     uint32_t entries = 0, preintEntries = 0, gradEntries = 0;
     double gradHi = 1;
-    uint32_t visibleTable = 0;  ///< set by the raycaster where it appends its visibility counts
     std::vector<std::array<float, 4>> data;  ///< 1D, then pre-integrated, then 2D
 };
 /// With pre-integration the tables span the data range too (a segment's end values must not
