@@ -239,12 +239,26 @@ std::string FusionRenderer::variantName(const FusionSettings& settings) {
     return v;
 }
 
-vk::ComputePipeline& FusionRenderer::pipeline(const Plan& p, const RenderSettings& base) {
+uint32_t FusionRenderer::fusedKinds(const FusionSettings& fs, const Plan& p) {
+    uint32_t kinds = 0;
+    for (size_t e = 0; e < p.fused.size(); ++e) {
+        const FusionLayer& l = fs.layers[p.fused[e]];
+        const uint32_t kind = l.role == LayerRole::Intensity ? BRICKRAY_FUSED_INTENSITY
+                              : l.role == LayerRole::Label   ? BRICKRAY_FUSED_LABEL
+                                                             : BRICKRAY_FUSED_MASK;
+        kinds |= kind << (2 * e);
+        if (l.role != LayerRole::Intensity && l.outline) kinds |= 1u << (16 + e);
+    }
+    return kinds;
+}
+
+vk::ComputePipeline& FusionRenderer::pipeline(const Plan& p, const RenderSettings& base,
+                                              uint32_t kinds) {
     const bool shade = base.shade && base.mode == Mode::Dvr;
     const size_t clips = base.clips.size();
     const std::string name =
-        fmt::format("fuse{}/{}{}/clip{}{}", p.fused.size(), modeName(base.mode),
-                    shade ? "/shade" : "", clips, p.masked ? "/mask" : "");
+        fmt::format("fuse{}/{}{}/clip{}{}/kinds{:x}", p.fused.size(), modeName(base.mode),
+                    shade ? "/shade" : "", clips, p.masked ? "/mask" : "", kinds);
     auto it = mPipelines.find(name);
     if (it != mPipelines.end()) return *it->second;
     using vk::BindingType;
@@ -261,7 +275,8 @@ vk::ComputePipeline& FusionRenderer::pipeline(const Plan& p, const RenderSetting
          {2, shade ? 1u : 0u},
          {3, uint32_t(clips)},
          {6, uint32_t(p.fused.size())},
-         {7, p.masked ? 1u : 0u}},
+         {7, p.masked ? 1u : 0u},
+         {8, kinds}},
         {1, V, V, V, V, 1, V, 1, 1}};
     auto pl = std::make_unique<vk::ComputePipeline>(mCtx, desc);
     auto& ref = *pl;
@@ -400,7 +415,7 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
         for (size_t i : p.fused) mMarkedByFusion[i] = true;
     }
 
-    mCurrent = &pipeline(p, base);
+    mCurrent = &pipeline(p, base, fusedKinds(fs, p));
     for (uint32_t e = 0; e < BRICKRAY_MAX_FUSED; ++e)
         mPagers[p.fused[e < p.fused.size() ? e : 0]]->bindTraversal(*mCurrent, e, false);
     mCurrent->bindBuffer(0, mParams);  // unused by fuse.comp (its frames are in FuseParams)

@@ -111,7 +111,10 @@ class FusionRenderer {
 
   private:
     void prepare(const FusionSettings& settings, const Plan& plan);
-    vk::ComputePipeline& pipeline(const Plan& plan, const RenderSettings& base);
+    /// Each fused volume's kind (2 bits per volume) and outline flag (bit 16 + volume): the
+    /// fused pass's specialization constant 8.
+    static uint32_t fusedKinds(const FusionSettings& settings, const Plan& plan);
+    vk::ComputePipeline& pipeline(const Plan& plan, const RenderSettings& base, uint32_t kinds);
     RenderImage compose(const FusionSettings& settings, const Plan& plan);
     std::vector<FrameStats> runOne(const FusionSettings& settings, const Plan& plan);
 

@@ -16,6 +16,12 @@ layout(constant_id = 2) const bool SHADE = false;
 layout(constant_id = 3) const int CLIPS = 0;
 layout(constant_id = 6) const int VOLUMES = 2;
 layout(constant_id = 7) const bool MASKED = false;  // some volume is a label mask
+// Volume v's kind (BRICKRAY_FUSED_*) in bits 2v, 2v + 1; bit 16 + v: a label drawn as outlines.
+// Constant per pipeline, so each volume's sampling is compiled for its kind alone.
+layout(constant_id = 8) const uint KINDS = 0u;
+
+float kindOf(int v) { return float((KINDS >> (2u * uint(v))) & 3u); }
+bool outlined(int v) { return ((KINDS >> (16u + uint(v))) & 1u) != 0u; }
 
 layout(std430, binding = 1) readonly buffer Nodes { GpuNode n[]; } N[BRICKRAY_MAX_FUSED];
 layout(std430, binding = 2) buffer Requests {
@@ -113,38 +119,30 @@ struct Vol {
     vec3 o, d;         // the ray in level-0 corner coordinates (per world mm)
     float vn, vf;      // its box interval
     float invD;        // world mm per level-0 voxel along the ray
-    int cWant;         // the locate cache: wanted level (-1: none), brick, answer
-    uvec3 cBrick;
-    Located cLoc;
+    int want;          // the wanted level (its own LOD rule) until levelEnd, and its step
+    float levelEnd, ds;
+    // The located region, unchanged until rEnd (a brick of the wanted level, a constant or
+    // skipped box, the volume's box): the samples in it take no level choice, descent or
+    // atlas arithmetic. REGION_OUT: outside the volume's box.
+    int rKind;
+    float rEnd;
+    float rValue;      // REGION_CONST, or a constant sampled node (rConstant)
+    bool rConstant;
+    int rLevel;        // REGION_SAMPLE: the sampled node's level, and the texture coordinate
+    vec3 tcScale, tcOffset;  // tc = u * tcScale + tcOffset of level-0 corner position u
+    ivec3 rTexel;      // the slot's first texel (labels)
     float best;        // running MIP maximum
     bool seen;         // sampled at least once
-    int want;          // this sample: the wanted level, value, gradient, contributes
-    float sv;
+    float sv;          // this sample: value, gradient, contributes
     vec3 sg;
     bool live;
 };
 
-// locate() with the answer kept while the samples stay in one brick of the wanted level.
-Located locateCached(int v, inout Vol s, vec3 u, int want) {
-    uvec3 b = uvec3(floor(u / (exp2(float(want)) * F.frame[v].dims0.w)));
-    if (want == s.cWant && b == s.cBrick) return s.cLoc;
-    Located r = locate(v, u, want, s.best);
-    s.cWant = r.kind == REGION_SAMPLE || r.kind == REGION_CONST ? want : -1;
-    s.cBrick = b;
-    s.cLoc = r;
-    return r;
-}
+const int REGION_OUT = 4;
 
 uvec3 slotCoord(int v, uint slot) {
     vec4 a = F.frame[v].atlasSlots;
     return uvec3(slot % uint(a.x), (slot / uint(a.x)) % uint(a.y), slot / (uint(a.x) * uint(a.y)));
-}
-
-vec3 atlasCoord(int v, uint slot, int level, vec3 u) {
-    float B = F.frame[v].dims0.w, E = F.frame[v].atlasSlots.w;
-    vec3 ul = u / exp2(float(level));
-    vec3 local = ul - B * floor(ul / B) + 1.0;
-    return (vec3(slotCoord(v, slot)) * E + local) / (F.frame[v].atlasSlots.xyz * E);
 }
 
 // The atlases by constant index: lavapipe samples a dynamically indexed sampler array through
@@ -181,14 +179,13 @@ float texelValue(int v, vec3 tc) {
 
 // The id of the level-0 voxel containing corner position u (u inside the node's brick), and
 // whether a face neighbour (inside the apron) holds another id.
-float labelAt(int v, uint slot, vec3 u, out bool edge) {
-    float B = F.frame[v].dims0.w, E = F.frame[v].atlasSlots.w;
+float labelAt(int v, ivec3 base, vec3 u, out bool edge) {
+    float B = F.frame[v].dims0.w;
     ivec3 local = ivec3(floor(u - B * floor(u / B))) + 1;
-    ivec3 base = ivec3(slotCoord(v, slot)) * int(E);
     vec2 vm = F.frame[v].valueMap.xy;
     float id = round(fetchAtlas(v, base + local).r * vm.x + vm.y);
     edge = false;
-    if (F.vol[v].info.w > 0.5) {
+    if (outlined(v)) {
         for (int a = 0; a < 6; ++a) {
             ivec3 o = ivec3(0);
             o[a >> 1] = (a & 1) == 0 ? -1 : 1;
@@ -238,10 +235,21 @@ vec3 toVoxel(int v, vec3 w) {
 }
 
 int wantLevel(int v, float t, bool persp) {
-    if (F.vol[v].info.x != float(BRICKRAY_FUSED_INTENSITY)) return 0;
+    if (kindOf(v) != float(BRICKRAY_FUSED_INTENSITY)) return 0;
     FrameParams q = F.frame[v];
     float footprint = (persp ? t * q.forwardWorld.w : q.forwardWorld.w) * q.lod.x;
     return int(clamp(floor(log2(max(footprint / q.lod.y, 1e-30))), 0.0, q.lod.w - 1.0));
+}
+
+// The ray parameter where volume v's wanted level leaves `want` (see raycast.comp); never for
+// orthographic views, the coarsest level, or label volumes (always level 0).
+float levelEnd(int v, int want, bool persp) {
+    FrameParams q = F.frame[v];
+    float perT = q.forwardWorld.w * q.lod.x;
+    if (!persp || kindOf(v) != float(BRICKRAY_FUSED_INTENSITY) ||
+        float(want) >= q.lod.w - 1.0 || perT <= 0.0)
+        return 3e38;
+    return exp2(float(want + 1)) * q.lod.y / perT;
 }
 
 // First t >= 0 where the ray leaves the box [lo, hi] of corner coordinates.
@@ -260,67 +268,111 @@ void setupVol(int v, inout Vol s, vec3 origin, vec3 dir, inout float tn, inout f
     s.vn = max(max(a.x, a.y), max(a.z, 0.0));
     s.vf = min(min(b.x, b.y), b.z);
     s.invD = 1.0 / length(s.d);
-    s.cWant = -1;
+    s.want = -1;
+    s.levelEnd = -1.0;
+    s.ds = 0.0;
+    s.rKind = REGION_NONE;
+    s.rEnd = -1.0;
     s.best = -3.0e38;
     s.seen = false;
-    if (s.vf > s.vn && F.vol[v].info.x != float(BRICKRAY_FUSED_MASK)) {
+    if (s.vf > s.vn && kindOf(v) != float(BRICKRAY_FUSED_MASK)) {
         tn = min(tn, s.vn);
         tf = max(tf, s.vf);
     }
 }
 
-// The step volume v wants at t (its own LOD rule).
-float stepFor(int v, inout Vol s, float t, bool persp) {
-    s.want = wantLevel(v, t, persp);
-    return F.frame[v].lod.z * exp2(float(s.want)) * s.invD;
+// Volume v's wanted level and step at t, kept until its level end; a new level drops the
+// located region.
+void levelFor(int v, inout Vol s, float t, bool persp) {
+    if (t < s.levelEnd) return;
+    int want = wantLevel(v, t, persp);
+    s.levelEnd = levelEnd(v, want, persp);
+    if (want != s.want) s.rEnd = -1.0;
+    s.want = want;
+    s.ds = F.frame[v].lod.z * exp2(float(want)) * s.invD;
 }
 
-// Samples volume v at t. Empty volumes (nothing can change until tQuiet) leave allEmpty alone.
+// Locates volume v's region at t (where the last one ended).
+void relocate(int v, inout Vol s, float t) {
+    if (t >= s.vf || s.vf <= s.vn) {
+        s.rKind = REGION_OUT;
+        s.rEnd = 3e38;
+        return;
+    }
+    if (t < s.vn) {
+        s.rKind = REGION_OUT;
+        s.rEnd = s.vn;
+        return;
+    }
+    vec3 u = s.o + t * s.d;
+    Located L = locate(v, u, s.want, s.best);
+    s.rKind = L.kind;
+    if (L.kind == REGION_NONE) {
+        s.rEnd = t;  // nothing resident on the path: located again at the next sample
+        return;
+    }
+    s.rValue = L.value;
+    if (L.kind == REGION_SAMPLE) {
+        // The region is the brick of the wanted level (the sampled node may be an ancestor).
+        float B = F.frame[v].dims0.w;
+        nodeBox(u, s.want, B, L.lo, L.hi);
+        GpuNode n = N[v].n[L.node];
+        s.rLevel = L.level;
+        s.rConstant = (n.childMask & BRICKRAY_NODE_CONSTANT) != 0u;
+        s.rValue = n.constantValue;
+        if (!s.rConstant) {
+            SS[v].slotUsedFrame[n.slot] = F.frame[v].frame;
+            float E = F.frame[v].atlasSlots.w;
+            vec3 texels = F.frame[v].atlasSlots.xyz * E;
+            uvec3 sc = slotCoord(v, n.slot);
+            float size = exp2(float(L.level));
+            vec3 brick = floor(u / (size * B));
+            s.tcScale = 1.0 / (size * texels);
+            s.tcOffset = (vec3(sc) * E + 1.0 - B * brick) / texels;
+            s.rTexel = ivec3(sc) * int(E);
+        }
+    }
+    s.rEnd = min(boxExit(s.o, s.d, L.lo, L.hi), s.vf);
+}
+
+// Samples volume v at t (inside its region). Empty volumes (nothing can change until tQuiet)
+// leave allEmpty alone.
 void sampleVol(int v, inout Vol s, float t, inout float tQuiet, inout bool allEmpty,
                inout bool masked, inout bool pending, inout float finest) {
     s.live = false;
     s.sg = vec3(0.0);
     s.sv = 0.0;
-    float kind = F.vol[v].info.x;
+    float kind = kindOf(v);
     if (MASKED && masked && kind != float(BRICKRAY_FUSED_MASK)) return;
-    if (t < s.vn || t >= s.vf) {
-        if (t < s.vn && s.vf > s.vn) tQuiet = min(tQuiet, s.vn);
-        if (kind == float(BRICKRAY_FUSED_MASK)) masked = true;
-        return;
-    }
-    vec3 u = s.o + t * s.d;
-    Located L = locateCached(v, s, u, s.want);
-    if (L.kind == REGION_NONE) {
+    if (s.rKind == REGION_NONE) {
         pending = true;
         return;
     }
-    bool empty = L.kind == REGION_SKIP;
-    if (L.kind == REGION_CONST) {
+    bool empty = s.rKind == REGION_SKIP || s.rKind == REGION_OUT;
+    if (s.rKind == REGION_CONST) {
         // A constant box: empty when the constant contributes nothing.
         if (kind == float(BRICKRAY_FUSED_INTENSITY)) {
-            s.sv = L.value;
-            empty = MODE == BRICKRAY_MODE_MIP ? L.value <= s.best : tf1(v, L.value).a <= 0.0;
+            s.sv = s.rValue;
+            empty = MODE == BRICKRAY_MODE_MIP ? s.rValue <= s.best : tf1(v, s.rValue).a <= 0.0;
         } else {
-            s.sv = round(L.value);
-            empty = lut(v, s.sv).a <= 0.0 || F.vol[v].info.w > 0.5;
+            s.sv = round(s.rValue);
+            empty = lut(v, s.sv).a <= 0.0 || outlined(v);
         }
     }
     if (empty) {
-        tQuiet = min(tQuiet, boxExit(s.o, s.d, L.lo, L.hi));
+        tQuiet = min(tQuiet, s.rEnd);
         if (kind == float(BRICKRAY_FUSED_MASK)) masked = true;
         return;
     }
     allEmpty = false;
-    if (L.kind == REGION_SAMPLE) {
-        GpuNode n = N[v].n[L.node];
-        if ((n.childMask & BRICKRAY_NODE_CONSTANT) != 0u) {
-            s.sv = kind == float(BRICKRAY_FUSED_INTENSITY) ? n.constantValue
-                                                           : round(n.constantValue);
+    if (s.rKind == REGION_SAMPLE) {
+        if (s.rConstant) {
+            s.sv = kind == float(BRICKRAY_FUSED_INTENSITY) ? s.rValue : round(s.rValue);
         } else {
-            SS[v].slotUsedFrame[n.slot] = F.frame[v].frame;
-            finest = finest < 0.0 ? float(L.level) : min(finest, float(L.level));
+            finest = finest < 0.0 ? float(s.rLevel) : min(finest, float(s.rLevel));
+            vec3 u = s.o + t * s.d;
             if (kind == float(BRICKRAY_FUSED_INTENSITY)) {
-                vec3 tc = atlasCoord(v, n.slot, L.level, u);
+                vec3 tc = u * s.tcScale + s.tcOffset;
                 s.sv = texelValue(v, tc);
                 if (SHADE) {
                     vec3 h = 0.5 / (F.frame[v].atlasSlots.xyz * F.frame[v].atlasSlots.w);
@@ -330,20 +382,20 @@ void sampleVol(int v, inout Vol s, float t, inout float tQuiet, inout bool allEm
                                       texelValue(v, tc - vec3(0, h.y, 0)),
                                   texelValue(v, tc + vec3(0, 0, h.z)) -
                                       texelValue(v, tc - vec3(0, 0, h.z)));
-                    g /= exp2(float(L.level));
+                    g /= exp2(float(s.rLevel));
                     FrameParams q = F.frame[v];
                     s.sg = g.x * q.worldToVoxel0.xyz + g.y * q.worldToVoxel1.xyz +
                            g.z * q.worldToVoxel2.xyz;
                 }
-            } else if (L.level != 0) {
+            } else if (s.rLevel != 0) {
                 // Only level 0 holds ids (coarser levels average them): until it is resident
                 // the label draws nothing and the mask hides everything.
                 s.sv = -1.0;
                 pending = true;
             } else {
                 bool edge;
-                s.sv = labelAt(v, n.slot, u, edge);
-                if (F.vol[v].info.w > 0.5 && !edge) s.sv = -1.0;  // outline only
+                s.sv = labelAt(v, s.rTexel, u, edge);
+                if (outlined(v) && !edge) s.sv = -1.0;  // outline only
             }
         }
     }
@@ -364,7 +416,7 @@ void mixVol(int v, inout Vol s, float t, float ds, vec3 dir, inout float alpha, 
     if (!s.live) return;
     ++nSamples;
     s.seen = true;
-    float kind = F.vol[v].info.x, w = F.vol[v].info.y;
+    float kind = kindOf(v), w = F.vol[v].info.y;
     if (MODE == BRICKRAY_MODE_MIP) {
         if (kind == float(BRICKRAY_FUSED_INTENSITY) && s.sv > s.best) {
             s.best = s.sv;
@@ -391,7 +443,7 @@ void mixVol(int v, inout Vol s, float t, float ds, vec3 dir, inout float alpha, 
 
 // MIP: volume v's maximum through its TF (or grey window), mixed by the same rule.
 void mipVol(int v, inout Vol s, inout float alpha, inout float aSum, inout vec3 cSum) {
-    if (!s.seen || F.vol[v].info.x != float(BRICKRAY_FUSED_INTENSITY)) return;
+    if (!s.seen || kindOf(v) != float(BRICKRAY_FUSED_INTENSITY)) return;
     vec4 q;
     if (F.vol[v].window.z > 0.5) {
         float g = clamp((s.best - F.vol[v].window.x) * F.vol[v].window.y, 0.0, 1.0);
@@ -434,7 +486,7 @@ void main() {
     Vol V0, V1, V2, V3, V4, V5, V6;
     float tn = 3e38, tf = -3e38;
     uint maxSteps = 0u;
-#define SETUP(v, s) setupVol(v, s, origin, dir, tn, tf); maxSteps += F.frame[v].maxSteps
+#define SETUP(v, s) { setupVol(v, s, origin, dir, tn, tf); maxSteps += F.frame[v].maxSteps; }
     EACH(SETUP);
     for (int i = 0; i < CLIPS; ++i) {
         vec4 pl = F.clip[i];
@@ -459,22 +511,34 @@ void main() {
     float A = 0.0, hitT = -1.0, finest = -1.0, nSamples = 0.0;
     vec3 cC = vec3(0.0);
     float cA = 0.0;
+    // Samples at t = base + k ds (t: the next sample at the top of the loop). The step is the
+    // finest any volume wants (each by its own LOD rule, kept until its level end); the lattice
+    // restarts where it changes. Each volume's located region holds until its end, so the
+    // samples between take no level choice, descent or atlas arithmetic.
     float t = tn, base = tn, ds = 0.0, k = 0.0;
+    float levelsEnd = -1.0, regionsEnd = -1.0;  // the nearest level and region end of any volume
     uint steps = 0u;
     while (steps < maxSteps) {
-        // The step: the finest any volume wants here (each by its own LOD rule); the lattice
-        // t = base + k ds restarts where it changes.
-        float dsNew = 3e38;
-#define STEP(v, s) dsNew = min(dsNew, stepFor(v, s, t, persp))
-        EACH(STEP);
-        if (dsNew != ds) {
-            base = ds == 0.0 ? tn + 0.5 * dsNew : t;
-            ds = dsNew;
-            k = 0.0;
+        if (t >= levelsEnd) {
+            float dsNew = 3e38;
+            levelsEnd = 3e38;
+#define LEVEL(v, s) { levelFor(v, s, t, persp); dsNew = min(dsNew, s.ds); levelsEnd = min(levelsEnd, s.levelEnd); }
+            EACH(LEVEL);
+            if (dsNew != ds) {
+                base = ds == 0.0 ? tn + 0.5 * dsNew : t;
+                ds = dsNew;
+                k = 0.0;
+            }
+            regionsEnd = -1.0;  // a volume's new level dropped its region
         }
         t = base + k * ds;
         if (t >= tf) break;
         ++steps;
+        if (t >= regionsEnd) {
+            regionsEnd = 3e38;
+#define REGION(v, s) { if (t >= s.rEnd) relocate(v, s, t); regionsEnd = min(regionsEnd, s.rEnd); }
+            EACH(REGION);
+        }
 
         float tQuiet = 3e38;  // the nearest point where an empty volume may change
         bool allEmpty = true, masked = false, pending = false;
@@ -484,6 +548,7 @@ void main() {
         if (allEmpty && !pending) {
             // Nothing can change before the nearest exit: cross to it in one move.
             k += max(1.0, ceil((min(tQuiet, tf) - t) / ds));
+            t = base + k * ds;
             continue;
         }
 
@@ -506,6 +571,7 @@ void main() {
             if (A >= F.background.w) break;
         }
         k += 1.0;
+        t = base + k * ds;
     }
 
     if (MODE == BRICKRAY_MODE_MIP) {
