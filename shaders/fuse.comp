@@ -136,6 +136,9 @@ struct Vol {
     float sv;          // this sample: value, gradient, contributes
     vec3 sg;
     bool live;
+    int seg;           // its part of a tight segment (SEG_*), and a constant contribution
+    float segA;
+    vec3 segCol;
 };
 
 const int REGION_OUT = 4;
@@ -457,6 +460,102 @@ void mipVol(int v, inout Vol s, inout float alpha, inout float aSum, inout vec3 
     cSum += a * q.rgb;
 }
 
+// ---- Tight segments (unshaded, unmasked variants) ------------------------------------------
+// Between region ends no volume changes what it does: each is silent (outside, skipped, a
+// constant that adds nothing), a constant contribution (computed once), or sampled (a fetch at
+// its precomputed texture coordinates). The samples of such a segment are one tight loop:
+// fetch, classify, mix, composite, terminate.
+const bool TIGHT = !SHADE && !MASKED;
+const int SEG_SILENT = 0, SEG_CONST = 1, SEG_SAMPLE = 2;
+
+// Volume v's part of the segment starting at t (see sampleVol, whose decisions it repeats once
+// per segment): silent volumes give the point where they may change (tQuiet); pending volumes
+// (nothing resident, labels above level 0) keep the ray from skipping.
+void segmentVol(int v, inout Vol s, float t, float ds, inout float tQuiet, inout bool pending,
+                inout float live, inout float finest, inout float hitT) {
+    s.seg = SEG_SILENT;
+    bool intensity = kindOf(v) == float(BRICKRAY_FUSED_INTENSITY);
+    if (s.rKind == REGION_NONE) {
+        pending = true;
+        return;
+    }
+    if (s.rKind == REGION_SKIP || s.rKind == REGION_OUT) {
+        tQuiet = min(tQuiet, s.rEnd);
+        return;
+    }
+    if (s.rKind == REGION_CONST || s.rConstant) {
+        float c = intensity ? s.rValue : round(s.rValue);
+        vec4 q = intensity ? tf1(v, c) : lut(v, c);
+        if (s.rKind == REGION_CONST) {
+            bool empty = intensity ? (MODE == BRICKRAY_MODE_MIP ? c <= s.best : q.a <= 0.0)
+                                   : q.a <= 0.0 || outlined(v);
+            if (empty) {
+                tQuiet = min(tQuiet, s.rEnd);
+                return;
+            }
+        }
+        s.seg = SEG_CONST;
+        s.seen = true;
+        ++live;
+        if (MODE == BRICKRAY_MODE_MIP) {
+            if (intensity && c > s.best) {
+                s.best = c;
+                if (v == 0) hitT = t;
+            }
+        } else {
+            s.segA = correctAlpha(min(1.0, q.a * F.vol[v].info.y), ds,
+                                  intensity ? F.vol[v].tfDomain.w : 1.0);
+            s.segCol = q.rgb;
+        }
+        return;
+    }
+    finest = finest < 0.0 ? float(s.rLevel) : min(finest, float(s.rLevel));
+    if (!intensity && s.rLevel != 0) {
+        pending = true;  // only level 0 holds ids (see sampleVol)
+        return;
+    }
+    s.seg = SEG_SAMPLE;
+    s.seen = true;
+    ++live;
+}
+
+// Volume v's DVR contribution at tk inside a tight segment.
+void segmentMix(int v, inout Vol s, float tk, float ds, inout float alpha, inout float aSum,
+                inout vec3 cSum) {
+    if (s.seg == SEG_SILENT) return;
+    float a = s.segA;
+    vec3 col = s.segCol;
+    if (s.seg == SEG_SAMPLE) {
+        vec3 u = s.o + tk * s.d;
+        vec4 q;
+        float refMm = 1.0;
+        if (kindOf(v) == float(BRICKRAY_FUSED_INTENSITY)) {
+            q = tf1(v, texelValue(v, u * s.tcScale + s.tcOffset));
+            refMm = F.vol[v].tfDomain.w;
+        } else {
+            bool edge;
+            float id = labelAt(v, s.rTexel, u, edge);
+            q = lut(v, outlined(v) && !edge ? -1.0 : id);
+        }
+        a = correctAlpha(min(1.0, q.a * F.vol[v].info.y), ds, refMm);
+        col = q.rgb;
+    }
+    if (a <= 0.0) return;
+    alpha += a * (1.0 - alpha);
+    aSum += a;
+    cSum += a * col;
+}
+
+// Volume v's MIP sample at tk inside a tight segment.
+void segmentMax(int v, inout Vol s, float tk, inout float hitT) {
+    if (s.seg != SEG_SAMPLE || kindOf(v) != float(BRICKRAY_FUSED_INTENSITY)) return;
+    float val = texelValue(v, (s.o + tk * s.d) * s.tcScale + s.tcOffset);
+    if (val > s.best) {
+        s.best = val;
+        if (v == 0) hitT = tk;
+    }
+}
+
 // X(v, state) for every volume, v a literal.
 #define EACH(X)                    \
     X(0, V0);                      \
@@ -538,6 +637,58 @@ void main() {
             regionsEnd = 3e38;
 #define REGION(v, s) { if (t >= s.rEnd) relocate(v, s, t); regionsEnd = min(regionsEnd, s.rEnd); }
             EACH(REGION);
+        }
+
+        if (TIGHT) {
+            float tQuiet = 3e38, live = 0.0;
+            bool pending = false;
+#define SEGMENT(v, s) segmentVol(v, s, t, ds, tQuiet, pending, live, finest, hitT)
+            EACH(SEGMENT);
+            if (live == 0.0) {
+                // Nothing can change before the nearest exit: cross to it in one move.
+                k += pending ? 1.0 : max(1.0, ceil((min(tQuiet, tf) - t) / ds));
+                t = base + k * ds;
+                continue;
+            }
+            // The segment's lattice samples k .. kEnd - 1 (at least this one; within the
+            // ray's step bound).
+            float k0 = k;
+            float kEnd = min(max(k + 1.0, ceil((min(regionsEnd, tf) - base) / ds)),
+                             k + float(maxSteps - steps + 1u));
+            bool done = false;
+            while (k < kEnd) {
+                float tk = base + k * ds;
+                k += 1.0;
+                if (MODE == BRICKRAY_MODE_MIP) {
+#define SEGMAX(v, s) segmentMax(v, s, tk, hitT)
+                    EACH(SEGMAX);
+                    continue;
+                }
+                float alpha = 0.0, aSum = 0.0;
+                vec3 cSum = vec3(0.0);
+#define SEGMIX(v, s) segmentMix(v, s, tk, ds, alpha, aSum, cSum)
+                EACH(SEGMIX);
+                if (aSum > 0.0) {
+                    precise vec3 yc = (1.0 - A) * cSum * (alpha / aSum) - cC;
+                    precise vec3 tc = C + yc;
+                    cC = (tc - C) - yc;
+                    C = tc;
+                    precise float ya = (1.0 - A) * alpha - cA;
+                    precise float ta = A + ya;
+                    cA = (ta - A) - ya;
+                    A = ta;
+                    if (hitT < 0.0 && A >= 0.5) hitT = tk;
+                    if (A >= F.background.w) {
+                        done = true;
+                        break;
+                    }
+                }
+            }
+            nSamples += live * (k - k0);
+            steps += uint(k - k0) - 1u;
+            t = base + k * ds;
+            if (done) break;
+            continue;
         }
 
         float tQuiet = 3e38;  // the nearest point where an empty volume may change
