@@ -17,6 +17,8 @@ function(brickray_add_shader NAME SRC VARNAME)
             ${ARGN} -o ${hdr} ${src}
     DEPENDS ${src} ${CMAKE_SOURCE_DIR}/shaders/include/paging_layout.h
             ${CMAKE_SOURCE_DIR}/shaders/include/render_layout.h
+            ${CMAKE_SOURCE_DIR}/shaders/include/traversal.glsl
+            ${CMAKE_SOURCE_DIR}/shaders/include/classify.glsl
     DEPFILE ${spv}.d
     COMMENT "glslangValidator ${NAME}" VERBATIM)
   set_property(GLOBAL APPEND PROPERTY BRICKRAY_SPIRV ${hdr})

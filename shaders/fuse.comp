@@ -35,6 +35,9 @@ layout(binding = 6) uniform sampler3D atlas[BRICKRAY_MAX_FUSED];
 layout(std430, binding = 7) readonly buffer Fuse { FuseParams F; };
 layout(std430, binding = 8) readonly buffer Tables { vec4 tables[]; };
 
+#include "include/traversal.glsl"
+#include "include/classify.glsl"
+
 const int REGION_SAMPLE = 0, REGION_CONST = 1, REGION_SKIP = 2, REGION_NONE = 3;
 
 struct Located {
@@ -50,12 +53,6 @@ void request(int v, uint node) {
         uint i = atomicAdd(Q[v].header[0], 1u);
         if (i < F.frame[v].requestCapacity) Q[v].list[i] = node;
     }
-}
-
-void nodeBox(vec3 u, int level, float B, out vec3 lo, out vec3 hi) {
-    float size = exp2(float(level)) * B;
-    lo = floor(u / size) * size;
-    hi = lo + size;
 }
 
 // Volume v's octree descended towards level `want` at corner position u (see raycast.comp).
@@ -93,19 +90,14 @@ Located locate(int v, vec3 u, int want, float best) {
             }
             return r;
         }
-        float sParent = exp2(float(level)), sChild = exp2(float(level - 1));
-        uvec3 bp = uvec3(floor(u / (sParent * B)));
-        uvec3 bc = uvec3(floor(u / (sChild * B)));
-        uvec3 ci = min(bc - 2u * bp, uvec3(1u));
-        uint bit = ci.x + 2u * ci.y + 4u * ci.z;
-        uint mask = n.childMask & 0xffu;
-        if ((mask & (1u << bit)) == 0u) {
+        uint child = childNode(n, u, level, B);
+        if (child == BRICKRAY_NO_SLOT) {
             r.kind = REGION_CONST;
             r.value = F.frame[v].valueMap.z;
             nodeBox(u, level - 1, B, r.lo, r.hi);
             return r;
         }
-        node = n.firstChild + bitCount(mask & ((1u << bit) - 1u));
+        node = child;
         --level;
     }
     return r;
@@ -142,11 +134,6 @@ struct Vol {
 };
 
 const int REGION_OUT = 4;
-
-uvec3 slotCoord(int v, uint slot) {
-    vec4 a = F.frame[v].atlasSlots;
-    return uvec3(slot % uint(a.x), (slot / uint(a.x)) % uint(a.y), slot / (uint(a.x) * uint(a.y)));
-}
 
 // The atlases by constant index: lavapipe samples a dynamically indexed sampler array through
 // a generic path whose filtering differs from the constant-index one by up to ~1/4 of a grey
@@ -199,13 +186,7 @@ float labelAt(int v, ivec3 base, vec3 u, out bool edge) {
     return id;
 }
 
-vec4 tf1(int v, float s) {
-    vec4 d = F.vol[v].tfDomain;
-    float x = clamp((s - d.x) * d.y, 0.0, d.z - 1.0);
-    int i = min(int(x), int(d.z) - 2);
-    int b = int(F.vol[v].info.z);
-    return mix(tables[b + i], tables[b + i + 1], x - float(i));
-}
+vec4 tf1(int v, float s) { return tfLookup(int(F.vol[v].info.z), F.vol[v].tfDomain, s); }
 
 vec4 lut(int v, float id) {
     float n = F.vol[v].tfDomain.z;
@@ -213,63 +194,21 @@ vec4 lut(int v, float id) {
     return tables[int(F.vol[v].info.z) + int(id)];
 }
 
-// 1 - (1 - a)^(ds / refMm) with series for small values (see raycast.comp).
-float correctAlpha(float a, float ds, float refMm) {
-    if (a <= 0.0) return 0.0;
-    if (a >= 1.0) return 1.0;
-    float l = a < 1e-3 ? -a * (1.0 + a * (0.5 + a / 3.0)) : log(1.0 - a);
-    float x = l * ds / refMm;
-    return x > -1e-3 ? -x * (1.0 + x * (0.5 + x / 6.0)) : 1.0 - exp(x);
+// Volume v's LOD rule (labels: always level 0).
+int volumeLevel(int v, float t, bool persp) {
+    return kindOf(v) == float(BRICKRAY_FUSED_INTENSITY) ? wantLevel(F.frame[v], t, persp) : 0;
 }
 
-// Clamped to [0, 1] (premultiplied output keeps colour <= alpha), as in raycast.comp.
-vec3 shade(vec3 color, vec3 grad, vec3 dir) {
-    float gl = length(grad);
-    if (gl <= 1e-20) return min(color * (F.light.x + F.light.y), vec3(1.0));
-    float nl = abs(dot(grad / gl, dir));
-    return min(color * (F.light.x + F.light.y * nl) + vec3(F.light.z * pow(nl, F.light.w)),
-               vec3(1.0));
-}
-
-vec3 toVoxel(int v, vec3 w) {
-    vec4 h = vec4(w, 1.0);
-    return vec3(dot(F.frame[v].worldToVoxel0, h), dot(F.frame[v].worldToVoxel1, h),
-                dot(F.frame[v].worldToVoxel2, h));
-}
-
-int wantLevel(int v, float t, bool persp) {
-    if (kindOf(v) != float(BRICKRAY_FUSED_INTENSITY)) return 0;
-    FrameParams q = F.frame[v];
-    float footprint = (persp ? t * q.forwardWorld.w : q.forwardWorld.w) * q.lod.x;
-    return int(clamp(floor(log2(max(footprint / q.lod.y, 1e-30))), 0.0, q.lod.w - 1.0));
-}
-
-// The ray parameter where volume v's wanted level leaves `want` (see raycast.comp); never for
-// orthographic views, the coarsest level, or label volumes (always level 0).
-float levelEnd(int v, int want, bool persp) {
-    FrameParams q = F.frame[v];
-    float perT = q.forwardWorld.w * q.lod.x;
-    if (!persp || kindOf(v) != float(BRICKRAY_FUSED_INTENSITY) ||
-        float(want) >= q.lod.w - 1.0 || perT <= 0.0)
-        return 3e38;
-    return exp2(float(want + 1)) * q.lod.y / perT;
-}
-
-// First t >= 0 where the ray leaves the box [lo, hi] of corner coordinates.
-float boxExit(vec3 o, vec3 d, vec3 lo, vec3 hi) {
-    vec3 te = (mix(lo, hi, greaterThan(d, vec3(0.0))) - o) / d;
-    return min(min(d.x != 0.0 ? te.x : 3e38, d.y != 0.0 ? te.y : 3e38), d.z != 0.0 ? te.z : 3e38);
+// Where volume v's wanted level leaves `want`; never for label volumes (always level 0).
+float volumeLevelEnd(int v, int want, bool persp) {
+    return kindOf(v) == float(BRICKRAY_FUSED_INTENSITY) ? levelEnd(F.frame[v], want, persp) : 3e38;
 }
 
 // Sets up volume v's ray; widens the union interval [tn, tf] (masks do not extend it).
 void setupVol(int v, inout Vol s, vec3 origin, vec3 dir, inout float tn, inout float tf) {
-    s.o = toVoxel(v, origin) + 0.5;
-    s.d = toVoxel(v, origin + dir) + 0.5 - s.o;
-    vec3 inv = 1.0 / s.d;
-    vec3 t0 = -s.o * inv, t1 = (F.frame[v].dims0.xyz - s.o) * inv;
-    vec3 a = min(t0, t1), b = max(t0, t1);
-    s.vn = max(max(a.x, a.y), max(a.z, 0.0));
-    s.vf = min(min(b.x, b.y), b.z);
+    s.o = worldToVoxel(F.frame[v], origin) + 0.5;
+    s.d = worldToVoxel(F.frame[v], origin + dir) + 0.5 - s.o;
+    boxInterval(s.o, s.d, F.frame[v].dims0.xyz, s.vn, s.vf);
     s.invD = 1.0 / length(s.d);
     s.want = -1;
     s.levelEnd = -1.0;
@@ -288,8 +227,8 @@ void setupVol(int v, inout Vol s, vec3 origin, vec3 dir, inout float tn, inout f
 // located region.
 void levelFor(int v, inout Vol s, float t, bool persp) {
     if (t < s.levelEnd) return;
-    int want = wantLevel(v, t, persp);
-    s.levelEnd = levelEnd(v, want, persp);
+    int want = volumeLevel(v, t, persp);
+    s.levelEnd = volumeLevelEnd(v, want, persp);
     if (want != s.want) s.rEnd = -1.0;
     s.want = want;
     s.ds = F.frame[v].lod.z * exp2(float(want)) * s.invD;
@@ -325,17 +264,11 @@ void relocate(int v, inout Vol s, float t) {
         s.rValue = n.constantValue;
         if (!s.rConstant) {
             SS[v].slotUsedFrame[n.slot] = F.frame[v].frame;
-            float E = F.frame[v].atlasSlots.w;
-            vec3 texels = F.frame[v].atlasSlots.xyz * E;
-            uvec3 sc = slotCoord(v, n.slot);
-            float size = exp2(float(L.level));
-            vec3 brick = floor(u / (size * B));
-            s.tcScale = 1.0 / (size * texels);
-            s.tcOffset = (vec3(sc) * E + 1.0 - B * brick) / texels;
-            s.rTexel = ivec3(sc) * int(E);
+            brickTexture(F.frame[v], n.slot, L.level, u, s.tcScale, s.tcOffset);
+            s.rTexel = ivec3(slotCorner(F.frame[v], n.slot)) * int(F.frame[v].atlasSlots.w);
         }
     }
-    s.rEnd = min(boxExit(s.o, s.d, L.lo, L.hi), s.vf);
+    s.rEnd = min(boxExit(L.lo, L.hi, s.o, s.d, 1.0 / s.d), s.vf);
 }
 
 // Samples volume v at t (inside its region). Empty volumes (nothing can change until tQuiet)
@@ -435,10 +368,10 @@ void mixVol(int v, inout Vol s, float t, float ds, vec3 dir, inout float alpha, 
     } else {
         q = lut(v, s.sv);
     }
-    float a = correctAlpha(min(1.0, q.a * w), ds, refMm);
+    float a = correctAlphaTo(min(1.0, q.a * w), ds, refMm);
     if (a <= 0.0) return;
     vec3 col = q.rgb;
-    if (SHADE && kind == float(BRICKRAY_FUSED_INTENSITY)) col = shade(col, s.sg, dir);
+    if (SHADE && kind == float(BRICKRAY_FUSED_INTENSITY)) col = shadeHeadlight(F.light, col, s.sg, dir);
     alpha += a * (1.0 - alpha);
     aSum += a;
     cSum += a * col;
@@ -503,7 +436,7 @@ void segmentVol(int v, inout Vol s, float t, float ds, inout float tQuiet, inout
                 if (v == 0) hitT = t;
             }
         } else {
-            s.segA = correctAlpha(min(1.0, q.a * F.vol[v].info.y), ds,
+            s.segA = correctAlphaTo(min(1.0, q.a * F.vol[v].info.y), ds,
                                   intensity ? F.vol[v].tfDomain.w : 1.0);
             s.segCol = q.rgb;
         }
@@ -537,7 +470,7 @@ void segmentMix(int v, inout Vol s, float tk, float ds, inout float alpha, inout
             float id = labelAt(v, s.rTexel, u, edge);
             q = lut(v, outlined(v) && !edge ? -1.0 : id);
         }
-        a = correctAlpha(min(1.0, q.a * F.vol[v].info.y), ds, refMm);
+        a = correctAlphaTo(min(1.0, q.a * F.vol[v].info.y), ds, refMm);
         col = q.rgb;
     }
     if (a <= 0.0) return;
@@ -571,16 +504,9 @@ void main() {
     FrameParams p0 = F.frame[0];
     if (px.x >= p0.width || px.y >= p0.height) return;
     uint pix = px.y * p0.width + px.x;
-    vec2 c = vec2(px) + 0.5 - 0.5 * vec2(p0.width, p0.height);
     vec3 dir, origin;
+    cameraRay(p0, px, origin, dir);
     bool persp = p0.eyeWorld.w > 0.5;
-    if (persp) {
-        origin = p0.eyeWorld.xyz;
-        dir = normalize(p0.forwardWorld.xyz + c.x * p0.rightWorld.xyz - c.y * p0.upWorld.xyz);
-    } else {
-        origin = p0.eyeWorld.xyz + c.x * p0.rightWorld.xyz - c.y * p0.upWorld.xyz;
-        dir = p0.forwardWorld.xyz;
-    }
 
     Vol V0, V1, V2, V3, V4, V5, V6;
     float tn = 3e38, tf = -3e38;
@@ -669,14 +595,7 @@ void main() {
 #define SEGMIX(v, s) segmentMix(v, s, tk, ds, alpha, aSum, cSum)
                 EACH(SEGMIX);
                 if (aSum > 0.0) {
-                    precise vec3 yc = (1.0 - A) * cSum * (alpha / aSum) - cC;
-                    precise vec3 tc = C + yc;
-                    cC = (tc - C) - yc;
-                    C = tc;
-                    precise float ya = (1.0 - A) * alpha - cA;
-                    precise float ta = A + ya;
-                    cA = (ta - A) - ya;
-                    A = ta;
+                    over(C, A, cC, cA, vec4(cSum * (alpha / aSum), alpha));
                     if (hitT < 0.0 && A >= 0.5) hitT = tk;
                     if (A >= F.background.w) {
                         done = true;
@@ -709,15 +628,7 @@ void main() {
 #define MIX(v, s) mixVol(v, s, t, ds, dir, alpha, aSum, cSum, nSamples, hitT)
         EACH(MIX);
         if (MODE != BRICKRAY_MODE_MIP && aSum > 0.0) {
-            // Compensated (Kahan) front-to-back sums, as in raycast.comp.
-            precise vec3 yc = (1.0 - A) * cSum * (alpha / aSum) - cC;
-            precise vec3 tc = C + yc;
-            cC = (tc - C) - yc;
-            C = tc;
-            precise float ya = (1.0 - A) * alpha - cA;
-            precise float ta = A + ya;
-            cA = (ta - A) - ya;
-            A = ta;
+            over(C, A, cC, cA, vec4(cSum * (alpha / aSum), alpha));
             if (hitT < 0.0 && A >= 0.5) hitT = t;
             if (A >= F.background.w) break;
         }

@@ -38,6 +38,9 @@ layout(std430, binding = 8) readonly buffer Tables { vec4 tables[]; };
 layout(std430, binding = 9) buffer Tiles { uint tiles[]; };
 layout(std430, binding = 10) readonly buffer Cells { CellRange cellRanges[]; };
 
+#include "include/traversal.glsl"
+#include "include/classify.glsl"
+
 const bool NEEDS_TF = CLASSIFY != BRICKRAY_CLASSIFY_NONE;
 const bool NEEDS_GRADIENT = SHADE || CLASSIFY == BRICKRAY_CLASSIFY_2D || MODE == BRICKRAY_MODE_ISO;
 // Variants whose samples inside a brick need nothing but the fetch, the TF and the composite
@@ -94,27 +97,6 @@ bool dynamicSkip(GpuNode n) {
     return false;
 }
 
-void nodeBox(vec3 u, int level, out vec3 lo, out vec3 hi) {
-    float size = exp2(float(level)) * B;
-    lo = floor(u / size) * size;
-    hi = lo + size;
-}
-
-// A slot's position (x, y, z) in the atlas's grid of slots, x fastest. Float quotients
-// (SIMD CPUs have no vector integer division) corrected to the exact integer ones.
-uint divExact(uint a, uint b, float invB) {
-    uint q = uint(float(a) * invB);
-    if (q * b > a) --q;
-    else if ((q + 1u) * b <= a) ++q;
-    return q;
-}
-uvec3 slotCorner(uint slot) {
-    uint X = uint(p.atlasSlots.x), Y = uint(p.atlasSlots.y);
-    uint row = divExact(slot, X, 1.0 / p.atlasSlots.x);
-    uint layer = divExact(row, Y, 1.0 / p.atlasSlots.y);
-    return uvec3(slot - row * X, row - layer * Y, layer);
-}
-
 #ifdef BRICKRAY_DENSE_BASELINE
 // Benchmark baseline only (compiled separately, never in the product): binding 6 is one dense
 // 3D texture of the whole level 0; every sample reads it directly.
@@ -141,14 +123,9 @@ void bindSample(inout Located r, GpuNode n, int level, vec3 u) {
     r.slot = n.slot;
     if (r.constant) return;
     slotUsedFrame[n.slot] = p.frame;
-    float E = p.atlasSlots.w;
-    vec3 texels = p.atlasSlots.xyz * E;  // atlas size in texels
-    uvec3 sc = slotCorner(n.slot);
+    brickTexture(p, n.slot, level, u, r.tcScale, r.tcOffset);
     float size = exp2(float(level));
-    vec3 brick = floor(u / (size * B));  // the node's brick coordinate at its level
-    r.tcScale = 1.0 / (size * texels);
-    r.tcOffset = (vec3(sc) * E + 1.0 - B * brick) / texels;
-    r.brickLo = brick * (size * B);
+    r.brickLo = floor(u / (size * B)) * (size * B);  // the node's brick at its level
     r.cellSize = size * float(p.cellEdge);
 }
 
@@ -203,7 +180,7 @@ Located locate(vec3 u, int want) {
         if ((n.childMask & BRICKRAY_NODE_INVISIBLE) != 0u || dynamicSkip(n)) {
             r.kind = REGION_SKIP;
             r.rangeLo = n.subtreeMin;
-            nodeBox(u, level, r.lo, r.hi);
+            nodeBox(u, level, B, r.lo, r.hi);
             return r;
         }
         bool constant = (n.childMask & BRICKRAY_NODE_CONSTANT) != 0u;
@@ -216,27 +193,22 @@ Located locate(vec3 u, int want) {
             if (constant) {
                 r.kind = REGION_CONST;
                 r.value = n.constantValue;
-                nodeBox(u, level, r.lo, r.hi);
+                nodeBox(u, level, B, r.lo, r.hi);
             } else {
                 if (n.slot == BRICKRAY_NO_SLOT) request(node);
                 if (r.kind == REGION_SAMPLE) bindSample(r, nodes[r.node], r.level, u);
             }
             return r;
         }
-        float sParent = exp2(float(level)), sChild = exp2(float(level - 1));
-        uvec3 bp = uvec3(floor(u / (sParent * B)));
-        uvec3 bc = uvec3(floor(u / (sChild * B)));
-        uvec3 ci = min(bc - 2u * bp, uvec3(1u));
-        uint bit = ci.x + 2u * ci.y + 4u * ci.z;
-        uint mask = n.childMask & 0xffu;
-        if ((mask & (1u << bit)) == 0u) {
+        uint child = childNode(n, u, level, B);
+        if (child == BRICKRAY_NO_SLOT) {
             // No record: background all the way down (apron included).
             r.kind = REGION_CONST;
             r.value = p.valueMap.z;
-            nodeBox(u, level - 1, r.lo, r.hi);
+            nodeBox(u, level - 1, B, r.lo, r.hi);
             return r;
         }
-        node = n.firstChild + bitCount(mask & ((1u << bit) - 1u));
+        node = child;
         --level;
     }
     return r;
@@ -274,12 +246,7 @@ float texelValue(vec3 tc) {
 
 // ---- Classification ----------------------------------------------------------------------
 
-vec4 tf1(float v) {
-    float n = R.tfDomain.z;
-    float x = clamp((v - R.tfDomain.x) * R.tfDomain.y, 0.0, n - 1.0);
-    int i = min(int(x), int(n) - 2);
-    return mix(tables[i], tables[i + 1], x - float(i));
-}
+vec4 tf1(float v) { return tfLookup(0, R.tfDomain, v); }
 
 // Bilinear lookup in a row-major table of RGBA at tables[base...] with `row` entries per row,
 // at fractional entry coordinates x (already clamped to the table).
@@ -310,31 +277,7 @@ vec4 tf2(float v, float g) {
 
 float grey(float v) { return clamp((v - R.window.x) * R.window.y, 0.0, 1.0); }
 
-// Opacity for a step of ds mm from an alpha defined per reference length:
-// 1 - (1 - a)^(ds / d0) = -expm1(log1p(-a) ds / d0), with series where float exp/log lose
-// the small values (a nearly transparent medium over 10^4 steps: 7% error otherwise).
-float correctAlphaTo(float a, float ds, float refMm) {
-    if (a <= 0.0) return 0.0;
-    if (a >= 1.0) return 1.0;
-    float l = a < 1e-3 ? -a * (1.0 + a * (0.5 + a / 3.0)) : log(1.0 - a);  // log1p(-a)
-    float x = l * ds / refMm;                                               // <= 0
-    return x > -1e-3 ? -x * (1.0 + x * (0.5 + x / 6.0)) : 1.0 - exp(x);     // -expm1(x)
-}
-
 float correctAlpha(float a, float ds) { return correctAlphaTo(a, ds, R.tfDomain.w); }
-
-// Front-to-back "over" with compensated (Kahan) sums: thousands of tiny contributions keep
-// their digits. `precise` keeps the compiler from reassociating the compensation away.
-void over(inout vec3 C, inout float A, inout vec3 cC, inout float cA, vec4 k) {
-    precise vec3 yc = (1.0 - A) * k.rgb - cC;
-    precise vec3 tc = C + yc;
-    cC = (tc - C) - yc;
-    C = tc;
-    precise float ya = (1.0 - A) * k.a - cA;
-    precise float ta = A + ya;
-    cA = (ta - A) - ya;
-    A = ta;
-}
 
 // ---- Cells ---------------------------------------------------------------------------------
 
@@ -380,7 +323,7 @@ vec4 preClassified(uint slot, int level, vec3 u) {
     vec3 f = fract(local);
     ivec3 i0 = ivec3(floor(local));
     float E = p.atlasSlots.w;
-    ivec3 sc = ivec3(slotCorner(slot)) * int(E);
+    ivec3 sc = ivec3(slotCorner(p, slot)) * int(E);
     vec4 acc = vec4(0.0);
     for (int c = 0; c < 8; ++c) {
         ivec3 o = ivec3(c & 1, (c >> 1) & 1, c >> 2);
@@ -438,14 +381,7 @@ Sample sampleNode(Located L, vec3 u) {
 
 // ---- Shading -----------------------------------------------------------------------------
 
-// The lit colour is clamped to [0, 1], so premultiplied output keeps colour <= alpha.
-vec3 shade(vec3 color, vec3 grad, vec3 dir) {
-    float gl = length(grad);
-    if (gl <= 1e-20) return min(color * (R.light.x + R.light.y), vec3(1.0));  // no normal: unlit
-    float nl = abs(dot(grad / gl, dir));  // headlight, two-sided: L = V = -dir, H = L
-    return min(color * (R.light.x + R.light.y * nl) + vec3(R.light.z * pow(nl, R.light.w)),
-               vec3(1.0));
-}
+vec3 shade(vec3 color, vec3 grad, vec3 dir) { return shadeHeadlight(R.light, color, grad, dir); }
 
 // ---- Iso surfaces ------------------------------------------------------------------------
 // The surface is where the value crosses the iso value in either direction (a CT's bone from
@@ -498,30 +434,6 @@ vec3 isoColorAt(vec3 o, vec3 d, int want, float t, vec3 dir) {
 
 // ---- Main --------------------------------------------------------------------------------
 
-vec3 toVoxel(vec3 w) {
-    vec4 h = vec4(w, 1.0);
-    return vec3(dot(p.worldToVoxel0, h), dot(p.worldToVoxel1, h), dot(p.worldToVoxel2, h));
-}
-
-int wantLevel(float t, bool persp) {
-    float footprint = (persp ? t * p.forwardWorld.w : p.forwardWorld.w) * p.lod.x;
-    return int(clamp(floor(log2(max(footprint / p.lod.y, 1e-30))), 0.0, float(levels - 1)));
-}
-
-// The ray parameter where wantLevel leaves level `want` (the footprint t * pixel * bias
-// reaches 2^(want+1) voxels); never for orthographic views or the coarsest level.
-float levelEnd(int want, bool persp) {
-    float perT = p.forwardWorld.w * p.lod.x;
-    if (!persp || want >= levels - 1 || perT <= 0.0) return 3e38;
-    return exp2(float(want + 1)) * p.lod.y / perT;
-}
-
-// Where the ray o + t d leaves the box [lo, hi] (level-0 corner coordinates).
-float boxExit(vec3 lo, vec3 hi, vec3 o, vec3 d, vec3 inv) {
-    vec3 te = (mix(lo, hi, greaterThan(d, vec3(0.0))) - o) * inv;
-    return min(min(d.x != 0.0 ? te.x : 3e38, d.y != 0.0 ? te.y : 3e38), d.z != 0.0 ? te.z : 3e38);
-}
-
 void main() {
     uint tilesX = (p.width + 7u) / 8u, tileCount = tilesX * ((p.height + 7u) / 8u);
     uint tile = tiles[gl_WorkGroupID.x];
@@ -531,24 +443,15 @@ void main() {
     uint pix = px.y * p.width + px.x;
     B = p.dims0.w;
     levels = int(p.lod.w);
-    vec2 c = vec2(px) + 0.5 - 0.5 * vec2(p.width, p.height);
     vec3 dir, origin;
+    cameraRay(p, px, origin, dir);
     bool persp = p.eyeWorld.w > 0.5;
-    if (persp) {
-        origin = p.eyeWorld.xyz;
-        dir = normalize(p.forwardWorld.xyz + c.x * p.rightWorld.xyz - c.y * p.upWorld.xyz);
-    } else {
-        origin = p.eyeWorld.xyz + c.x * p.rightWorld.xyz - c.y * p.upWorld.xyz;
-        dir = p.forwardWorld.xyz;
-    }
     // Ray in level-0 corner coordinates u = voxel + 0.5 (box [0, dims0]); t in world mm.
-    vec3 o = toVoxel(origin) + 0.5;
-    vec3 d = toVoxel(origin + dir) + 0.5 - o;
+    vec3 o = worldToVoxel(p, origin) + 0.5;
+    vec3 d = worldToVoxel(p, origin + dir) + 0.5 - o;
     vec3 inv = 1.0 / d;
-    vec3 t0 = -o * inv, t1 = (p.dims0.xyz - o) * inv;
-    vec3 tmin = min(t0, t1), tmax = max(t0, t1);
-    float tn = max(max(tmin.x, tmin.y), max(tmin.z, 0.0));
-    float tf = min(min(tmax.x, tmax.y), tmax.z);
+    float tn, tf;
+    boxInterval(o, d, p.dims0.xyz, tn, tf);
     int capHit = -1;
     for (int i = 0; i < CLIPS; ++i) {
         vec4 pl = R.clip[i];
@@ -596,7 +499,7 @@ void main() {
     if (CAP && capHit == int(R.capPlane)) {
         // The cut face: original intensities on the plane, opaque.
         vec3 u = o + tn * d;
-        Located L = locateCached(u, wantLevel(tn, persp));
+        Located L = locateCached(u, wantLevel(p, tn, persp));
         if (L.kind == REGION_SAMPLE || L.kind == REGION_CONST) {
             float g = grey(sampleNode(L, u).v);
             C = vec3(g);
@@ -619,8 +522,8 @@ void main() {
     Located L;
     while (!done && steps < p.maxSteps) {
         if (t >= tLevelEnd) {
-            want = wantLevel(t, persp);
-            tLevelEnd = levelEnd(want, persp);
+            want = wantLevel(p, t, persp);
+            tLevelEnd = levelEnd(p, want, persp);
             if (want != lastWant) {
                 float dsNew = p.lod.z * exp2(float(want)) * invD;
                 base = lastWant < 0 ? tn + 0.5 * dsNew : t;
@@ -637,7 +540,7 @@ void main() {
         if (t >= tRegionEnd) {
             L = locate(u, want);
             vec3 lo = L.lo, hi = L.hi;
-            if (L.kind == REGION_SAMPLE) nodeBox(u, want, lo, hi);
+            if (L.kind == REGION_SAMPLE) nodeBox(u, want, B, lo, hi);
             tRegionEnd = L.kind == REGION_NONE ? t : boxExit(lo, hi, o, d, inv);
         }
         float run = 1.0;  // lattice samples this region covers (including this one)

@@ -1,0 +1,105 @@
+// The traversal core shared by raycast.comp, fuse.comp and page_traverse.comp: the camera ray,
+// ray/box intervals, the LOD rule, octree child steps and atlas addressing. Pure functions of
+// a pager's FrameParams (paging_layout.h); each shader owns its bindings.
+#ifndef BRICKRAY_TRAVERSAL_GLSL
+#define BRICKRAY_TRAVERSAL_GLSL
+
+// The world-space ray through the centre of pixel px of q's camera (perspective: from the eye,
+// normalised; orthographic: from the image plane along the view direction).
+void cameraRay(FrameParams q, uvec2 px, out vec3 origin, out vec3 dir) {
+    vec2 c = vec2(px) + 0.5 - 0.5 * vec2(q.width, q.height);
+    if (q.eyeWorld.w > 0.5) {
+        origin = q.eyeWorld.xyz;
+        dir = normalize(q.forwardWorld.xyz + c.x * q.rightWorld.xyz - c.y * q.upWorld.xyz);
+    } else {
+        origin = q.eyeWorld.xyz + c.x * q.rightWorld.xyz - c.y * q.upWorld.xyz;
+        dir = q.forwardWorld.xyz;
+    }
+}
+
+// World position -> level-0 voxel coordinates (the inverse affine's rows).
+vec3 worldToVoxel(FrameParams q, vec3 w) {
+    vec4 h = vec4(w, 1.0);
+    return vec3(dot(q.worldToVoxel0, h), dot(q.worldToVoxel1, h), dot(q.worldToVoxel2, h));
+}
+
+// The interval [tn, tf] (tn >= 0) of the ray o + t d inside the box [0, dims]; empty: tf <= tn.
+void boxInterval(vec3 o, vec3 d, vec3 dims, out float tn, out float tf) {
+    vec3 inv = 1.0 / d;
+    vec3 t0 = -o * inv, t1 = (dims - o) * inv;
+    vec3 a = min(t0, t1), b = max(t0, t1);
+    tn = max(max(a.x, a.y), max(a.z, 0.0));
+    tf = min(min(b.x, b.y), b.z);
+}
+
+// Where the ray o + t d (inv = 1 / d) leaves the box [lo, hi].
+float boxExit(vec3 lo, vec3 hi, vec3 o, vec3 d, vec3 inv) {
+    vec3 te = (mix(lo, hi, greaterThan(d, vec3(0.0))) - o) * inv;
+    return min(min(d.x != 0.0 ? te.x : 3e38, d.y != 0.0 ? te.y : 3e38), d.z != 0.0 ? te.z : 3e38);
+}
+
+// The LOD rule: the level whose voxel matches the pixel footprint at ray parameter t (t * pixel
+// angle * bias; orthographic: the pixel size * bias), clamped to the pyramid.
+int wantLevel(FrameParams q, float t, bool persp) {
+    float footprint = (persp ? t * q.forwardWorld.w : q.forwardWorld.w) * q.lod.x;
+    return int(clamp(floor(log2(max(footprint / q.lod.y, 1e-30))), 0.0, q.lod.w - 1.0));
+}
+
+// The ray parameter where wantLevel leaves level `want` (the footprint reaches 2^(want+1)
+// voxels); never for orthographic views or the coarsest level.
+float levelEnd(FrameParams q, int want, bool persp) {
+    float perT = q.forwardWorld.w * q.lod.x;
+    if (!persp || float(want) >= q.lod.w - 1.0 || perT <= 0.0) return 3e38;
+    return exp2(float(want + 1)) * q.lod.y / perT;
+}
+
+// The box (level-0 corner coordinates) of the level-`level` brick containing u.
+void nodeBox(vec3 u, int level, float B, out vec3 lo, out vec3 hi) {
+    float size = exp2(float(level)) * B;
+    lo = floor(u / size) * size;
+    hi = lo + size;
+}
+
+// One descent step: the child of node n (at `level` > 0) whose box contains u, or
+// BRICKRAY_NO_SLOT where the child has no record (background all the way down).
+uint childNode(GpuNode n, vec3 u, int level, float B) {
+    float sParent = exp2(float(level)), sChild = exp2(float(level - 1));
+    uvec3 bp = uvec3(floor(u / (sParent * B)));
+    uvec3 bc = uvec3(floor(u / (sChild * B)));
+    uvec3 ci = min(bc - 2u * bp, uvec3(1u));
+    uint bit = ci.x + 2u * ci.y + 4u * ci.z;
+    uint mask = n.childMask & 0xffu;
+    if ((mask & (1u << bit)) == 0u) return BRICKRAY_NO_SLOT;
+    return n.firstChild + bitCount(mask & ((1u << bit) - 1u));
+}
+
+// a / b for a quotient known to be exact after one correction: float quotients (SIMD CPUs have
+// no vector integer division) corrected to the integer ones.
+uint divExact(uint a, uint b, float invB) {
+    uint q = uint(float(a) * invB);
+    if (q * b > a) --q;
+    else if ((q + 1u) * b <= a) ++q;
+    return q;
+}
+
+// A slot's position (x, y, z) in the atlas's grid of slots, x fastest.
+uvec3 slotCorner(FrameParams q, uint slot) {
+    uint X = uint(q.atlasSlots.x), Y = uint(q.atlasSlots.y);
+    uint row = divExact(slot, X, 1.0 / q.atlasSlots.x);
+    uint layer = divExact(row, Y, 1.0 / q.atlasSlots.y);
+    return uvec3(slot - row * X, row - layer * Y, layer);
+}
+
+// The atlas texture coordinate tc = u * tcScale + tcOffset of level-0 corner position u inside
+// the level-`level` brick held in `slot` (its apron of one texel included).
+void brickTexture(FrameParams q, uint slot, int level, vec3 u, out vec3 tcScale,
+                  out vec3 tcOffset) {
+    float B = q.dims0.w, E = q.atlasSlots.w;
+    vec3 texels = q.atlasSlots.xyz * E;  // atlas size in texels
+    float size = exp2(float(level));
+    vec3 brick = floor(u / (size * B));
+    tcScale = 1.0 / (size * texels);
+    tcOffset = (vec3(slotCorner(q, slot)) * E + 1.0 - B * brick) / texels;
+}
+
+#endif
