@@ -340,19 +340,21 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
                 tables.insert(tables.end(), t.data.begin(), t.data.end());
                 fv.tfDomain = v4(t.storedLo, (t.entries - 1) / (t.storedHi - t.storedLo), t.entries,
                                  r.tf.distanceMm);
-                fv.info = v4(BRICKRAY_FUSED_INTENSITY, l.weight, first, 0);
+                fv.weight = float(l.weight);
+                fv.firstEntry = first;
                 if (base.mode == Mode::Mip && r.classify == Classify::None) {
                     const double lo = (r.windowLo - m.valueOffset) / m.valueScale;
                     const double hi = (r.windowHi - m.valueOffset) / m.valueScale;
-                    fv.window = v4(lo, 1 / (hi - lo), 1, 0);
+                    fv.greyWindow = 1;
+                    fv.windowLo = float(lo);
+                    fv.windowScale = float(1 / (hi - lo));
                 }
             } else {
                 const auto& lut = lutOf(i);
                 tables.insert(tables.end(), lut.begin(), lut.end());
                 fv.tfDomain = v4(0, 1, double(lut.size()), 1);
-                fv.info =
-                    v4(l.role == LayerRole::Label ? BRICKRAY_FUSED_LABEL : BRICKRAY_FUSED_MASK,
-                       l.weight, first, l.outline ? 1 : 0);
+                fv.weight = float(l.weight);
+                fv.firstEntry = first;  // kind and outline: specialization constant 8
             }
         }
         const uint64_t bytes = tables.size() * 16;
@@ -364,7 +366,7 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
         mTablesKey = key;
     }
     // Per-frame parameters (the pagers' frames are added by runOne).
-    mFuse.background = v4(0, 0, 0, base.terminateOpacity);
+    mFuse.terminateOpacity = float(base.terminateOpacity);
     mFuse.light = v4(base.ambient, base.diffuse, base.specular, base.shininess);
     for (size_t c = 0; c < base.clips.size(); ++c) {
         const ClipPlane& cp = base.clips[c];

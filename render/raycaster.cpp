@@ -259,17 +259,25 @@ void Raycaster::prepare(const RenderSettings& settings) {
 
     gpu::RenderParams p{};
     const double wlo = toStored(r.windowLo), whi = toStored(r.windowHi);
-    p.window = v4(wlo, 1 / (whi - wlo), toStored(r.iso), toStored(r.threshold));
+    p.windowLo = float(wlo);
+    p.windowScale = float(1 / (whi - wlo));
+    p.isoValue = float(toStored(r.iso));
+    p.cvpThreshold = float(toStored(r.threshold));
     p.tfDomain =
         v4(t.storedLo, (t.entries - 1) / (t.storedHi - t.storedLo), t.entries, r.tf.distanceMm);
-    p.background = v4(settings.background[0], settings.background[1], settings.background[2],
-                      settings.terminateOpacity);
+    p.background = v4(settings.background[0], settings.background[1], settings.background[2], 0);
+    p.terminateOpacity = float(settings.terminateOpacity);
     p.light = v4(settings.ambient, settings.diffuse, settings.specular, settings.shininess);
-    p.cue = v4(settings.depthCue, r.cueOrigin, settings.midaGamma, settings.mipWeight);
-    p.drr = v4(wlo, r.drrScale * m.valueScale / (r.windowHi - r.windowLo), settings.depthOpacity,
-               t.gradHi);
-    p.isoColor = v4(settings.isoColor[0], settings.isoColor[1], settings.isoColor[2],
-                    t.preintLengthMm > 0 ? t.preintLengthMm : r.tf.distanceMm);
+    p.cueRate = float(settings.depthCue);
+    p.cueOrigin = float(r.cueOrigin);
+    p.midaGamma = float(settings.midaGamma);
+    p.mipDvrWeight = float(settings.mipWeight);
+    p.drrMuLow = float(wlo);
+    p.drrMuScale = float(r.drrScale * m.valueScale / (r.windowHi - r.windowLo));
+    p.depthOpacity = float(settings.depthOpacity);
+    p.gradHigh = float(t.gradHi);
+    p.isoColor = v4(settings.isoColor[0], settings.isoColor[1], settings.isoColor[2], 0);
+    p.preintLengthMm = float(t.preintLengthMm > 0 ? t.preintLengthMm : r.tf.distanceMm);
     for (size_t i = 0; i < settings.clips.size(); ++i) {
         const ClipPlane& c = settings.clips[i];
         double l = std::sqrt(c.normal[0] * c.normal[0] + c.normal[1] * c.normal[1] +

@@ -186,12 +186,12 @@ float labelAt(int v, ivec3 base, vec3 u, out bool edge) {
     return id;
 }
 
-vec4 tf1(int v, float s) { return tfLookup(int(F.vol[v].info.z), F.vol[v].tfDomain, s); }
+vec4 tf1(int v, float s) { return tfLookup(int(F.vol[v].firstEntry), F.vol[v].tfDomain, s); }
 
 vec4 lut(int v, float id) {
     float n = F.vol[v].tfDomain.z;
     if (id < 0.0 || id >= n) return vec4(0.0);
-    return tables[int(F.vol[v].info.z) + int(id)];
+    return tables[int(F.vol[v].firstEntry) + int(id)];
 }
 
 // Volume v's LOD rule (labels: always level 0).
@@ -352,7 +352,7 @@ void mixVol(int v, inout Vol s, float t, float ds, vec3 dir, inout float alpha, 
     if (!s.live) return;
     ++nSamples;
     s.seen = true;
-    float kind = kindOf(v), w = F.vol[v].info.y;
+    float kind = kindOf(v), w = F.vol[v].weight;
     if (MODE == BRICKRAY_MODE_MIP) {
         if (kind == float(BRICKRAY_FUSED_INTENSITY) && s.sv > s.best) {
             s.best = s.sv;
@@ -381,13 +381,13 @@ void mixVol(int v, inout Vol s, float t, float ds, vec3 dir, inout float alpha, 
 void mipVol(int v, inout Vol s, inout float alpha, inout float aSum, inout vec3 cSum) {
     if (!s.seen || kindOf(v) != float(BRICKRAY_FUSED_INTENSITY)) return;
     vec4 q;
-    if (F.vol[v].window.z > 0.5) {
-        float g = clamp((s.best - F.vol[v].window.x) * F.vol[v].window.y, 0.0, 1.0);
+    if (F.vol[v].greyWindow != 0u) {
+        float g = clamp((s.best - F.vol[v].windowLo) * F.vol[v].windowScale, 0.0, 1.0);
         q = vec4(1.0, 1.0, 1.0, g);
     } else {
         q = tf1(v, s.best);
     }
-    float a = clamp(q.a * F.vol[v].info.y, 0.0, 1.0);
+    float a = clamp(q.a * F.vol[v].weight, 0.0, 1.0);
     alpha += a * (1.0 - alpha);
     aSum += a;
     cSum += a * q.rgb;
@@ -436,7 +436,7 @@ void segmentVol(int v, inout Vol s, float t, float ds, inout float tQuiet, inout
                 if (v == 0) hitT = t;
             }
         } else {
-            s.segA = correctAlphaTo(min(1.0, q.a * F.vol[v].info.y), ds,
+            s.segA = correctAlphaTo(min(1.0, q.a * F.vol[v].weight), ds,
                                   intensity ? F.vol[v].tfDomain.w : 1.0);
             s.segCol = q.rgb;
         }
@@ -470,7 +470,7 @@ void segmentMix(int v, inout Vol s, float tk, float ds, inout float alpha, inout
             float id = labelAt(v, s.rTexel, u, edge);
             q = lut(v, outlined(v) && !edge ? -1.0 : id);
         }
-        a = correctAlphaTo(min(1.0, q.a * F.vol[v].info.y), ds, refMm);
+        a = correctAlphaTo(min(1.0, q.a * F.vol[v].weight), ds, refMm);
         col = q.rgb;
     }
     if (a <= 0.0) return;
@@ -597,7 +597,7 @@ void main() {
                 if (aSum > 0.0) {
                     over(C, A, cC, cA, vec4(cSum * (alpha / aSum), alpha));
                     if (hitT < 0.0 && A >= 0.5) hitT = tk;
-                    if (A >= F.background.w) {
+                    if (A >= F.terminateOpacity) {
                         done = true;
                         break;
                     }
@@ -630,7 +630,7 @@ void main() {
         if (MODE != BRICKRAY_MODE_MIP && aSum > 0.0) {
             over(C, A, cC, cA, vec4(cSum * (alpha / aSum), alpha));
             if (hitT < 0.0 && A >= 0.5) hitT = t;
-            if (A >= F.background.w) break;
+            if (A >= F.terminateOpacity) break;
         }
         k += 1.0;
         t = base + k * ds;

@@ -270,12 +270,12 @@ vec4 preint(float sf, float sb) {
 vec4 tf2(float v, float g) {
     float nv = R.tfDomain.z, ng = float(R.gradEntries);
     vec2 x = vec2(clamp((v - R.tfDomain.x) * R.tfDomain.y, 0.0, nv - 1.0),
-                  clamp(g / R.drr.w * (ng - 1.0), 0.0, ng - 1.0));
+                  clamp(g / R.gradHigh * (ng - 1.0), 0.0, ng - 1.0));
     int base = int(R.tfDomain.z) + int(R.preintEntries * R.preintEntries);
     return bilinear(base, int(nv), x, ivec2(int(nv) - 1, int(ng) - 1));
 }
 
-float grey(float v) { return clamp((v - R.window.x) * R.window.y, 0.0, 1.0); }
+float grey(float v) { return clamp((v - R.windowLo) * R.windowScale, 0.0, 1.0); }
 
 float correctAlpha(float a, float ds) { return correctAlphaTo(a, ds, R.tfDomain.w); }
 
@@ -394,8 +394,8 @@ float isoSideAt(vec3 u, int want, out bool sampled, out float v) {
     Located L = locateCached(u, want);
     sampled = L.kind == REGION_SAMPLE || L.kind == REGION_CONST;
     v = sampled ? sampleNode(L, u).v : 0.0;
-    if (L.kind == REGION_SKIP) return L.rangeLo >= R.window.z ? 1.0 : -1.0;
-    return v >= R.window.z ? 1.0 : -1.0;
+    if (L.kind == REGION_SKIP) return L.rangeLo >= R.isoValue ? 1.0 : -1.0;
+    return v >= R.isoValue ? 1.0 : -1.0;
 }
 
 // The crossing between ray parameters a (on side `from`, value fa when faKnown) and b (the
@@ -418,7 +418,7 @@ float isoCrossing(vec3 o, vec3 d, int want, float from, float a, float b, float 
         }
     }
     if (faKnown && fbKnown && fb != fa)
-        b = a + (b - a) * clamp((R.window.z - fa) / (fb - fa), 0.0, 1.0);
+        b = a + (b - a) * clamp((R.isoValue - fa) / (fb - fa), 0.0, 1.0);
     return b;
 }
 
@@ -428,7 +428,7 @@ vec3 isoColorAt(vec3 o, vec3 d, int want, float t, vec3 dir) {
     Located L = locateCached(u, want);
     vec3 col = shade(R.isoColor.rgb, L.kind == REGION_SAMPLE ? sampleNode(L, u).grad : vec3(0.0),
                      dir);
-    if (DEPTH_CUE) col *= exp(-R.cue.x * max(t - R.cue.y, 0.0));
+    if (DEPTH_CUE) col *= exp(-R.cueRate * max(t - R.cueOrigin, 0.0));
     return col;
 }
 
@@ -558,7 +558,7 @@ void main() {
             if (MODE == BRICKRAY_MODE_ISO) {
                 // A skipped box lies wholly on one side of the iso value (see Raycaster). A ray
                 // that arrives from the other side crossed just before it.
-                float side = L.rangeLo >= R.window.z ? 1.0 : -1.0;
+                float side = L.rangeLo >= R.isoValue ? 1.0 : -1.0;
                 if (isoSide != 0.0 && side != isoSide) {
                     hitT = isoCrossing(o, d, want, isoSide, isoKnownT, t, prevV, havePrev, 0.0,
                                        false);
@@ -630,8 +630,8 @@ void main() {
                     vec4 q = tf1(v);
                     float a = correctAlpha(q.a, ds);
                     over(C, A, cC, cA, vec4(q.rgb * a, a));
-                    if (hitT < 0.0 && A >= R.drr.z) hitT = base + k * ds;
-                    if (A >= R.background.w) {
+                    if (hitT < 0.0 && A >= R.depthOpacity) hitT = base + k * ds;
+                    if (A >= R.terminateOpacity) {
                         done = true;
                         break;
                     }
@@ -675,9 +675,9 @@ void main() {
             sum += v * ds * run;
             len += ds * run;
         } else if (MODE == BRICKRAY_MODE_DRR) {
-            sum += max(v - R.drr.x, 0.0) * R.drr.y * ds * run;
+            sum += max(v - R.drrMuLow, 0.0) * R.drrMuScale * ds * run;
         } else if (MODE == BRICKRAY_MODE_ISO) {
-            float side = v >= R.window.z ? 1.0 : -1.0;
+            float side = v >= R.isoValue ? 1.0 : -1.0;
             if (isoSide == 0.0) {
                 isoSide = side;  // the first sample tells which side the ray starts on
             } else if (side != isoSide) {
@@ -688,7 +688,7 @@ void main() {
             }
             isoKnownT = L.kind == REGION_CONST ? min(t + (run - 1.0) * ds, tf) : t;
         } else if (MODE == BRICKRAY_MODE_CVP) {
-            if (v >= R.window.w) {
+            if (v >= R.cvpThreshold) {
                 if (v < cvpMax) {
                     done = true;
                 } else {
@@ -705,7 +705,7 @@ void main() {
             if (CLASSIFY == BRICKRAY_CLASSIFY_PREINT) {
                 // The table is for segments of the finest step: exact there, corrected above.
                 vec4 q = preint(havePrev ? prevV : v, v);
-                float a = ds == R.isoColor.w ? q.a : correctAlphaTo(q.a, ds, R.isoColor.w);
+                float a = ds == R.preintLengthMm ? q.a : correctAlphaTo(q.a, ds, R.preintLengthMm);
                 k = vec4(q.a > 0.0 ? q.rgb * (a / q.a) : vec3(0.0), a);
             } else if (CLASSIFY == BRICKRAY_CLASSIFY_PRE) {
                 float a = correctAlpha(s.preColor.a, ds);
@@ -716,13 +716,13 @@ void main() {
                 k = vec4(q.rgb * a, a);
             }
             if (SHADE && k.a > 0.0) k.rgb = shade(k.rgb / k.a, s.grad, dir) * k.a;
-            if (DEPTH_CUE) k.rgb *= exp(-R.cue.x * max(t - R.cue.y, 0.0));
+            if (DEPTH_CUE) k.rgb *= exp(-R.cueRate * max(t - R.cueOrigin, 0.0));
             idempotent = k.a <= 0.0;
             if (MODE == BRICKRAY_MODE_MIDA) {
                 float f = grey(v);
                 float delta = f > midaMax ? f - midaMax : 0.0;
                 midaMax = max(midaMax, f);
-                if (R.cue.z < 0.0) delta *= 1.0 + R.cue.z;
+                if (R.midaGamma < 0.0) delta *= 1.0 + R.midaGamma;
                 float beta = 1.0 - delta;
                 C = beta * C + (1.0 - beta * A) * k.rgb;
                 A = beta * A + (1.0 - beta * A) * k.a;
@@ -730,9 +730,9 @@ void main() {
             } else {
                 over(C, A, cC, cA, k);
                 if (MODE == BRICKRAY_MODE_MIPDVR && v > best) best = v;
-                if (hitT < 0.0 && A >= R.drr.z) hitT = t;
+                if (hitT < 0.0 && A >= R.depthOpacity) hitT = t;
                 if (MODE == BRICKRAY_MODE_DEPTH && hitT >= 0.0) done = true;
-                if ((MODE == BRICKRAY_MODE_DVR || MODE == BRICKRAY_MODE_DEPTH) && A >= R.background.w)
+                if ((MODE == BRICKRAY_MODE_DVR || MODE == BRICKRAY_MODE_DEPTH) && A >= R.terminateOpacity)
                     done = true;
             }
         }
@@ -773,7 +773,7 @@ void main() {
         A = 1.0 - exp(-sum);
         C = vec3(A);
     } else if (MODE == BRICKRAY_MODE_MIDA || MODE == BRICKRAY_MODE_MIPDVR) {
-        float w = MODE == BRICKRAY_MODE_MIDA ? max(R.cue.z, 0.0) : R.cue.w;
+        float w = MODE == BRICKRAY_MODE_MIDA ? max(R.midaGamma, 0.0) : R.mipDvrWeight;
         scalar = best;
         if (w > 0.0 && nSamples > 0.0) {
             vec4 m;

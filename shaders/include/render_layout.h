@@ -34,22 +34,27 @@ namespace brickray::gpu {
 /// Per-render parameters. Values are in stored units (the shader's sample units); lengths in
 /// world millimetres.
 struct RenderParams {
-    vec4 window;      // x: grey window low, y: 1 / (high - low); z: iso value; w: cvp threshold
-    vec4 tfDomain;    // x: table value low, y: entries / (high - low), z: entries, w: TF mm
-    vec4 background;  // rgb background colour; w: early-termination opacity
+    vec4 tfDomain;    // the 1D TF table: x value low, y entries / (high - low), z entries,
+                      // w reference length (mm) of its opacities
     vec4 light;       // x: ambient, y: diffuse, z: specular, w: shininess
-    vec4 cue;         // x: depth-cue rate p (1/mm), y: cue origin (mm from eye); z: mida gamma;
-                      // w: mip-dvr weight of the MIP
-    vec4 drr;         // x: mu low (stored), y: mu per mm at 1/(window) above low; z: depth opacity
-                      // threshold; w: gradient-magnitude table high (2D TF, data units per mm)
-    vec4 isoColor;    // rgb surface colour of iso mode; w: segment length (mm) of the
-                      // pre-integrated table
-    vec4 clip[BRICKRAY_MAX_CLIP_PLANES];                   // world planes n.x + w >= 0 are kept
-    uint clipCount, capPlane, preintEntries, gradEntries;  // capPlane: plane index drawn as a
-                                                           // cut face, or 0xffffffff
+    vec4 background;  // rgb background colour (a unused)
+    vec4 isoColor;    // rgb surface colour of iso mode (a unused)
+    vec4 clip[BRICKRAY_MAX_CLIP_PLANES];  // world planes n.x + w >= 0 are kept
+    float windowLo, windowScale;          // grey window: low, 1 / (high - low)
+    float isoValue, cvpThreshold;
+    float terminateOpacity;    // early ray termination
+    float depthOpacity;        // depth mode (and hit distances): the opacity that counts as a hit
+    float cueRate, cueOrigin;  // depth cue: rate p (1/mm), origin (mm from the eye)
+    float midaGamma, mipDvrWeight;
+    float drrMuLow, drrMuScale;  // DRR: mu above low (stored), per mm at 1/(window) above low
+    float gradHigh;              // 2D TF: gradient magnitude of the table's last row (per mm)
+    float preintLengthMm;        // segment length of the pre-integrated table
+    float pad0, pad1;
+    uint clipCount, capPlane;  // capPlane: plane index drawn as a cut face, or 0xffffffff
+    uint preintEntries, gradEntries;
     uint visibleTable;  // tables[visibleTable + i].x: 1D TF entries before i with alpha > 0
     uint skipCells;     // 1: skip brick cells whose value range cannot change the image
-    uint pad0, pad1;
+    uint pad2, pad3;
 };
 
 /// One output pixel: colour (premultiplied over the background, alpha = coverage) and the raw
@@ -71,25 +76,29 @@ struct RenderPixel {
 
 /// One fused volume. Its paging tables are element v of bindings 1-4 and 6.
 struct FusedVolume {
-    vec4 tfDomain;  // intensity: x table value low (stored), y entries / (high - low),
-                    // z entries, w TF reference length (mm); label/mask: z LUT entries
-    vec4 info;      // x kind, y weight (opacity factor), z first table entry, w outline (0/1)
-    vec4 window;    // MIP without a TF: x grey window low (stored), y 1 / (high - low), z 1
+    vec4 tfDomain;    // intensity: x table value low (stored), y entries / (high - low),
+                      // z entries, w TF reference length (mm); label/mask: z LUT entries
+    float weight;     // opacity factor
+    uint firstEntry;  // its table's first entry in the tables buffer
+    uint greyWindow;  // 1: MIP without a TF, through the grey window below
+    float pad0;
+    float windowLo, windowScale;  // stored units: low, 1 / (high - low)
+    float pad1, pad2;
 };
 
 struct FuseParams {
-    vec4 background;  // rgb unused (the host composes the background); w: early termination
-    vec4 light;       // ambient, diffuse, specular, shininess
+    vec4 light;  // ambient, diffuse, specular, shininess
     vec4 clip[BRICKRAY_MAX_CLIP_PLANES];
-    uint clipCount, volumeCount, pad0, pad1;
+    float terminateOpacity;  // early ray termination (the host composes the background)
+    uint clipCount, volumeCount, pad0;
     FusedVolume vol[BRICKRAY_MAX_FUSED];
     FrameParams frame[BRICKRAY_MAX_FUSED];  // each volume's pager parameters this frame
 };
 
 #ifdef __cplusplus
 static_assert(sizeof(FusedVolume) == 48);
-static_assert(sizeof(FuseParams) == 8 * 16 + 16 + BRICKRAY_MAX_FUSED * (48 + 208));
-static_assert(sizeof(RenderParams) == 13 * 16 + 32);
+static_assert(sizeof(FuseParams) == 7 * 16 + 16 + BRICKRAY_MAX_FUSED * (48 + 208));
+static_assert(sizeof(RenderParams) == 10 * 16 + 4 * 16 + 32);
 static_assert(sizeof(RenderPixel) == 32);
 }  // namespace brickray::gpu
 #endif
