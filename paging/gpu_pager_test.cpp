@@ -66,7 +66,7 @@ struct CpuRay {
 };
 
 CpuRay cpuRay(const gpu::FrameParams& p, uint32_t px, uint32_t py) {
-    const bool persp = p.eyeWorld.w > 0.5f;
+    const bool persp = p.perspective != 0;
     double cx = px + 0.5 - 0.5 * p.width, cy = py + 0.5 - 0.5 * p.height;
     const float f[3] = {p.forwardWorld.x, p.forwardWorld.y, p.forwardWorld.z};
     const float r[3] = {p.rightWorld.x, p.rightWorld.y, p.rightWorld.z};
@@ -130,7 +130,7 @@ void cpuLodSets(const Store& store, const gpu::FrameParams& p, std::set<BrickKey
         if (r && r->flags == kBrickStored && out) out->insert({uint32_t(level), morton});
         return true;
     };
-    const bool persp = p.eyeWorld.w > 0.5f;
+    const bool persp = p.perspective != 0;
     for (uint32_t py = 0; py < p.height; ++py)
         for (uint32_t px = 0; px < p.width; ++px) {
             CpuRay ray = cpuRay(p, px, py);
@@ -138,12 +138,12 @@ void cpuLodSets(const Store& store, const gpu::FrameParams& p, std::set<BrickKey
             const Vec3d& o = ray.o;
             const Vec3d& d = ray.d;
             const double tn = ray.tn, tf = ray.tf;
-            double step = p.lod.z / std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+            double step = p.stepVoxels / std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
             int count = int(std::ceil((tf - tn - 0.5 * step) / step));
             for (int i = 0; i < count; ++i) {
                 double t = tn + 0.5 * step + i * step;
                 bool edge = i < 1 || i + 2 > count;
-                double fp = persp ? t * p.forwardWorld.w * p.lod.x : p.forwardWorld.w * p.lod.x;
+                double fp = persp ? t * p.pixelSize * p.lodBias : p.pixelSize * p.lodBias;
                 std::set<BrickKey> variants;
                 int nVariants = 0;
                 for (double fs : {0.999, 1.0, 1.001})
@@ -152,8 +152,8 @@ void cpuLodSets(const Store& store, const gpu::FrameParams& p, std::set<BrickKey
                             Vec3d u{o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]};
                             if (axis >= 0) u[axis] += du;
                             int want = int(std::clamp(
-                                std::floor(std::log2(std::max(fp * fs / p.lod.y, 1e-30))), 0.0,
-                                double(L - 1)));
+                                std::floor(std::log2(std::max(fp * fs / p.finestVoxelMm, 1e-30))),
+                                0.0, double(L - 1)));
                             std::set<BrickKey> one;
                             wanted(u, want, &one);
                             variants.insert(one.begin(), one.end());
@@ -217,11 +217,11 @@ std::vector<double> cpuMip(const Store& store, const gpu::FrameParams& p) {
                 out[pix] = best;
                 continue;
             }
-            double step = p.lod.z / std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+            double step = p.stepVoxels / std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
             bool ambiguous = false;
             for (double t = tn + 0.5 * step; t < tf; t += step) {
                 Vec3d u{o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]};
-                double fp = t * p.forwardWorld.w * p.lod.x / p.lod.y;
+                double fp = t * p.pixelSize * p.lodBias / p.finestVoxelMm;
                 double lf = std::log2(std::max(fp, 1e-30));
                 if (std::abs(lf - std::round(lf)) < 2e-3 && lf > 0 && lf < L - 1) ambiguous = true;
                 for (int a = 0; a < 3; ++a)

@@ -57,8 +57,8 @@ void request(int v, uint node) {
 
 // Volume v's octree descended towards level `want` at corner position u (see raycast.comp).
 Located locate(int v, vec3 u, int want, float best) {
-    float B = F.frame[v].dims0.w;
-    int levels = int(F.frame[v].lod.w);
+    float B = F.frame[v].brickEdge;
+    int levels = int(F.frame[v].levels);
     Located r;
     r.kind = REGION_NONE;
     r.node = BRICKRAY_NO_SLOT;
@@ -93,7 +93,7 @@ Located locate(int v, vec3 u, int want, float best) {
         uint child = childNode(n, u, level, B);
         if (child == BRICKRAY_NO_SLOT) {
             r.kind = REGION_CONST;
-            r.value = F.frame[v].valueMap.z;
+            r.value = F.frame[v].background;
             nodeBox(u, level - 1, B, r.lo, r.hi);
             return r;
         }
@@ -164,15 +164,15 @@ vec4 fetchAtlas(int v, ivec3 c) {
 }
 
 float texelValue(int v, vec3 tc) {
-    return sampleAtlas(v, tc).r * F.frame[v].valueMap.x + F.frame[v].valueMap.y;
+    return sampleAtlas(v, tc).r * F.frame[v].valueScale + F.frame[v].valueOffset;
 }
 
 // The id of the level-0 voxel containing corner position u (u inside the node's brick), and
 // whether a face neighbour (inside the apron) holds another id.
 float labelAt(int v, ivec3 base, vec3 u, out bool edge) {
-    float B = F.frame[v].dims0.w;
+    float B = F.frame[v].brickEdge;
     ivec3 local = ivec3(floor(u - B * floor(u / B))) + 1;
-    vec2 vm = F.frame[v].valueMap.xy;
+    vec2 vm = vec2(F.frame[v].valueScale, F.frame[v].valueOffset);
     float id = round(fetchAtlas(v, base + local).r * vm.x + vm.y);
     edge = false;
     if (outlined(v)) {
@@ -231,7 +231,7 @@ void levelFor(int v, inout Vol s, float t, bool persp) {
     s.levelEnd = volumeLevelEnd(v, want, persp);
     if (want != s.want) s.rEnd = -1.0;
     s.want = want;
-    s.ds = F.frame[v].lod.z * exp2(float(want)) * s.invD;
+    s.ds = F.frame[v].stepVoxels * exp2(float(want)) * s.invD;
 }
 
 // Locates volume v's region at t (where the last one ended).
@@ -256,7 +256,7 @@ void relocate(int v, inout Vol s, float t) {
     s.rValue = L.value;
     if (L.kind == REGION_SAMPLE) {
         // The region is the brick of the wanted level (the sampled node may be an ancestor).
-        float B = F.frame[v].dims0.w;
+        float B = F.frame[v].brickEdge;
         nodeBox(u, s.want, B, L.lo, L.hi);
         GpuNode n = N[v].n[L.node];
         s.rLevel = L.level;
@@ -265,7 +265,7 @@ void relocate(int v, inout Vol s, float t) {
         if (!s.rConstant) {
             SS[v].slotUsedFrame[n.slot] = F.frame[v].frame;
             brickTexture(F.frame[v], n.slot, L.level, u, s.tcScale, s.tcOffset);
-            s.rTexel = ivec3(slotCorner(F.frame[v], n.slot)) * int(F.frame[v].atlasSlots.w);
+            s.rTexel = ivec3(slotCorner(F.frame[v], n.slot)) * int(F.frame[v].slotEdge);
         }
     }
     s.rEnd = min(boxExit(L.lo, L.hi, s.o, s.d, 1.0 / s.d), s.vf);
@@ -311,7 +311,7 @@ void sampleVol(int v, inout Vol s, float t, inout float tQuiet, inout bool allEm
                 vec3 tc = u * s.tcScale + s.tcOffset;
                 s.sv = texelValue(v, tc);
                 if (SHADE) {
-                    vec3 h = 0.5 / (F.frame[v].atlasSlots.xyz * F.frame[v].atlasSlots.w);
+                    vec3 h = 0.5 / (F.frame[v].atlasSlots.xyz * F.frame[v].slotEdge);
                     vec3 g = vec3(texelValue(v, tc + vec3(h.x, 0, 0)) -
                                       texelValue(v, tc - vec3(h.x, 0, 0)),
                                   texelValue(v, tc + vec3(0, h.y, 0)) -
@@ -506,7 +506,7 @@ void main() {
     uint pix = px.y * p0.width + px.x;
     vec3 dir, origin;
     cameraRay(p0, px, origin, dir);
-    bool persp = p0.eyeWorld.w > 0.5;
+    bool persp = p0.perspective != 0u;
 
     Vol V0, V1, V2, V3, V4, V5, V6;
     float tn = 3e38, tf = -3e38;

@@ -32,22 +32,22 @@ void main() {
     if (px.x >= p.width || px.y >= p.height) return;
     vec3 dir, origin;
     cameraRay(p, px, origin, dir);
-    bool persp = p.eyeWorld.w > 0.5;
+    bool persp = p.perspective != 0u;
     // Ray in level-0 "corner" coordinates u = voxel + 0.5, box [0, dims0].
     vec3 o = worldToVoxel(p, origin) + 0.5;
     vec3 d = worldToVoxel(p, origin + dir) + 0.5 - o;  // per world mm
     float tn, tf;
     boxInterval(o, d, p.dims0.xyz, tn, tf);
-    float best = p.valueMap.z;
+    float best = p.background;
     float finest = -1.0;
     uint pix = px.y * p.width + px.x;
     if (tf <= tn || p.nodeCount == 0u) {
         pixels[pix] = vec2(best, finest);
         return;
     }
-    float stepWorld = p.lod.z / length(d);  // world mm per step of lod.z level-0 voxels
-    int levels = int(p.lod.w);
-    float B = p.dims0.w;
+    float stepWorld = p.stepVoxels / length(d);  // world mm per step of stepVoxels level-0 voxels
+    int levels = int(p.levels);
+    float B = p.brickEdge;
     uint steps = 0u;
     // The last descent, reused while the samples stay in the same brick of the same level.
     int cachedWant = -1;
@@ -98,7 +98,7 @@ void main() {
         } else {
             vec3 tcScale, tcOffset;
             brickTexture(p, un.slot, useLevel, u, tcScale, tcOffset);
-            v = texture(atlas, u * tcScale + tcOffset).r * p.valueMap.x + p.valueMap.y;
+            v = texture(atlas, u * tcScale + tcOffset).r * p.valueScale + p.valueOffset;
             slotUsedFrame[un.slot] = p.frame;
         }
         best = max(best, v);

@@ -204,7 +204,7 @@ Located locate(vec3 u, int want) {
         if (child == BRICKRAY_NO_SLOT) {
             // No record: background all the way down (apron included).
             r.kind = REGION_CONST;
-            r.value = p.valueMap.z;
+            r.value = p.background;
             nodeBox(u, level - 1, B, r.lo, r.hi);
             return r;
         }
@@ -239,9 +239,9 @@ Located locateCached(vec3 u, int want) {
 float texelValue(vec3 tc) {
     if (NEAREST) {
         ivec3 i = ivec3(floor(tc * vec3(textureSize(atlas, 0))));
-        return texelFetch(atlas, i, 0).r * p.valueMap.x + p.valueMap.y;
+        return texelFetch(atlas, i, 0).r * p.valueScale + p.valueOffset;
     }
-    return texture(atlas, tc).r * p.valueMap.x + p.valueMap.y;
+    return texture(atlas, tc).r * p.valueScale + p.valueOffset;
 }
 
 // ---- Classification ----------------------------------------------------------------------
@@ -292,7 +292,7 @@ const bool CELLS = TIGHT;
 // range is widened by the float roundings of texel conversion and filtering.
 bool cellIdle(CellRange c) {
     if (!(c.lo <= c.hi)) return false;  // no finite voxels recorded: always sampled
-    float pad = 1e-6 * (abs(c.lo) + abs(c.hi) + abs(p.valueMap.x) + abs(p.valueMap.y));
+    float pad = 1e-6 * (abs(c.lo) + abs(c.hi) + abs(p.valueScale) + abs(p.valueOffset));
     if (MODE == BRICKRAY_MODE_MIP) return c.hi + pad <= best;
     if (MODE == BRICKRAY_MODE_MINIP) return c.lo - pad >= best;
     float n = R.tfDomain.z;
@@ -322,13 +322,13 @@ vec4 preClassified(uint slot, int level, vec3 u) {
     vec3 local = ul - B * floor(ul / B) + 1.0 - 0.5;  // texel-index space
     vec3 f = fract(local);
     ivec3 i0 = ivec3(floor(local));
-    float E = p.atlasSlots.w;
+    float E = p.slotEdge;
     ivec3 sc = ivec3(slotCorner(p, slot)) * int(E);
     vec4 acc = vec4(0.0);
     for (int c = 0; c < 8; ++c) {
         ivec3 o = ivec3(c & 1, (c >> 1) & 1, c >> 2);
         ivec3 t = clamp(i0 + o, ivec3(0), ivec3(int(E) - 1));
-        float v = texelFetch(atlas, sc + t, 0).r * p.valueMap.x + p.valueMap.y;
+        float v = texelFetch(atlas, sc + t, 0).r * p.valueScale + p.valueOffset;
         vec4 k = tf1(v);
         vec3 w3 = mix(1.0 - f, f, vec3(o));
         acc += w3.x * w3.y * w3.z * vec4(k.rgb * k.a, k.a);
@@ -373,7 +373,7 @@ Sample sampleNode(Located L, vec3 u) {
     if (L.constant) return constantSample(L.value);
     // Half a voxel either side stays inside the brick's apron.
     Sample s = textureSample(u * L.tcScale + L.tcOffset,
-                             0.5 / (p.atlasSlots.xyz * p.atlasSlots.w), L.level);
+                             0.5 / (p.atlasSlots.xyz * p.slotEdge), L.level);
     if (CLASSIFY == BRICKRAY_CLASSIFY_PRE) s.preColor = preClassified(L.slot, L.level, u);
     return s;
 #endif
@@ -441,11 +441,11 @@ void main() {
     if (px.x >= p.width || px.y >= p.height) return;
     missed = false;
     uint pix = px.y * p.width + px.x;
-    B = p.dims0.w;
-    levels = int(p.lod.w);
+    B = p.brickEdge;
+    levels = int(p.levels);
     vec3 dir, origin;
     cameraRay(p, px, origin, dir);
-    bool persp = p.eyeWorld.w > 0.5;
+    bool persp = p.perspective != 0u;
     // Ray in level-0 corner coordinates u = voxel + 0.5 (box [0, dims0]); t in world mm.
     vec3 o = worldToVoxel(p, origin) + 0.5;
     vec3 d = worldToVoxel(p, origin + dir) + 0.5 - o;
@@ -525,7 +525,7 @@ void main() {
             want = wantLevel(p, t, persp);
             tLevelEnd = levelEnd(p, want, persp);
             if (want != lastWant) {
-                float dsNew = p.lod.z * exp2(float(want)) * invD;
+                float dsNew = p.stepVoxels * exp2(float(want)) * invD;
                 base = lastWant < 0 ? tn + 0.5 * dsNew : t;
                 ds = dsNew;
                 k = 0.0;
@@ -591,7 +591,7 @@ void main() {
                 }
             }
             float tEnd = min(tRegionEnd, tf);
-            float vScale = p.valueMap.x, vOffset = p.valueMap.y;
+            float vScale = p.valueScale, vOffset = p.valueOffset;
             vec3 tc = u * L.tcScale + L.tcOffset, dtc = ds * d * L.tcScale;
             float n0 = nSamples;
             // The segment's lattice samples k .. kEnd - 1 (at least this one; within the
@@ -754,7 +754,7 @@ void main() {
         MODE == BRICKRAY_MODE_AVERAGE) {
         bool any = nSamples > 0.0;
         scalar = MODE == BRICKRAY_MODE_AVERAGE ? (len > 0.0 ? sum / len : 0.0)
-                 : MODE == BRICKRAY_MODE_CVP   ? (cvpRising ? cvpMax : p.valueMap.z)
+                 : MODE == BRICKRAY_MODE_CVP   ? (cvpRising ? cvpMax : p.background)
                                                : best;
         if (MODE == BRICKRAY_MODE_CVP && !cvpRising) any = false;
         if (any) {

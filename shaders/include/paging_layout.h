@@ -35,17 +35,26 @@ struct GpuNode {
 
 /// Per-frame parameters (one storage buffer).
 struct FrameParams {
-    vec4 eyeWorld;       // xyz; w = 1 for perspective, 0 for orthographic
-    vec4 forwardWorld;   // xyz unit; w = pixel angle (radians) or ortho pixel size (mm)
+    vec4 eyeWorld;       // xyz: the eye (perspective) or the image centre's ray origin (w unused)
+    vec4 forwardWorld;   // xyz: unit view direction (w unused)
     vec4 rightWorld;     // xyz: world offset per pixel column at unit distance (or ortho mm)
     vec4 upWorld;        // xyz: world offset per pixel row (row 0 at the top)
     vec4 worldToVoxel0;  // rows of the 3x4 world -> level-0 voxel affine
     vec4 worldToVoxel1;
     vec4 worldToVoxel2;
-    vec4 dims0;       // xyz level-0 dims; w = brick edge B
-    vec4 atlasSlots;  // xyz: slots per axis in the atlas; w = stored edge B + 2
-    vec4 lod;         // x: lod bias, y: finest voxel size (mm), z: step (level-0 voxels), w: levels
-    vec4 valueMap;    // stored = texel * x + y; z: background (stored units)
+    vec4 dims0;           // xyz: level-0 dims (w unused)
+    vec4 atlasSlots;      // xyz: slots per axis in the atlas (w unused)
+    float pixelSize;      // pixel angle (radians, perspective) or pixel size (mm, orthographic)
+    uint perspective;     // 1: perspective, 0: orthographic
+    float brickEdge;      // B (voxels, without apron)
+    float slotEdge;       // B + 2: a slot's edge in the atlas (texels)
+    float lodBias;        // footprint multiplier of the LOD rule
+    float finestVoxelMm;  // finest voxel size (mm)
+    float stepVoxels;     // sample step (voxels of the sampled level)
+    float levels;         // pyramid levels
+    float valueScale, valueOffset;  // stored = texel * valueScale + valueOffset
+    float background;               // stored units
+    float pad0;
     uint width, height, frame, requestCapacity;
     uint nodeCount, maxSteps;
     uint cellEdge;      // edge (voxels of the brick's level) of its min/max cells (see CellRange)
@@ -66,8 +75,8 @@ struct CellRange {
 #ifdef __cplusplus
 static_assert(sizeof(GpuNode) == 32);
 static_assert(offsetof(GpuNode, subtreeMin) == 16);
-static_assert(sizeof(FrameParams) == 11 * 16 + 32);
-static_assert(offsetof(FrameParams, width) == 176);
+static_assert(sizeof(FrameParams) == 12 * 16 + 32);
+static_assert(offsetof(FrameParams, width) == 192);
 static_assert(sizeof(CellRange) == 8);
 }  // namespace brickray::gpu
 #endif

@@ -97,7 +97,7 @@ struct FuseParams {
 
 #ifdef __cplusplus
 static_assert(sizeof(FusedVolume) == 48);
-static_assert(sizeof(FuseParams) == 7 * 16 + 16 + BRICKRAY_MAX_FUSED * (48 + 208));
+static_assert(sizeof(FuseParams) == 7 * 16 + 16 + BRICKRAY_MAX_FUSED * (48 + 224));
 static_assert(sizeof(RenderParams) == 10 * 16 + 4 * 16 + 32);
 static_assert(sizeof(RenderPixel) == 32);
 }  // namespace brickray::gpu

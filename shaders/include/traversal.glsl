@@ -8,7 +8,7 @@
 // normalised; orthographic: from the image plane along the view direction).
 void cameraRay(FrameParams q, uvec2 px, out vec3 origin, out vec3 dir) {
     vec2 c = vec2(px) + 0.5 - 0.5 * vec2(q.width, q.height);
-    if (q.eyeWorld.w > 0.5) {
+    if (q.perspective != 0u) {
         origin = q.eyeWorld.xyz;
         dir = normalize(q.forwardWorld.xyz + c.x * q.rightWorld.xyz - c.y * q.upWorld.xyz);
     } else {
@@ -41,16 +41,16 @@ float boxExit(vec3 lo, vec3 hi, vec3 o, vec3 d, vec3 inv) {
 // The LOD rule: the level whose voxel matches the pixel footprint at ray parameter t (t * pixel
 // angle * bias; orthographic: the pixel size * bias), clamped to the pyramid.
 int wantLevel(FrameParams q, float t, bool persp) {
-    float footprint = (persp ? t * q.forwardWorld.w : q.forwardWorld.w) * q.lod.x;
-    return int(clamp(floor(log2(max(footprint / q.lod.y, 1e-30))), 0.0, q.lod.w - 1.0));
+    float footprint = (persp ? t * q.pixelSize : q.pixelSize) * q.lodBias;
+    return int(clamp(floor(log2(max(footprint / q.finestVoxelMm, 1e-30))), 0.0, q.levels - 1.0));
 }
 
 // The ray parameter where wantLevel leaves level `want` (the footprint reaches 2^(want+1)
 // voxels); never for orthographic views or the coarsest level.
 float levelEnd(FrameParams q, int want, bool persp) {
-    float perT = q.forwardWorld.w * q.lod.x;
-    if (!persp || float(want) >= q.lod.w - 1.0 || perT <= 0.0) return 3e38;
-    return exp2(float(want + 1)) * q.lod.y / perT;
+    float perT = q.pixelSize * q.lodBias;
+    if (!persp || float(want) >= q.levels - 1.0 || perT <= 0.0) return 3e38;
+    return exp2(float(want + 1)) * q.finestVoxelMm / perT;
 }
 
 // The box (level-0 corner coordinates) of the level-`level` brick containing u.
@@ -94,7 +94,7 @@ uvec3 slotCorner(FrameParams q, uint slot) {
 // the level-`level` brick held in `slot` (its apron of one texel included).
 void brickTexture(FrameParams q, uint slot, int level, vec3 u, out vec3 tcScale,
                   out vec3 tcOffset) {
-    float B = q.dims0.w, E = q.atlasSlots.w;
+    float B = q.brickEdge, E = q.slotEdge;
     vec3 texels = q.atlasSlots.xyz * E;  // atlas size in texels
     float size = exp2(float(level));
     vec3 brick = floor(u / (size * B));
