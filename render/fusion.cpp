@@ -112,7 +112,7 @@ RenderSettings layerSettings(const FusionSettings& fs, size_t i, bool first) {
 
 FusionRenderer::FusionRenderer(vk::Context& ctx, const std::vector<FusionLayer>& layers,
                                const PagerOptions& opts)
-    : mCtx(ctx), mLayers(layers) {
+    : mCtx(ctx), mLayers(layers), mRes(ctx) {
     if (layers.empty()) throw UsageError("fusion: no volumes");
     std::vector<uint64_t> gpuNeeds, hostNeeds;
     for (const FusionLayer& l : layers) {
@@ -259,29 +259,25 @@ vk::ComputePipeline& FusionRenderer::pipeline(const Plan& p, const RenderSetting
     const std::string name =
         fmt::format("fuse{}/{}{}/clip{}{}/kinds{:x}", p.fused.size(), modeName(base.mode),
                     shade ? "/shade" : "", clips, p.masked ? "/mask" : "", kinds);
-    auto it = mPipelines.find(name);
-    if (it != mPipelines.end()) return *it->second;
-    using vk::BindingType;
-    const uint32_t V = BRICKRAY_MAX_FUSED;
-    vk::ComputePipelineDesc desc{
-        name,
-        kFuseSpv,
-        sizeof(kFuseSpv),
-        {BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
-         BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
-         BindingType::SampledImage, BindingType::StorageBuffer, BindingType::StorageBuffer},
-        0,
-        {{0, uint32_t(base.mode == Mode::Mip ? BRICKRAY_MODE_MIP : BRICKRAY_MODE_DVR)},
-         {2, shade ? 1u : 0u},
-         {3, uint32_t(clips)},
-         {6, uint32_t(p.fused.size())},
-         {7, p.masked ? 1u : 0u},
-         {8, kinds}},
-        {1, V, V, V, V, 1, V, 1, 1}};
-    auto pl = std::make_unique<vk::ComputePipeline>(mCtx, desc);
-    auto& ref = *pl;
-    mPipelines[name] = std::move(pl);
-    return ref;
+    return mRes.pipeline(name, [&] {
+        using vk::BindingType;
+        const uint32_t V = BRICKRAY_MAX_FUSED;
+        return vk::ComputePipelineDesc{
+            name,
+            kFuseSpv,
+            sizeof(kFuseSpv),
+            {BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
+             BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
+             BindingType::SampledImage, BindingType::StorageBuffer, BindingType::StorageBuffer},
+            0,
+            {{0, uint32_t(base.mode == Mode::Mip ? BRICKRAY_MODE_MIP : BRICKRAY_MODE_DVR)},
+             {2, shade ? 1u : 0u},
+             {3, uint32_t(clips)},
+             {6, uint32_t(p.fused.size())},
+             {7, p.masked ? 1u : 0u},
+             {8, kinds}},
+            {1, V, V, V, V, 1, V, 1, 1}};
+    });
 }
 
 void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
@@ -325,7 +321,7 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
     };
 
     // Tables: per fused layer its 1D TF (intensity) or lookup table (labels, masks).
-    if (key != mTablesKey) {
+    if (!mRes.tablesCurrent(key)) {
         std::vector<std::array<float, 4>> tables;
         for (size_t e = 0; e < p.fused.size(); ++e) {
             const size_t i = p.fused[e];
@@ -357,13 +353,7 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
                 fv.firstEntry = first;  // kind and outline: specialization constant 8
             }
         }
-        const uint64_t bytes = tables.size() * 16;
-        if (mTables.size() < bytes)
-            mTables = vk::Buffer(mCtx, vk::BufferDesc{bytes, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
-                                                      vk::MemoryUse::Upload, "fuse tables"});
-        std::memcpy(mTables.mapped(), tables.data(), bytes);
-        mTables.flush();
-        mTablesKey = key;
+        mRes.uploadTables(key, tables);
     }
     // Per-frame parameters (the pagers' frames are added by runOne).
     mFuse.terminateOpacity = float(base.terminateOpacity);
@@ -421,15 +411,9 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
     for (uint32_t e = 0; e < BRICKRAY_MAX_FUSED; ++e)
         mPagers[p.fused[e < p.fused.size() ? e : 0]]->bindTraversal(*mCurrent, e, false);
     mCurrent->bindBuffer(0, mParams);  // unused by fuse.comp (its frames are in FuseParams)
-    if (pixels != mOutputPixels) {
-        mOutput = vk::Buffer(mCtx, vk::BufferDesc{pixels * sizeof(gpu::RenderPixel),
-                                                  VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
-                                                  vk::MemoryUse::Readback, "fuse output"});
-        mOutputPixels = pixels;
-    }
-    mCurrent->bindBuffer(5, mOutput);
+    mCurrent->bindBuffer(5, mRes.output(pixels));
     mCurrent->bindBuffer(7, mParams);
-    mCurrent->bindBuffer(8, mTables);
+    mCurrent->bindBuffer(8, mRes.tables());
 }
 
 std::vector<FrameStats> FusionRenderer::runOne(const FusionSettings& fs, const Plan& p) {
@@ -465,7 +449,7 @@ RenderImage FusionRenderer::compose(const FusionSettings& fs, const Plan& p) {
     if (p.single) {
         img = mSingle[p.fused[0]]->readOutput(v.width, v.height);
     } else if (!p.fused.empty()) {
-        img = readRenderPixels(mOutput, v.width, v.height);
+        img = readRenderPixels(mRes.output(), v.width, v.height);
     } else {
         img.width = v.width;
         img.height = v.height;

@@ -123,12 +123,11 @@ class FusionRenderer {
     std::vector<std::unique_ptr<GpuPager>> mPagers;
     std::vector<std::unique_ptr<Raycaster>> mSingle;  ///< per layer, for overlays and 1 layer
     std::unique_ptr<vk::Commands> mCmd;
-    vk::Buffer mParams, mTables, mOutput;
+    PassResources mRes;  ///< pipeline variants, tables, output
+    vk::Buffer mParams;
     gpu::FuseParams mFuse{};
-    uint64_t mOutputPixels = 0;
-    std::string mTablesKey, mInvisibleKey;
+    std::string mInvisibleKey;
     std::vector<bool> mMarkedByFusion;  ///< whose node marks each pager holds
-    std::map<std::string, std::unique_ptr<vk::ComputePipeline>> mPipelines;
     vk::ComputePipeline* mCurrent = nullptr;
     uint64_t mHostBudget = 0, mGpuBudget = 0;
     bool mConverged = false, mSaturated = false;

@@ -147,7 +147,7 @@ double imageSsim(const RenderImage& a, const RenderImage& ref) {
 }
 
 Raycaster::Raycaster(vk::Context& ctx, const Store& store, const PagerOptions& opts)
-    : mCtx(ctx), mStore(store) {
+    : mCtx(ctx), mStore(store), mRes(ctx) {
     checkRenderable(store);
     mOwnedPager = std::make_unique<GpuPager>(ctx, store, opts);
     mPager = mOwnedPager.get();
@@ -155,7 +155,7 @@ Raycaster::Raycaster(vk::Context& ctx, const Store& store, const PagerOptions& o
 }
 
 Raycaster::Raycaster(vk::Context& ctx, GpuPager& pager)
-    : mCtx(ctx), mStore(pager.store()), mPager(&pager) {
+    : mCtx(ctx), mStore(pager.store()), mPager(&pager), mRes(ctx) {
     checkRenderable(mStore);
     init();
 }
@@ -189,33 +189,29 @@ std::vector<vk::SpecConstant> Raycaster::specialization(const ResolvedSettings& 
 }
 
 void Raycaster::bindShared(vk::ComputePipeline& p) const {
-    p.bindBuffer(5, mOutput);
+    p.bindBuffer(5, mRes.output());
     p.bindBuffer(7, mParams);
-    p.bindBuffer(8, mTables);
+    p.bindBuffer(8, mRes.tables());
     p.bindBuffer(9, mTiles);
     p.bindBuffer(10, mPager->cellRanges());
 }
 
 vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r) {
     const std::string name = variantName(r);
-    auto it = mPipelines.find(name);
-    if (it != mPipelines.end()) return *it->second;
-    using vk::BindingType;
-    vk::ComputePipelineDesc desc{
-        "raycast " + name,
-        kRaycastSpv,
-        sizeof(kRaycastSpv),
-        {BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
-         BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
-         BindingType::SampledImage, BindingType::StorageBuffer, BindingType::StorageBuffer,
-         BindingType::StorageBuffer, BindingType::StorageBuffer},
-        0,
-        specialization(r)};
-    auto p = std::make_unique<vk::ComputePipeline>(mCtx, desc);
-    mPager->bindTraversal(*p);
-    auto& ref = *p;
-    mPipelines[name] = std::move(p);
-    return ref;
+    auto make = [&] {
+        using vk::BindingType;
+        return vk::ComputePipelineDesc{
+            "raycast " + name,
+            kRaycastSpv,
+            sizeof(kRaycastSpv),
+            {BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
+             BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
+             BindingType::SampledImage, BindingType::StorageBuffer, BindingType::StorageBuffer,
+             BindingType::StorageBuffer, BindingType::StorageBuffer},
+            0,
+            specialization(r)};
+    };
+    return mRes.pipeline(name, make, [&](vk::ComputePipeline& p) { mPager->bindTraversal(p); });
 }
 
 void Raycaster::prepare(const RenderSettings& settings) {
@@ -234,7 +230,7 @@ void Raycaster::prepare(const RenderSettings& settings) {
     const double segmentMm = preint ? settings.camera.stepVoxels * voxelMm : 0;
     const std::string tablesKey =
         transferFunctionToJson(r.tf) + classifyName(r.classify) + fmt::format("|{}", segmentMm);
-    if (tablesKey != mTablesKey) {
+    if (!mRes.tablesCurrent(tablesKey)) {
         TfTables built = buildTfTables(r.tf, m, preint, twoD, 4096, 256, 64, segmentMm);
         // Then the running count of visible 1D entries, for the shader's cell test.
         const size_t visible = built.data.size();
@@ -244,16 +240,9 @@ void Raycaster::prepare(const RenderSettings& settings) {
             if (i < built.entries && built.data[i][3] > 0) ++count;
         }
         mVisibleTable = uint32_t(visible);
-        const uint64_t tableBytes = built.data.size() * 16;
-        if (mTables.size() < tableBytes)
-            mTables =
-                vk::Buffer(mCtx, vk::BufferDesc{tableBytes, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
-                                                vk::MemoryUse::Upload, "tf tables"});
-        std::memcpy(mTables.mapped(), built.data.data(), tableBytes);
-        mTables.flush();
+        mRes.uploadTables(tablesKey, built.data);
         built.data.clear();
         mTableLayout = built;
-        mTablesKey = tablesKey;
     }
     const TfTables& t = mTableLayout;
 
@@ -329,12 +318,7 @@ void Raycaster::prepare(const RenderSettings& settings) {
     mResolved = r;
     mCurrent = &pipeline(r);
     const uint64_t pixels = uint64_t(settings.camera.width) * settings.camera.height;
-    if (pixels != mOutputPixels) {
-        mOutput = vk::Buffer(mCtx, vk::BufferDesc{pixels * sizeof(gpu::RenderPixel),
-                                                  VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
-                                                  vk::MemoryUse::Readback, "render output"});
-        mOutputPixels = pixels;
-    }
+    mRes.output(pixels);
     const uint32_t tiles = tileCount(settings.camera);
     if (tiles != mTileCount) {
         mTiles = vk::Buffer(
@@ -394,7 +378,7 @@ RenderImage readRenderPixels(const vk::Buffer& pixels, uint32_t w, uint32_t h) {
 }
 
 RenderImage Raycaster::readOutput(uint32_t w, uint32_t h) {
-    return readRenderPixels(mOutput, w, h);
+    return readRenderPixels(mRes.output(), w, h);
 }
 
 RenderImage Raycaster::frame(const RenderSettings& settings, FrameStats* fsOut) {

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "paging/gpu_pager.h"
+#include "render/pass_resources.h"
 #include "render/render_settings.h"
 #include "render/vk/context.h"
 
@@ -107,14 +108,13 @@ class Raycaster {
     const Store& mStore;
     std::unique_ptr<GpuPager> mOwnedPager;
     GpuPager* mPager = nullptr;
-    vk::Buffer mParams, mTables, mOutput, mTiles;
-    uint64_t mOutputPixels = 0;
+    PassResources mRes;  ///< pipeline variants, tables, output
+    vk::Buffer mParams, mTiles;
     uint32_t mTileCount = 0, mDispatchTiles = 0;
-    std::map<std::string, std::unique_ptr<vk::ComputePipeline>> mPipelines;
     ResolvedSettings mResolved;
     TfTables mTableLayout;       ///< the uploaded tables' layout (data dropped after upload)
     uint32_t mVisibleTable = 0;  ///< where the visible-entry counts follow the TF tables
-    std::string mTablesKey, mInvisibleKey;
+    std::string mInvisibleKey;
     vk::ComputePipeline* mCurrent = nullptr;
 };
 

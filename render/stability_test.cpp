@@ -482,11 +482,15 @@ TEST_F(Stability, InBrickCellSkippingNeverRemovesAVisibleSample) {
                         (unsigned long long)b.samples());
             EXPECT_TRUE(on.converged && off.converged) << c.what;
             EXPECT_LE(e.maxAbs, 1.0 / 255) << c.what << " " << side;
-            for (size_t i = 0; i < a.aux.size(); i += 4)
-                if (a.aux[i] >= 0 || b.aux[i] >= 0)  // where the first hit is the same
+            for (size_t i = 0; i < a.aux.size(); i += 4) {
+                if (a.aux[i] >= 0 || b.aux[i] >= 0) {  // where the first hit is the same
                     ASSERT_NEAR(a.aux[i], b.aux[i], 1e-3 + 1e-4 * std::abs(b.aux[i]))
                         << c.what << " " << side << " pixel " << i / 4;
-            if (c.mustSkip) EXPECT_LT(a.samples(), b.samples() * 0.8) << c.what << " " << side;
+                }
+            }
+            if (c.mustSkip) {
+                EXPECT_LT(a.samples(), b.samples() * 0.8) << c.what << " " << side;
+            }
             EXPECT_LE(a.samples(), b.samples()) << c.what << " " << side;
         }
 }

@@ -1,0 +1,44 @@
+#include "render/pass_resources.h"
+
+#include <cstring>
+
+#include "shaders/include/render_layout.h"
+
+namespace brickray {
+
+vk::ComputePipeline& PassResources::pipeline(
+    const std::string& name, const std::function<vk::ComputePipelineDesc()>& make,
+    const std::function<void(vk::ComputePipeline&)>& onCreate) {
+    auto it = mPipelines.find(name);
+    if (it != mPipelines.end()) return *it->second;
+    auto p = std::make_unique<vk::ComputePipeline>(mCtx, make());
+    if (onCreate) onCreate(*p);
+    auto& ref = *p;
+    mPipelines[name] = std::move(p);
+    return ref;
+}
+
+void PassResources::uploadTables(const std::string& key,
+                                 const std::vector<std::array<float, 4>>& entries) {
+    const uint64_t bytes = std::max<uint64_t>(entries.size(), 1) * 16;
+    if (mTables.size() < bytes)
+        mTables = vk::Buffer(mCtx, vk::BufferDesc{bytes, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
+                                                  vk::MemoryUse::Upload, "render tables"});
+    if (!entries.empty()) std::memcpy(mTables.mapped(), entries.data(), entries.size() * 16);
+    mTables.flush();
+    mTablesKey = key;
+}
+
+const vk::Buffer& PassResources::output(uint64_t pixels, bool* resized) {
+    if (resized) *resized = false;
+    if (pixels != mOutputPixels) {
+        mOutput = vk::Buffer(mCtx, vk::BufferDesc{pixels * sizeof(gpu::RenderPixel),
+                                                  VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
+                                                  vk::MemoryUse::Readback, "render output"});
+        mOutputPixels = pixels;
+        if (resized) *resized = true;
+    }
+    return mOutput;
+}
+
+}  // namespace brickray

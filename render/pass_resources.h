@@ -1,0 +1,47 @@
+#pragma once
+/// What a render pass (the raycaster, the fused pass) keeps between frames: its compiled
+/// pipeline variants by name, the classification tables uploaded under a key (rebuilt only
+/// when what they depend on changes), and the output buffer of RenderPixels sized to the image.
+#include <array>
+#include <functional>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "render/vk/buffer.h"
+#include "render/vk/context.h"
+#include "render/vk/pipeline.h"
+
+namespace brickray {
+
+class PassResources {
+  public:
+    explicit PassResources(vk::Context& ctx) : mCtx(ctx) {}
+
+    /// The pipeline variant `name`, created by make() on first use (and then bound by
+    /// onCreate, e.g. to a pager's traversal buffers) and kept.
+    vk::ComputePipeline& pipeline(const std::string& name,
+                                  const std::function<vk::ComputePipelineDesc()>& make,
+                                  const std::function<void(vk::ComputePipeline&)>& onCreate = {});
+
+    /// Whether the tables last uploaded were uploaded under `key`.
+    bool tablesCurrent(const std::string& key) const { return key == mTablesKey; }
+    /// Uploads RGBA table entries (growing the buffer when needed) under `key`.
+    void uploadTables(const std::string& key, const std::vector<std::array<float, 4>>& entries);
+    const vk::Buffer& tables() const { return mTables; }
+
+    /// The output buffer for `pixels` RenderPixels (reallocated when the size changes); true
+    /// in `resized` when it is new (its bindings must be redone).
+    const vk::Buffer& output(uint64_t pixels, bool* resized = nullptr);
+    const vk::Buffer& output() const { return mOutput; }
+
+  private:
+    vk::Context& mCtx;
+    std::map<std::string, std::unique_ptr<vk::ComputePipeline>> mPipelines;
+    vk::Buffer mTables, mOutput;
+    std::string mTablesKey;
+    uint64_t mOutputPixels = 0;
+};
+
+}  // namespace brickray
