@@ -449,6 +449,7 @@ TEST_F(Stability, InBrickCellSkippingNeverRemovesAVisibleSample) {
         Mode mode;
         std::optional<TransferFunction> tf;
         bool mustSkip;
+        bool shade = false;  // and depth-cued
     };
     TransferFunction band;
     band.points =
@@ -461,6 +462,8 @@ TEST_F(Stability, InBrickCellSkippingNeverRemovesAVisibleSample) {
         {shell.get(), "ball, mip", Mode::Mip, std::nullopt, true},
         {shell.get(), "ball, minip", Mode::MinIp, std::nullopt, true},
         {thin.get(), "one-voxel tubes, dvr", Mode::Dvr, bright, true},
+        {shell.get(), "thin shell, dvr shaded", Mode::Dvr, band, false, true},
+        {thin.get(), "one-voxel tubes, dvr shaded", Mode::Dvr, bright, true, true},
         {thin.get(), "one-voxel tubes, mip", Mode::Mip, std::nullopt, false},
         {thin.get(), "one-voxel tubes, minip", Mode::MinIp, std::nullopt, false},
     };
@@ -469,6 +472,8 @@ TEST_F(Stability, InBrickCellSkippingNeverRemovesAVisibleSample) {
             RenderSettings s = settingsFor(*c.store, side, 64);
             s.mode = c.mode;
             s.tf = c.tf;
+            s.shade = c.shade;
+            if (c.shade) s.depthCue = 0.01;
             s.camera.lodBias = 0;
             s.camera.stepVoxels = 0.5;
             Raycaster rc(*sCtx, *c.store, PagerOptions{});

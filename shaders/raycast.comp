@@ -43,16 +43,15 @@ layout(std430, binding = 10) readonly buffer Cells { CellRange cellRanges[]; };
 
 const bool NEEDS_TF = CLASSIFY != BRICKRAY_CLASSIFY_NONE;
 const bool NEEDS_GRADIENT = SHADE || CLASSIFY == BRICKRAY_CLASSIFY_2D || MODE == BRICKRAY_MODE_ISO;
-// Variants whose samples inside a brick need nothing but the fetch, the TF and the composite
-// (MIP and MinIP, whose TF if any classifies only the result, and unshaded, uncued
+// Variants whose samples inside a brick need nothing but the fetch, the TF (with shading and
+// depth cue) and the composite (MIP and MinIP, whose TF if any classifies only the result, and
 // post-classified DVR with trilinear samples) march each brick segment in a tight loop (see
 // main).
 // (Named parts: glslang 11 emits an undefined id for a nested || inside && here.)
 const bool EXTREMUM = MODE == BRICKRAY_MODE_MIP || MODE == BRICKRAY_MODE_MINIP;
 const bool RESULT_CLASSIFIED = CLASSIFY == BRICKRAY_CLASSIFY_NONE || CLASSIFY == BRICKRAY_CLASSIFY_POST;
 const bool TIGHT = !NEAREST && !CAP && (EXTREMUM && RESULT_CLASSIFIED ||
-                                       MODE == BRICKRAY_MODE_DVR && CLASSIFY == BRICKRAY_CLASSIFY_POST &&
-                                           !SHADE && !DEPTH_CUE);
+                                       MODE == BRICKRAY_MODE_DVR && CLASSIFY == BRICKRAY_CLASSIFY_POST);
 
 // ---- Octree location ---------------------------------------------------------------------
 
@@ -592,6 +591,9 @@ void main() {
             }
             float tEnd = min(tRegionEnd, tf);
             float vScale = p.valueScale, vOffset = p.valueOffset;
+            // Half a voxel of the atlas (shaded DVR's gradient), per axis.
+            float hx = 0.5 / (p.atlasSlots.x * p.slotEdge), hy = 0.5 / (p.atlasSlots.y * p.slotEdge),
+                  hz = 0.5 / (p.atlasSlots.z * p.slotEdge);
             vec3 tc = u * L.tcScale + L.tcOffset, dtc = ds * d * L.tcScale;
             float n0 = nSamples;
             // The segment's lattice samples k .. kEnd - 1 (at least this one; within the
@@ -620,6 +622,9 @@ void main() {
                         continue;
                     }
                 }
+                // Shaded: positions recomputed per sample, not accumulated (the gradient's
+                // normal turns with sub-texel drift where it is weak).
+                if (SHADE) tc = (o + (base + k * ds) * d) * L.tcScale + L.tcOffset;
                 if (!constant) v = texture(atlas, tc).r * vScale + vOffset;
                 ++nSamples;
                 if (MODE == BRICKRAY_MODE_MIP) {
@@ -629,7 +634,20 @@ void main() {
                 } else {
                     vec4 q = tf1(v);
                     float a = correctAlpha(q.a, ds);
-                    over(C, A, cC, cA, vec4(q.rgb * a, a));
+                    vec3 rgb = q.rgb;
+                    if (SHADE && a > 0.0) {
+                        // The gradient by central differences at +-half a voxel of the level
+                        // (inside the apron); constant regions have none (unlit by direction).
+                        vec3 g = vec3(0.0);
+                        if (!constant)
+                            g = toWorldGradient(vec3(texelValue(tc + vec3(hx, 0, 0)) - texelValue(tc - vec3(hx, 0, 0)),
+                                                     texelValue(tc + vec3(0, hy, 0)) - texelValue(tc - vec3(0, hy, 0)),
+                                                     texelValue(tc + vec3(0, 0, hz)) - texelValue(tc - vec3(0, 0, hz))),
+                                                L.level);
+                        rgb = shade(rgb, g, dir);
+                    }
+                    if (DEPTH_CUE) rgb *= exp(-R.cueRate * max(base + k * ds - R.cueOrigin, 0.0));
+                    over(C, A, cC, cA, vec4(rgb * a, a));
                     if (hitT < 0.0 && A >= R.depthOpacity) hitT = base + k * ds;
                     if (A >= R.terminateOpacity) {
                         done = true;

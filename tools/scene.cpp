@@ -133,14 +133,13 @@ void refuseInapplicable(const SceneOptions& o, Mode mode, const std::vector<Fusi
         refuseUnless(app, "--tf", !(mode == Mode::Iso || mode == Mode::Drr) || fused,
                      inMode + "(it uses no transfer function; see --iso-color, --window)");
         // Cells are skipped in the raycaster's tight variants only.
-        const bool plainDvr = mode == Mode::Dvr && !o.shade && o.depthCue == 0 &&
-                              (o.classify.empty() || o.classify == "post");
+        const bool postDvr = mode == Mode::Dvr && (o.classify.empty() || o.classify == "post");
         refuseUnless(app, "--no-skip-cells",
                      !fused && o.interp == "linear" && o.cutPlane.empty() &&
-                         (mode == Mode::Mip || mode == Mode::MinIp || plainDvr),
+                         (mode == Mode::Mip || mode == Mode::MinIp || postDvr),
                      inMode +
                          "here (cells are skipped only by single-volume MIP, MinIP and "
-                         "unshaded post-classified DVR with trilinear samples)");
+                         "post-classified DVR with trilinear samples)");
     }
     refuseUnless(app, "--fov", !(o.ortho > 0), "with --ortho (an orthographic camera)");
     refuseUnless(app, "--view",
