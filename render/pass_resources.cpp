@@ -29,14 +29,12 @@ void PassResources::uploadTables(const std::string& key,
     mTablesKey = key;
 }
 
-const vk::Buffer& PassResources::output(uint64_t pixels, bool* resized) {
-    if (resized) *resized = false;
+const vk::Buffer& PassResources::output(uint64_t pixels) {
     if (pixels != mOutputPixels) {
         mOutput = vk::Buffer(mCtx, vk::BufferDesc{pixels * sizeof(gpu::RenderPixel),
                                                   VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
                                                   vk::MemoryUse::Readback, "render output"});
         mOutputPixels = pixels;
-        if (resized) *resized = true;
     }
     return mOutput;
 }

@@ -31,9 +31,9 @@ class PassResources {
     void uploadTables(const std::string& key, const std::vector<std::array<float, 4>>& entries);
     const vk::Buffer& tables() const { return mTables; }
 
-    /// The output buffer for `pixels` RenderPixels (reallocated when the size changes); true
-    /// in `resized` when it is new (its bindings must be redone).
-    const vk::Buffer& output(uint64_t pixels, bool* resized = nullptr);
+    /// The output buffer for `pixels` RenderPixels (reallocated when the size changes: bind it
+    /// again after this).
+    const vk::Buffer& output(uint64_t pixels);
     const vk::Buffer& output() const { return mOutput; }
 
   private:

@@ -271,6 +271,26 @@ void relocate(int v, inout Vol s, float t) {
     s.rEnd = min(boxExit(L.lo, L.hi, s.o, s.d, 1.0 / s.d), s.vf);
 }
 
+// What volume v's current region holds for the ray (decided once per region or sample by both
+// paths below): nothing resident yet (pending), nothing that can change the image until rEnd
+// (silent: outside, skipped, or a constant that adds nothing), one value c (a constant box or
+// constant node), or bricks to sample.
+const int ROLE_PENDING = 0, ROLE_SILENT = 1, ROLE_CONST = 2, ROLE_SAMPLE = 3;
+
+int regionRole(int v, Vol s, out float c) {
+    bool intensity = kindOf(v) == float(BRICKRAY_FUSED_INTENSITY);
+    c = intensity ? s.rValue : round(s.rValue);
+    if (s.rKind == REGION_NONE) return ROLE_PENDING;
+    if (s.rKind == REGION_SKIP || s.rKind == REGION_OUT) return ROLE_SILENT;
+    if (s.rKind == REGION_CONST) {
+        // A constant box: silent when the constant contributes nothing.
+        bool empty = intensity ? (MODE == BRICKRAY_MODE_MIP ? c <= s.best : tf1(v, c).a <= 0.0)
+                               : lut(v, c).a <= 0.0 || outlined(v);
+        return empty ? ROLE_SILENT : ROLE_CONST;
+    }
+    return s.rConstant ? ROLE_CONST : ROLE_SAMPLE;
+}
+
 // Samples volume v at t (inside its region). Empty volumes (nothing can change until tQuiet)
 // leave allEmpty alone.
 void sampleVol(int v, inout Vol s, float t, inout float tQuiet, inout bool allEmpty,
@@ -280,59 +300,47 @@ void sampleVol(int v, inout Vol s, float t, inout float tQuiet, inout bool allEm
     s.sv = 0.0;
     float kind = kindOf(v);
     if (MASKED && masked && kind != float(BRICKRAY_FUSED_MASK)) return;
-    if (s.rKind == REGION_NONE) {
+    float c;
+    int role = regionRole(v, s, c);
+    if (role == ROLE_PENDING) {
         pending = true;
         return;
     }
-    bool empty = s.rKind == REGION_SKIP || s.rKind == REGION_OUT;
-    if (s.rKind == REGION_CONST) {
-        // A constant box: empty when the constant contributes nothing.
-        if (kind == float(BRICKRAY_FUSED_INTENSITY)) {
-            s.sv = s.rValue;
-            empty = MODE == BRICKRAY_MODE_MIP ? s.rValue <= s.best : tf1(v, s.rValue).a <= 0.0;
-        } else {
-            s.sv = round(s.rValue);
-            empty = lut(v, s.sv).a <= 0.0 || outlined(v);
-        }
-    }
-    if (empty) {
+    if (role == ROLE_SILENT) {
         tQuiet = min(tQuiet, s.rEnd);
         if (kind == float(BRICKRAY_FUSED_MASK)) masked = true;
         return;
     }
     allEmpty = false;
-    if (s.rKind == REGION_SAMPLE) {
-        if (s.rConstant) {
-            s.sv = kind == float(BRICKRAY_FUSED_INTENSITY) ? s.rValue : round(s.rValue);
-        } else {
-            finest = finest < 0.0 ? float(s.rLevel) : min(finest, float(s.rLevel));
-            vec3 u = s.o + t * s.d;
-            if (kind == float(BRICKRAY_FUSED_INTENSITY)) {
-                vec3 tc = u * s.tcScale + s.tcOffset;
-                s.sv = texelValue(v, tc);
-                if (SHADE) {
-                    vec3 h = 0.5 / (F.frame[v].atlasSlots.xyz * F.frame[v].slotEdge);
-                    vec3 g = vec3(texelValue(v, tc + vec3(h.x, 0, 0)) -
-                                      texelValue(v, tc - vec3(h.x, 0, 0)),
-                                  texelValue(v, tc + vec3(0, h.y, 0)) -
-                                      texelValue(v, tc - vec3(0, h.y, 0)),
-                                  texelValue(v, tc + vec3(0, 0, h.z)) -
-                                      texelValue(v, tc - vec3(0, 0, h.z)));
-                    g /= exp2(float(s.rLevel));
-                    FrameParams q = F.frame[v];
-                    s.sg = g.x * q.worldToVoxel0.xyz + g.y * q.worldToVoxel1.xyz +
-                           g.z * q.worldToVoxel2.xyz;
-                }
-            } else if (s.rLevel != 0) {
-                // Only level 0 holds ids (coarser levels average them): until it is resident
-                // the label draws nothing and the mask hides everything.
-                s.sv = -1.0;
-                pending = true;
-            } else {
-                bool edge;
-                s.sv = labelAt(v, s.rTexel, u, edge);
-                if (outlined(v) && !edge) s.sv = -1.0;  // outline only
+    s.sv = c;
+    if (role == ROLE_SAMPLE) {
+        finest = finest < 0.0 ? float(s.rLevel) : min(finest, float(s.rLevel));
+        vec3 u = s.o + t * s.d;
+        if (kind == float(BRICKRAY_FUSED_INTENSITY)) {
+            vec3 tc = u * s.tcScale + s.tcOffset;
+            s.sv = texelValue(v, tc);
+            if (SHADE) {
+                vec3 h = 0.5 / (F.frame[v].atlasSlots.xyz * F.frame[v].slotEdge);
+                vec3 g = vec3(texelValue(v, tc + vec3(h.x, 0, 0)) -
+                                  texelValue(v, tc - vec3(h.x, 0, 0)),
+                              texelValue(v, tc + vec3(0, h.y, 0)) -
+                                  texelValue(v, tc - vec3(0, h.y, 0)),
+                              texelValue(v, tc + vec3(0, 0, h.z)) -
+                                  texelValue(v, tc - vec3(0, 0, h.z)));
+                g /= exp2(float(s.rLevel));
+                FrameParams q = F.frame[v];
+                s.sg = g.x * q.worldToVoxel0.xyz + g.y * q.worldToVoxel1.xyz +
+                       g.z * q.worldToVoxel2.xyz;
             }
+        } else if (s.rLevel != 0) {
+            // Only level 0 holds ids (coarser levels average them): until it is resident
+            // the label draws nothing and the mask hides everything.
+            s.sv = -1.0;
+            pending = true;
+        } else {
+            bool edge;
+            s.sv = labelAt(v, s.rTexel, u, edge);
+            if (outlined(v) && !edge) s.sv = -1.0;  // outline only
         }
     }
     if (kind == float(BRICKRAY_FUSED_MASK)) {
@@ -401,32 +409,24 @@ void mipVol(int v, inout Vol s, inout float alpha, inout float aSum, inout vec3 
 const bool TIGHT = !SHADE && !MASKED;
 const int SEG_SILENT = 0, SEG_CONST = 1, SEG_SAMPLE = 2;
 
-// Volume v's part of the segment starting at t (see sampleVol, whose decisions it repeats once
-// per segment): silent volumes give the point where they may change (tQuiet); pending volumes
+// Volume v's part of the segment starting at t (its regionRole, once per segment): silent volumes give the point where they may change (tQuiet); pending volumes
 // (nothing resident, labels above level 0) keep the ray from skipping.
 void segmentVol(int v, inout Vol s, float t, float ds, inout float tQuiet, inout bool pending,
                 inout float live, inout float finest, inout float hitT) {
     s.seg = SEG_SILENT;
     bool intensity = kindOf(v) == float(BRICKRAY_FUSED_INTENSITY);
-    if (s.rKind == REGION_NONE) {
+    float c;
+    int role = regionRole(v, s, c);
+    if (role == ROLE_PENDING) {
         pending = true;
         return;
     }
-    if (s.rKind == REGION_SKIP || s.rKind == REGION_OUT) {
+    if (role == ROLE_SILENT) {
         tQuiet = min(tQuiet, s.rEnd);
         return;
     }
-    if (s.rKind == REGION_CONST || s.rConstant) {
-        float c = intensity ? s.rValue : round(s.rValue);
+    if (role == ROLE_CONST) {
         vec4 q = intensity ? tf1(v, c) : lut(v, c);
-        if (s.rKind == REGION_CONST) {
-            bool empty = intensity ? (MODE == BRICKRAY_MODE_MIP ? c <= s.best : q.a <= 0.0)
-                                   : q.a <= 0.0 || outlined(v);
-            if (empty) {
-                tQuiet = min(tQuiet, s.rEnd);
-                return;
-            }
-        }
         s.seg = SEG_CONST;
         s.seen = true;
         ++live;
