@@ -350,17 +350,20 @@ Sample constantSample(float v) {
 
 // The value at texture coordinate tc and, when needed, the world gradient from central
 // differences at +-h (texture units: half a voxel of the sampled level).
+// The world gradient at tc by central differences at +-h (texture units) of a level's texels.
+vec3 gradientAt(vec3 tc, vec3 h, int level) {
+    vec3 g = vec3(texelValue(tc + vec3(h.x, 0, 0)) - texelValue(tc - vec3(h.x, 0, 0)),
+                  texelValue(tc + vec3(0, h.y, 0)) - texelValue(tc - vec3(0, h.y, 0)),
+                  texelValue(tc + vec3(0, 0, h.z)) - texelValue(tc - vec3(0, 0, h.z)));
+    return toWorldGradient(g, level);
+}
+
 Sample textureSample(vec3 tc, vec3 h, int level) {
     Sample s;
     s.v = texelValue(tc);
     s.grad = vec3(0.0);
     s.preColor = vec4(0.0);
-    if (NEEDS_GRADIENT) {
-        vec3 g = vec3(texelValue(tc + vec3(h.x, 0, 0)) - texelValue(tc - vec3(h.x, 0, 0)),
-                      texelValue(tc + vec3(0, h.y, 0)) - texelValue(tc - vec3(0, h.y, 0)),
-                      texelValue(tc + vec3(0, 0, h.z)) - texelValue(tc - vec3(0, 0, h.z)));
-        s.grad = toWorldGradient(g, level);
-    }
+    if (NEEDS_GRADIENT) s.grad = gradientAt(tc, h, level);
     return s;
 }
 
@@ -591,9 +594,7 @@ void main() {
             }
             float tEnd = min(tRegionEnd, tf);
             float vScale = p.valueScale, vOffset = p.valueOffset;
-            // Half a voxel of the atlas (shaded DVR's gradient), per axis.
-            float hx = 0.5 / (p.atlasSlots.x * p.slotEdge), hy = 0.5 / (p.atlasSlots.y * p.slotEdge),
-                  hz = 0.5 / (p.atlasSlots.z * p.slotEdge);
+            vec3 h = 0.5 / (p.atlasSlots.xyz * p.slotEdge);  // half a texel (shaded DVR)
             vec3 tc = u * L.tcScale + L.tcOffset, dtc = ds * d * L.tcScale;
             float n0 = nSamples;
             // The segment's lattice samples k .. kEnd - 1 (at least this one; within the
@@ -638,13 +639,7 @@ void main() {
                     if (SHADE && a > 0.0) {
                         // The gradient by central differences at +-half a voxel of the level
                         // (inside the apron); constant regions have none (unlit by direction).
-                        vec3 g = vec3(0.0);
-                        if (!constant)
-                            g = toWorldGradient(vec3(texelValue(tc + vec3(hx, 0, 0)) - texelValue(tc - vec3(hx, 0, 0)),
-                                                     texelValue(tc + vec3(0, hy, 0)) - texelValue(tc - vec3(0, hy, 0)),
-                                                     texelValue(tc + vec3(0, 0, hz)) - texelValue(tc - vec3(0, 0, hz))),
-                                                L.level);
-                        rgb = shade(rgb, g, dir);
+                        rgb = shade(rgb, constant ? vec3(0.0) : gradientAt(tc, h, L.level), dir);
                     }
                     if (DEPTH_CUE) rgb *= exp(-R.cueRate * max(base + k * ds - R.cueOrigin, 0.0));
                     over(C, A, cC, cA, vec4(rgb * a, a));
