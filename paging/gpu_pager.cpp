@@ -116,10 +116,10 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
     std::memset(mSlotStamps.mapped(), 0, mSlotCount * 4);
     mCellEdge = cellEdge(m.brickEdge);
     mCellsPerAxis = uint32_t(m.brickEdge) / mCellEdge;
-    mCellRanges = vk::Buffer(
-        ctx, BufferDesc{mSlotCount * mCellsPerAxis * mCellsPerAxis * mCellsPerAxis *
-                            sizeof(gpu::CellRange),
-                        VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, MemoryUse::Upload, "cell ranges"});
+    mCellRanges = vk::Buffer(ctx, BufferDesc{mSlotCount * mCellsPerAxis * mCellsPerAxis *
+                                                 mCellsPerAxis * sizeof(gpu::CellRange),
+                                             VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, MemoryUse::Upload,
+                                             "cell ranges", VK_FORMAT_R32G32_SFLOAT});
     mPipeline = std::make_unique<vk::ComputePipeline>(
         ctx,
         vk::ComputePipelineDesc{"page_traverse",

@@ -121,7 +121,8 @@ class GpuPager {
     static uint64_t slotBytes(const StoreMeta& m);
     /// Edge (voxels) of the min/max cells of a brick of edge B: 8 where it divides B, else B.
     static uint32_t cellEdge(int brickEdge);
-    /// Each resident brick's cell value ranges (gpu::CellRange per cell, by slot).
+    /// Each resident brick's cell value ranges (gpu::CellRange per cell, by slot): a storage
+    /// buffer, and a uniform texel buffer of R32G32_SFLOAT (fusion reads it so).
     const vk::Buffer& cellRanges() const { return mCellRanges; }
     /// The smallest host budget a pager over store can render with: the root level's bricks
     /// and one brick in flight per loader thread and for upload (or every stored brick, if

@@ -268,7 +268,8 @@ vk::ComputePipeline& FusionRenderer::pipeline(const Plan& p, const RenderSetting
             sizeof(kFuseSpv),
             {BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
              BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
-             BindingType::SampledImage, BindingType::StorageBuffer, BindingType::StorageBuffer},
+             BindingType::SampledImage, BindingType::StorageBuffer, BindingType::StorageBuffer,
+             BindingType::TexelBuffer},
             0,
             {{0, uint32_t(base.mode == Mode::Mip ? BRICKRAY_MODE_MIP : BRICKRAY_MODE_DVR)},
              {2, shade ? 1u : 0u},
@@ -276,7 +277,7 @@ vk::ComputePipeline& FusionRenderer::pipeline(const Plan& p, const RenderSetting
              {6, uint32_t(p.fused.size())},
              {7, p.masked ? 1u : 0u},
              {8, kinds}},
-            {1, V, V, V, V, 1, V, 1, 1}};
+            {1, V, V, V, V, 1, V, 1, 1, V}};
     });
 }
 
@@ -338,6 +339,7 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
                                  r.tf.distanceMm);
                 fv.weight = float(l.weight);
                 fv.firstEntry = first;
+                fv.visibleTable = appendVisibleCounts(tables, first, t.entries);
                 if (base.mode == Mode::Mip && r.classify == Classify::None) {
                     const double lo = (r.windowLo - m.valueOffset) / m.valueScale;
                     const double hi = (r.windowHi - m.valueOffset) / m.valueScale;
@@ -351,6 +353,7 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
                 fv.tfDomain = v4(0, 1, double(lut.size()), 1);
                 fv.weight = float(l.weight);
                 fv.firstEntry = first;  // kind and outline: specialization constant 8
+                fv.visibleTable = appendVisibleCounts(tables, first, uint32_t(lut.size()));
             }
         }
         mRes.uploadTables(key, tables);
@@ -366,6 +369,7 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
     }
     mFuse.clipCount = uint32_t(base.clips.size());
     mFuse.volumeCount = uint32_t(p.fused.size());
+    mFuse.skipCells = base.skipCells ? 1u : 0u;
 
     // Node marks: what cannot change the image, per layer (never requested).
     if (key != mInvisibleKey) {
@@ -408,8 +412,11 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
     }
 
     mCurrent = &pipeline(p, base, fusedKinds(fs, p));
-    for (uint32_t e = 0; e < BRICKRAY_MAX_FUSED; ++e)
-        mPagers[p.fused[e < p.fused.size() ? e : 0]]->bindTraversal(*mCurrent, e, false);
+    for (uint32_t e = 0; e < BRICKRAY_MAX_FUSED; ++e) {
+        const GpuPager& pager = *mPagers[p.fused[e < p.fused.size() ? e : 0]];
+        pager.bindTraversal(*mCurrent, e, false);
+        mCurrent->bindTexels(9, pager.cellRanges(), e);
+    }
     mCurrent->bindBuffer(0, mParams);  // unused by fuse.comp (its frames are in FuseParams)
     mCurrent->bindBuffer(5, mRes.output(pixels));
     mCurrent->bindBuffer(7, mParams);

@@ -233,13 +233,7 @@ void Raycaster::prepare(const RenderSettings& settings) {
     if (!mRes.tablesCurrent(tablesKey)) {
         TfTables built = buildTfTables(r.tf, m, preint, twoD, 4096, 256, 64, segmentMm);
         // Then the running count of visible 1D entries, for the shader's cell test.
-        const size_t visible = built.data.size();
-        float count = 0;
-        for (uint32_t i = 0; i <= built.entries; ++i) {
-            built.data.push_back({count, 0, 0, 0});
-            if (i < built.entries && built.data[i][3] > 0) ++count;
-        }
-        mVisibleTable = uint32_t(visible);
+        mVisibleTable = appendVisibleCounts(built.data, 0, built.entries);
         mRes.uploadTables(tablesKey, built.data);
         built.data.clear();
         mTableLayout = built;

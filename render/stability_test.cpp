@@ -12,6 +12,7 @@
 
 #include "ingest/synthetic_source.h"
 #include "ingest/test_support.h"
+#include "render/fusion.h"
 #include "render/raycaster.h"
 #include "render/reference.h"
 
@@ -497,6 +498,86 @@ TEST_F(Stability, InBrickCellSkippingNeverRemovesAVisibleSample) {
                 EXPECT_LT(a.samples(), b.samples() * 0.8) << c.what << " " << side;
             }
             EXPECT_LE(a.samples(), b.samples()) << c.what << " " << side;
+        }
+}
+
+TEST_F(Stability, FusedCellSkippingNeverRemovesAVisibleSample) {
+    // The fused pass tests each sampled volume's cells: where none can change the image the
+    // ray steps on, and an idle volume's fetch is left out (DVR; fused MIP tests no cells).
+    // Skipping on vs off, three views: the thin shell with the one-voxel tubes, and each with
+    // a label volume that is mostly background (id 0) with a small cube and a one-voxel line
+    // of ids.
+    FunctionSource shellSrc(
+        {64, 64, 64}, DType::UInt8,
+        [](int64_t x, int64_t y, int64_t z) { return ball(x, y, z, 31.5, 250); }, "ball");
+    FunctionSource tubes(
+        {64, 64, 64}, DType::UInt16,
+        [](int64_t x, int64_t y, int64_t z) {
+            if ((y == 21 && z == 40) || (y == z && x == 44)) return 3000.0;
+            return double((x * 7919 + y * 104729 + z * 1299709) % 61);
+        },
+        "tubes");
+    FunctionSource labelSrc(
+        {64, 64, 64}, DType::UInt8,
+        [](int64_t x, int64_t y, int64_t z) {
+            if (x >= 40 && x < 46 && y >= 10 && y < 16 && z >= 30 && z < 36) return 5.0;
+            if (y == 50 && z == 12) return 9.0;
+            return 0.0;
+        },
+        "labels");
+    auto shell = build(shellSrc, "fcells-shell.brk", 32);
+    auto thin = build(tubes, "fcells-tubes.brk", 32);
+    auto labels = build(labelSrc, "fcells-labels.brk", 32);
+    TransferFunction band;
+    band.points =
+        std::vector<TfPoint>{{149, 1, 0.8, 0.5, 0}, {150, 1, 0.8, 0.5, 1}, {151, 1, 0.8, 0.5, 0}};
+    TransferFunction bright;
+    bright.points =
+        std::vector<TfPoint>{{0, 1, 1, 1, 0}, {100, 1, 1, 1, 0}, {3000, 1, 0.9, 0.6, 0.9}};
+    auto layer = [](const Store* s, const char* name, std::optional<TransferFunction> tf) {
+        FusionLayer l;
+        l.store = s;
+        l.name = name;
+        l.tf = std::move(tf);
+        return l;
+    };
+    struct Case {
+        const char* what;
+        Mode mode;
+        std::vector<FusionLayer> layers;
+    };
+    FusionLayer lab = layer(labels.get(), "labels", std::nullopt);
+    lab.role = LayerRole::Label;
+    lab.labels = LabelTable::generated(9);
+    lab.select = {"5", "9"};  // ids 1-4 and 6-8 hidden: only cells holding 5 or 9 are sampled
+    const std::vector<Case> cases = {
+        {"shell + tubes, dvr",
+         Mode::Dvr,
+         {layer(shell.get(), "shell", band), layer(thin.get(), "tubes", bright)}},
+        {"shell + labels, dvr", Mode::Dvr, {layer(shell.get(), "shell", band), lab}},
+        {"tubes + labels, dvr", Mode::Dvr, {layer(thin.get(), "tubes", bright), lab}},
+    };
+    for (const Case& c : cases)
+        for (const char* side : {"anterior", "left", "superior"}) {
+            FusionSettings fs;
+            fs.base = settingsFor(*shell, side, 64);
+            fs.base.mode = c.mode;
+            fs.base.camera.lodBias = 0;
+            fs.base.camera.stepVoxels = 0.5;
+            fs.layers = c.layers;
+            FusionRenderer fr(*sCtx, fs.layers, PagerOptions{});
+            FusionStats on, off;
+            RenderImage a = fr.render(fs, 50, &on);
+            fs.base.skipCells = false;
+            RenderImage b = fr.render(fs, 50, &off);
+            const ImageError e = imageError(a, b);
+            std::printf("[ stability ] fused cells %-20s %-9s %s max %.5f, samples %llu vs %llu\n",
+                        c.what, side, on.variant.c_str(), e.maxAbs, (unsigned long long)a.samples(),
+                        (unsigned long long)b.samples());
+            EXPECT_EQ(on.variant.rfind("fuse2/", 0), 0u) << on.variant;
+            EXPECT_TRUE(on.converged && off.converged) << c.what;
+            EXPECT_LE(e.maxAbs, 1.0 / 255) << c.what << " " << side;
+            EXPECT_LT(a.samples(), b.samples() * 0.8) << c.what << " " << side;
         }
 }
 

@@ -202,6 +202,19 @@ Rgba preintegrate(const TransferFunction& tf, double sf, double sb, double lengt
     return {C[0], C[1], C[2], A};
 }
 
+uint32_t appendVisibleCounts(std::vector<std::array<float, 4>>& tables, size_t first,
+                             uint32_t entries) {
+    if (first + entries > tables.size())
+        throw Error("appendVisibleCounts: the entries lie past the tables' end");
+    const uint32_t at = uint32_t(tables.size());
+    float count = 0;
+    for (uint32_t i = 0; i <= entries; ++i) {
+        tables.push_back({count, 0, 0, 0});
+        if (i < entries && tables[first + i][3] > 0) ++count;
+    }
+    return at;
+}
+
 TfTables buildTfTables(const TransferFunction& tf, const StoreMeta& meta, bool preintegrated,
                        bool twoD, uint32_t entries, uint32_t preintEntries, uint32_t gradEntries,
                        double preintLengthMm) {

@@ -68,6 +68,13 @@ TfTables buildTfTables(const TransferFunction& tf, const StoreMeta& meta, bool p
                        bool twoD, uint32_t entries = 4096, uint32_t preintEntries = 256,
                        uint32_t gradEntries = 64, double preintLengthMm = 0);
 
+/// Appends to `tables` the running count of visible entries of the `entries` RGBA entries from
+/// `first` on: entries + 1 rows whose x is the number of entries before i with alpha > 0 (the
+/// shaders' cell test, tfRangeInvisible in shaders/include/classify.glsl). Returns the index of
+/// the first row appended.
+uint32_t appendVisibleCounts(std::vector<std::array<float, 4>>& tables, size_t first,
+                             uint32_t entries);
+
 /// Pre-integrated colour (premultiplied) and alpha of a segment of length lengthMm whose value
 /// goes linearly from sf to sb (data units), integrated numerically in double (steps substeps).
 Rgba preintegrate(const TransferFunction& tf, double sf, double sb, double lengthMm, int steps);

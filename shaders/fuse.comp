@@ -34,6 +34,9 @@ layout(std430, binding = 5) writeonly buffer Output { RenderPixel pixels[]; };
 layout(binding = 6) uniform sampler3D atlas[BRICKRAY_MAX_FUSED];
 layout(std430, binding = 7) readonly buffer Fuse { FuseParams F; };
 layout(std430, binding = 8) readonly buffer Tables { vec4 tables[]; };
+// Each volume's cell ranges (CellRange as x = lo, y = hi), by slot: texel buffers, since the
+// storage buffers per stage are all taken by bindings 1-5, 7 and 8.
+layout(binding = 9) uniform samplerBuffer cellTex[BRICKRAY_MAX_FUSED];
 
 #include "include/traversal.glsl"
 #include "include/classify.glsl"
@@ -109,6 +112,7 @@ Located locate(int v, vec3 u, int want, float best) {
 // from spilling per-lane arrays to memory, and costs a GPU nothing.
 struct Vol {
     vec3 o, d;         // the ray in level-0 corner coordinates (per world mm)
+    vec3 inv;          // 1 / d
     float vn, vf;      // its box interval
     float invD;        // world mm per level-0 voxel along the ray
     int want;          // the wanted level (its own LOD rule) until levelEnd, and its step
@@ -131,6 +135,14 @@ struct Vol {
     int seg;           // its part of a tight segment (SEG_*), and a constant contribution
     float segA;
     vec3 segCol;
+    // REGION_SAMPLE: the sampled brick's min/max cells (lowest corner and cell edge in level-0
+    // voxels, first cell index); in a tight segment the lattice index where the current cell
+    // ends and whether it is idle (no sample in it can change the image).
+    vec3 cLo;
+    float cSize;
+    uint cBase;
+    float kCell;
+    bool cIdle;
 };
 
 const int REGION_OUT = 4;
@@ -208,6 +220,7 @@ float volumeLevelEnd(int v, int want, bool persp) {
 void setupVol(int v, inout Vol s, vec3 origin, vec3 dir, inout float tn, inout float tf) {
     s.o = worldToVoxel(F.frame[v], origin) + 0.5;
     s.d = worldToVoxel(F.frame[v], origin + dir) + 0.5 - s.o;
+    s.inv = 1.0 / s.d;
     boxInterval(s.o, s.d, F.frame[v].dims0.xyz, s.vn, s.vf);
     s.invD = 1.0 / length(s.d);
     s.want = -1;
@@ -266,9 +279,14 @@ void relocate(int v, inout Vol s, float t) {
             SS[v].slotUsedFrame[n.slot] = F.frame[v].frame;
             brickTexture(F.frame[v], n.slot, L.level, u, s.tcScale, s.tcOffset);
             s.rTexel = ivec3(slotCorner(F.frame[v], n.slot)) * int(F.frame[v].slotEdge);
+            float size = exp2(float(L.level)) * B;  // the sampled node's brick at its level
+            uint cpa = F.frame[v].cellsPerAxis;
+            s.cLo = floor(u / size) * size;
+            s.cSize = exp2(float(L.level)) * float(F.frame[v].cellEdge);
+            s.cBase = n.slot * cpa * cpa * cpa;
         }
     }
-    s.rEnd = min(boxExit(L.lo, L.hi, s.o, s.d, 1.0 / s.d), s.vf);
+    s.rEnd = min(boxExit(L.lo, L.hi, s.o, s.d, s.inv), s.vf);
 }
 
 // What volume v's current region holds for the ray (decided once per region or sample by both
@@ -449,13 +467,69 @@ void segmentVol(int v, inout Vol s, float t, float ds, inout float tQuiet, inout
     }
     s.seg = SEG_SAMPLE;
     s.seen = true;
+    s.kCell = -1.0;  // its cell is tested at the segment's first sample
+    s.cIdle = false;
     ++live;
+}
+
+// Cell i of volume v's cell ranges (stored units: lo, hi).
+vec2 cellRange(int v, int i) {
+    switch (v) {
+        case 0: return texelFetch(cellTex[0], i).xy;
+        case 1: return texelFetch(cellTex[1], i).xy;
+        case 2: return texelFetch(cellTex[2], i).xy;
+        case 3: return texelFetch(cellTex[3], i).xy;
+        case 4: return texelFetch(cellTex[4], i).xy;
+        case 5: return texelFetch(cellTex[5], i).xy;
+        default: return texelFetch(cellTex[6], i).xy;
+    }
+}
+
+// Whether no sample of volume v inside a cell of value range c can change the DVR image: every
+// TF entry (labels: every id) its values reach is transparent. Widened by the roundings of
+// texel conversion and filtering.
+bool cellIdle(int v, vec2 c) {
+    if (!(c.x <= c.y)) return false;  // no finite voxels recorded: always sampled
+    if (kindOf(v) != float(BRICKRAY_FUSED_INTENSITY)) {
+        // Ids are the stored values (nearest): none in [lo, hi] has a visible entry.
+        float n = F.vol[v].tfDomain.z;
+        uint a = uint(clamp(round(c.x) - 1.0, 0.0, n)), b = uint(clamp(round(c.y) + 2.0, 0.0, n));
+        return tables[F.vol[v].visibleTable + b].x == tables[F.vol[v].visibleTable + a].x;
+    }
+    float pad = 1e-6 * (abs(c.x) + abs(c.y) + abs(F.frame[v].valueScale) +
+                        abs(F.frame[v].valueOffset));
+    return tfRangeInvisible(F.vol[v].visibleTable, F.vol[v].tfDomain, c.x - pad, c.y + pad);
+}
+
+// Volume v's cell at lattice index k of a tight DVR segment (tested again where the last one
+// ended): busy when it may change the image here; kNext: the nearest index where some volume's
+// cell ends. MIP tests no cells: against the running maxima they cost more than they save
+// (two volumes, 34.7 M instead of 45.3 M samples but 420 instead of 335 ms on lavapipe).
+void cellStep(int v, inout Vol s, float k, float base, float ds, inout float kNext,
+              inout bool busy) {
+    if (s.seg == SEG_SILENT) return;
+    if (MODE == BRICKRAY_MODE_MIP || s.seg == SEG_CONST || F.skipCells == 0u) {
+        busy = true;
+        return;
+    }
+    if (k >= s.kCell) {
+        vec3 uc = s.o + (base + k * ds) * s.d;
+        uint cpa = F.frame[v].cellsPerAxis;
+        vec3 ci = clamp(floor((uc - s.cLo) / s.cSize), vec3(0.0), vec3(float(cpa - 1u)));
+        vec3 clo = s.cLo + ci * s.cSize;
+        s.kCell = max(k + 1.0, ceil((boxExit(clo, clo + s.cSize, s.o, s.d, s.inv) - base) / ds));
+        uvec3 cu = uvec3(ci);
+        s.cIdle = cellIdle(v, cellRange(v, int(s.cBase + cu.x + cpa * (cu.y + cpa * cu.z))));
+    }
+    if (!s.cIdle) busy = true;
+    kNext = min(kNext, s.kCell);
 }
 
 // Volume v's DVR contribution at tk inside a tight segment.
 void segmentMix(int v, inout Vol s, float tk, float ds, inout float alpha, inout float aSum,
-                inout vec3 cSum) {
-    if (s.seg == SEG_SILENT) return;
+                inout vec3 cSum, inout float nSamples) {
+    if (s.seg == SEG_SILENT || (s.seg == SEG_SAMPLE && s.cIdle)) return;
+    ++nSamples;
     float a = s.segA;
     vec3 col = s.segCol;
     if (s.seg == SEG_SAMPLE) {
@@ -480,8 +554,10 @@ void segmentMix(int v, inout Vol s, float tk, float ds, inout float alpha, inout
 }
 
 // Volume v's MIP sample at tk inside a tight segment.
-void segmentMax(int v, inout Vol s, float tk, inout float hitT) {
-    if (s.seg != SEG_SAMPLE || kindOf(v) != float(BRICKRAY_FUSED_INTENSITY)) return;
+void segmentMax(int v, inout Vol s, float tk, inout float hitT, inout float nSamples) {
+    if (s.seg == SEG_CONST) ++nSamples;
+    if (s.seg != SEG_SAMPLE || s.cIdle || kindOf(v) != float(BRICKRAY_FUSED_INTENSITY)) return;
+    ++nSamples;
     float val = texelValue(v, (s.o + tk * s.d) * s.tcScale + s.tcOffset);
     if (val > s.best) {
         s.best = val;
@@ -583,27 +659,42 @@ void main() {
                              k + float(maxSteps - steps + 1u));
             bool done = false;
             while (k < kEnd) {
-                float tk = base + k * ds;
-                k += 1.0;
-                if (MODE == BRICKRAY_MODE_MIP) {
-#define SEGMAX(v, s) segmentMax(v, s, tk, hitT)
-                    EACH(SEGMAX);
+                // In-brick empty-space skipping: each sampled volume's min/max cell, tested on
+                // entry; where no volume's cell can change the image, on to the nearest cell
+                // end (on the lattice, never past the segment). Between cell ends the samples
+                // take no cell test: a sub-segment of fixed idle volumes.
+                float kNext = 3e38;
+                bool busy = false;
+#define CELL(v, s) cellStep(v, s, k, base, ds, kNext, busy)
+                EACH(CELL);
+                float kSub = min(kNext, kEnd);
+                if (!busy) {
+                    k = kSub;
                     continue;
                 }
-                float alpha = 0.0, aSum = 0.0;
-                vec3 cSum = vec3(0.0);
-#define SEGMIX(v, s) segmentMix(v, s, tk, ds, alpha, aSum, cSum)
-                EACH(SEGMIX);
-                if (aSum > 0.0) {
-                    over(C, A, cC, cA, vec4(cSum * (alpha / aSum), alpha));
-                    if (hitT < 0.0 && A >= 0.5) hitT = tk;
-                    if (A >= F.terminateOpacity) {
-                        done = true;
-                        break;
+                while (k < kSub) {
+                    float tk = base + k * ds;
+                    k += 1.0;
+                    if (MODE == BRICKRAY_MODE_MIP) {
+#define SEGMAX(v, s) segmentMax(v, s, tk, hitT, nSamples)
+                        EACH(SEGMAX);
+                        continue;
+                    }
+                    float alpha = 0.0, aSum = 0.0;
+                    vec3 cSum = vec3(0.0);
+#define SEGMIX(v, s) segmentMix(v, s, tk, ds, alpha, aSum, cSum, nSamples)
+                    EACH(SEGMIX);
+                    if (aSum > 0.0) {
+                        over(C, A, cC, cA, vec4(cSum * (alpha / aSum), alpha));
+                        if (hitT < 0.0 && A >= 0.5) hitT = tk;
+                        if (A >= F.terminateOpacity) {
+                            done = true;
+                            break;
+                        }
                     }
                 }
+                if (done) break;
             }
-            nSamples += live * (k - k0);
             steps += uint(k - k0) - 1u;
             t = base + k * ds;
             if (done) break;

@@ -294,11 +294,7 @@ bool cellIdle(CellRange c) {
     float pad = 1e-6 * (abs(c.lo) + abs(c.hi) + abs(p.valueScale) + abs(p.valueOffset));
     if (MODE == BRICKRAY_MODE_MIP) return c.hi + pad <= best;
     if (MODE == BRICKRAY_MODE_MINIP) return c.lo - pad >= best;
-    float n = R.tfDomain.z;
-    int a = int(clamp((c.lo - pad - R.tfDomain.x) * R.tfDomain.y, 0.0, n - 1.0));
-    int b = int(ceil(clamp((c.hi + pad - R.tfDomain.x) * R.tfDomain.y, 0.0, n - 1.0)));
-    // tf1 of a value between gives weight only to entries a .. b.
-    return tables[R.visibleTable + uint(b) + 1u].x == tables[R.visibleTable + uint(a)].x;
+    return tfRangeInvisible(R.visibleTable, R.tfDomain, c.lo - pad, c.hi + pad);
 }
 
 // ---- Samples -----------------------------------------------------------------------------
@@ -618,7 +614,9 @@ void main() {
                     kCell = max(k + 1.0, ceil((boxExit(clo, clo + L.cellSize, o, d, inv) - base) / ds));
                     uvec3 cu = uvec3(ci);
                     if (cellIdle(cellRanges[cellBase + cu.x + cpa * (cu.y + cpa * cu.z)])) {
-                        k = kCell;
+                        // Not past the segment: the cell may be an ancestor brick's, which
+                        // says nothing of the next wanted brick's finer values.
+                        k = min(kCell, kEnd);
                         tc = (o + (base + k * ds) * d) * L.tcScale + L.tcOffset;
                         continue;
                     }

@@ -22,7 +22,7 @@ Run addBenchFusion(CLI::App& bench) {
         std::string gpuBudget = "1G", hostBudget = "2G";
         int repeats = 5;
         double lodBias = 1;
-        bool reference = true, shade = false;
+        bool reference = true, shade = false, skipCells = true;
     };
     auto o = std::make_shared<Opts>();
     CLI::App* app = bench.add_subcommand(
@@ -37,6 +37,8 @@ Run addBenchFusion(CLI::App& bench) {
     app->add_option("--repeats", o->repeats, "timed frames per count (median)")
         ->capture_default_str();
     app->add_flag("--shade", o->shade, "shaded DVR");
+    app->add_flag("!--no-skip-cells", o->skipCells,
+                  "sample every cell of a brick (no in-brick empty-space skipping)");
     app->add_flag("!--no-reference", o->reference, "skip the CPU reference (and the errors)");
     app->add_option("--gpu-budget", o->gpuBudget, "GPU budget shared by all stores")
         ->capture_default_str();
@@ -92,6 +94,7 @@ Run addBenchFusion(CLI::App& bench) {
             FusionSettings fs;
             fs.base.mode = parseMode(o->mode);
             fs.base.shade = o->shade;
+            fs.base.skipCells = o->skipCells;
             fs.base.camera =
                 defaultCamera(stores[0]->meta(), o->view, uint32_t(sz[0]), uint32_t(sz[1]));
             fs.base.camera.lodBias = o->lodBias;

@@ -20,6 +20,9 @@ struct BufferDesc {
     VkBufferUsageFlags usage = VK_BUFFER_USAGE_STORAGE_BUFFER_BIT;
     MemoryUse memory = MemoryUse::DeviceOnly;
     std::string name;  ///< for messages and debug labels
+    /// Not VK_FORMAT_UNDEFINED: the buffer is also a uniform texel buffer of this format, and
+    /// owns a view of all of it (texelView()).
+    VkFormat texelFormat = VK_FORMAT_UNDEFINED;
 };
 
 class Buffer {
@@ -33,6 +36,8 @@ class Buffer {
     Buffer& operator=(const Buffer&) = delete;
 
     VkBuffer handle() const { return mBuffer; }
+    /// The texel-buffer view (BufferDesc::texelFormat), else VK_NULL_HANDLE.
+    VkBufferView texelView() const { return mView; }
     uint64_t size() const { return mSize; }
     /// Host pointer for Upload/Readback buffers (persistently mapped), else nullptr.
     void* mapped() const { return mMapped; }
@@ -50,6 +55,7 @@ class Buffer {
     VkDevice mDevice = VK_NULL_HANDLE;
     VkBuffer mBuffer = VK_NULL_HANDLE;
     VkDeviceMemory mMemory = VK_NULL_HANDLE;
+    VkBufferView mView = VK_NULL_HANDLE;
     uint64_t mSize = 0;
     void* mMapped = nullptr;
     bool mCoherent = true;

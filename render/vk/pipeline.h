@@ -11,7 +11,7 @@
 
 namespace brickray::vk {
 
-enum class BindingType { StorageBuffer, SampledImage };
+enum class BindingType { StorageBuffer, SampledImage, TexelBuffer };
 
 struct SpecConstant {
     uint32_t id;
@@ -39,6 +39,8 @@ class ComputePipeline {
     /// Binds element `element` of binding (0 unless the binding is an array).
     void bindBuffer(uint32_t binding, const Buffer& buffer, uint32_t element = 0);
     void bindImage(uint32_t binding, const Image3D& image, uint32_t element = 0);
+    /// A uniform texel buffer: the buffer's texelView().
+    void bindTexels(uint32_t binding, const Buffer& buffer, uint32_t element = 0);
     VkPipeline handle() const { return mPipeline; }
     VkPipelineLayout layout() const { return mLayout; }
     VkDescriptorSet set() const { return mSet; }

@@ -12,6 +12,15 @@ vec4 tfLookup(int base, vec4 domain, float v) {
     return mix(tables[base + i], tables[base + i + 1], x - float(i));
 }
 
+// Whether every entry of that table which values in [lo, hi] give weight to (entries a .. b)
+// has alpha 0; tables[visible + i].x counts the entries before i with alpha > 0.
+bool tfRangeInvisible(uint visible, vec4 domain, float lo, float hi) {
+    float n = domain.z;
+    int a = int(clamp((lo - domain.x) * domain.y, 0.0, n - 1.0));
+    int b = int(ceil(clamp((hi - domain.x) * domain.y, 0.0, n - 1.0)));
+    return tables[visible + uint(b) + 1u].x == tables[visible + uint(a)].x;
+}
+
 // Opacity for a step of ds mm from an alpha defined per reference length refMm:
 // 1 - (1 - a)^(ds / refMm) = -expm1(log1p(-a) ds / refMm), with series where float exp/log lose
 // the small values (a nearly transparent medium over 10^4 steps: 7% error otherwise).

@@ -74,14 +74,15 @@ struct RenderPixel {
 #define BRICKRAY_FUSED_LABEL 1  // nearest-sampled ids through a colour lookup table
 #define BRICKRAY_FUSED_MASK 2   // nearest-sampled ids; only selected ids let intensities show
 
-/// One fused volume. Its paging tables are element v of bindings 1-4 and 6.
+/// One fused volume. Its paging tables are element v of bindings 1-4 and 6, its cell ranges
+/// element v of binding 9 (a uniform texel buffer: storage buffers are all taken).
 struct FusedVolume {
-    vec4 tfDomain;    // intensity: x table value low (stored), y entries / (high - low),
-                      // z entries, w TF reference length (mm); label/mask: z LUT entries
-    float weight;     // opacity factor
-    uint firstEntry;  // its table's first entry in the tables buffer
-    uint greyWindow;  // 1: MIP without a TF, through the grey window below
-    float pad0;
+    vec4 tfDomain;      // intensity: x table value low (stored), y entries / (high - low),
+                        // z entries, w TF reference length (mm); label/mask: z LUT entries
+    float weight;       // opacity factor
+    uint firstEntry;    // its table's first entry in the tables buffer
+    uint greyWindow;    // 1: MIP without a TF, through the grey window below
+    uint visibleTable;  // tables[visibleTable + i].x: entries of its table before i with alpha > 0
     float windowLo, windowScale;  // stored units: low, 1 / (high - low)
     float pad1, pad2;
 };
@@ -90,7 +91,8 @@ struct FuseParams {
     vec4 light;  // ambient, diffuse, specular, shininess
     vec4 clip[BRICKRAY_MAX_CLIP_PLANES];
     float terminateOpacity;  // early ray termination (the host composes the background)
-    uint clipCount, volumeCount, pad0;
+    uint clipCount, volumeCount;
+    uint skipCells;  // 1: skip brick cells whose value range cannot change the image
     FusedVolume vol[BRICKRAY_MAX_FUSED];
     FrameParams frame[BRICKRAY_MAX_FUSED];  // each volume's pager parameters this frame
 };
