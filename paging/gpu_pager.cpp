@@ -480,12 +480,16 @@ void GpuPager::waitForLoads(const FrameStats& fs) {
     if (fs.requests > 0 && fs.uploads == 0 && mPending.empty()) mLoader.waitIdle();
 }
 
-void GpuPager::setInvisible(const std::function<bool(float, float)>& invisible) {
+bool GpuPager::setInvisible(const std::string& key,
+                            const std::function<bool(float, float)>& invisible) {
+    if (key == mMarksKey) return false;
+    mMarksKey = key;
     for (gpu::GpuNode& n : mNodes) {
         n.childMask &= ~BRICKRAY_NODE_INVISIBLE;
         if (invisible && invisible(n.subtreeMin, n.subtreeMax))
             n.childMask |= BRICKRAY_NODE_INVISIBLE;
     }
+    return true;
 }
 
 FrameStats GpuPager::frame(const PagingView& view, std::vector<float>* mip,
@@ -626,19 +630,45 @@ int GpuPager::runUntilConverged(const PagingView& view, int maxFrames) {
 
 int GpuPager::runUntilConverged(const std::function<FrameStats()>& runOne, int maxFrames,
                                 bool drainLoads) {
-    int saturated = 0;
+    return brickray::runUntilConverged(
+               {this}, [&] { return std::vector<FrameStats>{runOne()}; }, maxFrames, drainLoads)
+        .frames;
+}
+
+void GpuPager::afterFrame(const FrameStats& fs, bool drainLoads) {
+    if (drainLoads)
+        uploadAllRequested();
+    else
+        waitForLoads(fs);
+}
+
+Convergence runUntilConverged(const std::vector<GpuPager*>& pagers,
+                              const std::function<std::vector<FrameStats>()>& runOne, int maxFrames,
+                              bool drainLoads) {
+    Convergence c;
+    int stuckRun = 0;
     for (int f = 1; f <= maxFrames; ++f) {
-        FrameStats fs = runOne();
-        if (mConverged) return f;
-        // Saturated: the pool is full of bricks this view uses and nothing more can move in.
-        saturated = fs.saturated && fs.uploads == 0 ? saturated + 1 : 0;
-        if (saturated >= 2) return f;
-        if (drainLoads)
-            uploadAllRequested();
-        else
-            waitForLoads(fs);
+        const std::vector<FrameStats> s = runOne();
+        if (s.size() != pagers.size())
+            throw Error("runUntilConverged: runOne returned another number of frame stats");
+        c.frames = f;
+        c.converged = true;
+        c.saturated = false;
+        // Stuck: every unconverged pool is full of bricks this view uses and nothing more can
+        // move in.
+        bool stuck = true;
+        for (size_t i = 0; i < pagers.size(); ++i) {
+            if (pagers[i]->converged()) continue;
+            c.converged = false;
+            if (!(s[i].saturated && s[i].uploads == 0)) stuck = false;
+            c.saturated = c.saturated || s[i].saturated;
+        }
+        if (c.converged) break;
+        stuckRun = stuck ? stuckRun + 1 : 0;
+        if (stuckRun >= 2) break;
+        for (size_t i = 0; i < pagers.size(); ++i) pagers[i]->afterFrame(s[i], drainLoads);
     }
-    return maxFrames;
+    return c;
 }
 
 void GpuPager::uploadAllRequested() {

@@ -151,8 +151,13 @@ class GpuPager {
                        bool withParams = true) const;
     /// Marks nodes whose subtree value range [min, max] (stored units) cannot change the image
     /// (e.g. transparent under the transfer function): the shaders skip their boxes and never
-    /// request them. nullptr clears the marks.
-    void setInvisible(const std::function<bool(float minValue, float maxValue)>& invisible);
+    /// request them. nullptr clears the marks. `key` names what the marks depend on (the
+    /// pass and its settings): marks already made under the same key are kept, so passes that
+    /// share a pager need no bookkeeping of who marked it last. Returns whether it re-marked.
+    bool setInvisible(const std::string& key,
+                      const std::function<bool(float minValue, float maxValue)>& invisible);
+    /// The key of the current node marks ("none" before any).
+    const std::string& marksKey() const { return mMarksKey; }
     /// Frames until nothing is requested, loading or waiting for upload, or until maxFrames
     /// (returns the number of frames run; converged() tells which).
     int runUntilConverged(const PagingView& view, int maxFrames);
@@ -162,6 +167,8 @@ class GpuPager {
     /// applies and frames never wait for the disk: the viewer).
     int runUntilConverged(const std::function<FrameStats()>& runOne, int maxFrames,
                           bool drainLoads = false);
+    /// Between frames of a converging loop: drainLoads uploadAllRequested, else waitForLoads.
+    void afterFrame(const FrameStats& fs, bool drainLoads);
     /// Waits for the loader, then uploads every finished load (in batches of the staging
     /// ring), so the next frame has everything asked for so far.
     void uploadAllRequested();
@@ -217,6 +224,7 @@ class GpuPager {
     vk::Image3D mAtlas;
     vk::Buffer mParams, mNodeBuf, mRequests, mNodeStamps, mSlotStamps, mOutput, mStaging;
     vk::Buffer mCellRanges;
+    std::string mMarksKey = "none";  ///< what the node marks were made for (setInvisible)
     uint32_t mCellEdge = 1, mCellsPerAxis = 1;
     std::unique_ptr<vk::ComputePipeline> mPipeline;
     std::unique_ptr<vk::Commands> mCmd;
@@ -236,5 +244,21 @@ class GpuPager {
     uint64_t mReadErrors = 0;
     uint64_t mLoadsOverHostBudget = 0;
 };
+
+/// How a converging loop ended.
+struct Convergence {
+    int frames = 0;
+    bool converged = false;  ///< every pager converged
+    bool saturated = false;  ///< some unconverged pager was full of bricks in use
+};
+
+/// The converging loop of a pass that draws from several pagers (one for a single volume):
+/// frames until every pager has converged, or until every unconverged one has been saturated
+/// (full of bricks the view uses, nothing uploaded) two frames running, or maxFrames. runOne
+/// draws one frame and returns each pager's FrameStats in the order of `pagers`; between
+/// frames each pager's afterFrame(drainLoads) runs.
+Convergence runUntilConverged(const std::vector<GpuPager*>& pagers,
+                              const std::function<std::vector<FrameStats>()>& runOne, int maxFrames,
+                              bool drainLoads);
 
 }  // namespace brickray

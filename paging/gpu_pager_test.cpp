@@ -463,5 +463,47 @@ TEST_F(GpuPaging, DenseFlyInUnderATightBudgetSettlesWithoutThrashing) {
     std::remove(path.c_str());
 }
 
+TEST_F(GpuPaging, OneConvergingLoopForSeveralPagers) {
+    // Two pagers drawn by one pass: the loop runs until both converge; with one of them too
+    // small for the view it stops once that one is stuck (saturated, nothing uploaded) two
+    // frames running, and says so, instead of running out its frames.
+    std::string path = makeStore("loop.brk", "synthetic:noise?dims=160x160x160&dtype=uint8", 16);
+    auto store = Store::open(path);
+    const uint64_t bb = store->meta().brickBytes();
+    PagerOptions big, small;
+    big.gpuBudgetBytes = 256ull << 20;
+    small.gpuBudgetBytes = (1 << 20) + 40 * bb;
+    small.hostBudgetBytes = 60 * bb;
+    PagingView v;
+    v.eye = {80, 80, -40};
+    v.lookAt = {80, 80, 80};
+    v.width = v.height = 40;
+    for (bool tight : {false, true}) {
+        GpuPager a(*mCtx, *store, big), b(*mCtx, *store, tight ? small : big);
+        std::vector<GpuPager*> pagers = {&a, &b};
+        int calls = 0;
+        const Convergence c = runUntilConverged(
+            pagers,
+            [&] {
+                ++calls;
+                return std::vector<FrameStats>{a.frame(v), b.frame(v)};
+            },
+            100, true);
+        std::printf("%s: %d frames, converged %d, saturated %d\n", tight ? "tight" : "roomy",
+                    c.frames, int(c.converged), int(c.saturated));
+        EXPECT_EQ(c.frames, calls);
+        EXPECT_LT(c.frames, 100);
+        EXPECT_TRUE(a.converged());
+        EXPECT_EQ(c.converged, !tight);
+        EXPECT_EQ(c.saturated, tight);
+        EXPECT_EQ(b.converged(), !tight);
+    }
+    GpuPager lone(*mCtx, *store, big);
+    EXPECT_THROW(runUntilConverged(
+                     {&lone}, [] { return std::vector<FrameStats>{}; }, 3, true),
+                 Error);
+    std::remove(path.c_str());
+}
+
 }  // namespace
 }  // namespace brickray

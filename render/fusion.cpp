@@ -150,7 +150,6 @@ FusionRenderer::FusionRenderer(vk::Context& ctx, const std::vector<FusionLayer>&
         }
         mSingle.emplace_back();
     }
-    mMarkedByFusion.assign(layers.size(), false);
     mCmd = std::make_unique<vk::Commands>(ctx);
     mParams =
         vk::Buffer(ctx, vk::BufferDesc{sizeof(gpu::FuseParams), VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
@@ -286,33 +285,32 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
     // Overlays and the single layer: the Raycaster over the layer's pager.
     std::vector<size_t> singles = p.overlays;
     if (p.single) singles.push_back(p.fused[0]);
-    // A pager's node marks belong to whichever pass marked it last: a layer that moves between
-    // the fused pass and a Raycaster (hidden neighbours, overlays toggled) is marked afresh.
+    // (A layer that moves between the fused pass and a Raycaster, e.g. when a neighbour is
+    // hidden, is marked afresh: the marks' keys name the pass.)
     for (size_t i : singles) {
         if (!mSingle[i]) mSingle[i] = std::make_unique<Raycaster>(mCtx, *mPagers[i]);
-        if (mMarkedByFusion[i]) mSingle[i]->invalidateMarks();
-        mMarkedByFusion[i] = false;
         mSingle[i]->prepare(p.settings[i]);
     }
-    for (size_t i : p.fused)
-        if (!p.single && !mMarkedByFusion[i]) mInvisibleKey.clear();
     const uint64_t pixels = uint64_t(base.camera.width) * base.camera.height;
     if (p.single || p.fused.empty()) return;
 
     // What the tables and node marks depend on: each fused layer (which one, its TF or label
     // selection, weight, role) and the mode. Unchanged frames rebuild nothing.
     std::string key = modeName(base.mode);
+    std::map<size_t, std::string> layerKeys;  // what each layer's node marks depend on
     for (size_t i : p.fused) {
         const FusionLayer& l = fs.layers[i];
-        key += fmt::format("|{}:{}:{}:{}:", i, layerRoleName(l.role), l.weight, l.outline);
+        std::string k = fmt::format("{}:{}:{}:", layerRoleName(l.role), l.weight, l.outline);
         if (l.role == LayerRole::Intensity) {
             const ResolvedSettings& r = p.resolved[i];
-            key += transferFunctionToJson(r.tf);
-            if (r.classify == Classify::None) key += fmt::format("w{},{}", r.windowLo, r.windowHi);
+            k += transferFunctionToJson(r.tf);
+            if (r.classify == Classify::None) k += fmt::format("w{},{}", r.windowLo, r.windowHi);
         } else {
-            key += fmt::format("L{}", l.labelOpacity);
-            for (const auto& sel : l.select) key += "," + sel;
+            k += fmt::format("L{}", l.labelOpacity);
+            for (const auto& sel : l.select) k += "," + sel;
         }
+        key += fmt::format("|{}:", i) + k;
+        layerKeys[i] = "fusion|" + std::string(modeName(base.mode)) + "|" + k;
     }
     std::map<size_t, std::vector<std::array<float, 4>>> luts;  // built at most once here
     auto lutOf = [&](size_t i) -> const std::vector<std::array<float, 4>>& {
@@ -371,44 +369,45 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
     mFuse.volumeCount = uint32_t(p.fused.size());
     mFuse.skipCells = base.skipCells ? 1u : 0u;
 
-    // Node marks: what cannot change the image, per layer (never requested).
-    if (key != mInvisibleKey) {
-        for (size_t i : p.fused) {
-            const FusionLayer& l = fs.layers[i];
-            const StoreMeta& m = l.store->meta();
-            if (l.role == LayerRole::Intensity) {
-                if (base.mode == Mode::Mip) {
-                    mPagers[i]->setInvisible(l.weight > 0 ? nullptr
-                                                          : std::function<bool(float, float)>(
-                                                                [](float, float) { return true; }));
-                    continue;
-                }
-                const TransferFunction tf = p.resolved[i].tf;
-                // One table entry of the stored range (the finite data the histogram spans).
-                const double margin = (m.histogram.hi - m.histogram.lo) / 4095;
-                const double w = l.weight;
-                mPagers[i]->setInvisible([tf, margin, w, m](float lo, float hi) {
-                    return w <= 0 || tf.maxAlpha((lo - margin) * m.valueScale + m.valueOffset,
-                                                 (hi + margin) * m.valueScale + m.valueOffset) <= 0;
-                });
-            } else {
-                // No visible (selected) id in the subtree's range.
-                const auto& lut = lutOf(i);
-                std::vector<uint32_t> prefix(lut.size() + 1, 0);
-                for (size_t id = 0; id < lut.size(); ++id)
-                    prefix[id + 1] = prefix[id] + (lut[id][3] > 0 ? 1 : 0);
-                const bool none = l.role == LayerRole::Label && l.weight <= 0;
-                mPagers[i]->setInvisible([prefix, none](float lo, float hi) {
-                    if (none) return true;
-                    const double n = double(prefix.size() - 1);
-                    const double a = std::clamp(std::ceil(double(lo) - 1e-3), 0.0, n);
-                    const double b = std::clamp(std::floor(double(hi) + 1e-3) + 1, 0.0, n);
-                    return b <= a || prefix[size_t(b)] == prefix[size_t(a)];
-                });
+    // Node marks: what cannot change the image, per layer (never requested); a pager already
+    // marked under its layer's key keeps its marks.
+    for (size_t i : p.fused) {
+        const FusionLayer& l = fs.layers[i];
+        const StoreMeta& m = l.store->meta();
+        GpuPager& pager = *mPagers[i];
+        const std::string& k = layerKeys[i];
+        if (pager.marksKey() == k) continue;
+        if (l.role == LayerRole::Intensity) {
+            if (base.mode == Mode::Mip) {
+                pager.setInvisible(
+                    k, l.weight > 0 ? nullptr : std::function<bool(float, float)>([](float, float) {
+                        return true;
+                    }));
+                continue;
             }
+            const TransferFunction tf = p.resolved[i].tf;
+            // One table entry of the stored range (the finite data the histogram spans).
+            const double margin = (m.histogram.hi - m.histogram.lo) / 4095;
+            const double w = l.weight;
+            pager.setInvisible(k, [tf, margin, w, m](float lo, float hi) {
+                return w <= 0 || tf.maxAlpha((lo - margin) * m.valueScale + m.valueOffset,
+                                             (hi + margin) * m.valueScale + m.valueOffset) <= 0;
+            });
+        } else {
+            // No visible (selected) id in the subtree's range.
+            const auto& lut = lutOf(i);
+            std::vector<uint32_t> prefix(lut.size() + 1, 0);
+            for (size_t id = 0; id < lut.size(); ++id)
+                prefix[id + 1] = prefix[id] + (lut[id][3] > 0 ? 1 : 0);
+            const bool none = l.role == LayerRole::Label && l.weight <= 0;
+            pager.setInvisible(k, [prefix, none](float lo, float hi) {
+                if (none) return true;
+                const double n = double(prefix.size() - 1);
+                const double a = std::clamp(std::ceil(double(lo) - 1e-3), 0.0, n);
+                const double b = std::clamp(std::floor(double(hi) + 1e-3) + 1, 0.0, n);
+                return b <= a || prefix[size_t(b)] == prefix[size_t(a)];
+            });
         }
-        mInvisibleKey = key;
-        for (size_t i : p.fused) mMarkedByFusion[i] = true;
     }
 
     mCurrent = &pipeline(p, base, fusedKinds(fs, p));
@@ -505,31 +504,25 @@ RenderImage FusionRenderer::render(const FusionSettings& fs, int maxFrames, Fusi
     const Plan p = plan(fs);
     prepare(fs, p);
     const std::vector<size_t> used = p.used();
-    int frames = 0, saturatedRun = 0;
     double gpuTotal = 0, lastGpu = 0;
-    bool converged = false, saturated = false;
-    for (int f = 1; f <= std::max(1, maxFrames); ++f) {
-        std::vector<FrameStats> s = runOne(fs, p);
-        frames = f;
-        lastGpu = s[used[0]].gpuMs;
-        gpuTotal += lastGpu;
-        converged = true;
-        bool stuck = true;
-        saturated = false;
-        for (size_t i : used) {
-            if (mPagers[i]->converged()) continue;
-            converged = false;
-            if (!(s[i].saturated && s[i].uploads == 0)) stuck = false;
-            saturated = saturated || s[i].saturated;
-        }
-        mConverged = converged;
-        mSaturated = saturated;
-        if (converged) break;
-        saturatedRun = stuck ? saturatedRun + 1 : 0;
-        if (saturatedRun >= 2) break;
-        // Offline: everything this frame asked for is loaded and uploaded before the next.
-        for (size_t i : used) mPagers[i]->uploadAllRequested();
-    }
+    std::vector<GpuPager*> pagers;
+    for (size_t i : used) pagers.push_back(mPagers[i].get());
+    // Offline: everything a frame asked for is loaded and uploaded before the next.
+    const Convergence c = runUntilConverged(
+        pagers,
+        [&] {
+            const std::vector<FrameStats> s = runOne(fs, p);
+            lastGpu = s[used[0]].gpuMs;
+            gpuTotal += lastGpu;
+            std::vector<FrameStats> out;
+            for (size_t i : used) out.push_back(s[i]);
+            return out;
+        },
+        std::max(1, maxFrames), true);
+    mConverged = c.converged;
+    mSaturated = c.saturated;
+    const int frames = c.frames;
+    const bool converged = c.converged, saturated = c.saturated;
     RenderImage img = compose(fs, p);
     if (stats) {
         FusionStats& st = *stats;

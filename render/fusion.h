@@ -126,8 +126,6 @@ class FusionRenderer {
     PassResources mRes;  ///< pipeline variants, tables, output
     vk::Buffer mParams;
     gpu::FuseParams mFuse{};
-    std::string mInvisibleKey;
-    std::vector<bool> mMarkedByFusion;  ///< whose node marks each pager holds
     vk::ComputePipeline* mCurrent = nullptr;
     uint64_t mHostBudget = 0, mGpuBudget = 0;
     bool mConverged = false, mSaturated = false;

@@ -304,10 +304,7 @@ void Raycaster::prepare(const RenderSettings& settings) {
         default:
             break;  // MIP / MinIP skip dynamically; average, MIDA and MIP-DVR see everything
     }
-    if (invisibleKey != mInvisibleKey) {
-        mPager->setInvisible(invisible);
-        mInvisibleKey = invisibleKey;
-    }
+    mPager->setInvisible("raycast|" + invisibleKey, invisible);
 
     mResolved = r;
     mCurrent = &pipeline(r);

@@ -77,9 +77,6 @@ class Raycaster {
     /// The variant name for settings, e.g. "dvr/post/shade/clip2".
     static std::string variantName(const ResolvedSettings& r);
 
-    /// Forgets which node marks the pager holds (another pass marked it since): the next
-    /// prepare marks it again.
-    void invalidateMarks() { mInvisibleKey.clear(); }
     /// Records this render's dispatch (after prepare and the pager's beginFrame): the tiles
     /// set last (setAllTiles after prepare).
     void record(vk::Commands& cmd) const;
@@ -114,7 +111,6 @@ class Raycaster {
     ResolvedSettings mResolved;
     TfTables mTableLayout;       ///< the uploaded tables' layout (data dropped after upload)
     uint32_t mVisibleTable = 0;  ///< where the visible-entry counts follow the TF tables
-    std::string mInvisibleKey;
     vk::ComputePipeline* mCurrent = nullptr;
 };
 
