@@ -467,6 +467,7 @@ TEST_F(Stability, InBrickCellSkippingNeverRemovesAVisibleSample) {
         {thin.get(), "one-voxel tubes, dvr shaded", Mode::Dvr, bright, true, true},
         {thin.get(), "one-voxel tubes, mip", Mode::Mip, std::nullopt, false},
         {thin.get(), "one-voxel tubes, minip", Mode::MinIp, std::nullopt, false},
+        {thin.get(), "one-voxel tubes, drr", Mode::Drr, std::nullopt, true},
     };
     for (const Case& c : cases)
         for (const char* side : {"anterior", "left", "superior"}) {
@@ -475,6 +476,7 @@ TEST_F(Stability, InBrickCellSkippingNeverRemovesAVisibleSample) {
             s.tf = c.tf;
             s.shade = c.shade;
             if (c.shade) s.depthCue = 0.01;
+            if (c.mode == Mode::Drr) s.window = std::array<double, 2>{100, 3000};  // noise: air
             s.camera.lodBias = 0;
             s.camera.stepVoxels = 0.5;
             Raycaster rc(*sCtx, *c.store, PagerOptions{});

@@ -48,9 +48,12 @@ const bool NEEDS_GRADIENT = SHADE || CLASSIFY == BRICKRAY_CLASSIFY_2D || MODE ==
 // post-classified DVR with trilinear samples) march each brick segment in a tight loop (see
 // main).
 // (Named parts: glslang 11 emits an undefined id for a nested || inside && here.)
+// Average and DRR integrate the raw values along the ray (through the window at the end).
 const bool EXTREMUM = MODE == BRICKRAY_MODE_MIP || MODE == BRICKRAY_MODE_MINIP;
+const bool INTEGRAL = MODE == BRICKRAY_MODE_AVERAGE || MODE == BRICKRAY_MODE_DRR;
 const bool RESULT_CLASSIFIED = CLASSIFY == BRICKRAY_CLASSIFY_NONE || CLASSIFY == BRICKRAY_CLASSIFY_POST;
-const bool TIGHT = !NEAREST && !CAP && (EXTREMUM && RESULT_CLASSIFIED ||
+const bool RAW_SAMPLES = EXTREMUM || INTEGRAL;
+const bool TIGHT = !NEAREST && !CAP && (RAW_SAMPLES && RESULT_CLASSIFIED ||
                                        MODE == BRICKRAY_MODE_DVR && CLASSIFY == BRICKRAY_CLASSIFY_POST);
 
 // ---- Octree location ---------------------------------------------------------------------
@@ -294,6 +297,8 @@ bool cellIdle(CellRange c) {
     float pad = 1e-6 * (abs(c.lo) + abs(c.hi) + abs(p.valueScale) + abs(p.valueOffset));
     if (MODE == BRICKRAY_MODE_MIP) return c.hi + pad <= best;
     if (MODE == BRICKRAY_MODE_MINIP) return c.lo - pad >= best;
+    if (MODE == BRICKRAY_MODE_DRR) return c.hi + pad <= R.drrMuLow;  // attenuates nothing
+    if (MODE == BRICKRAY_MODE_AVERAGE) return false;  // every sample counts
     return tfRangeInvisible(R.visibleTable, R.tfDomain, c.lo - pad, c.hi + pad);
 }
 
@@ -578,9 +583,18 @@ void main() {
             bool constant = L.kind == REGION_CONST || L.constant;
             float v = L.value;
             if (constant) {
-                bool idle = MODE == BRICKRAY_MODE_MIP     ? v <= best
-                            : MODE == BRICKRAY_MODE_MINIP ? v >= best
-                                                          : tf1(v).a <= 0.0;
+                bool idle = MODE == BRICKRAY_MODE_MIP       ? v <= best
+                            : MODE == BRICKRAY_MODE_MINIP   ? v >= best
+                            : MODE == BRICKRAY_MODE_DRR     ? v <= R.drrMuLow
+                            : MODE == BRICKRAY_MODE_AVERAGE ? false
+                                                            : tf1(v).a <= 0.0;
+                if (INTEGRAL && !idle && L.kind == REGION_CONST) {
+                    // The whole run at once (as the generic path does).
+                    if (MODE == BRICKRAY_MODE_AVERAGE) sum += v * ds * run, len += ds * run;
+                    else sum += max(v - R.drrMuLow, 0.0) * R.drrMuScale * ds * run;
+                    ++nSamples;  // one value taken for the run, as the generic path counts
+                    idle = true;
+                }
                 if (idle) {
                     k += run;
                     prevV = v;
@@ -602,6 +616,7 @@ void main() {
             // tested once on entry (kCell: the first index past the tested cell); an idle
             // cell's samples are stepped over on the lattice.
             bool cells = CELLS && !constant && R.skipCells != 0u;
+            if (MODE == BRICKRAY_MODE_AVERAGE) cells = false;  // (glslang 11: no constant && here)
             uint cpa = p.cellsPerAxis, cellBase = L.slot * cpa * cpa * cpa;
             float kCell = k;
             // (One outer iteration per segment: lavapipe's loop limiter, 65535 iterations per
@@ -630,6 +645,11 @@ void main() {
                     if (v > best) best = v, bestT = base + k * ds;
                 } else if (MODE == BRICKRAY_MODE_MINIP) {
                     if (v < best) best = v, bestT = base + k * ds;
+                } else if (MODE == BRICKRAY_MODE_AVERAGE) {
+                    sum += v * ds;
+                    len += ds;
+                } else if (MODE == BRICKRAY_MODE_DRR) {
+                    sum += max(v - R.drrMuLow, 0.0) * R.drrMuScale * ds;
                 } else {
                     vec4 q = tf1(v);
                     float a = correctAlpha(q.a, ds);

@@ -218,8 +218,14 @@ TEST_F(Cli, OptionsThatChangeNothingAreRefused) {
     expectFailure(run(r + "--mode iso --tf mri"), 2, "--tf", out);
     expectFailure(run(r + "--ortho 50 --fov 20"), 2, "--fov", out);
     expectFailure(run(r + "--classify preint --no-skip-cells"), 2, "--no-skip-cells", out);
-    expectFailure(run("render " + ch2 + " " + aal + " --labels aal --no-skip-cells -o " + out), 2,
-                  "--no-skip-cells", out);
+    // Fused: only unshaded, unmasked DVR skips cells.
+    expectFailure(
+        run("render " + ch2 + " " + aal + " --labels aal --shade --no-skip-cells -o " + out), 2,
+        "--no-skip-cells", out);
+    expectFailure(
+        run("render " + ch2 + " " + aal + " --labels aal --mode mip --no-skip-cells -o " + out), 2,
+        "--no-skip-cells", out);
+    expectFailure(run(r + "--mode average --no-skip-cells"), 2, "--no-skip-cells", out);
     expectFailure(run("render " + ch2 + " -o " + path("x.exr") + " --bits 16"), 2, "--bits",
                   path("x.exr"));
     expectFailure(run("render " + ch2 + " " + aal + " --outline ch2 -o " + out), 2, "--outline",
@@ -232,6 +238,11 @@ TEST_F(Cli, OptionsThatChangeNothingAreRefused) {
     EXPECT_EQ(run(r + "--mode iso --iso 90 -q").code, 0);
     EXPECT_EQ(run(r + "--mode mip --no-skip-cells -q").code, 0);
     EXPECT_EQ(run(r + "--shade --depth-cue 0.01 --no-skip-cells -q").code, 0);
+    EXPECT_EQ(run(r + "--mode drr --no-skip-cells -q").code, 0);
+    EXPECT_EQ(
+        run("render " + ch2 + " " + aal + " --labels aal --no-skip-cells --size 16x16 -q -o " + out)
+            .code,
+        0);
     EXPECT_EQ(
         run("render " + ch2 + " " + aal + " --labels aal --select aal=37 --size 16x16 -q -o " + out)
             .code,

@@ -132,14 +132,18 @@ void refuseInapplicable(const SceneOptions& o, Mode mode, const std::vector<Fusi
                      inMode + "(no grey window there; it maps MIP-like modes and the cut plane)");
         refuseUnless(app, "--tf", !(mode == Mode::Iso || mode == Mode::Drr) || fused,
                      inMode + "(it uses no transfer function; see --iso-color, --window)");
-        // Cells are skipped in the raycaster's tight variants only.
+        // Cells are skipped in the raycaster's tight variants and the unshaded, unmasked
+        // fused DVR only.
         const bool postDvr = mode == Mode::Dvr && (o.classify.empty() || o.classify == "post");
-        refuseUnless(app, "--no-skip-cells",
-                     !fused && o.interp == "linear" && o.cutPlane.empty() &&
-                         (mode == Mode::Mip || mode == Mode::MinIp || postDvr),
+        const bool singleCells =
+            !fused && o.interp == "linear" && o.cutPlane.empty() &&
+            (mode == Mode::Mip || mode == Mode::MinIp || mode == Mode::Drr || postDvr);
+        const bool fusedCells = fused && mode == Mode::Dvr && !o.shade && o.masks.empty();
+        refuseUnless(app, "--no-skip-cells", singleCells || fusedCells,
                      inMode +
-                         "here (cells are skipped only by single-volume MIP, MinIP and "
-                         "post-classified DVR with trilinear samples)");
+                         "here (cells are skipped only by single-volume MIP, MinIP, DRR and "
+                         "post-classified DVR with trilinear samples, and by unshaded, unmasked "
+                         "fused DVR)");
     }
     refuseUnless(app, "--fov", !(o.ortho > 0), "with --ortho (an orthographic camera)");
     refuseUnless(app, "--view",
