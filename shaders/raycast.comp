@@ -53,8 +53,10 @@ const bool EXTREMUM = MODE == BRICKRAY_MODE_MIP || MODE == BRICKRAY_MODE_MINIP;
 const bool INTEGRAL = MODE == BRICKRAY_MODE_AVERAGE || MODE == BRICKRAY_MODE_DRR;
 const bool RESULT_CLASSIFIED = CLASSIFY == BRICKRAY_CLASSIFY_NONE || CLASSIFY == BRICKRAY_CLASSIFY_POST;
 const bool RAW_SAMPLES = EXTREMUM || INTEGRAL;
+// Composited front to back through the 1D TF (MIDA and MIP-DVR with their own rules).
+const bool DVR_LIKE = MODE == BRICKRAY_MODE_DVR || MODE == BRICKRAY_MODE_MIDA || MODE == BRICKRAY_MODE_MIPDVR;
 const bool TIGHT = !NEAREST && !CAP && (RAW_SAMPLES && RESULT_CLASSIFIED ||
-                                       MODE == BRICKRAY_MODE_DVR && CLASSIFY == BRICKRAY_CLASSIFY_POST);
+                                       DVR_LIKE && CLASSIFY == BRICKRAY_CLASSIFY_POST);
 
 // ---- Octree location ---------------------------------------------------------------------
 
@@ -299,6 +301,7 @@ bool cellIdle(CellRange c) {
     if (MODE == BRICKRAY_MODE_MINIP) return c.lo - pad >= best;
     if (MODE == BRICKRAY_MODE_DRR) return c.hi + pad <= R.drrMuLow;  // attenuates nothing
     if (MODE == BRICKRAY_MODE_AVERAGE) return false;  // every sample counts
+    if (MODE == BRICKRAY_MODE_MIDA || MODE == BRICKRAY_MODE_MIPDVR) return false;  // maxima too
     return tfRangeInvisible(R.visibleTable, R.tfDomain, c.lo - pad, c.hi + pad);
 }
 
@@ -588,6 +591,21 @@ void main() {
                             : MODE == BRICKRAY_MODE_DRR     ? v <= R.drrMuLow
                             : MODE == BRICKRAY_MODE_AVERAGE ? false
                                                             : tf1(v).a <= 0.0;
+                // MIDA and MIP-DVR: a transparent run changes the running maximum once (its first
+                // sample, taken here), and nothing after it.
+                if (MODE == BRICKRAY_MODE_MIDA && idle && grey(v) > midaMax) {
+                    float delta = grey(v) - midaMax;
+                    if (R.midaGamma < 0.0) delta *= 1.0 + R.midaGamma;
+                    C *= 1.0 - delta;
+                    A *= 1.0 - delta;
+                    midaMax = grey(v);
+                    ++nSamples;
+                }
+                if (MODE == BRICKRAY_MODE_MIDA && v > best) best = v;
+                if (MODE == BRICKRAY_MODE_MIPDVR && idle && v > best) {
+                    best = v;
+                    ++nSamples;
+                }
                 if (INTEGRAL && !idle && L.kind == REGION_CONST) {
                     // The whole run at once (as the generic path does).
                     if (MODE == BRICKRAY_MODE_AVERAGE) sum += v * ds * run, len += ds * run;
@@ -616,7 +634,10 @@ void main() {
             // tested once on entry (kCell: the first index past the tested cell); an idle
             // cell's samples are stepped over on the lattice.
             bool cells = CELLS && !constant && R.skipCells != 0u;
-            if (MODE == BRICKRAY_MODE_AVERAGE) cells = false;  // (glslang 11: no constant && here)
+            // (glslang 11: no specialization-constant && here.)
+            if (MODE == BRICKRAY_MODE_AVERAGE) cells = false;
+            if (MODE == BRICKRAY_MODE_MIDA) cells = false;
+            if (MODE == BRICKRAY_MODE_MIPDVR) cells = false;
             uint cpa = p.cellsPerAxis, cellBase = L.slot * cpa * cpa * cpa;
             float kCell = k;
             // (One outer iteration per segment: lavapipe's loop limiter, 65535 iterations per
@@ -660,11 +681,24 @@ void main() {
                         rgb = shade(rgb, constant ? vec3(0.0) : gradientAt(tc, h, L.level), dir);
                     }
                     if (DEPTH_CUE) rgb *= exp(-R.cueRate * max(base + k * ds - R.cueOrigin, 0.0));
-                    over(C, A, cC, cA, vec4(rgb * a, a));
-                    if (hitT < 0.0 && A >= R.depthOpacity) hitT = base + k * ds;
-                    if (A >= R.terminateOpacity) {
-                        done = true;
-                        break;
+                    if (MODE == BRICKRAY_MODE_MIDA) {
+                        // Maximum intensity difference accumulation (as the generic path).
+                        float f = grey(v);
+                        float delta = f > midaMax ? f - midaMax : 0.0;
+                        midaMax = max(midaMax, f);
+                        if (R.midaGamma < 0.0) delta *= 1.0 + R.midaGamma;
+                        float beta = 1.0 - delta;
+                        C = beta * C + (1.0 - beta * A) * rgb * a;
+                        A = beta * A + (1.0 - beta * A) * a;
+                        if (v > best) best = v;
+                    } else {
+                        over(C, A, cC, cA, vec4(rgb * a, a));
+                        if (MODE == BRICKRAY_MODE_MIPDVR && v > best) best = v;
+                        if (hitT < 0.0 && A >= R.depthOpacity) hitT = base + k * ds;
+                        if (MODE == BRICKRAY_MODE_DVR && A >= R.terminateOpacity) {
+                            done = true;
+                            break;
+                        }
                     }
                 }
                 k += 1.0;
