@@ -426,22 +426,45 @@ TEST_F(Stability, VeryAnisotropicVoxels) {
     EXPECT_TRUE(e.maxAbs <= 2.0 / 255 || e.psnr >= 45) << e.psnr;
 }
 
-TEST_F(Stability, InBrickCellSkippingNeverRemovesAVisibleSample) {
-    // Skipping min/max cells inside bricks must change no pixel (beyond 1/255) and must take
-    // fewer samples where it applies: the thin opaque shell (a 2-unit-wide TF band), thin
-    // bright tubes one voxel across in a dim, noisy volume, and the same under MIP and MinIP.
-    FunctionSource shellSrc(
+// The cell-skipping cases: a ball of 250 in 0 (a 64^3 uint8 volume), and thin bright tubes one
+// voxel across (3000) in dim deterministic noise (0..60, uint16); a TF that shows only a
+// 2-unit band (the ball's surface as a thin opaque shell) and one that shows only the tubes.
+FunctionSource ballSource() {
+    return FunctionSource(
         {64, 64, 64}, DType::UInt8,
         [](int64_t x, int64_t y, int64_t z) { return ball(x, y, z, 31.5, 250); }, "ball");
-    FunctionSource tubes(
+}
+
+FunctionSource tubesSource() {
+    return FunctionSource(
         {64, 64, 64}, DType::UInt16,
         [](int64_t x, int64_t y, int64_t z) {
-            // A one-voxel tube along x at (y, z) = (21, 40), one along the diagonal of y and
-            // z, and deterministic noise of 0..60 elsewhere.
+            // A tube along x at (y, z) = (21, 40), one along the diagonal of y and z.
             if ((y == 21 && z == 40) || (y == z && x == 44)) return 3000.0;
             return double((x * 7919 + y * 104729 + z * 1299709) % 61);
         },
         "tubes");
+}
+
+TransferFunction bandTf() {
+    TransferFunction t;
+    t.points =
+        std::vector<TfPoint>{{149, 1, 0.8, 0.5, 0}, {150, 1, 0.8, 0.5, 1}, {151, 1, 0.8, 0.5, 0}};
+    return t;
+}
+
+TransferFunction brightTf() {
+    TransferFunction t;
+    t.points = std::vector<TfPoint>{{0, 1, 1, 1, 0}, {100, 1, 1, 1, 0}, {3000, 1, 0.9, 0.6, 0.9}};
+    return t;
+}
+
+TEST_F(Stability, InBrickCellSkippingNeverRemovesAVisibleSample) {
+    // Skipping min/max cells inside bricks must change no pixel (beyond 1/255) and must take
+    // fewer samples where it applies: the thin opaque shell (a 2-unit-wide TF band), thin
+    // bright tubes one voxel across in a dim, noisy volume, and the same under MIP and MinIP.
+    FunctionSource shellSrc = ballSource();
+    FunctionSource tubes = tubesSource();
     auto shell = build(shellSrc, "cells-shell.brk", 32);
     auto thin = build(tubes, "cells-tubes.brk", 32);
     struct Case {
@@ -452,12 +475,7 @@ TEST_F(Stability, InBrickCellSkippingNeverRemovesAVisibleSample) {
         bool mustSkip;
         bool shade = false;  // and depth-cued
     };
-    TransferFunction band;
-    band.points =
-        std::vector<TfPoint>{{149, 1, 0.8, 0.5, 0}, {150, 1, 0.8, 0.5, 1}, {151, 1, 0.8, 0.5, 0}};
-    TransferFunction bright;
-    bright.points =
-        std::vector<TfPoint>{{0, 1, 1, 1, 0}, {100, 1, 1, 1, 0}, {3000, 1, 0.9, 0.6, 0.9}};
+    const TransferFunction band = bandTf(), bright = brightTf();
     const std::vector<Case> cases = {
         {shell.get(), "thin shell, dvr", Mode::Dvr, band, false},
         {shell.get(), "ball, mip", Mode::Mip, std::nullopt, true},
@@ -509,16 +527,8 @@ TEST_F(Stability, FusedCellSkippingNeverRemovesAVisibleSample) {
     // Skipping on vs off, three views: the thin shell with the one-voxel tubes, and each with
     // a label volume that is mostly background (id 0) with a small cube and a one-voxel line
     // of ids.
-    FunctionSource shellSrc(
-        {64, 64, 64}, DType::UInt8,
-        [](int64_t x, int64_t y, int64_t z) { return ball(x, y, z, 31.5, 250); }, "ball");
-    FunctionSource tubes(
-        {64, 64, 64}, DType::UInt16,
-        [](int64_t x, int64_t y, int64_t z) {
-            if ((y == 21 && z == 40) || (y == z && x == 44)) return 3000.0;
-            return double((x * 7919 + y * 104729 + z * 1299709) % 61);
-        },
-        "tubes");
+    FunctionSource shellSrc = ballSource();
+    FunctionSource tubes = tubesSource();
     FunctionSource labelSrc(
         {64, 64, 64}, DType::UInt8,
         [](int64_t x, int64_t y, int64_t z) {
@@ -530,12 +540,7 @@ TEST_F(Stability, FusedCellSkippingNeverRemovesAVisibleSample) {
     auto shell = build(shellSrc, "fcells-shell.brk", 32);
     auto thin = build(tubes, "fcells-tubes.brk", 32);
     auto labels = build(labelSrc, "fcells-labels.brk", 32);
-    TransferFunction band;
-    band.points =
-        std::vector<TfPoint>{{149, 1, 0.8, 0.5, 0}, {150, 1, 0.8, 0.5, 1}, {151, 1, 0.8, 0.5, 0}};
-    TransferFunction bright;
-    bright.points =
-        std::vector<TfPoint>{{0, 1, 1, 1, 0}, {100, 1, 1, 1, 0}, {3000, 1, 0.9, 0.6, 0.9}};
+    const TransferFunction band = bandTf(), bright = brightTf();
     auto layer = [](const Store* s, const char* name, std::optional<TransferFunction> tf) {
         FusionLayer l;
         l.store = s;

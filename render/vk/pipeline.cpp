@@ -98,14 +98,20 @@ void ComputePipeline::release() {
     mModule = VK_NULL_HANDLE;
 }
 
-void ComputePipeline::bindBuffer(uint32_t binding, const Buffer& buffer, uint32_t element) {
-    VkDescriptorBufferInfo bi{buffer.handle(), 0, VK_WHOLE_SIZE};
+VkWriteDescriptorSet ComputePipeline::write(uint32_t binding, uint32_t element,
+                                            VkDescriptorType type) const {
     VkWriteDescriptorSet w{VK_STRUCTURE_TYPE_WRITE_DESCRIPTOR_SET};
     w.dstSet = mSet;
     w.dstBinding = binding;
     w.dstArrayElement = element;
     w.descriptorCount = 1;
-    w.descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
+    w.descriptorType = type;
+    return w;
+}
+
+void ComputePipeline::bindBuffer(uint32_t binding, const Buffer& buffer, uint32_t element) {
+    VkDescriptorBufferInfo bi{buffer.handle(), 0, VK_WHOLE_SIZE};
+    VkWriteDescriptorSet w = write(binding, element, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER);
     w.pBufferInfo = &bi;
     vkUpdateDescriptorSets(mDevice, 1, &w, 0, nullptr);
 }
@@ -113,12 +119,7 @@ void ComputePipeline::bindBuffer(uint32_t binding, const Buffer& buffer, uint32_
 void ComputePipeline::bindImage(uint32_t binding, const Image3D& image, uint32_t element) {
     VkDescriptorImageInfo ii{image.sampler(), image.view(),
                              VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL};
-    VkWriteDescriptorSet w{VK_STRUCTURE_TYPE_WRITE_DESCRIPTOR_SET};
-    w.dstSet = mSet;
-    w.dstBinding = binding;
-    w.dstArrayElement = element;
-    w.descriptorCount = 1;
-    w.descriptorType = VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER;
+    VkWriteDescriptorSet w = write(binding, element, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER);
     w.pImageInfo = &ii;
     vkUpdateDescriptorSets(mDevice, 1, &w, 0, nullptr);
 }
@@ -128,12 +129,7 @@ void ComputePipeline::bindTexels(uint32_t binding, const Buffer& buffer, uint32_
     if (!view)
         throw Error("'" + mName + "': binding " + std::to_string(binding) +
                     " needs a texel buffer");
-    VkWriteDescriptorSet w{VK_STRUCTURE_TYPE_WRITE_DESCRIPTOR_SET};
-    w.dstSet = mSet;
-    w.dstBinding = binding;
-    w.dstArrayElement = element;
-    w.descriptorCount = 1;
-    w.descriptorType = VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER;
+    VkWriteDescriptorSet w = write(binding, element, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER);
     w.pTexelBufferView = &view;
     vkUpdateDescriptorSets(mDevice, 1, &w, 0, nullptr);
 }

@@ -48,6 +48,8 @@ class ComputePipeline {
 
   private:
     void release();  ///< destroys the Vulkan handles made so far
+    /// A descriptor write of one element of `binding` in this pipeline's set.
+    VkWriteDescriptorSet write(uint32_t binding, uint32_t element, VkDescriptorType type) const;
     VkDevice mDevice;
     std::string mName;
     VkShaderModule mModule = VK_NULL_HANDLE;
