@@ -283,6 +283,17 @@ float grey(float v) { return clamp((v - R.windowLo) * R.windowScale, 0.0, 1.0); 
 
 float correctAlpha(float a, float ds) { return correctAlphaTo(a, ds, R.tfDomain.w); }
 
+// One MIDA step (maximum intensity difference accumulation): premultiplied k at grey value f
+// (windowed), weighted by how far f raises the running maximum midaMax.
+void midaComposite(inout vec3 C, inout float A, inout float midaMax, float f, vec4 k) {
+    float delta = f > midaMax ? f - midaMax : 0.0;
+    midaMax = max(midaMax, f);
+    if (R.midaGamma < 0.0) delta *= 1.0 + R.midaGamma;
+    float beta = 1.0 - delta;
+    C = beta * C + (1.0 - beta * A) * k.rgb;
+    A = beta * A + (1.0 - beta * A) * k.a;
+}
+
 // ---- Cells ---------------------------------------------------------------------------------
 
 #ifdef BRICKRAY_DENSE_BASELINE
@@ -594,11 +605,7 @@ void main() {
                 // MIDA and MIP-DVR: a transparent run changes the running maximum once (its first
                 // sample, taken here), and nothing after it.
                 if (MODE == BRICKRAY_MODE_MIDA && idle && grey(v) > midaMax) {
-                    float delta = grey(v) - midaMax;
-                    if (R.midaGamma < 0.0) delta *= 1.0 + R.midaGamma;
-                    C *= 1.0 - delta;
-                    A *= 1.0 - delta;
-                    midaMax = grey(v);
+                    midaComposite(C, A, midaMax, grey(v), vec4(0.0));
                     ++nSamples;
                 }
                 if (MODE == BRICKRAY_MODE_MIDA && v > best) best = v;
@@ -682,14 +689,7 @@ void main() {
                     }
                     if (DEPTH_CUE) rgb *= exp(-R.cueRate * max(base + k * ds - R.cueOrigin, 0.0));
                     if (MODE == BRICKRAY_MODE_MIDA) {
-                        // Maximum intensity difference accumulation (as the generic path).
-                        float f = grey(v);
-                        float delta = f > midaMax ? f - midaMax : 0.0;
-                        midaMax = max(midaMax, f);
-                        if (R.midaGamma < 0.0) delta *= 1.0 + R.midaGamma;
-                        float beta = 1.0 - delta;
-                        C = beta * C + (1.0 - beta * A) * rgb * a;
-                        A = beta * A + (1.0 - beta * A) * a;
+                        midaComposite(C, A, midaMax, grey(v), vec4(rgb * a, a));
                         if (v > best) best = v;
                     } else {
                         over(C, A, cC, cA, vec4(rgb * a, a));
@@ -784,13 +784,7 @@ void main() {
             if (DEPTH_CUE) k.rgb *= exp(-R.cueRate * max(t - R.cueOrigin, 0.0));
             idempotent = k.a <= 0.0;
             if (MODE == BRICKRAY_MODE_MIDA) {
-                float f = grey(v);
-                float delta = f > midaMax ? f - midaMax : 0.0;
-                midaMax = max(midaMax, f);
-                if (R.midaGamma < 0.0) delta *= 1.0 + R.midaGamma;
-                float beta = 1.0 - delta;
-                C = beta * C + (1.0 - beta * A) * k.rgb;
-                A = beta * A + (1.0 - beta * A) * k.a;
+                midaComposite(C, A, midaMax, grey(v), k);
                 if (v > best) best = v;
             } else {
                 over(C, A, cC, cA, k);
