@@ -460,9 +460,12 @@ TransferFunction brightTf() {
 }
 
 TEST_F(Stability, InBrickCellSkippingNeverRemovesAVisibleSample) {
-    // Skipping min/max cells inside bricks must change no pixel (beyond 1/255) and must take
-    // fewer samples where it applies: the thin opaque shell (a 2-unit-wide TF band), thin
-    // bright tubes one voxel across in a dim, noisy volume, and the same under MIP and MinIP.
+    // Skipping min/max cells inside bricks must change no pixel and must take fewer samples
+    // where it applies: the thin opaque shell (a 2-unit-wide TF band), thin bright tubes one
+    // voxel across in a dim, noisy volume, and the same under MIP and MinIP. The samples it
+    // keeps are taken at the very positions they have without skipping, so the images agree
+    // to float rounding (a position moved by a skip, even by 1e-4 texel, moves a steep edge's
+    // value by a grey level: lavapipe's filter weights have 8 bits).
     FunctionSource shellSrc = ballSource();
     FunctionSource tubes = tubesSource();
     auto shell = build(shellSrc, "cells-shell.brk", 32);
@@ -507,7 +510,7 @@ TEST_F(Stability, InBrickCellSkippingNeverRemovesAVisibleSample) {
                         side, e.maxAbs, (unsigned long long)a.samples(),
                         (unsigned long long)b.samples());
             EXPECT_TRUE(on.converged && off.converged) << c.what;
-            EXPECT_LE(e.maxAbs, 1.0 / 255) << c.what << " " << side;
+            EXPECT_LE(e.maxAbs, 1e-5) << c.what << " " << side;
             for (size_t i = 0; i < a.aux.size(); i += 4) {
                 if (a.aux[i] >= 0 || b.aux[i] >= 0) {  // where the first hit is the same
                     ASSERT_NEAR(a.aux[i], b.aux[i], 1e-3 + 1e-4 * std::abs(b.aux[i]))

@@ -630,7 +630,11 @@ void main() {
             float tEnd = min(tRegionEnd, tf);
             float vScale = p.valueScale, vOffset = p.valueOffset;
             vec3 h = 0.5 / (p.atlasSlots.xyz * p.slotEdge);  // half a texel (shaded DVR)
-            vec3 tc = u * L.tcScale + L.tcOffset, dtc = ds * d * L.tcScale;
+            // Sample k's texture coordinate is tc0 + (k - k0) dtc: one rounding, no drift, and
+            // the same position whether or not cells before it were skipped (lavapipe's
+            // filter weights have 8 bits: a sub-texel shift moves a steep edge's value by a
+            // grey level).
+            vec3 tc0 = u * L.tcScale + L.tcOffset, dtc = ds * d * L.tcScale;
             float n0 = nSamples;
             // The segment's lattice samples k .. kEnd - 1 (at least this one; within the
             // ray's step bound). The loop counts lattice indices: t is computed only where a
@@ -660,13 +664,10 @@ void main() {
                         // Not past the segment: the cell may be an ancestor brick's, which
                         // says nothing of the next wanted brick's finer values.
                         k = min(kCell, kEnd);
-                        tc = (o + (base + k * ds) * d) * L.tcScale + L.tcOffset;
                         continue;
                     }
                 }
-                // Shaded: positions recomputed per sample, not accumulated (the gradient's
-                // normal turns with sub-texel drift where it is weak).
-                if (SHADE) tc = (o + (base + k * ds) * d) * L.tcScale + L.tcOffset;
+                vec3 tc = tc0 + (k - k0) * dtc;
                 if (!constant) v = texture(atlas, tc).r * vScale + vOffset;
                 ++nSamples;
                 if (MODE == BRICKRAY_MODE_MIP) {
@@ -702,7 +703,6 @@ void main() {
                     }
                 }
                 k += 1.0;
-                tc += dtc;
             }
             steps += uint(k - k0);
             t = base + k * ds;
