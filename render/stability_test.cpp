@@ -462,10 +462,11 @@ TransferFunction brightTf() {
 TEST_F(Stability, InBrickCellSkippingNeverRemovesAVisibleSample) {
     // Skipping min/max cells inside bricks must change no pixel and must take fewer samples
     // where it applies: the thin opaque shell (a 2-unit-wide TF band), thin bright tubes one
-    // voxel across in a dim, noisy volume, and the same under MIP and MinIP. The samples it
-    // keeps are taken at the very positions they have without skipping, so the images agree
-    // to float rounding (a position moved by a skip, even by 1e-4 texel, moves a steep edge's
-    // value by a grey level: lavapipe's filter weights have 8 bits).
+    // voxel across in a dim, noisy volume (DVR, shaded or not, and DRR; MIP and MinIP test no
+    // cells). The samples it keeps are taken at the very positions they have without
+    // skipping, so the images agree to float rounding (a position moved by a skip, even by
+    // 1e-4 texel, moves a steep edge's value by a grey level: lavapipe's filter weights have
+    // 8 bits).
     FunctionSource shellSrc = ballSource();
     FunctionSource tubes = tubesSource();
     auto shell = build(shellSrc, "cells-shell.brk", 32);
@@ -481,13 +482,9 @@ TEST_F(Stability, InBrickCellSkippingNeverRemovesAVisibleSample) {
     const TransferFunction band = bandTf(), bright = brightTf();
     const std::vector<Case> cases = {
         {shell.get(), "thin shell, dvr", Mode::Dvr, band, false},
-        {shell.get(), "ball, mip", Mode::Mip, std::nullopt, true},
-        {shell.get(), "ball, minip", Mode::MinIp, std::nullopt, true},
         {thin.get(), "one-voxel tubes, dvr", Mode::Dvr, bright, true},
         {shell.get(), "thin shell, dvr shaded", Mode::Dvr, band, false, true},
         {thin.get(), "one-voxel tubes, dvr shaded", Mode::Dvr, bright, true, true},
-        {thin.get(), "one-voxel tubes, mip", Mode::Mip, std::nullopt, false},
-        {thin.get(), "one-voxel tubes, minip", Mode::MinIp, std::nullopt, false},
         {thin.get(), "one-voxel tubes, drr", Mode::Drr, std::nullopt, true},
     };
     for (const Case& c : cases)

@@ -303,13 +303,11 @@ const bool CELLS = TIGHT;
 #endif
 
 // Whether no sample inside a cell of value range c can change the result: under the TF every
-// entry its values reach is transparent (DVR), or it cannot beat the running MIP / MinIP. The
-// range is widened by the float roundings of texel conversion and filtering.
+// entry its values reach is transparent (DVR), or all lie below DRR's window. The range is
+// widened by the float roundings of texel conversion and filtering.
 bool cellIdle(CellRange c) {
     if (!(c.lo <= c.hi)) return false;  // no finite voxels recorded: always sampled
     float pad = 1e-6 * (abs(c.lo) + abs(c.hi) + abs(p.valueScale) + abs(p.valueOffset));
-    if (MODE == BRICKRAY_MODE_MIP) return c.hi + pad <= best;
-    if (MODE == BRICKRAY_MODE_MINIP) return c.lo - pad >= best;
     if (MODE == BRICKRAY_MODE_DRR) return c.hi + pad <= R.drrMuLow;  // attenuates nothing
     if (MODE == BRICKRAY_MODE_AVERAGE) return false;  // every sample counts
     if (MODE == BRICKRAY_MODE_MIDA || MODE == BRICKRAY_MODE_MIPDVR) return false;  // maxima too
@@ -649,6 +647,11 @@ void main() {
             if (MODE == BRICKRAY_MODE_AVERAGE) cells = false;
             if (MODE == BRICKRAY_MODE_MIDA) cells = false;
             if (MODE == BRICKRAY_MODE_MIPDVR) cells = false;
+            // MIP and MinIP test no cells: against the running extremum they cost more than
+            // they save (ch2better 512^2, frames alternated: MIP 0.88x, MinIP 0.83x without;
+            // 512^3 blobs MIP 0.80x), as in fused MIP. Boxes of whole bricks are still skipped.
+            if (MODE == BRICKRAY_MODE_MIP) cells = false;
+            if (MODE == BRICKRAY_MODE_MINIP) cells = false;
             uint cpa = p.cellsPerAxis, cellBase = L.slot * cpa * cpa * cpa;
             float kCell = k;
             // (One outer iteration per segment: lavapipe's loop limiter, 65535 iterations per

@@ -226,6 +226,8 @@ TEST_F(Cli, OptionsThatChangeNothingAreRefused) {
         run("render " + ch2 + " " + aal + " --labels aal --mode mip --no-skip-cells -o " + out), 2,
         "--no-skip-cells", out);
     expectFailure(run(r + "--mode average --no-skip-cells"), 2, "--no-skip-cells", out);
+    expectFailure(run(r + "--mode mip --no-skip-cells"), 2, "--no-skip-cells", out);
+    expectFailure(run(r + "--mode minip --no-skip-cells"), 2, "--no-skip-cells", out);
     expectFailure(run("render " + ch2 + " -o " + path("x.exr") + " --bits 16"), 2, "--bits",
                   path("x.exr"));
     expectFailure(run("render " + ch2 + " " + aal + " --outline ch2 -o " + out), 2, "--outline",
@@ -236,7 +238,6 @@ TEST_F(Cli, OptionsThatChangeNothingAreRefused) {
                   "--spacing", path("v.brk"));
     // What applies stays accepted: the iso value in iso mode, a label by its id.
     EXPECT_EQ(run(r + "--mode iso --iso 90 -q").code, 0);
-    EXPECT_EQ(run(r + "--mode mip --no-skip-cells -q").code, 0);
     EXPECT_EQ(run(r + "--shade --depth-cue 0.01 --no-skip-cells -q").code, 0);
     EXPECT_EQ(run(r + "--mode drr --no-skip-cells -q").code, 0);
     EXPECT_EQ(

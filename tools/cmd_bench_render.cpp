@@ -239,7 +239,8 @@ Run addBenchRender(CLI::App& bench) {
                     r["samples_per_second_over_ceiling"] =
                         samples / std::max(med, 1e-9) * 1e3 / std::max(ceilingRate, 1e-9);
                     r["frame_ms_over_ceiling_ms"] = med / std::max(ceilingMs, 1e-9);
-                    if (bias > 0) {
+                    // (MIP-like modes test no cells: nothing to compare.)
+                    if (bias > 0 && (mode == Mode::Dvr || mode == Mode::Drr)) {
                         // The same frame without in-brick cell skipping: its cost, and that
                         // skipping changes no pixel beyond filtering roundings.
                         RenderSettings off = s;

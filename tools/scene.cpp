@@ -136,14 +136,12 @@ void refuseInapplicable(const SceneOptions& o, Mode mode, const std::vector<Fusi
         // fused DVR only.
         const bool postDvr = mode == Mode::Dvr && (o.classify.empty() || o.classify == "post");
         const bool singleCells =
-            !fused && o.interp == "linear" && o.cutPlane.empty() &&
-            (mode == Mode::Mip || mode == Mode::MinIp || mode == Mode::Drr || postDvr);
+            !fused && o.interp == "linear" && o.cutPlane.empty() && (mode == Mode::Drr || postDvr);
         const bool fusedCells = fused && mode == Mode::Dvr && !o.shade && o.masks.empty();
         refuseUnless(app, "--no-skip-cells", singleCells || fusedCells,
                      inMode +
-                         "here (cells are skipped only by single-volume MIP, MinIP, DRR and "
-                         "post-classified DVR with trilinear samples, and by unshaded, unmasked "
-                         "fused DVR)");
+                         "here (cells are skipped only by single-volume DRR and post-classified "
+                         "DVR with trilinear samples, and by unshaded, unmasked fused DVR)");
     }
     refuseUnless(app, "--fov", !(o.ortho > 0), "with --ortho (an orthographic camera)");
     refuseUnless(app, "--view",
