@@ -21,6 +21,7 @@ function(brickray_add_shader NAME SRC VARNAME)
     DEPENDS ${src} ${CMAKE_SOURCE_DIR}/shaders/include/paging_layout.h
             ${CMAKE_SOURCE_DIR}/shaders/include/render_layout.h
             ${CMAKE_SOURCE_DIR}/shaders/include/traversal.glsl
+            ${CMAKE_SOURCE_DIR}/shaders/include/descent.glsl
             ${CMAKE_SOURCE_DIR}/shaders/include/classify.glsl
     DEPFILE ${spv}.d
     COMMENT "glslangValidator ${NAME}" VERBATIM)

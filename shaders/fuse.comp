@@ -41,16 +41,6 @@ layout(binding = 9) uniform samplerBuffer cellTex[BRICKRAY_MAX_FUSED];
 #include "include/traversal.glsl"
 #include "include/classify.glsl"
 
-const int REGION_SAMPLE = 0, REGION_CONST = 1, REGION_SKIP = 2, REGION_NONE = 3;
-
-struct Located {
-    int kind;
-    uint node;
-    int level;
-    float value;
-    vec3 lo, hi;
-};
-
 void request(int v, uint node) {
     if (atomicExchange(NS[v].requestedFrame[node], F.frame[v].frame) != F.frame[v].frame) {
         uint i = atomicAdd(Q[v].header[0], 1u);
@@ -58,53 +48,12 @@ void request(int v, uint node) {
     }
 }
 
-// Volume v's octree descended towards level `want` at corner position u (see raycast.comp).
-Located locate(int v, vec3 u, int want, float best) {
-    float B = F.frame[v].brickEdge;
-    int levels = int(F.frame[v].levels);
-    Located r;
-    r.kind = REGION_NONE;
-    r.node = BRICKRAY_NO_SLOT;
-    r.level = levels - 1;
-    r.value = 0.0;
-    uint node = 0u;
-    int level = levels - 1;
-    while (true) {
-        GpuNode n = N[v].n[node];
-        bool dyn = MODE == BRICKRAY_MODE_MIP && n.subtreeMax <= best;
-        if ((n.childMask & BRICKRAY_NODE_INVISIBLE) != 0u || dyn) {
-            r.kind = REGION_SKIP;
-            nodeBox(u, level, B, r.lo, r.hi);
-            return r;
-        }
-        bool constant = (n.childMask & BRICKRAY_NODE_CONSTANT) != 0u;
-        if (n.slot != BRICKRAY_NO_SLOT || constant) {
-            r.kind = REGION_SAMPLE;
-            r.node = node;
-            r.level = level;
-        }
-        if (level == want) {
-            if (constant) {
-                r.kind = REGION_CONST;
-                r.value = n.constantValue;
-                nodeBox(u, level, B, r.lo, r.hi);
-            } else if (n.slot == BRICKRAY_NO_SLOT) {
-                request(v, node);
-            }
-            return r;
-        }
-        uint child = childNode(n, u, level, B);
-        if (child == BRICKRAY_NO_SLOT) {
-            r.kind = REGION_CONST;
-            r.value = F.frame[v].background;
-            nodeBox(u, level - 1, B, r.lo, r.hi);
-            return r;
-        }
-        node = child;
-        --level;
-    }
-    return r;
-}
+#define BRICKRAY_NODE(v, i) N[v].n[i]
+#define BRICKRAY_REQUEST(v, i) request(v, i)
+// MIP: a subtree that cannot beat the volume's running maximum is crossed whole.
+#define BRICKRAY_SKIP(v, n, best) \
+    ((n.childMask & BRICKRAY_NODE_INVISIBLE) != 0u || MODE == BRICKRAY_MODE_MIP && n.subtreeMax <= best)
+#include "include/descent.glsl"
 
 // Everything one volume carries along the ray. Each volume's state is its own variable and
 // every function gets v as a literal (see EACH below): after inlining all indexing into the
@@ -260,7 +209,9 @@ void relocate(int v, inout Vol s, float t) {
         return;
     }
     vec3 u = s.o + t * s.d;
-    Located L = locate(v, u, s.want, s.best);
+    DescentStart kept;
+    Descent L = descend(v, u, s.want, F.frame[v].brickEdge, F.frame[v].background, s.best,
+                        descentRoot(int(F.frame[v].levels)), -1, kept);
     s.rKind = L.kind;
     if (L.kind == REGION_NONE) {
         s.rEnd = t;  // nothing resident on the path: located again at the next sample

@@ -27,6 +27,11 @@ void request(uint node) {
     }
 }
 
+#define BRICKRAY_NODE(v, i) nodes[i]
+#define BRICKRAY_REQUEST(v, i) request(i)
+#define BRICKRAY_SKIP(v, n, best) false  // the pager's own traversal takes every region
+#include "include/descent.glsl"
+
 void main() {
     uvec2 px = gl_GlobalInvocationID.xy;
     if (px.x >= p.width || px.y >= p.height) return;
@@ -52,57 +57,40 @@ void main() {
     // The last descent, reused while the samples stay in the same brick of the same level.
     int cachedWant = -1;
     uvec3 cachedBrick = uvec3(0u);
-    uint useNode = BRICKRAY_NO_SLOT;
-    int useLevel = 0;
-    bool empty = false;
+    Descent at;
     for (float t = tn + 0.5 * stepWorld; t < tf && steps < p.maxSteps; t += stepWorld, ++steps) {
         vec3 u = o + t * d;
         int want = wantLevel(p, t, persp);
         uvec3 wantBrick = uvec3(floor(u / (exp2(float(want)) * B)));
         if (want != cachedWant || wantBrick != cachedBrick) {
-        cachedWant = want;
-        cachedBrick = wantBrick;
-        // Descend from the root to `want`, remembering the deepest resident node.
-        uint node = 0u;
-        int level = levels - 1;
-        useNode = BRICKRAY_NO_SLOT;
-        useLevel = level;
-        empty = false;
-        while (true) {
-            GpuNode n = nodes[node];
-            if (n.slot != BRICKRAY_NO_SLOT || (n.childMask & BRICKRAY_NODE_CONSTANT) != 0u) {
-                useNode = node;
-                useLevel = level;
-            }
-            if (level == want) {
-                if (n.slot == BRICKRAY_NO_SLOT && (n.childMask & BRICKRAY_NODE_CONSTANT) == 0u) request(node);
-                break;
-            }
-            uint child = childNode(n, u, level, B);
-            if (child == BRICKRAY_NO_SLOT) {
-                // No child there: if the wanted level is below, the region is background there.
-                empty = true;
-                break;
-            }
-            node = child;
-            --level;
+            cachedWant = want;
+            cachedBrick = wantBrick;
+            DescentStart kept;
+            at = descend(0, u, want, B, p.background, best, descentRoot(levels), -1, kept);
         }
-        }
-        // An absent child means background all the way down: nothing to sample. Otherwise
-        // sample the deepest resident node on the path (the wanted one, or an ancestor).
-        if (empty || useNode == BRICKRAY_NO_SLOT) continue;
-        GpuNode un = nodes[useNode];
+        // Absent (background all the way down: a level above the wanted one) or nothing
+        // resident: nothing to sample. Otherwise sample the resident node (the wanted one, an
+        // ancestor, or a constant).
         float v;
-        if ((un.childMask & BRICKRAY_NODE_CONSTANT) != 0u) {
-            v = un.constantValue;
+        if (at.kind == REGION_CONST) {
+            if (at.level != want) continue;
+            v = at.value;
+            finest = finest < 0.0 ? float(at.level) : min(finest, float(at.level));
+        } else if (at.kind == REGION_SAMPLE) {
+            GpuNode un = nodes[at.node];
+            if ((un.childMask & BRICKRAY_NODE_CONSTANT) != 0u) {
+                v = un.constantValue;
+            } else {
+                vec3 tcScale, tcOffset;
+                brickTexture(p, un.slot, at.level, u, tcScale, tcOffset);
+                v = texture(atlas, u * tcScale + tcOffset).r * p.valueScale + p.valueOffset;
+                slotUsedFrame[un.slot] = p.frame;
+            }
+            finest = finest < 0.0 ? float(at.level) : min(finest, float(at.level));
         } else {
-            vec3 tcScale, tcOffset;
-            brickTexture(p, un.slot, useLevel, u, tcScale, tcOffset);
-            v = texture(atlas, u * tcScale + tcOffset).r * p.valueScale + p.valueOffset;
-            slotUsedFrame[un.slot] = p.frame;
+            continue;
         }
         best = max(best, v);
-        finest = finest < 0.0 ? float(useLevel) : min(finest, float(useLevel));
     }
     pixels[pix] = vec2(best, finest);
 }

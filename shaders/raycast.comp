@@ -60,11 +60,7 @@ const bool TIGHT = !NEAREST && !CAP && (RAW_SAMPLES && RESULT_CLASSIFIED ||
 
 // ---- Octree location ---------------------------------------------------------------------
 
-const int REGION_SAMPLE = 0;  // sample node `useNode` (level `useLevel`) at this position
-const int REGION_CONST = 1;   // the whole box holds one value (absent = background, constant)
-const int REGION_SKIP = 2;    // nothing in the box can change the image
-const int REGION_NONE = 3;    // nothing resident on the path (cannot happen once the root is in)
-
+// A descent's answer (include/descent.glsl: REGION_*) with what sampling the brick needs.
 struct Located {
     int kind;
     uint node;
@@ -101,6 +97,11 @@ bool dynamicSkip(GpuNode n) {
     return false;
 }
 
+#define BRICKRAY_NODE(v, i) nodes[i]
+#define BRICKRAY_REQUEST(v, i) request(i)
+#define BRICKRAY_SKIP(v, n, best) ((n.childMask & BRICKRAY_NODE_INVISIBLE) != 0u || dynamicSkip(n))
+#include "include/descent.glsl"
+
 #ifdef BRICKRAY_DENSE_BASELINE
 // Benchmark baseline only (compiled separately, never in the product): binding 6 is one dense
 // 3D texture of the whole level 0; every sample reads it directly.
@@ -133,88 +134,43 @@ void bindSample(inout Located r, GpuNode n, int level, vec3 u) {
     r.cellSize = size * float(p.cellEdge);
 }
 
-// The last descent's node at some level (the parent of the level it wanted) and the deepest
-// resident ancestor above it: the next descent to a brick under the same parent starts there
-// instead of at the root. (Nodes and marks do not change within a frame; an ancestor that the
-// running MIP could now skip is merely descended through.)
+// The last descent's state at the parent level of the brick it wanted (see DescentStart): the
+// next descent to a brick under the same parent starts there instead of at the root.
 int parentLevel = -1;
 uvec3 parentBrick;
-uint parentNode;
-int parentKind, parentSampledLevel;
-uint parentSampledNode;
+DescentStart parentStart;
 
-// Descends from the root (or the cached parent) towards level `want` at corner position u.
+// Descends from the root (or the kept parent) towards level `want` at corner position u.
 Located locate(vec3 u, int want) {
     Located r;
-    r.kind = REGION_NONE;
-    r.node = BRICKRAY_NO_SLOT;
-    r.level = levels - 1;
-    r.value = 0.0;
-    r.rangeLo = 0.0;
     r.constant = false;
     r.slot = BRICKRAY_NO_SLOT;
     r.tcScale = vec3(0.0);
     r.tcOffset = vec3(0.0);
     r.brickLo = vec3(0.0);
     r.cellSize = 0.0;
-    uint node = 0u;
-    int level = levels - 1;
+    DescentStart start = descentRoot(levels);
     const int pl = want + 1;
     uvec3 pb = uvec3(0u);
     if (pl < levels) {
         pb = uvec3(floor(u / (exp2(float(pl)) * B)));
-        if (pl == parentLevel && pb == parentBrick) {
-            node = parentNode;
-            level = pl;
-            r.kind = parentKind;
-            r.node = parentSampledNode;
-            r.level = parentSampledLevel;
-        }
+        if (pl == parentLevel && pb == parentBrick) start = parentStart;
     }
-    while (true) {
-        if (level == pl) {
-            parentLevel = pl;
-            parentBrick = pb;
-            parentNode = node;
-            parentKind = r.kind;
-            parentSampledNode = r.node;
-            parentSampledLevel = r.level;
-        }
-        GpuNode n = nodes[node];
-        if ((n.childMask & BRICKRAY_NODE_INVISIBLE) != 0u || dynamicSkip(n)) {
-            r.kind = REGION_SKIP;
-            r.rangeLo = n.subtreeMin;
-            nodeBox(u, level, B, r.lo, r.hi);
-            return r;
-        }
-        bool constant = (n.childMask & BRICKRAY_NODE_CONSTANT) != 0u;
-        if (n.slot != BRICKRAY_NO_SLOT || constant) {
-            r.kind = REGION_SAMPLE;
-            r.node = node;
-            r.level = level;
-        }
-        if (level == want) {
-            if (constant) {
-                r.kind = REGION_CONST;
-                r.value = n.constantValue;
-                nodeBox(u, level, B, r.lo, r.hi);
-            } else {
-                if (n.slot == BRICKRAY_NO_SLOT) request(node);
-                if (r.kind == REGION_SAMPLE) bindSample(r, nodes[r.node], r.level, u);
-            }
-            return r;
-        }
-        uint child = childNode(n, u, level, B);
-        if (child == BRICKRAY_NO_SLOT) {
-            // No record: background all the way down (apron included).
-            r.kind = REGION_CONST;
-            r.value = p.background;
-            nodeBox(u, level - 1, B, r.lo, r.hi);
-            return r;
-        }
-        node = child;
-        --level;
+    DescentStart kept;
+    Descent dd = descend(0, u, want, B, p.background, best, start, pl, kept);
+    if (kept.level == pl) {
+        parentLevel = pl;
+        parentBrick = pb;
+        parentStart = kept;
     }
+    r.kind = dd.kind;
+    r.node = dd.node;
+    r.level = dd.level;
+    r.value = dd.value;
+    r.rangeLo = dd.rangeLo;
+    r.lo = dd.lo;
+    r.hi = dd.hi;
+    if (r.kind == REGION_SAMPLE) bindSample(r, nodes[r.node], r.level, u);
     return r;
 }
 #endif
