@@ -540,16 +540,7 @@ void main() {
     uint maxSteps = 0u;
 #define SETUP(v, s) { setupVol(v, s, origin, dir, tn, tf); maxSteps += F.frame[v].maxSteps; }
     EACH(SETUP);
-    for (int i = 0; i < CLIPS; ++i) {
-        vec4 pl = F.clip[i];
-        float f0 = dot(pl.xyz, origin) + pl.w, fd = dot(pl.xyz, dir);
-        if (fd > 0.0)
-            tn = max(tn, -f0 / fd);
-        else if (fd < 0.0)
-            tf = min(tf, -f0 / fd);
-        else if (f0 < 0.0)
-            tf = -1.0;
-    }
+    for (int i = 0; i < CLIPS; ++i) clipByPlane(F.clip[i], origin, dir, tn, tf);
 
     RenderPixel outp;
     outp.color = vec4(0.0);

@@ -424,21 +424,8 @@ void main() {
     float tn, tf;
     boxInterval(o, d, p.dims0.xyz, tn, tf);
     int capHit = -1;
-    for (int i = 0; i < CLIPS; ++i) {
-        vec4 pl = R.clip[i];
-        float f0 = dot(pl.xyz, origin) + pl.w, fd = dot(pl.xyz, dir);
-        if (fd > 0.0) {
-            float te = -f0 / fd;
-            if (te > tn) {
-                tn = te;
-                capHit = i;
-            }
-        } else if (fd < 0.0) {
-            tf = min(tf, -f0 / fd);
-        } else if (f0 < 0.0) {
-            tf = -1.0;
-        }
-    }
+    for (int i = 0; i < CLIPS; ++i)
+        if (clipByPlane(R.clip[i], origin, dir, tn, tf)) capHit = i;
 
     RenderPixel outp;
     outp.color = vec4(R.background.rgb, 0.0);

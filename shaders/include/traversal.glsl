@@ -32,6 +32,25 @@ void boxInterval(vec3 o, vec3 d, vec3 dims, out float tn, out float tf) {
     tf = min(min(b.x, b.y), b.z);
 }
 
+// Clips the ray interval [tn, tf] of origin + t dir to the half-space dot(pl.xyz, x) + pl.w
+// >= 0 (a ray parallel to the plane and outside it: empty); returns whether the plane is now
+// the near end (the ray enters through it).
+bool clipByPlane(vec4 pl, vec3 origin, vec3 dir, inout float tn, inout float tf) {
+    float f0 = dot(pl.xyz, origin) + pl.w, fd = dot(pl.xyz, dir);
+    if (fd > 0.0) {
+        float te = -f0 / fd;
+        if (te > tn) {
+            tn = te;
+            return true;
+        }
+    } else if (fd < 0.0) {
+        tf = min(tf, -f0 / fd);
+    } else if (f0 < 0.0) {
+        tf = -1.0;
+    }
+    return false;
+}
+
 // Where the ray o + t d (inv = 1 / d) leaves the box [lo, hi].
 float boxExit(vec3 lo, vec3 hi, vec3 o, vec3 d, vec3 inv) {
     vec3 te = (mix(lo, hi, greaterThan(d, vec3(0.0))) - o) * inv;
