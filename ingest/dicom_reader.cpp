@@ -248,10 +248,9 @@ std::unique_ptr<VolumeSource> openDicom(const std::string& dir, const SourceOpti
             throw UsageError(fmt::format("'{}': no series '{}' (see brickray info {})", dir,
                                          dopts.seriesUid, dir));
     } else if (series.size() > 1) {
-        throw UsageError(
-            fmt::format("'{}' holds {} series; choose one with --series UID (list "
-                        "them with brickray info {})",
-                        dir, series.size(), dir));
+        throw SettingError("seriesUid", fmt::format(": '{}' holds {} series; choose one by its "
+                                                    "UID (list them with brickray info {})",
+                                                    dir, series.size(), dir));
     } else {
         chosen = &series[0];
     }

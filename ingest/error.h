@@ -34,6 +34,26 @@ class UsageError : public Error {
     using Error::Error;
 };
 
+/// An invalid value of one named setting: `field` is its name in the library's settings
+/// (e.g. "lodBias" of RenderSettings' camera, "gpuBudgetBytes" of PagerOptions), `detail` the
+/// rest of the message (" must be >= 0", " 1 MiB is too small: ..."). what() reads field +
+/// detail, then " (see <see>)" where another setting is the way out; a front end names the
+/// settings its own way (the CLI: by its flags).
+class SettingError : public UsageError {
+  public:
+    SettingError(std::string field, std::string detail, std::string see = "")
+        : UsageError(field + detail + (see.empty() ? "" : " (see " + see + ")")),
+          mField(std::move(field)),
+          mDetail(std::move(detail)),
+          mSee(std::move(see)) {}
+    const std::string& field() const { return mField; }
+    const std::string& detail() const { return mDetail; }
+    const std::string& see() const { return mSee; }
+
+  private:
+    std::string mField, mDetail, mSee;
+};
+
 /// Throws an IoError naming the operation, the path and errno's text.
 [[noreturn]] void throwErrno(const std::string& operation, const std::string& path, int errnum);
 

@@ -277,14 +277,15 @@ BuildSummary buildStore(VolumeSource& source, const std::string& outPath,
     std::string backgroundNote;
     std::optional<double> chosen = opts.background;
     if (chosen && !(std::isfinite(*chosen) && castToDType(source.info().dtype, *chosen) == *chosen))
-        throw UsageError(fmt::format("--background-value {}: not a {} value of '{}'", *chosen,
-                                     dtypeName(source.info().dtype), source.info().sourcePath));
+        throw SettingError("background",
+                           fmt::format(" {}: not a {} value of '{}'", *chosen,
+                                       dtypeName(source.info().dtype), source.info().sourcePath));
     if (!chosen && !source.backgroundKnown()) {
         chosen = edgeBackground(source);
         if (chosen && *chosen != source.info().background)
             backgroundNote = fmt::format(
                 "background {} (the value of most of the volume's edge "
-                "voxels; --background-value overrides)",
+                "voxels; a given background value overrides it)",
                 castToDType(source.info().dtype, *chosen));
     }
     std::optional<BackgroundOverride> overridden;
@@ -293,7 +294,8 @@ BuildSummary buildStore(VolumeSource& source, const std::string& outPath,
     VolumeSource& src = overridden ? static_cast<VolumeSource&>(*overridden) : source;
     const VolumeInfo& info = src.info();
     const int B = opts.brickEdge;
-    if (B < 8 || B > 256) throw UsageError(fmt::format("--brick {} is out of range (8..256)", B));
+    if (B < 8 || B > 256)
+        throw SettingError("brickEdge", fmt::format(" {} is out of range (8..256)", B));
     if (!std::isfinite(info.background))
         throw UsageError(fmt::format("'{}': background value must be finite", info.sourcePath));
     std::unique_ptr<tbb::global_control> threadLimit;
@@ -313,7 +315,7 @@ BuildSummary buildStore(VolumeSource& source, const std::string& outPath,
             if (g[a] > kMortonMaxCoord)
                 throw UsageError(
                     fmt::format("'{}': {} bricks along axis {} exceed the Morton "
-                                "limit; use a larger --brick",
+                                "limit; use a larger brick edge",
                                 info.sourcePath, g[a], a));
     }
 

@@ -66,15 +66,17 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
     const uint64_t staging = uint64_t(opts.uploadBricksPerFrame) * mBrickBytes;
     const uint64_t fixed = fixedBytes(store, opts);
     if (opts.gpuBudgetBytes < fixed + slotBytes(m))
-        throw UsageError(
-            fmt::format("--gpu-budget {} is too small: the node pool, request buffer "
+        throw SettingError(
+            "gpuBudgetBytes",
+            fmt::format(" {} is too small: the node pool, request buffer "
                         "and staging need {} plus at least one brick of {}",
                         formatBytes(double(opts.gpuBudgetBytes)), formatBytes(double(fixed)),
                         formatBytes(double(mBrickBytes))));
     const uint64_t minHost = minHostBudgetBytes(store, opts);
     if (opts.hostBudgetBytes < minHost)
-        throw UsageError(
-            fmt::format("--host-budget {} is too small to render '{}': it needs at least {} (the "
+        throw SettingError(
+            "hostBudgetBytes",
+            fmt::format(" {} is too small to render '{}': it needs at least {} (the "
                         "root brick and one brick per loader thread and upload, {} each)",
                         formatBytes(double(opts.hostBudgetBytes)), store.path(),
                         formatBytes(double(minHost)), formatBytes(double(mBrickBytes))));
@@ -550,7 +552,7 @@ FrameStats GpuPager::beginFrame(const PagingView& view, vk::Commands& cmd) {
             if (mLoadsOverHostBudget++ == 0)
                 logInfo(
                     "'{}': the host budget ({}) is full of bricks waiting for upload; loads "
-                    "wait for room (a larger --host-budget converges in fewer frames)",
+                    "wait for room (a larger host budget converges in fewer frames)",
                     mStore.path(), formatBytes(double(mOpts.hostBudgetBytes)));
             continue;
         }

@@ -340,14 +340,25 @@ TEST_F(GpuPaging, LodBiasAndDistanceShiftRequestsToCoarserLevels) {
         v.width = v.height = 32;
         v.lodBias = bias;
         pager.frame(v);
+        // What the shader asked for in its first frame (the pinned coarse top is resident, so
+        // a view wanting only those levels asks for nothing), each brick one the CPU rule may
+        // select.
         std::set<BrickKey> req(pager.everRequested().begin(), pager.everRequested().end());
         std::set<BrickKey> certain, possible;
         cpuLodSets(*store, pager.frameParams(v), certain, possible);
         double sum = 0;
-        for (const auto& k : possible) sum += k.level;
-        return possible.empty() ? 99.0 : sum / double(possible.size());
+        for (const auto& k : req) {
+            EXPECT_TRUE(possible.count(k))
+                << "distance " << distance << ", bias " << bias << ": requested level " << k.level;
+            sum += k.level;
+        }
+        const double mean =
+            req.empty() ? double(store->meta().levelCount() - 2) : sum / double(req.size());
+        std::printf("distance %.0f bias %.0f: %zu requested, mean level %.2f\n", distance, bias,
+                    req.size(), mean);
+        return mean;
     };
-    double near = meanLevel(150, 1), far = meanLevel(1200, 1), biased = meanLevel(150, 8);
+    double near = meanLevel(80, 1), far = meanLevel(1200, 1), biased = meanLevel(80, 2);
     EXPECT_LT(near, far);
     EXPECT_LT(near, biased);
     std::remove(path.c_str());

@@ -24,25 +24,25 @@ std::string emptyImageReason(const ResolvedSettings& r, const StoreMeta& meta, u
     if (colour && r.tf.maxAlpha(lo, hi) <= 0)
         return fmt::format(
             "the transfer function is transparent over {} (it is visible over "
-            "[{:g}, {:g}]; see --tf)",
+            "[{:g}, {:g}]; see the transfer function)",
             range, r.tf.lo(), r.tf.hi());
     if (mode == Mode::Iso && (r.iso > hi || r.iso < lo))
-        return fmt::format("the iso value {:g} lies outside {} (see --iso)", r.iso, range);
+        return fmt::format("the iso value {:g} lies outside {} (see the iso value)", r.iso, range);
     if (mode == Mode::Cvp && r.threshold > hi)
-        return fmt::format("the threshold {:g} lies above {} (see --threshold)", r.threshold,
+        return fmt::format("the threshold {:g} lies above {} (see the threshold)", r.threshold,
                            range);
     const bool grey =
         mode == Mode::Mip || mode == Mode::MinIp || mode == Mode::Average || mode == Mode::Drr;
     if (grey && r.classify == Classify::None && r.windowLo >= hi)
-        return fmt::format("the window [{:g}, {:g}] lies above {} (see --window)", r.windowLo,
+        return fmt::format("the window [{:g}, {:g}] lies above {} (see the window)", r.windowLo,
                            r.windowHi, range);
     if (grey && r.classify != Classify::None && r.tf.maxAlpha(lo, hi) <= 0)
-        return fmt::format("the transfer function is transparent over {} (see --tf)", range);
+        return fmt::format("the transfer function is transparent over {}", range);
     // (Boxes invisible under the settings are never sampled, so this test comes after those.)
-    if (samples == 0) return "no ray meets the volume (check --eye, --look-at and the clip planes)";
+    if (samples == 0) return "no ray meets the volume (check the camera and the clip planes)";
     return fmt::format(
-        "nothing in view is visible under these settings ({}; see --tf, "
-        "--window, --iso and the camera)",
+        "nothing in view is visible under these settings ({}; see the transfer function, the "
+        "window, the iso value and the camera)",
         range);
 }
 

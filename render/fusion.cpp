@@ -169,10 +169,9 @@ FusionRenderer::Plan FusionRenderer::plan(const FusionSettings& fs) {
         if (!l.visible) continue;
         if (l.overlay) {
             if (l.role != LayerRole::Intensity)
-                throw UsageError(
-                    fmt::format("--overlay {}: only intensity volumes can be "
-                                "overlays",
-                                l.name));
+                throw SettingError("overlay", fmt::format(" {}: only intensity volumes can be "
+                                                          "overlays",
+                                                          l.name));
             RenderSettings s = fs.base;
             s.mode = *l.overlay;
             s.tf = l.tf;
@@ -208,15 +207,17 @@ FusionRenderer::Plan FusionRenderer::plan(const FusionSettings& fs) {
         throw UsageError(fmt::format("fusion: at most {} volumes intermix in one pass ({} given)",
                                      BRICKRAY_MAX_FUSED, p.fused.size()));
     if (!p.fused.empty() && !p.single && fs.base.mode != Mode::Dvr && fs.base.mode != Mode::Mip)
-        throw UsageError(fmt::format(
-            "--mode {}: fused volumes intermix in dvr or mip; draw others with --overlay",
-            modeName(fs.base.mode)));
+        throw SettingError("mode",
+                           fmt::format(" {}: fused volumes intermix in dvr or mip; draw others "
+                                       "as overlays",
+                                       modeName(fs.base.mode)),
+                           "overlay");
     if (!p.fused.empty() && !p.single &&
         (fs.base.classify && *fs.base.classify != Classify::Post &&
          *fs.base.classify != Classify::None))
-        throw UsageError("--classify: fused volumes use post-classification");
+        throw SettingError("classify", ": fused volumes use post-classification");
     if (fs.base.capPlane >= 0 && !p.single)
-        throw UsageError("--cut-plane: not available with several volumes");
+        throw SettingError("capPlane", ": not available with several volumes");
     return p;
 }
 
@@ -362,7 +363,7 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
     for (size_t c = 0; c < base.clips.size(); ++c) {
         const ClipPlane& cp = base.clips[c];
         const double l = norm(cp.normal);
-        if (!(l > 0)) throw UsageError("--clip: the normal is zero");
+        if (!(l > 0)) throw SettingError("clips", ": the normal is zero");
         mFuse.clip[c] = v4(cp.normal[0] / l, cp.normal[1] / l, cp.normal[2] / l, cp.offset / l);
     }
     mFuse.clipCount = uint32_t(base.clips.size());

@@ -16,7 +16,7 @@ void writeImage(const std::string& path, const RenderImage& img, int bits, Image
     if (!exr && !endsWith(path, ".png"))
         throw UsageError(fmt::format("'{}': output must be .png or .exr", path));
     if (!exr && bits != 8 && bits != 16)
-        throw UsageError(fmt::format("--bits {}: PNG takes 8 or 16", bits));
+        throw SettingError("bits", fmt::format(" {}: PNG takes 8 or 16", bits));
     const size_t n = size_t(img.width) * img.height;
     std::vector<float> px;
     int channels = 3;

@@ -104,9 +104,10 @@ std::set<uint32_t> LabelTable::resolve(const std::vector<std::string>& items) co
         if (*end == 0 && std::isdigit(static_cast<unsigned char>(item[0]))) {
             // (An empty table knows no ids to check against: any id may be in the volume.)
             if (!labels.empty() && !labels.count(uint32_t(id)))
-                throw UsageError(fmt::format("--select: no label with id {}{} (ids {}..{})", item,
-                                             source.empty() ? "" : " in '" + source + "'",
-                                             labels.begin()->first, labels.rbegin()->first));
+                throw SettingError("select",
+                                   fmt::format(": no label with id {}{} (ids {}..{})", item,
+                                               source.empty() ? "" : " in '" + source + "'",
+                                               labels.begin()->first, labels.rbegin()->first));
             ids.insert(uint32_t(id));
             continue;
         }
@@ -123,9 +124,10 @@ std::set<uint32_t> LabelTable::resolve(const std::vector<std::string>& items) co
                 if (n++ == 6) break;
                 some += (some.empty() ? "" : ", ") + e.name;
             }
-            throw UsageError(fmt::format("--select: no label named '{}'{}{}", item,
-                                         source.empty() ? "" : " in '" + source + "'",
-                                         some.empty() ? "" : " (labels: " + some + ", ...)"));
+            throw SettingError("select",
+                               fmt::format(": no label named '{}'{}{}", item,
+                                           source.empty() ? "" : " in '" + source + "'",
+                                           some.empty() ? "" : " (labels: " + some + ", ...)"));
         }
     }
     return ids;

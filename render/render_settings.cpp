@@ -30,7 +30,7 @@ Mode parseMode(const std::string& s) {
     for (const auto& m : kModes)
         if (s == m.name) return m.mode;
     if (s == "xray" || s == "x-ray") return Mode::Average;
-    throw UsageError(fmt::format("--mode: unknown mode '{}' (one of {})", s, modeList()));
+    throw SettingError("mode", fmt::format(": unknown mode '{}' (one of {})", s, modeList()));
 }
 
 const char* modeName(Mode m) {
@@ -45,8 +45,8 @@ Classify parseClassify(const std::string& s) {
     if (s == "2d") return Classify::TwoD;
     if (s == "pre") return Classify::Pre;
     if (s == "none") return Classify::None;
-    throw UsageError(
-        fmt::format("--classify: unknown scheme '{}' (post, preint, 2d, pre, none)", s));
+    throw SettingError("classify",
+                       fmt::format(": unknown scheme '{}' (post, preint, 2d, pre, none)", s));
 }
 
 const char* classifyName(Classify c) {
@@ -98,9 +98,11 @@ PagingView defaultCamera(const StoreMeta& meta, const std::string& side, uint32_
     else if (side == "inferior")
         dir = {0, 0, -1}, up = {0, 1, 0};
     else
-        throw UsageError(fmt::format(
-            "--view: unknown side '{}' (anterior, posterior, left, right, superior, inferior)",
-            side));
+        throw SettingError(
+            "view",
+            fmt::format(
+                ": unknown side '{}' (anterior, posterior, left, right, superior, inferior)",
+                side));
     PagingView v;
     const double aspect = double(width) / height;
     const double half = fovYDeg * M_PI / 360;
@@ -129,8 +131,8 @@ std::vector<ClipPlane> boxPlanes(const Vec3d& lo, const Vec3d& hi) {
 
 std::vector<ClipPlane> slabPlanes(const Vec3d& normal, double centre, double thickness) {
     const double l = norm(normal);
-    if (!(l > 0)) throw UsageError("--slab: the normal is zero");
-    if (!(thickness > 0)) throw UsageError("--slab: the thickness must be positive");
+    if (!(l > 0)) throw SettingError("slab", ": the normal is zero");
+    if (!(thickness > 0)) throw SettingError("slab", ": the thickness must be positive");
     Vec3d n{normal[0] / l, normal[1] / l, normal[2] / l};
     return {{n, -(centre - thickness / 2)}, {{-n[0], -n[1], -n[2]}, centre + thickness / 2}};
 }
@@ -150,23 +152,24 @@ ResolvedSettings resolveSettings(const RenderSettings& s, const StoreMeta& meta)
         r.classify = colourModes ? Classify::Post : s.tf ? Classify::Post : Classify::None;
     if (s.mode == Mode::Iso || s.mode == Mode::Drr) r.classify = Classify::None;
     if (r.classify == Classify::None && colourModes)
-        throw UsageError(
-            fmt::format("--classify none: mode {} needs a transfer function", modeName(s.mode)));
+        throw SettingError(
+            "classify", fmt::format(" none: mode {} needs a transfer function", modeName(s.mode)));
     if ((r.classify == Classify::PreIntegrated || r.classify == Classify::Pre ||
          r.classify == Classify::TwoD) &&
         !colourModes)
-        throw UsageError(fmt::format("--classify {}: only for dvr, mida, mip-dvr and depth",
-                                     classifyName(r.classify)));
+        throw SettingError("classify", fmt::format(" {}: only for dvr, mida, mip-dvr and depth",
+                                                   classifyName(r.classify)));
     r.tf = s.tf ? *s.tf : loadTransferFunction("mri", meta);
     if (r.classify == Classify::TwoD && r.tf.gradient.empty())
-        throw UsageError("--classify 2d: the transfer function has no \"gradient\" ramp");
+        throw SettingError("classify", " 2d: the transfer function has no \"gradient\" ramp");
     // The histogram's span: the finite data (a clamped +-Inf voxel would swamp value_range).
     const double dataMin = meta.histogram.lo * meta.valueScale + meta.valueOffset;
     const double dataMax = meta.histogram.hi * meta.valueScale + meta.valueOffset;
     if (s.window) {
         r.windowLo = (*s.window)[0];
         r.windowHi = (*s.window)[1];
-        if (!(r.windowHi > r.windowLo)) throw UsageError("--window: high must be greater than low");
+        if (!(r.windowHi > r.windowLo))
+            throw SettingError("window", ": high must be greater than low");
     } else {
         r.windowLo = std::min(dataMin, dataMax);
         r.windowHi = std::max(histogramPercentile(meta, 0.999, true), r.windowLo);
@@ -178,31 +181,34 @@ ResolvedSettings resolveSettings(const RenderSettings& s, const StoreMeta& meta)
     auto [lo, hi] = worldBounds(meta);
     const double diag = norm({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]});
     r.drrScale = s.drrScale ? *s.drrScale : 4 / std::max(diag, 1e-9);
-    if (!(r.drrScale >= 0)) throw UsageError("--drr-scale must be >= 0");
-    if (!(s.midaGamma >= -1 && s.midaGamma <= 1)) throw UsageError("--gamma must be in [-1, 1]");
-    if (!(s.mipWeight >= 0 && s.mipWeight <= 1)) throw UsageError("--blend must be in [0, 1]");
-    if (!(s.depthCue >= 0)) throw UsageError("--depth-cue must be >= 0");
+    if (!(r.drrScale >= 0)) throw SettingError("drrScale", " must be >= 0");
+    if (!(s.midaGamma >= -1 && s.midaGamma <= 1))
+        throw SettingError("midaGamma", " must be in [-1, 1]");
+    if (!(s.mipWeight >= 0 && s.mipWeight <= 1))
+        throw SettingError("mipWeight", " must be in [0, 1]");
+    if (!(s.depthCue >= 0)) throw SettingError("depthCue", " must be >= 0");
     if (s.clips.size() > 6) throw UsageError("at most 6 clip planes (a box counts 6)");
     for (const auto& c : s.clips)
         if (!(norm(c.normal) > 0)) throw UsageError("a clip plane has a zero normal");
     if (s.capPlane >= int(s.clips.size())) throw UsageError("cut plane index out of range");
     if (s.camera.width == 0 || s.camera.height == 0)
         throw UsageError("image size must be positive");
-    if (!(s.camera.stepVoxels > 0)) throw UsageError("--step must be positive");
+    if (!(s.camera.stepVoxels > 0)) throw SettingError("stepVoxels", " must be positive");
     if (s.camera.stepVoxels < minStepVoxels(meta.dims))
-        throw UsageError(fmt::format(
-            "--step {:g}: a ray could not cross the volume within its {:g} steps; at least {:.3g} "
-            "voxels here",
-            s.camera.stepVoxels, kMaxRaySteps, minStepVoxels(meta.dims)));
+        throw SettingError(
+            "stepVoxels",
+            fmt::format(
+                " {:g}: a ray could not cross the volume within its {:g} steps; at least {:.3g} "
+                "voxels here",
+                s.camera.stepVoxels, kMaxRaySteps, minStepVoxels(meta.dims)));
     if (!(s.depthOpacity > 0 && s.depthOpacity <= 1))
-        throw UsageError("--depth-opacity must be in (0, 1]");
-    for (const auto& [name, c] :
-         {std::pair<const char*, const Vec3d*>{"--background", &s.background},
-          {"--iso-color", &s.isoColor}})
+        throw SettingError("depthOpacity", " must be in (0, 1]");
+    for (const auto& [name, c] : {std::pair<const char*, const Vec3d*>{"background", &s.background},
+                                  {"isoColor", &s.isoColor}})
         for (double v : *c)
             if (!(v >= 0 && v <= 1))
-                throw UsageError(fmt::format("{}: colour components must be in [0, 1]", name));
-    if (!(s.camera.lodBias >= 0)) throw UsageError("--lod-bias must be >= 0");
+                throw SettingError(name, ": colour components must be in [0, 1]");
+    if (!(s.camera.lodBias >= 0)) throw SettingError("lodBias", " must be >= 0");
     Vec3d c{(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, (lo[2] + hi[2]) / 2};
     const Vec3d& e = s.camera.eye;
     r.cueOrigin = std::max(0.0, norm({e[0] - c[0], e[1] - c[1], e[2] - c[2]}) - diag / 2);

@@ -152,6 +152,25 @@ TEST_F(Cli, BudgetsTooSmallAreRefusedAndAFullHostCacheIsNotAReadError) {
     EXPECT_LE(comparePngs(path("small.png"), path("big.png")).maxAbs, 1.5 / 255);
 }
 
+TEST_F(Cli, LibrarySettingErrorsNameTheFlagTheUserTyped) {
+    // The libraries name their settings (lodBias, gpuBudgetBytes, brickEdge...); the CLI
+    // reports them by its flags.
+    const std::string store = ingestCh2();
+    ASSERT_FALSE(store.empty());
+    const std::string out = path("x.png");
+    const std::string r = "render " + store + " -o " + out + " --size 16x16 ";
+    expectFailure(run(r + "--gpu-budget 64K"), 2, "--gpu-budget 64.0 KiB is too small", out);
+    expectFailure(run(r + "--lod-bias -1"), 2, "--lod-bias must be >= 0", out);
+    expectFailure(run(r + "--mode mida --gamma 3"), 2, "--gamma must be in [-1, 1]", out);
+    expectFailure(run(r + "--mode mip-dvr --blend 2"), 2, "--blend must be in [0, 1]", out);
+    expectFailure(run(r + "--view north"), 2, "--view: unknown side 'north'", out);
+    expectFailure(run(r + "--mode mip --window 5,5"), 2, "--window: high must be greater than low",
+                  out);
+    const std::string brk = path("b4.brk");
+    expectFailure(run("ingest " + kCh2 + " -o " + brk + " --brick 4"), 2,
+                  "--brick 4 is out of range", brk);
+}
+
 TEST_F(Cli, ImagesLargerThanATileAreDrawnInTilesAndHugeOnesRefusedAtTheDoor) {
     const std::string store = ingestCh2();
     ASSERT_FALSE(store.empty());

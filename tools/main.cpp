@@ -7,6 +7,42 @@
 #include "ingest/error.h"
 #include "ingest/log.h"
 
+namespace {
+
+/// The flag that sets a library setting (SettingError::field) in subcommand `command`.
+std::string flagOf(const std::string& command, const std::string& field) {
+    if (command == "ingest") {
+        if (field == "background") return "--background-value";
+        if (field == "brickEdge") return "--brick";
+        if (field == "seriesUid") return "--series";
+    }
+    static const std::map<std::string, std::string> kFlags = {{"background", "--background"},
+                                                              {"bits", "--bits"},
+                                                              {"capPlane", "--cut-plane"},
+                                                              {"classify", "--classify"},
+                                                              {"clips", "--clip"},
+                                                              {"depthCue", "--depth-cue"},
+                                                              {"depthOpacity", "--depth-opacity"},
+                                                              {"drrScale", "--drr-scale"},
+                                                              {"gpuBudgetBytes", "--gpu-budget"},
+                                                              {"hostBudgetBytes", "--host-budget"},
+                                                              {"isoColor", "--iso-color"},
+                                                              {"lodBias", "--lod-bias"},
+                                                              {"midaGamma", "--gamma"},
+                                                              {"mipWeight", "--blend"},
+                                                              {"mode", "--mode"},
+                                                              {"overlay", "--overlay"},
+                                                              {"select", "--select"},
+                                                              {"slab", "--slab"},
+                                                              {"stepVoxels", "--step"},
+                                                              {"view", "--view"},
+                                                              {"window", "--window"}};
+    auto it = kFlags.find(field);
+    return it == kFlags.end() ? field : it->second;
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
     // A file-size limit (ulimit -f) must surface as a write error, not kill the process.
     std::signal(SIGXFSZ, SIG_IGN);
@@ -40,9 +76,19 @@ int main(int argc, char** argv) {
     brickray::setLogLevel(quiet     ? brickray::LogLevel::Warn
                           : verbose ? brickray::LogLevel::Debug
                                     : brickray::LogLevel::Info);
+    std::string command;
     try {
         for (auto& [sub, run] : runs)
-            if (sub->parsed()) return run();
+            if (sub->parsed()) {
+                command = sub->get_name();
+                return run();
+            }
+    } catch (const brickray::SettingError& e) {
+        // The library names its setting; the user typed a flag.
+        std::string see = e.see().empty() ? "" : " (see " + flagOf(command, e.see()) + ")";
+        std::fprintf(stderr, "brickray: %s%s%s\n", flagOf(command, e.field()).c_str(),
+                     e.detail().c_str(), see.c_str());
+        return 2;
     } catch (const brickray::UsageError& e) {
         std::fprintf(stderr, "brickray: %s\n", e.what());
         return 2;
