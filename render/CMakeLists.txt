@@ -25,8 +25,8 @@ if(BRICKRAY_BUILD_TESTS)
       PROPERTIES LABELS gpu TIMEOUT 900 ENVIRONMENT XDG_RUNTIME_DIR=/tmp)
   endfunction()
   brickray_render_test(render_tests raycaster_test.cpp fault_test.cpp image_io_test.cpp)
-  # CPU-only unit tests of the settings (no device needed).
-  add_executable(render_settings_tests render_settings_test.cpp)
+  # CPU-only unit tests of the settings and transfer functions (no device needed).
+  add_executable(render_settings_tests render_settings_test.cpp transfer_function_test.cpp)
   target_link_libraries(render_settings_tests PRIVATE brickray_render GTest::gtest_main)
   gtest_discover_tests(render_settings_tests DISCOVERY_TIMEOUT 60)
   brickray_render_test(stability_tests stability_test.cpp)
