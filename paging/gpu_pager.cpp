@@ -344,10 +344,14 @@ uint32_t GpuPager::allocateSlot() {
 void GpuPager::upload(std::vector<HostCache::Handle>& ready, vk::Commands& cmd, FrameStats& fs,
                       bool onlyWanted) {
     if (ready.empty()) return;
-    // Coarse first, then nearer: the order the loader used.
+    // Coarse first, then by Morton order: one order whatever order the loads finished in, so
+    // that the same bricks land in the same slots (slot positions enter texture coordinates,
+    // whose roundings 8-bit filter weights can turn into a grey level: a render must not
+    // depend on thread timing).
     std::sort(ready.begin(), ready.end(),
               [](const HostCache::Handle& a, const HostCache::Handle& b) {
-                  return a->key.level > b->key.level;
+                  if (a->key.level != b->key.level) return a->key.level > b->key.level;
+                  return a->key.morton < b->key.morton;
               });
     const StoreMeta& m = mStore.meta();
     const uint32_t E = uint32_t(m.brickEdge + 2);

@@ -171,6 +171,27 @@ TEST_F(Cli, LibrarySettingErrorsNameTheFlagTheUserTyped) {
                   "--brick 4 is out of range", brk);
 }
 
+TEST_F(Cli, TheSameRenderTwiceGivesTheSamePixels) {
+    // Loads finish in any order; bricks must still land in the same atlas slots, since slot
+    // positions enter texture coordinates whose roundings 8-bit filter weights can turn into a
+    // grey level (before: 4-6 of 256^2 pixels of this fused perspective MIP differed between
+    // runs).
+    const std::string ch2 = ingestCh2(), pet = path("pet.brk");
+    ASSERT_FALSE(ch2.empty());
+    ASSERT_EQ(run("ingest 'synthetic:pet?dims=91x109x91&spacing=2x2x2&origin=-87,-126,-70"
+                  "&dtype=uint16' -o " +
+                  pet + " -q")
+                  .code,
+              0);
+    const std::string r = "render " + ch2 + " " + pet + " --mode mip --size 256x256 -q -o ";
+    ASSERT_EQ(run(r + path("a.png")).code, 0);
+    for (const char* again : {"b.png", "c.png"}) {
+        ASSERT_EQ(run(r + path(again)).code, 0);
+        const PngDiff d = comparePngs(path(again), path("a.png"));
+        EXPECT_EQ(d.maxAbs, 0) << again;
+    }
+}
+
 TEST_F(Cli, ImagesLargerThanATileAreDrawnInTilesAndHugeOnesRefusedAtTheDoor) {
     const std::string store = ingestCh2();
     ASSERT_FALSE(store.empty());
