@@ -23,6 +23,8 @@ layout(constant_id = 8) const uint KINDS = 0u;
 float kindOf(int v) { return float((KINDS >> (2u * uint(v))) & 3u); }
 bool outlined(int v) { return ((KINDS >> (16u + uint(v))) & 1u) != 0u; }
 
+// Arrays of blocks (C++ has no such declaration, so the formatter leaves them alone):
+// clang-format off
 layout(std430, binding = 1) readonly buffer Nodes { GpuNode n[]; } N[BRICKRAY_MAX_FUSED];
 layout(std430, binding = 2) buffer Requests {
     uint header[BRICKRAY_REQUEST_HEADER_UINTS];
@@ -30,6 +32,7 @@ layout(std430, binding = 2) buffer Requests {
 } Q[BRICKRAY_MAX_FUSED];
 layout(std430, binding = 3) buffer NodeStamps { uint requestedFrame[]; } NS[BRICKRAY_MAX_FUSED];
 layout(std430, binding = 4) buffer SlotStamps { uint slotUsedFrame[]; } SS[BRICKRAY_MAX_FUSED];
+// clang-format on
 layout(std430, binding = 5) writeonly buffer Output { RenderPixel pixels[]; };
 layout(binding = 6) uniform sampler3D atlas[BRICKRAY_MAX_FUSED];
 layout(std430, binding = 7) readonly buffer Fuse { FuseParams F; };
@@ -51,8 +54,9 @@ void request(int v, uint node) {
 #define BRICKRAY_NODE(v, i) N[v].n[i]
 #define BRICKRAY_REQUEST(v, i) request(v, i)
 // MIP: a subtree that cannot beat the volume's running maximum is crossed whole.
-#define BRICKRAY_SKIP(v, n, best) \
-    ((n.childMask & BRICKRAY_NODE_INVISIBLE) != 0u || MODE == BRICKRAY_MODE_MIP && n.subtreeMax <= best)
+#define BRICKRAY_SKIP(v, n, best)                     \
+    ((n.childMask & BRICKRAY_NODE_INVISIBLE) != 0u || \
+     MODE == BRICKRAY_MODE_MIP && n.subtreeMax <= best)
 #include "include/descent.glsl"
 
 // Everything one volume carries along the ray. Each volume's state is its own variable and
@@ -60,28 +64,28 @@ void request(int v, uint node) {
 // binding arrays and per-volume state is constant, which keeps CPU implementations (lavapipe)
 // from spilling per-lane arrays to memory, and costs a GPU nothing.
 struct Vol {
-    vec3 o, d;         // the ray in level-0 corner coordinates (per world mm)
-    vec3 inv;          // 1 / d
-    float vn, vf;      // its box interval
-    float invD;        // world mm per level-0 voxel along the ray
-    int want;          // the wanted level (its own LOD rule) until levelEnd, and its step
+    vec3 o, d;     // the ray in level-0 corner coordinates (per world mm)
+    vec3 inv;      // 1 / d
+    float vn, vf;  // its box interval
+    float invD;    // world mm per level-0 voxel along the ray
+    int want;      // the wanted level (its own LOD rule) until levelEnd, and its step
     float levelEnd, ds;
     // The located region, unchanged until rEnd (a brick of the wanted level, a constant or
     // skipped box, the volume's box): the samples in it take no level choice, descent or
     // atlas arithmetic. REGION_OUT: outside the volume's box.
     int rKind;
     float rEnd;
-    float rValue;      // REGION_CONST, or a constant sampled node (rConstant)
+    float rValue;  // REGION_CONST, or a constant sampled node (rConstant)
     bool rConstant;
-    int rLevel;        // REGION_SAMPLE: the sampled node's level, and the texture coordinate
+    int rLevel;              // REGION_SAMPLE: the sampled node's level, and the texture coordinate
     vec3 tcScale, tcOffset;  // tc = u * tcScale + tcOffset of level-0 corner position u
-    ivec3 rTexel;      // the slot's first texel (labels)
-    float best;        // running MIP maximum
-    bool seen;         // sampled at least once
-    float sv;          // this sample: value, gradient, contributes
+    ivec3 rTexel;            // the slot's first texel (labels)
+    float best;              // running MIP maximum
+    bool seen;               // sampled at least once
+    float sv;                // this sample: value, gradient, contributes
     vec3 sg;
     bool live;
-    int seg;           // its part of a tight segment (SEG_*), and a constant contribution
+    int seg;  // its part of a tight segment (SEG_*), and a constant contribution
     float segA;
     vec3 segCol;
     // REGION_SAMPLE: the sampled brick's min/max cells (lowest corner and cell edge in level-0
@@ -102,25 +106,39 @@ const int REGION_OUT = 4;
 // switch costs a real GPU nothing.
 vec4 sampleAtlas(int v, vec3 tc) {
     switch (v) {
-        case 0: return texture(atlas[0], tc);
-        case 1: return texture(atlas[1], tc);
-        case 2: return texture(atlas[2], tc);
-        case 3: return texture(atlas[3], tc);
-        case 4: return texture(atlas[4], tc);
-        case 5: return texture(atlas[5], tc);
-        default: return texture(atlas[6], tc);
+        case 0:
+            return texture(atlas[0], tc);
+        case 1:
+            return texture(atlas[1], tc);
+        case 2:
+            return texture(atlas[2], tc);
+        case 3:
+            return texture(atlas[3], tc);
+        case 4:
+            return texture(atlas[4], tc);
+        case 5:
+            return texture(atlas[5], tc);
+        default:
+            return texture(atlas[6], tc);
     }
 }
 
 vec4 fetchAtlas(int v, ivec3 c) {
     switch (v) {
-        case 0: return texelFetch(atlas[0], c, 0);
-        case 1: return texelFetch(atlas[1], c, 0);
-        case 2: return texelFetch(atlas[2], c, 0);
-        case 3: return texelFetch(atlas[3], c, 0);
-        case 4: return texelFetch(atlas[4], c, 0);
-        case 5: return texelFetch(atlas[5], c, 0);
-        default: return texelFetch(atlas[6], c, 0);
+        case 0:
+            return texelFetch(atlas[0], c, 0);
+        case 1:
+            return texelFetch(atlas[1], c, 0);
+        case 2:
+            return texelFetch(atlas[2], c, 0);
+        case 3:
+            return texelFetch(atlas[3], c, 0);
+        case 4:
+            return texelFetch(atlas[4], c, 0);
+        case 5:
+            return texelFetch(atlas[5], c, 0);
+        default:
+            return texelFetch(atlas[6], c, 0);
     }
 }
 
@@ -290,12 +308,10 @@ void sampleVol(int v, inout Vol s, float t, inout float tQuiet, inout bool allEm
             s.sv = texelValue(v, tc);
             if (SHADE) {
                 vec3 h = 0.5 / (F.frame[v].atlasSlots.xyz * F.frame[v].slotEdge);
-                vec3 g = vec3(texelValue(v, tc + vec3(h.x, 0, 0)) -
-                                  texelValue(v, tc - vec3(h.x, 0, 0)),
-                              texelValue(v, tc + vec3(0, h.y, 0)) -
-                                  texelValue(v, tc - vec3(0, h.y, 0)),
-                              texelValue(v, tc + vec3(0, 0, h.z)) -
-                                  texelValue(v, tc - vec3(0, 0, h.z)));
+                vec3 g =
+                    vec3(texelValue(v, tc + vec3(h.x, 0, 0)) - texelValue(v, tc - vec3(h.x, 0, 0)),
+                         texelValue(v, tc + vec3(0, h.y, 0)) - texelValue(v, tc - vec3(0, h.y, 0)),
+                         texelValue(v, tc + vec3(0, 0, h.z)) - texelValue(v, tc - vec3(0, 0, h.z)));
                 g /= exp2(float(s.rLevel));
                 FrameParams q = F.frame[v];
                 s.sg = g.x * q.worldToVoxel0.xyz + g.y * q.worldToVoxel1.xyz +
@@ -348,7 +364,8 @@ void mixVol(int v, inout Vol s, float t, float ds, vec3 dir, inout float alpha, 
     float a = correctAlphaTo(min(1.0, q.a * w), ds, refMm);
     if (a <= 0.0) return;
     vec3 col = q.rgb;
-    if (SHADE && kind == float(BRICKRAY_FUSED_INTENSITY)) col = shadeHeadlight(F.light, col, s.sg, dir);
+    if (SHADE && kind == float(BRICKRAY_FUSED_INTENSITY))
+        col = shadeHeadlight(F.light, col, s.sg, dir);
     alpha += a * (1.0 - alpha);
     aSum += a;
     cSum += a * col;
@@ -378,8 +395,9 @@ void mipVol(int v, inout Vol s, inout float alpha, inout float aSum, inout vec3 
 const bool TIGHT = !SHADE && !MASKED;
 const int SEG_SILENT = 0, SEG_CONST = 1, SEG_SAMPLE = 2;
 
-// Volume v's part of the segment starting at t (its regionRole, once per segment): silent volumes give the point where they may change (tQuiet); pending volumes
-// (nothing resident, labels above level 0) keep the ray from skipping.
+// Volume v's part of the segment starting at t (its regionRole, once per segment): silent volumes
+// give the point where they may change (tQuiet); pending volumes (nothing resident, labels above
+// level 0) keep the ray from skipping.
 void segmentVol(int v, inout Vol s, float t, float ds, inout float tQuiet, inout bool pending,
                 inout float live, inout float finest, inout float hitT) {
     s.seg = SEG_SILENT;
@@ -406,7 +424,7 @@ void segmentVol(int v, inout Vol s, float t, float ds, inout float tQuiet, inout
             }
         } else {
             s.segA = correctAlphaTo(min(1.0, q.a * F.vol[v].weight), ds,
-                                  intensity ? F.vol[v].tfDomain.w : 1.0);
+                                    intensity ? F.vol[v].tfDomain.w : 1.0);
             s.segCol = q.rgb;
         }
         return;
@@ -426,13 +444,20 @@ void segmentVol(int v, inout Vol s, float t, float ds, inout float tQuiet, inout
 // Cell i of volume v's cell ranges (stored units: lo, hi).
 vec2 cellRange(int v, int i) {
     switch (v) {
-        case 0: return texelFetch(cellTex[0], i).xy;
-        case 1: return texelFetch(cellTex[1], i).xy;
-        case 2: return texelFetch(cellTex[2], i).xy;
-        case 3: return texelFetch(cellTex[3], i).xy;
-        case 4: return texelFetch(cellTex[4], i).xy;
-        case 5: return texelFetch(cellTex[5], i).xy;
-        default: return texelFetch(cellTex[6], i).xy;
+        case 0:
+            return texelFetch(cellTex[0], i).xy;
+        case 1:
+            return texelFetch(cellTex[1], i).xy;
+        case 2:
+            return texelFetch(cellTex[2], i).xy;
+        case 3:
+            return texelFetch(cellTex[3], i).xy;
+        case 4:
+            return texelFetch(cellTex[4], i).xy;
+        case 5:
+            return texelFetch(cellTex[5], i).xy;
+        default:
+            return texelFetch(cellTex[6], i).xy;
     }
 }
 
@@ -447,8 +472,8 @@ bool cellIdle(int v, vec2 c) {
         uint a = uint(clamp(round(c.x) - 1.0, 0.0, n)), b = uint(clamp(round(c.y) + 2.0, 0.0, n));
         return tables[F.vol[v].visibleTable + b].x == tables[F.vol[v].visibleTable + a].x;
     }
-    float pad = 1e-6 * (abs(c.x) + abs(c.y) + abs(F.frame[v].valueScale) +
-                        abs(F.frame[v].valueOffset));
+    float pad =
+        1e-6 * (abs(c.x) + abs(c.y) + abs(F.frame[v].valueScale) + abs(F.frame[v].valueOffset));
     return tfRangeInvisible(F.vol[v].visibleTable, F.vol[v].tfDomain, c.x - pad, c.y + pad);
 }
 
@@ -517,13 +542,13 @@ void segmentMax(int v, inout Vol s, float tk, inout float hitT, inout float nSam
 }
 
 // X(v, state) for every volume, v a literal.
-#define EACH(X)                    \
-    X(0, V0);                      \
-    if (VOLUMES > 1) X(1, V1);     \
-    if (VOLUMES > 2) X(2, V2);     \
-    if (VOLUMES > 3) X(3, V3);     \
-    if (VOLUMES > 4) X(4, V4);     \
-    if (VOLUMES > 5) X(5, V5);     \
+#define EACH(X)                \
+    X(0, V0);                  \
+    if (VOLUMES > 1) X(1, V1); \
+    if (VOLUMES > 2) X(2, V2); \
+    if (VOLUMES > 3) X(3, V3); \
+    if (VOLUMES > 4) X(4, V4); \
+    if (VOLUMES > 5) X(5, V5); \
     if (VOLUMES > 6) X(6, V6)
 
 void main() {
@@ -538,7 +563,11 @@ void main() {
     Vol V0, V1, V2, V3, V4, V5, V6;
     float tn = 3e38, tf = -3e38;
     uint maxSteps = 0u;
-#define SETUP(v, s) { setupVol(v, s, origin, dir, tn, tf); maxSteps += F.frame[v].maxSteps; }
+#define SETUP(v, s)                          \
+    {                                        \
+        setupVol(v, s, origin, dir, tn, tf); \
+        maxSteps += F.frame[v].maxSteps;     \
+    }
     EACH(SETUP);
     for (int i = 0; i < CLIPS; ++i) clipByPlane(F.clip[i], origin, dir, tn, tf);
 
@@ -565,7 +594,12 @@ void main() {
         if (t >= levelsEnd) {
             float dsNew = 3e38;
             levelsEnd = 3e38;
-#define LEVEL(v, s) { levelFor(v, s, t, persp); dsNew = min(dsNew, s.ds); levelsEnd = min(levelsEnd, s.levelEnd); }
+#define LEVEL(v, s)                             \
+    {                                           \
+        levelFor(v, s, t, persp);               \
+        dsNew = min(dsNew, s.ds);               \
+        levelsEnd = min(levelsEnd, s.levelEnd); \
+    }
             EACH(LEVEL);
             if (dsNew != ds) {
                 base = ds == 0.0 ? tn + 0.5 * dsNew : t;
@@ -579,7 +613,11 @@ void main() {
         ++steps;
         if (t >= regionsEnd) {
             regionsEnd = 3e38;
-#define REGION(v, s) { if (t >= s.rEnd) relocate(v, s, t); regionsEnd = min(regionsEnd, s.rEnd); }
+#define REGION(v, s)                          \
+    {                                         \
+        if (t >= s.rEnd) relocate(v, s, t);   \
+        regionsEnd = min(regionsEnd, s.rEnd); \
+    }
             EACH(REGION);
         }
 

@@ -12,7 +12,10 @@ layout(local_size_x = 8, local_size_y = 8) in;
 
 layout(std430, binding = 0) readonly buffer Params { FrameParams p; };
 layout(std430, binding = 1) readonly buffer Nodes { GpuNode nodes[]; };
-layout(std430, binding = 2) buffer Requests { uint header[BRICKRAY_REQUEST_HEADER_UINTS]; uint requests[]; };
+layout(std430, binding = 2) buffer Requests {
+    uint header[BRICKRAY_REQUEST_HEADER_UINTS];
+    uint requests[];
+};
 layout(std430, binding = 3) buffer NodeStamps { uint requestedFrame[]; };
 layout(std430, binding = 4) buffer SlotStamps { uint slotUsedFrame[]; };
 layout(std430, binding = 5) writeonly buffer Output { vec2 pixels[]; };

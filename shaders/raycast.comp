@@ -25,7 +25,10 @@ layout(constant_id = 7) const uint EXPERIMENT = 0u;
 
 layout(std430, binding = 0) readonly buffer Params { FrameParams p; };
 layout(std430, binding = 1) readonly buffer Nodes { GpuNode nodes[]; };
-layout(std430, binding = 2) buffer Requests { uint header[BRICKRAY_REQUEST_HEADER_UINTS]; uint requests[]; };
+layout(std430, binding = 2) buffer Requests {
+    uint header[BRICKRAY_REQUEST_HEADER_UINTS];
+    uint requests[];
+};
 layout(std430, binding = 3) buffer NodeStamps { uint requestedFrame[]; };
 layout(std430, binding = 4) buffer SlotStamps { uint slotUsedFrame[]; };
 layout(std430, binding = 5) writeonly buffer Output { RenderPixel pixels[]; };
@@ -51,12 +54,15 @@ const bool NEEDS_GRADIENT = SHADE || CLASSIFY == BRICKRAY_CLASSIFY_2D || MODE ==
 // Average and DRR integrate the raw values along the ray (through the window at the end).
 const bool EXTREMUM = MODE == BRICKRAY_MODE_MIP || MODE == BRICKRAY_MODE_MINIP;
 const bool INTEGRAL = MODE == BRICKRAY_MODE_AVERAGE || MODE == BRICKRAY_MODE_DRR;
-const bool RESULT_CLASSIFIED = CLASSIFY == BRICKRAY_CLASSIFY_NONE || CLASSIFY == BRICKRAY_CLASSIFY_POST;
+const bool RESULT_CLASSIFIED =
+    CLASSIFY == BRICKRAY_CLASSIFY_NONE || CLASSIFY == BRICKRAY_CLASSIFY_POST;
 const bool RAW_SAMPLES = EXTREMUM || INTEGRAL;
 // Composited front to back through the 1D TF (MIDA and MIP-DVR with their own rules).
-const bool DVR_LIKE = MODE == BRICKRAY_MODE_DVR || MODE == BRICKRAY_MODE_MIDA || MODE == BRICKRAY_MODE_MIPDVR;
-const bool TIGHT = !NEAREST && !CAP && (RAW_SAMPLES && RESULT_CLASSIFIED ||
-                                       DVR_LIKE && CLASSIFY == BRICKRAY_CLASSIFY_POST);
+const bool DVR_LIKE =
+    MODE == BRICKRAY_MODE_DVR || MODE == BRICKRAY_MODE_MIDA || MODE == BRICKRAY_MODE_MIPDVR;
+const bool TIGHT =
+    !NEAREST && !CAP &&
+    (RAW_SAMPLES && RESULT_CLASSIFIED || DVR_LIKE && CLASSIFY == BRICKRAY_CLASSIFY_POST);
 
 // ---- Octree location ---------------------------------------------------------------------
 
@@ -65,8 +71,8 @@ struct Located {
     int kind;
     uint node;
     int level;
-    float value;  // REGION_CONST
-    vec3 lo, hi;  // the box (level-0 corner coordinates) of CONST and SKIP regions
+    float value;    // REGION_CONST
+    vec3 lo, hi;    // the box (level-0 corner coordinates) of CONST and SKIP regions
     float rangeLo;  // REGION_SKIP: the skipped subtree's smallest value (iso: which side it is on)
     // REGION_SAMPLE, computed once per brick (the samples in it need no node, slot or level
     // arithmetic): a constant node's value, or the atlas texture coordinate tc = u * tcScale +
@@ -74,8 +80,8 @@ struct Located {
     bool constant;
     uint slot;
     vec3 tcScale, tcOffset;
-    vec3 brickLo;     // the brick's lowest corner (level-0 corner coordinates)
-    float cellSize;   // edge of its min/max cells in level-0 voxels
+    vec3 brickLo;    // the brick's lowest corner (level-0 corner coordinates)
+    float cellSize;  // edge of its min/max cells in level-0 voxels
 };
 
 float B;      // brick edge
@@ -265,7 +271,7 @@ bool cellIdle(CellRange c) {
     if (!(c.lo <= c.hi)) return false;  // no finite voxels recorded: always sampled
     float pad = 1e-6 * (abs(c.lo) + abs(c.hi) + abs(p.valueScale) + abs(p.valueOffset));
     if (MODE == BRICKRAY_MODE_DRR) return c.hi + pad <= R.drrMuLow;  // attenuates nothing
-    if (MODE == BRICKRAY_MODE_AVERAGE) return false;  // every sample counts
+    if (MODE == BRICKRAY_MODE_AVERAGE) return false;                 // every sample counts
     if (MODE == BRICKRAY_MODE_MIDA || MODE == BRICKRAY_MODE_MIPDVR) return false;  // maxima too
     return tfRangeInvisible(R.visibleTable, R.tfDomain, c.lo - pad, c.hi + pad);
 }
@@ -343,8 +349,8 @@ Sample sampleNode(Located L, vec3 u) {
 #else
     if (L.constant) return constantSample(L.value);
     // Half a voxel either side stays inside the brick's apron.
-    Sample s = textureSample(u * L.tcScale + L.tcOffset,
-                             0.5 / (p.atlasSlots.xyz * p.slotEdge), L.level);
+    Sample s =
+        textureSample(u * L.tcScale + L.tcOffset, 0.5 / (p.atlasSlots.xyz * p.slotEdge), L.level);
     if (CLASSIFY == BRICKRAY_CLASSIFY_PRE) s.preColor = preClassified(L.slot, L.level, u);
     return s;
 #endif
@@ -397,8 +403,8 @@ float isoCrossing(vec3 o, vec3 d, int want, float from, float a, float b, float 
 vec3 isoColorAt(vec3 o, vec3 d, int want, float t, vec3 dir) {
     vec3 u = o + t * d;
     Located L = locateCached(u, want);
-    vec3 col = shade(R.isoColor.rgb, L.kind == REGION_SAMPLE ? sampleNode(L, u).grad : vec3(0.0),
-                     dir);
+    vec3 col =
+        shade(R.isoColor.rgb, L.kind == REGION_SAMPLE ? sampleNode(L, u).grad : vec3(0.0), dir);
     if (DEPTH_CUE) col *= exp(-R.cueRate * max(t - R.cueOrigin, 0.0));
     return col;
 }
@@ -445,8 +451,8 @@ void main() {
     float sum = 0.0, len = 0.0;  // average, drr
     float prevV = 0.0;
     bool havePrev = false;
-    float isoSide = 0.0;    // iso: +1 the ray so far is at or above the value, -1 below, 0 unknown
-    float isoKnownT = tn;   // iso: the last position known to be on isoSide
+    float isoSide = 0.0;   // iso: +1 the ray so far is at or above the value, -1 below, 0 unknown
+    float isoKnownT = tn;  // iso: the last position known to be on isoSide
     float cvpMax = -3.0e38;
     bool cvpRising = false, done = false;
     float midaMax = 0.0;
@@ -518,8 +524,8 @@ void main() {
                 // that arrives from the other side crossed just before it.
                 float side = L.rangeLo >= R.isoValue ? 1.0 : -1.0;
                 if (isoSide != 0.0 && side != isoSide) {
-                    hitT = isoCrossing(o, d, want, isoSide, isoKnownT, t, prevV, havePrev, 0.0,
-                                       false);
+                    hitT =
+                        isoCrossing(o, d, want, isoSide, isoKnownT, t, prevV, havePrev, 0.0, false);
                     C = isoColorAt(o, d, want, hitT, dir);
                     A = 1.0;
                     break;
@@ -556,8 +562,10 @@ void main() {
                 }
                 if (INTEGRAL && !idle && L.kind == REGION_CONST) {
                     // The whole run at once (as the generic path does).
-                    if (MODE == BRICKRAY_MODE_AVERAGE) sum += v * ds * run, len += ds * run;
-                    else sum += max(v - R.drrMuLow, 0.0) * R.drrMuScale * ds * run;
+                    if (MODE == BRICKRAY_MODE_AVERAGE)
+                        sum += v * ds * run, len += ds * run;
+                    else
+                        sum += max(v - R.drrMuLow, 0.0) * R.drrMuScale * ds * run;
                     ++nSamples;  // one value taken for the run, as the generic path counts
                     idle = true;
                 }
@@ -602,9 +610,11 @@ void main() {
             while (k < kEnd) {
                 if (cells && k >= kCell) {
                     vec3 uc = o + (base + k * ds) * d;
-                    vec3 ci = clamp(floor((uc - L.brickLo) / L.cellSize), vec3(0.0), vec3(float(cpa - 1u)));
+                    vec3 ci = clamp(floor((uc - L.brickLo) / L.cellSize), vec3(0.0),
+                                    vec3(float(cpa - 1u)));
                     vec3 clo = L.brickLo + ci * L.cellSize;
-                    kCell = max(k + 1.0, ceil((boxExit(clo, clo + L.cellSize, o, d, inv) - base) / ds));
+                    kCell =
+                        max(k + 1.0, ceil((boxExit(clo, clo + L.cellSize, o, d, inv) - base) / ds));
                     uvec3 cu = uvec3(ci);
                     if (cellIdle(cellRanges[cellBase + cu.x + cpa * (cu.y + cpa * cu.z)])) {
                         // Not past the segment: the cell may be an ancestor brick's, which
@@ -737,7 +747,8 @@ void main() {
                 if (MODE == BRICKRAY_MODE_MIPDVR && v > best) best = v;
                 if (hitT < 0.0 && A >= R.depthOpacity) hitT = t;
                 if (MODE == BRICKRAY_MODE_DEPTH && hitT >= 0.0) done = true;
-                if ((MODE == BRICKRAY_MODE_DVR || MODE == BRICKRAY_MODE_DEPTH) && A >= R.terminateOpacity)
+                if ((MODE == BRICKRAY_MODE_DVR || MODE == BRICKRAY_MODE_DEPTH) &&
+                    A >= R.terminateOpacity)
                     done = true;
             }
         }
@@ -745,8 +756,8 @@ void main() {
         havePrev = true;
         // A constant region: skip the rest of it when its samples would change nothing more
         // (average and DRR have counted the whole run above).
-        if (L.kind == REGION_CONST && (idempotent || MODE == BRICKRAY_MODE_AVERAGE ||
-                                       MODE == BRICKRAY_MODE_DRR))
+        if (L.kind == REGION_CONST &&
+            (idempotent || MODE == BRICKRAY_MODE_AVERAGE || MODE == BRICKRAY_MODE_DRR))
             k += run;
         else
             k += 1.0;

@@ -28,8 +28,8 @@ float correctAlphaTo(float a, float ds, float refMm) {
     if (a <= 0.0) return 0.0;
     if (a >= 1.0) return 1.0;
     float l = a < 1e-3 ? -a * (1.0 + a * (0.5 + a / 3.0)) : log(1.0 - a);  // log1p(-a)
-    float x = l * ds / refMm;                                               // <= 0
-    return x > -1e-3 ? -x * (1.0 + x * (0.5 + x / 6.0)) : 1.0 - exp(x);     // -expm1(x)
+    float x = l * ds / refMm;                                              // <= 0
+    return x > -1e-3 ? -x * (1.0 + x * (0.5 + x / 6.0)) : 1.0 - exp(x);    // -expm1(x)
 }
 
 // Front-to-back "over" of premultiplied k with compensated (Kahan) sums: thousands of tiny

@@ -15,8 +15,8 @@ const int REGION_SKIP = 2;    // nothing in the box can change the image
 const int REGION_NONE = 3;    // nothing resident on the path (cannot happen once the root is in)
 
 struct Descent {
-    int kind;       // REGION_*
-    uint node;      // REGION_SAMPLE: the node to sample and its level
+    int kind;   // REGION_*
+    uint node;  // REGION_SAMPLE: the node to sample and its level
     int level;
     float value;    // REGION_CONST
     float rangeLo;  // REGION_SKIP: the skipped subtree's smallest value (iso: which side)

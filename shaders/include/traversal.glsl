@@ -96,8 +96,10 @@ uint childNode(GpuNode n, vec3 u, int level, float B) {
 // no vector integer division) corrected to the integer ones.
 uint divExact(uint a, uint b, float invB) {
     uint q = uint(float(a) * invB);
-    if (q * b > a) --q;
-    else if ((q + 1u) * b <= a) ++q;
+    if (q * b > a)
+        --q;
+    else if ((q + 1u) * b <= a)
+        ++q;
     return q;
 }
 
