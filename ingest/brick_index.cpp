@@ -2,7 +2,7 @@
 
 #include <openvdb/openvdb.h>
 
-#include "morton.h"
+#include "core/morton.h"
 
 namespace brickray {
 

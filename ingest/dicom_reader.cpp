@@ -15,7 +15,7 @@
 #include <map>
 #include <sstream>
 
-#include "log.h"
+#include "core/log.h"
 #include "raster_source.h"
 
 namespace brickray {

@@ -11,7 +11,7 @@
 #include <filesystem>
 #include <string>
 
-#include "ingest/error.h"
+#include "core/error.h"
 
 namespace brickray {
 namespace dicom_test {

@@ -22,10 +22,11 @@
 #include "brick_codec.h"
 #include "brick_index.h"
 #include "brick_layout.h"
+#include "core/bytes.h"
+#include "core/log.h"
+#include "core/morton.h"
+#include "core/progress.h"
 #include "file_io.h"
-#include "log.h"
-#include "morton.h"
-#include "progress.h"
 #include "store_reader.h"
 
 namespace brickray {

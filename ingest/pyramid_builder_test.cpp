@@ -8,8 +8,8 @@
 #include <random>
 #include <set>
 
+#include "core/morton.h"
 #include "ingest/brick_layout.h"
-#include "ingest/morton.h"
 #include "ingest/store_reader.h"
 #include "ingest/test_support.h"
 

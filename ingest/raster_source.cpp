@@ -6,7 +6,7 @@
 
 #include <vector>
 
-#include "log.h"
+#include "core/log.h"
 
 namespace brickray {
 

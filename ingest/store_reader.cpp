@@ -7,7 +7,7 @@
 
 #include "brick_codec.h"
 #include "brick_layout.h"
-#include "morton.h"
+#include "core/morton.h"
 
 namespace brickray {
 

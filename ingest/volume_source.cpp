@@ -6,7 +6,8 @@
 #include <cmath>
 #include <map>
 
-#include "log.h"
+#include "core/bytes.h"
+#include "core/log.h"
 
 namespace brickray {
 

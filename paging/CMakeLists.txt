@@ -1,5 +1,5 @@
-# brickray_paging: store-backed brick provider, host brick cache, loader threads.
-# Depends on brickray_ingest only (the GPU pool arrives with render/vk).
+# brickray_paging: store-backed brick provider, host brick cache, loader threads, the GPU
+# brick and node pools. Depends on brickray_ingest and brickray_vk (and core through them).
 add_library(brickray_paging STATIC brick_provider.cpp host_cache.cpp brick_loader.cpp
   coarse_pin.cpp gpu_pager.cpp)
 target_include_directories(brickray_paging PUBLIC ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR})

@@ -3,8 +3,8 @@
 #include <chrono>
 #include <thread>
 
-#include "ingest/log.h"
-#include "ingest/morton.h"
+#include "core/log.h"
+#include "core/morton.h"
 
 namespace brickray {
 

@@ -7,10 +7,11 @@
 #include <cstring>
 #include <limits>
 
-#include "ingest/log.h"
-#include "ingest/morton.h"
-#include "render/vk/vk_error.h"
+#include "core/bytes.h"
+#include "core/log.h"
+#include "core/morton.h"
 #include "shaders/page_traverse.spv.h"
+#include "vk/vk_error.h"
 
 namespace brickray {
 
@@ -412,33 +413,15 @@ void GpuPager::upload(std::vector<HostCache::Handle>& ready, vk::Commands& cmd, 
     ready.swap(keep);
 }
 
-gpu::FrameParams GpuPager::frameParams(const PagingView& v) const {
+gpu::FrameParams GpuPager::frameParams(const FrameRays& v) const {
     const StoreMeta& m = mStore.meta();
     gpu::FrameParams p{};
-    Vec3d fwd = sub(v.lookAt, v.eye);
-    double fl = norm(fwd);
-    if (!(fl > 0)) throw UsageError("camera: eye and look-at coincide");
-    fwd = scale(fwd, 1 / fl);
-    Vec3d right = cross(fwd, v.up);
-    double rl = norm(right);
-    if (!(rl > 0)) throw UsageError("camera: up is parallel to the view direction");
-    right = scale(right, 1 / rl);
-    Vec3d up = cross(right, fwd);
-    const bool ortho = v.orthoHalfHeight > 0;
-    double pixel =
-        ortho ? 2 * v.orthoHalfHeight / v.imageHeight()
-              : 2 * std::tan(v.fovYDeg * M_PI / 360) / v.imageHeight();  // at unit distance
-    // A tile: the shader's pixel offsets from the tile's centre, moved to the image's centre
-    // (the eye moves for orthographic views, the central ray turns for perspective ones).
-    const double offX = v.tileX + 0.5 * v.width - 0.5 * v.imageWidth();
-    const double offY = v.tileY + 0.5 * v.height - 0.5 * v.imageHeight();
-    const Vec3d shift = sub(scale(right, offX * pixel), scale(up, offY * pixel));
-    p.eyeWorld = v4(ortho ? add(v.eye, shift) : v.eye, 0);
-    p.perspective = ortho ? 0 : 1;
-    p.forwardWorld = v4(ortho ? fwd : add(fwd, shift), 0);
-    p.pixelSize = float(pixel);
-    p.rightWorld = v4(scale(right, pixel), 0);
-    p.upWorld = v4(scale(up, pixel), 0);
+    p.eyeWorld = v4(v.origin, 0);
+    p.perspective = v.perspective ? 1 : 0;
+    p.forwardWorld = v4(v.forward, 0);
+    p.pixelSize = float(v.pixelSize);
+    p.rightWorld = v4(v.rightPixel, 0);
+    p.upWorld = v4(v.upPixel, 0);
     Mat4 inv = mWorldFromVoxel.inverseAffine();
     p.worldToVoxel0 = {float(inv(0, 0)), float(inv(0, 1)), float(inv(0, 2)), float(inv(0, 3))};
     p.worldToVoxel1 = {float(inv(1, 0)), float(inv(1, 1)), float(inv(1, 2)), float(inv(1, 3))};
@@ -498,7 +481,7 @@ bool GpuPager::setInvisible(const std::string& key,
     return true;
 }
 
-FrameStats GpuPager::frame(const PagingView& view, std::vector<float>* mip,
+FrameStats GpuPager::frame(const FrameRays& view, std::vector<float>* mip,
                            std::vector<float>* finest) {
     if (view.width == 0 || view.height == 0) throw UsageError("image size must be positive");
     const uint32_t pixels = view.width * view.height;
@@ -525,7 +508,7 @@ FrameStats GpuPager::frame(const PagingView& view, std::vector<float>* mip,
     return fs;
 }
 
-FrameStats GpuPager::runFrame(const PagingView& view,
+FrameStats GpuPager::runFrame(const FrameRays& view,
                               const std::function<void(vk::Commands&)>& record) {
     auto t0 = std::chrono::steady_clock::now();
     mCmd->begin();
@@ -540,7 +523,7 @@ FrameStats GpuPager::runFrame(const PagingView& view,
     return fs;
 }
 
-FrameStats GpuPager::beginFrame(const PagingView& view, vk::Commands& cmd) {
+FrameStats GpuPager::beginFrame(const FrameRays& view, vk::Commands& cmd) {
     if (view.width == 0 || view.height == 0) throw UsageError("image size must be positive");
     ++mFrame;
     FrameStats fs;
@@ -583,7 +566,7 @@ FrameStats GpuPager::beginFrame(const PagingView& view, vk::Commands& cmd) {
     return fs;
 }
 
-void GpuPager::endFrame(const PagingView& view, FrameStats& fs) {
+void GpuPager::endFrame(const FrameRays& view, FrameStats& fs) {
     mRequests.invalidate();
     const uint32_t* req = mRequests.as<uint32_t>();
     const uint32_t count = req[0];
@@ -630,7 +613,7 @@ void GpuPager::endFrame(const PagingView& view, FrameStats& fs) {
     fs.saturated = mSaturated = wanted > 0 && evictable == 0;
 }
 
-int GpuPager::runUntilConverged(const PagingView& view, int maxFrames) {
+int GpuPager::runUntilConverged(const FrameRays& view, int maxFrames) {
     return runUntilConverged([&] { return frame(view); }, maxFrames);
 }
 

@@ -14,11 +14,12 @@
 #include "ingest/store_reader.h"
 #include "paging/brick_loader.h"
 #include "paging/coarse_pin.h"
-#include "render/vk/buffer.h"
-#include "render/vk/command.h"
-#include "render/vk/image.h"
-#include "render/vk/pipeline.h"
+#include "paging/frame_rays.h"
 #include "shaders/include/paging_layout.h"
+#include "vk/buffer.h"
+#include "vk/command.h"
+#include "vk/image.h"
+#include "vk/pipeline.h"
 
 namespace brickray {
 
@@ -32,30 +33,19 @@ void toTexels(DType t, const void* src, void* dst, uint64_t voxels);
 /// (brickEdge / GpuPager::cellEdge)^3 ranges (see gpu::CellRange).
 void computeCellRanges(DType t, const void* brick, uint32_t brickEdge, gpu::CellRange* out);
 
-/// A camera for the traversal, in world millimetres. Image row 0 is the top; rays go through
-/// pixel centres.
-struct PagingView {
-    Vec3d eye{0, 0, 0}, lookAt{0, 0, 1}, up{0, 1, 0};
-    double fovYDeg = 40;         ///< perspective vertical field of view
-    double orthoHalfHeight = 0;  ///< > 0: orthographic with this half image height (mm)
-    uint32_t width = 128, height = 128;
-    /// A tile of a larger image: this view draws pixels [tileX, tileX + width) x [tileY,
-    /// tileY + height) of a fullWidth x fullHeight image (0: the view is the whole image).
-    uint32_t tileX = 0, tileY = 0, fullWidth = 0, fullHeight = 0;
-    uint32_t imageWidth() const { return fullWidth ? fullWidth : width; }
-    uint32_t imageHeight() const { return fullHeight ? fullHeight : height; }
-    double lodBias = 1.0;     ///< multiplies the footprint (> 1: coarser)
-    double stepVoxels = 0.5;  ///< sample spacing in level-0 voxels
-};
-
 /// Steps a ray may take (a bound that also keeps a shader's loop finite), and the smallest
 /// --step (level-0 voxels) with which a ray crosses a volume of dims0 within it.
 constexpr double kMaxRaySteps = 4.0e6;
 double minStepVoxels(const Vec3i& dims0);
 
+/// The budgets every command and PagerOptions start from (README, "Budgets"): bricks decoded in
+/// host memory, and the GPU's brick pool with the node, request and staging buffers.
+constexpr uint64_t kDefaultHostBudgetBytes = uint64_t(1) << 30;
+constexpr uint64_t kDefaultGpuBudgetBytes = uint64_t(512) << 20;
+
 struct PagerOptions {
-    uint64_t hostBudgetBytes = uint64_t(512) << 20;
-    uint64_t gpuBudgetBytes = uint64_t(256) << 20;
+    uint64_t hostBudgetBytes = kDefaultHostBudgetBytes;
+    uint64_t gpuBudgetBytes = kDefaultGpuBudgetBytes;
     uint32_t uploadBricksPerFrame = 64;
     int loaderThreads = 2;
     double coarseFraction = 0.25;  ///< at most this share of each budget is pinned coarse top
@@ -131,18 +121,18 @@ class GpuPager {
 
     /// Runs one frame for the view. mip (optional) receives width*height values: the maximum
     /// intensity along each ray (stored units), and finest the finest level sampled (-1: none).
-    FrameStats frame(const PagingView& view, std::vector<float>* mip = nullptr,
+    FrameStats frame(const FrameRays& view, std::vector<float>* mip = nullptr,
                      std::vector<float>* finest = nullptr);
     /// One frame of another traversal pass over the same tables (the raycaster): uploads,
     /// refreshes the node table and frame parameters, calls record(cmd) to record the pass's
     /// dispatches (bind the pager's resources with bindTraversal), submits, waits, then reads
     /// the requests back and hands them to the loader.
-    FrameStats runFrame(const PagingView& view, const std::function<void(vk::Commands&)>& record);
+    FrameStats runFrame(const FrameRays& view, const std::function<void(vk::Commands&)>& record);
     /// runFrame in two halves, for a pass over several pagers in one submission (fusion):
     /// beginFrame records this pager's uploads into cmd and refreshes its tables; after the
     /// submission endFrame reads its requests back and hands them to the loader.
-    FrameStats beginFrame(const PagingView& view, vk::Commands& cmd);
-    void endFrame(const PagingView& view, FrameStats& fs);
+    FrameStats beginFrame(const FrameRays& view, vk::Commands& cmd);
+    void endFrame(const FrameRays& view, FrameStats& fs);
     /// Binds the tables at the traversal bindings every pass shares: 0 frame params, 1 nodes,
     /// 2 requests, 3 node stamps, 4 slot stamps, 6 the brick atlas (array element `element`
     /// of each binding, for passes over several pagers, which may take the frame parameters
@@ -160,7 +150,7 @@ class GpuPager {
     const std::string& marksKey() const { return mMarksKey; }
     /// Frames until nothing is requested, loading or waiting for upload, or until maxFrames
     /// (returns the number of frames run; converged() tells which).
-    int runUntilConverged(const PagingView& view, int maxFrames);
+    int runUntilConverged(const FrameRays& view, int maxFrames);
     /// The same for another pass: runOne runs one frame (through runFrame).
     /// drainLoads (offline renders): between frames, wait for every load the frame asked for
     /// and upload them all, so the next frame sees them (else the per-frame upload budget
@@ -190,7 +180,7 @@ class GpuPager {
     const Mat4& worldFromVoxel() const { return mWorldFromVoxel; }
     const Store& store() const { return mStore; }
     /// The frame parameters the shader sees for a view (exposed for CPU references).
-    gpu::FrameParams frameParams(const PagingView& view) const;
+    gpu::FrameParams frameParams(const FrameRays& view) const;
 
   private:
     void buildNodes();

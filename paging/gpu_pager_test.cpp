@@ -7,7 +7,7 @@
 
 #include <set>
 
-#include "ingest/morton.h"
+#include "core/morton.h"
 #include "ingest/pyramid_builder.h"
 #include "ingest/synthetic_source.h"
 #include "ingest/test_support.h"

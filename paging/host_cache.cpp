@@ -1,6 +1,6 @@
 #include "paging/host_cache.h"
 
-#include "ingest/error.h"
+#include "core/error.h"
 
 namespace brickray {
 

@@ -5,7 +5,7 @@
 
 #include <fstream>
 
-#include "ingest/morton.h"
+#include "core/morton.h"
 #include "ingest/pyramid_builder.h"
 #include "ingest/synthetic_source.h"
 #include "ingest/test_support.h"

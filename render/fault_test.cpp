@@ -11,7 +11,7 @@
 #include <map>
 #include <mutex>
 
-#include "ingest/morton.h"
+#include "core/morton.h"
 #include "ingest/test_support.h"
 #include "render/raycaster.h"
 #include "render/reference.h"

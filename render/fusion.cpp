@@ -9,7 +9,8 @@
 #include <numeric>
 #include <thread>
 
-#include "ingest/error.h"
+#include "core/bytes.h"
+#include "core/error.h"
 #include "shaders/fuse.spv.h"
 #include "shaders/include/render_layout.h"
 
@@ -159,6 +160,7 @@ FusionRenderer::FusionRenderer(vk::Context& ctx, const std::vector<FusionLayer>&
 FusionRenderer::~FusionRenderer() = default;
 
 FusionRenderer::Plan FusionRenderer::plan(const FusionSettings& fs) {
+    checkClipPlanes(fs.base.clips);
     Plan p;
     p.settings.resize(fs.layers.size());
     p.resolved.resize(fs.layers.size());
@@ -362,8 +364,7 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
     mFuse.light = v4(base.ambient, base.diffuse, base.specular, base.shininess);
     for (size_t c = 0; c < base.clips.size(); ++c) {
         const ClipPlane& cp = base.clips[c];
-        const double l = norm(cp.normal);
-        if (!(l > 0)) throw SettingError("clips", ": the normal is zero");
+        const double l = norm(cp.normal);  // > 0: plan checked it
         mFuse.clip[c] = v4(cp.normal[0] / l, cp.normal[1] / l, cp.normal[2] / l, cp.offset / l);
     }
     mFuse.clipCount = uint32_t(base.clips.size());
@@ -424,14 +425,15 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
 }
 
 std::vector<FrameStats> FusionRenderer::runOne(const FusionSettings& fs, const Plan& p) {
-    const PagingView& v = fs.base.camera;
+    const Camera& v = fs.base.camera;
+    const FrameRays rays = frameRays(v);
     const std::vector<size_t> used = p.used();
     std::vector<FrameStats> stats(mPagers.size());
     mCmd->begin();
-    for (size_t i : used) stats[i] = mPagers[i]->beginFrame(v, *mCmd);
+    for (size_t i : used) stats[i] = mPagers[i]->beginFrame(rays, *mCmd);
     if (!p.single && !p.fused.empty()) {
         for (size_t e = 0; e < p.fused.size(); ++e)
-            mFuse.frame[e] = mPagers[p.fused[e]]->frameParams(v);
+            mFuse.frame[e] = mPagers[p.fused[e]]->frameParams(rays);
         std::memcpy(mParams.mapped(), &mFuse, sizeof mFuse);
         mParams.flush();
     }
@@ -444,14 +446,14 @@ std::vector<FrameStats> FusionRenderer::runOne(const FusionSettings& fs, const P
     double gpuMs = 0;
     for (const auto& [name, ms] : mCmd->submitAndWait()) gpuMs += ms;
     for (size_t i : used) {
-        mPagers[i]->endFrame(v, stats[i]);
+        mPagers[i]->endFrame(rays, stats[i]);
         stats[i].gpuMs = gpuMs;
     }
     return stats;
 }
 
 RenderImage FusionRenderer::compose(const FusionSettings& fs, const Plan& p) {
-    const PagingView& v = fs.base.camera;
+    const Camera& v = fs.base.camera;
     RenderImage img;
     if (p.single) {
         img = mSingle[p.fused[0]]->readOutput(v.width, v.height);
@@ -753,7 +755,7 @@ RenderImage renderFusionReference(const FusionSettings& fs,
     if (volumes.size() != fs.layers.size())
         throw UsageError("fusion reference: one dense volume per layer is needed");
     const FusionRenderer::Plan p = FusionRenderer::plan(fs);
-    const PagingView& cam = fs.base.camera;
+    const Camera& cam = fs.base.camera;
     RenderImage img;
     img.width = cam.width;
     img.height = cam.height;

@@ -93,8 +93,8 @@ class Fusion : public testing::Test {
 vk::Context* Fusion::sCtx = nullptr;
 
 /// An orthographic camera looking down -z at centre, `half` mm half height.
-PagingView topCamera(const Vec3d& centre, double half, uint32_t size) {
-    PagingView v;
+Camera topCamera(const Vec3d& centre, double half, uint32_t size) {
+    Camera v;
     v.eye = {centre[0], centre[1], centre[2] + 500};
     v.lookAt = centre;
     v.up = {0, 1, 0};
@@ -106,7 +106,7 @@ PagingView topCamera(const Vec3d& centre, double half, uint32_t size) {
 }
 
 /// The pixel a world point projects to under an orthographic view (column, row).
-std::array<double, 2> project(const PagingView& v, const Vec3d& p) {
+std::array<double, 2> project(const Camera& v, const Vec3d& p) {
     Vec3d fwd = sub(v.lookAt, v.eye);
     fwd = scale(fwd, 1 / norm(fwd));
     Vec3d right = cross(fwd, v.up);

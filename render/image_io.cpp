@@ -6,7 +6,7 @@
 #include <cmath>
 #include <cstdio>
 
-#include "ingest/error.h"
+#include "core/error.h"
 #include "ingest/file_io.h"
 
 namespace brickray {

@@ -7,7 +7,7 @@
 #include <fstream>
 #include <sstream>
 
-#include "ingest/error.h"
+#include "core/error.h"
 
 namespace brickray {
 

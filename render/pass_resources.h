@@ -9,9 +9,9 @@
 #include <string>
 #include <vector>
 
-#include "render/vk/buffer.h"
-#include "render/vk/context.h"
-#include "render/vk/pipeline.h"
+#include "vk/buffer.h"
+#include "vk/context.h"
+#include "vk/pipeline.h"
 
 namespace brickray {
 

@@ -6,7 +6,7 @@
 #include <cstring>
 #include <limits>
 
-#include "ingest/error.h"
+#include "core/error.h"
 #include "shaders/include/render_layout.h"
 #include "shaders/raycast.spv.h"
 
@@ -321,7 +321,7 @@ void Raycaster::prepare(const RenderSettings& settings) {
     setAllTiles();
 }
 
-uint32_t Raycaster::tileCount(const PagingView& v) {
+uint32_t Raycaster::tileCount(const Camera& v) {
     return ((v.width + 7) / 8) * ((v.height + 7) / 8);
 }
 
@@ -374,14 +374,14 @@ RenderImage Raycaster::readOutput(uint32_t w, uint32_t h) {
 
 RenderImage Raycaster::frame(const RenderSettings& settings, FrameStats* fsOut) {
     prepare(settings);
-    const PagingView& v = settings.camera;
-    FrameStats fs = mPager->runFrame(v, [&](vk::Commands& cmd) { record(cmd); });
+    const Camera& v = settings.camera;
+    FrameStats fs = mPager->runFrame(frameRays(v), [&](vk::Commands& cmd) { record(cmd); });
     if (fsOut) *fsOut = fs;
     return readOutput(v.width, v.height);
 }
 
-PagingView probeView(const PagingView& v, uint32_t k) {
-    PagingView p = v;
+Camera probeView(const Camera& v, uint32_t k) {
+    Camera p = v;
     auto down = [k](uint32_t n) { return std::max(1u, (n + k - 1) / k); };
     p.width = down(v.width);
     p.height = down(v.height);
@@ -412,19 +412,20 @@ RenderImage Raycaster::render(const RenderSettings& settings, int maxFrames, Ren
         RenderSettings probe = settings;
         probe.camera = probeView(settings.camera, 8);
         prepare(probe);
-        FrameStats pf = mPager->runFrame(probe.camera, [&](vk::Commands& cmd) { record(cmd); });
+        FrameStats pf =
+            mPager->runFrame(frameRays(probe.camera), [&](vk::Commands& cmd) { record(cmd); });
         gpuTotal += pf.gpuMs;
         ++probeFrames;
         if (pf.requests > 0) mPager->uploadAllRequested();
     }
     prepare(settings);
-    const PagingView& v = settings.camera;
+    const Camera& v = settings.camera;
     FrameStats last;
     // One full frame; then, with everything it asked for loaded and uploaded, only the tiles
     // whose rays met a missing brick are drawn again (the others are final).
     auto runOne = [&] {
         if (last.frame > 0) setTiles(missedTiles(last.frame));
-        last = mPager->runFrame(v, [&](vk::Commands& cmd) { record(cmd); });
+        last = mPager->runFrame(frameRays(v), [&](vk::Commands& cmd) { record(cmd); });
         gpuTotal += last.gpuMs;
         return last;
     };

@@ -13,7 +13,7 @@
 #include "paging/gpu_pager.h"
 #include "render/pass_resources.h"
 #include "render/render_settings.h"
-#include "render/vk/context.h"
+#include "vk/context.h"
 
 namespace brickray {
 
@@ -58,7 +58,7 @@ struct RenderStats {
 
 /// The view with one ray per k x k pixels of v, at the levels v's rays choose (pixels k times
 /// larger, LOD bias k times smaller): a cheap frame that asks for the bricks v will want.
-PagingView probeView(const PagingView& v, uint32_t k);
+Camera probeView(const Camera& v, uint32_t k);
 
 class Raycaster {
   public:
@@ -85,7 +85,7 @@ class Raycaster {
     void setAllTiles();
     /// Tiles whose rays met a missing brick in frame `frame` (read back after it).
     std::vector<uint32_t> missedTiles(uint64_t frame) const;
-    static uint32_t tileCount(const PagingView& v);
+    static uint32_t tileCount(const Camera& v);
 
     /// For another pass over the same settings (the benchmark's dense baseline): resolves
     /// settings, fills the render parameters and tables, sizes the output; then bindShared

@@ -9,7 +9,7 @@
 #include <cmath>
 #include <functional>
 
-#include "ingest/morton.h"
+#include "core/morton.h"
 #include "ingest/pyramid_builder.h"
 #include "ingest/synthetic_source.h"
 #include "ingest/test_support.h"
@@ -295,7 +295,7 @@ TEST_F(Render, NoSeamsAcrossBrickFaces) {
     }
 }
 
-int footprintLevel(double t, const PagingView& v, const StoreMeta& m) {
+int footprintLevel(double t, const Camera& v, const StoreMeta& m) {
     const double pixel = 2 * std::tan(v.fovYDeg * M_PI / 360) / v.height;
     const double fp = t * pixel * v.lodBias;
     return std::clamp(int(std::floor(std::log2(std::max(fp / 1.0, 1e-30)))), 0, m.levelCount() - 1);

@@ -5,8 +5,9 @@
 #include <cmath>
 #include <thread>
 
-#include "ingest/error.h"
-#include "ingest/log.h"
+#include "core/bytes.h"
+#include "core/error.h"
+#include "core/log.h"
 
 namespace brickray {
 
@@ -127,31 +128,6 @@ Interval rayInterval(const Mat4& worldToVoxel, const Vec3i& dims, const RenderSe
     r.tn = tn;
     r.tf = tf;
     return r;
-}
-
-/// Camera ray of pixel (x, y): image row 0 at the top, through pixel centres.
-void cameraRay(const PagingView& cam, uint32_t x, uint32_t y, V3& origin, V3& dir) {
-    V3 fwd = sub(cam.lookAt, cam.eye);
-    if (!(norm(fwd) > 0)) throw UsageError("camera: eye and look-at coincide");
-    fwd = scale(fwd, 1 / norm(fwd));
-    V3 right = cross(fwd, cam.up);
-    if (!(norm(right) > 0)) throw UsageError("camera: up is parallel to the view direction");
-    right = scale(right, 1 / norm(right));
-    const V3 up = cross(right, fwd);
-    const bool ortho = cam.orthoHalfHeight > 0;
-    const double pixel = ortho ? 2 * cam.orthoHalfHeight / cam.imageHeight()
-                               : 2 * std::tan(cam.fovYDeg * M_PI / 360) / cam.imageHeight();
-    const double cxp = cam.tileX + x + 0.5 - 0.5 * cam.imageWidth();
-    const double cyp = cam.tileY + y + 0.5 - 0.5 * cam.imageHeight();
-    const V3 off = sub(scale(right, cxp * pixel), scale(up, cyp * pixel));
-    if (ortho) {
-        origin = add(cam.eye, off);
-        dir = fwd;
-    } else {
-        origin = cam.eye;
-        dir = add(fwd, off);
-        dir = scale(dir, 1 / norm(dir));
-    }
 }
 
 void renderPixel(const Ctx& cx, const V3& origin, const V3& dir, float* rgba, float* aux) {
@@ -331,7 +307,7 @@ void renderPixel(const Ctx& cx, const V3& origin, const V3& dir, float* rgba, fl
 RayLattice referenceRayLattice(const StoreMeta& meta, const RenderSettings& s, uint32_t x,
                                uint32_t y) {
     V3 origin, dir;
-    cameraRay(s.camera, x, y, origin, dir);
+    pixelRay(s.camera, x, y, origin, dir);
     const Interval iv = rayInterval(meta.affine.inverseAffine(), meta.dims, s, origin, dir);
     return {iv.tn, iv.tf, s.camera.stepVoxels / norm(iv.d)};
 }
@@ -377,19 +353,15 @@ double DenseVolume::sample(double x, double y, double z) const {
     return lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz);
 }
 
-void referenceCameraRay(const PagingView& cam, uint32_t x, uint32_t y, Vec3d& origin, Vec3d& dir) {
-    cameraRay(cam, x, y, origin, dir);
-}
-
 void forEachPixel(
-    const PagingView& cam, int threads,
+    const Camera& cam, int threads,
     const std::function<void(uint32_t, uint32_t, const Vec3d&, const Vec3d&)>& pixel) {
     std::atomic<uint32_t> nextRow{0};
     auto work = [&] {
         for (uint32_t y; (y = nextRow++) < cam.height;)
             for (uint32_t x = 0; x < cam.width; ++x) {
                 V3 origin, dir;
-                cameraRay(cam, x, y, origin, dir);
+                pixelRay(cam, x, y, origin, dir);
                 pixel(x, y, origin, dir);
             }
     };
@@ -404,7 +376,7 @@ RenderImage renderReference(const Store& store, const DenseVolume& volume,
                             const RenderSettings& settings, int threads, const Mat4& registration) {
     const StoreMeta& meta = store.meta();
     const ResolvedSettings r = resolveSettings(settings, meta);
-    const PagingView& cam = settings.camera;
+    const Camera& cam = settings.camera;
     Ctx cx{volume,          meta, r, (registration * meta.affine).inverseAffine(), meta.valueScale,
            meta.valueOffset};
     auto toStored = [&](double v) { return (v - meta.valueOffset) / meta.valueScale; };

@@ -39,16 +39,12 @@ RenderImage renderReference(const Store& store, const DenseVolume& volume,
 
 /// Calls pixel(x, y, origin, dir) for every pixel of the camera from `threads` threads
 /// (0 = all cores), rows handed out in turn.
-void forEachPixel(const PagingView& cam, int threads,
+void forEachPixel(const Camera& cam, int threads,
                   const std::function<void(uint32_t, uint32_t, const Vec3d&, const Vec3d&)>& pixel);
 
 /// The shaders' Blinn-Phong headlight (two-sided, L = V = -dir) of colour at a sample with
 /// gradient grad, clamped to [0, 1] so premultiplied output keeps colour <= alpha.
 Vec3d shadeHeadlight(const RenderSettings& s, const Vec3d& color, const Vec3d& grad,
                      const Vec3d& dir);
-
-/// Camera ray of pixel (x, y) (image row 0 at the top, through pixel centres): origin and unit
-/// direction, in world mm.
-void referenceCameraRay(const PagingView& cam, uint32_t x, uint32_t y, Vec3d& origin, Vec3d& dir);
 
 }  // namespace brickray

@@ -2,7 +2,7 @@
 
 #include <cmath>
 
-#include "ingest/error.h"
+#include "core/error.h"
 
 namespace brickray {
 
@@ -24,6 +24,15 @@ std::string modeList() {
     std::string s;
     for (const auto& m : kModes) s += (s.empty() ? "" : ", ") + std::string(m.name);
     return s;
+}
+
+const std::vector<Mode>& allModes() {
+    static const std::vector<Mode> modes = [] {
+        std::vector<Mode> v;
+        for (const auto& m : kModes) v.push_back(m.mode);
+        return v;
+    }();
+    return modes;
 }
 
 Mode parseMode(const std::string& s) {
@@ -79,8 +88,8 @@ std::array<Vec3d, 2> worldBounds(const StoreMeta& m) {
     return {lo, hi};
 }
 
-PagingView defaultCamera(const StoreMeta& meta, const std::string& side, uint32_t width,
-                         uint32_t height, double fovYDeg) {
+Camera defaultCamera(const StoreMeta& meta, const std::string& side, uint32_t width,
+                     uint32_t height, double fovYDeg) {
     auto [lo, hi] = worldBounds(meta);
     Vec3d c{(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, (lo[2] + hi[2]) / 2};
     const double r = norm({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]}) / 2;
@@ -103,7 +112,7 @@ PagingView defaultCamera(const StoreMeta& meta, const std::string& side, uint32_
             fmt::format(
                 ": unknown side '{}' (anterior, posterior, left, right, superior, inferior)",
                 side));
-    PagingView v;
+    Camera v;
     const double aspect = double(width) / height;
     const double half = fovYDeg * M_PI / 360;
     const double fit = std::min(std::tan(half), std::tan(half) * aspect);
@@ -115,6 +124,12 @@ PagingView defaultCamera(const StoreMeta& meta, const std::string& side, uint32_
     v.width = width;
     v.height = height;
     return v;
+}
+
+void checkClipPlanes(const std::vector<ClipPlane>& clips) {
+    if (clips.size() > 6) throw SettingError("clips", ": at most 6 planes (a box counts 6)");
+    for (const auto& c : clips)
+        if (!(norm(c.normal) > 0)) throw SettingError("clips", ": a plane has a zero normal");
 }
 
 std::vector<ClipPlane> boxPlanes(const Vec3d& lo, const Vec3d& hi) {
@@ -187,9 +202,7 @@ ResolvedSettings resolveSettings(const RenderSettings& s, const StoreMeta& meta)
     if (!(s.mipWeight >= 0 && s.mipWeight <= 1))
         throw SettingError("mipWeight", " must be in [0, 1]");
     if (!(s.depthCue >= 0)) throw SettingError("depthCue", " must be >= 0");
-    if (s.clips.size() > 6) throw UsageError("at most 6 clip planes (a box counts 6)");
-    for (const auto& c : s.clips)
-        if (!(norm(c.normal) > 0)) throw UsageError("a clip plane has a zero normal");
+    checkClipPlanes(s.clips);
     if (s.capPlane >= int(s.clips.size())) throw UsageError("cut plane index out of range");
     if (s.camera.width == 0 || s.camera.height == 0)
         throw UsageError("image size must be positive");

@@ -6,7 +6,8 @@
 #include <string>
 #include <vector>
 
-#include "paging/gpu_pager.h"
+#include "ingest/store_format.h"
+#include "render/camera.h"
 #include "render/transfer_function.h"
 
 namespace brickray {
@@ -20,6 +21,8 @@ Classify parseClassify(const std::string& s);
 const char* classifyName(Classify c);
 /// All mode names, for help texts and errors.
 std::string modeList();
+/// Every mode, in the order of modeList (menus, the viewer's mode key).
+const std::vector<Mode>& allModes();
 
 /// A clip plane in world space: points with normal . x + offset >= 0 are kept.
 struct ClipPlane {
@@ -33,7 +36,7 @@ struct RenderSettings {
     /// (the default of MIP, MinIP, average, CVP, DRR, iso and depth unless a TF is given).
     std::optional<Classify> classify;
     std::optional<TransferFunction> tf;  ///< default: the "mri" preset
-    PagingView camera;                   ///< also image size, LOD bias and step (level-0 voxels)
+    Camera camera;                       ///< also image size, LOD bias and step (level-0 voxels)
     std::optional<std::array<double, 2>> window;  ///< grey window; default: data range
     std::optional<double> iso;                    ///< iso / depth value; default window middle
     std::optional<double> threshold;              ///< CVP threshold; default window middle
@@ -74,9 +77,11 @@ bool shadingApplies(Mode m);
 std::array<Vec3d, 2> worldBounds(const StoreMeta& meta);
 /// A camera that frames the whole volume from a named side (anterior, posterior, left,
 /// right, superior, inferior; world axes as RAS) at the given size and field of view.
-PagingView defaultCamera(const StoreMeta& meta, const std::string& side, uint32_t width,
-                         uint32_t height, double fovYDeg = 30);
+Camera defaultCamera(const StoreMeta& meta, const std::string& side, uint32_t width,
+                     uint32_t height, double fovYDeg = 30);
 
+/// At most 6 planes, none with a zero normal; throws SettingError("clips", ...).
+void checkClipPlanes(const std::vector<ClipPlane>& clips);
 /// Six planes keeping an axis-aligned world box [lo, hi].
 std::vector<ClipPlane> boxPlanes(const Vec3d& lo, const Vec3d& hi);
 /// Two planes keeping the slab |n . x - centre| <= thickness / 2 (n normalised).

@@ -7,7 +7,7 @@
 #include <cmath>
 #include <functional>
 
-#include "ingest/error.h"
+#include "core/error.h"
 
 namespace brickray {
 namespace {

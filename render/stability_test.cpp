@@ -85,8 +85,8 @@ double fractionDiffering(const RenderImage& a, const RenderImage& b, double tol)
 }
 
 /// A uniform slab seen orthographically along -z from above its centre (cx, cy).
-PagingView slabCamera(double cx, double cy, double eyeZ, double halfHeight, uint32_t size) {
-    PagingView v;
+Camera slabCamera(double cx, double cy, double eyeZ, double halfHeight, uint32_t size) {
+    Camera v;
     v.eye = {cx, cy, eyeZ};
     v.lookAt = {cx, cy, 0};
     v.up = {0, 1, 0};
@@ -347,7 +347,7 @@ TEST_F(Stability, An8192CubedGridAtATenthOfAMillimetreFarFromTheOrigin) {
             if (t < 0) continue;
             ++hits;
             Vec3d o, d;
-            referenceCameraRay(s.camera, x, y, o, d);
+            pixelRay(s.camera, x, y, o, d);
             const Vec3d p = add(o, scale(d, t));
             const double r = norm(sub(p, centre)) / 0.1;  // voxels
             worst = std::max(worst, std::abs(r - 40));

@@ -14,13 +14,13 @@ uint32_t maxTileEdge(uint64_t maxBufferRangeBytes) {
     return edge;
 }
 
-std::vector<PagingView> imageTiles(const PagingView& cam, uint32_t maxEdge) {
+std::vector<Camera> imageTiles(const Camera& cam, uint32_t maxEdge) {
     const uint32_t w = cam.imageWidth(), h = cam.imageHeight();
     if (cam.width <= maxEdge && cam.height <= maxEdge) return {cam};
-    std::vector<PagingView> tiles;
+    std::vector<Camera> tiles;
     for (uint32_t y = 0; y < h; y += maxEdge)
         for (uint32_t x = 0; x < w; x += maxEdge) {
-            PagingView t = cam;
+            Camera t = cam;
             t.fullWidth = w;
             t.fullHeight = h;
             t.tileX = cam.tileX + x;
@@ -32,7 +32,7 @@ std::vector<PagingView> imageTiles(const PagingView& cam, uint32_t maxEdge) {
     return tiles;
 }
 
-void placeTile(RenderImage& full, const RenderImage& tile, const PagingView& view) {
+void placeTile(RenderImage& full, const RenderImage& tile, const Camera& view) {
     for (uint32_t y = 0; y < tile.height; ++y) {
         const size_t dst = (size_t(view.tileY + y) * full.width + view.tileX) * 4;
         const size_t src = size_t(y) * tile.width * 4;
@@ -45,9 +45,9 @@ uint64_t imageHostBytes(uint32_t w, uint32_t h) {
     return uint64_t(w) * h * (sizeof(float) * 8 + sizeof(float) * 5);
 }
 
-RenderImage renderInTiles(const PagingView& cam, uint32_t maxEdge, ProgressReporter& progress,
-                          const std::function<RenderImage(const PagingView&)>& renderTile) {
-    const std::vector<PagingView> tiles = imageTiles(cam, maxEdge);
+RenderImage renderInTiles(const Camera& cam, uint32_t maxEdge, ProgressReporter& progress,
+                          const std::function<RenderImage(const Camera&)>& renderTile) {
+    const std::vector<Camera> tiles = imageTiles(cam, maxEdge);
     if (tiles.size() == 1) return renderTile(tiles[0]);
     RenderImage full;
     full.width = cam.width;
@@ -55,7 +55,7 @@ RenderImage renderInTiles(const PagingView& cam, uint32_t maxEdge, ProgressRepor
     full.rgba.assign(size_t(full.width) * full.height * 4, 0.f);
     full.aux.assign(size_t(full.width) * full.height * 4, 0.f);
     progress.begin(fmt::format("render {} tiles", tiles.size()), tiles.size());
-    for (const PagingView& t : tiles) {
+    for (const Camera& t : tiles) {
         placeTile(full, renderTile(t), t);
         progress.update(1, uint64_t(t.width) * t.height * sizeof(gpu::RenderPixel));
     }

@@ -1,13 +1,13 @@
 #pragma once
-/// Images larger than one pass: the image is cut into tiles (each a PagingView of the same
-/// camera, see PagingView::tileX), each rendered to convergence in turn with the caches kept
+/// Images larger than one pass: the image is cut into tiles (each a Camera of the same
+/// camera, see Camera::tileX), each rendered to convergence in turn with the caches kept
 /// warm, and assembled. Keeps every GPU output buffer within the device's limits and lets an
 /// image of any size (up to host memory) be drawn, with progress per tile.
 #include <cstdint>
 #include <functional>
 #include <vector>
 
-#include "ingest/progress.h"
+#include "core/progress.h"
 #include "render/raycaster.h"
 
 namespace brickray {
@@ -18,10 +18,10 @@ uint32_t maxTileEdge(uint64_t maxBufferRangeBytes);
 
 /// The tiles of cam's image, row by row from the top, each at most maxEdge on a side. A view
 /// that fits one tile is returned as it is.
-std::vector<PagingView> imageTiles(const PagingView& cam, uint32_t maxEdge);
+std::vector<Camera> imageTiles(const Camera& cam, uint32_t maxEdge);
 
 /// Copies tile (rendered for view `tile`) into its place in full.
-void placeTile(RenderImage& full, const RenderImage& tile, const PagingView& view);
+void placeTile(RenderImage& full, const RenderImage& tile, const Camera& view);
 
 /// Host bytes an image of w x h pixels needs while it is rendered and written (the render
 /// image and the writer's copy).
@@ -29,7 +29,7 @@ uint64_t imageHostBytes(uint32_t w, uint32_t h);
 
 /// Renders cam's image tile by tile with renderTile (called once per tile, in order),
 /// reporting progress per tile when there are several.
-RenderImage renderInTiles(const PagingView& cam, uint32_t maxEdge, ProgressReporter& progress,
-                          const std::function<RenderImage(const PagingView&)>& renderTile);
+RenderImage renderInTiles(const Camera& cam, uint32_t maxEdge, ProgressReporter& progress,
+                          const std::function<RenderImage(const Camera&)>& renderTile);
 
 }  // namespace brickray

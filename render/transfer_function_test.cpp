@@ -6,7 +6,7 @@
 
 #include <cmath>
 
-#include "ingest/error.h"
+#include "core/error.h"
 
 namespace brickray {
 namespace {

@@ -9,10 +9,10 @@
 #include <cmath>
 #include <map>
 
-#include "ingest/error.h"
-#include "ingest/log.h"
+#include "core/error.h"
+#include "core/log.h"
 #include "render/image_io.h"
-#include "render/vk/window.h"
+#include "vk/window.h"
 
 namespace brickray {
 
@@ -42,58 +42,7 @@ std::vector<uint8_t> toRgba8(const RenderImage& img) {
     return out;
 }
 
-Vec3d forwardOf(const PagingView& v) {
-    Vec3d f = sub(v.lookAt, v.eye);
-    return scale(f, 1 / std::max(norm(f), 1e-12));
-}
-
-Vec3d rightOf(const PagingView& v) {
-    Vec3d r = cross(forwardOf(v), v.up);
-    return scale(r, 1 / std::max(norm(r), 1e-12));
-}
-
 }  // namespace
-
-// ---- Camera helpers ----------------------------------------------------------------------
-
-void orbitCamera(PagingView& v, double yaw, double pitch) {
-    const Vec3d up = scale(v.up, 1 / std::max(norm(v.up), 1e-12));
-    Vec3d off = sub(v.eye, v.lookAt);
-    auto rotate = [](const Vec3d& p, const Vec3d& axis, double a) {  // Rodrigues
-        const double c = std::cos(a), s = std::sin(a);
-        const Vec3d k = scale(axis, 1 / std::max(norm(axis), 1e-12));
-        return add(add(scale(p, c), scale(cross(k, p), s)), scale(k, dot(k, p) * (1 - c)));
-    };
-    off = rotate(off, up, yaw);
-    const Vec3d right = cross(scale(off, -1), up);
-    const Vec3d next = rotate(off, right, pitch);
-    // Stop short of the poles (the up vector would become the view direction).
-    if (std::abs(dot(scale(next, 1 / norm(next)), up)) < 0.995) off = next;
-    v.eye = add(v.lookAt, off);
-}
-
-void panCamera(PagingView& v, double dx, double dy) {
-    const Vec3d r = rightOf(v);
-    const Vec3d u = cross(r, forwardOf(v));
-    const Vec3d d = add(scale(r, dx), scale(u, dy));
-    v.eye = add(v.eye, d);
-    v.lookAt = add(v.lookAt, d);
-}
-
-void dollyCamera(PagingView& v, double factor) {
-    const Vec3d off = sub(v.eye, v.lookAt);
-    const double l = norm(off);
-    v.eye = add(v.lookAt, scale(off, std::max(factor * l, 1e-3) / std::max(l, 1e-12)));
-    if (v.orthoHalfHeight > 0) v.orthoHalfHeight *= factor;
-}
-
-void flyCamera(PagingView& v, double fwd, double right, double up) {
-    const Vec3d f = forwardOf(v), r = rightOf(v);
-    const Vec3d u = cross(r, f);
-    const Vec3d d = add(add(scale(f, fwd), scale(r, right)), scale(u, up));
-    v.eye = add(v.eye, d);
-    v.lookAt = add(v.lookAt, d);
-}
 
 // ---- Script ------------------------------------------------------------------------------
 
@@ -311,10 +260,10 @@ std::vector<ViewerFrame> Viewer::runScript(const ViewerScript& script, vk::Windo
     for (size_t si = 0; si < script.steps.size(); ++si) {
         const ViewerStep& s = script.steps[si];
         applyStep(s);
-        PagingView from = mScene.base.camera, to = from;
+        Camera from = mScene.base.camera, to = from;
         if (!s.view.empty()) {
-            PagingView d = defaultCamera(mScene.layers[0].store->meta(), s.view, to.width,
-                                         to.height, to.fovYDeg);
+            Camera d = defaultCamera(mScene.layers[0].store->meta(), s.view, to.width, to.height,
+                                     to.fovYDeg);
             to.eye = d.eye;
             to.lookAt = d.lookAt;
             to.up = d.up;
@@ -387,10 +336,8 @@ void Viewer::buildUi(const ViewerFrame& last) {
     ImGui::SetNextWindowBgAlpha(0.7f);
     ImGui::Begin("Scene", nullptr, ImGuiWindowFlags_AlwaysAutoResize);
     FusionSettings before = mScene;
-    static const Mode modes[] = {Mode::Dvr, Mode::Mip, Mode::MinIp, Mode::Average, Mode::Drr,
-                                 Mode::Iso, Mode::Cvp, Mode::Mida,  Mode::MipDvr,  Mode::Depth};
     if (ImGui::BeginCombo("mode", modeName(b.mode))) {
-        for (Mode m : modes)
+        for (Mode m : allModes())
             if (ImGui::Selectable(modeName(m), m == b.mode)) b.mode = m;
         ImGui::EndCombo();
     }
@@ -511,7 +458,7 @@ void Viewer::applyClip() {
 void Viewer::run(vk::Window& window) {
     Ui& ui = *mUi;
     GLFWwindow* w = window.handle();
-    const PagingView home = mScene.base.camera;
+    const Camera home = mScene.base.camera;
     std::string lastKey;
     auto settingsKey = [&] {
         nlohmann::json j;
@@ -531,8 +478,8 @@ void Viewer::run(vk::Window& window) {
     while (!window.shouldClose()) {
         window.pollEvents();
         ImGuiIO& io = ImGui::GetIO();
-        PagingView& cam = mScene.base.camera;
-        const PagingView before = cam;
+        Camera& cam = mScene.base.camera;
+        const Camera before = cam;
         double x, y;
         glfwGetCursorPos(w, &x, &y);
         const bool left = glfwGetMouseButton(w, GLFW_MOUSE_BUTTON_LEFT) == GLFW_PRESS;
@@ -577,14 +524,13 @@ void Viewer::run(vk::Window& window) {
             if (pressed(GLFW_KEY_H)) mOpts.hud = !mOpts.hud;
             RenderSettings& b = mScene.base;
             if (pressed(GLFW_KEY_M)) {
-                static const Mode cycle[] = {Mode::Dvr,    Mode::Mip,  Mode::MinIp, Mode::Average,
-                                             Mode::Drr,    Mode::Iso,  Mode::Cvp,   Mode::Mida,
-                                             Mode::MipDvr, Mode::Depth};
+                const std::vector<Mode>& cycle = allModes();
+                const size_t count = cycle.size();
                 size_t i = 0;
-                while (i < 10 && cycle[i] != b.mode) ++i;
+                while (i < count && cycle[i] != b.mode) ++i;
                 const FusionSettings keep = mScene;
-                for (size_t n = 1; n <= 10; ++n) {  // the next mode the scene allows
-                    b.mode = cycle[(i + n) % 10];
+                for (size_t n = 1; n <= count; ++n) {  // the next mode the scene allows
+                    b.mode = cycle[(i + n) % count];
                     try {
                         (void)FusionRenderer::plan(mScene);
                         break;

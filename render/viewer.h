@@ -104,10 +104,4 @@ class Viewer {
     std::unique_ptr<Ui> mUi;
 };
 
-/// PagingView helpers for the viewer's camera: orbit about the look-at point, pan, dolly, fly.
-void orbitCamera(PagingView& v, double yawRad, double pitchRad);
-void panCamera(PagingView& v, double dxMm, double dyMm);
-void dollyCamera(PagingView& v, double factor);
-void flyCamera(PagingView& v, double forwardMm, double rightMm, double upMm);
-
 }  // namespace brickray

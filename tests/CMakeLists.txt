@@ -61,3 +61,10 @@ add_test(NAME bench_error_time_ch2
           ${CMAKE_CURRENT_BINARY_DIR}/fixture_ch2.brk ${CMAKE_CURRENT_BINARY_DIR}/error_time_ch2)
 set_tests_properties(bench_error_time_ch2 PROPERTIES FIXTURES_REQUIRED ch2_store LABELS gpu
   TIMEOUT 600 ENVIRONMENT XDG_RUNTIME_DIR=/tmp)
+
+# The layers read top to bottom (tools -> render -> paging -> (ingest, vk) -> core): no include
+# points up a layer; the self-test shows the check finds one.
+add_test(NAME include_layers_self_test
+  COMMAND /usr/bin/python3 ${CMAKE_SOURCE_DIR}/tools/check_layers.py --self-test)
+add_test(NAME include_layers COMMAND /usr/bin/python3 ${CMAKE_SOURCE_DIR}/tools/check_layers.py
+  ${CMAKE_SOURCE_DIR})

@@ -9,6 +9,7 @@
 #include <limits>
 #include <set>
 
+#include "core/bytes.h"
 #include "ingest/dicom_test_support.h"
 #include "ingest/file_io.h"
 #include "tests/cli_support.h"
@@ -166,6 +167,10 @@ TEST_F(Cli, LibrarySettingErrorsNameTheFlagTheUserTyped) {
     expectFailure(run(r + "--view north"), 2, "--view: unknown side 'north'", out);
     expectFailure(run(r + "--mode mip --window 5,5"), 2, "--window: high must be greater than low",
                   out);
+    expectFailure(run(r + "--eye 1,2,3 --look-at 1,2,3 --up 0,0,1"), 2, "--look-at equals the eye",
+                  out);
+    expectFailure(run(r + "--eye 0,0,300 --look-at 0,0,0 --up 0,0,-2"), 2,
+                  "--up is parallel to the view direction", out);
     const std::string brk = path("b4.brk");
     expectFailure(run("ingest " + kCh2 + " -o " + brk + " --brick 4"), 2,
                   "--brick 4 is out of range", brk);

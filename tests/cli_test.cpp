@@ -14,8 +14,8 @@
 #include <random>
 #include <sstream>
 
+#include "core/morton.h"
 #include "ingest/brick_layout.h"
-#include "ingest/morton.h"
 #include "ingest/store_reader.h"
 #include "render/image_io.h"
 #include "tests/cli_support.h"

@@ -4,7 +4,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mapfile -t files < <(git ls-files --cached --others --exclude-standard '*.h' '*.cpp' '*.hpp' 2>/dev/null | grep -E '\.(h|cpp|hpp)$' || true)
-if [ ${#files[@]} -eq 0 ]; then mapfile -t files < <(find ingest paging render tools tests -name '*.h' -o -name '*.cpp'); fi
+if [ ${#files[@]} -eq 0 ]; then mapfile -t files < <(find core ingest vk paging render tools tests -name '*.h' -o -name '*.cpp'); fi
 # GLSL shaders, formatted as C++ under shaders/.clang-format (includes keep their order).
 mapfile -t shaders < <(git ls-files --cached --others --exclude-standard 'shaders/*.comp' 'shaders/*.glsl' 2>/dev/null || true)
 if [ ${#shaders[@]} -eq 0 ]; then mapfile -t shaders < <(find shaders -name '*.comp' -o -name '*.glsl'); fi

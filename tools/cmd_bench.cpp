@@ -12,10 +12,12 @@
 #include <set>
 
 #include "commands.h"
+#include "core/bytes.h"
+#include "core/log.h"
+#include "core/morton.h"
 #include "ingest/file_io.h"
-#include "ingest/log.h"
-#include "ingest/morton.h"
 #include "paging/gpu_pager.h"
+#include "tools/scene.h"
 
 namespace brickray::cli {
 
@@ -92,7 +94,8 @@ nlohmann::json pagerStatsJson(const PagerStats& s) {
 
 Run addBench(CLI::App& app) {
     struct Opts {
-        std::string store, hostBudget = "64M", gpuBudget = "32M", size = "128x128", path = "orbit";
+        std::string store, size = "128x128", path = "orbit";
+        BudgetFlags budgets;
         int stillFrames = 300, flyFrames = 40, uploads = 64, delayUs = 0;
         double lodBias = 1, step = 0.5, fov = 40;
     };
@@ -100,17 +103,14 @@ Run addBench(CLI::App& app) {
     CLI::App* paging = app.add_subcommand("paging", "paging benchmark (JSON on stdout)");
     app.require_subcommand(1);
     paging->add_option("store", o->store, "brick store")->required();
-    paging->add_option("--host-budget", o->hostBudget, "host brick cache budget")
-        ->capture_default_str();
-    paging->add_option("--gpu-budget", o->gpuBudget, "GPU brick pool budget")
-        ->capture_default_str();
+    addBudgetFlags(*paging, o->budgets);
     paging->add_option("--size", o->size, "image WxH")->capture_default_str();
     paging->add_option("--frames", o->stillFrames, "frame limit for each convergence")
         ->capture_default_str();
     paging->add_option("--fly-frames", o->flyFrames, "frames of the orbit")->capture_default_str();
     paging->add_option("--upload-per-frame", o->uploads, "bricks uploaded per frame")
         ->capture_default_str();
-    paging->add_option("--lod-bias", o->lodBias, "footprint multiplier")->capture_default_str();
+    addLodBiasFlag(*paging, o->lodBias);
     paging->add_option("--loader-delay-us", o->delayUs, "artificial delay per brick read");
     paging
         ->add_option("--path", o->path,
@@ -123,9 +123,7 @@ Run addBench(CLI::App& app) {
         auto store = Store::open(o->store);
         const StoreMeta& m = store->meta();
         auto size = parseTriple(o->size + "x1", "--size");
-        PagerOptions po;
-        po.hostBudgetBytes = parseByteSize(o->hostBudget);
-        po.gpuBudgetBytes = parseByteSize(o->gpuBudget);
+        PagerOptions po = pagerOptions(o->budgets);
         po.uploadBricksPerFrame = uint32_t(std::max(1, o->uploads));
         po.loaderDelayUs = uint32_t(std::max(0, o->delayUs));
         vk::Context ctx;
@@ -139,7 +137,7 @@ Run addBench(CLI::App& app) {
             0.5 * std::sqrt(std::pow(corner[0] - c0[0], 2) + std::pow(corner[1] - c0[1], 2) +
                             std::pow(corner[2] - c0[2], 2));
         double dist = radius / std::tan(o->fov * M_PI / 360) * 1.1;
-        PagingView view;
+        Camera view;
         view.width = uint32_t(size[0]);
         view.height = uint32_t(size[1]);
         view.fovYDeg = o->fov;
@@ -157,13 +155,13 @@ Run addBench(CLI::App& app) {
 
         // Cold (store pages dropped from the OS cache) and warm first complete frame, for the
         // view at the end of the path (inside the volume for --path fly).
-        const PagingView startView = view;
+        const Camera startView = view;
         if (o->path == "fly") view.eye = {centre[0], centre[1] - 0.05 * radius, centre[2]};
         for (const char* phase : {"cold", "warm"}) {
             if (std::string(phase) == "cold") dropPageCache(o->store);
             auto t0 = std::chrono::steady_clock::now();
             GpuPager pager(ctx, *store, po);
-            int frames = pager.runUntilConverged(view, o->stillFrames);
+            int frames = pager.runUntilConverged(frameRays(view), o->stillFrames);
             double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
             PagerStats st = pager.stats();
             // The minimal set: the stored bytes of the bricks the LOD rule asked for.
@@ -201,7 +199,7 @@ Run addBench(CLI::App& app) {
                 view.eye = {centre[0] + dist * std::sin(a), centre[1] - dist * std::cos(a),
                             centre[2] + 0.3 * dist};
             }
-            FrameStats fs = pager.frame(view);
+            FrameStats fs = pager.frame(frameRays(view));
             maxFrameMs = std::max(maxFrameMs, fs.frameMs);
             frames.push_back({{"frame", fs.frame},
                               {"moving", moving},

@@ -9,11 +9,13 @@
 #include <nlohmann/json.hpp>
 
 #include "commands.h"
+#include "core/bytes.h"
+#include "core/log.h"
 #include "ingest/file_io.h"
-#include "ingest/log.h"
 #include "render/raycaster.h"
 #include "render/reference.h"
 #include "tools/plot.h"
+#include "tools/scene.h"
 
 namespace brickray::cli {
 
@@ -30,7 +32,8 @@ struct Knob {
 Run addBenchErrorTime(CLI::App& bench) {
     struct Opts {
         std::string store, size = "256x256", view = "anterior", eye, lookAt, up, tf, out;
-        std::string mode = "dvr", gpuBudget = "512M", hostBudget = "1G";
+        std::string mode = "dvr";
+        BudgetFlags budgets;
         double fov = 30, referenceStep = 0.125;
         int repeats = 3;
         bool shade = false;
@@ -55,9 +58,7 @@ Run addBenchErrorTime(CLI::App& bench) {
     app->add_option("--reference-step", o->referenceStep,
                     "step (voxels) of the reference every setting is compared with")
         ->capture_default_str();
-    app->add_option("--gpu-budget", o->gpuBudget, "GPU budget of the base setting")
-        ->capture_default_str();
-    app->add_option("--host-budget", o->hostBudget, "host budget")->capture_default_str();
+    addBudgetFlags(*app, o->budgets, " of the base setting");
     return [o]() -> int {
         if (o->repeats < 1) throw UsageError("--repeats: at least 1");
         if (!(o->referenceStep > 0)) throw UsageError("--reference-step: must be positive");
@@ -75,9 +76,7 @@ Run addBenchErrorTime(CLI::App& bench) {
         base.camera.lodBias = 1;
         base.camera.stepVoxels = 0.5;
         (void)resolveSettings(base, m);
-        PagerOptions po;
-        po.gpuBudgetBytes = parseByteSize(o->gpuBudget);
-        po.hostBudgetBytes = parseByteSize(o->hostBudget);
+        const PagerOptions po = pagerOptions(o->budgets);
 
         // The truth: level 0, a fine step, no early termination, trilinear, post-classified.
         logInfo("reference (step {} voxels, level 0, no early termination)...", o->referenceStep);

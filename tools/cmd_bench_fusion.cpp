@@ -7,9 +7,11 @@
 #include <sstream>
 
 #include "commands.h"
+#include "core/bytes.h"
+#include "core/log.h"
 #include "ingest/file_io.h"
-#include "ingest/log.h"
 #include "render/fusion.h"
+#include "tools/scene.h"
 
 namespace brickray::cli {
 
@@ -19,7 +21,7 @@ Run addBenchFusion(CLI::App& bench) {
     struct Opts {
         std::vector<std::string> stores, labels;
         std::string size = "512x512", counts = "1,2,4", mode = "dvr", view = "anterior";
-        std::string gpuBudget = "1G", hostBudget = "2G";
+        BudgetFlags budgets;
         int repeats = 5;
         double lodBias = 1;
         bool reference = true, shade = false, skipCells = true;
@@ -33,17 +35,14 @@ Run addBenchFusion(CLI::App& bench) {
     app->add_option("--mode", o->mode, "dvr or mip")->capture_default_str();
     app->add_option("--size", o->size, "image WxH")->capture_default_str();
     app->add_option("--view", o->view, "camera side (of the first store)")->capture_default_str();
-    app->add_option("--lod-bias", o->lodBias, "footprint multiplier")->capture_default_str();
+    addLodBiasFlag(*app, o->lodBias);
     app->add_option("--repeats", o->repeats, "timed frames per count (median)")
         ->capture_default_str();
     app->add_flag("--shade", o->shade, "shaded DVR");
     app->add_flag("!--no-skip-cells", o->skipCells,
                   "sample every cell of a brick (no in-brick empty-space skipping)");
     app->add_flag("!--no-reference", o->reference, "skip the CPU reference (and the errors)");
-    app->add_option("--gpu-budget", o->gpuBudget, "GPU budget shared by all stores")
-        ->capture_default_str();
-    app->add_option("--host-budget", o->hostBudget, "host budget shared by all stores")
-        ->capture_default_str();
+    addBudgetFlags(*app, o->budgets, " shared by all stores");
     return [o]() -> int {
         if (o->repeats < 1) throw UsageError("--repeats: at least 1");
         std::vector<std::unique_ptr<Store>> stores;
@@ -74,9 +73,7 @@ Run addBenchFusion(CLI::App& bench) {
             }
         }
         auto sz = parseTriple(o->size + "x1", "--size");
-        PagerOptions po;
-        po.gpuBudgetBytes = parseByteSize(o->gpuBudget);
-        po.hostBudgetBytes = parseByteSize(o->hostBudget);
+        const PagerOptions po = pagerOptions(o->budgets);
         vk::Context ctx;
         std::vector<std::unique_ptr<DenseVolume>> vols;
         if (o->reference)

@@ -9,14 +9,16 @@
 #include <sstream>
 
 #include "commands.h"
+#include "core/bytes.h"
+#include "core/log.h"
 #include "ingest/file_io.h"
-#include "ingest/log.h"
 #include "render/raycaster.h"
 #include "render/reference.h"
-#include "render/vk/vk_error.h"
 #include "shaders/bare_fetch.spv.h"
 #include "shaders/include/render_layout.h"
 #include "shaders/raycast_dense_baseline.spv.h"
+#include "tools/scene.h"
+#include "vk/vk_error.h"
 
 namespace brickray::cli {
 
@@ -118,7 +120,8 @@ Run addBenchRender(CLI::App& bench) {
     struct Opts {
         std::string store, size = "512x512",
                            modes = "dvr,mip,minip,average,drr,iso,cvp,mida,mip-dvr,depth";
-        std::string tf, gpuBudget = "1G", hostBudget = "2G", view = "anterior", steps = "0.5";
+        std::string tf, view = "anterior", steps = "0.5";
+        BudgetFlags budgets;
         double ortho = 0;
         int repeats = 5;
         bool shade = false, reference = true, ab = false;
@@ -144,9 +147,7 @@ Run addBenchRender(CLI::App& bench) {
                   "current one, frames alternated in this run (octree_lod.ab)");
     app->add_option("--experiment", o->experiment, "development: the path --ab evaluates")
         ->capture_default_str();
-    app->add_option("--gpu-budget", o->gpuBudget, "GPU brick pool budget")->capture_default_str();
-    app->add_option("--host-budget", o->hostBudget, "host brick cache budget")
-        ->capture_default_str();
+    addBudgetFlags(*app, o->budgets);
     return [o]() -> int {
         if (o->repeats < 1) throw UsageError("--repeats: at least 1");
         auto store = Store::open(o->store);
@@ -163,9 +164,7 @@ Run addBenchRender(CLI::App& bench) {
             for (std::string t; std::getline(ss, t, ',');) steps.push_back(std::stod(t));
         }
         if (!(o->ortho >= 0)) throw UsageError("--ortho: a positive half height in mm");
-        PagerOptions po;
-        po.gpuBudgetBytes = parseByteSize(o->gpuBudget);
-        po.hostBudgetBytes = parseByteSize(o->hostBudget);
+        const PagerOptions po = pagerOptions(o->budgets);
         vk::Context ctx;
         Raycaster rc(ctx, *store, po);
         DenseBaseline dense(ctx, *store);
@@ -190,7 +189,7 @@ Run addBenchRender(CLI::App& bench) {
                 // The bare-fetch ceiling of this camera and step (once per step).
                 double ceilingRate = 0, ceilingMs = 0;
                 {
-                    gpu::FrameParams fp = rc.pager().frameParams(s.camera);
+                    gpu::FrameParams fp = rc.pager().frameParams(frameRays(s.camera));
                     auto [ms, samples] = bareFetch(ctx, dense, fp, o->repeats);
                     ceilingRate = samples / std::max(ms, 1e-9) * 1e3;
                     ceilingMs = ms;
@@ -292,7 +291,7 @@ Run addBenchRender(CLI::App& bench) {
                               vk::BindingType::StorageBuffer},
                              0,
                              Raycaster::specialization(rc.resolved())});
-                gpu::FrameParams fp = rc.pager().frameParams(s.camera);
+                gpu::FrameParams fp = rc.pager().frameParams(frameRays(s.camera));
                 std::memcpy(dense.frameParams.mapped(), &fp, sizeof fp);
                 dense.frameParams.flush();
                 pipe.bindBuffer(0, dense.frameParams);

@@ -9,8 +9,9 @@
 #include <thread>
 
 #include "commands.h"
+#include "core/bytes.h"
+#include "core/log.h"
 #include "ingest/file_io.h"
-#include "ingest/log.h"
 #include "ingest/pyramid_builder.h"
 #include "ingest/volume_source.h"
 

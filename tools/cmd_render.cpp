@@ -6,8 +6,9 @@
 #include <chrono>
 
 #include "commands.h"
+#include "core/bytes.h"
+#include "core/log.h"
 #include "ingest/file_io.h"
-#include "ingest/log.h"
 #include "render/diagnostics.h"
 #include "render/fusion.h"
 #include "render/image_io.h"
@@ -126,7 +127,7 @@ Run addRender(CLI::App& app) {
             FusionRenderer fr(ctx, layers, sc.pager);
             FusionStats rs;
             FusionSettings tileSettings = fs;
-            img = renderInTiles(s.camera, tileEdge(ctx), progress, [&](const PagingView& t) {
+            img = renderInTiles(s.camera, tileEdge(ctx), progress, [&](const Camera& t) {
                 tileSettings.base.camera = t;
                 FusionStats ts;
                 RenderImage ti = fr.render(tileSettings, o->maxFrames, &ts);
@@ -151,7 +152,7 @@ Run addRender(CLI::App& app) {
             Raycaster rc(ctx, *store, sc.pager);
             RenderStats rs;
             RenderSettings tileSettings = s;
-            img = renderInTiles(s.camera, tileEdge(ctx), progress, [&](const PagingView& t) {
+            img = renderInTiles(s.camera, tileEdge(ctx), progress, [&](const Camera& t) {
                 tileSettings.camera = t;
                 RenderStats ts;
                 RenderImage ti = rc.render(tileSettings, o->maxFrames, &ts);

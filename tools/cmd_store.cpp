@@ -6,11 +6,12 @@
 #include <nlohmann/json.hpp>
 
 #include "commands.h"
+#include "core/bytes.h"
+#include "core/log.h"
+#include "core/morton.h"
 #include "ingest/brick_codec.h"
 #include "ingest/brick_layout.h"
 #include "ingest/dicom_reader.h"
-#include "ingest/log.h"
-#include "ingest/morton.h"
 #include "ingest/store_reader.h"
 #include "ingest/volume_source.h"
 #include "ingest/volume_writer.h"

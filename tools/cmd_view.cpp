@@ -6,10 +6,10 @@
 #include <sstream>
 
 #include "commands.h"
-#include "ingest/log.h"
+#include "core/log.h"
 #include "render/viewer.h"
-#include "render/vk/window.h"
 #include "tools/scene.h"
+#include "vk/window.h"
 
 namespace brickray::cli {
 

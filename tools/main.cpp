@@ -4,8 +4,8 @@
 #include <map>
 
 #include "commands.h"
-#include "ingest/error.h"
-#include "ingest/log.h"
+#include "core/error.h"
+#include "core/log.h"
 
 namespace {
 
@@ -24,10 +24,12 @@ std::string flagOf(const std::string& command, const std::string& field) {
                                                               {"depthCue", "--depth-cue"},
                                                               {"depthOpacity", "--depth-opacity"},
                                                               {"drrScale", "--drr-scale"},
+                                                              {"eye", "--eye"},
                                                               {"gpuBudgetBytes", "--gpu-budget"},
                                                               {"hostBudgetBytes", "--host-budget"},
                                                               {"isoColor", "--iso-color"},
                                                               {"lodBias", "--lod-bias"},
+                                                              {"lookAt", "--look-at"},
                                                               {"midaGamma", "--gamma"},
                                                               {"mipWeight", "--blend"},
                                                               {"mode", "--mode"},
@@ -35,6 +37,7 @@ std::string flagOf(const std::string& command, const std::string& field) {
                                                               {"select", "--select"},
                                                               {"slab", "--slab"},
                                                               {"stepVoxels", "--step"},
+                                                              {"up", "--up"},
                                                               {"view", "--view"},
                                                               {"window", "--window"}};
     auto it = kFlags.find(field);

@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "commands.h"
+#include "core/bytes.h"
 #include "ingest/file_io.h"
 
 namespace brickray::cli {
@@ -151,6 +152,33 @@ void refuseInapplicable(const SceneOptions& o, Mode mode, const std::vector<Fusi
 
 }  // namespace
 
+void addBudgetFlags(CLI::App& app, BudgetFlags& b, const std::string& scope) {
+    b.host = fmt::format("{}M", kDefaultHostBudgetBytes >> 20);
+    b.gpu = fmt::format("{}M", kDefaultGpuBudgetBytes >> 20);
+    app.add_option("--host-budget", b.host, "host brick cache budget" + scope)
+        ->capture_default_str();
+    app.add_option("--gpu-budget", b.gpu, "GPU brick pool budget" + scope)->capture_default_str();
+}
+
+PagerOptions pagerOptions(const BudgetFlags& b) {
+    auto bytes = [](const std::string& text, const char* flag) {
+        try {
+            return parseByteSize(text);
+        } catch (const UsageError& e) {
+            throw UsageError(fmt::format("{}: {}", flag, e.what()));
+        }
+    };
+    PagerOptions po;
+    po.hostBudgetBytes = bytes(b.host, "--host-budget");
+    po.gpuBudgetBytes = bytes(b.gpu, "--gpu-budget");
+    return po;
+}
+
+void addLodBiasFlag(CLI::App& app, double& lodBias) {
+    app.add_option("--lod-bias", lodBias, "footprint multiplier: > 1 coarser, 0 finest level")
+        ->capture_default_str();
+}
+
 void addSceneOptions(CLI::App& app, SceneOptions& o) {
     o.app = &app;
     app.add_option("stores", o.stores, "brick stores (several: fused in one world)")->required();
@@ -198,8 +226,7 @@ void addSceneOptions(CLI::App& app, SceneOptions& o) {
     app.add_option("--up", o.up, "up direction X,Y,Z");
     app.add_option("--fov", o.fov, "vertical field of view (degrees)")->capture_default_str();
     app.add_option("--ortho", o.ortho, "orthographic: half the image height in world mm");
-    app.add_option("--lod-bias", o.lodBias, "footprint multiplier: > 1 coarser, 0 finest level")
-        ->capture_default_str();
+    addLodBiasFlag(app, o.lodBias);
     app.add_option("--step", o.step, "sample step in voxels of the sampled level")
         ->capture_default_str();
     app.add_option("--window", o.window, "grey window LO,HI (data units); default data range");
@@ -228,8 +255,7 @@ void addSceneOptions(CLI::App& app, SceneOptions& o) {
     app.add_option("--slab", o.slab, "keep the slab NX,NY,NZ,CENTRE,THICKNESS (world mm)");
     app.add_option("--cut-plane", o.cutPlane,
                    "clip at plane A,B,C,D and show the original intensities on the cut");
-    app.add_option("--host-budget", o.hostBudget, "host brick cache budget")->capture_default_str();
-    app.add_option("--gpu-budget", o.gpuBudget, "GPU brick pool budget")->capture_default_str();
+    addBudgetFlags(app, o.budgets);
 }
 
 Scene buildScene(const SceneOptions& o) {
@@ -379,8 +405,7 @@ Scene buildScene(const SceneOptions& o) {
     sc.fusion = FusionSettings{s, layers};
     sc.fused = fused;
     if (fused) (void)FusionRenderer::plan(sc.fusion);
-    sc.pager.hostBudgetBytes = parseByteSize(o.hostBudget);
-    sc.pager.gpuBudgetBytes = parseByteSize(o.gpuBudget);
+    sc.pager = pagerOptions(o.budgets);
     sc.stores = std::move(stores);
     return sc;
 }

@@ -12,12 +12,25 @@
 
 namespace brickray::cli {
 
+/// --host-budget and --gpu-budget, as every command that pages declares them: the defaults are
+/// paging's (kDefaultHostBudgetBytes, kDefaultGpuBudgetBytes).
+struct BudgetFlags {
+    std::string host, gpu;
+};
+/// Registers both flags on app; `scope` ends their help texts (" shared by all stores").
+void addBudgetFlags(CLI::App& app, BudgetFlags& b, const std::string& scope = "");
+/// PagerOptions with the parsed budgets (UsageError naming the flag for a bad size).
+PagerOptions pagerOptions(const BudgetFlags& b);
+/// --lod-bias, as every command that renders declares it.
+void addLodBiasFlag(CLI::App& app, double& lodBias);
+
 struct SceneOptions {
     std::vector<std::string> stores, tfs, weights, hide, transforms, labels, masks, selects,
         outlines, labelOpacity, overlays, overlayIso;
     std::string mode, classify, size = "512x512", view = "anterior";  ///< mode "": the default
     std::string eye, lookAt, up, window, background, isoColor, clipBox, slab, cutPlane;
-    std::string hostBudget = "1G", gpuBudget = "512M", interp = "linear";
+    std::string interp = "linear";
+    BudgetFlags budgets;
     std::vector<std::string> clips;
     double fov = 30, ortho = 0, lodBias = 1, step = 0.5, gamma = 0, blend = 0.5;
     double depthCue = 0, ert = 0.99, depthOpacity = 0.5;

@@ -6,8 +6,8 @@
 #include <fstream>
 #include <vector>
 
-#include "ingest/error.h"
-#include "ingest/log.h"
+#include "core/error.h"
+#include "core/log.h"
 #include "ingest/store_reader.h"
 #include "ingest/volume_source.h"
 

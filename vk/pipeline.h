@@ -6,8 +6,8 @@
 #include <string>
 #include <vector>
 
-#include "render/vk/buffer.h"
-#include "render/vk/image.h"
+#include "vk/buffer.h"
+#include "vk/image.h"
 
 namespace brickray::vk {
 

@@ -4,7 +4,7 @@
 
 #include <string>
 
-#include "ingest/error.h"
+#include "core/error.h"
 
 namespace brickray::vk {
 

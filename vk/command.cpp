@@ -1,6 +1,6 @@
-#include "render/vk/command.h"
+#include "vk/command.h"
 
-#include "render/vk/vk_error.h"
+#include "vk/vk_error.h"
 
 namespace brickray::vk {
 

@@ -10,8 +10,8 @@
 #include <string>
 #include <vector>
 
-#include "render/vk/buffer.h"
-#include "render/vk/context.h"
+#include "vk/buffer.h"
+#include "vk/context.h"
 
 struct GLFWwindow;
 

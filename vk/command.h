@@ -7,9 +7,9 @@
 #include <utility>
 #include <vector>
 
-#include "render/vk/buffer.h"
-#include "render/vk/image.h"
-#include "render/vk/pipeline.h"
+#include "vk/buffer.h"
+#include "vk/image.h"
+#include "vk/pipeline.h"
 
 namespace brickray::vk {
 

@@ -1,7 +1,7 @@
 #pragma once
 /// The Vulkan instance, the chosen physical device, one compute queue and the logical device.
 /// Headless unless instance extensions for a surface are asked for (the viewer). The only owner of
-/// VkInstance/VkDevice; everything else in render/vk borrows it. Move-only.
+/// VkInstance/VkDevice; everything else in vk/ borrows it. Move-only.
 #include <vulkan/vulkan.h>
 
 #include <memory>

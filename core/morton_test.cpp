@@ -1,10 +1,10 @@
-#include "ingest/morton.h"
+#include "core/morton.h"
 
 #include <gtest/gtest.h>
 
 #include <random>
 
-#include "ingest/types.h"
+#include "core/math.h"
 
 namespace brickray {
 
@@ -35,28 +35,6 @@ TEST(Morton, BitLayout) {
     EXPECT_EQ(mortonEncode(0, 1, 0), 2u);
     EXPECT_EQ(mortonEncode(0, 0, 1), 4u);
     EXPECT_EQ(mortonEncode(kMortonMaxCoord, kMortonMaxCoord, kMortonMaxCoord), (1ull << 63) - 1);
-}
-
-TEST(Levels, DimsAreCeilOfHalvings) {
-    std::mt19937_64 rng(3);
-    std::uniform_int_distribution<int64_t> d(1, 5000);
-    for (int n = 0; n < 2000; ++n) {
-        Vec3i d0{d(rng), d(rng), d(rng)};
-        int64_t B = 8 << (n % 4);
-        int L = levelCount(d0, B);
-        for (int l = 0; l < L; ++l) {
-            Vec3i dl = levelDims(d0, l);
-            for (int a = 0; a < 3; ++a) {
-                double expect = std::ceil(double(d0[a]) / std::pow(2.0, l));
-                EXPECT_EQ(dl[a], int64_t(expect));
-                if (l > 0) {
-                    EXPECT_EQ(dl[a], (levelDims(d0, l - 1)[a] + 1) / 2);
-                }
-            }
-            bool fits = dl[0] <= B && dl[1] <= B && dl[2] <= B;
-            EXPECT_EQ(fits, l == L - 1) << "level " << l << " of " << L;
-        }
-    }
 }
 
 }  // namespace brickray

@@ -1,4 +1,4 @@
-#include "render/vk/context.h"
+#include "vk/context.h"
 
 #include <unistd.h>
 
@@ -10,7 +10,7 @@
 #include <iterator>
 #include <vector>
 
-#include "render/vk/vk_error.h"
+#include "vk/vk_error.h"
 
 namespace brickray::vk {
 

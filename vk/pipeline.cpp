@@ -1,6 +1,6 @@
-#include "render/vk/pipeline.h"
+#include "vk/pipeline.h"
 
-#include "render/vk/vk_error.h"
+#include "vk/vk_error.h"
 
 namespace brickray::vk {
 

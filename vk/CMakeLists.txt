@@ -1,8 +1,8 @@
 # brickray_vk: the thin RAII layer over Vulkan; the only code that calls vk*. It depends on
-# nothing of ours but ingest/error.h, so paging (GPU brick pool) and render can both use it.
+# nothing of ours but core/, so paging (GPU brick pool) and render can both use it.
 add_library(brickray_vk STATIC context.cpp buffer.cpp image.cpp pipeline.cpp command.cpp)
 target_include_directories(brickray_vk PUBLIC ${CMAKE_SOURCE_DIR})
-target_link_libraries(brickray_vk PUBLIC Vulkan::Vulkan fmt::fmt)
+target_link_libraries(brickray_vk PUBLIC brickray_core Vulkan::Vulkan fmt::fmt)
 target_compile_options(brickray_vk PRIVATE -Wno-missing-field-initializers)
 
 # brickray_window: a GLFW window with a Vulkan swapchain and the Dear ImGui overlay (the

@@ -1,10 +1,10 @@
-#include "render/vk/buffer.h"
+#include "vk/buffer.h"
 
 #include <fmt/format.h>
 
 #include <utility>
 
-#include "render/vk/vk_error.h"
+#include "vk/vk_error.h"
 
 namespace brickray::vk {
 

@@ -1,8 +1,8 @@
-#include "render/vk/image.h"
+#include "vk/image.h"
 
 #include <utility>
 
-#include "render/vk/vk_error.h"
+#include "vk/vk_error.h"
 
 namespace brickray::vk {
 

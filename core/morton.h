@@ -3,7 +3,7 @@
 /// 3n+2 = z. The 8 children (2i+a, 2j+b, 2k+c) of a node are consecutive codes.
 #include <cstdint>
 
-#include "types.h"
+#include "core/math.h"
 
 namespace brickray {
 

@@ -4,7 +4,7 @@
 
 #include <string>
 
-#include "render/vk/context.h"
+#include "vk/context.h"
 
 namespace brickray::vk {
 

@@ -5,7 +5,7 @@
 #include <cstdint>
 #include <string>
 
-#include "render/vk/context.h"
+#include "vk/context.h"
 
 namespace brickray::vk {
 
