@@ -15,6 +15,31 @@
 namespace brickray {
 namespace {
 
+/// A perspective look-at view turned into the rays paging takes (in the product render's camera
+/// does this, render/camera.h; paging's tests stay below render).
+struct LookAtView {
+    Vec3d eye{0, 0, 0}, lookAt{0, 0, 1}, up{0, 1, 0};
+    double fovYDeg = 40, lodBias = 1, stepVoxels = 0.5;
+    uint32_t width = 128, height = 128;
+    FrameRays rays() const {
+        const Vec3d f = scale(sub(lookAt, eye), 1 / norm(sub(lookAt, eye)));
+        const Vec3d r = scale(cross(f, up), 1 / norm(cross(f, up)));
+        const double pixel = 2 * std::tan(fovYDeg * M_PI / 360) / height;
+        FrameRays fr;
+        fr.origin = fr.eye = eye;
+        fr.forward = f;
+        fr.rightPixel = scale(r, pixel);
+        fr.upPixel = scale(cross(r, f), pixel);
+        fr.pixelSize = pixel;
+        fr.perspective = true;
+        fr.width = width;
+        fr.height = height;
+        fr.lodBias = lodBias;
+        fr.stepVoxels = stepVoxels;
+        return fr;
+    }
+};
+
 std::string makeStore(const std::string& name, const std::string& spec, int B) {
     auto src = makeSynthetic(spec);
     return testing_support::buildTestStore(*src, name, B);
@@ -250,7 +275,7 @@ TEST_P(GpuPagingTypes, ConvergedRequestsMatchTheCpuLodRule) {
     o.gpuBudgetBytes = 128 << 20;
     GpuPager pager(*mCtx, *store, o);
     for (double bias : {1.0, 4.0}) {
-        PagingView v;
+        LookAtView v;
         v.eye = {-20, 110, -30};
         v.lookAt = {48, 40, 36};
         v.up = {0, 0, 1};
@@ -258,10 +283,10 @@ TEST_P(GpuPagingTypes, ConvergedRequestsMatchTheCpuLodRule) {
         v.width = 64;
         v.height = 48;
         v.lodBias = bias;
-        int frames = pager.runUntilConverged(v, 200);
+        int frames = pager.runUntilConverged(v.rays(), 200);
         EXPECT_TRUE(pager.converged()) << frames << " frames";
         std::set<BrickKey> certain, possible;
-        cpuLodSets(*store, pager.frameParams(v), certain, possible);
+        cpuLodSets(*store, pager.frameParams(v.rays()), certain, possible);
         ASSERT_FALSE(certain.empty());
         std::set<BrickKey> requested(pager.everRequested().begin(), pager.everRequested().end());
         std::vector<BrickKey> resident = pager.residentKeys();
@@ -278,7 +303,7 @@ TEST_P(GpuPagingTypes, ConvergedRequestsMatchTheCpuLodRule) {
             certain.size(), possible.size(), requested.size(), resident.size(), frames);
         if (const char* dump = std::getenv("BRICKRAY_DUMP")) {
             std::vector<float> mip, lv;
-            pager.frame(v, &mip, &lv);
+            pager.frame(v.rays(), &mip, &lv);
             FILE* f = std::fopen(
                 fmt::format("{}/mip_{}_bias{}.pgm", dump, dtype, int(bias)).c_str(), "wb");
             std::fprintf(f, "P5 %u %u 255\n", v.width, v.height);
@@ -304,8 +329,8 @@ TEST_P(GpuPagingTypes, ConvergedRequestsMatchTheCpuLodRule) {
         // The converged image equals the CPU MIP of the levels the rule picks (within the
         // sampler's 8-bit sub-texel precision: 0.5% of the range).
         std::vector<float> mip;
-        pager.frame(v, &mip);
-        std::vector<double> ref = cpuMip(*store, pager.frameParams(v));
+        pager.frame(v.rays(), &mip);
+        std::vector<double> ref = cpuMip(*store, pager.frameParams(v.rays()));
         size_t compared = 0, bad = 0;
         double worst = 0;
         for (size_t i = 0; i < ref.size(); ++i) {
@@ -334,18 +359,18 @@ TEST_F(GpuPaging, LodBiasAndDistanceShiftRequestsToCoarserLevels) {
         o.hostBudgetBytes = 256 << 20;
         o.gpuBudgetBytes = 128 << 20;
         GpuPager pager(*mCtx, *store, o);
-        PagingView v;
+        LookAtView v;
         v.eye = {64, 64, 64 - distance};
         v.lookAt = {64, 64, 64};
         v.width = v.height = 32;
         v.lodBias = bias;
-        pager.frame(v);
+        pager.frame(v.rays());
         // What the shader asked for in its first frame (the pinned coarse top is resident, so
         // a view wanting only those levels asks for nothing), each brick one the CPU rule may
         // select.
         std::set<BrickKey> req(pager.everRequested().begin(), pager.everRequested().end());
         std::set<BrickKey> certain, possible;
-        cpuLodSets(*store, pager.frameParams(v), certain, possible);
+        cpuLodSets(*store, pager.frameParams(v.rays()), certain, possible);
         double sum = 0;
         for (const auto& k : req) {
             EXPECT_TRUE(possible.count(k))
@@ -374,14 +399,14 @@ TEST_F(GpuPaging, SmallBudgetsCompleteEveryFrameAndSettle) {
     o.uploadBricksPerFrame = 8;
     o.requestCapacity = 4096;
     GpuPager pager(*mCtx, *store, o);
-    PagingView v;
+    LookAtView v;
     v.eye = {80, 80, -40};
     v.lookAt = {80, 80, 80};
     v.width = v.height = 40;
     std::vector<float> a, b, levelA, levelB;
     int frames = 0;
     for (; frames < 150; ++frames) {
-        FrameStats fs = pager.frame(v, &a, &levelA);
+        FrameStats fs = pager.frame(v.rays(), &a, &levelA);
         PagerStats s = pager.stats();
         ASSERT_LE(s.gpuBytes, o.gpuBudgetBytes);
         ASSERT_LE(s.host.residentBytes, o.hostBudgetBytes);
@@ -390,8 +415,8 @@ TEST_F(GpuPaging, SmallBudgetsCompleteEveryFrameAndSettle) {
     }
     EXPECT_LT(frames, 150) << "no livelock: the pool must fill or the view converge";
     // Settled: the image no longer changes and no uploads happen (no thrashing).
-    for (int i = 0; i < 3; ++i) pager.frame(v, &a, &levelA);
-    FrameStats fs = pager.frame(v, &b, &levelB);
+    for (int i = 0; i < 3; ++i) pager.frame(v.rays(), &a, &levelA);
+    FrameStats fs = pager.frame(v.rays(), &b, &levelB);
     EXPECT_EQ(fs.uploads, 0u);
     EXPECT_EQ(a, b);
     // Every pixel that sees the volume was drawn from some resident level.
@@ -411,19 +436,19 @@ TEST_F(GpuPaging, Flythrough1024SparseWithSmallBudgetsSettlesWhenTheCameraStops)
     o.hostBudgetBytes = 64 << 20;
     o.gpuBudgetBytes = 32 << 20;
     GpuPager pager(*mCtx, *store, o);
-    PagingView v;
+    LookAtView v;
     v.width = v.height = 48;
     v.lookAt = {512, 512, 512};
     v.up = {0, 0, 1};
     for (int f = 0; f < 24; ++f) {  // an orbit while the camera moves
         double a = f * 0.15;
         v.eye = {512 + 1400 * std::cos(a), 512 + 1400 * std::sin(a), 700};
-        pager.frame(v);
+        pager.frame(v.rays());
         ASSERT_LE(pager.stats().host.peakResidentBytes, o.hostBudgetBytes);
     }
     int settle = 0;
     for (; settle < 200; ++settle) {
-        FrameStats fs = pager.frame(v);
+        FrameStats fs = pager.frame(v.rays());
         if (fs.requests == 0 && pager.converged()) break;
     }
     EXPECT_LT(settle, 200) << "misses must fall to zero once the camera stops";
@@ -447,20 +472,20 @@ TEST_F(GpuPaging, DenseFlyInUnderATightBudgetSettlesWithoutThrashing) {
     o.requestCapacity = 8192;
     o.gpuBudgetBytes = 16 * bb + 4096 * 36 + 8192 * 4 + 64 * 1024 + 150 * bb;
     GpuPager pager(*mCtx, *store, o);
-    PagingView v;
+    LookAtView v;
     v.width = v.height = 40;
     v.lookAt = {128, 128, 128};
     v.up = {0, 0, 1};
     for (int f = 0; f < 12; ++f) {
         double k = 1.0 - (f + 1) / 12.0;
         v.eye = {128, 128 - 40 - 500 * k, 128 + 150 * k};
-        pager.frame(v);
+        pager.frame(v.rays());
     }
     uint64_t uploadsBefore = pager.stats().uploads;
     int settle = 0;
     bool settled = false;
     for (; settle < 120 && !settled; ++settle) {
-        FrameStats fs = pager.frame(v);
+        FrameStats fs = pager.frame(v.rays());
         settled = pager.converged() || (fs.saturated && fs.uploads == 0);
     }
     uint64_t uploadsAfter = pager.stats().uploads - uploadsBefore;
@@ -485,7 +510,7 @@ TEST_F(GpuPaging, OneConvergingLoopForSeveralPagers) {
     big.gpuBudgetBytes = 256ull << 20;
     small.gpuBudgetBytes = (1 << 20) + 40 * bb;
     small.hostBudgetBytes = 60 * bb;
-    PagingView v;
+    LookAtView v;
     v.eye = {80, 80, -40};
     v.lookAt = {80, 80, 80};
     v.width = v.height = 40;
@@ -497,7 +522,7 @@ TEST_F(GpuPaging, OneConvergingLoopForSeveralPagers) {
             pagers,
             [&] {
                 ++calls;
-                return std::vector<FrameStats>{a.frame(v), b.frame(v)};
+                return std::vector<FrameStats>{a.frame(v.rays()), b.frame(v.rays())};
             },
             100, true);
         std::printf("%s: %d frames, converged %d, saturated %d\n", tight ? "tight" : "roomy",

@@ -11,6 +11,7 @@
 
 #include "core/bytes.h"
 #include "core/error.h"
+#include "paging/budget_split.h"
 #include "shaders/fuse.spv.h"
 #include "shaders/include/render_layout.h"
 
@@ -28,36 +29,6 @@ const char* layerRoleName(LayerRole r) {
     return "?";
 }
 
-std::vector<uint64_t> splitBudget(uint64_t budget, const std::vector<uint64_t>& needs) {
-    std::vector<uint64_t> out(needs.size(), 0);
-    std::vector<size_t> open(needs.size());
-    std::iota(open.begin(), open.end(), 0);
-    uint64_t left = budget;
-    while (!open.empty() && left > 0) {
-        const uint64_t share = left / open.size();
-        std::vector<size_t> still;
-        uint64_t given = 0;
-        for (size_t i : open) {
-            const uint64_t want = needs[i] - out[i];
-            if (want <= share) {
-                out[i] += want;
-                given += want;
-            } else {
-                still.push_back(i);
-            }
-        }
-        if (still.size() == open.size()) {  // nobody is satisfied: equal shares of the rest
-            for (size_t i : open) out[i] += share;
-            break;
-        }
-        left -= given;
-        open.swap(still);
-    }
-    return out;
-}
-
-namespace {
-
 /// The overlay rule: C = w Co + (1 - w Ao) C, A = w Ao + (1 - w Ao) A (premultiplied).
 void composeOver(RenderImage& img, const RenderImage& o, double weight) {
     const float w = float(std::clamp(weight, 0.0, 1.0));
@@ -74,15 +45,6 @@ void addBackground(RenderImage& img, const std::array<double, 3>& bg) {
         for (int c = 0; c < 3; ++c) img.rgba[i + c] += (1 - img.rgba[i + 3]) * float(bg[c]);
 }
 
-gpu::vec4 v4(double x, double y, double z, double w) {
-    return {float(x), float(y), float(z), float(w)};
-}
-
-bool integerLabels(const StoreMeta& m) {
-    return m.dtype != DType::Float32 && m.valueScale == 1 && m.valueOffset == 0;
-}
-
-/// Per id: its RGBA (alpha: opacity per mm for labels; 1 = selected for masks).
 std::vector<std::array<float, 4>> labelLut(const FusionLayer& l) {
     const StoreMeta& m = l.store->meta();
     const uint32_t maxId = uint32_t(std::clamp(m.valueMax, 0.0, 65535.0));
@@ -96,6 +58,16 @@ std::vector<std::array<float, 4>> labelLut(const FusionLayer& l) {
         lut[id] = {float(c[0]), float(c[1]), float(c[2]), float(a)};
     }
     return lut;
+}
+
+namespace {
+
+gpu::vec4 v4(double x, double y, double z, double w) {
+    return {float(x), float(y), float(z), float(w)};
+}
+
+bool integerLabels(const StoreMeta& m) {
+    return m.dtype != DType::Float32 && m.valueScale == 1 && m.valueOffset == 0;
 }
 
 /// The per-layer settings of an intensity layer: the base with the layer's TF (default: the
@@ -115,7 +87,7 @@ FusionRenderer::FusionRenderer(vk::Context& ctx, const std::vector<FusionLayer>&
                                const PagerOptions& opts)
     : mCtx(ctx), mLayers(layers), mRes(ctx) {
     if (layers.empty()) throw UsageError("fusion: no volumes");
-    std::vector<uint64_t> gpuNeeds, hostNeeds;
+    std::vector<const Store*> stores;
     for (const FusionLayer& l : layers) {
         if (!l.store) throw UsageError("fusion: a layer has no store");
         const StoreMeta& m = l.store->meta();
@@ -129,25 +101,20 @@ FusionRenderer::FusionRenderer(vk::Context& ctx, const std::vector<FusionLayer>&
                 fmt::format("'{}': a label volume must hold integer ids (uint8, "
                             "uint16 or int16 without scaling), not {}",
                             l.store->path(), dtypeName(m.dtype)));
-        gpuNeeds.push_back(GpuPager::fixedBytes(*l.store, opts) +
-                           GpuPager::fullPoolBytes(*l.store));
-        hostNeeds.push_back(GpuPager::fullPoolBytes(*l.store));
+        stores.push_back(l.store);
     }
-    const std::vector<uint64_t> gpu = splitBudget(opts.gpuBudgetBytes, gpuNeeds);
-    const std::vector<uint64_t> host = splitBudget(opts.hostBudgetBytes, hostNeeds);
+    const std::vector<PagerOptions> shares = shareBudgets(opts, stores);
     mGpuBudget = opts.gpuBudgetBytes;
     mHostBudget = opts.hostBudgetBytes;
     for (size_t i = 0; i < layers.size(); ++i) {
-        PagerOptions o = opts;
-        o.gpuBudgetBytes = gpu[i];
-        o.hostBudgetBytes = host[i];
+        PagerOptions o = shares[i];
         o.registration = layers[i].registration;
         try {
             mPagers.push_back(std::make_unique<GpuPager>(ctx, *layers[i].store, o));
         } catch (const UsageError& e) {
             throw UsageError(fmt::format("'{}' (its share {} of the budget): {}",
-                                         layers[i].store->path(), formatBytes(double(gpu[i])),
-                                         e.what()));
+                                         layers[i].store->path(),
+                                         formatBytes(double(o.gpuBudgetBytes)), e.what()));
         }
         mSingle.emplace_back();
     }
@@ -549,255 +516,6 @@ RenderImage FusionRenderer::render(const FusionSettings& fs, int maxFrames, Fusi
             std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
                 .count();
     }
-    return img;
-}
-
-// ---- Reference ---------------------------------------------------------------------------
-
-namespace {
-
-struct RefLayer {
-    const FusionLayer* l;
-    const DenseVolume* vol;
-    LayerRole role;
-    Mat4 inv;  // world -> level-0 voxel
-    TransferFunction tf;
-    std::vector<std::array<float, 4>> lut;
-    double scale, offset;
-    bool grey = false;  // MIP without a TF: the grey window
-    double wlo = 0, winv = 1;
-};
-
-double labelId(const DenseVolume& v, const Vec3d& u, int dx, int dy, int dz) {
-    auto idx = [](double c, int o, int n) {
-        return std::clamp<int64_t>(int64_t(std::floor(c)) + o, 0, n - 1);
-    };
-    return std::round(
-        v.at(idx(u[0], dx, v.dims[0]), idx(u[1], dy, v.dims[1]), idx(u[2], dz, v.dims[2])));
-}
-
-std::array<double, 4> lutAt(const RefLayer& r, double id) {
-    if (id < 0 || id >= double(r.lut.size())) return {0, 0, 0, 0};
-    const auto& e = r.lut[size_t(id)];
-    return {e[0], e[1], e[2], e[3]};
-}
-
-double correctAlpha(double a, double ds, double refMm) {
-    if (a <= 0) return 0;
-    if (a >= 1) return 1;
-    return 1 - std::pow(1 - a, ds / refMm);
-}
-
-void fusedPixel(const FusionSettings& fs, const std::vector<RefLayer>& L, const Vec3d& origin,
-                const Vec3d& dir, float* rgba, float* aux) {
-    const RenderSettings& b = fs.base;
-    const size_t n = L.size();
-    std::vector<Vec3d> o(n), d(n);
-    std::vector<double> vn(n), vf(n);
-    double tn = 1e300, tf = -1e300, ds = 1e300;
-    for (size_t v = 0; v < n; ++v) {
-        o[v] = add(L[v].inv.transformPoint(origin), {0.5, 0.5, 0.5});
-        d[v] = sub(add(L[v].inv.transformPoint(add(origin, dir)), {0.5, 0.5, 0.5}), o[v]);
-        double a = 0, z = 1e300;
-        for (int c = 0; c < 3; ++c) {
-            const double oc = o[v][size_t(c)], dc = d[v][size_t(c)], hi = L[v].vol->dims[c];
-            if (dc == 0) {
-                if (oc < 0 || oc > hi) z = -1;
-                continue;
-            }
-            double t0 = -oc / dc, t1 = (hi - oc) / dc;
-            if (t0 > t1) std::swap(t0, t1);
-            a = std::max(a, t0);
-            z = std::min(z, t1);
-        }
-        vn[v] = a;
-        vf[v] = z;
-        ds = std::min(ds, b.camera.stepVoxels / norm(d[v]));
-        if (z > a && L[v].role != LayerRole::Mask) tn = std::min(tn, a), tf = std::max(tf, z);
-    }
-    for (const ClipPlane& c : b.clips) {
-        const double l = norm(c.normal);
-        const double f0 = (dot(c.normal, origin) + c.offset) / l, fd = dot(c.normal, dir) / l;
-        if (fd > 0)
-            tn = std::max(tn, -f0 / fd);
-        else if (fd < 0)
-            tf = std::min(tf, -f0 / fd);
-        else if (f0 < 0)
-            tf = -1;
-    }
-    Vec3d C{0, 0, 0};
-    double A = 0, hitT = -1, samples = 0;
-    std::vector<double> best(n, -1e300);
-    std::vector<bool> seen(n, false);
-    const bool mip = b.mode == Mode::Mip;
-    const bool shadeOn = b.shade && !mip;
-    for (int64_t k = 0; tf > tn; ++k) {
-        const double t = tn + (double(k) + 0.5) * ds;
-        if (!(t < tf)) break;
-        bool masked = false;
-        double alpha = 0, aSum = 0;
-        Vec3d cSum{0, 0, 0};
-        struct Hit {
-            size_t v;
-            double value;
-            Vec3d grad;
-        };
-        std::vector<Hit> live;
-        for (size_t v = 0; v < n; ++v) {
-            const RefLayer& r = L[v];
-            if (masked && r.role != LayerRole::Mask) continue;
-            if (t < vn[v] || t >= vf[v]) {
-                if (r.role == LayerRole::Mask) masked = true;
-                continue;
-            }
-            const Vec3d u = add(o[v], scale(d[v], t));
-            if (r.role == LayerRole::Intensity) {
-                const double s = r.vol->sample(u[0] - 0.5, u[1] - 0.5, u[2] - 0.5);
-                Vec3d g{0, 0, 0};
-                if (shadeOn) {
-                    Vec3d gv;
-                    for (int a = 0; a < 3; ++a) {
-                        Vec3d p = u, q = u;
-                        p[size_t(a)] += 0.5;
-                        q[size_t(a)] -= 0.5;
-                        gv[size_t(a)] = r.vol->sample(p[0] - 0.5, p[1] - 0.5, p[2] - 0.5) -
-                                        r.vol->sample(q[0] - 0.5, q[1] - 0.5, q[2] - 0.5);
-                    }
-                    for (int c = 0; c < 3; ++c)
-                        g[size_t(c)] =
-                            gv[0] * r.inv(0, c) + gv[1] * r.inv(1, c) + gv[2] * r.inv(2, c);
-                }
-                live.push_back({v, s, g});
-                continue;
-            }
-            double id = labelId(*r.vol, u, 0, 0, 0);
-            if (r.role == LayerRole::Mask) {
-                if (lutAt(r, id)[3] <= 0) masked = true;
-                continue;
-            }
-            if (r.l->outline) {
-                bool edge = false;
-                for (int a = 0; a < 6; ++a) {
-                    int off[3] = {0, 0, 0};
-                    off[a >> 1] = (a & 1) ? 1 : -1;
-                    edge = edge || labelId(*r.vol, u, off[0], off[1], off[2]) != id;
-                }
-                if (!edge) id = -1;
-            }
-            live.push_back({v, id, {0, 0, 0}});
-        }
-        if (masked) continue;
-        for (const Hit& h : live) {
-            const RefLayer& r = L[h.v];
-            ++samples;
-            seen[h.v] = true;
-            if (mip) {
-                if (r.role == LayerRole::Intensity && h.value > best[h.v]) {
-                    best[h.v] = h.value;
-                    if (h.v == 0) hitT = t;
-                }
-                continue;
-            }
-            Rgba q;
-            double refMm = 1;
-            if (r.role == LayerRole::Intensity) {
-                q = r.tf.eval(h.value * r.scale + r.offset);
-                refMm = r.tf.distanceMm;
-            } else {
-                q = lutAt(r, h.value);
-            }
-            const double a = correctAlpha(std::min(1.0, q[3] * r.l->weight), ds, refMm);
-            if (a <= 0) continue;
-            Vec3d col{q[0], q[1], q[2]};
-            if (shadeOn && r.role == LayerRole::Intensity)
-                col = shadeHeadlight(b, col, h.grad, dir);
-            alpha += a * (1 - alpha);
-            aSum += a;
-            cSum = add(cSum, scale(col, a));
-        }
-        if (!mip && aSum > 0) {
-            C = add(C, scale(cSum, (1 - A) * alpha / aSum));
-            A += (1 - A) * alpha;
-            if (hitT < 0 && A >= 0.5) hitT = t;
-            if (A >= b.terminateOpacity) break;
-        }
-    }
-    if (mip) {
-        double alpha = 0, aSum = 0;
-        Vec3d cSum{0, 0, 0};
-        for (size_t v = 0; v < n; ++v) {
-            if (!seen[v] || L[v].role != LayerRole::Intensity) continue;
-            Rgba q;
-            if (L[v].grey) {
-                const double g = std::clamp((best[v] - L[v].wlo) * L[v].winv, 0.0, 1.0);
-                q = {1, 1, 1, g};
-            } else {
-                q = L[v].tf.eval(best[v] * L[v].scale + L[v].offset);
-            }
-            const double a = std::clamp(q[3] * L[v].l->weight, 0.0, 1.0);
-            alpha += a * (1 - alpha);
-            aSum += a;
-            cSum = add(cSum, scale({q[0], q[1], q[2]}, a));
-        }
-        A = alpha;
-        C = aSum > 0 ? scale(cSum, A / aSum) : Vec3d{0, 0, 0};
-    }
-    for (int c = 0; c < 3; ++c) rgba[c] = float(C[size_t(c)]);
-    rgba[3] = float(A);
-    aux[0] = float(hitT), aux[1] = samples > 0 ? 0.f : -1.f, aux[2] = float(A);
-    aux[3] = float(samples);
-}
-
-}  // namespace
-
-RenderImage renderFusionReference(const FusionSettings& fs,
-                                  const std::vector<const DenseVolume*>& volumes, int threads) {
-    if (volumes.size() != fs.layers.size())
-        throw UsageError("fusion reference: one dense volume per layer is needed");
-    const FusionRenderer::Plan p = FusionRenderer::plan(fs);
-    const Camera& cam = fs.base.camera;
-    RenderImage img;
-    img.width = cam.width;
-    img.height = cam.height;
-    img.rgba.assign(size_t(cam.width) * cam.height * 4, 0.f);
-    img.aux.assign(size_t(cam.width) * cam.height * 4, 0.f);
-    if (p.single) {
-        const size_t i = p.fused[0];
-        img = renderReference(*fs.layers[i].store, *volumes[i], p.settings[i], threads,
-                              fs.layers[i].registration);
-    } else if (!p.fused.empty()) {
-        std::vector<RefLayer> L;
-        for (size_t i : p.fused) {
-            const FusionLayer& l = fs.layers[i];
-            const StoreMeta& m = l.store->meta();
-            RefLayer r{&l,
-                       volumes[i],
-                       l.role,
-                       (l.registration * m.affine).inverseAffine(),
-                       l.role == LayerRole::Intensity ? p.resolved[i].tf : TransferFunction{},
-                       l.role == LayerRole::Intensity ? decltype(RefLayer::lut){} : labelLut(l),
-                       m.valueScale,
-                       m.valueOffset};
-            if (l.role == LayerRole::Intensity && fs.base.mode == Mode::Mip &&
-                p.resolved[i].classify == Classify::None) {
-                r.grey = true;
-                r.wlo = (p.resolved[i].windowLo - m.valueOffset) / m.valueScale;
-                r.winv = 1 / ((p.resolved[i].windowHi - m.valueOffset) / m.valueScale - r.wlo);
-            }
-            L.push_back(std::move(r));
-        }
-        forEachPixel(cam, threads,
-                     [&](uint32_t x, uint32_t y, const Vec3d& origin, const Vec3d& dir) {
-                         const size_t i = (size_t(y) * cam.width + x) * 4;
-                         fusedPixel(fs, L, origin, dir, &img.rgba[i], &img.aux[i]);
-                     });
-    }
-    for (size_t li : p.overlays)
-        composeOver(img,
-                    renderReference(*fs.layers[li].store, *volumes[li], p.settings[li], threads,
-                                    fs.layers[li].registration),
-                    fs.layers[li].weight);
-    addBackground(img, fs.base.background);
     return img;
 }
 

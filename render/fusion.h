@@ -67,14 +67,10 @@ struct FusionStats {
     std::vector<PagerStats> layers;  ///< per layer, in the order given
 };
 
-/// Splits a budget between consumers by need: each gets at most what it needs, and what the
-/// modest ones leave is shared among the rest equally (water filling). Sum <= budget.
-std::vector<uint64_t> splitBudget(uint64_t budget, const std::vector<uint64_t>& needs);
-
 class FusionRenderer {
   public:
     /// One pager per layer; the host and GPU budgets of opts are shared by all layers (split
-    /// by need, see splitBudget), so their sum never exceeds them. Registrations come from
+    /// by need, see shareBudgets), so their sum never exceeds them. Registrations come from
     /// the layers.
     FusionRenderer(vk::Context& ctx, const std::vector<FusionLayer>& layers,
                    const PagerOptions& opts);
@@ -131,9 +127,13 @@ class FusionRenderer {
     bool mConverged = false, mSaturated = false;
 };
 
-/// The CPU double-precision reference of a fused render (level 0 of every layer, no LOD, no
-/// paging, no skipping; overlays through renderReference). volumes[i] is layer i's level 0.
-RenderImage renderFusionReference(const FusionSettings& settings,
-                                  const std::vector<const DenseVolume*>& volumes, int threads = 0);
+/// The overlay rule, in place: C = w Co + (1 - w Ao) C, A = w Ao + (1 - w Ao) A
+/// (premultiplied).
+void composeOver(RenderImage& img, const RenderImage& over, double weight);
+/// Adds the background colour behind a premultiplied image.
+void addBackground(RenderImage& img, const std::array<double, 3>& background);
+/// Per id of a label or mask layer: its RGBA (alpha: opacity per mm for labels; 1 = selected
+/// for masks).
+std::vector<std::array<float, 4>> labelLut(const FusionLayer& layer);
 
 }  // namespace brickray

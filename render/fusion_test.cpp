@@ -1,4 +1,4 @@
-// Fusion: budgets split by need, label lists, registration (a marker lands on its predicted
+// Fusion: registration (a marker lands on its predicted
 // pixel), fused renders of real data (Colin27 + AAL, + a PET-like volume) against the CPU
 // double-precision reference, label ids never blended, the shared budget never exceeded, and
 // one fused volume costing nothing extra.
@@ -8,64 +8,18 @@
 
 #include <cmath>
 #include <filesystem>
-#include <fstream>
 
 #include "ingest/synthetic_source.h"
 #include "ingest/test_support.h"
+#include "render/fusion_reference.h"
 
 namespace brickray {
 namespace {
 
 using testing_support::buildTestStore;
 using testing_support::FunctionSource;
-using testing_support::tempPath;
 
 const char* kTemplates = "/usr/share/mricron/templates/";
-
-TEST(SplitBudget, GivesEachItsNeedAndSharesTheRest) {
-    auto s = splitBudget(100, {10, 80, 80});
-    EXPECT_EQ(s[0], 10u);
-    EXPECT_EQ(s[1], 45u);
-    EXPECT_EQ(s[2], 45u);
-    s = splitBudget(1000, {10, 20});
-    EXPECT_EQ(s[0], 10u);
-    EXPECT_EQ(s[1], 20u);
-    s = splitBudget(9, {100, 100, 100, 100});
-    uint64_t sum = 0;
-    for (auto v : s) sum += v;
-    EXPECT_LE(sum, 9u);
-    EXPECT_EQ(s[0], 2u);
-}
-
-TEST(LabelTable, ReadsListsAndSelectsByNameOrId) {
-    const std::string txt = tempPath("labels.txt");
-    {
-        std::ofstream f(txt);
-        f << "0\tUnclassified\n1 Precentral_L 2001\n2 Precentral_R 2002\n200 Far_Away\n";
-    }
-    LabelTable t = LabelTable::load(txt);
-    EXPECT_EQ(t.labels.size(), 4u);
-    EXPECT_EQ(t.name(200), "Far_Away");
-    auto ids = t.resolve({"precentral_r", "1", "Far_Away"});
-    EXPECT_EQ(ids, (std::set<uint32_t>{1, 2, 200}));
-    EXPECT_THROW(t.resolve({"Hippocampus"}), UsageError);
-    {
-        std::ofstream f(txt);
-        f << "x Bad\n";
-    }
-    try {
-        LabelTable::load(txt);
-        FAIL();
-    } catch (const Error& e) {
-        EXPECT_NE(std::string(e.what()).find("line 1"), std::string::npos) << e.what();
-    }
-    if (std::filesystem::exists(std::string(kTemplates) + "aal.nii.gz")) {
-        const std::string beside = LabelTable::findBeside(std::string(kTemplates) + "aal.nii.gz");
-        ASSERT_FALSE(beside.empty());
-        LabelTable aal = LabelTable::load(beside);
-        EXPECT_EQ(aal.resolve({"Hippocampus_L"}), (std::set<uint32_t>{37}));
-    }
-}
 
 class Fusion : public testing::Test {
   protected:

@@ -21,6 +21,53 @@ Vec3d shadeHeadlight(const RenderSettings& s, const Vec3d& color, const Vec3d& g
     return c;
 }
 
+VolumeRay volumeRay(const Mat4& worldToVoxel, const Vec3i& dims, const Vec3d& origin,
+                    const Vec3d& dir) {
+    VolumeRay r;
+    r.o = add(worldToVoxel.transformPoint(origin), {0.5, 0.5, 0.5});
+    r.d = sub(add(worldToVoxel.transformPoint(add(origin, dir)), {0.5, 0.5, 0.5}), r.o);
+    double tn = 0, tf = 1e300;
+    for (size_t a = 0; a < 3; ++a) {
+        const double hi = double(dims[a]), o = r.o[a], d = r.d[a];
+        if (d == 0) {
+            if (o < 0 || o > hi) tf = -1;
+            continue;
+        }
+        double t0 = -o / d, t1 = (hi - o) / d;
+        if (t0 > t1) std::swap(t0, t1);
+        tn = std::max(tn, t0);
+        tf = std::min(tf, t1);
+    }
+    r.tn = tn;
+    r.tf = tf;
+    return r;
+}
+
+int clipRay(const std::vector<ClipPlane>& clips, const Vec3d& origin, const Vec3d& dir, double& tn,
+            double& tf) {
+    int entered = -1;
+    for (size_t i = 0; i < clips.size(); ++i) {
+        const Vec3d& n = clips[i].normal;
+        const double l = norm(n);
+        const double f0 = dot(n, origin) / l + clips[i].offset / l, fd = dot(n, dir) / l;
+        if (fd > 0) {
+            const double te = -f0 / fd;
+            if (te > tn) tn = te, entered = int(i);
+        } else if (fd < 0) {
+            tf = std::min(tf, -f0 / fd);
+        } else if (f0 < 0) {
+            tf = -1;
+        }
+    }
+    return entered;
+}
+
+double correctOpacity(double a, double ds, double refMm) {
+    if (a <= 0) return 0;
+    if (a >= 1) return 1;
+    return 1 - std::pow(1 - a, ds / refMm);
+}
+
 namespace {
 
 using V3 = Vec3d;
@@ -44,26 +91,12 @@ struct Ctx {
         }
         return vol.sample(u[0] - 0.5, u[1] - 0.5, u[2] - 0.5);
     }
-    /// World gradient (stored units per mm): central differences at +-0.5 voxel.
     V3 gradient(const V3& u) const {
-        V3 g;
-        for (int a = 0; a < 3; ++a) {
-            V3 p = u, q = u;
-            p[size_t(a)] += 0.5;
-            q[size_t(a)] -= 0.5;
-            g[size_t(a)] = value(p) - value(q);
-        }
-        return {g[0] * inv(0, 0) + g[1] * inv(1, 0) + g[2] * inv(2, 0),
-                g[0] * inv(0, 1) + g[1] * inv(1, 1) + g[2] * inv(2, 1),
-                g[0] * inv(0, 2) + g[1] * inv(1, 2) + g[2] * inv(2, 2)};
+        return centralGradient([this](const V3& p) { return value(p); }, u, inv);
     }
     double grey(double v) const { return std::clamp((v - wlo) * winv, 0.0, 1.0); }
     Rgba tf(double v) const { return r.tf.eval(toData(v)); }
-    double correct(double a, double ds) const {
-        if (a <= 0) return 0;
-        if (a >= 1) return 1;
-        return 1 - std::pow(1 - a, ds / tfDist);
-    }
+    double correct(double a, double ds) const { return correctOpacity(a, ds, tfDist); }
     /// Blinn-Phong headlight, clamped to [0, 1] (premultiplied colour stays <= alpha).
     V3 shade(const V3& color, const V3& grad, const V3& dir) const {
         return shadeHeadlight(r.s, color, grad, dir);
@@ -96,37 +129,13 @@ struct Interval {
 
 Interval rayInterval(const Mat4& worldToVoxel, const Vec3i& dims, const RenderSettings& s,
                      const V3& origin, const V3& dir) {
+    const VolumeRay v = volumeRay(worldToVoxel, dims, origin, dir);
     Interval r;
-    r.o = add(worldToVoxel.transformPoint(origin), {0.5, 0.5, 0.5});
-    r.d = sub(add(worldToVoxel.transformPoint(add(origin, dir)), {0.5, 0.5, 0.5}), r.o);
-    double tn = 0, tf = 1e300;
-    for (int a = 0; a < 3; ++a) {
-        const double lo = 0, hi = dims[a];
-        const double o = r.o[size_t(a)], d = r.d[size_t(a)];
-        if (d == 0) {
-            if (o < lo || o > hi) tf = -1;
-            continue;
-        }
-        double t0 = (lo - o) / d, t1 = (hi - o) / d;
-        if (t0 > t1) std::swap(t0, t1);
-        tn = std::max(tn, t0);
-        tf = std::min(tf, t1);
-    }
-    for (size_t i = 0; i < s.clips.size(); ++i) {
-        const V3 n = s.clips[i].normal;
-        const double l = norm(n);
-        const double f0 = dot(n, origin) / l + s.clips[i].offset / l, fd = dot(n, dir) / l;
-        if (fd > 0) {
-            const double te = -f0 / fd;
-            if (te > tn) tn = te, r.capHit = int(i);
-        } else if (fd < 0) {
-            tf = std::min(tf, -f0 / fd);
-        } else if (f0 < 0) {
-            tf = -1;
-        }
-    }
-    r.tn = tn;
-    r.tf = tf;
+    r.o = v.o;
+    r.d = v.d;
+    r.tn = v.tn;
+    r.tf = v.tf;
+    r.capHit = clipRay(s.clips, origin, dir, r.tn, r.tf);
     return r;
 }
 

@@ -11,6 +11,7 @@
 #include "core/log.h"
 #include "ingest/file_io.h"
 #include "render/fusion.h"
+#include "render/fusion_reference.h"
 #include "tools/scene.h"
 
 namespace brickray::cli {

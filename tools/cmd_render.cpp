@@ -11,6 +11,7 @@
 #include "ingest/file_io.h"
 #include "render/diagnostics.h"
 #include "render/fusion.h"
+#include "render/fusion_reference.h"
 #include "render/image_io.h"
 #include "render/raycaster.h"
 #include "render/reference.h"
