@@ -11,7 +11,7 @@ CameraBasis cameraBasis(const Camera& cam) {
     CameraBasis b;
     Vec3d fwd = sub(cam.lookAt, cam.eye);
     const double fl = norm(fwd);
-    if (!(fl > 0)) throw SettingError("lookAt", " equals the eye (no view direction)");
+    if (!(fl > 0)) throw SettingError("lookAt", " and the eye coincide (no view direction)");
     b.forward = scale(fwd, 1 / fl);
     Vec3d right = cross(b.forward, cam.up);
     const double rl = norm(right);

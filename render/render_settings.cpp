@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "core/error.h"
+#include "paging/gpu_pager.h"
 
 namespace brickray {
 
@@ -127,7 +128,7 @@ Camera defaultCamera(const StoreMeta& meta, const std::string& side, uint32_t wi
 }
 
 void checkClipPlanes(const std::vector<ClipPlane>& clips) {
-    if (clips.size() > 6) throw SettingError("clips", ": at most 6 planes (a box counts 6)");
+    if (clips.size() > 6) throw SettingError("clips", ": at most 6 clip planes (a box counts 6)");
     for (const auto& c : clips)
         if (!(norm(c.normal) > 0)) throw SettingError("clips", ": a plane has a zero normal");
 }

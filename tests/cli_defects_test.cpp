@@ -167,8 +167,8 @@ TEST_F(Cli, LibrarySettingErrorsNameTheFlagTheUserTyped) {
     expectFailure(run(r + "--view north"), 2, "--view: unknown side 'north'", out);
     expectFailure(run(r + "--mode mip --window 5,5"), 2, "--window: high must be greater than low",
                   out);
-    expectFailure(run(r + "--eye 1,2,3 --look-at 1,2,3 --up 0,0,1"), 2, "--look-at equals the eye",
-                  out);
+    expectFailure(run(r + "--eye 1,2,3 --look-at 1,2,3 --up 0,0,1"), 2,
+                  "--look-at and the eye coincide", out);
     expectFailure(run(r + "--eye 0,0,300 --look-at 0,0,0 --up 0,0,-2"), 2,
                   "--up is parallel to the view direction", out);
     const std::string brk = path("b4.brk");
