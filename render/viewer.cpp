@@ -12,13 +12,14 @@
 #include "core/error.h"
 #include "core/log.h"
 #include "render/image_io.h"
+#include "render/viewer_ui.h"
 #include "vk/window.h"
 
 namespace brickray {
 
 namespace {
 
-using Clock = std::chrono::steady_clock;
+using Clock = ViewerClock;
 
 double msSince(Clock::time_point t) {
     return std::chrono::duration<double, std::milli>(Clock::now() - t).count();
@@ -26,13 +27,6 @@ double msSince(Clock::time_point t) {
 
 Vec3d lerp(const Vec3d& a, const Vec3d& b, double f) {
     return {a[0] + (b[0] - a[0]) * f, a[1] + (b[1] - a[1]) * f, a[2] + (b[2] - a[2]) * f};
-}
-
-Vec3d jsonVec(const nlohmann::json& j, const char* key, const std::string& source, size_t step) {
-    if (!j.is_array() || j.size() != 3 || !j[0].is_number() || !j[1].is_number() ||
-        !j[2].is_number())
-        throw UsageError(fmt::format("'{}' step {}: \"{}\" must be [x, y, z]", source, step, key));
-    return {j[0].get<double>(), j[1].get<double>(), j[2].get<double>()};
 }
 
 std::vector<uint8_t> toRgba8(const RenderImage& img) {
@@ -43,83 +37,6 @@ std::vector<uint8_t> toRgba8(const RenderImage& img) {
 }
 
 }  // namespace
-
-// ---- Script ------------------------------------------------------------------------------
-
-ViewerScript parseViewerScript(const std::string& text, const std::string& source) {
-    nlohmann::json j;
-    try {
-        j = nlohmann::json::parse(text);
-    } catch (const std::exception& e) {
-        throw UsageError(fmt::format("'{}': not JSON ({})", source, e.what()));
-    }
-    if (!j.is_object() || !j.contains("steps") || !j["steps"].is_array())
-        throw UsageError(fmt::format("'{}': expected {{\"steps\": [...]}}", source));
-    ViewerScript sc;
-    size_t n = 0;
-    for (const auto& s : j["steps"]) {
-        ++n;
-        if (!s.is_object()) throw UsageError(fmt::format("'{}' step {}: not an object", source, n));
-        ViewerStep st;
-        for (auto it = s.begin(); it != s.end(); ++it) {
-            const std::string& k = it.key();
-            const auto& v = it.value();
-            auto number = [&](const char* what) {
-                if (!v.is_number())
-                    throw UsageError(
-                        fmt::format("'{}' step {}: \"{}\" must be a number", source, n, what));
-                return v.get<double>();
-            };
-            auto names = [&] {
-                std::vector<std::string> out;
-                if (!v.is_array())
-                    throw UsageError(
-                        fmt::format("'{}' step {}: \"{}\" must be a list", source, n, k));
-                for (const auto& x : v) out.push_back(x.get<std::string>());
-                return out;
-            };
-            if (k == "eye")
-                st.eye = jsonVec(v, "eye", source, n);
-            else if (k == "look_at")
-                st.lookAt = jsonVec(v, "look_at", source, n);
-            else if (k == "up")
-                st.up = jsonVec(v, "up", source, n);
-            else if (k == "view")
-                st.view = v.get<std::string>();
-            else if (k == "frames")
-                st.frames = int(number("frames"));
-            else if (k == "hold")
-                st.hold = int(number("hold"));
-            else if (k == "screenshot")
-                st.screenshot = v.get<std::string>();
-            else if (k == "screenshot_ui")
-                st.screenshotUi = v.get<bool>();
-            else if (k == "mode")
-                st.mode = parseMode(v.get<std::string>());
-            else if (k == "tf")
-                st.tf = v.get<std::string>();
-            else if (k == "lod_bias")
-                st.lodBias = number("lod_bias");
-            else if (k == "step")
-                st.step = number("step");
-            else if (k == "shade")
-                st.shade = v.get<bool>();
-            else if (k == "hide")
-                st.hide = names();
-            else if (k == "show")
-                st.show = names();
-            else
-                throw UsageError(fmt::format("'{}' step {}: unknown key \"{}\"", source, n, k));
-        }
-        if (st.frames < 0 || st.hold < 0)
-            throw UsageError(fmt::format("'{}' step {}: frames and hold must be >= 0", source, n));
-        if (st.step && !(*st.step > 0))
-            throw UsageError(fmt::format("'{}' step {}: step must be positive", source, n));
-        sc.steps.push_back(std::move(st));
-    }
-    if (sc.steps.empty()) throw UsageError(fmt::format("'{}': no steps", source));
-    return sc;
-}
 
 nlohmann::json ViewerFrame::toJson() const {
     return {{"frame", frame},
@@ -142,19 +59,6 @@ nlohmann::json ViewerFrame::toJson() const {
 }
 
 // ---- Viewer ------------------------------------------------------------------------------
-
-struct Viewer::Ui {
-    int selected = 0;  ///< the volume the TF controls edit
-    bool clipOn = false, clipFlip = false;
-    int clipAxis = 2;
-    float clipOffset = 0;
-    std::string error;  ///< the last refused change
-    bool dragging = false;
-    std::map<int, bool> keys;  ///< last state of the one-shot keys
-    double lastX = 0, lastY = 0;
-    Clock::time_point lastMove = Clock::now() - std::chrono::seconds(10);
-    std::vector<ClipPlane> baseClips;  ///< from the command line
-};
 
 Viewer::Viewer(vk::Context& ctx, const FusionSettings& scene, const PagerOptions& pager,
                const ViewerOptions& opts)
@@ -304,142 +208,6 @@ std::vector<ViewerFrame> Viewer::runScript(const ViewerScript& script, vk::Windo
         if (window && window->shouldClose()) break;
     }
     return frames;
-}
-
-void Viewer::buildUi(const ViewerFrame& last) {
-    Ui& ui = *mUi;
-    RenderSettings& b = mScene.base;
-    // HUD.
-    ImGui::SetNextWindowPos(ImVec2(8, 8), ImGuiCond_Once);
-    ImGui::SetNextWindowBgAlpha(0.55f);
-    ImGui::Begin("HUD", nullptr,
-                 ImGuiWindowFlags_AlwaysAutoResize | ImGuiWindowFlags_NoFocusOnAppearing);
-    ImGui::Text("frame %llu  %.1f ms (GPU %.1f ms)%s", (unsigned long long)last.frame,
-                mLastFrameTime, last.gpuMs,
-                last.moving      ? "  moving: coarse"
-                : last.converged ? "  complete"
-                                 : "  refining");
-    std::string lv;
-    for (size_t l = 0; l < last.residentPerLevel.size(); ++l)
-        lv += fmt::format("{}L{}:{}", l ? " " : "", l, last.residentPerLevel[l]);
-    ImGui::Text("resident %llu bricks  %s", (unsigned long long)last.resident, lv.c_str());
-    ImGui::Text("requests %u  uploads %u  loads pending %llu", last.requests, last.uploads,
-                (unsigned long long)last.loadsPending);
-    ImGui::Text("host %.1f / %.0f MB   GPU %.1f / %.0f MB", last.hostBytes / 1048576.0,
-                mPagerOptions.hostBudgetBytes / 1048576.0, last.gpuBytes / 1048576.0,
-                mPagerOptions.gpuBudgetBytes / 1048576.0);
-    ImGui::Text("streamed %.2f MB/s", mStreamRate / 1048576.0);
-    ImGui::End();
-
-    // Panel.
-    ImGui::SetNextWindowPos(ImVec2(8, 130), ImGuiCond_Once);
-    ImGui::SetNextWindowBgAlpha(0.7f);
-    ImGui::Begin("Scene", nullptr, ImGuiWindowFlags_AlwaysAutoResize);
-    FusionSettings before = mScene;
-    if (ImGui::BeginCombo("mode", modeName(b.mode))) {
-        for (Mode m : allModes())
-            if (ImGui::Selectable(modeName(m), m == b.mode)) b.mode = m;
-        ImGui::EndCombo();
-    }
-    float bias = float(b.camera.lodBias), step = float(b.camera.stepVoxels);
-    if (ImGui::SliderFloat("LOD bias", &bias, 0.f, 8.f)) b.camera.lodBias = bias;
-    if (ImGui::SliderFloat("step (voxels)", &step, 0.1f, 4.f)) b.camera.stepVoxels = step;
-    ImGui::Checkbox("shade", &b.shade);
-    // Clip plane.
-    ImGui::Checkbox("clip", &ui.clipOn);
-    ImGui::SameLine();
-    ImGui::Combo("axis", &ui.clipAxis, "x\0y\0z\0");
-    ImGui::SameLine();
-    ImGui::Checkbox("flip", &ui.clipFlip);
-    auto [lo, hi] = worldBounds(mScene.layers[0].store->meta());
-    ImGui::SliderFloat("offset (mm)", &ui.clipOffset, float(lo[size_t(ui.clipAxis)]),
-                       float(hi[size_t(ui.clipAxis)]));
-    applyClip();
-    // Volumes.
-    for (size_t i = 0; i < mScene.layers.size(); ++i) {
-        FusionLayer& l = mScene.layers[i];
-        ImGui::Checkbox(fmt::format("{} ({})", l.name, layerRoleName(l.role)).c_str(), &l.visible);
-        if (l.role == LayerRole::Intensity) {
-            ImGui::SameLine();
-            if (ImGui::RadioButton(fmt::format("edit##{}", i).c_str(), ui.selected == int(i)))
-                ui.selected = int(i);
-        }
-    }
-    // Transfer function of the selected volume: preset, and points over the histogram.
-    FusionLayer& sel =
-        mScene.layers[size_t(std::clamp(ui.selected, 0, int(mScene.layers.size()) - 1))];
-    if (sel.role == LayerRole::Intensity) {
-        const StoreMeta& m = sel.store->meta();
-        if (!sel.tf) {
-            const FusionRenderer::Plan p = FusionRenderer::plan(mScene);
-            const size_t i = size_t(&sel - mScene.layers.data());
-            if (p.resolved.size() > i && !p.resolved[i].tf.points.empty())
-                sel.tf = p.resolved[i].tf;
-            else
-                sel.tf = loadTransferFunction("mri", m);
-        }
-        if (ImGui::BeginCombo("TF preset", sel.tf->name.c_str())) {
-            for (const auto& name : transferFunctionPresets())
-                if (ImGui::Selectable(name.c_str())) sel.tf = loadTransferFunction(name, m);
-            ImGui::EndCombo();
-        }
-        const auto& counts = m.histogram.counts;
-        if (!counts.empty()) {
-            std::vector<float> h(counts.size()), a(counts.size());
-            float top = 0;
-            for (size_t i = 1; i < counts.size(); ++i)
-                top = std::max(top, std::log1p(float(counts[i])));
-            for (size_t i = 0; i < counts.size(); ++i) {
-                h[i] = std::log1p(float(counts[i])) / std::max(top, 1.f);
-                const double v = m.histogram.lo + (m.histogram.hi - m.histogram.lo) * (i + 0.5) /
-                                                      double(counts.size());
-                a[i] = float(sel.tf->eval(v)[3]);
-            }
-            ImGui::PlotHistogram("histogram", h.data(), int(h.size()), 0, nullptr, 0.f, 1.f,
-                                 ImVec2(260, 60));
-            ImGui::PlotLines("TF alpha", a.data(), int(a.size()), 0, nullptr, 0.f, 1.f,
-                             ImVec2(260, 40));
-        }
-        auto& pts = sel.tf->points;
-        for (size_t i = 0; i < pts.size(); ++i) {
-            ImGui::PushID(int(i));
-            float v = float(pts[i].value);
-            float c[4] = {float(pts[i].r), float(pts[i].g), float(pts[i].b), float(pts[i].a)};
-            ImGui::SetNextItemWidth(90);
-            if (ImGui::DragFloat("##v", &v, float((m.valueMax - m.valueMin) / 500 + 1e-6)))
-                pts[i].value = v;
-            ImGui::SameLine();
-            if (ImGui::ColorEdit4("##c", c, ImGuiColorEditFlags_NoInputs))
-                pts[i] = {pts[i].value, c[0], c[1], c[2], c[3]};
-            ImGui::SameLine();
-            if (pts.size() > 1 && ImGui::SmallButton("x")) {
-                pts.erase(pts.begin() + long(i));
-                ImGui::PopID();
-                break;
-            }
-            ImGui::PopID();
-        }
-        if (ImGui::SmallButton("add point")) {
-            TfPoint p = pts.back();
-            p.value += (m.valueMax - m.valueMin) * 0.05;
-            pts.push_back(p);
-        }
-        std::sort(pts.begin(), pts.end(),
-                  [](const TfPoint& x, const TfPoint& y) { return x.value < y.value; });
-        if (mScene.layers.size() == 1) b.tf = sel.tf;
-    }
-    if (!ui.error.empty()) ImGui::TextColored(ImVec4(1, 0.4f, 0.3f, 1), "%s", ui.error.c_str());
-    ImGui::Text("drag: orbit  right drag: pan  wheel: zoom  WASD/QE: fly  R: reset  Esc: quit");
-    ImGui::Text("M: mode  T: TF preset  +/-: LOD bias  [/]: step  C: clip  1-9: volumes  H: UI");
-    ImGui::End();
-    // A change the renderer refuses (e.g. a mode fused volumes cannot intermix) is undone.
-    try {
-        (void)FusionRenderer::plan(mScene);
-        ui.error.clear();
-    } catch (const UsageError& e) {
-        ui.error = e.what();
-        mScene = before;
-    }
 }
 
 void Viewer::applyClip() {

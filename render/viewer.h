@@ -7,43 +7,21 @@
 /// bricks per level, pending requests, host/GPU memory against the budgets, bytes/s streamed)
 /// and a panel (mode, TF preset and editor over the histogram, LOD bias, step, a clip plane,
 /// volume visibility); without one it runs scripts offscreen.
-///
-/// Script (JSON): {"steps": [{"eye": [x,y,z], "look_at": [x,y,z], "up": [x,y,z] | "view":
-/// "anterior", "frames": N (move there over N frames; 0 jumps), "hold": M (still frames after,
-/// ending early once converged), "screenshot": "file.png" (the image without the UI unless
-/// "screenshot_ui": true; offscreen: the rendered image), "mode": "mip", "tf": "hot",
-/// "lod_bias": 1, "step": 0.5, "shade": true, "hide": ["vol"], "show": ["vol"]}, ...]}.
+
+/// Scripts: render/viewer_script.h.
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
 
 #include "render/fusion.h"
+#include "render/viewer_script.h"
 
 namespace brickray {
 
 namespace vk {
 class Window;
 }
-
-struct ViewerStep {
-    std::optional<Vec3d> eye, lookAt, up;
-    std::string view;  ///< a --view side instead of eye/look_at
-    int frames = 0, hold = 0;
-    std::string screenshot;
-    bool screenshotUi = false;  ///< the screenshot shows the HUD and panel too
-    std::optional<Mode> mode;
-    std::string tf;
-    std::optional<double> lodBias, step;
-    std::optional<bool> shade;
-    std::vector<std::string> hide, show;
-};
-
-struct ViewerScript {
-    std::vector<ViewerStep> steps;
-};
-/// Parses a script; errors name `source` and the problem.
-ViewerScript parseViewerScript(const std::string& json, const std::string& source);
 
 struct ViewerOptions {
     /// While the camera moves: render at 1/movingDivisor of the resolution per axis (upscaled

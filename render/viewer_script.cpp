@@ -1,0 +1,121 @@
+#include "render/viewer_script.h"
+
+#include <nlohmann/json.hpp>
+
+#include "core/error.h"
+
+namespace brickray {
+
+namespace {
+
+Vec3d jsonVec(const nlohmann::json& j, const char* key, const std::string& source, size_t step) {
+    if (!j.is_array() || j.size() != 3 || !j[0].is_number() || !j[1].is_number() ||
+        !j[2].is_number())
+        throw UsageError(fmt::format("'{}' step {}: \"{}\" must be [x, y, z]", source, step, key));
+    return {j[0].get<double>(), j[1].get<double>(), j[2].get<double>()};
+}
+
+}  // namespace
+
+ViewerScript parseViewerScript(const std::string& text, const std::string& source) {
+    nlohmann::json j;
+    try {
+        j = nlohmann::json::parse(text);
+    } catch (const std::exception& e) {
+        throw UsageError(fmt::format("'{}': not JSON ({})", source, e.what()));
+    }
+    if (!j.is_object() || !j.contains("steps") || !j["steps"].is_array())
+        throw UsageError(fmt::format("'{}': expected {{\"steps\": [...]}}", source));
+    ViewerScript sc;
+    size_t n = 0;
+    for (const auto& s : j["steps"]) {
+        ++n;
+        if (!s.is_object()) throw UsageError(fmt::format("'{}' step {}: not an object", source, n));
+        ViewerStep st;
+        for (auto it = s.begin(); it != s.end(); ++it) {
+            const std::string& k = it.key();
+            const auto& v = it.value();
+            auto number = [&](const char* what) {
+                if (!v.is_number())
+                    throw UsageError(
+                        fmt::format("'{}' step {}: \"{}\" must be a number", source, n, what));
+                return v.get<double>();
+            };
+            auto text = [&] {
+                if (!v.is_string())
+                    throw UsageError(
+                        fmt::format("'{}' step {}: \"{}\" must be a string", source, n, k));
+                return v.get<std::string>();
+            };
+            auto flag = [&] {
+                if (!v.is_boolean())
+                    throw UsageError(
+                        fmt::format("'{}' step {}: \"{}\" must be true or false", source, n, k));
+                return v.get<bool>();
+            };
+            auto names = [&] {
+                std::vector<std::string> out;
+                if (!v.is_array())
+                    throw UsageError(
+                        fmt::format("'{}' step {}: \"{}\" must be a list", source, n, k));
+                for (const auto& x : v) {
+                    if (!x.is_string())
+                        throw UsageError(fmt::format(
+                            "'{}' step {}: \"{}\" must be a list of volume names", source, n, k));
+                    out.push_back(x.get<std::string>());
+                }
+                return out;
+            };
+            if (k == "eye")
+                st.eye = jsonVec(v, "eye", source, n);
+            else if (k == "look_at")
+                st.lookAt = jsonVec(v, "look_at", source, n);
+            else if (k == "up")
+                st.up = jsonVec(v, "up", source, n);
+            else if (k == "view")
+                st.view = text();
+            else if (k == "frames")
+                st.frames = int(number("frames"));
+            else if (k == "hold")
+                st.hold = int(number("hold"));
+            else if (k == "screenshot")
+                st.screenshot = text();
+            else if (k == "screenshot_ui")
+                st.screenshotUi = flag();
+            else if (k == "mode")
+                st.mode = [&] {
+                    try {
+                        return parseMode(text());
+                    } catch (const SettingError& e) {
+                        throw UsageError(
+                            fmt::format("'{}' step {}: \"mode\"{}", source, n, e.detail()));
+                    }
+                }();
+            else if (k == "tf")
+                st.tf = text();
+            else if (k == "lod_bias")
+                st.lodBias = number("lod_bias");
+            else if (k == "step")
+                st.step = number("step");
+            else if (k == "shade")
+                st.shade = flag();
+            else if (k == "hide")
+                st.hide = names();
+            else if (k == "show")
+                st.show = names();
+            else
+                throw UsageError(fmt::format("'{}' step {}: unknown key \"{}\"", source, n, k));
+        }
+        if (st.frames < 0 || st.hold < 0)
+            throw UsageError(fmt::format("'{}' step {}: frames and hold must be >= 0", source, n));
+        if (st.step && !(*st.step > 0))
+            throw UsageError(fmt::format("'{}' step {}: step must be positive", source, n));
+        if (st.lodBias && !(*st.lodBias >= 0))
+            throw UsageError(fmt::format("'{}' step {}: lod_bias must be >= 0", source, n));
+        sc.steps.push_back(std::move(st));
+    }
+    if (sc.steps.empty()) throw UsageError(fmt::format("'{}': no steps", source));
+    return sc;
+}
+
+}  // namespace brickray

@@ -1,0 +1,38 @@
+#pragma once
+/// Viewer scripts: camera paths, holds, screenshots and setting changes for `brickray view
+/// --script` (and the viewer's tests and benchmarks).
+///
+/// Script (JSON): {"steps": [{"eye": [x,y,z], "look_at": [x,y,z], "up": [x,y,z] | "view":
+/// "anterior", "frames": N (move there over N frames; 0 jumps), "hold": M (still frames after,
+/// ending early once converged), "screenshot": "file.png" (the image without the UI unless
+/// "screenshot_ui": true; offscreen: the rendered image), "mode": "mip", "tf": "hot",
+/// "lod_bias": 1, "step": 0.5, "shade": true, "hide": ["vol"], "show": ["vol"]}, ...]}.
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/math.h"
+#include "render/render_settings.h"
+
+namespace brickray {
+
+struct ViewerStep {
+    std::optional<Vec3d> eye, lookAt, up;
+    std::string view;  ///< a --view side instead of eye/look_at
+    int frames = 0, hold = 0;
+    std::string screenshot;
+    bool screenshotUi = false;  ///< the screenshot shows the HUD and panel too
+    std::optional<Mode> mode;
+    std::string tf;
+    std::optional<double> lodBias, step;
+    std::optional<bool> shade;
+    std::vector<std::string> hide, show;
+};
+
+struct ViewerScript {
+    std::vector<ViewerStep> steps;
+};
+/// Parses a script; errors name `source` and the problem.
+ViewerScript parseViewerScript(const std::string& json, const std::string& source);
+
+}  // namespace brickray
