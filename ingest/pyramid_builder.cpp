@@ -17,6 +17,7 @@
 #include <ctime>
 #include <limits>
 #include <mutex>
+#include <optional>
 #include <thread>
 
 #include "brick_codec.h"
@@ -268,14 +269,96 @@ class Level0Histogram {
 
 }  // namespace
 
-BuildSummary buildStore(VolumeSource& source, const std::string& outPath,
-                        const BuildOptions& opts) {
-    auto now = [] { return std::chrono::steady_clock::now(); };
-    auto secondsSince = [&](auto t) { return std::chrono::duration<double>(now() - t).count(); };
-    auto t0 = now();
+namespace {
+
+/// Counters of one coarse level under construction (tiles add to them from all threads).
+struct LevelCounts {
+    std::atomic<uint64_t> stored{0}, constant{0}, storedBytes{0};
+    std::atomic<uint64_t> level0Stored{0}, level0Constant{0};  ///< level 1 classifies level 0
+};
+
+/// One ingest: what every pass shares (the source, the geometry, the output and scratch files,
+/// the levels' records, counters and the summary), and one method per pass.
+class StoreBuild {
+  public:
+    StoreBuild(VolumeSource& source, const std::string& outPath, const BuildOptions& opts);
+    BuildSummary run();
+
+  private:
+    using Clock = std::chrono::steady_clock;
+    static double secondsSince(Clock::time_point t) {
+        return std::chrono::duration<double>(Clock::now() - t).count();
+    }
+
+    // Pass 1: the coarse levels into scratch (level 1 classifies level 0 on the way).
+    void buildCoarseLevel(int l);
+    void buildTile(int l, int64_t i0, int64_t i1, int64_t j0, int64_t j1, int64_t k,
+                   LevelCounts& counts);
+    void classifyWholeVolume();  ///< a volume of one brick (L == 1)
+    // The layout: metadata reserved at its largest, index and data offsets.
+    void planLayout();
+    // Pass 2: the coarse levels copied from scratch, then level 0 from the source.
+    void writeCoarseLevels();
+    void writeLevel0();
+    // Histogram, metadata, index, preamble, trailer; then the rename.
+    void writeHeaderAndCommit();
+
+    /// Classifies brick b of a level from a region buffer: false when it is empty (all
+    /// background and no recorded children); fills rec's min/max/flags otherwise.
+    bool classify(const char* region, const Box3& rb, const Vec3i& b, const Vec3i& ldims,
+                  bool hasChildren, std::vector<char>& buf, BrickRecord& rec);
+    /// Encodes a stored brick's buffer; returns the bytes to write (thread-local).
+    std::vector<char>& encode(const std::vector<char>& buf, BrickRecord& rec);
+    size_t binOf(double v) const;
+
+    struct JoiningThread {
+        std::thread t;
+        ~JoiningThread() {
+            if (t.joinable()) t.join();
+        }
+    };
+
+    const BuildOptions& mOpts;
+    Clock::time_point mStart = Clock::now();
+    std::string mBackgroundNote;
+    std::optional<BackgroundOverride> mOverride;
+    VolumeSource* mSrc = nullptr;  ///< the source, or its background override
+    int B = 0, L = 0;
+    DType mType = DType::UInt8;
+    size_t eb = 0;  ///< bytes per voxel
+    uint64_t E = 0, mBrickBytes = 0;
+    size_t mBrickVoxels = 0;
+    double mBackground = 0;
+    std::optional<AtomicOutputFile> mOut;
+    File mScratch;
+    std::atomic<uint64_t> mScratchEnd{0};
+    std::string mSourceChecksum;
+    uint64_t mSourceBytes = 0;
+    std::exception_ptr mHashError;
+    JoiningThread mHasher;
+    BuildSummary mSummary;
+    std::vector<std::unique_ptr<LevelState>> mLevels;
+    FloatCensus mCensus;
+    std::unique_ptr<Level0Histogram> mHist0;
+    std::unique_ptr<ProgressReporter> mProgress;
+    size_t mThreads = 1;
+    std::unique_ptr<tbb::global_control> mThreadLimit;
+    tbb::enumerable_thread_specific<std::vector<char>> mBrickBuf, mEncodeBuf;
+    // The layout (planLayout) and what pass 2 fills in.
+    StoreMeta mMeta;
+    uint64_t mTotalVoxels = 0, mTotalRecords = 0, mMetaReserved = 0;
+    uint64_t mIndexOffset = 0, mDataOffset = 0, mDataEnd = 0;
+    double mHistLo = 0, mHistHi = 0;
+    std::optional<SequentialWriter> mWriter;
+    std::vector<uint64_t> mFloatBins;
+    uint64_t mFloatCounted = 0;
+    Clock::time_point mWriteStart;
+};
+
+StoreBuild::StoreBuild(VolumeSource& source, const std::string& outPath, const BuildOptions& opts)
+    : mOpts(opts) {
     validateDims(source.info().dims, source.info().sourcePath);
     // The background: the user's, the format's own, or the value the volume's edges hold.
-    std::string backgroundNote;
     std::optional<double> chosen = opts.background;
     if (chosen && !(std::isfinite(*chosen) && castToDType(source.info().dtype, *chosen) == *chosen))
         throw SettingError("background",
@@ -284,32 +367,30 @@ BuildSummary buildStore(VolumeSource& source, const std::string& outPath,
     if (!chosen && !source.backgroundKnown()) {
         chosen = edgeBackground(source);
         if (chosen && *chosen != source.info().background)
-            backgroundNote = fmt::format(
+            mBackgroundNote = fmt::format(
                 "background {} (the value of most of the volume's edge "
                 "voxels; a given background value overrides it)",
                 castToDType(source.info().dtype, *chosen));
     }
-    std::optional<BackgroundOverride> overridden;
     if (chosen && castToDType(source.info().dtype, *chosen) != source.info().background)
-        overridden.emplace(source, castToDType(source.info().dtype, *chosen));
-    VolumeSource& src = overridden ? static_cast<VolumeSource&>(*overridden) : source;
-    const VolumeInfo& info = src.info();
-    const int B = opts.brickEdge;
+        mOverride.emplace(source, castToDType(source.info().dtype, *chosen));
+    mSrc = mOverride ? static_cast<VolumeSource*>(&*mOverride) : &source;
+    const VolumeInfo& info = mSrc->info();
+    B = opts.brickEdge;
     if (B < 8 || B > 256)
         throw SettingError("brickEdge", fmt::format(" {} is out of range (8..256)", B));
     if (!std::isfinite(info.background))
         throw UsageError(fmt::format("'{}': background value must be finite", info.sourcePath));
-    std::unique_ptr<tbb::global_control> threadLimit;
     if (opts.threads > 0)
-        threadLimit = std::make_unique<tbb::global_control>(
+        mThreadLimit = std::make_unique<tbb::global_control>(
             tbb::global_control::max_allowed_parallelism, size_t(opts.threads));
-    const int L = levelCount(info.dims, B);
-    const DType dtype = info.dtype;
-    const size_t eb = dtypeBytes(dtype);
-    const uint64_t E = uint64_t(B + 2);
-    const size_t brickVoxels = E * E * E;
-    const uint64_t brickBytes = brickVoxels * eb;
-    const double background = castToDType(dtype, info.background);
+    L = levelCount(info.dims, B);
+    mType = info.dtype;
+    eb = dtypeBytes(mType);
+    E = uint64_t(B + 2);
+    mBrickVoxels = E * E * E;
+    mBrickBytes = mBrickVoxels * eb;
+    mBackground = castToDType(mType, info.background);
     {
         Vec3i g = brickGridDims(info.dims, B);
         for (int a = 0; a < 3; ++a)
@@ -321,291 +402,301 @@ BuildSummary buildStore(VolumeSource& source, const std::string& outPath,
     }
 
     // Output and scratch first, so an unwritable destination fails before any work.
-    AtomicOutputFile out(outPath);
-    File scratch = File::createAnonymous(parentDirectory(outPath), outPath + " (scratch)");
-    if (!scratch.isOpen()) {
+    mOut.emplace(outPath);
+    mScratch = File::createAnonymous(parentDirectory(outPath), outPath + " (scratch)");
+    if (!mScratch.isOpen()) {
         std::string name = outPath + ".scratch-" + std::to_string(::getpid());
-        scratch = File::create(name);
+        mScratch = File::create(name);
         removeQuietly(name);  // unlinked: the open descriptor keeps it until we finish
     }
-    std::atomic<uint64_t> scratchEnd{0};
 
     // Source checksum in the background.
-    std::string sourceChecksum;
-    uint64_t sourceBytes = 0;
-    std::exception_ptr hashError;
-    std::thread hasher;
     if (!info.sourceFile.empty())
-        hasher = std::thread([&] {
+        mHasher.t = std::thread([this, file = info.sourceFile] {
             try {
-                sourceChecksum = hashFile(info.sourceFile, sourceBytes);
+                mSourceChecksum = hashFile(file, mSourceBytes);
             } catch (...) {
-                hashError = std::current_exception();
+                mHashError = std::current_exception();
             }
         });
-    struct Join {
-        std::thread& t;
-        ~Join() {
-            if (t.joinable()) t.join();
-        }
-    } joinHasher{hasher};
 
-    BuildSummary summary;
-    summary.levels.resize(size_t(L));
-    summary.notes = info.notes;
-    if (!backgroundNote.empty()) summary.notes.push_back(backgroundNote);
-    std::vector<std::unique_ptr<LevelState>> levels;
+    mSummary.levels.resize(size_t(L));
+    mSummary.notes = info.notes;
+    if (!mBackgroundNote.empty()) mSummary.notes.push_back(mBackgroundNote);
     for (int l = 0; l < L; ++l) {
-        levels.push_back(std::make_unique<LevelState>());
-        levels.back()->dims = levelDims(info.dims, l);
-        levels.back()->bricks = brickGridDims(levels.back()->dims, B);
+        mLevels.push_back(std::make_unique<LevelState>());
+        mLevels.back()->dims = levelDims(info.dims, l);
+        mLevels.back()->bricks = brickGridDims(mLevels.back()->dims, B);
     }
-    FloatCensus census;
-    Level0Histogram hist0(dtype);
-    ProgressReporter progress(opts.progress);
-    const size_t threads = size_t(tbb::this_task_arena::max_concurrency());
-    tbb::enumerable_thread_specific<std::vector<char>> brickBuf, encodeBuf;
+    mHist0 = std::make_unique<Level0Histogram>(mType);
+    mProgress = std::make_unique<ProgressReporter>(opts.progress);
+    mThreads = size_t(tbb::this_task_arena::max_concurrency());
+}
 
-    // Classifies brick b of a level from a region buffer: returns false when it is empty
-    // (all background and no recorded children); fills rec's min/max/flags otherwise.
-    auto classify = [&](const char* region, const Box3& rb, const Vec3i& b, const Vec3i& ldims,
-                        bool hasChildren, std::vector<char>& buf, BrickRecord& rec) {
-        buf.resize(brickBytes);
-        extractBrick(region, rb, eb, b, B, ldims, buf.data());
-        rec = BrickRecord{};
-        rec.morton = mortonEncode(uint64_t(b[0]), uint64_t(b[1]), uint64_t(b[2]));
-        brickMinMax(dtype, buf.data(), brickVoxels, rec.minValue, rec.maxValue);
-        bool constant = rec.minValue == rec.maxValue;
-        if (constant && rec.minValue == background && !hasChildren) return false;
-        rec.flags = constant ? kBrickConstant : kBrickStored;
-        rec.subtreeMin = rec.minValue;
-        rec.subtreeMax = rec.maxValue;
+bool StoreBuild::classify(const char* region, const Box3& rb, const Vec3i& b, const Vec3i& ldims,
+                          bool hasChildren, std::vector<char>& buf, BrickRecord& rec) {
+    buf.resize(mBrickBytes);
+    extractBrick(region, rb, eb, b, B, ldims, buf.data());
+    rec = BrickRecord{};
+    rec.morton = mortonEncode(uint64_t(b[0]), uint64_t(b[1]), uint64_t(b[2]));
+    brickMinMax(mType, buf.data(), mBrickVoxels, rec.minValue, rec.maxValue);
+    bool constant = rec.minValue == rec.maxValue;
+    if (constant && rec.minValue == mBackground && !hasChildren) return false;
+    rec.flags = constant ? kBrickConstant : kBrickStored;
+    rec.subtreeMin = rec.minValue;
+    rec.subtreeMax = rec.maxValue;
+    return true;
+}
+
+std::vector<char>& StoreBuild::encode(const std::vector<char>& buf, BrickRecord& rec) {
+    auto& enc = mEncodeBuf.local();
+    rec.codec = uint8_t(encodeBrick(buf.data(), mBrickBytes, mOpts.compression, enc));
+    rec.size = uint32_t(enc.size());
+    rec.checksum = checksum64(enc.data(), enc.size());
+    return enc;
+}
+
+size_t StoreBuild::binOf(double v) const {
+    const double hmn = mHistLo, hmx = mHistHi;
+    if (hmx <= hmn) return 0;
+    double f = mType == DType::Float32 ? (v - hmn) / (hmx - hmn) : (v - hmn) / (hmx - hmn + 1);
+    return std::min<size_t>(kHistogramBins - 1, size_t(std::max(0.0, f * kHistogramBins)));
+}
+
+BuildSummary StoreBuild::run() {
+    for (int l = 1; l < L; ++l) buildCoarseLevel(l);
+    if (L == 1) classifyWholeVolume();
+    LevelState& l0 = *mLevels[0];
+    const uint64_t level0Bricks = uint64_t(l0.bricks[0]) * l0.bricks[1] * l0.bricks[2];
+    mSummary.levels[0].empty =
+        level0Bricks - mSummary.levels[0].stored - mSummary.levels[0].constant;
+    planLayout();
+    mWriteStart = Clock::now();
+    writeCoarseLevels();
+    writeLevel0();
+    writeHeaderAndCommit();
+    mSummary.denseBytes = mTotalVoxels * eb;
+    mSummary.nanCount = mCensus.nans;
+    mSummary.infCount = mCensus.infs;
+    mSummary.seconds = secondsSince(mStart);
+    mSummary.peakRssBytes = peakRssBytes();
+    return mSummary;
+}
+
+// ---- Pass 1 ------------------------------------------------------------------------------
+
+void StoreBuild::buildCoarseLevel(int l) {
+    auto tLevel = Clock::now();
+    LevelState& state = *mLevels[size_t(l)];
+    // Tile plan: tx*ty bricks of one brick layer; halve until region + child region fit half
+    // the budget.
+    int64_t tx = state.bricks[0], ty = state.bricks[1];
+    auto tileCost = [&](int64_t x, int64_t y) {
+        uint64_t region = uint64_t(x * B + 2) * uint64_t(y * B + 2) * E * eb;
+        uint64_t childRegion = uint64_t(2 * x * B + 4) * uint64_t(2 * y * B + 4) * (2 * E) * eb;
+        return region + childRegion + mThreads * mBrickBytes * 4;
+    };
+    while (tileCost(tx, ty) > mOpts.memoryBudgetBytes / 2 && (tx > 1 || ty > 1)) {
+        if (tx >= ty)
+            tx = (tx + 1) / 2;
+        else
+            ty = (ty + 1) / 2;
+    }
+    mSummary.workingSetBytes = std::max(mSummary.workingSetBytes, tileCost(tx, ty));
+    const uint64_t levelBricks = uint64_t(state.bricks[0]) * state.bricks[1] * state.bricks[2];
+    mProgress->begin(fmt::format("level {}", l), levelBricks);
+    LevelCounts counts;
+    for (int64_t k = 0; k < state.bricks[2]; ++k)
+        for (int64_t j0 = 0; j0 < state.bricks[1]; j0 += ty)
+            for (int64_t i0 = 0; i0 < state.bricks[0]; i0 += tx)
+                buildTile(l, i0, std::min(i0 + tx, state.bricks[0]), j0,
+                          std::min(j0 + ty, state.bricks[1]), k, counts);
+    mProgress->end();
+    if (l == 1) {
+        mLevels[0]->finish();
+        mSummary.levels[0].stored = counts.level0Stored;
+        mSummary.levels[0].constant = counts.level0Constant;
+    }
+    state.finish();
+    LevelSummary& ls = mSummary.levels[size_t(l)];
+    ls.stored = counts.stored;
+    ls.constant = counts.constant;
+    ls.storedBytes = counts.storedBytes;
+    ls.empty = levelBricks - ls.stored - ls.constant;
+    mSummary.storedBytes += ls.storedBytes;
+    ls.seconds = secondsSince(tLevel);
+    logDebug("level {}: {} stored, {} constant in {:.2f} s (tiles of {}x{} bricks)", l, ls.stored,
+             ls.constant, ls.seconds, tx, ty);
+}
+
+void StoreBuild::buildTile(int l, int64_t i0, int64_t i1, int64_t j0, int64_t j1, int64_t k,
+                           LevelCounts& counts) {
+    LevelState& state = *mLevels[size_t(l)];
+    LevelState& child = *mLevels[size_t(l - 1)];
+    VolumeSource& src = *mSrc;
+    const bool fromSource = l == 1;
+    const int64_t nTile = (i1 - i0) * (j1 - j0);
+    Box3 interior{{i0 * B, j0 * B, k * B},
+                  {std::min(i1 * B, state.dims[0]), std::min(j1 * B, state.dims[1]),
+                   std::min((k + 1) * B, state.dims[2])}};
+    Box3 rb;
+    for (int a = 0; a < 3; ++a) {
+        rb.lo[a] = std::max<int64_t>(interior.lo[a] - 1, 0);
+        rb.hi[a] = std::min<int64_t>(interior.hi[a] + 1, state.dims[a]);
+    }
+    const Box3 cb = childBox(rb, child.dims);
+    // The child level's region: from the source (level 1) or the scratch file.
+    auto childIsBackground = [&](const Box3& box) {
+        if (fromSource) return src.isBackground(box);
+        Box3 bricks = bricksOverlapping(box, B);
+        for (int64_t z = bricks.lo[2]; z < bricks.hi[2]; ++z)
+            for (int64_t y = bricks.lo[1]; y < bricks.hi[1]; ++y)
+                for (int64_t x = bricks.lo[0]; x < bricks.hi[0]; ++x)
+                    if (child.find({x, y, z})) return false;
         return true;
     };
-    // Encodes a stored brick's buffer; returns the bytes to write (in encodeBuf).
-    auto encode = [&](const std::vector<char>& buf, BrickRecord& rec) -> std::vector<char>& {
-        auto& enc = encodeBuf.local();
-        rec.codec = uint8_t(encodeBrick(buf.data(), brickBytes, opts.compression, enc));
-        rec.size = uint32_t(enc.size());
-        rec.checksum = checksum64(enc.data(), enc.size());
-        return enc;
+    if (childIsBackground(cb)) {
+        mProgress->update(uint64_t(nTile), cb.count() * eb);
+        return;
+    }
+    std::vector<char> childRegion(cb.count() * eb);
+    if (fromSource) {
+        src.read(cb, childRegion.data());
+        if (mType == DType::Float32) {
+            Box3 owned = childBox(interior, child.dims);
+            sanitizeFloats(reinterpret_cast<float*>(childRegion.data()), cb, owned,
+                           float(mBackground), &mCensus);
+        }
+    } else {
+        assembleRegion(
+            child.dims, B, mType, mBackground, cb, childRegion.data(),
+            [&](const Vec3i& b) { return child.find(b); },
+            [&](const BrickRecord& r, void* o) {
+                std::vector<char> st(r.size);
+                mScratch.readAt(st.data(), r.size, r.offset, "scratch brick");
+                decodeBrick(st.data(), r.size, Codec(r.codec), o, mBrickBytes, "scratch brick");
+            });
+    }
+    // Level 0: classify the children of this tile (they are written in pass 2).
+    // childInfo[n] = {recorded, subtreeMin, subtreeMax} by child position.
+    const int64_t cx0 = 2 * i0, cy0 = 2 * j0, cz0 = 2 * k;
+    const int64_t cnx = 2 * (i1 - i0), cny = 2 * (j1 - j0);
+    struct ChildInfo {
+        bool recorded = false;
+        double lo = 0, hi = 0;
     };
-
-    // ---- Pass 1: levels 1..L-1 (and the classification of level 0).
-    LevelState& l0 = *levels[0];
-    for (int l = 1; l < L; ++l) {
-        auto tLevel = now();
-        LevelState& state = *levels[size_t(l)];
-        LevelState& child = *levels[size_t(l - 1)];
-        const bool fromSource = l == 1;
-        // Tile plan: tx*ty bricks of one brick layer; halve until region + child region fit
-        // half the budget.
-        int64_t tx = state.bricks[0], ty = state.bricks[1];
-        auto tileCost = [&](int64_t x, int64_t y) {
-            uint64_t region = uint64_t(x * B + 2) * uint64_t(y * B + 2) * E * eb;
-            uint64_t childRegion = uint64_t(2 * x * B + 4) * uint64_t(2 * y * B + 4) * (2 * E) * eb;
-            return region + childRegion + threads * brickBytes * 4;
-        };
-        while (tileCost(tx, ty) > opts.memoryBudgetBytes / 2 && (tx > 1 || ty > 1)) {
-            if (tx >= ty)
-                tx = (tx + 1) / 2;
-            else
-                ty = (ty + 1) / 2;
-        }
-        summary.workingSetBytes = std::max(summary.workingSetBytes, tileCost(tx, ty));
-        const uint64_t levelBricks = uint64_t(state.bricks[0]) * state.bricks[1] * state.bricks[2];
-        progress.begin(fmt::format("level {}", l), levelBricks);
-        std::vector<char> region, childRegion;
-        LevelSummary& ls = summary.levels[size_t(l)];
-        std::atomic<uint64_t> storedCount{0}, constantCount{0}, storedBytes{0};
-        std::atomic<uint64_t> level0Stored{0}, level0Constant{0};
-
-        for (int64_t k = 0; k < state.bricks[2]; ++k)
-            for (int64_t j0 = 0; j0 < state.bricks[1]; j0 += ty)
-                for (int64_t i0 = 0; i0 < state.bricks[0]; i0 += tx) {
-                    const int64_t i1 = std::min(i0 + tx, state.bricks[0]);
-                    const int64_t j1 = std::min(j0 + ty, state.bricks[1]);
-                    const int64_t nTile = (i1 - i0) * (j1 - j0);
-                    Box3 interior{{i0 * B, j0 * B, k * B},
-                                  {std::min(i1 * B, state.dims[0]), std::min(j1 * B, state.dims[1]),
-                                   std::min((k + 1) * B, state.dims[2])}};
-                    Box3 rb;
-                    for (int a = 0; a < 3; ++a) {
-                        rb.lo[a] = std::max<int64_t>(interior.lo[a] - 1, 0);
-                        rb.hi[a] = std::min<int64_t>(interior.hi[a] + 1, state.dims[a]);
-                    }
-                    const Box3 cb = childBox(rb, child.dims);
-                    // The child level's region: from the source (level 1) or the scratch file.
-                    auto childIsBackground = [&](const Box3& box) {
-                        if (fromSource) return src.isBackground(box);
-                        Box3 bricks = bricksOverlapping(box, B);
-                        for (int64_t z = bricks.lo[2]; z < bricks.hi[2]; ++z)
-                            for (int64_t y = bricks.lo[1]; y < bricks.hi[1]; ++y)
-                                for (int64_t x = bricks.lo[0]; x < bricks.hi[0]; ++x)
-                                    if (child.find({x, y, z})) return false;
-                        return true;
-                    };
-                    if (childIsBackground(cb)) {
-                        progress.update(uint64_t(nTile), cb.count() * eb);
-                        continue;
-                    }
-                    childRegion.resize(cb.count() * eb);
-                    if (fromSource) {
-                        src.read(cb, childRegion.data());
-                        if (dtype == DType::Float32) {
-                            Box3 owned = childBox(interior, child.dims);
-                            sanitizeFloats(reinterpret_cast<float*>(childRegion.data()), cb, owned,
-                                           float(background), &census);
-                        }
-                    } else {
-                        assembleRegion(
-                            child.dims, B, dtype, background, cb, childRegion.data(),
-                            [&](const Vec3i& b) { return child.find(b); },
-                            [&](const BrickRecord& r, void* o) {
-                                std::vector<char> st(r.size);
-                                scratch.readAt(st.data(), r.size, r.offset, "scratch brick");
-                                decodeBrick(st.data(), r.size, Codec(r.codec), o, brickBytes,
-                                            "scratch brick");
-                            });
-                    }
-                    // Level 0: classify the children of this tile (they are written in pass 2).
-                    // childInfo[n] = {recorded, subtreeMin, subtreeMax} by child position.
-                    const int64_t cx0 = 2 * i0, cy0 = 2 * j0, cz0 = 2 * k;
-                    const int64_t cnx = 2 * (i1 - i0), cny = 2 * (j1 - j0);
-                    struct ChildInfo {
-                        bool recorded = false;
-                        double lo = 0, hi = 0;
-                    };
-                    std::vector<ChildInfo> childInfo(size_t(cnx * cny * 2));
-                    if (fromSource) {
-                        tbb::parallel_for(int64_t(0), cnx * cny * 2, [&](int64_t n) {
-                            Vec3i c{cx0 + n % cnx, cy0 + (n / cnx) % cny, cz0 + n / (cnx * cny)};
-                            if (c[0] >= child.bricks[0] || c[1] >= child.bricks[1] ||
-                                c[2] >= child.bricks[2])
-                                return;
-                            Box3 ab = brickApronBox(c, B, child.dims);
-                            if (src.isBackground(ab)) return;
-                            auto& buf = brickBuf.local();
-                            BrickRecord rec;
-                            if (!classify(childRegion.data(), cb, c, child.dims, false, buf, rec))
-                                return;
-                            hist0.addInterior(buf.data(), int(E),
-                                              brickInteriorBox(c, B, child.dims), rec.minValue,
-                                              rec.flags == kBrickConstant);
-                            ++(rec.flags == kBrickStored ? level0Stored : level0Constant);
-                            childInfo[size_t(n)] = {true, rec.minValue, rec.maxValue};
-                            child.add(rec);
-                        });
-                    }
-                    auto childOf = [&](const Vec3i& c) -> ChildInfo {
-                        if (fromSource) {
-                            int64_t n = ((c[2] - cz0) * cny + (c[1] - cy0)) * cnx + (c[0] - cx0);
-                            return childInfo[size_t(n)];
-                        }
-                        const BrickRecord* r = child.find(c);
-                        return r ? ChildInfo{true, r->subtreeMin, r->subtreeMax} : ChildInfo{};
-                    };
-                    region.resize(rb.count() * eb);
-                    dispatchDType(dtype, [&](auto tag) {
-                        using T = decltype(tag);
-                        downsampleRegion<T>(reinterpret_cast<const T*>(childRegion.data()), cb,
-                                            child.dims, opts.downsample,
-                                            reinterpret_cast<T*>(region.data()), rb);
-                    });
-
-                    tbb::parallel_for(int64_t(0), nTile, [&](int64_t n) {
-                        Vec3i b{i0 + n % (i1 - i0), j0 + n / (i1 - i0), k};
-                        bool hasChildren = false;
-                        double cMin = std::numeric_limits<double>::infinity(), cMax = -cMin;
-                        for (int c = 0; c < 8; ++c) {
-                            Vec3i cc{2 * b[0] + (c & 1), 2 * b[1] + ((c >> 1) & 1),
-                                     2 * b[2] + (c >> 2)};
-                            if (cc[0] >= child.bricks[0] || cc[1] >= child.bricks[1] ||
-                                cc[2] >= child.bricks[2])
-                                continue;
-                            ChildInfo ci = childOf(cc);
-                            if (!ci.recorded) continue;
-                            hasChildren = true;
-                            cMin = std::min(cMin, ci.lo);
-                            cMax = std::max(cMax, ci.hi);
-                        }
-                        if (!hasChildren && childIsBackground(childBox(
-                                                brickApronBox(b, B, state.dims), child.dims)))
-                            return;
-                        auto& buf = brickBuf.local();
-                        BrickRecord rec;
-                        if (!classify(region.data(), rb, b, state.dims, hasChildren, buf, rec))
-                            return;
-                        if (rec.flags == kBrickStored) {
-                            auto& enc = encode(buf, rec);
-                            rec.offset = scratchEnd.fetch_add(enc.size());
-                            scratch.writeAt(enc.data(), enc.size(), rec.offset);
-                            ++storedCount;
-                            storedBytes += enc.size();
-                        } else {
-                            ++constantCount;
-                        }
-                        rec.subtreeMin = std::min(rec.minValue, cMin);
-                        rec.subtreeMax = std::max(rec.maxValue, cMax);
-                        state.add(rec);
-                    });
-                    progress.update(uint64_t(nTile), cb.count() * eb);
-                }
-        progress.end();
+    std::vector<ChildInfo> childInfo(size_t(cnx * cny * 2));
+    if (fromSource) {
+        tbb::parallel_for(int64_t(0), cnx * cny * 2, [&](int64_t n) {
+            Vec3i c{cx0 + n % cnx, cy0 + (n / cnx) % cny, cz0 + n / (cnx * cny)};
+            if (c[0] >= child.bricks[0] || c[1] >= child.bricks[1] || c[2] >= child.bricks[2])
+                return;
+            Box3 ab = brickApronBox(c, B, child.dims);
+            if (src.isBackground(ab)) return;
+            auto& buf = mBrickBuf.local();
+            BrickRecord rec;
+            if (!classify(childRegion.data(), cb, c, child.dims, false, buf, rec)) return;
+            mHist0->addInterior(buf.data(), int(E), brickInteriorBox(c, B, child.dims),
+                                rec.minValue, rec.flags == kBrickConstant);
+            ++(rec.flags == kBrickStored ? counts.level0Stored : counts.level0Constant);
+            childInfo[size_t(n)] = {true, rec.minValue, rec.maxValue};
+            child.add(rec);
+        });
+    }
+    auto childOf = [&](const Vec3i& c) -> ChildInfo {
         if (fromSource) {
-            l0.finish();
-            summary.levels[0].stored = level0Stored;
-            summary.levels[0].constant = level0Constant;
+            int64_t n = ((c[2] - cz0) * cny + (c[1] - cy0)) * cnx + (c[0] - cx0);
+            return childInfo[size_t(n)];
         }
-        state.finish();
-        ls.stored = storedCount;
-        ls.constant = constantCount;
-        ls.storedBytes = storedBytes;
-        ls.empty = levelBricks - ls.stored - ls.constant;
-        summary.storedBytes += ls.storedBytes;
-        ls.seconds = secondsSince(tLevel);
-        logDebug("level {}: {} stored, {} constant in {:.2f} s (tiles of {}x{} bricks)", l,
-                 ls.stored, ls.constant, ls.seconds, tx, ty);
-    }
-    if (L == 1) {
-        // A volume that fits one brick: classify it directly.
-        Box3 all{{0, 0, 0}, info.dims};
-        std::vector<char> region(all.count() * eb);
-        src.read(all, region.data());
-        if (dtype == DType::Float32)
-            sanitizeFloats(reinterpret_cast<float*>(region.data()), all, all, float(background),
-                           &census);
-        std::vector<char> buf;
-        BrickRecord rec;
-        if (classify(region.data(), all, {0, 0, 0}, info.dims, false, buf, rec)) {
-            hist0.addInterior(buf.data(), int(E), all, rec.minValue, rec.flags == kBrickConstant);
-            ++(rec.flags == kBrickStored ? summary.levels[0].stored : summary.levels[0].constant);
-            l0.add(rec);
-        }
-        l0.finish();
-    }
-    const uint64_t level0Bricks = uint64_t(l0.bricks[0]) * l0.bricks[1] * l0.bricks[2];
-    summary.levels[0].empty = level0Bricks - summary.levels[0].stored - summary.levels[0].constant;
+        const BrickRecord* r = child.find(c);
+        return r ? ChildInfo{true, r->subtreeMin, r->subtreeMax} : ChildInfo{};
+    };
+    std::vector<char> region(rb.count() * eb);
+    dispatchDType(mType, [&](auto tag) {
+        using T = decltype(tag);
+        downsampleRegion<T>(reinterpret_cast<const T*>(childRegion.data()), cb, child.dims,
+                            mOpts.downsample, reinterpret_cast<T*>(region.data()), rb);
+    });
 
-    // ---- Metadata (sizes reserved now, values final after pass 2).
-    if (hasher.joinable()) hasher.join();
-    if (hashError) std::rethrow_exception(hashError);
-    StoreMeta meta;
+    tbb::parallel_for(int64_t(0), nTile, [&](int64_t n) {
+        Vec3i b{i0 + n % (i1 - i0), j0 + n / (i1 - i0), k};
+        bool hasChildren = false;
+        double cMin = std::numeric_limits<double>::infinity(), cMax = -cMin;
+        for (int c = 0; c < 8; ++c) {
+            Vec3i cc{2 * b[0] + (c & 1), 2 * b[1] + ((c >> 1) & 1), 2 * b[2] + (c >> 2)};
+            if (cc[0] >= child.bricks[0] || cc[1] >= child.bricks[1] || cc[2] >= child.bricks[2])
+                continue;
+            ChildInfo ci = childOf(cc);
+            if (!ci.recorded) continue;
+            hasChildren = true;
+            cMin = std::min(cMin, ci.lo);
+            cMax = std::max(cMax, ci.hi);
+        }
+        if (!hasChildren &&
+            childIsBackground(childBox(brickApronBox(b, B, state.dims), child.dims)))
+            return;
+        auto& buf = mBrickBuf.local();
+        BrickRecord rec;
+        if (!classify(region.data(), rb, b, state.dims, hasChildren, buf, rec)) return;
+        if (rec.flags == kBrickStored) {
+            auto& enc = encode(buf, rec);
+            rec.offset = mScratchEnd.fetch_add(enc.size());
+            mScratch.writeAt(enc.data(), enc.size(), rec.offset);
+            ++counts.stored;
+            counts.storedBytes += enc.size();
+        } else {
+            ++counts.constant;
+        }
+        rec.subtreeMin = std::min(rec.minValue, cMin);
+        rec.subtreeMax = std::max(rec.maxValue, cMax);
+        state.add(rec);
+    });
+    mProgress->update(uint64_t(nTile), cb.count() * eb);
+}
+
+void StoreBuild::classifyWholeVolume() {
+    LevelState& l0 = *mLevels[0];
+    const VolumeInfo& info = mSrc->info();
+    Box3 all{{0, 0, 0}, info.dims};
+    std::vector<char> region(all.count() * eb);
+    mSrc->read(all, region.data());
+    if (mType == DType::Float32)
+        sanitizeFloats(reinterpret_cast<float*>(region.data()), all, all, float(mBackground),
+                       &mCensus);
+    std::vector<char> buf;
+    BrickRecord rec;
+    if (classify(region.data(), all, {0, 0, 0}, info.dims, false, buf, rec)) {
+        mHist0->addInterior(buf.data(), int(E), all, rec.minValue, rec.flags == kBrickConstant);
+        ++(rec.flags == kBrickStored ? mSummary.levels[0].stored : mSummary.levels[0].constant);
+        l0.add(rec);
+    }
+    l0.finish();
+}
+
+// ---- Layout ------------------------------------------------------------------------------
+
+void StoreBuild::planLayout() {
+    // Metadata (sizes reserved now, values final after pass 2).
+    if (mHasher.t.joinable()) mHasher.t.join();
+    if (mHashError) std::rethrow_exception(mHashError);
+    const VolumeInfo& info = mSrc->info();
+    const LevelState& l0 = *mLevels[0];
+    StoreMeta& meta = mMeta;
     meta.dims = info.dims;
-    meta.dtype = dtype;
+    meta.dtype = mType;
     meta.affine = info.affine;
-    meta.background = background;
+    meta.background = mBackground;
     meta.valueScale = info.valueScale;
     meta.valueOffset = info.valueOffset;
     meta.brickEdge = B;
-    meta.downsample = downsampleName(opts.downsample);
-    meta.compression = codecName(opts.compression);
+    meta.downsample = downsampleName(mOpts.downsample);
+    meta.compression = codecName(mOpts.compression);
     meta.sourcePath = info.sourcePath;
     meta.sourceFormat = info.sourceFormat;
     meta.sourceFile = info.sourceFile;
-    meta.sourceChecksum = sourceChecksum;
-    meta.sourceBytes = sourceBytes;
-    meta.notes = summary.notes;
+    meta.sourceChecksum = mSourceChecksum;
+    meta.sourceBytes = mSourceBytes;
+    meta.notes = mSummary.notes;
     meta.gridClass = info.gridClass;
     meta.toolVersion = toolVersion();
     meta.created = isoNow();
@@ -615,92 +706,92 @@ BuildSummary buildStore(VolumeSource& source, const std::string& outPath,
             mn = std::min(mn, r.minValue);
             mx = std::max(mx, r.maxValue);
         }
-        if (summary.levels[0].empty > 0 || l0.records.empty()) {
-            mn = std::min(mn, background);
-            mx = std::max(mx, background);
+        if (mSummary.levels[0].empty > 0 || l0.records.empty()) {
+            mn = std::min(mn, mBackground);
+            mx = std::max(mx, mBackground);
         }
         meta.valueMin = meta.histogram.lo = mn;
         meta.valueMax = meta.histogram.hi = mx;
         // The histogram (and so every default window and TF placed by it) spans the finite
         // input values: one clamped +-Inf voxel must not squeeze the data into one bin. The
         // clamped voxels count in the end bins.
-        if (census.infs > 0 && census.finiteMin <= census.finiteMax) {
-            double lo = census.finiteMin, hi = census.finiteMax;
-            if (summary.levels[0].empty > 0 || l0.records.empty())
-                lo = std::min(lo, background), hi = std::max(hi, background);
+        if (mCensus.infs > 0 && mCensus.finiteMin <= mCensus.finiteMax) {
+            double lo = mCensus.finiteMin, hi = mCensus.finiteMax;
+            if (mSummary.levels[0].empty > 0 || l0.records.empty())
+                lo = std::min(lo, mBackground), hi = std::max(hi, mBackground);
             meta.histogram.lo = lo;
             meta.histogram.hi = hi;
         }
     }
-    const double hmn = meta.histogram.lo, hmx = meta.histogram.hi;
-    const bool isFloat = dtype == DType::Float32;
-    auto binOf = [&](double v) -> size_t {
-        if (hmx <= hmn) return 0;
-        double f = isFloat ? (v - hmn) / (hmx - hmn) : (v - hmn) / (hmx - hmn + 1);
-        return std::min<size_t>(kHistogramBins - 1, size_t(std::max(0.0, f * kHistogramBins)));
-    };
-    const uint64_t totalVoxels = uint64_t(info.dims[0]) * info.dims[1] * info.dims[2];
+    mHistLo = meta.histogram.lo;
+    mHistHi = meta.histogram.hi;
+    mTotalVoxels = uint64_t(info.dims[0]) * info.dims[1] * info.dims[2];
     meta.levels.resize(size_t(L));
-    uint64_t totalRecords = 0;
+    mTotalRecords = 0;
     for (int l = 0; l < L; ++l) {
         LevelMeta& lm = meta.levels[size_t(l)];
-        lm.dims = levels[size_t(l)]->dims;
-        lm.bricks = levels[size_t(l)]->bricks;
-        lm.recordCount = levels[size_t(l)]->records.size();
-        lm.storedBricks = summary.levels[size_t(l)].stored;
-        lm.constantBricks = summary.levels[size_t(l)].constant;
-        lm.dataBytes = summary.levels[size_t(l)].storedBytes;
-        totalRecords += lm.recordCount;
+        lm.dims = mLevels[size_t(l)]->dims;
+        lm.bricks = mLevels[size_t(l)]->bricks;
+        lm.recordCount = mLevels[size_t(l)]->records.size();
+        lm.storedBricks = mSummary.levels[size_t(l)].stored;
+        lm.constantBricks = mSummary.levels[size_t(l)].constant;
+        lm.dataBytes = mSummary.levels[size_t(l)].storedBytes;
+        mTotalRecords += lm.recordCount;
     }
     // Reserve the metadata at its largest: every number that pass 2 fills in at its bound.
-    meta.histogram.counts.assign(kHistogramBins, totalVoxels);
-    meta.levels[0].dataBytes = l0.records.size() * brickBytes;
-    meta.nanCount = meta.infCount = totalVoxels;
-    const uint64_t metaReserved = (metaToJson(meta).size() + 64 + 63) / 64 * 64;
-    const uint64_t indexOffset = kPreambleBytes + metaReserved;
-    const uint64_t dataOffset =
-        (indexOffset + totalRecords * 64 + kDataAlignment - 1) / kDataAlignment * kDataAlignment;
-    {
-        uint64_t ro = indexOffset, dofs = dataOffset;
-        for (int l = L - 1; l >= 0; --l) {
-            meta.levels[size_t(l)].indexOffset = ro;
-            meta.levels[size_t(l)].dataOffset = dofs;
-            ro += meta.levels[size_t(l)].recordCount * 64;
-            dofs += meta.levels[size_t(l)].dataBytes;  // level 0 is last: its bound is harmless
-        }
+    meta.histogram.counts.assign(kHistogramBins, mTotalVoxels);
+    meta.levels[0].dataBytes = l0.records.size() * mBrickBytes;
+    meta.nanCount = meta.infCount = mTotalVoxels;
+    mMetaReserved = (metaToJson(meta).size() + 64 + 63) / 64 * 64;
+    mIndexOffset = kPreambleBytes + mMetaReserved;
+    mDataOffset =
+        (mIndexOffset + mTotalRecords * 64 + kDataAlignment - 1) / kDataAlignment * kDataAlignment;
+    uint64_t ro = mIndexOffset, dofs = mDataOffset;
+    for (int l = L - 1; l >= 0; --l) {
+        meta.levels[size_t(l)].indexOffset = ro;
+        meta.levels[size_t(l)].dataOffset = dofs;
+        ro += meta.levels[size_t(l)].recordCount * 64;
+        dofs += meta.levels[size_t(l)].dataBytes;  // level 0 is last: its bound is harmless
     }
+}
 
-    // ---- Pass 2: write the coarse levels (from scratch), then level 0 (from the source).
-    auto tWrite = now();
-    File& f = out.file();
-    if (dataOffset > indexOffset) {
-        std::vector<char> zeros(dataOffset - indexOffset, 0);
-        f.writeAt(zeros.data(), zeros.size(), indexOffset);
+// ---- Pass 2 ------------------------------------------------------------------------------
+
+void StoreBuild::writeCoarseLevels() {
+    File& f = mOut->file();
+    if (mDataOffset > mIndexOffset) {
+        std::vector<char> zeros(mDataOffset - mIndexOffset, 0);
+        f.writeAt(zeros.data(), zeros.size(), mIndexOffset);
     }
-    SequentialWriter writer(
-        f, dataOffset,
-        std::min<uint64_t>(64 << 20, std::max<uint64_t>(opts.memoryBudgetBytes / 8, 4 << 20)));
+    mWriter.emplace(
+        f, mDataOffset,
+        std::min<uint64_t>(64 << 20, std::max<uint64_t>(mOpts.memoryBudgetBytes / 8, 4 << 20)));
     std::vector<char> stored;
     for (int l = L - 1; l >= 1; --l) {
-        for (BrickRecord& r : levels[size_t(l)]->records) {
+        for (BrickRecord& r : mLevels[size_t(l)]->records) {
             if (r.flags != kBrickStored) continue;
             stored.resize(r.size);
-            scratch.readAt(stored.data(), r.size, r.offset, "scratch brick");
-            r.offset = writer.position();
-            writer.append(stored.data(), r.size);
+            mScratch.readAt(stored.data(), r.size, r.offset, "scratch brick");
+            r.offset = mWriter->position();
+            mWriter->append(stored.data(), r.size);
         }
     }
-    scratch = File();  // the coarse levels are in place; release the scratch space
+    mScratch = File();  // the coarse levels are in place; release the scratch space
+}
 
+void StoreBuild::writeLevel0() {
     // Level 0 in aligned cubes of 2^q bricks per edge, visited in Morton order of the cubes,
     // so bricks come out in Morton order. q is the largest that fits half the budget.
+    LevelState& l0 = *mLevels[0];
+    const VolumeInfo& info = mSrc->info();
+    const bool isFloat = mType == DType::Float32;
     int q = 0;
     auto cubeCost = [&](int qq) {
         uint64_t edge = (uint64_t(B) << qq) + 2;
-        return edge * edge * edge * eb + (uint64_t(1) << (3 * qq)) * brickBytes * 2;
+        return edge * edge * edge * eb + (uint64_t(1) << (3 * qq)) * mBrickBytes * 2;
     };
-    while (q < 6 && cubeCost(q + 1) <= opts.memoryBudgetBytes / 2) ++q;
-    summary.workingSetBytes = std::max(summary.workingSetBytes, cubeCost(q));
+    while (q < 6 && cubeCost(q + 1) <= mOpts.memoryBudgetBytes / 2) ++q;
+    mSummary.workingSetBytes = std::max(mSummary.workingSetBytes, cubeCost(q));
     const int64_t cubeEdge = int64_t(1) << q;
     const Vec3i cubes{(l0.bricks[0] + cubeEdge - 1) / cubeEdge,
                       (l0.bricks[1] + cubeEdge - 1) / cubeEdge,
@@ -709,12 +800,11 @@ BuildSummary buildStore(VolumeSource& source, const std::string& outPath,
     while (side < std::max({cubes[0], cubes[1], cubes[2]})) side *= 2;
     std::vector<char> region;
     std::vector<std::vector<char>> encoded;
-    std::vector<uint64_t> floatBins(kHistogramBins, 0);
+    mFloatBins.assign(kHistogramBins, 0);
     std::mutex floatMutex;
-    uint64_t floatCounted = 0;
     uint64_t level0Bytes = 0;
-    auto tLevel0 = now();
-    progress.begin("level 0", l0.records.size());
+    auto tLevel0 = Clock::now();
+    mProgress->begin("level 0", l0.records.size());
     size_t recordCursor = 0;  // l0.records is sorted by Morton: cubes consume it in order
     for (uint64_t code = 0; code < uint64_t(side * side * side); ++code) {
         Vec3i c = mortonDecode(code);
@@ -735,9 +825,9 @@ BuildSummary buildStore(VolumeSource& source, const std::string& outPath,
             rb.hi[a] = std::min<int64_t>(bricksBox.hi[a] * B + 1, l0.dims[a]);
         }
         region.resize(rb.count() * eb);
-        src.read(rb, region.data());
-        if (dtype == DType::Float32)  // counted in pass 1
-            sanitizeFloats(reinterpret_cast<float*>(region.data()), rb, rb, float(background),
+        mSrc->read(rb, region.data());
+        if (isFloat)  // counted in pass 1
+            sanitizeFloats(reinterpret_cast<float*>(region.data()), rb, rb, float(mBackground),
                            nullptr);
         const size_t count = recordCursor - begin;
         encoded.resize(std::max(encoded.size(), count));
@@ -748,17 +838,17 @@ BuildSummary buildStore(VolumeSource& source, const std::string& outPath,
             if (r.flags == kBrickConstant) {
                 if (isFloat) {
                     std::lock_guard<std::mutex> lock(floatMutex);
-                    floatBins[binOf(r.minValue)] += in.count();
-                    floatCounted += in.count();
+                    mFloatBins[binOf(r.minValue)] += in.count();
+                    mFloatCounted += in.count();
                 }
                 encoded[n].clear();
                 return;
             }
-            auto& buf = brickBuf.local();
-            buf.resize(brickBytes);
+            auto& buf = mBrickBuf.local();
+            buf.resize(mBrickBytes);
             extractBrick(region.data(), rb, eb, b, B, l0.dims, buf.data());
             double mn, mx;
-            brickMinMax(dtype, buf.data(), brickVoxels, mn, mx);
+            brickMinMax(mType, buf.data(), mBrickVoxels, mn, mx);
             if (mn != r.minValue || mx != r.maxValue)
                 throw FormatError(fmt::format(
                     "'{}': the input changed while it was being ingested (brick {},{},{} had "
@@ -766,11 +856,11 @@ BuildSummary buildStore(VolumeSource& source, const std::string& outPath,
                     info.sourcePath, b[0], b[1], b[2], r.minValue, r.maxValue, mn, mx));
             if (isFloat) {
                 std::vector<uint64_t> local(kHistogramBins, 0);
-                hist0.addFloat(binOf, reinterpret_cast<const float*>(buf.data()), int(E), in,
-                               local);
+                mHist0->addFloat([this](double v) { return binOf(v); },
+                                 reinterpret_cast<const float*>(buf.data()), int(E), in, local);
                 std::lock_guard<std::mutex> lock(floatMutex);
-                for (int i = 0; i < kHistogramBins; ++i) floatBins[size_t(i)] += local[size_t(i)];
-                floatCounted += in.count();
+                for (int i = 0; i < kHistogramBins; ++i) mFloatBins[size_t(i)] += local[size_t(i)];
+                mFloatCounted += in.count();
             }
             std::vector<char>& enc = encode(buf, r);
             encoded[n].assign(enc.begin(), enc.end());
@@ -778,50 +868,54 @@ BuildSummary buildStore(VolumeSource& source, const std::string& outPath,
         for (size_t n = 0; n < count; ++n) {
             BrickRecord& r = l0.records[begin + n];
             if (r.flags != kBrickStored) continue;
-            r.offset = writer.position();
-            writer.append(encoded[n].data(), encoded[n].size());
+            r.offset = mWriter->position();
+            mWriter->append(encoded[n].data(), encoded[n].size());
             level0Bytes += r.size;
         }
-        progress.update(count, rb.count() * eb);
+        mProgress->update(count, rb.count() * eb);
     }
-    const uint64_t dataEnd = writer.position();
-    writer.finish();
-    progress.end();
-    summary.levels[0].storedBytes = level0Bytes;
-    summary.levels[0].seconds = secondsSince(tLevel0);
-    summary.storedBytes += level0Bytes;
-    meta.levels[0].dataBytes = level0Bytes;
-    BRICKRAY_CHECK_EQ(dataEnd, meta.levels[0].dataOffset + level0Bytes);
+    mDataEnd = mWriter->position();
+    mWriter->finish();
+    mProgress->end();
+    mSummary.levels[0].storedBytes = level0Bytes;
+    mSummary.levels[0].seconds = secondsSince(tLevel0);
+    mSummary.storedBytes += level0Bytes;
+    mMeta.levels[0].dataBytes = level0Bytes;
+    BRICKRAY_CHECK_EQ(mDataEnd, mMeta.levels[0].dataOffset + level0Bytes);
+    logDebug("level 0: {} stored bricks in cubes of {}^3 bricks", mSummary.levels[0].stored,
+             cubeEdge);
+}
 
-    // ---- Histogram, counts, metadata, index, preamble, trailer.
+void StoreBuild::writeHeaderAndCommit() {
+    StoreMeta& meta = mMeta;
     {
         uint64_t counted = 0;
-        if (isFloat) {
-            meta.histogram.counts = floatBins;
-            counted = floatCounted;
+        if (mType == DType::Float32) {
+            meta.histogram.counts = mFloatBins;
+            counted = mFloatCounted;
         } else {
-            meta.histogram.counts = hist0.reduce(binOf, counted);
+            meta.histogram.counts = mHist0->reduce([this](double v) { return binOf(v); }, counted);
         }
-        meta.histogram.counts[binOf(background)] += totalVoxels - counted;
+        meta.histogram.counts[binOf(mBackground)] += mTotalVoxels - counted;
     }
-    meta.nanCount = census.nans;
-    meta.infCount = census.infs;
+    meta.nanCount = mCensus.nans;
+    meta.infCount = mCensus.infs;
     std::string metaText = metaToJson(meta);
-    BRICKRAY_CHECK_LE(metaText.size(), metaReserved);
-    metaText.append(metaReserved - metaText.size(), ' ');
+    BRICKRAY_CHECK_LE(metaText.size(), mMetaReserved);
+    metaText.append(mMetaReserved - metaText.size(), ' ');
     std::vector<BrickRecord> index;
-    index.reserve(totalRecords);
+    index.reserve(mTotalRecords);
     for (int l = L - 1; l >= 0; --l)
-        for (const BrickRecord& r : levels[size_t(l)]->records) index.push_back(r);
+        for (const BrickRecord& r : mLevels[size_t(l)]->records) index.push_back(r);
     Preamble pre{};
     std::memcpy(pre.magic, kStoreMagic, 8);
     pre.versionMajor = kFormatMajor;
     pre.versionMinor = kFormatMinor;
     pre.metadataOffset = kPreambleBytes;
     pre.metadataSize = metaText.size();
-    pre.indexOffset = indexOffset;
-    pre.indexSize = totalRecords * 64;
-    pre.fileSize = dataEnd + kTrailerBytes;
+    pre.indexOffset = mIndexOffset;
+    pre.indexSize = mTotalRecords * 64;
+    pre.fileSize = mDataEnd + kTrailerBytes;
     XXH3_state_t* st = XXH3_createState();
     XXH3_64bits_reset(st);
     XXH3_64bits_update(st, &pre, offsetof(Preamble, checksum));
@@ -829,25 +923,25 @@ BuildSummary buildStore(VolumeSource& source, const std::string& outPath,
     XXH3_64bits_update(st, index.data(), index.size() * 64);
     pre.checksum = XXH3_64bits_digest(st);
     XXH3_freeState(st);
+    File& f = mOut->file();
     f.writeAt(metaText.data(), metaText.size(), kPreambleBytes);
-    f.writeAt(index.data(), index.size() * 64, indexOffset);
+    f.writeAt(index.data(), index.size() * 64, mIndexOffset);
     char trailer[kTrailerBytes];
     std::memcpy(trailer, kTrailerMagic, 8);
     std::memcpy(trailer + 8, &pre.checksum, 8);
-    f.writeAt(trailer, kTrailerBytes, dataEnd);
+    f.writeAt(trailer, kTrailerBytes, mDataEnd);
     f.writeAt(&pre, sizeof pre, 0);
-    out.commit();
-    summary.writeSeconds = secondsSince(tWrite);
-    logDebug("pass 2 (write) {:.2f} s, level 0 {} stored bricks in cubes of {}^3 bricks",
-             summary.writeSeconds, summary.levels[0].stored, cubeEdge);
+    mOut->commit();
+    mSummary.writeSeconds = secondsSince(mWriteStart);
+    mSummary.fileBytes = pre.fileSize;
+    logDebug("pass 2 (write) {:.2f} s", mSummary.writeSeconds);
+}
 
-    summary.fileBytes = pre.fileSize;
-    summary.denseBytes = totalVoxels * eb;
-    summary.nanCount = census.nans;
-    summary.infCount = census.infs;
-    summary.seconds = secondsSince(t0);
-    summary.peakRssBytes = peakRssBytes();
-    return summary;
+}  // namespace
+
+BuildSummary buildStore(VolumeSource& source, const std::string& outPath,
+                        const BuildOptions& opts) {
+    return StoreBuild(source, outPath, opts).run();
 }
 
 }  // namespace brickray
