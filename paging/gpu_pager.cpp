@@ -58,6 +58,11 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
       mCache(mProvider, opts.hostBudgetBytes),
       mLoader(mCache, opts.loaderThreads),
       mBrickBytes(store.meta().brickBytes()) {
+    mFinestVoxelMm = std::numeric_limits<double>::infinity();
+    for (int c = 0; c < 3; ++c)
+        mFinestVoxelMm = std::min(
+            mFinestVoxelMm,
+            std::hypot(mWorldFromVoxel(0, c), mWorldFromVoxel(1, c), mWorldFromVoxel(2, c)));
     mProvider.setDelayMicroseconds(opts.loaderDelayUs);
     if (opts.faults) mProvider.setFaults(opts.faults);
     buildNodes();
@@ -430,12 +435,8 @@ gpu::FrameParams GpuPager::frameParams(const FrameRays& v) const {
     p.brickEdge = float(m.brickEdge);
     p.atlasSlots = {float(mSlotsX), float(mSlotsY), float(mSlotsZ), 0};
     p.slotEdge = float(m.brickEdge + 2);
-    double voxel = std::numeric_limits<double>::infinity();
-    for (int c = 0; c < 3; ++c)
-        voxel = std::min(
-            voxel, std::hypot(mWorldFromVoxel(0, c), mWorldFromVoxel(1, c), mWorldFromVoxel(2, c)));
     p.lodBias = float(v.lodBias);
-    p.finestVoxelMm = float(voxel);
+    p.finestVoxelMm = float(mFinestVoxelMm);
     p.stepVoxels = float(v.stepVoxels);
     p.levels = float(m.levelCount());
     float sc = m.dtype == DType::UInt8 ? 255.f : m.dtype == DType::Float32 ? 1.f : 65535.f;

@@ -178,6 +178,8 @@ class GpuPager {
     uint64_t slotCount() const { return mSlotCount; }
     /// The volume's voxel -> world matrix (registration * store affine).
     const Mat4& worldFromVoxel() const { return mWorldFromVoxel; }
+    /// The shortest voxel edge of level 0 in world mm (the LOD rule's unit).
+    double finestVoxelMm() const { return mFinestVoxelMm; }
     const Store& store() const { return mStore; }
     /// The frame parameters the shader sees for a view (exposed for CPU references).
     gpu::FrameParams frameParams(const FrameRays& view) const;
@@ -194,6 +196,7 @@ class GpuPager {
     const Store& mStore;
     PagerOptions mOpts;
     Mat4 mWorldFromVoxel;
+    double mFinestVoxelMm = 0;
     StoreBrickProvider mProvider;
     HostCache mCache;
     BrickLoader mLoader;

@@ -224,9 +224,7 @@ void Raycaster::prepare(const RenderSettings& settings) {
     // alone is ~4M TF evaluations; frame() runs this every frame).
     // The pre-integrated table is for segments of the finest step: the step at level 0 along
     // the finest voxel axis (ds of a level-0 sample is at least this).
-    double voxelMm = std::numeric_limits<double>::infinity();
-    const Mat4& w = mPager->worldFromVoxel();
-    for (int c = 0; c < 3; ++c) voxelMm = std::min(voxelMm, std::hypot(w(0, c), w(1, c), w(2, c)));
+    const double voxelMm = mPager->finestVoxelMm();
     const double segmentMm = preint ? settings.camera.stepVoxels * voxelMm : 0;
     const std::string tablesKey =
         transferFunctionToJson(r.tf) + classifyName(r.classify) + fmt::format("|{}", segmentMm);

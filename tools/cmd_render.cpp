@@ -65,7 +65,7 @@ Run addRender(CLI::App& app) {
         Scene sc = buildScene(o->scene);
         const Store* store = sc.stores[0].get();
         const RenderSettings& s = sc.fusion.base;
-        const ResolvedSettings resolved = resolveSettings(s, store->meta());
+        const ResolvedSettings& resolved = sc.resolved;
         const FusionSettings& fs = sc.fusion;
         const std::vector<FusionLayer>& layers = fs.layers;
         const bool fused = sc.fused;

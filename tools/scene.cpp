@@ -401,11 +401,12 @@ Scene buildScene(const SceneOptions& o) {
         s.capPlane = int(s.clips.size()) - 1;
     }
     refuseInapplicable(o, s.mode, layers, fused);
-    (void)resolveSettings(s, m);  // usage errors before any GPU work
+    ResolvedSettings resolved = resolveSettings(s, m);  // usage errors before any GPU work
     sc.fusion = FusionSettings{s, layers};
     sc.fused = fused;
     if (fused) (void)FusionRenderer::plan(sc.fusion);
     sc.pager = pagerOptions(o.budgets);
+    sc.resolved = std::move(resolved);
     sc.stores = std::move(stores);
     return sc;
 }

@@ -54,6 +54,8 @@ struct Scene {
     /// single-volume Raycaster with fusion.base).
     bool fused = false;
     PagerOptions pager;
+    /// The base settings resolved against the first store (resolved once, when validated).
+    ResolvedSettings resolved;
 };
 
 /// Opens the stores and builds the validated scene (usage errors name the option).
