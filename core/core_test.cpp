@@ -50,4 +50,17 @@ TEST(Bytes, ParsesSuffixesAndRefusesNonsense) {
     EXPECT_EQ(formatBytes(double(uint64_t(3) << 29)), "1.5 GiB");
 }
 
+TEST(Error, HintsNameSettingsByFieldForFrontEndsToRename) {
+    const FormatError e("'a': uneven slice spacing", {"allowUneven"}, "to accept");
+    EXPECT_STREQ(e.what(), "'a': uneven slice spacing (allowUneven to accept)");
+    EXPECT_EQ(e.message(), "'a': uneven slice spacing");
+    EXPECT_EQ(e.hintFields(), std::vector<std::string>{"allowUneven"});
+    EXPECT_EQ(Error::withHint(e.message(), {"--dims", "--dtype"}, "give them"),
+              "'a': uneven slice spacing (--dims and --dtype give them)");
+    const UsageError plain("no hint");
+    EXPECT_STREQ(plain.what(), "no hint");
+    EXPECT_TRUE(plain.hintFields().empty());
+    EXPECT_EQ(plain.message(), "no hint");
+}
+
 }  // namespace brickray

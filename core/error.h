@@ -7,13 +7,39 @@
 
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace brickray {
 
 /// Base of every brickray exception.
 class Error : public std::runtime_error {
   public:
-    using std::runtime_error::runtime_error;
+    explicit Error(const std::string& message) : std::runtime_error(message), mMessage(message) {}
+    /// A message with a way out through settings named by their fields (e.g. {"allowUneven"},
+    /// "to accept"): what() reads message + " (allowUneven to accept)"; a front end names the
+    /// settings its own way (the CLI: by its flags, see hintFields).
+    Error(const std::string& message, std::vector<std::string> hintFields, std::string hintWhy)
+        : std::runtime_error(withHint(message, hintFields, hintWhy)),
+          mMessage(message),
+          mHintFields(std::move(hintFields)),
+          mHintWhy(std::move(hintWhy)) {}
+    /// The message without the hint.
+    const std::string& message() const { return mMessage; }
+    const std::vector<std::string>& hintFields() const { return mHintFields; }
+    const std::string& hintWhy() const { return mHintWhy; }
+    /// message + " (a and b why)".
+    static std::string withHint(const std::string& message, const std::vector<std::string>& fields,
+                                const std::string& why) {
+        if (fields.empty()) return message;
+        std::string h;
+        for (size_t i = 0; i < fields.size(); ++i) h += (i ? " and " : "") + fields[i];
+        return message + " (" + h + (why.empty() ? "" : " " + why) + ")";
+    }
+
+  private:
+    std::string mMessage;
+    std::vector<std::string> mHintFields;
+    std::string mHintWhy;
 };
 
 /// An operating-system I/O call failed (open, read, write, fsync, rename, full disk).

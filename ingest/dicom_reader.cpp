@@ -300,15 +300,18 @@ std::unique_ptr<VolumeSource> openDicom(const std::string& dir, const SourceOpti
                     fmt::format("'{}': slices share a position (duplicate slices)", dir));
             for (size_t i = 0; i < gaps.size(); ++i) {
                 if (std::abs(gaps[i] - median) > 0.01 * median + 1e-4 && !dopts.allowUneven)
-                    throw FormatError(fmt::format(
-                        "'{}': uneven slice spacing: {:.4g} mm between '{}' (at {:.4g} mm) and "
-                        "'{}' "
-                        "(at {:.4g} mm), {:.4g} mm elsewhere{} (--allow-uneven to accept)",
-                        dir, gaps[i], fs::path(slices[i].file).filename().string(), pos[i],
-                        fs::path(slices[i + 1].file).filename().string(), pos[i + 1], median,
-                        gaps[i] > 1.5 * median ? fmt::format("; about {} slice(s) missing",
-                                                             int(std::round(gaps[i] / median)) - 1)
-                                               : std::string()));
+                    throw FormatError(
+                        fmt::format(
+                            "'{}': uneven slice spacing: {:.4g} mm between '{}' (at {:.4g} mm) and "
+                            "'{}' "
+                            "(at {:.4g} mm), {:.4g} mm elsewhere{}",
+                            dir, gaps[i], fs::path(slices[i].file).filename().string(), pos[i],
+                            fs::path(slices[i + 1].file).filename().string(), pos[i + 1], median,
+                            gaps[i] > 1.5 * median
+                                ? fmt::format("; about {} slice(s) missing",
+                                              int(std::round(gaps[i] / median)) - 1)
+                                : std::string()),
+                        {"allowUneven"}, "to accept");
             }
             sliceSpacing = (pos.back() - pos.front()) / double(pos.size() - 1);
         } else if (h0.spacing.size() > 2 && h0.spacing[2] > 0) {

@@ -18,7 +18,8 @@ std::string lower(std::string s) {
 
 std::unique_ptr<VolumeSource> openRaw(const std::string& path, const SourceOptions& opts) {
     if (opts.rawDims[0] == 0 || opts.rawDType.empty())
-        throw UsageError(fmt::format("'{}': raw input needs --dims X,Y,Z and --dtype", path));
+        throw UsageError(fmt::format("'{}': raw input needs its dimensions and data type", path),
+                         {"rawDims", "rawDType"}, "give them");
     FileElem elem;
     std::string t = lower(opts.rawDType);
     if (t == "uint8")
@@ -76,10 +77,10 @@ std::unique_ptr<VolumeSource> openSource(const std::string& path, const SourceOp
     if (endsWith(l, ".raw") || endsWith(l, ".raw.gz") || endsWith(l, ".bin"))
         return openRaw(path, opts);
     if (!fileExists(path)) throw IoError(fmt::format("open '{}': No such file or directory", path));
-    throw UsageError(fmt::format(
-        "'{}': unknown input format (expected .nii[.gz], .nrrd, .nhdr, .raw with --dims/--dtype, "
-        ".tif[f] or a folder of them, .vdb, or synthetic:NAME)",
-        path));
+    throw UsageError(fmt::format("'{}': unknown input format (expected .nii[.gz], .nrrd, .nhdr, "
+                                 ".raw, .tif[f] or a folder of them, .vdb, or synthetic:NAME)",
+                                 path),
+                     {"rawDims", "rawDType"}, "describe a .raw");
 }
 
 }  // namespace brickray

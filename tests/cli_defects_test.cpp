@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <fstream>
 #include <limits>
 #include <set>
 
@@ -172,6 +173,13 @@ TEST_F(Cli, LibrarySettingErrorsNameTheFlagTheUserTyped) {
     expectFailure(run(r + "--eye 0,0,300 --look-at 0,0,0 --up 0,0,-2"), 2,
                   "--up is parallel to the view direction", out);
     const std::string brk = path("b4.brk");
+    {
+        std::ofstream raw(path("v.raw"));
+        raw << "0123";
+    }
+    expectFailure(run("ingest " + path("v.raw") + " -o " + brk), 2,
+                  "raw input needs its dimensions and data type (--dims and --dtype give them)",
+                  brk);
     expectFailure(run("ingest " + kCh2 + " -o " + brk + " --brick 4"), 2,
                   "--brick 4 is out of range", brk);
 }

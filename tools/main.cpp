@@ -16,7 +16,8 @@ std::string flagOf(const std::string& command, const std::string& field) {
         if (field == "brickEdge") return "--brick";
         if (field == "seriesUid") return "--series";
     }
-    static const std::map<std::string, std::string> kFlags = {{"background", "--background"},
+    static const std::map<std::string, std::string> kFlags = {{"allowUneven", "--allow-uneven"},
+                                                              {"background", "--background"},
                                                               {"bits", "--bits"},
                                                               {"capPlane", "--cut-plane"},
                                                               {"classify", "--classify"},
@@ -34,6 +35,8 @@ std::string flagOf(const std::string& command, const std::string& field) {
                                                               {"mipWeight", "--blend"},
                                                               {"mode", "--mode"},
                                                               {"overlay", "--overlay"},
+                                                              {"rawDims", "--dims"},
+                                                              {"rawDType", "--dtype"},
                                                               {"select", "--select"},
                                                               {"slab", "--slab"},
                                                               {"stepVoxels", "--step"},
@@ -42,6 +45,14 @@ std::string flagOf(const std::string& command, const std::string& field) {
                                                               {"window", "--window"}};
     auto it = kFlags.find(field);
     return it == kFlags.end() ? field : it->second;
+}
+
+/// An error's message with its hint's settings named by the command's flags.
+std::string withFlags(const std::string& command, const brickray::Error& e) {
+    if (e.hintFields().empty()) return e.what();
+    std::vector<std::string> flags;
+    for (const std::string& f : e.hintFields()) flags.push_back(flagOf(command, f));
+    return brickray::Error::withHint(e.message(), flags, e.hintWhy());
 }
 
 }  // namespace
@@ -93,10 +104,10 @@ int main(int argc, char** argv) {
                      e.detail().c_str(), see.c_str());
         return 2;
     } catch (const brickray::UsageError& e) {
-        std::fprintf(stderr, "brickray: %s\n", e.what());
+        std::fprintf(stderr, "brickray: %s\n", withFlags(command, e).c_str());
         return 2;
     } catch (const brickray::Error& e) {
-        std::fprintf(stderr, "brickray: %s\n", e.what());
+        std::fprintf(stderr, "brickray: %s\n", withFlags(command, e).c_str());
         return 1;
     } catch (const std::bad_alloc&) {
         std::fprintf(stderr, "brickray: out of memory (lower --memory-budget?)\n");
