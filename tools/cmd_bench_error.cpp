@@ -31,10 +31,11 @@ struct Knob {
 
 Run addBenchErrorTime(CLI::App& bench) {
     struct Opts {
-        std::string store, size = "256x256", view = "anterior", eye, lookAt, up, tf, out;
+        std::string store, tf, out;
+        CameraFlags camera;
         std::string mode = "dvr";
         BudgetFlags budgets;
-        double fov = 30, referenceStep = 0.125;
+        double referenceStep = 0.125;
         int repeats = 3;
         bool shade = false;
     };
@@ -44,12 +45,7 @@ Run addBenchErrorTime(CLI::App& bench) {
     app->add_option("store", o->store, "brick store")->required();
     app->add_option("--out", o->out, "output prefix: PREFIX.csv, PREFIX.json, PREFIX.png")
         ->required();
-    app->add_option("--size", o->size, "image WxH")->capture_default_str();
-    app->add_option("--view", o->view, "camera side")->capture_default_str();
-    app->add_option("--eye", o->eye, "camera position X,Y,Z (world mm)");
-    app->add_option("--look-at", o->lookAt, "point looked at X,Y,Z");
-    app->add_option("--up", o->up, "up direction X,Y,Z");
-    app->add_option("--fov", o->fov, "vertical field of view (degrees)")->capture_default_str();
+    addCameraFlags(*app, o->camera, "256x256");
     app->add_option("--mode", o->mode, "compositing mode")->capture_default_str();
     app->add_option("--tf", o->tf, "transfer function (default: the mode's)");
     app->add_flag("--shade", o->shade, "shaded");
@@ -59,20 +55,16 @@ Run addBenchErrorTime(CLI::App& bench) {
                     "step (voxels) of the reference every setting is compared with")
         ->capture_default_str();
     addBudgetFlags(*app, o->budgets, " of the base setting");
-    return [o]() -> int {
+    return [o, app]() -> int {
         if (o->repeats < 1) throw UsageError("--repeats: at least 1");
         if (!(o->referenceStep > 0)) throw UsageError("--reference-step: must be positive");
         auto store = Store::open(o->store);
         const StoreMeta& m = store->meta();
-        auto sz = parseTriple(o->size + "x1", "--size");
         RenderSettings base;
         base.mode = parseMode(o->mode);
         base.shade = o->shade;
         if (!o->tf.empty()) base.tf = loadTransferFunction(o->tf, m);
-        base.camera = defaultCamera(m, o->view, uint32_t(sz[0]), uint32_t(sz[1]), o->fov);
-        if (!o->eye.empty()) base.camera.eye = parseTriple(o->eye, "--eye");
-        if (!o->lookAt.empty()) base.camera.lookAt = parseTriple(o->lookAt, "--look-at");
-        if (!o->up.empty()) base.camera.up = parseTriple(o->up, "--up");
+        base.camera = cameraFrom(app, o->camera, m);
         base.camera.lodBias = 1;
         base.camera.stepVoxels = 0.5;
         (void)resolveSettings(base, m);

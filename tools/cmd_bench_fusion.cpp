@@ -21,7 +21,8 @@ namespace {}  // namespace
 Run addBenchFusion(CLI::App& bench) {
     struct Opts {
         std::vector<std::string> stores, labels;
-        std::string size = "512x512", counts = "1,2,4", mode = "dvr", view = "anterior";
+        std::string counts = "1,2,4", mode = "dvr";
+        CameraFlags camera;
         BudgetFlags budgets;
         int repeats = 5;
         double lodBias = 1;
@@ -34,8 +35,7 @@ Run addBenchFusion(CLI::App& bench) {
     app->add_option("--labels", o->labels, "store file stems drawn as label volumes")->take_all();
     app->add_option("--counts", o->counts, "numbers of volumes to fuse")->capture_default_str();
     app->add_option("--mode", o->mode, "dvr or mip")->capture_default_str();
-    app->add_option("--size", o->size, "image WxH")->capture_default_str();
-    app->add_option("--view", o->view, "camera side (of the first store)")->capture_default_str();
+    addCameraFlags(*app, o->camera, "512x512");  // --view: of the first store
     addLodBiasFlag(*app, o->lodBias);
     app->add_option("--repeats", o->repeats, "timed frames per count (median)")
         ->capture_default_str();
@@ -44,7 +44,7 @@ Run addBenchFusion(CLI::App& bench) {
                   "sample every cell of a brick (no in-brick empty-space skipping)");
     app->add_flag("!--no-reference", o->reference, "skip the CPU reference (and the errors)");
     addBudgetFlags(*app, o->budgets, " shared by all stores");
-    return [o]() -> int {
+    return [o, app]() -> int {
         if (o->repeats < 1) throw UsageError("--repeats: at least 1");
         std::vector<std::unique_ptr<Store>> stores;
         std::vector<FusionLayer> all;
@@ -73,7 +73,7 @@ Run addBenchFusion(CLI::App& bench) {
                 counts.push_back(size_t(n));
             }
         }
-        auto sz = parseTriple(o->size + "x1", "--size");
+        const Camera camera = cameraFrom(app, o->camera, stores[0]->meta());
         const PagerOptions po = pagerOptions(o->budgets);
         vk::Context ctx;
         std::vector<std::unique_ptr<DenseVolume>> vols;
@@ -83,7 +83,7 @@ Run addBenchFusion(CLI::App& bench) {
         nlohmann::json out;
         out["stores"] = o->stores;
         out["device"] = ctx.deviceName();
-        out["image"] = {uint32_t(sz[0]), uint32_t(sz[1])};
+        out["image"] = {camera.width, camera.height};
         out["mode"] = o->mode;
         out["repeats"] = o->repeats;
         out["results"] = nlohmann::json::array();
@@ -93,8 +93,7 @@ Run addBenchFusion(CLI::App& bench) {
             fs.base.mode = parseMode(o->mode);
             fs.base.shade = o->shade;
             fs.base.skipCells = o->skipCells;
-            fs.base.camera =
-                defaultCamera(stores[0]->meta(), o->view, uint32_t(sz[0]), uint32_t(sz[1]));
+            fs.base.camera = camera;
             fs.base.camera.lodBias = o->lodBias;
             fs.layers.assign(all.begin(), all.begin() + long(n));
             FusionRenderer fr(ctx, fs.layers, po);

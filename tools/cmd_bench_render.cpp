@@ -118,11 +118,10 @@ std::pair<double, uint64_t> bareFetch(vk::Context& ctx, DenseBaseline& dense,
 
 Run addBenchRender(CLI::App& bench) {
     struct Opts {
-        std::string store, size = "512x512",
-                           modes = "dvr,mip,minip,average,drr,iso,cvp,mida,mip-dvr,depth";
-        std::string tf, view = "anterior", steps = "0.5";
+        std::string store, modes = "dvr,mip,minip,average,drr,iso,cvp,mida,mip-dvr,depth";
+        std::string tf, steps = "0.5";
+        CameraFlags camera;
         BudgetFlags budgets;
-        double ortho = 0;
         int repeats = 5;
         bool shade = false, reference = true, ab = false;
         uint32_t experiment = 1;
@@ -131,11 +130,9 @@ Run addBenchRender(CLI::App& bench) {
     CLI::App* app = bench.add_subcommand(
         "render", "frame time per mode: octree vs a dense single-texture baseline (JSON)");
     app->add_option("store", o->store, "brick store")->required();
-    app->add_option("--size", o->size, "image WxH")->capture_default_str();
+    addCameraFlags(*app, o->camera, "512x512");
     app->add_option("--modes", o->modes, "comma-separated modes")->capture_default_str();
     app->add_option("--tf", o->tf, "transfer function (default mri)");
-    app->add_option("--view", o->view, "camera side")->capture_default_str();
-    app->add_option("--ortho", o->ortho, "orthographic: half the image height in mm");
     app->add_option("--steps", o->steps, "comma-separated steps (voxels) to measure")
         ->capture_default_str();
     app->add_option("--repeats", o->repeats, "timed frames per setting (median)")
@@ -148,11 +145,11 @@ Run addBenchRender(CLI::App& bench) {
     app->add_option("--experiment", o->experiment, "development: the path --ab evaluates")
         ->capture_default_str();
     addBudgetFlags(*app, o->budgets);
-    return [o]() -> int {
+    return [o, app]() -> int {
         if (o->repeats < 1) throw UsageError("--repeats: at least 1");
         auto store = Store::open(o->store);
         const StoreMeta& m = store->meta();
-        auto sz = parseTriple(o->size + "x1", "--size");
+        const Camera camera = cameraFrom(app, o->camera, m);
         std::vector<Mode> modes;
         {
             std::stringstream ss(o->modes);
@@ -163,7 +160,6 @@ Run addBenchRender(CLI::App& bench) {
             std::stringstream ss(o->steps);
             for (std::string t; std::getline(ss, t, ',');) steps.push_back(std::stod(t));
         }
-        if (!(o->ortho >= 0)) throw UsageError("--ortho: a positive half height in mm");
         const PagerOptions po = pagerOptions(o->budgets);
         vk::Context ctx;
         Raycaster rc(ctx, *store, po);
@@ -173,7 +169,7 @@ Run addBenchRender(CLI::App& bench) {
         nlohmann::json out;
         out["store"] = o->store;
         out["device"] = ctx.deviceName();
-        out["image"] = {uint32_t(sz[0]), uint32_t(sz[1])};
+        out["image"] = {camera.width, camera.height};
         out["repeats"] = o->repeats;
         out["results"] = nlohmann::json::array();
         out["ceiling"] = nlohmann::json::array();
@@ -183,8 +179,7 @@ Run addBenchRender(CLI::App& bench) {
                 s.mode = mode;
                 s.shade = o->shade;
                 if (!o->tf.empty()) s.tf = loadTransferFunction(o->tf, m);
-                s.camera = defaultCamera(m, o->view, uint32_t(sz[0]), uint32_t(sz[1]));
-                s.camera.orthoHalfHeight = o->ortho;
+                s.camera = camera;
                 s.camera.stepVoxels = step;
                 // The bare-fetch ceiling of this camera and step (once per step).
                 double ceilingRate = 0, ceilingMs = 0;

@@ -144,10 +144,6 @@ void refuseInapplicable(const SceneOptions& o, Mode mode, const std::vector<Fusi
                          "here (cells are skipped only by single-volume DRR and post-classified "
                          "DVR with trilinear samples, and by unshaded, unmasked fused DVR)");
     }
-    refuseUnless(app, "--fov", !(o.ortho > 0), "with --ortho (an orthographic camera)");
-    refuseUnless(app, "--view",
-                 !(given(app, "--eye") && given(app, "--look-at") && given(app, "--up")),
-                 "with --eye, --look-at and --up all given");
 }
 
 }  // namespace
@@ -177,6 +173,40 @@ PagerOptions pagerOptions(const BudgetFlags& b) {
 void addLodBiasFlag(CLI::App& app, double& lodBias) {
     app.add_option("--lod-bias", lodBias, "footprint multiplier: > 1 coarser, 0 finest level")
         ->capture_default_str();
+}
+
+void addCameraFlags(CLI::App& app, CameraFlags& c, const std::string& size) {
+    c.size = size;
+    app.add_option("--size", c.size, "image WxH")->capture_default_str();
+    app.add_option("--view", c.view,
+                   "default camera side: anterior, posterior, left, right, superior, inferior")
+        ->capture_default_str();
+    app.add_option("--eye", c.eye, "camera position X,Y,Z (world mm)");
+    app.add_option("--look-at", c.lookAt, "point looked at X,Y,Z (world mm)");
+    app.add_option("--up", c.up, "up direction X,Y,Z");
+    app.add_option("--fov", c.fov, "vertical field of view (degrees)")->capture_default_str();
+    app.add_option("--ortho", c.ortho, "orthographic: half the image height in world mm");
+}
+
+Camera cameraFrom(const CLI::App* app, const CameraFlags& c, const StoreMeta& meta) {
+    if (app) {
+        refuseUnless(*app, "--fov", !(c.ortho > 0), "with --ortho (an orthographic camera)");
+        refuseUnless(*app, "--view",
+                     !(given(*app, "--eye") && given(*app, "--look-at") && given(*app, "--up")),
+                     "with --eye, --look-at and --up all given");
+    }
+    auto sz = parseTriple(c.size + "x1", "--size");
+    if (!(sz[0] >= 1 && sz[1] >= 1 && sz[0] <= 16384 && sz[1] <= 16384))
+        throw UsageError(fmt::format("--size '{}': 1..16384 per side", c.size));
+    if (!(c.fov > 0 && c.fov < 180)) throw UsageError("--fov: degrees in (0, 180)");
+    if (c.ortho < 0) throw UsageError("--ortho: a positive half height in mm");
+    Camera cam = defaultCamera(meta, c.view, uint32_t(sz[0]), uint32_t(sz[1]), c.fov);
+    if (!c.eye.empty()) cam.eye = vec3(c.eye, "--eye");
+    if (!c.lookAt.empty()) cam.lookAt = vec3(c.lookAt, "--look-at");
+    if (!c.up.empty()) cam.up = vec3(c.up, "--up");
+    cam.fovYDeg = c.fov;
+    cam.orthoHalfHeight = c.ortho;
+    return cam;
 }
 
 void addSceneOptions(CLI::App& app, SceneOptions& o) {
@@ -217,15 +247,7 @@ void addSceneOptions(CLI::App& app, SceneOptions& o) {
     app.add_option("--overlay-iso", o.overlayIso, "VOL=V: iso value of an iso overlay")->take_all();
     app.add_option("--classify", o.classify,
                    "post (default), preint, 2d (value x gradient), pre (comparison), none");
-    app.add_option("--size", o.size, "image WxH")->capture_default_str();
-    app.add_option("--view", o.view,
-                   "default camera side: anterior, posterior, left, right, superior, inferior")
-        ->capture_default_str();
-    app.add_option("--eye", o.eye, "camera position X,Y,Z (world mm)");
-    app.add_option("--look-at", o.lookAt, "point looked at X,Y,Z (world mm)");
-    app.add_option("--up", o.up, "up direction X,Y,Z");
-    app.add_option("--fov", o.fov, "vertical field of view (degrees)")->capture_default_str();
-    app.add_option("--ortho", o.ortho, "orthographic: half the image height in world mm");
+    addCameraFlags(app, o.camera, "512x512");
     addLodBiasFlag(app, o.lodBias);
     app.add_option("--step", o.step, "sample step in voxels of the sampled level")
         ->capture_default_str();
@@ -351,17 +373,7 @@ Scene buildScene(const SceneOptions& o) {
                        !o.overlays.empty() || !o.transforms.empty() || !o.hide.empty() ||
                        !o.weights.empty();
     if (!fused && layers[0].tf) s.tf = layers[0].tf;
-    auto sz = parseTriple(o.size + "x1", "--size");
-    if (!(sz[0] >= 1 && sz[1] >= 1 && sz[0] <= 16384 && sz[1] <= 16384))
-        throw UsageError(fmt::format("--size '{}': 1..16384 per side", o.size));
-    s.camera = defaultCamera(m, o.view, uint32_t(sz[0]), uint32_t(sz[1]), o.fov);
-    if (!o.eye.empty()) s.camera.eye = vec3(o.eye, "--eye");
-    if (!o.lookAt.empty()) s.camera.lookAt = vec3(o.lookAt, "--look-at");
-    if (!o.up.empty()) s.camera.up = vec3(o.up, "--up");
-    if (!(o.fov > 0 && o.fov < 180)) throw UsageError("--fov: degrees in (0, 180)");
-    if (o.ortho < 0) throw UsageError("--ortho: a positive half height in mm");
-    s.camera.fovYDeg = o.fov;
-    s.camera.orthoHalfHeight = o.ortho;
+    s.camera = cameraFrom(o.app, o.camera, m);
     s.camera.lodBias = o.lodBias;
     s.camera.stepVoxels = o.step;
     if (!o.window.empty()) {

@@ -24,15 +24,29 @@ PagerOptions pagerOptions(const BudgetFlags& b);
 /// --lod-bias, as every command that renders declares it.
 void addLodBiasFlag(CLI::App& app, double& lodBias);
 
+/// The camera flags of every command that renders: --size, --view, --eye/--look-at/--up, --fov,
+/// --ortho.
+struct CameraFlags {
+    std::string size, view = "anterior", eye, lookAt, up;
+    double fov = 30, ortho = 0;
+};
+/// Registers them on app with `size` as the default image size.
+void addCameraFlags(CLI::App& app, CameraFlags& c, const std::string& size);
+/// The camera they describe for a store (the default framing of --view, then --eye, --look-at,
+/// --up, --fov, --ortho); refuses bad values and flags that change nothing (--fov with --ortho,
+/// --view with all of --eye, --look-at and --up; when app is given) naming the flag.
+Camera cameraFrom(const CLI::App* app, const CameraFlags& c, const StoreMeta& meta);
+
 struct SceneOptions {
     std::vector<std::string> stores, tfs, weights, hide, transforms, labels, masks, selects,
         outlines, labelOpacity, overlays, overlayIso;
-    std::string mode, classify, size = "512x512", view = "anterior";  ///< mode "": the default
-    std::string eye, lookAt, up, window, background, isoColor, clipBox, slab, cutPlane;
+    std::string mode, classify;  ///< mode "": the default
+    CameraFlags camera;
+    std::string window, background, isoColor, clipBox, slab, cutPlane;
     std::string interp = "linear";
     BudgetFlags budgets;
     std::vector<std::string> clips;
-    double fov = 30, ortho = 0, lodBias = 1, step = 0.5, gamma = 0, blend = 0.5;
+    double lodBias = 1, step = 0.5, gamma = 0, blend = 0.5;
     double depthCue = 0, ert = 0.99, depthOpacity = 0.5;
     std::optional<double> iso, threshold, drrScale;
     bool shade = false, noSkipCells = false;
