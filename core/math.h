@@ -54,6 +54,7 @@ struct Mat4 {
     double& operator()(int r, int c) { return m[r * 4 + c]; }
     double operator()(int r, int c) const { return m[r * 4 + c]; }
     Mat4 operator*(const Mat4& o) const;
+    bool operator==(const Mat4&) const = default;
     Vec3d transformPoint(const Vec3d& p) const;
     static Mat4 scale(double sx, double sy, double sz);
     static Mat4 translate(double tx, double ty, double tz);

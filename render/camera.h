@@ -23,6 +23,7 @@ struct Camera {
     uint32_t imageHeight() const { return fullHeight ? fullHeight : height; }
     double lodBias = 1.0;     ///< multiplies the footprint (> 1: coarser)
     double stepVoxels = 0.5;  ///< sample spacing in level-0 voxels
+    bool operator==(const Camera&) const = default;
 };
 
 /// A camera's orthonormal frame and the size of one pixel of the whole image (mm for

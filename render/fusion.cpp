@@ -126,6 +126,14 @@ FusionRenderer::FusionRenderer(vk::Context& ctx, const std::vector<FusionLayer>&
 
 FusionRenderer::~FusionRenderer() = default;
 
+const FusionRenderer::Plan& FusionRenderer::planFor(const FusionSettings& fs) {
+    if (!mPlanFor || !(*mPlanFor == fs)) {
+        mPlan = plan(fs);
+        mPlanFor = fs;
+    }
+    return mPlan;
+}
+
 FusionRenderer::Plan FusionRenderer::plan(const FusionSettings& fs) {
     checkClipPlanes(fs.base.clips);
     Plan p;
@@ -442,7 +450,7 @@ RenderImage FusionRenderer::compose(const FusionSettings& fs, const Plan& p) {
 RenderImage FusionRenderer::frame(const FusionSettings& fs, FrameStats* out) {
     if (fs.layers.size() != mLayers.size())
         throw UsageError("fusion: the settings name another number of volumes");
-    const Plan p = plan(fs);
+    const Plan& p = planFor(fs);
     prepare(fs, p);
     std::vector<FrameStats> stats = runOne(fs, p);
     mConverged = true;
@@ -471,7 +479,7 @@ RenderImage FusionRenderer::render(const FusionSettings& fs, int maxFrames, Fusi
     auto t0 = std::chrono::steady_clock::now();
     if (fs.layers.size() != mLayers.size())
         throw UsageError("fusion: the settings name another number of volumes");
-    const Plan p = plan(fs);
+    const Plan& p = planFor(fs);
     prepare(fs, p);
     const std::vector<size_t> used = p.used();
     double gpuTotal = 0, lastGpu = 0;

@@ -48,6 +48,7 @@ struct FusionLayer {
     // Image-level overlay in its own mode (any single-volume mode), with its own settings.
     std::optional<Mode> overlay;
     std::optional<double> overlayIso;
+    bool operator==(const FusionLayer&) const = default;
 };
 
 struct FusionSettings {
@@ -55,6 +56,7 @@ struct FusionSettings {
     /// clipping, early termination and background; its tf applies to no layer (see layers).
     RenderSettings base;
     std::vector<FusionLayer> layers;
+    bool operator==(const FusionSettings&) const = default;
 };
 
 struct FusionStats {
@@ -106,6 +108,8 @@ class FusionRenderer {
     static Plan plan(const FusionSettings& settings);
 
   private:
+    /// plan(settings), made again only when the settings change (frames repeat them).
+    const Plan& planFor(const FusionSettings& settings);
     void prepare(const FusionSettings& settings, const Plan& plan);
     /// Each fused volume's kind (2 bits per volume) and outline flag (bit 16 + volume): the
     /// fused pass's specialization constant 8.
@@ -125,6 +129,8 @@ class FusionRenderer {
     vk::ComputePipeline* mCurrent = nullptr;
     uint64_t mHostBudget = 0, mGpuBudget = 0;
     bool mConverged = false, mSaturated = false;
+    Plan mPlan;
+    std::optional<FusionSettings> mPlanFor;
 };
 
 /// The overlay rule, in place: C = w Co + (1 - w Ao) C, A = w Ao + (1 - w Ao) A

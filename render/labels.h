@@ -16,9 +16,11 @@ struct LabelTable {
     struct Entry {
         std::string name;
         std::array<double, 3> rgb{1, 1, 1};
+        bool operator==(const Entry&) const = default;
     };
     std::map<uint32_t, Entry> labels;
     std::string source;  ///< the .txt read, or "" (ids only)
+    bool operator==(const LabelTable&) const = default;
 
     /// Reads a label list (and the .lut beside it when there is one); errors name the file
     /// and line.

@@ -216,7 +216,13 @@ vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r) {
 
 void Raycaster::prepare(const RenderSettings& settings) {
     const StoreMeta& m = mStore.meta();
-    ResolvedSettings r = resolveSettings(settings, m);
+    // The settings' defaults are resolved once for as long as the settings stay the same (a
+    // progressive render calls this every frame).
+    if (!mResolvedFor || !(*mResolvedFor == settings)) {
+        mResolved = resolveSettings(settings, m);
+        mResolvedFor = settings;
+    }
+    const ResolvedSettings& r = mResolved;
     auto toStored = [&](double v) { return (v - m.valueOffset) / m.valueScale; };
     const bool preint = r.classify == Classify::PreIntegrated;
     const bool twoD = r.classify == Classify::TwoD;
@@ -304,7 +310,6 @@ void Raycaster::prepare(const RenderSettings& settings) {
     }
     mPager->setInvisible("raycast|" + invisibleKey, invisible);
 
-    mResolved = r;
     mCurrent = &pipeline(r);
     const uint64_t pixels = uint64_t(settings.camera.width) * settings.camera.height;
     mRes.output(pixels);

@@ -109,6 +109,7 @@ class Raycaster {
     vk::Buffer mParams, mTiles;
     uint32_t mTileCount = 0, mDispatchTiles = 0;
     ResolvedSettings mResolved;
+    std::optional<RenderSettings> mResolvedFor;  ///< the settings mResolved was resolved from
     TfTables mTableLayout;       ///< the uploaded tables' layout (data dropped after upload)
     uint32_t mVisibleTable = 0;  ///< where the visible-entry counts follow the TF tables
     vk::ComputePipeline* mCurrent = nullptr;

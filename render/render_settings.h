@@ -28,6 +28,7 @@ const std::vector<Mode>& allModes();
 struct ClipPlane {
     Vec3d normal{0, 0, 1};
     double offset = 0;
+    bool operator==(const ClipPlane&) const = default;
 };
 
 struct RenderSettings {
@@ -58,6 +59,7 @@ struct RenderSettings {
     std::array<double, 3> isoColor{0.9, 0.85, 0.8};
     std::vector<ClipPlane> clips;  ///< at most 6 (boxes and slabs are expanded to planes)
     int capPlane = -1;             ///< index in clips drawn as a cut face of original values
+    bool operator==(const RenderSettings&) const = default;
 };
 
 /// Settings with every default resolved against a store (window, iso, TF, DRR scale...).

@@ -17,6 +17,7 @@ namespace brickray {
 
 struct TfPoint {
     double value, r, g, b, a;
+    bool operator==(const TfPoint&) const = default;
 };
 
 using Rgba = std::array<double, 4>;
@@ -35,6 +36,7 @@ struct TransferFunction {
     double maxAlpha(double lo, double hi) const;
     double lo() const { return points.front().value; }
     double hi() const { return points.back().value; }
+    bool operator==(const TransferFunction&) const = default;
 };
 
 /// Parses the JSON text; errors name `source` and the problem.
