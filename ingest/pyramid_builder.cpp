@@ -12,6 +12,7 @@
 #include <tbb/parallel_for.h>
 #include <xxhash.h>
 
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <ctime>
@@ -271,6 +272,37 @@ class Level0Histogram {
 
 namespace {
 
+enum class Stage {
+    ReadSource,
+    ReadScratch,
+    Sanitize,
+    Downsample,
+    Classify,
+    Compress,
+    Checksum,
+    Write,
+    HashSource,
+    Count
+};
+
+/// Adds the time from construction to destruction to a stage's nanoseconds.
+class StageTimer {
+  public:
+    explicit StageTimer(std::atomic<uint64_t>& ns)
+        : mNs(ns), mStart(std::chrono::steady_clock::now()) {}
+    StageTimer(const StageTimer&) = delete;
+    StageTimer& operator=(const StageTimer&) = delete;
+    ~StageTimer() {
+        mNs += uint64_t(std::chrono::duration_cast<std::chrono::nanoseconds>(
+                            std::chrono::steady_clock::now() - mStart)
+                            .count());
+    }
+
+  private:
+    std::atomic<uint64_t>& mNs;
+    std::chrono::steady_clock::time_point mStart;
+};
+
 /// Counters of one coarse level under construction (tiles add to them from all threads).
 struct LevelCounts {
     std::atomic<uint64_t> stored{0}, constant{0}, storedBytes{0};
@@ -310,6 +342,7 @@ class StoreBuild {
     /// Encodes a stored brick's buffer; returns the bytes to write (thread-local).
     std::vector<char>& encode(const std::vector<char>& buf, BrickRecord& rec);
     size_t binOf(double v) const;
+    StageTimer timed(Stage s) { return StageTimer(mStageNs[size_t(s)]); }
 
     struct JoiningThread {
         std::thread t;
@@ -353,6 +386,7 @@ class StoreBuild {
     std::vector<uint64_t> mFloatBins;
     uint64_t mFloatCounted = 0;
     Clock::time_point mWriteStart;
+    std::array<std::atomic<uint64_t>, size_t(Stage::Count)> mStageNs{};
 };
 
 StoreBuild::StoreBuild(VolumeSource& source, const std::string& outPath, const BuildOptions& opts)
@@ -414,6 +448,7 @@ StoreBuild::StoreBuild(VolumeSource& source, const std::string& outPath, const B
     if (!info.sourceFile.empty())
         mHasher.t = std::thread([this, file = info.sourceFile] {
             try {
+                auto t = timed(Stage::HashSource);
                 mSourceChecksum = hashFile(file, mSourceBytes);
             } catch (...) {
                 mHashError = std::current_exception();
@@ -435,6 +470,7 @@ StoreBuild::StoreBuild(VolumeSource& source, const std::string& outPath, const B
 
 bool StoreBuild::classify(const char* region, const Box3& rb, const Vec3i& b, const Vec3i& ldims,
                           bool hasChildren, std::vector<char>& buf, BrickRecord& rec) {
+    auto t = timed(Stage::Classify);
     buf.resize(mBrickBytes);
     extractBrick(region, rb, eb, b, B, ldims, buf.data());
     rec = BrickRecord{};
@@ -450,8 +486,12 @@ bool StoreBuild::classify(const char* region, const Box3& rb, const Vec3i& b, co
 
 std::vector<char>& StoreBuild::encode(const std::vector<char>& buf, BrickRecord& rec) {
     auto& enc = mEncodeBuf.local();
-    rec.codec = uint8_t(encodeBrick(buf.data(), mBrickBytes, mOpts.compression, enc));
+    {
+        auto t = timed(Stage::Compress);
+        rec.codec = uint8_t(encodeBrick(buf.data(), mBrickBytes, mOpts.compression, enc));
+    }
     rec.size = uint32_t(enc.size());
+    auto t = timed(Stage::Checksum);
     rec.checksum = checksum64(enc.data(), enc.size());
     return enc;
 }
@@ -480,6 +520,23 @@ BuildSummary StoreBuild::run() {
     mSummary.infCount = mCensus.infs;
     mSummary.seconds = secondsSince(mStart);
     mSummary.peakRssBytes = peakRssBytes();
+    auto sec = [this](Stage s) { return double(mStageNs[size_t(s)]) * 1e-9; };
+    StageSeconds& st = mSummary.stages;
+    st.readSource = sec(Stage::ReadSource);
+    st.readScratch = sec(Stage::ReadScratch);
+    st.sanitize = sec(Stage::Sanitize);
+    st.downsample = sec(Stage::Downsample);
+    st.classify = sec(Stage::Classify);
+    st.compress = sec(Stage::Compress);
+    st.checksum = sec(Stage::Checksum);
+    st.write = sec(Stage::Write);
+    st.hashSource = sec(Stage::HashSource);
+    logDebug(
+        "stages (seconds over all threads): read source {:.2f}, read scratch {:.2f}, sanitize "
+        "{:.2f}, downsample {:.2f}, classify {:.2f}, compress {:.2f}, checksum {:.2f}, write "
+        "{:.2f}, source checksum {:.2f}; wall {:.2f}",
+        st.readSource, st.readScratch, st.sanitize, st.downsample, st.classify, st.compress,
+        st.checksum, st.write, st.hashSource, mSummary.seconds);
     return mSummary;
 }
 
@@ -561,13 +618,18 @@ void StoreBuild::buildTile(int l, int64_t i0, int64_t i1, int64_t j0, int64_t j1
     }
     std::vector<char> childRegion(cb.count() * eb);
     if (fromSource) {
-        src.read(cb, childRegion.data());
+        {
+            auto t = timed(Stage::ReadSource);
+            src.read(cb, childRegion.data());
+        }
         if (mType == DType::Float32) {
+            auto t = timed(Stage::Sanitize);
             Box3 owned = childBox(interior, child.dims);
             sanitizeFloats(reinterpret_cast<float*>(childRegion.data()), cb, owned,
                            float(mBackground), &mCensus);
         }
     } else {
+        auto t = timed(Stage::ReadScratch);
         assembleRegion(
             child.dims, B, mType, mBackground, cb, childRegion.data(),
             [&](const Vec3i& b) { return child.find(b); },
@@ -596,8 +658,11 @@ void StoreBuild::buildTile(int l, int64_t i0, int64_t i1, int64_t j0, int64_t j1
             auto& buf = mBrickBuf.local();
             BrickRecord rec;
             if (!classify(childRegion.data(), cb, c, child.dims, false, buf, rec)) return;
-            mHist0->addInterior(buf.data(), int(E), brickInteriorBox(c, B, child.dims),
-                                rec.minValue, rec.flags == kBrickConstant);
+            {
+                auto t = timed(Stage::Classify);
+                mHist0->addInterior(buf.data(), int(E), brickInteriorBox(c, B, child.dims),
+                                    rec.minValue, rec.flags == kBrickConstant);
+            }
             ++(rec.flags == kBrickStored ? counts.level0Stored : counts.level0Constant);
             childInfo[size_t(n)] = {true, rec.minValue, rec.maxValue};
             child.add(rec);
@@ -612,11 +677,14 @@ void StoreBuild::buildTile(int l, int64_t i0, int64_t i1, int64_t j0, int64_t j1
         return r ? ChildInfo{true, r->subtreeMin, r->subtreeMax} : ChildInfo{};
     };
     std::vector<char> region(rb.count() * eb);
+    std::optional<StageTimer> tDown;
+    tDown.emplace(mStageNs[size_t(Stage::Downsample)]);
     dispatchDType(mType, [&](auto tag) {
         using T = decltype(tag);
         downsampleRegion<T>(reinterpret_cast<const T*>(childRegion.data()), cb, child.dims,
                             mOpts.downsample, reinterpret_cast<T*>(region.data()), rb);
     });
+    tDown.reset();
 
     tbb::parallel_for(int64_t(0), nTile, [&](int64_t n) {
         Vec3i b{i0 + n % (i1 - i0), j0 + n / (i1 - i0), k};
@@ -641,6 +709,7 @@ void StoreBuild::buildTile(int l, int64_t i0, int64_t i1, int64_t j0, int64_t j1
         if (rec.flags == kBrickStored) {
             auto& enc = encode(buf, rec);
             rec.offset = mScratchEnd.fetch_add(enc.size());
+            auto t = timed(Stage::Write);
             mScratch.writeAt(enc.data(), enc.size(), rec.offset);
             ++counts.stored;
             counts.storedBytes += enc.size();
@@ -659,10 +728,15 @@ void StoreBuild::classifyWholeVolume() {
     const VolumeInfo& info = mSrc->info();
     Box3 all{{0, 0, 0}, info.dims};
     std::vector<char> region(all.count() * eb);
-    mSrc->read(all, region.data());
-    if (mType == DType::Float32)
+    {
+        auto t = timed(Stage::ReadSource);
+        mSrc->read(all, region.data());
+    }
+    if (mType == DType::Float32) {
+        auto t = timed(Stage::Sanitize);
         sanitizeFloats(reinterpret_cast<float*>(region.data()), all, all, float(mBackground),
                        &mCensus);
+    }
     std::vector<char> buf;
     BrickRecord rec;
     if (classify(region.data(), all, {0, 0, 0}, info.dims, false, buf, rec)) {
@@ -760,6 +834,7 @@ void StoreBuild::planLayout() {
 void StoreBuild::writeCoarseLevels() {
     File& f = mOut->file();
     if (mDataOffset > mIndexOffset) {
+        auto t = timed(Stage::Write);
         std::vector<char> zeros(mDataOffset - mIndexOffset, 0);
         f.writeAt(zeros.data(), zeros.size(), mIndexOffset);
     }
@@ -771,8 +846,12 @@ void StoreBuild::writeCoarseLevels() {
         for (BrickRecord& r : mLevels[size_t(l)]->records) {
             if (r.flags != kBrickStored) continue;
             stored.resize(r.size);
-            mScratch.readAt(stored.data(), r.size, r.offset, "scratch brick");
+            {
+                auto t = timed(Stage::ReadScratch);
+                mScratch.readAt(stored.data(), r.size, r.offset, "scratch brick");
+            }
             r.offset = mWriter->position();
+            auto t = timed(Stage::Write);
             mWriter->append(stored.data(), r.size);
         }
     }
@@ -825,10 +904,15 @@ void StoreBuild::writeLevel0() {
             rb.hi[a] = std::min<int64_t>(bricksBox.hi[a] * B + 1, l0.dims[a]);
         }
         region.resize(rb.count() * eb);
-        mSrc->read(rb, region.data());
-        if (isFloat)  // counted in pass 1
+        {
+            auto t = timed(Stage::ReadSource);
+            mSrc->read(rb, region.data());
+        }
+        if (isFloat) {  // counted in pass 1
+            auto t = timed(Stage::Sanitize);
             sanitizeFloats(reinterpret_cast<float*>(region.data()), rb, rb, float(mBackground),
                            nullptr);
+        }
         const size_t count = recordCursor - begin;
         encoded.resize(std::max(encoded.size(), count));
         tbb::parallel_for(size_t(0), count, [&](size_t n) {
@@ -845,6 +929,8 @@ void StoreBuild::writeLevel0() {
                 return;
             }
             auto& buf = mBrickBuf.local();
+            std::optional<StageTimer> tClassify;
+            tClassify.emplace(mStageNs[size_t(Stage::Classify)]);
             buf.resize(mBrickBytes);
             extractBrick(region.data(), rb, eb, b, B, l0.dims, buf.data());
             double mn, mx;
@@ -862,9 +948,11 @@ void StoreBuild::writeLevel0() {
                 for (int i = 0; i < kHistogramBins; ++i) mFloatBins[size_t(i)] += local[size_t(i)];
                 mFloatCounted += in.count();
             }
+            tClassify.reset();
             std::vector<char>& enc = encode(buf, r);
             encoded[n].assign(enc.begin(), enc.end());
         });
+        auto tWrite = timed(Stage::Write);
         for (size_t n = 0; n < count; ++n) {
             BrickRecord& r = l0.records[begin + n];
             if (r.flags != kBrickStored) continue;
@@ -875,7 +963,10 @@ void StoreBuild::writeLevel0() {
         mProgress->update(count, rb.count() * eb);
     }
     mDataEnd = mWriter->position();
-    mWriter->finish();
+    {
+        auto t = timed(Stage::Write);
+        mWriter->finish();
+    }
     mProgress->end();
     mSummary.levels[0].storedBytes = level0Bytes;
     mSummary.levels[0].seconds = secondsSince(tLevel0);
@@ -924,6 +1015,7 @@ void StoreBuild::writeHeaderAndCommit() {
     pre.checksum = XXH3_64bits_digest(st);
     XXH3_freeState(st);
     File& f = mOut->file();
+    auto tWrite = timed(Stage::Write);
     f.writeAt(metaText.data(), metaText.size(), kPreambleBytes);
     f.writeAt(index.data(), index.size() * 64, mIndexOffset);
     char trailer[kTrailerBytes];

@@ -35,7 +35,22 @@ struct LevelSummary {
     double seconds = 0;  ///< time to build the level (level 0: its pass-2 write)
 };
 
+/// Where an ingest's time went, per stage: seconds summed over the threads that did it (stages
+/// run on several threads and beside each other, so they may add up to more than the wall time).
+struct StageSeconds {
+    double readSource = 0;   ///< the input's reads (a .gz input is inflated when opened, before)
+    double readScratch = 0;  ///< coarse bricks read back from the scratch file and decoded
+    double sanitize = 0;     ///< float NaN/Inf clean-up
+    double downsample = 0;   ///< 2x2x2 filtering into the next coarser level
+    double classify = 0;     ///< brick extraction, min/max, empty/constant tests, histogram
+    double compress = 0;     ///< brick encoding (LZ4/zstd; a copy for none)
+    double checksum = 0;     ///< brick checksums (XXH3)
+    double write = 0;        ///< scratch and store writes
+    double hashSource = 0;   ///< the source file's checksum (a background thread)
+};
+
 struct BuildSummary {
+    StageSeconds stages;
     std::vector<LevelSummary> levels;
     uint64_t storedBytes = 0;  ///< brick bytes on disk (all levels)
     uint64_t fileBytes = 0;    ///< store file size

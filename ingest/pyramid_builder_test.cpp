@@ -308,3 +308,35 @@ TEST(PyramidBuilder, Sparse1024StoresOnlyOccupiedBricksAndAncestors) {
 
 }  // namespace
 }  // namespace brickray
+
+namespace brickray {
+namespace {
+
+TEST(PyramidBuilder, StageTimesAccountForTheWork) {
+    // A noisy float volume: every stage has work (reads, NaN clean-up, downsampling, stored
+    // bricks to classify, compress, checksum and write, scratch reads for level 2 and up).
+    testing_support::FunctionSource src(
+        {150, 140, 130}, DType::Float32,
+        [](int64_t x, int64_t y, int64_t z) { return std::sin(0.3 * x) * std::cos(0.2 * y) + z; });
+    BuildOptions opts;
+    opts.brickEdge = 16;
+    opts.progress = false;
+    opts.threads = 2;
+    opts.compression = Codec::Zstd;
+    const auto t0 = std::chrono::steady_clock::now();
+    const BuildSummary s = buildStore(src, testing_support::tempPath("stages.brk"), opts);
+    const double wall =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const StageSeconds& st = s.stages;
+    for (double v : {st.readSource, st.downsample, st.classify, st.compress, st.checksum, st.write,
+                     st.readScratch, st.sanitize})
+        EXPECT_GT(v, 0);
+    // Seconds over threads: at most the threads (plus the hasher) times the wall time.
+    const double sum = st.readSource + st.readScratch + st.sanitize + st.downsample + st.classify +
+                       st.compress + st.checksum + st.write;
+    EXPECT_LE(sum, 3 * wall) << sum << " s of stages in " << wall << " s";
+    EXPECT_LE(st.hashSource, wall);
+}
+
+}  // namespace
+}  // namespace brickray

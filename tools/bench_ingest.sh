@@ -56,6 +56,7 @@ out = {
     "ingest_over_cat": float(ingest_s) / max(float(cat_s), 1e-9),
     "peak_rss_MiB": int(peak) / 2**20, "store_bytes": j["file_bytes"],
     "bricks_stored": j["bricks_stored"], "bricks_empty": j["bricks_empty"],
+    "stage_seconds_last_run": j.get("stage_seconds"),
 }
 print(json.dumps(out))
 PY

@@ -216,6 +216,12 @@ Run addIngest(CLI::App& app) {
                               {"seconds", l.seconds}});
             j["per_level"] = lv;
             j["write_seconds"] = s.writeSeconds;
+            const StageSeconds& st = s.stages;
+            j["stage_seconds"] = {{"read_source", st.readSource}, {"read_scratch", st.readScratch},
+                                  {"sanitize", st.sanitize},      {"downsample", st.downsample},
+                                  {"classify", st.classify},      {"compress", st.compress},
+                                  {"checksum", st.checksum},      {"write", st.write},
+                                  {"hash_source", st.hashSource}};
             j["mb_per_s"] = double(s.denseBytes) / (1 << 20) / std::max(s.seconds, 1e-9);
             std::printf("%s\n", j.dump(2).c_str());
         }
