@@ -86,7 +86,10 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
                         "root brick and one brick per loader thread and upload, {} each)",
                         formatBytes(double(opts.hostBudgetBytes)), store.path(),
                         formatBytes(double(minHost)), formatBytes(double(mBrickBytes))));
-    uint64_t slots = (opts.gpuBudgetBytes - fixed) / slotBytes(m);
+    // The budget's slots, but no more than the store can fill (one per brick with voxels): a
+    // small volume under a large budget takes only what it needs.
+    uint64_t slots =
+        std::min((opts.gpuBudgetBytes - fixed) / slotBytes(m), fullPoolBytes(store) / slotBytes(m));
     const uint32_t E = uint32_t(m.brickEdge + 2);
     const uint64_t perAxis = std::max<uint32_t>(1, ctx.properties().limits.maxImageDimension3D / E);
     // The fewest layers (z), then rows (y), that hold `slots`; x fills them, so at most y*z-1

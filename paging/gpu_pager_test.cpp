@@ -351,6 +351,27 @@ TEST_P(GpuPagingTypes, ConvergedRequestsMatchTheCpuLodRule) {
 INSTANTIATE_TEST_SUITE_P(AllTypes, GpuPagingTypes,
                          testing::Values("uint8", "uint16", "int16", "float32"));
 
+TEST_F(GpuPaging, ASmallStoreTakesOnlyThePoolItCanFill) {
+    // A 48^3 volume under the default 512 MiB budget: the brick pool holds one slot per brick
+    // with voxels, not the whole budget; everything becomes resident and nothing is evicted.
+    std::string path = makeStore("small.brk", "synthetic:marschner-lobb?dims=48x48x48", 16);
+    auto store = Store::open(path);
+    PagerOptions o;
+    ASSERT_EQ(o.gpuBudgetBytes, kDefaultGpuBudgetBytes);
+    GpuPager pager(*mCtx, *store, o);
+    const uint64_t need = GpuPager::fixedBytes(*store, o) + GpuPager::fullPoolBytes(*store);
+    EXPECT_LE(pager.stats().gpuBytes, need);
+    EXPECT_LT(need, o.gpuBudgetBytes / 16);
+    LookAtView v;
+    v.eye = {24, 24, -60};
+    v.lookAt = {24, 24, 24};
+    v.width = v.height = 32;
+    v.lodBias = 0;  // every level-0 brick
+    pager.runUntilConverged(v.rays(), 50);
+    EXPECT_TRUE(pager.converged());
+    EXPECT_EQ(pager.stats().evictions, 0u);
+}
+
 TEST_F(GpuPaging, LodBiasAndDistanceShiftRequestsToCoarserLevels) {
     std::string path = makeStore("bias.brk", "synthetic:marschner-lobb?dims=128x128x128", 16);
     auto store = Store::open(path);
