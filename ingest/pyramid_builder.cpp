@@ -37,7 +37,9 @@ Downsample parseDownsample(const std::string& name) {
     if (name == "mean") return Downsample::Mean;
     if (name == "max") return Downsample::Max;
     if (name == "min") return Downsample::Min;
-    throw UsageError(fmt::format("unknown downsample filter '{}' (mean, max, min)", name));
+    if (name == "mode") return Downsample::Mode;
+    throw SettingError("downsample",
+                       fmt::format(": unknown filter '{}' (mean, max, min, mode)", name));
 }
 
 const char* downsampleName(Downsample d) {
@@ -48,6 +50,8 @@ const char* downsampleName(Downsample d) {
             return "max";
         case Downsample::Min:
             return "min";
+        case Downsample::Mode:
+            return "mode";
     }
     return "?";
 }
@@ -87,6 +91,20 @@ Box3 childBox(const Box3& box, const Vec3i& childDims) {
     return cb;
 }
 
+/// The most frequent of 8 values; ties go to the largest (so labels win over a background
+/// of 0).
+template <typename T>
+T modeOf8(const T (&v)[8]) {
+    T best = v[0];
+    int bestCount = 0;
+    for (int i = 0; i < 8; ++i) {
+        int n = 0;
+        for (int j = 0; j < 8; ++j) n += v[j] == v[i];
+        if (n > bestCount || (n == bestCount && v[i] > best)) best = v[i], bestCount = n;
+    }
+    return best;
+}
+
 /// Downsamples a child-level region (covering childBox(box)) into box (FORMAT.md section 4).
 template <typename T>
 void downsampleRegion(const T* child, const Box3& cb, const Vec3i& cd, Downsample filter, T* out,
@@ -103,11 +121,13 @@ void downsampleRegion(const T* child, const Box3& cb, const Vec3i& cd, Downsampl
                 double sum = 0;
                 int64_t isum = 0;
                 T mn = std::numeric_limits<T>::max(), mx = std::numeric_limits<T>::lowest();
+                T kids[8];
                 for (int c = 0; c < 8; ++c) {
                     T v = child[(size_t(zs[c >> 2] - cb.lo[2]) * cy +
                                  size_t(ys[(c >> 1) & 1] - cb.lo[1])) *
                                     cx +
                                 size_t(xs[c & 1] - cb.lo[0])];
+                    kids[c] = v;
                     if constexpr (std::is_floating_point_v<T>)
                         sum += double(v);
                     else
@@ -116,7 +136,9 @@ void downsampleRegion(const T* child, const Box3& cb, const Vec3i& cd, Downsampl
                     mx = std::max(mx, v);
                 }
                 T r;
-                if (filter == Downsample::Max)
+                if (filter == Downsample::Mode)
+                    r = modeOf8(kids);
+                else if (filter == Downsample::Max)
                     r = mx;
                 else if (filter == Downsample::Min)
                     r = mn;

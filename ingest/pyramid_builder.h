@@ -13,7 +13,9 @@
 
 namespace brickray {
 
-enum class Downsample { Mean, Max, Min };
+/// The pyramid filter (FORMAT.md section 4): Mode, the most frequent child, is for label
+/// volumes, whose ids must not be averaged.
+enum class Downsample { Mean, Max, Min, Mode };
 Downsample parseDownsample(const std::string& name);
 const char* downsampleName(Downsample d);
 

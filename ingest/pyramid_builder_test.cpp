@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <map>
 #include <random>
 #include <set>
 
@@ -336,6 +337,58 @@ TEST(PyramidBuilder, StageTimesAccountForTheWork) {
                        st.compress + st.checksum + st.write;
     EXPECT_LE(sum, 3 * wall) << sum << " s of stages in " << wall << " s";
     EXPECT_LE(st.hashSource, wall);
+}
+
+}  // namespace
+}  // namespace brickray
+
+namespace brickray {
+namespace {
+
+TEST(PyramidBuilder, ModeDownsamplingKeepsTheMostFrequentId) {
+    // Label ids in blobs of odd sizes on a background of 0, odd dims (clamped edges): every
+    // coarse voxel is the most frequent of its 8 children, ties to the largest id.
+    const Vec3i dims{45, 38, 29};
+    testing_support::FunctionSource src(dims, DType::UInt16, [](int64_t x, int64_t y, int64_t z) {
+        const int64_t cell = (x / 3) * 7 + (y / 5) * 3 + (z / 2);
+        return double(cell % 5 == 0 ? 0 : 100 + cell % 13);
+    });
+    BuildOptions opts;
+    opts.brickEdge = 8;
+    opts.progress = false;
+    opts.downsample = Downsample::Mode;
+    const std::string path = testing_support::tempPath("mode.brk");
+    buildStore(src, path, opts);
+    auto store = Store::open(path);
+    const StoreMeta& m = store->meta();
+    EXPECT_EQ(m.downsample, "mode");
+    ASSERT_GE(m.levelCount(), 3);
+    std::vector<uint16_t> child(size_t(dims[0] * dims[1] * dims[2]));
+    store->readRegion(0, Box3{{0, 0, 0}, dims}, child.data());
+    for (int l = 1; l < m.levelCount(); ++l) {
+        const Vec3i cd = m.levels[size_t(l - 1)].dims, d = m.levels[size_t(l)].dims;
+        std::vector<uint16_t> level(size_t(d[0] * d[1] * d[2]));
+        store->readRegion(l, Box3{{0, 0, 0}, d}, level.data());
+        size_t bad = 0;
+        for (int64_t z = 0; z < d[2]; ++z)
+            for (int64_t y = 0; y < d[1]; ++y)
+                for (int64_t x = 0; x < d[0]; ++x) {
+                    std::map<uint16_t, int> count;
+                    for (int c = 0; c < 8; ++c) {
+                        const int64_t cx = std::min(2 * x + (c & 1), cd[0] - 1);
+                        const int64_t cy = std::min(2 * y + ((c >> 1) & 1), cd[1] - 1);
+                        const int64_t cz = std::min(2 * z + (c >> 2), cd[2] - 1);
+                        ++count[child[size_t((cz * cd[1] + cy) * cd[0] + cx)]];
+                    }
+                    uint16_t want = 0;
+                    int best = 0;
+                    for (const auto& [id, n] : count)
+                        if (n >= best) want = id, best = n;  // ascending ids: ties go up
+                    bad += level[size_t((z * d[1] + y) * d[0] + x)] != want;
+                }
+        EXPECT_EQ(bad, 0u) << "level " << l;
+        child.swap(level);
+    }
 }
 
 }  // namespace

@@ -11,7 +11,7 @@ namespace brickray {
 constexpr char kStoreMagic[8] = {'B', 'R', 'I', 'C', 'K', 'R', 'A', 'Y'};
 constexpr char kTrailerMagic[8] = {'B', 'R', 'K', 'E', 'N', 'D', '\0', '\0'};
 constexpr uint32_t kFormatMajor = 1;
-constexpr uint32_t kFormatMinor = 1;
+constexpr uint32_t kFormatMinor = 2;
 constexpr uint64_t kPreambleBytes = 64;
 constexpr uint64_t kTrailerBytes = 16;
 constexpr uint64_t kDataAlignment = 4096;

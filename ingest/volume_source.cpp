@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <map>
 
 #include "core/bytes.h"
@@ -139,6 +140,17 @@ void readBoxFromRaster(const Vec3i& dims, size_t elemBytes, const Box3& box, voi
 void byteSwapInPlace(void* data, size_t count, size_t elemBytes) {
     auto* p = static_cast<unsigned char*>(data);
     for (size_t i = 0; i < count; ++i, p += elemBytes) std::reverse(p, p + elemBytes);
+}
+
+std::string labelListBeside(const std::string& volumePath) {
+    namespace fs = std::filesystem;
+    fs::path p(volumePath);
+    if (p.extension() == ".gz") p.replace_extension();
+    for (const fs::path& t : {fs::path(p).concat(".txt"), fs::path(p).replace_extension(".txt")}) {
+        std::error_code ec;
+        if (fs::is_regular_file(t, ec)) return t.string();
+    }
+    return "";
 }
 
 }  // namespace brickray

@@ -89,6 +89,10 @@ constexpr int64_t kMaxDim = int64_t(1) << 22;
 /// Checks dims are positive and within kMaxDim; throws FormatError naming the file.
 void validateDims(const Vec3i& dims, const std::string& path);
 
+/// The label list (MRIcron .txt: "id name" lines) beside a volume file, or "": for `X.nii.gz`
+/// the first of `X.nii.txt` and `X.txt` that exists. A volume with one holds label ids.
+std::string labelListBeside(const std::string& volumePath);
+
 /// Random access over a byte stream that can only be read front to back (gzip). Keeps the
 /// decoded bytes in memory when they fit in budgetBytes, else spills them to a temporary file
 /// that is removed on destruction. The stream is decoded fully at construction.

@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "core/error.h"
+#include "ingest/volume_source.h"
 
 namespace brickray {
 
@@ -70,15 +71,7 @@ LabelTable LabelTable::load(const std::string& txtPath) {
 }
 
 std::string LabelTable::findBeside(const std::string& volumePath) {
-    namespace fs = std::filesystem;
-    fs::path p(volumePath);
-    std::vector<fs::path> tries;
-    if (p.extension() == ".gz") p.replace_extension();
-    tries.push_back(fs::path(p).concat(".txt"));  // aal.nii -> aal.nii.txt
-    tries.push_back(fs::path(p).replace_extension(".txt"));
-    for (const auto& t : tries)
-        if (fs::is_regular_file(t)) return t.string();
-    return "";
+    return labelListBeside(volumePath);
 }
 
 LabelTable LabelTable::generated(uint32_t maxId) {

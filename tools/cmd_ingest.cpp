@@ -63,7 +63,7 @@ uint64_t defaultBudget() {
 
 Run addIngest(CLI::App& app) {
     struct Opts {
-        std::string input, output, budget, downsample = "mean", compress = "lz4", dims, dtype,
+        std::string input, output, budget, downsample = "auto", compress = "lz4", dims, dtype,
                                            spacing, endian = "little", vdbGrid;
         int brick = 32, threads = 0;
         int64_t channel = 0, time = 0;
@@ -83,7 +83,9 @@ Run addIngest(CLI::App& app) {
         ->capture_default_str();
     app.add_option("--memory-budget", o->budget,
                    "bound on working memory, e.g. 256M, 2G (default: min(2G, RAM/4))");
-    app.add_option("--downsample", o->downsample, "pyramid filter: mean, max, min")
+    app.add_option("--downsample", o->downsample,
+                   "pyramid filter: mean, max, min, mode (label ids), auto (mode for a volume "
+                   "with a label list beside it, else mean)")
         ->capture_default_str();
     app.add_option("--compress", o->compress,
                    "per-brick codec: none, lz4, zstd (kept only when "
@@ -149,7 +151,17 @@ Run addIngest(CLI::App& app) {
         BuildOptions bo;
         bo.brickEdge = o->brick;
         bo.memoryBudgetBytes = so.memoryBudgetBytes;
-        bo.downsample = parseDownsample(o->downsample);
+        if (o->downsample == "auto") {
+            const std::string list = labelListBeside(o->input);
+            bo.downsample = list.empty() ? Downsample::Mean : Downsample::Mode;
+            if (!list.empty() && !quiet)
+                logInfo(
+                    "'{}': label ids (the list '{}' is beside it): the pyramid keeps the "
+                    "most frequent id (--downsample mode)",
+                    o->input, list);
+        } else {
+            bo.downsample = parseDownsample(o->downsample);
+        }
         bo.compression = parseCodec(o->compress);
         bo.threads = o->threads;
         bo.background = o->background;
