@@ -225,6 +225,9 @@ uint32_t FusionRenderer::fusedKinds(const FusionSettings& fs, const Plan& p) {
                                                              : BRICKRAY_FUSED_MASK;
         kinds |= kind << (2 * e);
         if (l.role != LayerRole::Intensity && l.outline) kinds |= 1u << (16 + e);
+        // A mode pyramid holds ids at every level: the labels follow the LOD rule.
+        if (l.role != LayerRole::Intensity && l.store->meta().downsample == "mode")
+            kinds |= 1u << (24 + e);
     }
     return kinds;
 }

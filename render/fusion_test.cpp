@@ -9,6 +9,7 @@
 #include <cmath>
 #include <filesystem>
 
+#include "ingest/pyramid_builder.h"
 #include "ingest/synthetic_source.h"
 #include "ingest/test_support.h"
 #include "render/fusion_reference.h"
@@ -171,6 +172,53 @@ TEST_F(Fusion, LabelIdsAreNeverBlended) {
     RenderImage ref = renderFusionReference(fs, {&vol});
     ImageError e = imageError(img, ref);
     EXPECT_LT(e.maxAbs, 2.0 / 255) << e.psnr;
+}
+
+TEST_F(Fusion, LabelsOfAModePyramidFollowTheLodRuleWithoutBlending) {
+    // The same ids in a mode pyramid (every level holds level-0 ids): under a coarse LOD the
+    // labels are drawn from the coarse levels (no level-0 brick is asked for), still unblended,
+    // and, the id boundary lying on a coarse voxel face, as the level-0 reference draws them.
+    FunctionSource src(
+        {24, 20, 20}, DType::UInt8, [](int64_t x, int64_t, int64_t) { return x < 12 ? 1 : 200; },
+        "labels");
+    BuildOptions bo;
+    bo.brickEdge = 8;
+    bo.progress = false;
+    bo.downsample = Downsample::Mode;
+    const std::string path = testing_support::tempPath("labels_mode.brk");
+    buildStore(src, path, bo);
+    auto store = Store::open(path);
+    FusionLayer l;
+    l.store = store.get();
+    l.name = "labels";
+    l.role = LayerRole::Label;
+    for (uint32_t id = 1; id <= 200; ++id) l.labels.labels[id] = {std::to_string(id), {0, 1, 0}};
+    l.labels.labels[1].rgb = {1, 0, 0};
+    l.labels.labels[200].rgb = {0, 0, 1};
+    l.labelOpacity = 0.3;
+    FusionSettings fs;
+    fs.base.camera = topCamera({12, 10, 10}, 14, 48);
+    fs.base.camera.eye = {12.3, 10.2, 510};
+    fs.base.camera.lookAt = {12.3, 10.2, 10};
+    fs.base.camera.lodBias = 8;  // a 4.7 mm footprint: level 2 (4 mm voxels)
+    fs.layers = {l};
+    FusionRenderer fr(*sCtx, fs.layers, PagerOptions{});
+    RenderImage first = fr.frame(fs);
+    RenderImage img = fr.render(fs, 50);
+    for (const RenderImage* im : {&first, &img})
+        for (size_t i = 0; i < im->rgba.size(); i += 4)
+            ASSERT_LT(im->rgba[i + 1], 1e-6f) << "a blended id (green) at pixel " << i / 4;
+    int red = 0, blue = 0;
+    for (size_t i = 0; i < img.rgba.size(); i += 4)
+        red += img.rgba[i] > 0.5, blue += img.rgba[i + 2] > 0.5;
+    EXPECT_GT(red, 200);
+    EXPECT_GT(blue, 200);
+    for (const BrickKey& k : fr.pager(0).everRequested())
+        EXPECT_GT(k.level, 0u) << "a level-0 label brick was asked for under a coarse LOD";
+    DenseVolume vol = DenseVolume::load(*store);
+    RenderImage ref = renderFusionReference(fs, {&vol});
+    ImageError e = imageError(img, ref);
+    EXPECT_LT(e.maxAbs, 4.0 / 255) << e.psnr;
 }
 
 TEST_F(Fusion, FourIntensityVolumesAndALabelVolumeMatchTheReference) {

@@ -2,10 +2,11 @@
 // Fusion: one ray marches several co-registered volumes (each with its own dims, affine,
 // pyramid, paging tables and transfer function) and mixes their optical properties per sample
 // (accumulation-level intermixing). Per sample every volume picks its own level from the pixel
-// footprint (label volumes: level 0, nearest), the step is the finest any volume needs, and
+// footprint (label volumes, nearest: level 0, or any level of a mode pyramid), the step is the
+// finest any volume needs, and
 // when no volume can contribute (absent, transparent, masked out) the ray jumps to the nearest
 // box exit among them (a multi-volume brick DDA). Equations: README "Fusion"; the CPU
-// reference (render/fusion.cpp, renderFusionReference) implements the same ones in double.
+// reference (render/fusion_reference.cpp) implements the same ones in double, at level 0.
 #extension GL_GOOGLE_include_directive : require
 #include "include/render_layout.h"
 
@@ -16,12 +17,16 @@ layout(constant_id = 2) const bool SHADE = false;
 layout(constant_id = 3) const int CLIPS = 0;
 layout(constant_id = 6) const int VOLUMES = 2;
 layout(constant_id = 7) const bool MASKED = false;  // some volume is a label mask
-// Volume v's kind (BRICKRAY_FUSED_*) in bits 2v, 2v + 1; bit 16 + v: a label drawn as outlines.
+// Volume v's kind (BRICKRAY_FUSED_*) in bits 2v, 2v + 1; bit 16 + v: a label drawn as outlines;
+// bit 24 + v: label ids at every level (a mode pyramid), so the label follows the LOD rule.
 // Constant per pipeline, so each volume's sampling is compiled for its kind alone.
 layout(constant_id = 8) const uint KINDS = 0u;
 
 float kindOf(int v) { return float((KINDS >> (2u * uint(v))) & 3u); }
 bool outlined(int v) { return ((KINDS >> (16u + uint(v))) & 1u) != 0u; }
+bool leveled(int v) { return ((KINDS >> (24u + uint(v))) & 1u) != 0u; }
+// Whether volume v takes its level by the LOD rule (intensities and leveled labels), not 0.
+bool followsLod(int v) { return kindOf(v) == float(BRICKRAY_FUSED_INTENSITY) || leveled(v); }
 
 // Arrays of blocks (C++ has no such declaration, so the formatter leaves them alone):
 // clang-format off
@@ -146,10 +151,11 @@ float texelValue(int v, vec3 tc) {
     return sampleAtlas(v, tc).r * F.frame[v].valueScale + F.frame[v].valueOffset;
 }
 
-// The id of the level-0 voxel containing corner position u (u inside the node's brick), and
-// whether a face neighbour (inside the apron) holds another id.
-float labelAt(int v, ivec3 base, vec3 u, out bool edge) {
+// The id of the level-`level` voxel containing level-0 corner position u (u inside the node's
+// brick), and whether a face neighbour (inside the apron) holds another id.
+float labelAt(int v, ivec3 base, vec3 u, int level, out bool edge) {
     float B = F.frame[v].brickEdge;
+    u *= exp2(-float(level));
     ivec3 local = ivec3(floor(u - B * floor(u / B))) + 1;
     vec2 vm = vec2(F.frame[v].valueScale, F.frame[v].valueOffset);
     float id = round(fetchAtlas(v, base + local).r * vm.x + vm.y);
@@ -173,14 +179,14 @@ vec4 lut(int v, float id) {
     return tables[int(F.vol[v].firstEntry) + int(id)];
 }
 
-// Volume v's LOD rule (labels: always level 0).
+// Volume v's LOD rule (labels without ids at every level: always level 0).
 int volumeLevel(int v, float t, bool persp) {
-    return kindOf(v) == float(BRICKRAY_FUSED_INTENSITY) ? wantLevel(F.frame[v], t, persp) : 0;
+    return followsLod(v) ? wantLevel(F.frame[v], t, persp) : 0;
 }
 
-// Where volume v's wanted level leaves `want`; never for label volumes (always level 0).
+// Where volume v's wanted level leaves `want`; never for labels kept at level 0.
 float volumeLevelEnd(int v, int want, bool persp) {
-    return kindOf(v) == float(BRICKRAY_FUSED_INTENSITY) ? levelEnd(F.frame[v], want, persp) : 3e38;
+    return followsLod(v) ? levelEnd(F.frame[v], want, persp) : 3e38;
 }
 
 // Sets up volume v's ray; widens the union interval [tn, tf] (masks do not extend it).
@@ -317,14 +323,14 @@ void sampleVol(int v, inout Vol s, float t, inout float tQuiet, inout bool allEm
                 s.sg = g.x * q.worldToVoxel0.xyz + g.y * q.worldToVoxel1.xyz +
                        g.z * q.worldToVoxel2.xyz;
             }
-        } else if (s.rLevel != 0) {
+        } else if (s.rLevel != 0 && !leveled(v)) {
             // Only level 0 holds ids (coarser levels average them): until it is resident
             // the label draws nothing and the mask hides everything.
             s.sv = -1.0;
             pending = true;
         } else {
             bool edge;
-            s.sv = labelAt(v, s.rTexel, u, edge);
+            s.sv = labelAt(v, s.rTexel, u, s.rLevel, edge);
             if (outlined(v) && !edge) s.sv = -1.0;  // outline only
         }
     }
@@ -430,7 +436,7 @@ void segmentVol(int v, inout Vol s, float t, float ds, inout float tQuiet, inout
         return;
     }
     finest = finest < 0.0 ? float(s.rLevel) : min(finest, float(s.rLevel));
-    if (!intensity && s.rLevel != 0) {
+    if (!intensity && s.rLevel != 0 && !leveled(v)) {
         pending = true;  // only level 0 holds ids (see sampleVol)
         return;
     }
@@ -517,7 +523,7 @@ void segmentMix(int v, inout Vol s, float tk, float ds, inout float alpha, inout
             refMm = F.vol[v].tfDomain.w;
         } else {
             bool edge;
-            float id = labelAt(v, s.rTexel, u, edge);
+            float id = labelAt(v, s.rTexel, u, s.rLevel, edge);
             q = lut(v, outlined(v) && !edge ? -1.0 : id);
         }
         a = correctAlphaTo(min(1.0, q.a * F.vol[v].weight), ds, refMm);
