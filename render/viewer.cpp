@@ -25,10 +25,6 @@ double msSince(Clock::time_point t) {
     return std::chrono::duration<double, std::milli>(Clock::now() - t).count();
 }
 
-Vec3d lerp(const Vec3d& a, const Vec3d& b, double f) {
-    return {a[0] + (b[0] - a[0]) * f, a[1] + (b[1] - a[1]) * f, a[2] + (b[2] - a[2]) * f};
-}
-
 std::vector<uint8_t> toRgba8(const RenderImage& img) {
     std::vector<uint8_t> out(size_t(img.width) * img.height * 4);
     for (size_t i = 0; i < out.size(); ++i)
@@ -138,49 +134,17 @@ void Viewer::writeScreenshot(const std::string& path, const std::vector<uint8_t>
     logInfo("screenshot {}", path);
 }
 
-void Viewer::applyStep(const ViewerStep& s) {
-    RenderSettings& b = mScene.base;
-    if (s.mode) b.mode = *s.mode;
-    if (s.lodBias) b.camera.lodBias = *s.lodBias;
-    if (s.step) b.camera.stepVoxels = *s.step;
-    if (s.shade) b.shade = *s.shade;
-    auto find = [&](const std::string& name) -> FusionLayer& {
-        for (auto& l : mScene.layers)
-            if (l.name == name) return l;
-        throw UsageError(fmt::format("script: no volume '{}'", name));
-    };
-    for (const auto& n : s.hide) find(n).visible = false;
-    for (const auto& n : s.show) find(n).visible = true;
-    if (!s.tf.empty()) {
-        FusionLayer& l = mScene.layers[0];
-        l.tf = loadTransferFunction(s.tf, l.store->meta());
-        if (mScene.layers.size() == 1) b.tf = l.tf;
-    }
-    (void)FusionRenderer::plan(mScene);
-}
+void Viewer::applyStep(const ViewerStep& s) { applyScriptStep(mScene, s); }
 
 std::vector<ViewerFrame> Viewer::runScript(const ViewerScript& script, vk::Window* window) {
     std::vector<ViewerFrame> frames;
     for (size_t si = 0; si < script.steps.size(); ++si) {
         const ViewerStep& s = script.steps[si];
         applyStep(s);
-        Camera from = mScene.base.camera, to = from;
-        if (!s.view.empty()) {
-            Camera d = defaultCamera(mScene.layers[0].store->meta(), s.view, to.width, to.height,
-                                     to.fovYDeg);
-            to.eye = d.eye;
-            to.lookAt = d.lookAt;
-            to.up = d.up;
-        }
-        if (s.eye) to.eye = *s.eye;
-        if (s.lookAt) to.lookAt = *s.lookAt;
-        if (s.up) to.up = *s.up;
+        const Camera from = mScene.base.camera, to = scriptStepCamera(mScene, s, from);
         for (int f = 1; f <= s.frames; ++f) {
             if (window) window->pollEvents();
-            const double t = double(f) / s.frames;
-            mScene.base.camera.eye = lerp(from.eye, to.eye, t);
-            mScene.base.camera.lookAt = lerp(from.lookAt, to.lookAt, t);
-            mScene.base.camera.up = lerp(from.up, to.up, t);
+            mScene.base.camera = lerpCamera(from, to, double(f) / s.frames);
             ViewerFrame r = renderFrame(true, window, mOpts.hud, nullptr);
             r.step = int(si);
             frames.push_back(r);

@@ -118,4 +118,51 @@ ViewerScript parseViewerScript(const std::string& text, const std::string& sourc
     return sc;
 }
 
+void applyScriptStep(FusionSettings& scene, const ViewerStep& step) {
+    RenderSettings& b = scene.base;
+    if (step.mode) b.mode = *step.mode;
+    if (step.lodBias) b.camera.lodBias = *step.lodBias;
+    if (step.step) b.camera.stepVoxels = *step.step;
+    if (step.shade) b.shade = *step.shade;
+    auto find = [&](const std::string& name) -> FusionLayer& {
+        for (auto& l : scene.layers)
+            if (l.name == name) return l;
+        throw UsageError(fmt::format("script: no volume '{}'", name));
+    };
+    for (const auto& n : step.hide) find(n).visible = false;
+    for (const auto& n : step.show) find(n).visible = true;
+    if (!step.tf.empty()) {
+        FusionLayer& l = scene.layers[0];
+        l.tf = loadTransferFunction(step.tf, l.store->meta());
+        if (scene.layers.size() == 1) b.tf = l.tf;
+    }
+    (void)FusionRenderer::plan(scene);
+}
+
+Camera scriptStepCamera(const FusionSettings& scene, const ViewerStep& step, const Camera& from) {
+    Camera to = from;
+    if (!step.view.empty()) {
+        const Camera d = defaultCamera(scene.layers[0].store->meta(), step.view, to.width,
+                                       to.height, to.fovYDeg);
+        to.eye = d.eye;
+        to.lookAt = d.lookAt;
+        to.up = d.up;
+    }
+    if (step.eye) to.eye = *step.eye;
+    if (step.lookAt) to.lookAt = *step.lookAt;
+    if (step.up) to.up = *step.up;
+    return to;
+}
+
+Camera lerpCamera(const Camera& from, const Camera& to, double t) {
+    auto lerp = [t](const Vec3d& a, const Vec3d& b) {
+        return Vec3d{a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t};
+    };
+    Camera c = from;
+    c.eye = lerp(from.eye, to.eye);
+    c.lookAt = lerp(from.lookAt, to.lookAt);
+    c.up = lerp(from.up, to.up);
+    return c;
+}
+
 }  // namespace brickray

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "core/math.h"
+#include "render/fusion.h"
 #include "render/render_settings.h"
 
 namespace brickray {
@@ -34,5 +35,14 @@ struct ViewerScript {
 };
 /// Parses a script; errors name `source` and the problem.
 ViewerScript parseViewerScript(const std::string& json, const std::string& source);
+
+/// Applies a step's setting changes (mode, TF of the first volume, LOD bias, step, shading,
+/// hide/show by volume name) to a scene and validates it (UsageError naming what is wrong).
+void applyScriptStep(FusionSettings& scene, const ViewerStep& step);
+/// The camera a step moves to from `from`: its view side (framing the first volume), then its
+/// eye, look-at and up.
+Camera scriptStepCamera(const FusionSettings& scene, const ViewerStep& step, const Camera& from);
+/// The camera t in [0, 1] of the way from `from` to `to` (eye, look-at, up linearly).
+Camera lerpCamera(const Camera& from, const Camera& to, double t);
 
 }  // namespace brickray

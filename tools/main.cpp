@@ -80,6 +80,8 @@ int main(int argc, char** argv) {
     add("render", "render a store to an image (GPU raycaster or CPU reference)",
         brickray::cli::addRender);
     add("view", "the streaming viewer (window), or a scripted session", brickray::cli::addView);
+    add("movie", "a turntable or scripted camera path as a video (ffmpeg) or PNG frames",
+        brickray::cli::addMovie);
     add("bench", "benchmarks (JSON on stdout)", brickray::cli::addBench);
     try {
         app.parse(argc, argv);
