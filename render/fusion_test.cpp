@@ -135,14 +135,13 @@ TEST_F(Fusion, MarkerPlacedByATransformProjectsToThePredictedPixel) {
     }
 }
 
-TEST_F(Fusion, LabelIdsAreNeverBlended) {
-    // Ids 1 and 200 meet at x = 12; a blend would produce ids between (drawn green).
-    FunctionSource src(
-        {24, 20, 20}, DType::UInt8, [](int64_t x, int64_t, int64_t) { return x < 12 ? 1 : 200; },
-        "labels");
-    auto store = build(src, "labels.brk", 8);
+/// Ids 1 (red) and 200 (blue) meet at x = 12 of a 24x20x20 volume, every id between drawn
+/// green; viewed from above under a coarse LOD (bias 8: a 4.7 mm footprint, level 2). Renders
+/// the first frame and the converged image, and checks that no frame blends ids, that both
+/// labels show, and that the level-0 reference agrees within maxRef.
+void checkTwoLabelsUnblended(vk::Context& ctx, const Store& store, double maxRef) {
     FusionLayer l;
-    l.store = store.get();
+    l.store = &store;
     l.name = "labels";
     l.role = LayerRole::Label;
     for (uint32_t id = 1; id <= 200; ++id) l.labels.labels[id] = {std::to_string(id), {0, 1, 0}};
@@ -153,10 +152,10 @@ TEST_F(Fusion, LabelIdsAreNeverBlended) {
     fs.base.camera = topCamera({12, 10, 10}, 14, 48);
     fs.base.camera.eye = {12.3, 10.2, 510};  // rays between voxel centres
     fs.base.camera.lookAt = {12.3, 10.2, 10};
-    fs.base.camera.lodBias = 8;  // intensities would be drawn coarse; labels never are
+    fs.base.camera.lodBias = 8;
     fs.layers = {l};
-    FusionRenderer fr(*sCtx, fs.layers, PagerOptions{});
-    // Every frame, from the first (only the coarse, averaged levels resident) to the last.
+    FusionRenderer fr(ctx, fs.layers, PagerOptions{});
+    // Every frame, from the first (only the coarse levels resident) to the last.
     RenderImage first = fr.frame(fs);
     RenderImage img = fr.render(fs, 50);
     for (const RenderImage* im : {&first, &img})
@@ -167,20 +166,33 @@ TEST_F(Fusion, LabelIdsAreNeverBlended) {
         red += img.rgba[i] > 0.5, blue += img.rgba[i + 2] > 0.5;
     EXPECT_GT(red, 200);
     EXPECT_GT(blue, 200);
-    // And the reference agrees.
-    DenseVolume vol = DenseVolume::load(*store);
+    if (store.meta().downsample == "mode")
+        for (const BrickKey& k : fr.pager(0).everRequested())
+            EXPECT_GT(k.level, 0u) << "a level-0 label brick was asked for under a coarse LOD";
+    DenseVolume vol = DenseVolume::load(store);
     RenderImage ref = renderFusionReference(fs, {&vol});
     ImageError e = imageError(img, ref);
-    EXPECT_LT(e.maxAbs, 2.0 / 255) << e.psnr;
+    EXPECT_LT(e.maxAbs, maxRef) << e.psnr;
+}
+
+FunctionSource twoLabels() {
+    return FunctionSource(
+        {24, 20, 20}, DType::UInt8, [](int64_t x, int64_t, int64_t) { return x < 12 ? 1 : 200; },
+        "labels");
+}
+
+TEST_F(Fusion, LabelIdsAreNeverBlended) {
+    // A mean pyramid averages ids: the labels are drawn from level 0 only, whatever the LOD.
+    FunctionSource src = twoLabels();
+    auto store = build(src, "labels.brk", 8);
+    checkTwoLabelsUnblended(*sCtx, *store, 2.0 / 255);
 }
 
 TEST_F(Fusion, LabelsOfAModePyramidFollowTheLodRuleWithoutBlending) {
-    // The same ids in a mode pyramid (every level holds level-0 ids): under a coarse LOD the
-    // labels are drawn from the coarse levels (no level-0 brick is asked for), still unblended,
-    // and, the id boundary lying on a coarse voxel face, as the level-0 reference draws them.
-    FunctionSource src(
-        {24, 20, 20}, DType::UInt8, [](int64_t x, int64_t, int64_t) { return x < 12 ? 1 : 200; },
-        "labels");
+    // A mode pyramid holds level-0 ids at every level: under the coarse LOD the labels are
+    // drawn from the coarse levels (no level-0 brick is asked for), still unblended, and, the
+    // id boundary lying on a coarse voxel face, as the level-0 reference draws them.
+    FunctionSource src = twoLabels();
     BuildOptions bo;
     bo.brickEdge = 8;
     bo.progress = false;
@@ -188,37 +200,7 @@ TEST_F(Fusion, LabelsOfAModePyramidFollowTheLodRuleWithoutBlending) {
     const std::string path = testing_support::tempPath("labels_mode.brk");
     buildStore(src, path, bo);
     auto store = Store::open(path);
-    FusionLayer l;
-    l.store = store.get();
-    l.name = "labels";
-    l.role = LayerRole::Label;
-    for (uint32_t id = 1; id <= 200; ++id) l.labels.labels[id] = {std::to_string(id), {0, 1, 0}};
-    l.labels.labels[1].rgb = {1, 0, 0};
-    l.labels.labels[200].rgb = {0, 0, 1};
-    l.labelOpacity = 0.3;
-    FusionSettings fs;
-    fs.base.camera = topCamera({12, 10, 10}, 14, 48);
-    fs.base.camera.eye = {12.3, 10.2, 510};
-    fs.base.camera.lookAt = {12.3, 10.2, 10};
-    fs.base.camera.lodBias = 8;  // a 4.7 mm footprint: level 2 (4 mm voxels)
-    fs.layers = {l};
-    FusionRenderer fr(*sCtx, fs.layers, PagerOptions{});
-    RenderImage first = fr.frame(fs);
-    RenderImage img = fr.render(fs, 50);
-    for (const RenderImage* im : {&first, &img})
-        for (size_t i = 0; i < im->rgba.size(); i += 4)
-            ASSERT_LT(im->rgba[i + 1], 1e-6f) << "a blended id (green) at pixel " << i / 4;
-    int red = 0, blue = 0;
-    for (size_t i = 0; i < img.rgba.size(); i += 4)
-        red += img.rgba[i] > 0.5, blue += img.rgba[i + 2] > 0.5;
-    EXPECT_GT(red, 200);
-    EXPECT_GT(blue, 200);
-    for (const BrickKey& k : fr.pager(0).everRequested())
-        EXPECT_GT(k.level, 0u) << "a level-0 label brick was asked for under a coarse LOD";
-    DenseVolume vol = DenseVolume::load(*store);
-    RenderImage ref = renderFusionReference(fs, {&vol});
-    ImageError e = imageError(img, ref);
-    EXPECT_LT(e.maxAbs, 4.0 / 255) << e.psnr;
+    checkTwoLabelsUnblended(*sCtx, *store, 4.0 / 255);
 }
 
 TEST_F(Fusion, FourIntensityVolumesAndALabelVolumeMatchTheReference) {
