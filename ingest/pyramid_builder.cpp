@@ -399,6 +399,7 @@ class StoreBuild {
     size_t mThreads = 1;
     std::unique_ptr<tbb::global_control> mThreadLimit;
     tbb::enumerable_thread_specific<std::vector<char>> mBrickBuf, mEncodeBuf;
+    std::vector<char> mRegion, mChildRegion;  ///< pass 1's tile buffers
     // The layout (planLayout) and what pass 2 fills in.
     StoreMeta mMeta;
     uint64_t mTotalVoxels = 0, mTotalRecords = 0, mMetaReserved = 0;
@@ -638,7 +639,9 @@ void StoreBuild::buildTile(int l, int64_t i0, int64_t i1, int64_t j0, int64_t j1
         mProgress->update(uint64_t(nTile), cb.count() * eb);
         return;
     }
-    std::vector<char> childRegion(cb.count() * eb);
+    // The tile buffers are kept between tiles (tiles run one after another).
+    std::vector<char>& childRegion = mChildRegion;
+    childRegion.resize(cb.count() * eb);
     if (fromSource) {
         {
             auto t = timed(Stage::ReadSource);
@@ -698,7 +701,8 @@ void StoreBuild::buildTile(int l, int64_t i0, int64_t i1, int64_t j0, int64_t j1
         const BrickRecord* r = child.find(c);
         return r ? ChildInfo{true, r->subtreeMin, r->subtreeMax} : ChildInfo{};
     };
-    std::vector<char> region(rb.count() * eb);
+    std::vector<char>& region = mRegion;
+    region.resize(rb.count() * eb);
     std::optional<StageTimer> tDown;
     tDown.emplace(mStageNs[size_t(Stage::Downsample)]);
     dispatchDType(mType, [&](auto tag) {

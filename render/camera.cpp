@@ -47,7 +47,11 @@ FrameRays frameRays(const Camera& cam) {
 }
 
 void pixelRay(const Camera& cam, uint32_t x, uint32_t y, Vec3d& origin, Vec3d& dir) {
-    const CameraBasis b = cameraBasis(cam);
+    pixelRay(cam, cameraBasis(cam), x, y, origin, dir);
+}
+
+void pixelRay(const Camera& cam, const CameraBasis& b, uint32_t x, uint32_t y, Vec3d& origin,
+              Vec3d& dir) {
     const double cxp = cam.tileX + x + 0.5 - 0.5 * cam.imageWidth();
     const double cyp = cam.tileY + y + 0.5 - 0.5 * cam.imageHeight();
     const Vec3d off = sub(scale(b.right, cxp * b.pixelSize), scale(b.up, cyp * b.pixelSize));

@@ -40,8 +40,11 @@ CameraBasis cameraBasis(const Camera& cam);
 /// The rays of the camera's dispatch (its tile, if it is one) as paging's traversal takes them.
 FrameRays frameRays(const Camera& cam);
 
-/// The ray of pixel (x, y) of the camera's tile: origin and unit direction in world mm.
+/// The ray of pixel (x, y) of the camera's tile: origin and unit direction in world mm (with
+/// the camera's basis, when the caller has it for many pixels).
 void pixelRay(const Camera& cam, uint32_t x, uint32_t y, Vec3d& origin, Vec3d& dir);
+void pixelRay(const Camera& cam, const CameraBasis& basis, uint32_t x, uint32_t y, Vec3d& origin,
+              Vec3d& dir);
 
 /// Interactive moves (the viewer): orbit about the look-at point (radians, stopping short of the
 /// poles), pan in the image plane (mm), dolly towards the look-at point (factor < 1: closer;

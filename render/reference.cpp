@@ -365,12 +365,14 @@ double DenseVolume::sample(double x, double y, double z) const {
 void forEachPixel(
     const Camera& cam, int threads,
     const std::function<void(uint32_t, uint32_t, const Vec3d&, const Vec3d&)>& pixel) {
+    // The basis once, here: a bad camera throws on this thread, not inside a worker.
+    const CameraBasis basis = cameraBasis(cam);
     std::atomic<uint32_t> nextRow{0};
     auto work = [&] {
         for (uint32_t y; (y = nextRow++) < cam.height;)
             for (uint32_t x = 0; x < cam.width; ++x) {
                 V3 origin, dir;
-                pixelRay(cam, x, y, origin, dir);
+                pixelRay(cam, basis, x, y, origin, dir);
                 pixel(x, y, origin, dir);
             }
     };
