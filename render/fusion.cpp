@@ -55,7 +55,8 @@ std::vector<std::array<float, 4>> labelLut(const FusionLayer& l) {
     for (uint32_t id = 0; id <= maxId; ++id) {
         if (!(all ? id != 0 : ids.count(id) > 0)) continue;
         const auto c = l.labels.color(id);
-        lut[id] = {float(c[0]), float(c[1]), float(c[2]), float(a)};
+        const double la = l.role == LayerRole::Mask ? a : a * l.labels.opacity(id);
+        lut[id] = {float(c[0]), float(c[1]), float(c[2]), float(la)};
     }
     return lut;
 }

@@ -166,9 +166,10 @@ void checkTwoLabelsUnblended(vk::Context& ctx, const Store& store, double maxRef
         red += img.rgba[i] > 0.5, blue += img.rgba[i + 2] > 0.5;
     EXPECT_GT(red, 200);
     EXPECT_GT(blue, 200);
-    if (store.meta().downsample == "mode")
+    if (store.meta().downsample == "mode") {
         for (const BrickKey& k : fr.pager(0).everRequested())
             EXPECT_GT(k.level, 0u) << "a level-0 label brick was asked for under a coarse LOD";
+    }
     DenseVolume vol = DenseVolume::load(store);
     RenderImage ref = renderFusionReference(fs, {&vol});
     ImageError e = imageError(img, ref);

@@ -1,8 +1,12 @@
 #pragma once
-/// Label volumes: a table of label ids with names and colours (read from the MRIcron-style
-/// `.txt` beside an atlas, `id name [code]` per line, and its `.lut` palette of 256 RGB
-/// entries stored as 256 reds, 256 greens, 256 blues), and the selection of labels by name or
-/// id. Ids are voxel values; label 0 is the background and never drawn unless selected.
+/// Label volumes: a table of label ids with names, colours and opacities, and the selection of
+/// labels by name or id. Ids are voxel values; label 0 is the background and never drawn unless
+/// selected. Label lists are read in the forms of the tools that make atlases, line by line:
+/// - MRIcron: `id name [code]`, colours from the `.lut` palette beside it (256 reds, 256
+///   greens, 256 blues) or generated;
+/// - FreeSurfer (`FreeSurferColorLUT.txt`): `id name R G B [A]`, 0-255, A the transparency
+///   (0: opaque);
+/// - ITK-SNAP (`.label`): `id R G B A VIS MSH "name"`, A the opacity in [0, 1], VIS 0 hides.
 #include <array>
 #include <cstdint>
 #include <map>
@@ -16,6 +20,7 @@ struct LabelTable {
     struct Entry {
         std::string name;
         std::array<double, 3> rgb{1, 1, 1};
+        double alpha = 1;  ///< the table's opacity of the label (scales the layer's)
         bool operator==(const Entry&) const = default;
     };
     std::map<uint32_t, Entry> labels;
@@ -35,6 +40,8 @@ struct LabelTable {
     std::set<uint32_t> resolve(const std::vector<std::string>& items) const;
     /// The colour of an id: the table's, else a generated one.
     std::array<double, 3> color(uint32_t id) const;
+    /// The table's opacity of an id (1 when it gives none).
+    double opacity(uint32_t id) const;
     std::string name(uint32_t id) const;
 };
 

@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "core/error.h"
+#include "render/tf_formats.h"
 
 namespace brickray {
 
@@ -164,7 +165,14 @@ TransferFunction loadTransferFunction(const std::string& name, const StoreMeta& 
                          {lo + 2 * (h2 - lo) / 3, 1, 0.8, 0, 0.66},
                          {h2, 1, 1, 1, 1}};
     } else {
-        std::ifstream in(name);
+        // A file: ours, a ParaView preset (FILE#NAME picks one of several) or a Slicer .vp.
+        std::string path = name, preset;
+        std::ifstream in(path);
+        if (!in && name.find('#') != std::string::npos) {
+            path = name.substr(0, name.rfind('#'));
+            preset = name.substr(name.rfind('#') + 1);
+            in.open(path);
+        }
         if (!in) {
             std::string list;
             for (const auto& p : transferFunctionPresets()) list += (list.empty() ? "" : ", ") + p;
@@ -173,7 +181,12 @@ TransferFunction loadTransferFunction(const std::string& name, const StoreMeta& 
         }
         std::stringstream ss;
         ss << in.rdbuf();
-        return parseTransferFunction(ss.str(), name);
+        const std::string text = ss.str();
+        if (path.size() > 3 && path.compare(path.size() - 3, 3, ".vp") == 0)
+            return parseSlicerVolumeProperty(text, path);
+        if (!preset.empty() || isParaViewPreset(text))
+            return parseParaViewPreset(text, path, preset);
+        return parseTransferFunction(text, name);
     }
     return tf;
 }

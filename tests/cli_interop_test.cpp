@@ -1,0 +1,98 @@
+// Settings from the tools users already work in: a ParaView preset and a Slicer .vp render the
+// image of the equivalent native TF; `brickray tf` writes presets out and reads them back;
+// FreeSurfer and ITK-SNAP label tables colour the image with their own colours and opacities.
+#include <gtest/gtest.h>
+
+#include <fstream>
+
+#include "tests/cli_support.h"
+
+namespace brickray {
+namespace {
+
+void writeText(const std::string& p, const std::string& text) {
+    std::ofstream f(p);
+    f << text;
+}
+
+TEST_F(Cli, ParaViewAndSlicerTransferFunctionsRenderAsTheirNativeEquivalents) {
+    const std::string ch2 = ingestCh2();
+    ASSERT_FALSE(ch2.empty());
+    // Colours and opacity on different nodes; the native TF holds their union.
+    writeText(path("pv.json"), R"([{"Name": "two ramps", "ColorSpace": "RGB",
+        "RGBPoints": [40, 0.2, 0.1, 0.6,  120, 1, 0.5, 0.2,  200, 1, 1, 0.9],
+        "Points": [60, 0, 0.5, 0,  160, 0.5, 0.5, 0,  200, 0.9, 0.5, 0]}])");
+    writeText(path("ct.vp"),
+              "1\n0\n0.9\n0.1\n0.2\n10\n"
+              "6 60 0 160 0.5 200 0.9\n4 0 1 255 1\n"
+              "12 40 0.2 0.1 0.6 120 1 0.5 0.2 200 1 1 0.9\n");
+    // By hand: colour at 60 is 1/4 of the way from 40 to 120, opacity at 120 is 0.3.
+    writeText(path("native.json"), R"({"distance_mm": 1, "points": [
+        [40, 0.2, 0.1, 0.6, 0], [60, 0.4, 0.2, 0.5, 0], [120, 1, 0.5, 0.2, 0.3],
+        [160, 1, 0.75, 0.55, 0.5], [200, 1, 1, 0.9, 0.9]]})");
+    const std::string common = ch2 + " --size 64x64 -q --tf ";
+    for (const std::string tf : {"native.json", "pv.json", "ct.vp"}) {
+        RunResult r = run("render " + common + path(tf) + " -o " + path(tf + ".png"));
+        ASSERT_EQ(r.code, 0) << tf << ": " << r.err;
+    }
+    for (const std::string tf : {"pv.json", "ct.vp"}) {
+        const PngDiff d = comparePngs(path(tf + ".png"), path("native.json.png"));
+        ASSERT_EQ(d.w, 64u);
+        EXPECT_LE(d.maxAbs, 1.0 / 255) << tf;
+        EXPECT_GT(d.lit, 100) << tf;
+    }
+    // Out as a ParaView preset and back in: the same TF, so the same JSON from `tf`.
+    ASSERT_EQ(run("tf " + ch2 + " --tf mri --format paraview -o " + path("mri_pv.json")).code, 0);
+    RunResult a = run("tf " + ch2 + " --tf mri");
+    RunResult b = run("tf --tf " + path("mri_pv.json"));
+    ASSERT_EQ(a.code, 0) << a.err;
+    ASSERT_EQ(b.code, 0) << b.err;
+    auto ja = nlohmann::json::parse(a.out), jb = nlohmann::json::parse(b.out);
+    EXPECT_EQ(ja["points"], jb["points"]);
+    EXPECT_EQ(ja["distance_mm"], jb["distance_mm"]);
+    // Bad files: one line naming the file and the problem; presets without a store refused.
+    writeText(path("bad.vp"), "1\n1\n");
+    expectFailure(run("render " + common + path("bad.vp") + " -o " + path("x.png")), 2, "bad.vp",
+                  path("x.png"));
+    expectFailure(run("tf --tf mri"), 2, "give the store");
+    expectFailure(run("tf --tf " + path("pv.json") + "#nosuch"), 2, "two ramps");
+}
+
+TEST_F(Cli, LabelTablesOfFreeSurferAndItkSnapColourTheImage) {
+    // A flat label region (id 7) inside an empty box.
+    std::vector<uint8_t> v(24 * 24 * 24, 0);
+    for (int z = 4; z < 20; ++z)
+        for (int y = 4; y < 20; ++y)
+            for (int x = 4; x < 20; ++x) v[size_t((z * 24 + y) * 24 + x)] = 7;
+    writeNiftiRaw(path("lab.nii"), {24, 24, 24}, DT_UINT8, v.data(), v.size());
+    const std::string lab = path("lab.brk");
+    ASSERT_EQ(run("ingest " + path("lab.nii") + " -o " + lab + " -q").code, 0);
+    writeText(path("fs.txt"),
+              "#No. Label Name: R G B A\n0 Unknown 0 0 0 0\n"
+              "7 Left-Thing 200 50 25 0\n");
+    writeText(path("seen.label"), "    7    30  160  90   1  1  1    \"Thing\"\n");
+    writeText(path("hidden.label"), "    7    30  160  90   1  0  1    \"Thing\"\n");
+    auto centre = [&](const std::string& table) {
+        const std::string png = path(table + ".png");
+        RunResult r =
+            run("render " + lab + " --labels lab=" + path(table) + " --size 33x33 -q -o " + png);
+        EXPECT_EQ(r.code, 0) << r.err;
+        uint32_t w = 0, h = 0;
+        std::vector<float> rgb = readImageRgb(png, w, h);
+        EXPECT_EQ(w, 33u);
+        const size_t c = (size_t(16) * w + 16) * 3;
+        return std::array<double, 3>{rgb[c] * 255.0, rgb[c + 1] * 255.0, rgb[c + 2] * 255.0};
+    };
+    const auto fsC = centre("fs.txt");
+    const auto seen = centre("seen.label");
+    const auto hidden = centre("hidden.label");
+    const double fsWant[3] = {200, 50, 25}, snapWant[3] = {30, 160, 90};
+    for (int c = 0; c < 3; ++c) {
+        EXPECT_NEAR(fsC[size_t(c)], fsWant[c], 3.0) << c;
+        EXPECT_NEAR(seen[size_t(c)], snapWant[c], 3.0) << c;
+        EXPECT_EQ(hidden[size_t(c)], 0.0) << c;  // VIS 0: not drawn
+    }
+}
+
+}  // namespace
+}  // namespace brickray
