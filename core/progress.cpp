@@ -7,7 +7,8 @@
 
 namespace brickray {
 
-ProgressReporter::ProgressReporter(bool enabled) : mEnabled(enabled && ::isatty(2)) {}
+ProgressReporter::ProgressReporter(bool enabled, ProgressCallback callback)
+    : mEnabled(enabled && ::isatty(2)), mCallback(std::move(callback)) {}
 ProgressReporter::~ProgressReporter() { end(); }
 
 void ProgressReporter::begin(const std::string& phase, uint64_t totalUnits) {
@@ -17,23 +18,33 @@ void ProgressReporter::begin(const std::string& phase, uint64_t totalUnits) {
     mTotal = totalUnits;
     mDone = 0;
     mBytes = 0;
-    mStart = mLastDraw = std::chrono::steady_clock::now();
+    mStart = mLastDraw = mLastCall = std::chrono::steady_clock::now();
 }
 
 void ProgressReporter::update(uint64_t units, uint64_t bytes) {
     mDone += units;
     mBytes += bytes;
-    if (!mEnabled) return;
+    if (!mEnabled && !mCallback) return;
     auto now = std::chrono::steady_clock::now();
     std::lock_guard<std::mutex> lock(mMutex);
+    if (mCallback && now - mLastCall >= std::chrono::milliseconds(100)) {
+        mLastCall = now;
+        mCallback(mPhase, std::min<uint64_t>(mDone, mTotal), mTotal);
+    }
+    if (!mEnabled) return;
     if (now - mLastDraw < std::chrono::milliseconds(100)) return;
     mLastDraw = now;
     draw(false);
 }
 
 void ProgressReporter::end() {
-    if (!mEnabled || mPhase.empty()) return;
+    if (mPhase.empty()) return;
     std::lock_guard<std::mutex> lock(mMutex);
+    if (mCallback) mCallback(mPhase, mTotal, mTotal);
+    if (!mEnabled) {
+        mPhase.clear();
+        return;
+    }
     draw(true);
     std::fputc('\n', stderr);
     mPhase.clear();

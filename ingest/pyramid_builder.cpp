@@ -487,7 +487,7 @@ StoreBuild::StoreBuild(VolumeSource& source, const std::string& outPath, const B
         mLevels.back()->bricks = brickGridDims(mLevels.back()->dims, B);
     }
     mHist0 = std::make_unique<Level0Histogram>(mType);
-    mProgress = std::make_unique<ProgressReporter>(opts.progress);
+    mProgress = std::make_unique<ProgressReporter>(opts.progress, opts.onProgress);
     mThreads = size_t(tbb::this_task_arena::max_concurrency());
 }
 

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "core/bytes.h"
+#include "core/progress.h"
 #include "store_format.h"
 #include "volume_source.h"
 
@@ -24,8 +25,9 @@ struct BuildOptions {
     uint64_t memoryBudgetBytes = uint64_t(2) << 30;  ///< bound on the builder's working memory
     Downsample downsample = Downsample::Mean;
     Codec compression = Codec::Lz4;
-    int threads = 0;       ///< 0 = all cores
-    bool progress = true;  ///< progress bar on stderr (only when it is a terminal)
+    int threads = 0;              ///< 0 = all cores
+    bool progress = true;         ///< progress bar on stderr (only when it is a terminal)
+    ProgressCallback onProgress;  ///< also told the progress, when set (core/progress.h)
     /// The background value (absent bricks; NaN becomes it): this value when set; else the
     /// source's own where its format defines one (VolumeSource::backgroundKnown); else the
     /// value that dominates the volume's edges (edgeBackground), else the source's (0).

@@ -3,6 +3,7 @@
 // FreeSurfer and ITK-SNAP label tables colour the image with their own colours and opacities.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <fstream>
 
 #include "tests/cli_support.h"
@@ -92,6 +93,35 @@ TEST_F(Cli, LabelTablesOfFreeSurferAndItkSnapColourTheImage) {
         EXPECT_NEAR(seen[size_t(c)], snapWant[c], 3.0) << c;
         EXPECT_EQ(hidden[size_t(c)], 0.0) << c;  // VIS 0: not drawn
     }
+}
+
+TEST_F(Cli, AnnotationsAreDrawnOnlyWhereTheyBelong) {
+    const std::string ch2 = ingestCh2();
+    ASSERT_FALSE(ch2.empty());
+    const std::string common = "render " + ch2 + " --size 160x120 -q --lod-bias 2 ";
+    ASSERT_EQ(run(common + "-o " + path("plain.png")).code, 0);
+    RunResult r = run(common + "--annotate scale,orientation,colorbar -o " + path("ann.png"));
+    ASSERT_EQ(r.code, 0) << r.err;
+    uint32_t w = 0, h = 0, w2 = 0, h2 = 0;
+    const std::vector<float> a = readImageRgb(path("plain.png"), w, h);
+    const std::vector<float> b = readImageRgb(path("ann.png"), w2, h2);
+    ASSERT_EQ(w2, w);
+    ASSERT_EQ(h2, h);
+    // Changes only near the edges (letters, bar, colour bar), none in the image's middle.
+    int changedEdge = 0, changedMiddle = 0;
+    for (uint32_t y = 0; y < h; ++y)
+        for (uint32_t x = 0; x < w; ++x) {
+            const size_t i = (size_t(y) * w + x) * 3;
+            const bool changed = std::abs(a[i] - b[i]) + std::abs(a[i + 1] - b[i + 1]) +
+                                     std::abs(a[i + 2] - b[i + 2]) >
+                                 0.02;
+            const bool middle = x > w / 4 && x < w * 3 / 4 && y > h / 4 && y < h * 3 / 4;
+            (middle ? changedMiddle : changedEdge) += changed;
+        }
+    EXPECT_GT(changedEdge, 100);
+    EXPECT_EQ(changedMiddle, 0);
+    expectFailure(run(common + "--annotate compass -o " + path("x.png")), 2, "--annotate",
+                  path("x.png"));
 }
 
 }  // namespace

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Fails on any #include that points up a layer (DESIGN.md):
 
-    tools, python -> render -> paging -> (ingest, vk) -> core
+    python -> tools -> render -> paging -> (ingest, vk) -> core
 
 shaders/ holds the layouts shared by C++ and GLSL: paging and above may include them, they
 include nothing of ours. tests/ may include anything. An include written relative to its own
@@ -21,7 +21,7 @@ ALLOWED = {
     "render": {"core", "ingest", "vk", "shaders", "paging", "render"},
 }
 ALLOWED["tools"] = ALLOWED["render"] | {"tools"}
-ALLOWED["python"] = ALLOWED["render"] | {"python"}
+ALLOWED["python"] = ALLOWED["tools"] | {"python"}
 LAYERS = set(ALLOWED) | {"tests"}
 SOURCES = (".h", ".hpp", ".cpp", ".glsl", ".comp")
 INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"')

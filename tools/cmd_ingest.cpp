@@ -61,19 +61,8 @@ uint64_t defaultBudget() {
 
 }  // namespace
 
-Run addIngest(CLI::App& app) {
-    struct Opts {
-        std::string input, output, budget, downsample = "auto", compress = "lz4", dims, dtype,
-                                           spacing, endian = "little", vdbGrid;
-        int brick = 32, threads = 0;
-        int64_t channel = 0, time = 0;
-        std::string series;
-        bool allowUneven = false;
-        uint64_t offset = 0;
-        std::optional<double> background;
-        bool force = false, json = false, quiet = false;
-    };
-    auto o = std::make_shared<Opts>();
+void addIngestOptions(CLI::App& app, IngestOptions& opts) {
+    IngestOptions* o = &opts;
     app.add_option("input", o->input,
                    "volume: .nii[.gz], .nrrd/.nhdr, .raw (with --dims/--dtype), .tif[f] or a "
                    "folder of them, .vdb, or synthetic:NAME[?dims=XxYxZ&dtype=T]")
@@ -112,7 +101,11 @@ Run addIngest(CLI::App& app) {
                    "edge voxels hold (e.g. -1024 in CT), else the format's own");
     app.add_flag("-f,--force", o->force, "replace an existing output file");
     app.add_flag("--json", o->json, "print the summary as JSON on stdout");
-    return [o, &app]() -> int {
+}
+
+nlohmann::json runIngest(const IngestOptions& opts, const CLI::App& app, const IngestHooks& hooks) {
+    const IngestOptions* o = &opts;
+    {
         bool quiet = logLevel() >= LogLevel::Warn;
         SourceOptions so;
         so.memoryBudgetBytes = o->budget.empty() ? defaultBudget() : parseByteSize(o->budget);
@@ -166,12 +159,15 @@ Run addIngest(CLI::App& app) {
         bo.threads = o->threads;
         bo.background = o->background;
         bo.progress = !quiet;
+        bo.onProgress = hooks.progress;
         if (fileExists(o->output) && !o->force)
             throw UsageError(
                 fmt::format("output '{}' exists (use --force to replace it)", o->output));
 
         auto t0 = std::chrono::steady_clock::now();
-        auto src = openSource(o->input, so);
+        std::unique_ptr<VolumeSource> opened;
+        if (!hooks.source) opened = openSource(o->input, so);
+        VolumeSource* src = hooks.source ? hooks.source : opened.get();
         const VolumeInfo& vi = src->info();
         // Reader options of another format would change nothing: refused, not ignored.
         const std::string fmtName = vi.sourceFormat, as = "to " + fmtName + " input";
@@ -200,8 +196,8 @@ Run addIngest(CLI::App& app) {
             constant += l.constant;
             empty += l.empty;
         }
-        if (o->json) {
-            nlohmann::json j;
+        nlohmann::json j;
+        {
             j["input"] = o->input;
             j["output"] = o->output;
             j["dims"] = vi.dims;
@@ -235,7 +231,6 @@ Run addIngest(CLI::App& app) {
                                   {"checksum", st.checksum},      {"write", st.write},
                                   {"hash_source", st.hashSource}};
             j["mb_per_s"] = double(s.denseBytes) / (1 << 20) / std::max(s.seconds, 1e-9);
-            std::printf("%s\n", j.dump(2).c_str());
         }
         if (!quiet) {
             std::fprintf(stderr,
@@ -252,6 +247,16 @@ Run addIngest(CLI::App& app) {
                          formatBytes(double(s.peakRssBytes)).c_str(),
                          formatBytes(double(bo.memoryBudgetBytes)).c_str());
         }
+        return j;
+    }
+}
+
+Run addIngest(CLI::App& app) {
+    auto o = std::make_shared<IngestOptions>();
+    addIngestOptions(app, *o);
+    return [o, &app]() -> int {
+        const nlohmann::json j = runIngest(*o, app, {});
+        if (o->json) std::printf("%s\n", j.dump(2).c_str());
         return 0;
     };
 }

@@ -244,6 +244,7 @@ Run addMovie(CLI::App& app) {
             FusionStats rs;
             const auto tf = std::chrono::steady_clock::now();
             RenderImage img = fr.render(f.scene, o->maxFrames, &rs);
+            drawAnnotations(img, f.scene.base.camera, sc.annotations, sc.annotationTf);
             const double ms =
                 std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - tf)
                     .count();

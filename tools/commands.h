@@ -4,13 +4,39 @@
 #include <CLI/CLI.hpp>
 #include <functional>
 #include <nlohmann/json.hpp>
+#include <optional>
 
+#include "core/progress.h"
+#include "ingest/volume_source.h"
 #include "paging/gpu_pager.h"
 
 namespace brickray::cli {
 
 using Run = std::function<int()>;
 Run addIngest(CLI::App& app);
+/// ingest's options (the CLI's flags; the Python module fills them the same way).
+struct IngestOptions {
+    std::string input, output, budget, downsample = "auto", compress = "lz4", dims, dtype, spacing,
+                                       endian = "little", vdbGrid;
+    int brick = 32, threads = 0;
+    int64_t channel = 0, time = 0;
+    std::string series;
+    bool allowUneven = false;
+    uint64_t offset = 0;
+    std::optional<double> background;
+    bool force = false, json = false, quiet = false;
+};
+/// Registers ingest's input, output and flags on app.
+void addIngestOptions(CLI::App& app, IngestOptions& o);
+/// What a front end adds to an ingest: a progress callback, and a source of its own (e.g. an
+/// array in memory) instead of opening the input path (which then only names it).
+struct IngestHooks {
+    ProgressCallback progress;
+    VolumeSource* source = nullptr;
+};
+/// Runs the ingest `app` parsed into `o` (flags that do not apply to the input are refused);
+/// returns the summary `ingest --json` prints, after logging the one-line summary.
+nlohmann::json runIngest(const IngestOptions& o, const CLI::App& app, const IngestHooks& hooks);
 Run addInfo(CLI::App& app);
 Run addVerify(CLI::App& app);
 Run addExtract(CLI::App& app);

@@ -6,56 +6,7 @@
 #include "commands.h"
 #include "core/error.h"
 #include "core/log.h"
-
-namespace {
-
-/// The flag that sets a library setting (SettingError::field) in subcommand `command`.
-std::string flagOf(const std::string& command, const std::string& field) {
-    if (command == "ingest") {
-        if (field == "background") return "--background-value";
-        if (field == "brickEdge") return "--brick";
-        if (field == "seriesUid") return "--series";
-    }
-    static const std::map<std::string, std::string> kFlags = {{"allowUneven", "--allow-uneven"},
-                                                              {"background", "--background"},
-                                                              {"bits", "--bits"},
-                                                              {"capPlane", "--cut-plane"},
-                                                              {"classify", "--classify"},
-                                                              {"clips", "--clip"},
-                                                              {"depthCue", "--depth-cue"},
-                                                              {"depthOpacity", "--depth-opacity"},
-                                                              {"drrScale", "--drr-scale"},
-                                                              {"eye", "--eye"},
-                                                              {"gpuBudgetBytes", "--gpu-budget"},
-                                                              {"hostBudgetBytes", "--host-budget"},
-                                                              {"isoColor", "--iso-color"},
-                                                              {"lodBias", "--lod-bias"},
-                                                              {"lookAt", "--look-at"},
-                                                              {"midaGamma", "--gamma"},
-                                                              {"mipWeight", "--blend"},
-                                                              {"mode", "--mode"},
-                                                              {"overlay", "--overlay"},
-                                                              {"rawDims", "--dims"},
-                                                              {"rawDType", "--dtype"},
-                                                              {"select", "--select"},
-                                                              {"slab", "--slab"},
-                                                              {"stepVoxels", "--step"},
-                                                              {"up", "--up"},
-                                                              {"view", "--view"},
-                                                              {"window", "--window"}};
-    auto it = kFlags.find(field);
-    return it == kFlags.end() ? field : it->second;
-}
-
-/// An error's message with its hint's settings named by the command's flags.
-std::string withFlags(const std::string& command, const brickray::Error& e) {
-    if (e.hintFields().empty()) return e.what();
-    std::vector<std::string> flags;
-    for (const std::string& f : e.hintFields()) flags.push_back(flagOf(command, f));
-    return brickray::Error::withHint(e.message(), flags, e.hintWhy());
-}
-
-}  // namespace
+#include "tools/flags.h"
 
 int main(int argc, char** argv) {
     // A file-size limit (ulimit -f) must surface as a write error, not kill the process.
@@ -101,17 +52,12 @@ int main(int argc, char** argv) {
                 command = sub->get_name();
                 return run();
             }
-    } catch (const brickray::SettingError& e) {
-        // The library names its setting; the user typed a flag.
-        std::string see = e.see().empty() ? "" : " (see " + flagOf(command, e.see()) + ")";
-        std::fprintf(stderr, "brickray: %s%s%s\n", flagOf(command, e.field()).c_str(),
-                     e.detail().c_str(), see.c_str());
-        return 2;
     } catch (const brickray::UsageError& e) {
-        std::fprintf(stderr, "brickray: %s\n", withFlags(command, e).c_str());
+        // The library names its settings by field; the user typed flags.
+        std::fprintf(stderr, "brickray: %s\n", brickray::cli::messageOf(command, e).c_str());
         return 2;
     } catch (const brickray::Error& e) {
-        std::fprintf(stderr, "brickray: %s\n", withFlags(command, e).c_str());
+        std::fprintf(stderr, "brickray: %s\n", brickray::cli::messageOf(command, e).c_str());
         return 1;
     } catch (const std::bad_alloc&) {
         std::fprintf(stderr, "brickray: out of memory (lower --memory-budget?)\n");

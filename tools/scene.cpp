@@ -261,6 +261,9 @@ void addSceneOptions(CLI::App& app, SceneOptions& o) {
     app.add_option("--interp", o.interp, "sampling: linear (trilinear) or nearest (comparison)")
         ->capture_default_str();
     app.add_flag("--shade", o.shade, "Blinn-Phong shading from central-difference gradients");
+    app.add_option("--annotate", o.annotate,
+                   "draw into the image: scale (a scale bar in mm), orientation (R/L, A/P, S/I "
+                   "at the edges), colorbar (the first volume's TF), all; comma-separated");
     app.add_flag("--no-skip-cells", o.noSkipCells,
                  "sample inside bricks where their min/max cells show nothing visible "
                  "(comparison; default skips them)");
@@ -419,6 +422,25 @@ Scene buildScene(const SceneOptions& o) {
     if (fused) (void)FusionRenderer::plan(sc.fusion);
     sc.pager = pagerOptions(o.budgets);
     sc.resolved = std::move(resolved);
+    sc.annotations = parseAnnotations(o.annotate);
+    // The colour bar: how the first intensity volume's values become colours (its TF, or the
+    // grey window of MIP, MinIP and average without one).
+    const ResolvedSettings& r = sc.resolved;
+    const Mode mode = sc.fusion.base.mode;
+    if (r.classify != Classify::None) {
+        sc.annotationTf = r.tf;
+        for (const FusionLayer& l : layers)
+            if (l.role == LayerRole::Intensity) {
+                if (l.tf) sc.annotationTf = *l.tf;
+                break;
+            }
+    } else if (mode == Mode::Mip || mode == Mode::MinIp || mode == Mode::Average) {
+        sc.annotationTf.points = {{r.windowLo, 0, 0, 0, 1}, {r.windowHi, 1, 1, 1, 1}};
+    } else if (sc.annotations.colorBar) {
+        throw UsageError(fmt::format(
+            "--annotate colorbar does not apply to --mode {} (no map of values to colours)",
+            modeName(mode)));
+    }
     sc.stores = std::move(stores);
     return sc;
 }

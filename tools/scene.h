@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "render/annotations.h"
 #include "render/fusion.h"
 
 namespace brickray::cli {
@@ -42,7 +43,7 @@ struct SceneOptions {
         outlines, labelOpacity, overlays, overlayIso;
     std::string mode, classify;  ///< mode "": the default
     CameraFlags camera;
-    std::string window, background, isoColor, clipBox, slab, cutPlane;
+    std::string window, background, isoColor, clipBox, slab, cutPlane, annotate;
     std::string interp = "linear";
     BudgetFlags budgets;
     std::vector<std::string> clips;
@@ -70,6 +71,9 @@ struct Scene {
     PagerOptions pager;
     /// The base settings resolved against the first store (resolved once, when validated).
     ResolvedSettings resolved;
+    /// What is drawn into the image (--annotate), and the TF its colour bar shows.
+    Annotations annotations;
+    TransferFunction annotationTf;
 };
 
 /// Opens the stores and builds the validated scene (usage errors name the option).

@@ -1,0 +1,188 @@
+#include "tools/scene_render.h"
+
+#include <chrono>
+
+#include "core/log.h"
+#include "render/fusion.h"
+#include "render/fusion_reference.h"
+#include "render/raycaster.h"
+#include "render/reference.h"
+#include "render/tiles.h"
+#include "tools/commands.h"
+#include "vk/context.h"
+
+namespace brickray::cli {
+
+namespace {
+
+/// Adds one tile's render statistics to the image's: frames, times and samples summed,
+/// converged only if every tile did; the rest (paging counters, budgets) is the last tile's.
+template <typename Stats>
+void addTileStats(Stats& total, const Stats& tile) {
+    Stats sum = tile;
+    sum.converged = (total.frames == 0 || total.converged) && tile.converged;
+    sum.saturated = total.saturated || tile.saturated;
+    sum.frames += total.frames;
+    sum.totalMs += total.totalMs;
+    sum.gpuMsTotal += total.gpuMsTotal;
+    sum.samples += total.samples;
+    total = std::move(sum);
+}
+
+/// What a renderer is built for: a scene with the same key can reuse it.
+struct SceneKey {
+    std::vector<std::string> paths;
+    std::vector<LayerRole> roles;
+    std::vector<Mat4> registrations;
+    bool fused = false;
+    uint64_t host = 0, gpu = 0;
+    bool operator==(const SceneKey&) const = default;
+};
+
+SceneKey keyOf(const Scene& sc) {
+    SceneKey k;
+    k.paths = sc.paths;
+    for (const FusionLayer& l : sc.fusion.layers) {
+        k.roles.push_back(l.role);
+        k.registrations.push_back(l.registration);
+    }
+    k.fused = sc.fused;
+    k.host = sc.pager.hostBudgetBytes;
+    k.gpu = sc.pager.gpuBudgetBytes;
+    return k;
+}
+
+}  // namespace
+
+struct SceneRenderer::Cached {
+    SceneKey key;
+    std::vector<std::unique_ptr<Store>> stores;
+    std::unique_ptr<Raycaster> raycaster;
+    std::unique_ptr<FusionRenderer> fusion;
+};
+
+SceneRenderer::SceneRenderer() = default;
+SceneRenderer::~SceneRenderer() {
+    // The renderers before their stores and the device.
+    if (mCached) {
+        mCached->raycaster.reset();
+        mCached->fusion.reset();
+    }
+    mCached.reset();
+}
+
+std::string SceneRenderer::deviceName() const { return mCtx ? mCtx->deviceName() : ""; }
+
+RenderImage SceneRenderer::render(Scene&& sc, int maxFrames, bool reference,
+                                  ProgressReporter& progress, nlohmann::json& st) {
+    const RenderSettings& s = sc.fusion.base;
+    const FusionSettings& fs = sc.fusion;
+    const std::vector<FusionLayer>& layers = fs.layers;
+    const bool fused = sc.fused;
+    st["mode"] = modeName(s.mode);
+    st["image"] = {s.camera.width, s.camera.height};
+    RenderImage img;
+    if (reference) {
+        // Level 0 of every store drawn (hidden layers are not read), then the CPU render.
+        auto t1 = std::chrono::steady_clock::now();
+        std::vector<std::unique_ptr<DenseVolume>> vols(sc.stores.size());
+        std::vector<const DenseVolume*> ptrs(sc.stores.size(), nullptr);
+        for (size_t i = 0; i < sc.stores.size(); ++i)
+            if (fused ? layers[i].visible : i == 0) {
+                vols[i] = std::make_unique<DenseVolume>(DenseVolume::load(*sc.stores[i]));
+                ptrs[i] = vols[i].get();
+            }
+        auto t2 = std::chrono::steady_clock::now();
+        img = fused ? renderFusionReference(fs, ptrs) : renderReference(*sc.stores[0], *ptrs[0], s);
+        auto t3 = std::chrono::steady_clock::now();
+        st["renderer"] = "reference";
+        st["variant"] =
+            fused ? FusionRenderer::variantName(fs) : Raycaster::variantName(sc.resolved);
+        st["load_ms"] = std::chrono::duration<double, std::milli>(t2 - t1).count();
+        st["render_ms"] = std::chrono::duration<double, std::milli>(t3 - t2).count();
+        drawAnnotations(img, s.camera, sc.annotations, sc.annotationTf);
+        return img;
+    }
+
+    if (!mCtx) mCtx = std::make_unique<vk::Context>();
+    vk::Context& ctx = *mCtx;
+    const SceneKey key = keyOf(sc);
+    FusionSettings settings = fs;
+    if (mCached && mCached->key == key) {
+        // The same stores: the scene's fresh handles give way to the ones the renderer pages.
+        for (size_t i = 0; i < settings.layers.size(); ++i)
+            settings.layers[i].store = mCached->stores[i].get();
+    } else {
+        mCached.reset();
+        auto c = std::make_unique<Cached>();
+        c->key = key;
+        c->stores = std::move(sc.stores);
+        if (fused)
+            c->fusion = std::make_unique<FusionRenderer>(ctx, settings.layers, sc.pager);
+        else
+            c->raycaster = std::make_unique<Raycaster>(ctx, *c->stores[0], sc.pager);
+        mCached = std::move(c);
+    }
+    const uint32_t edge = maxTileEdge(ctx.properties().limits.maxStorageBufferRange);
+    // The statistics every GPU render reports (single or fused).
+    auto gpuStats = [&](const auto& rs) {
+        st["renderer"] = "gpu";
+        st["device"] = ctx.deviceName();
+        st["variant"] = rs.variant;
+        st["frames"] = rs.frames;
+        st["converged"] = rs.converged;
+        st["saturated"] = rs.saturated;
+        st["render_ms"] = rs.totalMs;
+        st["gpu_ms_total"] = rs.gpuMsTotal;
+        st["last_frame_gpu_ms"] = rs.lastFrameGpuMs;
+        st["samples_last_frame"] = rs.samples;
+        if (!rs.converged)
+            logWarn("{} frames without completing every wanted brick{}", rs.frames,
+                    rs.saturated ? " (GPU pool saturated: raise --gpu-budget)" : "");
+    };
+    if (fused) {
+        FusionRenderer& fr = *mCached->fusion;
+        FusionStats rs;
+        FusionSettings tileSettings = settings;
+        img = renderInTiles(s.camera, edge, progress, [&](const Camera& t) {
+            tileSettings.base.camera = t;
+            FusionStats ts;
+            RenderImage ti = fr.render(tileSettings, maxFrames, &ts);
+            addTileStats(rs, ts);
+            return ti;
+        });
+        gpuStats(rs);
+        st["gpu_bytes"] = rs.gpuBytes;
+        st["gpu_budget_bytes"] = rs.gpuBudgetBytes;
+        st["host_peak_bytes_sum"] = rs.hostBytes;
+        st["host_budget_bytes"] = rs.hostBudgetBytes;
+        nlohmann::json ls = nlohmann::json::array();
+        for (size_t i = 0; i < layers.size(); ++i)
+            ls.push_back({{"name", layers[i].name},
+                          {"role", layerRoleName(layers[i].role)},
+                          {"visible", layers[i].visible},
+                          {"overlay", layers[i].overlay ? modeName(*layers[i].overlay) : ""},
+                          {"paging", pagerStatsJson(rs.layers[i])}});
+        st["layers"] = ls;
+    } else {
+        Raycaster& rc = *mCached->raycaster;
+        RenderStats rs;
+        RenderSettings tileSettings = s;
+        img = renderInTiles(s.camera, edge, progress, [&](const Camera& t) {
+            tileSettings.camera = t;
+            RenderStats ts;
+            RenderImage ti = rc.render(tileSettings, maxFrames, &ts);
+            addTileStats(rs, ts);
+            return ti;
+        });
+        gpuStats(rs);
+        st["last_frame_ms"] = rs.lastFrameMs;
+        st["bricks_used_last_frame_per_level"] = rs.bricksUsed;
+        st["bricks_requested_per_level"] = rs.bricksRequested;
+        st["paging"] = pagerStatsJson(rs.pager);
+    }
+    drawAnnotations(img, s.camera, sc.annotations, sc.annotationTf);
+    return img;
+}
+
+}  // namespace brickray::cli
