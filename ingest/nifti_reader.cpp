@@ -4,6 +4,7 @@
 #include <nifti/nifti1_io.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cctype>
 #include <cstdio>
 #include <cstring>
@@ -122,12 +123,27 @@ std::unique_ptr<VolumeSource> openNifti(const std::string& path, const SourceOpt
     info.sourcePath = path;
     info.sourceFormat = "nifti";
     info.sourceFile = nim->iname ? nim->iname : path;
-    for (int d = 4; d <= nim->ndim && d <= 7; ++d)
-        if (nim->dim[d] > 1) {
-            info.notes.push_back(
-                fmt::format("NIfTI has {} dimensions; using the first volume", nim->ndim));
-            break;
-        }
+    // Dimension 4 is time, 5 the components (channels) of a voxel; 6 and 7 must be 1.
+    const int64_t nt = nim->ndim >= 4 ? std::max<int64_t>(1, nim->dim[4]) : 1;
+    const int64_t nu = nim->ndim >= 5 ? std::max<int64_t>(1, nim->dim[5]) : 1;
+    for (int d = 6; d <= nim->ndim && d <= 7; ++d)
+        if (nim->dim[d] > 1)
+            throw FormatError(fmt::format(
+                "'{}': NIfTI dimension {} has {} entries; only time (4) and components (5) are "
+                "read",
+                path, d, nim->dim[d]));
+    auto pickIn = [&](int64_t index, int64_t count, const char* what, const char* field) {
+        if (index < 0 || index >= count)
+            throw SettingError(field, fmt::format(" {}: '{}' has {} {}{} (0..{})", index, path,
+                                                  count, what, count == 1 ? "" : "s", count - 1));
+        return index;
+    };
+    info.timePoint = pickIn(opts.timeIndex, nt, "time point", "timeIndex");
+    info.channel = pickIn(opts.channelIndex, nu, "component", "channelIndex");
+    info.timePoints = nt;
+    info.channels = nu;
+    if (nt > 1) info.notes.push_back(fmt::format("time point {} of {}", info.timePoint, nt));
+    if (nu > 1) info.notes.push_back(fmt::format("component {} of {}", info.channel, nu));
     // Affine: sform when set, else qform, else pixdim scaling (NIfTI method 1).
     const mat44* m = nullptr;
     if (nim->sform_code > 0)
@@ -152,7 +168,11 @@ std::unique_ptr<VolumeSource> openNifti(const std::string& path, const SourceOpt
     }
     bool swap = nim->byteorder != nifti_short_order();
     bool gz = endsWith(info.sourceFile, ".gz");
-    const uint64_t voxOffset = uint64_t(nim->iname_offset);
+    // The chosen volume: NIfTI orders x, y, z, t, then components.
+    const uint64_t volumeBytes = uint64_t(info.dims[0]) * uint64_t(info.dims[1]) *
+                                 uint64_t(info.dims[2]) * uint64_t(nim->nbyper);
+    const uint64_t voxOffset =
+        uint64_t(nim->iname_offset) + uint64_t(info.timePoint + nt * info.channel) * volumeBytes;
     if (gz) return openRasterFile(info, elem, swap, info.sourceFile, 0, true, opts, voxOffset);
     return openRasterFile(info, elem, swap, info.sourceFile, voxOffset, false, opts);
 }

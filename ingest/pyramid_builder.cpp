@@ -798,6 +798,10 @@ void StoreBuild::planLayout() {
     meta.sourceBytes = mSourceBytes;
     meta.notes = mSummary.notes;
     meta.gridClass = info.gridClass;
+    meta.channel = info.channel;
+    meta.channelCount = info.channels;
+    meta.timePoint = info.timePoint;
+    meta.timeCount = info.timePoints;
     meta.toolVersion = toolVersion();
     meta.created = isoNow();
     {

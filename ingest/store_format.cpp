@@ -64,6 +64,8 @@ std::string metaToJson(const StoreMeta& m, int indent) {
     j["inf_count"] = m.infCount;
     j["notes"] = m.notes;
     if (!m.gridClass.empty()) j["grid_class"] = m.gridClass;
+    if (m.channelCount > 1) j["channel"] = {{"index", m.channel}, {"count", m.channelCount}};
+    if (m.timeCount > 1) j["time"] = {{"index", m.timePoint}, {"count", m.timeCount}};
     j["tool"] = m.toolVersion;
     j["created"] = m.created;
     return j.dump(indent);
@@ -114,6 +116,20 @@ StoreMeta metaFromJson(const std::string& text, const std::string& path) {
         m.infCount = j.at("inf_count");
         m.notes = j.at("notes").get<std::vector<std::string>>();
         m.gridClass = j.value("grid_class", std::string());
+        if (j.contains("channel")) {
+            m.channel = j["channel"].at("index").get<int64_t>();
+            m.channelCount = j["channel"].at("count").get<int64_t>();
+        }
+        if (j.contains("time")) {
+            m.timePoint = j["time"].at("index").get<int64_t>();
+            m.timeCount = j["time"].at("count").get<int64_t>();
+        }
+        if (m.channelCount < 1 || m.channel < 0 || m.channel >= m.channelCount || m.timeCount < 1 ||
+            m.timePoint < 0 || m.timePoint >= m.timeCount)
+            throw FormatError(
+                fmt::format("'{}': channel {} of {} or time point {} of {} is "
+                            "out of range",
+                            path, m.channel, m.channelCount, m.timePoint, m.timeCount));
         m.toolVersion = j.at("tool");
         m.created = j.at("created");
     } catch (const json::exception& e) {

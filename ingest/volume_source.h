@@ -24,6 +24,9 @@ struct VolumeInfo {
     std::string sourceFile;          ///< file to checksum ("" when there is none, e.g. synthetic)
     std::vector<std::string> notes;  ///< conversions applied, reported in the summary
     std::string gridClass;           ///< "level_set" for signed distances (StoreMeta::gridClass)
+    /// Multi-channel and time-series inputs (OME-Zarr c and t axes, NIfTI dims 5 and 4): the
+    /// channel and time point this source reads, and how many the input holds.
+    int64_t channel = 0, channels = 1, timePoint = 0, timePoints = 1;
 };
 
 /// Voxels of a volume in level-0 voxel space. read() may be called from several threads at
@@ -71,8 +74,8 @@ struct SourceOptions {
     bool bigEndian = false;
     uint64_t rawOffset = 0;    ///< bytes to skip at the start of a raw file
     std::string vdbGrid;       ///< grid name for .vdb ("" = first float grid)
-    int64_t channelIndex = 0;  ///< OME-Zarr: channel to ingest
-    int64_t timeIndex = 0;     ///< OME-Zarr: time point to ingest
+    int64_t channelIndex = 0;  ///< OME-Zarr, NIfTI (dim 5): channel to ingest
+    int64_t timeIndex = 0;     ///< OME-Zarr, NIfTI (dim 4): time point to ingest
     std::string dicomSeries;   ///< DICOM: SeriesInstanceUID when a folder holds several
     bool allowUneven = false;  ///< DICOM: accept uneven slice spacing (mean spacing is used)
     uint64_t memoryBudgetBytes = uint64_t(2) << 30;

@@ -375,17 +375,19 @@ std::unique_ptr<VolumeSource> openZarr(const std::string& path, const SourceOpti
                                       path, axisNames.size(), n));
     // Leading (non-spatial) axes: time and channel are chosen; others must have size 1.
     std::vector<int64_t> fixed(n, 0);
+    int64_t channels = 1, timePoints = 1;
     for (size_t i = 0; i + 3 < n; ++i) {
         std::string name = axisNames.empty() ? "" : axisNames[i];
         int64_t pick = 0;
-        if (name == "t")
+        const bool isTime = name == "t" || (axisNames.empty() && i + 5 == n);
+        const bool isChannel = name == "c" || (axisNames.empty() && i + 4 == n);
+        if (isTime) {
             pick = opts.timeIndex;
-        else if (name == "c")
+            timePoints = a.shape[i];
+        } else if (isChannel) {
             pick = opts.channelIndex;
-        else if (axisNames.empty() && i + 4 == n)
-            pick = opts.channelIndex;
-        else if (axisNames.empty() && i + 5 == n)
-            pick = opts.timeIndex;
+            channels = a.shape[i];
+        }
         if (pick < 0 || pick >= a.shape[i])
             throw UsageError(fmt::format("'{}': axis '{}' has {} entries; asked for index {}", path,
                                          name.empty() ? std::to_string(i) : name, a.shape[i],
@@ -393,6 +395,10 @@ std::unique_ptr<VolumeSource> openZarr(const std::string& path, const SourceOpti
         fixed[i] = pick;
     }
     VolumeInfo info;
+    info.channels = channels;
+    info.timePoints = timePoints;
+    info.channel = channels > 1 ? opts.channelIndex : 0;
+    info.timePoint = timePoints > 1 ? opts.timeIndex : 0;
     info.dims = {a.shape[n - 1], a.shape[n - 2], a.shape[n - 3]};
     validateDims(info.dims, path);
     info.dtype = storedTypeFor(a.elem);

@@ -126,6 +126,9 @@ TEST(Zarr, EveryCodecAndSeparatorRoundTripsWithItsAffine) {
             EXPECT_EQ(vi.dims, dims);
             EXPECT_EQ(vi.dtype, DType::UInt16);
             EXPECT_EQ(vi.sourceFormat, "zarr");
+            EXPECT_EQ(vi.channels, 2);  // the c axis: channel 1 of 2 (a store records it)
+            EXPECT_EQ(vi.channel, 1);
+            EXPECT_EQ(vi.timePoints, 1);
             // micrometres to mm: x scale 0.25 um, translation 8 um.
             EXPECT_NEAR(vi.affine(0, 0), 0.25e-3, 1e-12);
             EXPECT_NEAR(vi.affine(1, 1), 0.5e-3, 1e-12);

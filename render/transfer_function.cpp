@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <sstream>
 
 #include "core/error.h"
@@ -17,7 +19,22 @@ double lerp(double a, double b, double f) { return a + (b - a) * f; }
 
 double clamp01(double x) { return std::min(1.0, std::max(0.0, x)); }
 
+/// The single-colour presets (channels of fluorescence microscopy and the like).
+std::optional<std::array<double, 3>> channelColour(const std::string& name) {
+    static const std::map<std::string, std::array<double, 3>> kColours = {
+        {"green", {0, 1, 0}},  {"magenta", {1, 0, 1}}, {"cyan", {0, 1, 1}},
+        {"yellow", {1, 1, 0}}, {"red", {1, 0, 0}},     {"blue", {0.2, 0.4, 1}}};
+    auto it = kColours.find(name);
+    if (it == kColours.end()) return std::nullopt;
+    return it->second;
+}
+
 }  // namespace
+
+std::string channelPreset(int64_t channel) {
+    static const char* kOrder[] = {"green", "magenta", "cyan", "yellow", "red", "blue"};
+    return kOrder[size_t(channel % 6)];
+}
 
 Rgba TransferFunction::eval(double v) const {
     const TfPoint& f = points.front();
@@ -102,7 +119,8 @@ TransferFunction parseTransferFunction(const std::string& text, const std::strin
 }
 
 std::vector<std::string> transferFunctionPresets() {
-    return {"ct-bone", "ct-soft", "ct-vessels", "mri", "mri-brain", "grey", "hot"};
+    return {"ct-bone",   "ct-soft", "ct-vessels", "mri",  "mri-brain", "grey", "hot",
+            "cool-warm", "green",   "magenta",    "cyan", "yellow",    "red",  "blue"};
 }
 
 double histogramPercentile(const StoreMeta& m, double fraction, bool excludeBackground) {
@@ -164,6 +182,21 @@ TransferFunction loadTransferFunction(const std::string& name, const StoreMeta& 
                          {lo + (h2 - lo) / 3, 0.9, 0.1, 0, 0.33},
                          {lo + 2 * (h2 - lo) / 3, 1, 0.8, 0, 0.66},
                          {h2, 1, 1, 1, 1}};
+    } else if (name == "cool-warm") {
+        // Moreland's diverging map (2009): its two end colours, interpolated in Msh.
+        const double lo = histogramPercentile(meta, 0.0, true), hi = pct(0.995);
+        const double h2 = std::max(hi, lo + 1e-6);
+        const std::string pv = fmt::format(
+            R"({{"ColorSpace": "Diverging", "RGBPoints": [{}, 0.230, 0.299, 0.754, {}, 0.706,
+            0.016, 0.150], "Points": [{}, 0, 0.5, 0, {}, 1, 0.5, 0]}})",
+            lo, h2, lo, h2);
+        tf = parseParaViewPreset(pv, name);
+        tf.name = name;
+    } else if (const auto c = channelColour(name)) {
+        // One colour, its opacity rising from 0 to 1 over the upper three quarters of the
+        // foreground (like grey: MIP shows the channel at full brightness).
+        const double lo = pct(0.25), hi = std::max(pct(0.995), lo + 1e-6);
+        tf.points = {{lo, (*c)[0], (*c)[1], (*c)[2], 0}, {hi, (*c)[0], (*c)[1], (*c)[2], 1}};
     } else {
         // A file: ours, a ParaView preset (FILE#NAME picks one of several) or a Slicer .vp.
         std::string path = name, preset;

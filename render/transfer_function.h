@@ -41,10 +41,14 @@ struct TransferFunction {
 
 /// Parses the JSON text; errors name `source` and the problem.
 TransferFunction parseTransferFunction(const std::string& json, const std::string& source);
-/// A preset name (ct-bone, ct-soft, ct-vessels, mri, mri-brain, grey, hot) or a JSON file.
-/// MRI and grey presets place their ramps by the store's histogram (data units).
+/// A preset name (ct-bone, ct-soft, ct-vessels, mri, mri-brain, grey, hot, cool-warm, and the
+/// single colours green, magenta, cyan, yellow, red, blue) or a file (ours, a ParaView preset,
+/// a Slicer .vp). All but the CT presets place their ramps by the store's histogram.
 TransferFunction loadTransferFunction(const std::string& nameOrPath, const StoreMeta& meta);
 std::vector<std::string> transferFunctionPresets();
+/// The default preset of channel c of a multi-channel input: green, magenta, cyan, yellow,
+/// red, blue, then again.
+std::string channelPreset(int64_t channel);
 std::string transferFunctionToJson(const TransferFunction& tf);
 
 /// The value below which `fraction` of the level-0 voxels lie (data units), from the store's

@@ -1,10 +1,12 @@
 // Settings from the tools users already work in: a ParaView preset and a Slicer .vp render the
 // image of the equivalent native TF; `brickray tf` writes presets out and reads them back;
 // FreeSurfer and ITK-SNAP label tables colour the image with their own colours and opacities.
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <fstream>
+#include <sstream>
 
 #include "tests/cli_support.h"
 
@@ -122,6 +124,95 @@ TEST_F(Cli, AnnotationsAreDrawnOnlyWhereTheyBelong) {
     EXPECT_EQ(changedMiddle, 0);
     expectFailure(run(common + "--annotate compass -o " + path("x.png")), 2, "--annotate",
                   path("x.png"));
+}
+
+/// Writes a NIfTI of nx x ny x nz voxels with nt time points and nu components (uint16).
+void writeNifti5(const std::string& p, int nx, int ny, int nz, int nt, int nu,
+                 const std::vector<uint16_t>& v) {
+    int dims[8] = {nu > 1 ? 5 : nt > 1 ? 4 : 3, nx, ny, nz, nt, nu, 1, 1};
+    nifti_image* nim = nifti_make_new_nim(dims, DT_UINT16, 0);
+    nim->pixdim[1] = nim->dx = 1.5f;
+    nim->data = const_cast<uint16_t*>(v.data());
+    nifti_set_filenames(nim, p.c_str(), 0, 1);
+    nifti_image_write(nim);
+    nim->data = nullptr;
+    nifti_image_free(nim);
+}
+
+TEST_F(Cli, ChannelsAndTimePointsIngestAsSeparateStoresAndChannelsGetTheirColours) {
+    const int nx = 40, ny = 24, nz = 20, nt = 3, nu = 2;
+    const size_t n3 = size_t(nx) * ny * nz;
+    // Component c is bright in its own half in x (left: 0, right: 1); time shifts the values.
+    auto value = [&](int x, int y, int z, int t, int c) {
+        const bool mine = c == 0 ? x < nx / 2 : x >= nx / 2;
+        return uint16_t((mine ? 3000 : 100) + 40 * t + (x * 7 + y * 3 + z) % 50);
+    };
+    std::vector<uint16_t> all(n3 * nt * nu);
+    std::vector<std::vector<uint16_t>> single(size_t(nt * nu), std::vector<uint16_t>(n3));
+    for (int c = 0; c < nu; ++c)
+        for (int t = 0; t < nt; ++t)
+            for (int z = 0; z < nz; ++z)
+                for (int y = 0; y < ny; ++y)
+                    for (int x = 0; x < nx; ++x) {
+                        const size_t i = (size_t(z) * ny + y) * nx + x;
+                        all[(size_t(c) * nt + t) * n3 + i] = value(x, y, z, t, c);
+                        single[size_t(c * nt + t)][i] = value(x, y, z, t, c);
+                    }
+    writeNifti5(path("cells.nii.gz"), nx, ny, nz, nt, nu, all);
+    RunResult r = run("ingest " + path("cells.nii.gz") + " -o " + path("cells.brk") +
+                      " --channel all --time all --json -q");
+    ASSERT_EQ(r.code, 0) << r.err;
+    auto j = nlohmann::json::parse(r.out);
+    EXPECT_EQ(j["channels"], nu);
+    EXPECT_EQ(j["time_points"], nt);
+    ASSERT_EQ(j["stores"].size(), size_t(nt * nu));
+    // Each store equals a separate ingest of its volume, level by level.
+    for (int c = 0; c < nu; ++c)
+        for (int t = 0; t < nt; ++t) {
+            const std::string one = path(fmt::format("one_c{}_t{}.nii", c, t));
+            writeNifti5(one, nx, ny, nz, 1, 1, single[size_t(c * nt + t)]);
+            ASSERT_EQ(run("ingest " + one + " -o " + one + ".brk -q").code, 0);
+            const std::string series = path(fmt::format("cells_c{}_t{}.brk", c, t));
+            for (int level : {0, 1}) {
+                ASSERT_EQ(
+                    run(fmt::format("extract {} --level {} -o {}.raw -q", series, level, series))
+                        .code,
+                    0);
+                ASSERT_EQ(
+                    run(fmt::format("extract {}.brk --level {} -o {}.raw -q", one, level, one))
+                        .code,
+                    0);
+                std::ifstream a(series + ".raw", std::ios::binary),
+                    b(one + ".raw", std::ios::binary);
+                std::stringstream sa, sb;
+                sa << a.rdbuf();
+                sb << b.rdbuf();
+                EXPECT_EQ(sa.str(), sb.str())
+                    << "channel " << c << " time " << t << " level " << level;
+            }
+            RunResult info = run("info " + series);
+            EXPECT_NE(info.out.find(fmt::format("channel    {} of {}", c, nu)), std::string::npos);
+            EXPECT_NE(info.out.find(fmt::format("time       {} of {}", t, nt)), std::string::npos);
+        }
+    // One time point of one channel; a missing one is refused by its flag.
+    ASSERT_EQ(run("ingest " + path("cells.nii.gz") + " -o " + path("t2.brk") + " --time 2 -q").code,
+              0);
+    expectFailure(run("ingest " + path("cells.nii.gz") + " -o " + path("t9.brk") + " --time 9"), 2,
+                  "--time 9", path("t9.brk"));
+    // The two channels fused: green on the left (channel 0), magenta on the right (channel 1).
+    RunResult img = run("render " + path("cells_c0_t0.brk") + " " + path("cells_c1_t0.brk") +
+                        " --size 64x48 --mode mip -q -o " + path("ch.png"));
+    ASSERT_EQ(img.code, 0) << img.err;
+    uint32_t w = 0, h = 0;
+    std::vector<float> rgb = readImageRgb(path("ch.png"), w, h);
+    auto at = [&](uint32_t x, uint32_t y, int ch) {
+        return rgb[(size_t(y) * w + x) * 3 + size_t(ch)];
+    };
+    // The anterior view puts the volume's +x (channel 1) on the image's left.
+    const uint32_t left = w / 2 - 8, right = w / 2 + 8, mid = h / 2;
+    EXPECT_GT(at(right, mid, 1), at(right, mid, 0) + 0.2f);  // channel 0: green
+    EXPECT_GT(at(left, mid, 0), at(left, mid, 1) + 0.2f);    // channel 1: magenta
+    EXPECT_NEAR(at(left, mid, 0), at(left, mid, 2), 0.05f);
 }
 
 }  // namespace

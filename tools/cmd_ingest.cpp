@@ -91,8 +91,14 @@ void addIngestOptions(CLI::App& app, IngestOptions& opts) {
     app.add_option("--offset", o->offset, "raw input: bytes to skip before the voxels");
     app.add_option("--vdb-grid", o->vdbGrid,
                    "OpenVDB input: grid name (default: first float grid)");
-    app.add_option("--channel", o->channel, "OME-Zarr input: channel index")->capture_default_str();
-    app.add_option("--time", o->time, "OME-Zarr input: time index")->capture_default_str();
+    app.add_option("--channel", o->channel,
+                   "OME-Zarr or NIfTI (dim 5) input: channel index, or all (one store per "
+                   "channel: OUT_c0.brk, ...)")
+        ->capture_default_str();
+    app.add_option("--time", o->time,
+                   "OME-Zarr or NIfTI (dim 4) input: time index, or all (one store per time "
+                   "point: OUT_t0.brk, ...)")
+        ->capture_default_str();
     app.add_option("--series", o->series,
                    "DICOM input: SeriesInstanceUID (brickray info DIR lists them)");
     app.add_flag("--allow-uneven", o->allowUneven, "DICOM input: accept uneven slice spacing");
@@ -103,7 +109,34 @@ void addIngestOptions(CLI::App& app, IngestOptions& opts) {
     app.add_flag("--json", o->json, "print the summary as JSON on stdout");
 }
 
-nlohmann::json runIngest(const IngestOptions& opts, const CLI::App& app, const IngestHooks& hooks) {
+namespace {
+
+/// --channel / --time: an index, or all.
+struct Pick {
+    bool all = false;
+    int64_t index = 0;
+};
+
+Pick parsePick(const std::string& text, const char* flag) {
+    if (text == "all") return {true, 0};
+    char* end = nullptr;
+    const long long v = std::strtoll(text.c_str(), &end, 10);
+    if (text.empty() || *end != 0 || v < 0)
+        throw UsageError(fmt::format("{} '{}': expected an index >= 0 or all", flag, text));
+    return {false, int64_t(v)};
+}
+
+/// OUT.brk with a suffix before the extension: OUT_c1_t0.brk.
+std::string seriesName(const std::string& out, const std::string& suffix) {
+    const size_t slash = out.find_last_of('/');
+    const size_t dot = out.rfind('.');
+    if (dot == std::string::npos || (slash != std::string::npos && dot < slash))
+        return out + suffix;
+    return out.substr(0, dot) + suffix + out.substr(dot);
+}
+
+nlohmann::json runOneIngest(const IngestOptions& opts, const CLI::App& app,
+                            const IngestHooks& hooks, int64_t channel, int64_t time) {
     const IngestOptions* o = &opts;
     {
         bool quiet = logLevel() >= LogLevel::Warn;
@@ -137,8 +170,8 @@ nlohmann::json runIngest(const IngestOptions& opts, const CLI::App& app, const I
         so.bigEndian = o->endian == "big";
         so.rawOffset = o->offset;
         so.vdbGrid = o->vdbGrid;
-        so.channelIndex = o->channel;
-        so.timeIndex = o->time;
+        so.channelIndex = channel;
+        so.timeIndex = time;
         so.dicomSeries = o->series;
         so.allowUneven = o->allowUneven;
         BuildOptions bo;
@@ -175,7 +208,8 @@ nlohmann::json runIngest(const IngestOptions& opts, const CLI::App& app, const I
         refuseUnless(app, "--spacing", fmtName == "raw" || fmtName == "tiff" || fmtName == "zarr",
                      as + " (it carries its own spacing)");
         refuseUnless(app, "--vdb-grid", fmtName == "vdb", as);
-        for (const char* f : {"--channel", "--time"}) refuseUnless(app, f, fmtName == "zarr", as);
+        for (const char* f : {"--channel", "--time"})
+            refuseUnless(app, f, fmtName == "zarr" || fmtName == "nifti", as);
         for (const char* f : {"--series", "--allow-uneven"})
             refuseUnless(app, f, fmtName == "dicom", as);
         logInfo("ingest '{}': {}x{}x{} {} ({}) -> '{}'", o->input, vi.dims[0], vi.dims[1],
@@ -249,6 +283,50 @@ nlohmann::json runIngest(const IngestOptions& opts, const CLI::App& app, const I
         }
         return j;
     }
+}
+
+}  // namespace
+
+nlohmann::json runIngest(const IngestOptions& opts, const CLI::App& app, const IngestHooks& hooks) {
+    const Pick c = parsePick(opts.channel, "--channel"), t = parsePick(opts.time, "--time");
+    if (!c.all && !t.all) return runOneIngest(opts, app, hooks, c.index, t.index);
+    if (hooks.source) throw UsageError("--channel all, --time all: an array is one volume");
+    // How many there are: the input opened at its first channel and time point.
+    SourceOptions probe;
+    probe.tempDir = parentDirectory(opts.output);
+    probe.channelIndex = c.index;
+    probe.timeIndex = t.index;
+    const VolumeInfo info = openSource(opts.input, probe)->info();
+    const int64_t nc = c.all ? info.channels : 1, nt = t.all ? info.timePoints : 1;
+    struct Job {
+        int64_t c, t;
+        std::string out;
+    };
+    std::vector<Job> jobs;
+    for (int64_t ci = 0; ci < nc; ++ci)
+        for (int64_t ti = 0; ti < nt; ++ti) {
+            const std::string suffix = (c.all ? fmt::format("_c{}", ci) : std::string()) +
+                                       (t.all ? fmt::format("_t{}", ti) : std::string());
+            jobs.push_back(
+                {c.all ? ci : c.index, t.all ? ti : t.index, seriesName(opts.output, suffix)});
+        }
+    // Every output is checked before the first is written.
+    for (const Job& j : jobs)
+        if (fileExists(j.out) && !opts.force)
+            throw UsageError(fmt::format("output '{}' exists (use --force to replace it)", j.out));
+    logInfo("'{}': {} channel{}, {} time point{}: {} stores", opts.input, info.channels,
+            info.channels == 1 ? "" : "s", info.timePoints, info.timePoints == 1 ? "" : "s",
+            jobs.size());
+    nlohmann::json all = nlohmann::json::array();
+    for (const Job& j : jobs) {
+        IngestOptions one = opts;
+        one.output = j.out;
+        all.push_back(runOneIngest(one, app, hooks, j.c, j.t));
+    }
+    return {{"input", opts.input},
+            {"channels", info.channels},
+            {"time_points", info.timePoints},
+            {"stores", all}};
 }
 
 Run addIngest(CLI::App& app) {

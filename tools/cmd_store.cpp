@@ -100,6 +100,12 @@ Run addInfo(CLI::App& app) {
         std::printf("histogram  [%s] over [%g, %g]%s\n", spark.c_str(), m.histogram.lo,
                     m.histogram.hi,
                     m.infCount ? " (the finite values; clamped Inf in the end bins)" : "");
+        if (m.channelCount > 1)
+            std::printf("channel    %lld of %lld\n", (long long)m.channel,
+                        (long long)m.channelCount);
+        if (m.timeCount > 1)
+            std::printf("time       %lld of %lld\n", (long long)m.timePoint,
+                        (long long)m.timeCount);
         if (!m.notes.empty())
             for (const auto& n : m.notes) std::printf("note       %s\n", n.c_str());
         return 0;

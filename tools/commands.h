@@ -19,7 +19,7 @@ struct IngestOptions {
     std::string input, output, budget, downsample = "auto", compress = "lz4", dims, dtype, spacing,
                                        endian = "little", vdbGrid;
     int brick = 32, threads = 0;
-    int64_t channel = 0, time = 0;
+    std::string channel = "0", time = "0";  ///< an index, or "all"
     std::string series;
     bool allowUneven = false;
     uint64_t offset = 0;

@@ -372,6 +372,13 @@ Scene buildScene(const SceneOptions& o) {
                 names.names[i], names.names[i]));
         layers[i].overlayIso = number(v, "--overlay-iso");
     }
+    // The channels of one input (stores that are channel c of several): by default each has
+    // its own colour.
+    for (FusionLayer& l : layers) {
+        const StoreMeta& lm = l.store->meta();
+        if (l.role == LayerRole::Intensity && !l.tf && lm.channelCount > 1)
+            l.tf = loadTransferFunction(channelPreset(lm.channel), lm);
+    }
     const bool fused = stores.size() > 1 || !o.labels.empty() || !o.masks.empty() ||
                        !o.overlays.empty() || !o.transforms.empty() || !o.hide.empty() ||
                        !o.weights.empty();
