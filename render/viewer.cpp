@@ -89,6 +89,20 @@ ViewerFrame Viewer::renderFrame(bool moving, vk::Window* window, bool drawUi,
     FrameStats f;
     mLast = mRenderer->frame(fs, &f);
     if (reduced) mLast = resizeImage(mLast, fullW, fullH);
+    if (mOpts.annotations.any()) {
+        Camera whole = mScene.base.camera;
+        whole.width = fullW, whole.height = fullH;
+        const TransferFunction* tf = &mOpts.annotationTf;
+        for (const FusionLayer& l : mScene.layers)
+            if (l.role == LayerRole::Intensity) {
+                if (l.tf)
+                    tf = &*l.tf;
+                else if (mScene.base.tf)
+                    tf = &*mScene.base.tf;
+                break;
+            }
+        drawAnnotations(mLast, whole, mOpts.annotations, *tf);
+    }
     ViewerFrame r;
     r.frame = ++mFrame;
     r.moving = moving;

@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "render/annotations.h"
 #include "render/fusion.h"
 #include "render/viewer_script.h"
 
@@ -31,6 +32,10 @@ struct ViewerOptions {
     double movingLodFactor = 2;
     double movingStepFactor = 2;
     bool hud = true;
+    /// Drawn into every frame (scale bar, orientation letters, colour bar); the colour bar
+    /// shows the first intensity volume's TF as the viewer edits it, else this one.
+    Annotations annotations;
+    TransferFunction annotationTf;
 };
 
 /// One frame's record (the script's per-frame stats).

@@ -122,6 +122,17 @@ TEST_F(Cli, AnnotationsAreDrawnOnlyWhereTheyBelong) {
         }
     EXPECT_GT(changedEdge, 100);
     EXPECT_EQ(changedMiddle, 0);
+    // The viewer draws them the same way: its offscreen screenshot is render's image.
+    {
+        std::ofstream f(path("s.json"));
+        f << "{\"steps\": [{\"hold\": 60, \"screenshot\": \"" << path("view.png") << "\"}]}";
+    }
+    RunResult v = run("view " + ch2 + " --offscreen --script " + path("s.json") +
+                      " --size 160x120 --lod-bias 2 --annotate scale,orientation,colorbar -q");
+    ASSERT_EQ(v.code, 0) << v.err;
+    const PngDiff d = comparePngs(path("view.png"), path("ann.png"));
+    ASSERT_EQ(d.w, w);
+    EXPECT_LE(d.maxAbs, 2.0 / 255);
     expectFailure(run(common + "--annotate compass -o " + path("x.png")), 2, "--annotate",
                   path("x.png"));
 }

@@ -62,6 +62,8 @@ Run addView(CLI::App& app) {
         Scene sc = buildScene(o->scene);
         sc.pager.loaderDelayUs = o->loaderDelayUs;
         ViewerOptions vo;
+        vo.annotations = sc.annotations;
+        vo.annotationTf = sc.annotationTf;
         vo.hud = !o->noHud;
         vo.movingLodFactor = o->movingLod;
         vo.movingDivisor = o->movingDivisor;
