@@ -226,5 +226,65 @@ TEST_F(Cli, ChannelsAndTimePointsIngestAsSeparateStoresAndChannelsGetTheirColour
     EXPECT_NEAR(at(left, mid, 0), at(left, mid, 2), 0.05f);
 }
 
+TEST_F(Cli, SlicesShowTheVoxelsOfThePlaneAtTheLevelTheirPixelsNeed) {
+    // v(x, y, z) = 4x + 2y + z: linear, so every level and every trilinear sample is exact.
+    const int nx = 40, ny = 24, nz = 16;
+    std::vector<uint8_t> v(size_t(nx) * ny * nz), comb(v.size());
+    for (int z = 0; z < nz; ++z)
+        for (int y = 0; y < ny; ++y)
+            for (int x = 0; x < nx; ++x) {
+                v[size_t((z * ny + y) * nx + x)] = uint8_t(4 * x + 2 * y + z);
+                comb[size_t((z * ny + y) * nx + x)] = x % 4 == 0 ? 200 : 0;
+            }
+    writeNiftiRaw(path("ramp.nii"), {nx, ny, nz}, DT_UINT8, v.data(), v.size());
+    writeNiftiRaw(path("comb.nii"), {nx, ny, nz}, DT_UINT8, comb.data(), comb.size());
+    ASSERT_EQ(run("ingest " + path("ramp.nii") + " -o " + path("ramp.brk") + " --brick 8 -q").code,
+              0);
+    ASSERT_EQ(run("ingest " + path("comb.nii") + " -o " + path("comb.brk") + " --brick 8 -q").code,
+              0);
+    // Axial at z = 5: seen from below, the patient's right (+x) on the left, anterior (+y) up.
+    RunResult r = run("slice " + path("ramp.brk") + " --plane axial --at 5 --window 0,255 -q -o " +
+                      path("ax.png"));
+    ASSERT_EQ(r.code, 0) << r.err;
+    uint32_t w = 0, h = 0;
+    std::vector<float> img = readImageRgb(path("ax.png"), w, h);
+    ASSERT_EQ(w, uint32_t(nx));
+    ASSERT_EQ(h, uint32_t(ny));
+    double worst = 0;
+    for (uint32_t j = 0; j < h; ++j)
+        for (uint32_t i = 0; i < w; ++i) {
+            const int x = nx - 1 - int(i), y = ny - 1 - int(j);
+            worst = std::max(worst,
+                             std::abs(img[(size_t(j) * w + i) * 3] * 255.0 - (4 * x + 2 * y + 5)));
+        }
+    EXPECT_LE(worst, 1.0);
+    // Coronal and sagittal frame their planes (x by z, y by z).
+    ASSERT_EQ(run("slice " + path("ramp.brk") + " --plane coronal -q -o " + path("co.png")).code,
+              0);
+    readImageRgb(path("co.png"), w, h);
+    EXPECT_EQ(w, uint32_t(nx));
+    EXPECT_EQ(h, uint32_t(nz));
+    ASSERT_EQ(run("slice " + path("ramp.brk") + " --plane sagittal -q -o " + path("sa.png")).code,
+              0);
+    readImageRgb(path("sa.png"), w, h);
+    EXPECT_EQ(w, uint32_t(ny));
+    EXPECT_EQ(h, uint32_t(nz));
+    // 4 mm pixels read level 2 (means of 4^3 voxels: 50 everywhere on the comb), where level 0
+    // between the teeth would give 0.
+    ASSERT_EQ(run("slice " + path("comb.brk") +
+                  " --plane axial --at 7.5 --pixel 4 --window 0,255 -q -o " + path("c4.png"))
+                  .code,
+              0);
+    img = readImageRgb(path("c4.png"), w, h);
+    ASSERT_EQ(w, uint32_t(nx / 4));
+    for (uint32_t i = 0; i < w * h; ++i) EXPECT_NEAR(img[i * 3] * 255, 50, 1.0) << i;
+    // Bad requests: one line naming the flag, no file.
+    const std::string base = "slice " + path("ramp.brk") + " -o " + path("x.png") + " ";
+    expectFailure(run(base + "--plane diagonal"), 2, "--plane", path("x.png"));
+    expectFailure(run(base + "--plane 0,0,1,3 --at 2"), 2, "--at", path("x.png"));
+    expectFailure(run(base + "--eye 1,2,3"), 2, "--eye", path("x.png"));
+    expectFailure(run(base + "--pixel -1"), 2, "--pixel", path("x.png"));
+}
+
 }  // namespace
 }  // namespace brickray

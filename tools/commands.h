@@ -46,6 +46,7 @@ Run addRender(CLI::App& app);
 Run addView(CLI::App& app);
 Run addMovie(CLI::App& app);
 Run addTf(CLI::App& app);
+Run addSlice(CLI::App& app);
 /// `bench render` (registered by addBench on its app).
 Run addBenchRender(CLI::App& bench);
 Run addBenchFusion(CLI::App& bench);

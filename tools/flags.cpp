@@ -13,6 +13,8 @@ std::string flagOf(const std::string& command, const std::string& field) {
     }
     static const std::map<std::string, std::string> kFlags = {{"allowUneven", "--allow-uneven"},
                                                               {"annotate", "--annotate"},
+                                                              {"at", "--at"},
+                                                              {"plane", "--plane"},
                                                               {"channelIndex", "--channel"},
                                                               {"timeIndex", "--time"},
                                                               {"background", "--background"},

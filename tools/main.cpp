@@ -33,6 +33,8 @@ int main(int argc, char** argv) {
     add("view", "the streaming viewer (window), or a scripted session", brickray::cli::addView);
     add("movie", "a turntable or scripted camera path as a video (ffmpeg) or PNG frames",
         brickray::cli::addMovie);
+    add("slice", "a slice through one store or a fused scene (axial, coronal, sagittal, oblique)",
+        brickray::cli::addSlice);
     add("tf", "write a transfer function (preset, ParaView preset, Slicer .vp) as JSON",
         brickray::cli::addTf);
     add("bench", "benchmarks (JSON on stdout)", brickray::cli::addBench);
