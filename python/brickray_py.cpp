@@ -548,6 +548,32 @@ PYBIND11_MODULE(brickray, m) {
                                [](const PyRenderer& r) { return r.renderer.deviceName(); });
 
     m.def(
+        "slice",
+        [](const py::args& stores, const py::kwargs& kwargs) {
+            gCommand = "slice";
+            CLI::App app{"brickray slice"};
+            cli::SliceOptions so;
+            cli::addSliceOptions(app, so);
+            std::vector<std::string> args;
+            if (stores.size() == 0) throw UsageError("slice: give at least one store");
+            for (py::handle s : stores) args.push_back(valueText(s));
+            for (const std::string& a : flagsOf(kwargs)) args.push_back(a);
+            parseArgs(app, "slice", args);
+            RenderImage img;
+            {
+                py::gil_scoped_release release;
+                img = cli::sliceImage(so, app);
+            }
+            py::array_t<float> out({size_t(img.height), size_t(img.width), size_t(4)});
+            std::memcpy(out.mutable_data(), img.rgba.data(), img.rgba.size() * sizeof(float));
+            return out;
+        },
+        "A slice through stores (paths or Store objects; several are fused) with `brickray "
+        "slice`'s options as keywords: plane='axial'|'coronal'|'sagittal'|(A, B, C, D), at=mm, "
+        "pixel=mm, window=(lo, hi), labels='aal', annotate='orientation', ... Returns an "
+        "[height, width, 4] float32 RGBA array.");
+
+    m.def(
         "write_image",
         [](const std::string& path,
            py::array_t<float, py::array::c_style | py::array::forcecast> image, int bits) {

@@ -94,6 +94,19 @@ class ModuleTest(unittest.TestCase):
         psnr = -10 * np.log10(max(float(np.mean(err ** 2)), 1e-12))
         self.assertGreater(psnr, 40, f"GPU against the CPU reference: {psnr:.1f} dB")
 
+    def test_slices_are_the_voxels_of_their_plane(self):
+        vol = phantom()
+        out = self.path("s.brk")
+        brickray.ingest_array(vol, out)
+        img = brickray.slice(out, plane="axial", at=19, window=(0, 3000))
+        self.assertEqual(img.shape, (48, 56, 4))
+        # Seen from below: +x on the left, +y up; voxel (x, y, 19) at row 47 - y, column 55 - x.
+        want = np.clip(vol[19, ::-1, ::-1] / 3000.0, 0, 1)
+        np.testing.assert_allclose(img[..., 0], want, atol=1e-5)
+        with self.assertRaises(brickray.UsageError) as c:
+            brickray.slice(out, plane="diagonal")
+        self.assertIn("plane", str(c.exception))
+
     def test_errors_are_exceptions_naming_the_problem(self):
         with self.assertRaises(brickray.IoError) as c:
             brickray.Store(self.path("none.brk"))

@@ -9,6 +9,8 @@
 #include "core/progress.h"
 #include "ingest/volume_source.h"
 #include "paging/gpu_pager.h"
+#include "render/raycaster.h"
+#include "tools/scene.h"
 
 namespace brickray::cli {
 
@@ -47,6 +49,16 @@ Run addView(CLI::App& app);
 Run addMovie(CLI::App& app);
 Run addTf(CLI::App& app);
 Run addSlice(CLI::App& app);
+/// slice's options: the scene's (fusion rules; 3D options refused) and the plane.
+struct SliceOptions {
+    SceneOptions scene;
+    std::string plane = "axial";
+    std::optional<double> at;
+    double pixel = 0;
+};
+void addSliceOptions(CLI::App& app, SliceOptions& o);
+/// The slice `app` parsed into `o` (annotations drawn).
+RenderImage sliceImage(const SliceOptions& o, const CLI::App& app);
 /// `bench render` (registered by addBench on its app).
 Run addBenchRender(CLI::App& bench);
 Run addBenchFusion(CLI::App& bench);
