@@ -82,6 +82,16 @@ class ModuleTest(unittest.TestCase):
         # Warm: nothing read from the store again.
         self.assertEqual(st2["paging"]["bytes_read"], st["paging"]["bytes_read"])
         self.assertLessEqual(st2["frames"], st["frames"])
+        # The same path ingested again holds another volume: the renderer must not reuse it.
+        small = self.path("small.brk")
+        cube = np.zeros((16, 16, 16), np.uint8)
+        cube[4:12, 4:12, 4:12] = 1
+        brickray.ingest_array(cube * 200, small)
+        a, _ = r.render(small, size=(32, 32), mode="mip", window=(0, 255))
+        brickray.ingest_array(cube * 50, small, force=True)
+        b, _ = r.render(small, size=(32, 32), mode="mip", window=(0, 255))
+        self.assertAlmostEqual(float(a[16, 16, 0]), 200 / 255, delta=0.01)
+        self.assertAlmostEqual(float(b[16, 16, 0]), 50 / 255, delta=0.01)
         # Fusion with per-volume options as dicts; the CPU reference.
         pet = self.path("pet.brk")
         brickray.ingest("synthetic:pet?dims=91x109x91&spacing=2x2x2&origin=-87,-126,-70", pet)

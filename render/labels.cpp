@@ -10,29 +10,12 @@
 
 #include "core/error.h"
 #include "ingest/volume_source.h"
+#include "render/tf_formats.h"
 
 namespace brickray {
 
 std::array<double, 3> generatedLabelColor(uint32_t id) {
-    const double h = std::fmod(double(id) * 0.618033988749895, 1.0) * 6;
-    const double s = 0.75, v = 0.95;
-    const int i = int(h) % 6;
-    const double f = h - std::floor(h);
-    const double p = v * (1 - s), q = v * (1 - s * f), t = v * (1 - s * (1 - f));
-    switch (i) {
-        case 0:
-            return {v, t, p};
-        case 1:
-            return {q, v, p};
-        case 2:
-            return {p, v, t};
-        case 3:
-            return {p, q, v};
-        case 4:
-            return {t, p, v};
-        default:
-            return {v, p, q};
-    }
+    return hsvToRgb({std::fmod(double(id) * 0.618033988749895, 1.0), 0.75, 0.95});
 }
 
 namespace {

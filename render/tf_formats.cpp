@@ -163,27 +163,6 @@ Rgb rgbToHsv(const Rgb& c) {
     return {h, mx > 0 ? d / mx : 0, mx};
 }
 
-Rgb hsvToRgb(const Rgb& hsv) {
-    const double h = std::fmod(hsv[0] + 1, 1.0) * 6, s = hsv[1], v = hsv[2];
-    const int i = int(h) % 6;
-    const double f = h - std::floor(h);
-    const double p = v * (1 - s), q = v * (1 - s * f), t = v * (1 - s * (1 - f));
-    switch (i) {
-        case 0:
-            return {v, t, p};
-        case 1:
-            return {q, v, p};
-        case 2:
-            return {p, v, t};
-        case 3:
-            return {p, q, v};
-        case 4:
-            return {t, p, v};
-        default:
-            return {v, p, q};
-    }
-}
-
 /// HSV the short way round the hue circle (VTK's HSVWrap).
 Rgb hsvBetween(const Rgb& c1, const Rgb& c2, double w) {
     Rgb a = rgbToHsv(c1), b = rgbToHsv(c2);
@@ -213,6 +192,27 @@ double piecewiseBetween(double v1, double v2, double x, double midpoint, double 
 }
 
 }  // namespace
+
+std::array<double, 3> hsvToRgb(const std::array<double, 3>& hsv) {
+    const double h = std::fmod(hsv[0] + 1, 1.0) * 6, s = hsv[1], v = hsv[2];
+    const int i = int(h) % 6;
+    const double f = h - std::floor(h);
+    const double p = v * (1 - s), q = v * (1 - s * f), t = v * (1 - s * (1 - f));
+    switch (i) {
+        case 0:
+            return {v, t, p};
+        case 1:
+            return {q, v, p};
+        case 2:
+            return {p, v, t};
+        case 3:
+            return {p, q, v};
+        case 4:
+            return {t, p, v};
+        default:
+            return {v, p, q};
+    }
+}
 
 bool isParaViewPreset(const std::string& text) {
     nlohmann::json j = nlohmann::json::parse(text, nullptr, false);

@@ -11,6 +11,7 @@
 ///   followed by that many numbers).
 /// Values are data values as the files hold them; opacity is per mm unless the file says
 /// otherwise (our ParaView export keeps distance and gradient ramp under "brickray").
+#include <array>
 #include <string>
 #include <vector>
 
@@ -27,6 +28,10 @@ TransferFunction parseParaViewPreset(const std::string& json, const std::string&
 /// Our TF as a ParaView preset (one-entry array, RGB space, linear opacity); reading it back
 /// with parseParaViewPreset gives the same TF.
 std::string transferFunctionToParaView(const TransferFunction& tf);
+
+/// HSV (hue in [0, 1), saturation, value) to RGB, as the colour spaces here and the generated
+/// label colours use it.
+std::array<double, 3> hsvToRgb(const std::array<double, 3>& hsv);
 
 /// Parses a Slicer `.vp` volume property; errors name `source`, the line and the problem.
 TransferFunction parseSlicerVolumeProperty(const std::string& text, const std::string& source);

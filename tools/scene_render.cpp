@@ -1,5 +1,7 @@
 #include "tools/scene_render.h"
 
+#include <sys/stat.h>
+
 #include <chrono>
 
 #include "core/log.h"
@@ -29,9 +31,18 @@ void addTileStats(Stats& total, const Stats& tile) {
     total = std::move(sum);
 }
 
+/// A file's identity: device, inode, size and modification time (a store replaced at the same
+/// path, e.g. ingested again with --force, is another store).
+std::string fileIdentity(const std::string& path) {
+    struct stat st {};
+    if (::stat(path.c_str(), &st) != 0) return "";
+    return fmt::format("{}:{}:{}:{}.{}", st.st_dev, st.st_ino, st.st_size, st.st_mtim.tv_sec,
+                       st.st_mtim.tv_nsec);
+}
+
 /// What a renderer is built for: a scene with the same key can reuse it.
 struct SceneKey {
-    std::vector<std::string> paths;
+    std::vector<std::string> paths, files;
     std::vector<LayerRole> roles;
     std::vector<Mat4> registrations;
     bool fused = false;
@@ -42,6 +53,7 @@ struct SceneKey {
 SceneKey keyOf(const Scene& sc) {
     SceneKey k;
     k.paths = sc.paths;
+    for (const std::string& p : sc.paths) k.files.push_back(fileIdentity(p));
     for (const FusionLayer& l : sc.fusion.layers) {
         k.roles.push_back(l.role);
         k.registrations.push_back(l.registration);
