@@ -2,7 +2,8 @@
 # double-precision reference renderer and image output.
 add_library(brickray_render STATIC transfer_function.cpp render_settings.cpp raycaster.cpp
   reference.cpp image_io.cpp labels.cpp fusion.cpp tiles.cpp diagnostics.cpp
-  pass_resources.cpp camera.cpp fusion_reference.cpp viewer_script.cpp tf_formats.cpp annotations.cpp slice.cpp)
+  pass_resources.cpp camera.cpp fusion_reference.cpp viewer_script.cpp tf_formats.cpp annotations.cpp slice.cpp
+  registration.cpp)
 target_include_directories(brickray_render PUBLIC ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR})
 target_link_libraries(brickray_render PUBLIC brickray_paging
   PRIVATE OpenImageIO::OpenImageIO nlohmann_json::nlohmann_json)

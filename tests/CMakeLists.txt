@@ -68,3 +68,10 @@ add_test(NAME include_layers_self_test
   COMMAND /usr/bin/python3 ${CMAKE_SOURCE_DIR}/tools/check_layers.py --self-test)
 add_test(NAME include_layers COMMAND /usr/bin/python3 ${CMAKE_SOURCE_DIR}/tools/check_layers.py
   ${CMAKE_SOURCE_DIR})
+
+# Mutual-information registration against known motions of Colin27 (rigid; a synthetic second
+# modality; a scaling with 9 dof) and ch2better against ch2 (published aligned).
+add_test(NAME registration_ch2
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_registration.py $<TARGET_FILE:brickray>
+          ${CMAKE_CURRENT_BINARY_DIR}/registration_ch2)
+set_tests_properties(registration_ch2 PROPERTIES TIMEOUT 600)

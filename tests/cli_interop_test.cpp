@@ -286,5 +286,30 @@ TEST_F(Cli, SlicesShowTheVoxelsOfThePlaneAtTheLevelTheirPixelsNeed) {
     expectFailure(run(base + "--pixel -1"), 2, "--pixel", path("x.png"));
 }
 
+
+TEST_F(Cli, RegisterRefusesBadRequestsNamingTheFlag) {
+    const std::string ch2 = ingestCh2();
+    ASSERT_FALSE(ch2.empty());
+    const std::string base = "register " + ch2 + " " + ch2 + " -o " + path("reg.txt") + " ";
+    expectFailure(run(base + "--metric cosine"), 2, "--metric", path("reg.txt"));
+    expectFailure(run(base + "--dof 7"), 2, "--dof", path("reg.txt"));
+    expectFailure(run(base + "--init " + path("nosuch.txt")), 2, "nosuch.txt", path("reg.txt"));
+    {
+        std::ofstream f(path("far.txt"));
+        f << "1 0 0 5000\n0 1 0 0\n0 0 1 0\n0 0 0 1\n";
+    }
+    expectFailure(run(base + "--init " + path("far.txt")), 1, "do not overlap", path("reg.txt"));
+    // A store onto itself from the identity stays there.
+    RunResult r = run(base + "--init identity --levels 2 -q");
+    ASSERT_EQ(r.code, 0) << r.err;
+    std::ifstream in(path("reg.txt"));
+    std::string header;
+    std::getline(in, header);
+    EXPECT_EQ(header.rfind("# brickray register", 0), 0u);
+    double m[16];
+    for (double& x : m) in >> x;
+    for (int i = 0; i < 16; ++i) EXPECT_NEAR(m[i], (i % 5 == 0) ? 1.0 : 0.0, 1e-9) << i;
+}
+
 }  // namespace
 }  // namespace brickray

@@ -35,6 +35,8 @@ int main(int argc, char** argv) {
         brickray::cli::addMovie);
     add("slice", "a slice through one store or a fused scene (axial, coronal, sagittal, oblique)",
         brickray::cli::addSlice);
+    add("register", "register a moving store onto a fixed one (mutual information)",
+        brickray::cli::addRegister);
     add("tf", "write a transfer function (preset, ParaView preset, Slicer .vp) as JSON",
         brickray::cli::addTf);
     add("bench", "benchmarks (JSON on stdout)", brickray::cli::addBench);

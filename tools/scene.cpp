@@ -53,44 +53,6 @@ struct Layers {
     }
 };
 
-/// A 4x4 (or 3x4) world -> world matrix from a text file: 16 (or 12) numbers, row by row,
-/// separated by spaces, commas or new lines; '#' starts a comment.
-Mat4 readTransform(const std::string& path) {
-    std::ifstream in(path);
-    if (!in) throw UsageError(fmt::format("--transform: cannot open '{}'", path));
-    std::vector<double> v;
-    std::string line;
-    while (std::getline(in, line)) {
-        line = line.substr(0, line.find('#'));
-        for (char& c : line)
-            if (c == ',' || c == ';' || c == '[' || c == ']') c = ' ';
-        std::istringstream ls(line);
-        std::string tok;
-        while (ls >> tok) {
-            char* end = nullptr;
-            const double x = std::strtod(tok.c_str(), &end);
-            if (*end != 0 || !std::isfinite(x))
-                throw UsageError(fmt::format("--transform '{}': '{}' is not a number", path, tok));
-            v.push_back(x);
-        }
-    }
-    if (v.size() != 12 && v.size() != 16)
-        throw UsageError(fmt::format(
-            "--transform '{}': expected a 4x4 (16 numbers) or 3x4 (12) matrix, found {}", path,
-            v.size()));
-    if (v.size() == 16 && (v[12] != 0 || v[13] != 0 || v[14] != 0 || v[15] != 1))
-        throw UsageError(
-            fmt::format("--transform '{}': the last row must be 0 0 0 1 (an affine matrix)", path));
-    Mat4 m;
-    for (int i = 0; i < 12; ++i) m.m[size_t(i)] = v[size_t(i)];
-    double det = m(0, 0) * (m(1, 1) * m(2, 2) - m(1, 2) * m(2, 1)) -
-                 m(0, 1) * (m(1, 0) * m(2, 2) - m(1, 2) * m(2, 0)) +
-                 m(0, 2) * (m(1, 0) * m(2, 1) - m(1, 1) * m(2, 0));
-    if (!(std::abs(det) > 1e-12))
-        throw UsageError(fmt::format("--transform '{}': the matrix is singular", path));
-    return m;
-}
-
 double number(const std::string& s, const char* flag) {
     char* end = nullptr;
     const double x = std::strtod(s.c_str(), &end);
@@ -147,6 +109,42 @@ void refuseInapplicable(const SceneOptions& o, Mode mode, const std::vector<Fusi
 }
 
 }  // namespace
+
+Mat4 readTransform(const std::string& path) {
+    std::ifstream in(path);
+    if (!in) throw UsageError(fmt::format("--transform: cannot open '{}'", path));
+    std::vector<double> v;
+    std::string line;
+    while (std::getline(in, line)) {
+        line = line.substr(0, line.find('#'));
+        for (char& c : line)
+            if (c == ',' || c == ';' || c == '[' || c == ']') c = ' ';
+        std::istringstream ls(line);
+        std::string tok;
+        while (ls >> tok) {
+            char* end = nullptr;
+            const double x = std::strtod(tok.c_str(), &end);
+            if (*end != 0 || !std::isfinite(x))
+                throw UsageError(fmt::format("--transform '{}': '{}' is not a number", path, tok));
+            v.push_back(x);
+        }
+    }
+    if (v.size() != 12 && v.size() != 16)
+        throw UsageError(fmt::format(
+            "--transform '{}': expected a 4x4 (16 numbers) or 3x4 (12) matrix, found {}", path,
+            v.size()));
+    if (v.size() == 16 && (v[12] != 0 || v[13] != 0 || v[14] != 0 || v[15] != 1))
+        throw UsageError(
+            fmt::format("--transform '{}': the last row must be 0 0 0 1 (an affine matrix)", path));
+    Mat4 m;
+    for (int i = 0; i < 12; ++i) m.m[size_t(i)] = v[size_t(i)];
+    double det = m(0, 0) * (m(1, 1) * m(2, 2) - m(1, 2) * m(2, 1)) -
+                 m(0, 1) * (m(1, 0) * m(2, 2) - m(1, 2) * m(2, 0)) +
+                 m(0, 2) * (m(1, 0) * m(2, 1) - m(1, 1) * m(2, 0));
+    if (!(std::abs(det) > 1e-12))
+        throw UsageError(fmt::format("--transform '{}': the matrix is singular", path));
+    return m;
+}
 
 void addBudgetFlags(CLI::App& app, BudgetFlags& b, const std::string& scope) {
     b.host = fmt::format("{}M", kDefaultHostBudgetBytes >> 20);

@@ -76,6 +76,10 @@ struct Scene {
     TransferFunction annotationTf;
 };
 
+/// A 4x4 (or 3x4) world -> world matrix from a text file: 16 (or 12) numbers, row by row,
+/// separated by spaces, commas or new lines; '#' starts a comment (--transform, register).
+Mat4 readTransform(const std::string& path);
+
 /// Opens the stores and builds the validated scene (usage errors name the option).
 Scene buildScene(const SceneOptions& o);
 
