@@ -286,7 +286,6 @@ TEST_F(Cli, SlicesShowTheVoxelsOfThePlaneAtTheLevelTheirPixelsNeed) {
     expectFailure(run(base + "--pixel -1"), 2, "--pixel", path("x.png"));
 }
 
-
 TEST_F(Cli, RegisterRefusesBadRequestsNamingTheFlag) {
     const std::string ch2 = ingestCh2();
     ASSERT_FALSE(ch2.empty());
