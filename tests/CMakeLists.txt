@@ -75,3 +75,10 @@ add_test(NAME registration_ch2
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_registration.py $<TARGET_FILE:brickray>
           ${CMAKE_CURRENT_BINARY_DIR}/registration_ch2)
 set_tests_properties(registration_ch2 PROPERTIES TIMEOUT 600)
+
+# brickray slice against nibabel + numpy trilinear resampling of the same planes (axial,
+# coronal, sagittal, oblique) at level 0: within 1/255.
+add_test(NAME slice_against_numpy
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_slice.py $<TARGET_FILE:brickray>
+          ${CMAKE_CURRENT_BINARY_DIR}/slice_against_numpy)
+set_tests_properties(slice_against_numpy PROPERTIES TIMEOUT 300)
