@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <map>
 #include <sstream>
 
 #include "tests/cli_support.h"
@@ -308,6 +309,112 @@ TEST_F(Cli, RegisterRefusesBadRequestsNamingTheFlag) {
     double m[16];
     for (double& x : m) in >> x;
     for (int i = 0; i < 16; ++i) EXPECT_NEAR(m[i], (i % 5 == 0) ? 1.0 : 0.0, 1e-9) << i;
+}
+
+/// An OBJ's vertices and triangles (1-based "f a//a b//b c//c"), per object.
+struct ObjMesh {
+    std::vector<std::array<double, 3>> v;
+    std::vector<std::array<size_t, 3>> f;
+    int objects = 0;
+};
+ObjMesh readObj(const std::string& path) {
+    ObjMesh m;
+    std::ifstream in(path);
+    for (std::string line; std::getline(in, line);) {
+        std::istringstream ls(line);
+        std::string tag;
+        ls >> tag;
+        if (tag == "v") {
+            std::array<double, 3> p;
+            ls >> p[0] >> p[1] >> p[2];
+            m.v.push_back(p);
+        } else if (tag == "f") {
+            std::array<size_t, 3> t;
+            for (size_t& i : t) {
+                std::string tok;
+                ls >> tok;
+                i = std::stoul(tok.substr(0, tok.find('/'))) - 1;
+            }
+            m.f.push_back(t);
+        } else if (tag == "o") {
+            ++m.objects;
+        }
+    }
+    return m;
+}
+
+TEST_F(Cli, MeshOfASphereIsWatertightWithItsAnalyticAreaAndVolume) {
+    // f = R - r (R = 40 voxels of 0.8 mm): the surface f = 0 is a sphere of 32 mm.
+    const int n = 100;
+    std::vector<float> f(size_t(n) * n * n);
+    const double c = (n - 1) / 2.0;
+    for (int z = 0; z < n; ++z)
+        for (int y = 0; y < n; ++y)
+            for (int x = 0; x < n; ++x)
+                f[size_t((z * n + y) * n + x)] = float(
+                    40 - std::sqrt((x - c) * (x - c) + (y - c) * (y - c) + (z - c) * (z - c)));
+    writeNiftiRaw(path("ball.nii"), {n, n, n}, DT_FLOAT32, f.data(), f.size() * 4);
+    {
+        // 0.8 mm voxels.
+        nifti_image* nim = nifti_image_read(path("ball.nii").c_str(), 1);
+        ASSERT_TRUE(nim);
+        nim->dx = nim->dy = nim->dz = 0.8f;
+        nim->pixdim[1] = nim->pixdim[2] = nim->pixdim[3] = 0.8f;
+        nifti_image_write(nim);
+        nifti_image_free(nim);
+    }
+    ASSERT_EQ(run("ingest " + path("ball.nii") + " -o " + path("ball.brk") + " -q").code, 0);
+    RunResult r = run("mesh " + path("ball.brk") + " --iso 0 -o " + path("ball.obj") + " -q");
+    ASSERT_EQ(r.code, 0) << r.err;
+    // Measured here from the file, independently of the tool's own report.
+    const ObjMesh m = readObj(path("ball.obj"));
+    ASSERT_GT(m.f.size(), 1000u);
+    std::map<std::pair<size_t, size_t>, int> edges;
+    double area = 0, volume = 0;
+    for (const auto& t : m.f) {
+        for (int e = 0; e < 3; ++e) {
+            size_t a = t[size_t(e)], b = t[size_t((e + 1) % 3)];
+            ++edges[{std::min(a, b), std::max(a, b)}];
+        }
+        const auto &p = m.v[t[0]], &q = m.v[t[1]], &w = m.v[t[2]];
+        const double u[3] = {q[0] - p[0], q[1] - p[1], q[2] - p[2]};
+        const double v[3] = {w[0] - p[0], w[1] - p[1], w[2] - p[2]};
+        const double cr[3] = {u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2],
+                              u[0] * v[1] - u[1] * v[0]};
+        area += 0.5 * std::sqrt(cr[0] * cr[0] + cr[1] * cr[1] + cr[2] * cr[2]);
+        volume += (p[0] * (q[1] * w[2] - q[2] * w[1]) - p[1] * (q[0] * w[2] - q[2] * w[0]) +
+                   p[2] * (q[0] * w[1] - q[1] * w[0])) /
+                  6;
+    }
+    int boundary = 0, nonManifold = 0;
+    for (const auto& [e, k] : edges) boundary += k == 1, nonManifold += k > 2;
+    EXPECT_EQ(boundary, 0);
+    EXPECT_EQ(nonManifold, 0);
+    EXPECT_EQ(int64_t(m.v.size()) - int64_t(edges.size()) + int64_t(m.f.size()), 2);
+    const double R = 32;
+    EXPECT_NEAR(area, 4 * M_PI * R * R, 0.01 * 4 * M_PI * R * R);
+    EXPECT_NEAR(volume, 4.0 / 3 * M_PI * R * R * R, 0.01 * 4.0 / 3 * M_PI * R * R * R);
+    // PLY too; label surfaces one object each; bad requests named.
+    ASSERT_EQ(run("mesh " + path("ball.brk") + " --iso 10 -o " + path("ball.ply") + " -q").code, 0);
+    std::ifstream ply(path("ball.ply"));
+    std::string magic;
+    std::getline(ply, magic);
+    EXPECT_EQ(magic, "ply");
+    std::vector<uint8_t> lab(size_t(32) * 32 * 32, 0);
+    for (int z = 4; z < 28; ++z)
+        for (int y = 4; y < 28; ++y)
+            for (int x = 4; x < 28; ++x) lab[size_t((z * 32 + y) * 32 + x)] = x < 16 ? 3 : 5;
+    writeNiftiRaw(path("lab.nii"), {32, 32, 32}, DT_UINT8, lab.data(), lab.size());
+    ASSERT_EQ(run("ingest " + path("lab.nii") + " -o " + path("lab.brk") + " -q").code, 0);
+    RunResult l = run("mesh " + path("lab.brk") + " --labels 3,5 -o " + path("lab.obj") + " -q");
+    ASSERT_EQ(l.code, 0) << l.err;
+    EXPECT_EQ(readObj(path("lab.obj")).objects, 2);
+    expectFailure(run("mesh " + path("ball.brk") + " -o " + path("x.obj")), 2, "--iso",
+                  path("x.obj"));
+    expectFailure(run("mesh " + path("ball.brk") + " --iso 0 --level 9 -o " + path("x.obj")), 2,
+                  "--level", path("x.obj"));
+    expectFailure(run("mesh " + path("ball.brk") + " --iso 0 -o " + path("x.stl")), 2, "x.stl",
+                  path("x.stl"));
 }
 
 }  // namespace

@@ -2,7 +2,7 @@
 # the brickray executable and by the Python module (which takes the same scene options).
 add_library(brickray_cli STATIC cmd_ingest.cpp cmd_store.cpp cmd_bench.cpp cmd_bench_render.cpp
   cmd_bench_fusion.cpp cmd_bench_error.cpp plot.cpp cmd_render.cpp cmd_view.cpp cmd_movie.cpp
-  cmd_tf.cpp cmd_slice.cpp cmd_register.cpp scene.cpp scene_render.cpp flags.cpp)
+  cmd_tf.cpp cmd_slice.cpp cmd_register.cpp cmd_mesh.cpp scene.cpp scene_render.cpp flags.cpp)
 target_link_libraries(brickray_cli PUBLIC brickray_ingest brickray_paging brickray_render
   brickray_viewer CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_compile_options(brickray_cli PRIVATE -Wno-missing-field-initializers)

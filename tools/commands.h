@@ -50,6 +50,7 @@ Run addMovie(CLI::App& app);
 Run addTf(CLI::App& app);
 Run addSlice(CLI::App& app);
 Run addRegister(CLI::App& app);
+Run addMesh(CLI::App& app);
 /// slice's options: the scene's (fusion rules; 3D options refused) and the plane.
 struct SliceOptions {
     SceneOptions scene;

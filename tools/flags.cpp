@@ -16,6 +16,7 @@ std::string flagOf(const std::string& command, const std::string& field) {
                                                               {"at", "--at"},
                                                               {"bins", "--bins"},
                                                               {"dof", "--dof"},
+                                                              {"level", "--level"},
                                                               {"levels", "--levels"},
                                                               {"maxVoxels", "--max-voxels"},
                                                               {"metric", "--metric"},

@@ -37,6 +37,7 @@ int main(int argc, char** argv) {
         brickray::cli::addSlice);
     add("register", "register a moving store onto a fixed one (mutual information)",
         brickray::cli::addRegister);
+    add("mesh", "isosurfaces of a store (or label surfaces) as OBJ or PLY", brickray::cli::addMesh);
     add("tf", "write a transfer function (preset, ParaView preset, Slicer .vp) as JSON",
         brickray::cli::addTf);
     add("bench", "benchmarks (JSON on stdout)", brickray::cli::addBench);
