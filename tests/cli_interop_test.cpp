@@ -9,6 +9,7 @@
 #include <map>
 #include <sstream>
 
+#include "render/camera.h"
 #include "tests/cli_support.h"
 
 namespace brickray {
@@ -394,6 +395,59 @@ TEST_F(Cli, MeshOfASphereIsWatertightWithItsAnalyticAreaAndVolume) {
     const double R = 32;
     EXPECT_NEAR(area, 4 * M_PI * R * R, 0.01 * 4 * M_PI * R * R);
     EXPECT_NEAR(volume, 4.0 / 3 * M_PI * R * R * R, 0.01 * 4.0 / 3 * M_PI * R * R * R);
+    // The mesh and the raycaster's iso mode put the surface in the same place: first hits of
+    // an orthographic iso render (EXR Z, mm along the ray) against the rays' hits on the mesh.
+    const std::string cam = "--eye 39.6,250,39.6 --look-at 39.6,39.6,39.6 --up 0,0,1 --ortho 45";
+    ASSERT_EQ(run("render " + path("ball.brk") + " --mode iso --iso 0 --size 64x64 --lod-bias 0 " +
+                  cam + " -q -o " + path("iso.exr"))
+                  .code,
+              0);
+    uint32_t iw = 0, ih = 0;
+    int ch = 0;
+    const std::vector<float> iso = readImageChannels(path("iso.exr"), iw, ih, ch);
+    ASSERT_EQ(ch, 5);
+    Camera c3;
+    c3.eye = {39.6, 250, 39.6}, c3.lookAt = {39.6, 39.6, 39.6}, c3.up = {0, 0, 1};
+    c3.width = c3.height = 64, c3.orthoHalfHeight = 45;
+    double worstHit = 0;
+    int compared = 0;
+    for (uint32_t py = 2; py < 64; py += 5)
+        for (uint32_t px = 2; px < 64; px += 5) {
+            const float z = iso[(size_t(py) * iw + px) * 5 + 4];
+            Vec3d o, d;
+            pixelRay(c3, px, py, o, d);
+            double best = 1e300;
+            for (const auto& t : m.f) {  // Moller-Trumbore
+                const auto &a = m.v[t[0]], &b = m.v[t[1]], &cc = m.v[t[2]];
+                const Vec3d e1{b[0] - a[0], b[1] - a[1], b[2] - a[2]};
+                const Vec3d e2{cc[0] - a[0], cc[1] - a[1], cc[2] - a[2]};
+                const Vec3d pv = cross(d, e2);
+                const double det = dot(e1, pv);
+                if (std::fabs(det) < 1e-12) continue;
+                const Vec3d tv{o[0] - a[0], o[1] - a[1], o[2] - a[2]};
+                const double u = dot(tv, pv) / det;
+                if (u < 0 || u > 1) continue;
+                const Vec3d qv = cross(tv, e1);
+                const double v = dot(d, qv) / det;
+                if (v < 0 || u + v > 1) continue;
+                const double tt = dot(e2, qv) / det;
+                if (tt > 0) best = std::min(best, tt);
+            }
+            const bool meshHit = best < 1e299, isoHit = z >= 0;
+            if (meshHit != isoHit) {
+                // Only at the silhouette may one of them graze past the other.
+                const double r = std::hypot(o[0] - 39.6, o[2] - 39.6);
+                EXPECT_NEAR(r, R, 0.8) << "pixel " << px << "," << py;
+                continue;
+            }
+            if (!meshHit) continue;
+            worstHit = std::max(worstHit, std::fabs(best - z));
+            ++compared;
+        }
+    EXPECT_GT(compared, 50);
+    std::printf("iso render vs mesh: %d rays, largest first-hit difference %.3f mm\n", compared,
+                worstHit);
+    EXPECT_LE(worstHit, 0.5 * 0.8);  // half a voxel
     // PLY too; label surfaces one object each; bad requests named.
     ASSERT_EQ(run("mesh " + path("ball.brk") + " --iso 10 -o " + path("ball.ply") + " -q").code, 0);
     std::ifstream ply(path("ball.ply"));
