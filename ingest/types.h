@@ -45,6 +45,20 @@ decltype(auto) dispatchDType(DType t, F&& f) {
 double castToDType(DType t, double v);
 
 /// Level l dims: ceil(dims0 / 2^l) per axis.
+/// Voxel i of a buffer of voxels of type t, as a double (stored units).
+inline double voxelAt(DType t, const void* data, size_t i) {
+    switch (t) {
+        case DType::UInt8:
+            return static_cast<const uint8_t*>(data)[i];
+        case DType::UInt16:
+            return static_cast<const uint16_t*>(data)[i];
+        case DType::Int16:
+            return static_cast<const int16_t*>(data)[i];
+        default:
+            return static_cast<const float*>(data)[i];
+    }
+}
+
 inline Vec3i levelDims(const Vec3i& dims0, int level) {
     Vec3i d;
     for (int a = 0; a < 3; ++a) d[a] = (dims0[a] + (int64_t(1) << level) - 1) >> level;

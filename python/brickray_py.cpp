@@ -476,6 +476,8 @@ PYBIND11_MODULE(brickray, m) {
            py::object affine, py::object progress, py::kwargs kwargs) {
             py::module_ np = py::module_::import("numpy");
             py::array a = np.attr("ascontiguousarray")(np.attr("asarray")(array));
+            if (!a.dtype().attr("isnative").cast<bool>())  // e.g. '>u2': to this machine's order
+                a = a.attr("astype")(a.dtype().attr("newbyteorder")("="));
             if (a.ndim() != 3)
                 throw UsageError(fmt::format("array: expected 3 dimensions [z, y, x], got shape {}",
                                              py::str(a.attr("shape")).cast<std::string>()));

@@ -47,6 +47,10 @@ class ModuleTest(unittest.TestCase):
         self.assertEqual(s.shape, (40, 48, 56))
         self.assertEqual(s.dtype, np.uint16)
         np.testing.assert_array_equal(s.extract(), vol)
+        # Another byte order and a non-contiguous view read the same voxels.
+        big = self.path("big.brk")
+        brickray.ingest_array(vol.astype(">u2")[:, ::2, :], big)
+        np.testing.assert_array_equal(brickray.Store(big).extract(), vol[:, ::2, :])
         np.testing.assert_array_equal(
             s.extract(box=((3, 4, 5), (20, 30, 33))), vol[5:33, 4:30, 3:20])
         np.testing.assert_allclose(

@@ -52,20 +52,7 @@ Mesh extractIsosurface(const Store& store, double iso, int level, std::optional<
                     const int64_t gx = b[0] * B + x, gy = b[1] * B + y, gz = b[2] * B + z;
                     if (gx >= lm.dims[0] || gy >= lm.dims[1] || gz >= lm.dims[2]) continue;
                     const size_t i = size_t(((z + 1) * E + (y + 1)) * E + (x + 1));
-                    double s;
-                    switch (m.dtype) {
-                        case DType::UInt8:
-                            s = reinterpret_cast<const uint8_t*>(buf.data())[i];
-                            break;
-                        case DType::UInt16:
-                            s = reinterpret_cast<const uint16_t*>(buf.data())[i];
-                            break;
-                        case DType::Int16:
-                            s = reinterpret_cast<const int16_t*>(buf.data())[i];
-                            break;
-                        default:
-                            s = reinterpret_cast<const float*>(buf.data())[i];
-                    }
+                    const double s = voxelAt(m.dtype, buf.data(), i);
                     acc.setValue(openvdb::Coord(int(gx), int(gy), int(gz)), float(shifted(s)));
                 }
     }

@@ -29,23 +29,8 @@ struct Level {
         std::vector<char> raw(n * dtypeBytes(m.dtype));
         s.readRegion(level, Box3{{0, 0, 0}, L.dims}, raw.data());
         L.v.resize(n);
-        for (size_t i = 0; i < n; ++i) {
-            double x;
-            switch (m.dtype) {
-                case DType::UInt8:
-                    x = reinterpret_cast<const uint8_t*>(raw.data())[i];
-                    break;
-                case DType::UInt16:
-                    x = reinterpret_cast<const uint16_t*>(raw.data())[i];
-                    break;
-                case DType::Int16:
-                    x = reinterpret_cast<const int16_t*>(raw.data())[i];
-                    break;
-                default:
-                    x = reinterpret_cast<const float*>(raw.data())[i];
-            }
-            L.v[i] = float(x * m.valueScale + m.valueOffset);
-        }
+        for (size_t i = 0; i < n; ++i)
+            L.v[i] = float(voxelAt(m.dtype, raw.data(), i) * m.valueScale + m.valueOffset);
         // Level voxel i is centred on level-0 index (i + 0.5) 2^l - 0.5.
         const double f = std::exp2(level);
         Mat4 toLevel0 =

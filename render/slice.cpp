@@ -93,23 +93,8 @@ class BrickSampler {
         std::vector<float> vox(size_t(mE) * mE * mE);
         if (const BrickRecord* rec = mStore.find(mLevel, b)) {
             mStore.readBrick(mLevel, *rec, mBuffer.data());
-            const size_t n = vox.size();
-            switch (mMeta.dtype) {
-                case DType::UInt8:
-                    for (size_t k = 0; k < n; ++k)
-                        vox[k] = float(reinterpret_cast<uint8_t*>(mBuffer.data())[k]);
-                    break;
-                case DType::UInt16:
-                    for (size_t k = 0; k < n; ++k)
-                        vox[k] = float(reinterpret_cast<uint16_t*>(mBuffer.data())[k]);
-                    break;
-                case DType::Int16:
-                    for (size_t k = 0; k < n; ++k)
-                        vox[k] = float(reinterpret_cast<int16_t*>(mBuffer.data())[k]);
-                    break;
-                default:
-                    std::memcpy(vox.data(), mBuffer.data(), n * 4);
-            }
+            for (size_t k = 0; k < vox.size(); ++k)
+                vox[k] = float(voxelAt(mMeta.dtype, mBuffer.data(), k));
         } else {
             std::fill(vox.begin(), vox.end(), float(mMeta.background));
         }
