@@ -256,6 +256,11 @@ RegistrationResult registerStores(const Store& fixed, const Store& moving,
     Mat4 init;
     Vec3d centre{0, 0, 0};
     int iteration = 0;
+    // The mask, read once: the same level serves every stage.
+    std::unique_ptr<Level> mask;
+    if (o.mask)
+        mask = std::make_unique<Level>(
+            Level::load(*o.mask, finestWithin(o.mask->meta(), o.maxVoxels)));
     for (int stage = 0; stage < stages; ++stage) {
         const int fl = fFinest + stages - 1 - stage;
         // The moving level closest in voxel size, within the budget.
@@ -276,10 +281,6 @@ RegistrationResult registerStores(const Store& fixed, const Store& moving,
             }
         }
         // Fixed samples: a regular subset of the level's voxels (inside the mask).
-        std::unique_ptr<Level> mask;
-        if (o.mask)
-            mask = std::make_unique<Level>(
-                Level::load(*o.mask, finestWithin(o.mask->meta(), o.maxVoxels)));
         const uint64_t total = uint64_t(F.dims[0]) * uint64_t(F.dims[1]) * uint64_t(F.dims[2]);
         const int64_t stride = std::max<int64_t>(
             1, int64_t(std::ceil(std::cbrt(double(total) / double(o.maxSamples)))));

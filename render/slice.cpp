@@ -5,7 +5,6 @@
 #include <cstring>
 #include <list>
 #include <memory>
-#include <set>
 #include <sstream>
 #include <unordered_map>
 
@@ -196,7 +195,6 @@ SlicePlane slicePlane(const FusionSettings& fs, const std::string& plane, std::o
         pix = std::max(wMm / width, hMm / height);
     }
     sp.pixelMm = pix;
-    sp.normal = forward;
     Camera& c = sp.camera;
     c.lookAt = centre;
     c.eye = sub(centre, scale(forward, std::max(wMm, hMm) + 1));
@@ -219,8 +217,7 @@ RenderImage renderSlice(const FusionSettings& fs, const SlicePlane& sp, uint64_t
         double levelScale;  ///< 2^level
         TransferFunction tf;
         double wlo = 0, whi = 1;
-        std::vector<std::array<float, 4>> lut;
-        std::set<uint32_t> select;
+        std::vector<std::array<float, 4>> lut;  ///< labelLut: the selection is in its alphas
     };
     std::vector<Layer> layers;
     bool firstIntensity = true;
@@ -250,7 +247,6 @@ RenderImage renderSlice(const FusionSettings& fs, const SlicePlane& sp, uint64_t
             firstIntensity = false;
         } else {
             L.lut = labelLut(l);
-            L.select = l.labels.resolve(l.select);
         }
         layers.push_back(std::move(L));
     }

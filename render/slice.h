@@ -15,11 +15,11 @@
 namespace brickray {
 
 /// A slice as the orthographic camera that looks at it along its normal: the plane passes
-/// through cam.lookAt, the image spans width x height pixels of pixelMm.
+/// through cam.lookAt (its normal is the camera's forward), the image spans width x height
+/// pixels of pixelMm.
 struct SlicePlane {
     Camera camera;
     double pixelMm = 1;
-    Vec3d normal{0, 0, 1};
 };
 
 /// The plane of `plane`: axial, coronal or sagittal (seen as --view inferior, anterior and left
