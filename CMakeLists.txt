@@ -6,6 +6,7 @@ option(BRICKRAY_BUILD_BENCHMARKS "Build benchmarks" OFF)
 option(BRICKRAY_SANITIZE "Sanitizer set: '', address (ASan+UBSan) or thread" "")
 option(BRICKRAY_BUILD_FUZZERS "Build libFuzzer targets (needs clang)" OFF)
 option(BRICKRAY_BUILD_PYTHON "Build the Python module (pybind11; not in sanitizer builds)" ON)
+option(BRICKRAY_WITH_MPI "Distributed rendering (OpenMPI + IceT) when both are found; not in sanitizer builds" ON)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)

@@ -61,3 +61,25 @@ set_target_properties(GDCM::gdcm PROPERTIES INTERFACE_INCLUDE_DIRECTORIES ${GDCM
 if(BRICKRAY_BUILD_TESTS)
   find_package(GTest CONFIG REQUIRED)
 endif()
+
+# MPI and IceT (distributed rendering; optional). Debian ships IceT inside ParaView: headers in
+# paraview-dev, the plain icet* C API in libvtkIceTCore/libvtkIceTMPI. Sanitizer builds go
+# without (OpenMPI's start-up trips the leak checker).
+set(BRICKRAY_HAVE_MPI OFF)
+if(BRICKRAY_WITH_MPI AND NOT BRICKRAY_SANITIZE AND NOT BRICKRAY_BUILD_FUZZERS)
+  find_package(MPI COMPONENTS C QUIET)
+  find_path(ICET_INCLUDE_DIR IceTMPI.h PATH_SUFFIXES paraview-5.11/vtkicet/src/include
+    paraview/vtkicet/src/include)
+  find_library(ICET_CORE_LIBRARY NAMES IceTCore vtkIceTCore-pv5.11)
+  find_library(ICET_MPI_LIBRARY NAMES IceTMPI vtkIceTMPI-pv5.11)
+  find_program(MPIEXEC_PROGRAM NAMES mpirun mpiexec)
+  if(MPI_C_FOUND AND ICET_INCLUDE_DIR AND ICET_CORE_LIBRARY AND ICET_MPI_LIBRARY AND MPIEXEC_PROGRAM)
+    add_library(IceT::IceT INTERFACE IMPORTED)
+    set_target_properties(IceT::IceT PROPERTIES INTERFACE_INCLUDE_DIRECTORIES ${ICET_INCLUDE_DIR}
+      INTERFACE_LINK_LIBRARIES "${ICET_MPI_LIBRARY};${ICET_CORE_LIBRARY};MPI::MPI_C")
+    set(BRICKRAY_HAVE_MPI ON)
+    message(STATUS "Distributed rendering: MPI ${MPI_C_VERSION}, IceT ${ICET_CORE_LIBRARY}")
+  else()
+    message(STATUS "Distributed rendering off (install libopenmpi-dev openmpi-bin paraview-dev)")
+  endif()
+endif()

@@ -194,6 +194,7 @@ void Raycaster::bindShared(vk::ComputePipeline& p) const {
     p.bindBuffer(8, mRes.tables());
     p.bindBuffer(9, mTiles);
     p.bindBuffer(10, mPager->cellRanges());
+    p.bindBuffer(11, mFront);
 }
 
 vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r) {
@@ -207,7 +208,7 @@ vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r) {
             {BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
              BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
              BindingType::SampledImage, BindingType::StorageBuffer, BindingType::StorageBuffer,
-             BindingType::StorageBuffer, BindingType::StorageBuffer},
+             BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer},
             0,
             specialization(r)};
     };
@@ -277,6 +278,25 @@ void Raycaster::prepare(const RenderSettings& settings) {
     p.gradEntries = t.gradEntries;
     p.visibleTable = mVisibleTable;
     p.skipCells = settings.skipCells ? 1u : 0u;
+    if (settings.region) {
+        p.region = 1u;
+        const RenderRegion& g = *settings.region;
+        p.regionLo = {float(g.lo[0]), float(g.lo[1]), float(g.lo[2]), 0.f};
+        p.regionHi = {float(g.hi[0]), float(g.hi[1]), float(g.hi[2]), 0.f};
+    }
+    // The opacity in front of each pixel (region renders behind others), for this image only.
+    const uint64_t imagePixels = uint64_t(settings.camera.width) * settings.camera.height;
+    const bool front =
+        settings.region && settings.mode == Mode::Dvr && mFrontOpacity.size() == imagePixels;
+    const uint64_t frontBytes = std::max<uint64_t>(front ? imagePixels * 4 : 4, 4);
+    if (mFront.handle() == VK_NULL_HANDLE || mFront.size() < frontBytes)
+        mFront = vk::Buffer(mCtx, vk::BufferDesc{frontBytes, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
+                                                 vk::MemoryUse::Upload, "front opacity"});
+    if (front) {
+        std::memcpy(mFront.mapped(), mFrontOpacity.data(), imagePixels * 4);
+        mFront.flush();
+        p.regionFront = 1u;
+    }
     std::memcpy(mParams.mapped(), &p, sizeof p);
     mParams.flush();
 
@@ -322,6 +342,11 @@ void Raycaster::prepare(const RenderSettings& settings) {
     }
     bindShared(*mCurrent);
     setAllTiles();
+}
+
+void Raycaster::setFrontOpacity(std::vector<float> alpha, std::vector<uint32_t> tiles) {
+    mFrontOpacity = std::move(alpha);
+    mFrontTiles = std::move(tiles);
 }
 
 uint32_t Raycaster::tileCount(const Camera& v) {
@@ -422,6 +447,9 @@ RenderImage Raycaster::render(const RenderSettings& settings, int maxFrames, Ren
         if (pf.requests > 0) mPager->uploadAllRequested();
     }
     prepare(settings);
+    if (!mFrontTiles.empty() &&
+        mFrontOpacity.size() == size_t(settings.camera.width) * settings.camera.height)
+        setTiles(mFrontTiles);
     const Camera& v = settings.camera;
     FrameStats last;
     // One full frame; then, with everything it asked for loaded and uploaded, only the tiles

@@ -71,6 +71,12 @@ class Raycaster {
     /// maxFrames), returning the last frame's image.
     RenderImage render(const RenderSettings& settings, int maxFrames = 200,
                        RenderStats* stats = nullptr);
+    /// Region renders behind other regions (distributed DVR): the opacity already in front of
+    /// each pixel of the image (row-major), so that rays start there and terminate where the
+    /// whole ray would; the next render draws only `tiles` (all when empty) and leaves the
+    /// other pixels as the last render left them. Empty alpha: none (applies to images of
+    /// alpha's size only).
+    void setFrontOpacity(std::vector<float> alpha, std::vector<uint32_t> tiles = {});
     /// One progressive frame (draws from whatever is resident, requests the rest).
     RenderImage frame(const RenderSettings& settings, FrameStats* fs = nullptr);
     GpuPager& pager() { return *mPager; }
@@ -106,7 +112,9 @@ class Raycaster {
     std::unique_ptr<GpuPager> mOwnedPager;
     GpuPager* mPager = nullptr;
     PassResources mRes;  ///< pipeline variants, tables, output
-    vk::Buffer mParams, mTiles;
+    vk::Buffer mParams, mTiles, mFront;
+    std::vector<float> mFrontOpacity;
+    std::vector<uint32_t> mFrontTiles;
     uint32_t mTileCount = 0, mDispatchTiles = 0;
     ResolvedSettings mResolved;
     std::optional<RenderSettings> mResolvedFor;  ///< the settings mResolved was resolved from

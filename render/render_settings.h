@@ -31,6 +31,15 @@ struct ClipPlane {
     bool operator==(const ClipPlane&) const = default;
 };
 
+/// The part of a volume one process of a distributed render draws: the box [lo, hi) in level-0
+/// corner coordinates (voxel index + 0.5; the volume is [0, dims]). Rays take the samples of
+/// their whole-volume lattice that lie in it, and leave what the sort-last composite needs
+/// (shaders/include/render_layout.h, RenderPixel).
+struct RenderRegion {
+    Vec3d lo{0, 0, 0}, hi{0, 0, 0};
+    bool operator==(const RenderRegion&) const = default;
+};
+
 struct RenderSettings {
     Mode mode = Mode::Dvr;
     /// Post (default), PreIntegrated, TwoD or Pre; None = raw values through the grey window
@@ -57,8 +66,9 @@ struct RenderSettings {
     double depthOpacity = 0.5;       ///< accumulated opacity that defines the depth of a pixel
     std::array<double, 3> background{0, 0, 0};
     std::array<double, 3> isoColor{0.9, 0.85, 0.8};
-    std::vector<ClipPlane> clips;  ///< at most 6 (boxes and slabs are expanded to planes)
-    int capPlane = -1;             ///< index in clips drawn as a cut face of original values
+    std::vector<ClipPlane> clips;        ///< at most 6 (boxes and slabs are expanded to planes)
+    int capPlane = -1;                   ///< index in clips drawn as a cut face of original values
+    std::optional<RenderRegion> region;  ///< distributed renders: this process's part
     bool operator==(const RenderSettings&) const = default;
 };
 

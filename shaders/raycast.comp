@@ -40,6 +40,10 @@ layout(std430, binding = 8) readonly buffer Tables { vec4 tables[]; };
 // the next frame of an offline render redraws only those (README "convergence").
 layout(std430, binding = 9) buffer Tiles { uint tiles[]; };
 layout(std430, binding = 10) readonly buffer Cells { CellRange cellRanges[]; };
+#ifndef BRICKRAY_DENSE_BASELINE
+// Region renders behind others (R.regionFront): the opacity in front of each pixel.
+layout(std430, binding = 11) readonly buffer Front { float frontOpacity[]; };
+#endif
 
 #include "include/traversal.glsl"
 #include "include/classify.glsl"
@@ -409,6 +413,45 @@ vec3 isoColorAt(vec3 o, vec3 d, int want, float t, vec3 dir) {
     return col;
 }
 
+// ---- Lattice and regions -----------------------------------------------------------------
+
+// Sample k of the lattice base + k ds. One expression (no contraction into a fused multiply-add
+// at some call sites only), so every place that asks which samples lie before a ray parameter
+// gets the same answer: a region render and its neighbour split the samples exactly.
+float latticeT(float base, float k, float ds) {
+    precise float t = base + k * ds;
+    return t;
+}
+
+// The first lattice index whose sample lies at or after t (the samples before it: [0, index)).
+float latticeEnd(float base, float ds, float t) {
+    if (t >= 3.0e38) return 3.0e38;
+    float k = max(ceil((t - base) / ds), 0.0);
+    if (k > 0.0 && latticeT(base, k - 1.0, ds) >= t)
+        k -= 1.0;
+    else if (latticeT(base, k, ds) < t)
+        k += 1.0;
+    return k;
+}
+
+// The ray's half-open interval [rn, rf) inside the region box [lo, hi) (a ray parallel to a
+// face: inside when lo <= o < hi on that axis). The faces two regions share give both the same
+// parameter (the same expression of the same numbers), so no sample falls in both or neither.
+void regionInterval(vec3 o, vec3 d, vec3 inv, out float rn, out float rf) {
+    rn = -3.0e38;
+    rf = 3.0e38;
+    for (int i = 0; i < 3; ++i) {
+        float lo = R.regionLo[i], hi = R.regionHi[i];
+        if (d[i] == 0.0) {
+            if (o[i] < lo || o[i] >= hi) rf = -3.0e38;
+        } else {
+            float a = (lo - o[i]) * inv[i], b = (hi - o[i]) * inv[i];
+            rn = max(rn, min(a, b));
+            rf = min(rf, max(a, b));
+        }
+    }
+}
+
 // ---- Main --------------------------------------------------------------------------------
 
 void main() {
@@ -432,17 +475,29 @@ void main() {
     int capHit = -1;
     for (int i = 0; i < CLIPS; ++i)
         if (clipByPlane(R.clip[i], origin, dir, tn, tf)) capHit = i;
+    // A region render takes the samples in [rn, rf) of the lattice the whole ray would have:
+    // the lattice still starts at tn.
+    bool region = R.region != 0u;
+    float rn = -3.0e38, rf = 3.0e38;
+    if (region) regionInterval(o, d, inv, rn, rf);
+    float tEnd = min(tf, rf);
 
     RenderPixel outp;
     outp.color = vec4(R.background.rgb, 0.0);
     outp.aux = vec4(-1.0, -1.0, 0.0, 0.0);
-    if (tf <= tn || p.nodeCount == 0u) {
+    if (tf <= tn || p.nodeCount == 0u || tEnd <= max(tn, rn)) {
+        if (region) outp.color = vec4(0.0);
         pixels[pix] = outp;
         return;
     }
 
     vec3 C = vec3(0.0);
     float A = 0.0;
+#ifndef BRICKRAY_DENSE_BASELINE
+    // (A region behind others: composited on from the opacity in front, see RenderPixel.)
+    if (MODE == BRICKRAY_MODE_DVR && region && R.regionFront != 0u) A = frontOpacity[pix];
+#endif
+    float A0 = A;
     float hitT = -1.0;
     float finest = -1.0;
     float nSamples = 0.0;
@@ -460,7 +515,7 @@ void main() {
     float cA = 0.0;
     float invD = 1.0 / length(d);  // world mm per level-0 voxel along the ray
 
-    if (CAP && capHit == int(R.capPlane)) {
+    if (CAP && capHit == int(R.capPlane) && tn >= rn) {
         // The cut face: original intensities on the plane, opaque.
         vec3 u = o + tn * d;
         Located L = locateCached(u, wantLevel(p, tn, persp));
@@ -473,33 +528,82 @@ void main() {
         }
     }
 
-    // Samples at t = base + k * ds on a lattice that restarts where the level (and so the
-    // step) changes: positions carry one rounding, not the drift of repeated additions.
-    float t = tn;
-    float base = tn, ds = 0.0, k = 0.0;
-    int lastWant = -1, want = 0;
+    // Samples at t = base + k * ds on a lattice that restarts at the first sample where the
+    // level (and so the step) changes: positions carry one rounding, not the drift of repeated
+    // additions, and the lattice is a function of the ray alone (every run below ends where
+    // the level does), so a region render can start it anywhere.
+    int want = wantLevel(p, tn, persp);
+    float tLevelEnd = levelEnd(p, want, persp);
+    float ds = p.stepVoxels * exp2(float(want)) * invD;
+    float base = tn + 0.5 * ds, k = 0.0;
+    // Lattice indices this lattice does not reach: the ray's (or region's) end, the level's end.
+    float kEndRay = latticeEnd(base, ds, tEnd);
+    float kLevel = max(latticeEnd(base, ds, tLevelEnd), 1.0);
+    if (region && rn > tn) {
+        // To the region's first sample, through the level changes the ray makes before it.
+        // (The same steps as the loop's level change below.)
+        float tPrev = -1.0;
+        int wantPrev = want;
+        for (int i = 0; i < 64 && kLevel < 3.0e38; ++i) {
+            float kk = kLevel, tSwitch = latticeT(base, kk, ds);
+            if (tSwitch >= rn) break;
+            tPrev = latticeT(base, kk - 1.0, ds);
+            wantPrev = want;
+            int w = wantLevel(p, tSwitch, persp);
+            tLevelEnd = levelEnd(p, w, persp);
+            if (w != want) {
+                want = w;
+                ds = p.stepVoxels * exp2(float(want)) * invD;
+                base = tSwitch;
+                kk = 0.0;
+                kEndRay = latticeEnd(base, ds, tEnd);
+            }
+            kLevel = max(latticeEnd(base, ds, tLevelEnd), kk + 1.0);
+        }
+        k = latticeEnd(base, ds, rn);
+        if (k > 0.0) {
+            tPrev = latticeT(base, k - 1.0, ds);
+            wantPrev = want;
+        }
+        // The sample before the region: the iso side and the previous value (pre-integration)
+        // it leaves, as the whole ray would have them here.
+        if (tPrev >= tn && (MODE == BRICKRAY_MODE_ISO || CLASSIFY == BRICKRAY_CLASSIFY_PREINT)) {
+            bool sampled;
+            float v;
+            isoSide = isoSideAt(o + tPrev * d, wantPrev, sampled, v);
+            isoKnownT = tPrev;
+            prevV = v;
+            havePrev = sampled;
+        }
+    }
+    float t = latticeT(base, k, ds);
     uint steps = 0u;
     // Brick segments: the wanted level holds until tLevelEnd and the located region (a brick
     // of that level, or a constant or skipped box) until tRegionEnd, so the samples between
     // take no level choice, descent or atlas arithmetic: fetch, classify, composite.
-    float tLevelEnd = -1.0, tRegionEnd = -1.0;
+    float tRegionEnd = -1.0;
     Located L;
     while (!done && steps < p.maxSteps) {
-        if (t >= tLevelEnd) {
-            want = wantLevel(p, t, persp);
-            tLevelEnd = levelEnd(p, want, persp);
-            if (want != lastWant) {
-                float dsNew = p.stepVoxels * exp2(float(want)) * invD;
-                base = lastWant < 0 ? tn + 0.5 * dsNew : t;
-                ds = dsNew;
+        t = latticeT(base, k, ds);
+        if (k >= kLevel) {
+            // The first sample past the level's end: a new lattice from here if it changes.
+            int w = wantLevel(p, t, persp);
+            tLevelEnd = levelEnd(p, w, persp);
+            if (w != want) {
+                want = w;
+                ds = p.stepVoxels * exp2(float(want)) * invD;
+                base = t;
                 k = 0.0;
-                lastWant = want;
+                kEndRay = latticeEnd(base, ds, tEnd);
                 tRegionEnd = -1.0;
             }
+            // (At least the next sample: a footprint that rounds to this level again.)
+            kLevel = max(latticeEnd(base, ds, tLevelEnd), k + 1.0);
         }
-        t = base + k * ds;
-        if (t >= tf) break;
+        if (k >= kEndRay) break;
         ++steps;
+        // Samples this lattice takes at most before the ray or the level ends.
+        float kStop = min(kEndRay, kLevel);
         vec3 u = o + t * d;
         if (t >= tRegionEnd) {
             L = locate(u, want);
@@ -509,7 +613,7 @@ void main() {
         }
         float run = 1.0;  // lattice samples this region covers (including this one)
         if (L.kind == REGION_CONST || L.kind == REGION_SKIP)
-            run = max(1.0, ceil((min(tRegionEnd, tf) - t) / ds));
+            run = max(1.0, min(ceil((tRegionEnd - t) / ds), kStop - k));
         if (L.kind == REGION_NONE) {
             k += 1.0;
             continue;
@@ -531,7 +635,7 @@ void main() {
                     break;
                 }
                 isoSide = side;
-                isoKnownT = min(t + (run - 1.0) * ds, tf);
+                isoKnownT = t + (run - 1.0) * ds;
             }
             havePrev = false;
             k += run;
@@ -576,7 +680,6 @@ void main() {
                     continue;
                 }
             }
-            float tEnd = min(tRegionEnd, tf);
             float vScale = p.valueScale, vOffset = p.valueOffset;
             vec3 h = 0.5 / (p.atlasSlots.xyz * p.slotEdge);  // half a texel (shaded DVR)
             // Sample k's texture coordinate is tc0 + (k - k0) dtc: one rounding, no drift, and
@@ -589,7 +692,8 @@ void main() {
             // ray's step bound). The loop counts lattice indices: t is computed only where a
             // result needs it.
             float k0 = k;
-            float kEnd = min(max(k + 1.0, ceil((tEnd - base) / ds)), k + float(p.maxSteps - steps));
+            float kEnd = min(min(max(k + 1.0, ceil((tRegionEnd - base) / ds)), kStop),
+                             k + float(p.maxSteps - steps));
             // In-brick empty-space skipping: the min/max cell of each sample's position is
             // tested once on entry (kCell: the first index past the tested cell); an idle
             // cell's samples are stepped over on the lattice.
@@ -661,7 +765,6 @@ void main() {
                 k += 1.0;
             }
             steps += uint(k - k0);
-            t = base + k * ds;
             if (nSamples > n0) {
                 if (L.kind == REGION_SAMPLE)
                     finest = finest < 0.0 ? float(L.level) : min(finest, float(L.level));
@@ -707,7 +810,7 @@ void main() {
                 A = 1.0;
                 done = true;
             }
-            isoKnownT = L.kind == REGION_CONST ? min(t + (run - 1.0) * ds, tf) : t;
+            isoKnownT = L.kind == REGION_CONST ? t + (run - 1.0) * ds : t;
         } else if (MODE == BRICKRAY_MODE_CVP) {
             if (v >= R.cvpThreshold) {
                 if (v < cvpMax) {
@@ -761,7 +864,6 @@ void main() {
             k += run;
         else
             k += 1.0;
-        t = base + k * ds;
     }
 
     // Resolve per mode into colour (premultiplied) and the scalar result.
@@ -807,6 +909,15 @@ void main() {
         scalar = A;
     }
     outp.color = vec4(C + (1.0 - A) * R.background.rgb, A);
+    if (region) {
+        // A part of a sort-last composite (see RenderPixel).
+        if (INTEGRAL)
+            outp.color = vec4(sum, MODE == BRICKRAY_MODE_AVERAGE ? len : 0.0, 0.0, 0.0);
+        else if (A0 > 0.0)
+            outp.color = A0 < 1.0 ? vec4(C, A - A0) / (1.0 - A0) : vec4(0.0);
+        else
+            outp.color = vec4(C, A);
+    }
     outp.aux = vec4(hitT, finest, scalar, nSamples);
     pixels[pix] = outp;
     if (missed) tiles[tileCount + tile] = p.frame;

@@ -82,3 +82,15 @@ add_test(NAME slice_against_numpy
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_slice.py $<TARGET_FILE:brickray>
           ${CMAKE_CURRENT_BINARY_DIR}/slice_against_numpy)
 set_tests_properties(slice_against_numpy PROPERTIES TIMEOUT 300)
+
+# Distributed rendering: mpirun -np 1, 2, 4 against one process (ch2better; the sparse 1024^3
+# blobs; a thin opaque sheet on a split plane), bytes read per rank, and rank faults.
+if(BRICKRAY_HAVE_MPI)
+  add_test(NAME mpi_render
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_mpi.py $<TARGET_FILE:brickray>
+            ${MPIEXEC_PROGRAM} ${CMAKE_CURRENT_BINARY_DIR}/mpi_render
+            /usr/share/mricron/templates/ch2better.nii.gz
+            ${CMAKE_CURRENT_BINARY_DIR}/fixture_blobs1024.brk)
+  set_tests_properties(mpi_render PROPERTIES FIXTURES_REQUIRED blobs_store LABELS gpu
+    TIMEOUT 900 ENVIRONMENT XDG_RUNTIME_DIR=/tmp)
+endif()

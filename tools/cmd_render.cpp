@@ -12,6 +12,7 @@
 #include "render/diagnostics.h"
 #include "render/image_io.h"
 #include "render/tiles.h"
+#include "tools/distributed.h"
 #include "tools/scene.h"
 #include "tools/scene_render.h"
 
@@ -54,12 +55,25 @@ Run addRender(CLI::App& app) {
                 "machine's {}",
                 s.camera.width, s.camera.height, formatBytes(double(imageBytes)),
                 formatBytes(double(physicalMemoryBytes()))));
-        ProgressReporter progress(logLevel() <= LogLevel::Info);
         nlohmann::json st;
         st["store"] = o->scene.stores.size() == 1 ? nlohmann::json(o->scene.stores[0])
                                                   : nlohmann::json(o->scene.stores);
         SceneRenderer renderer;
-        RenderImage img = renderer.render(std::move(sc), o->maxFrames, o->reference, progress, st);
+        RenderImage img;
+#ifdef BRICKRAY_HAVE_MPI
+        if (dist::active()) {
+            // mpirun: every rank renders its region, rank 0 composites and writes.
+            if (o->reference)
+                throw UsageError("--reference renders on one process (not under mpirun)");
+            ProgressReporter progress(logLevel() <= LogLevel::Info && dist::rank() == 0);
+            img = dist::render(std::move(sc), renderer, o->maxFrames, progress, st);
+            if (dist::rank() != 0) return 0;
+        } else
+#endif
+        {
+            ProgressReporter progress(logLevel() <= LogLevel::Info);
+            img = renderer.render(std::move(sc), o->maxFrames, o->reference, progress, st);
+        }
         if (imageIsEmpty(img))
             logWarn("'{}': the image shows nothing: {}", o->output,
                     emptyImageReason(resolved, meta0, img.samples()));

@@ -1,16 +1,52 @@
 // brickray: out-of-core volume renderer CLI. Exit codes: 0 success, 1 runtime failure, 2 usage.
+#include <algorithm>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <map>
 
 #include "commands.h"
 #include "core/error.h"
 #include "core/log.h"
+#include "tools/distributed.h"
 #include "tools/flags.h"
+
+namespace {
+
+/// How many processes an MPI launcher started together (1 when none did).
+[[maybe_unused]] int launchedRanks() {
+    for (const char* v : {"OMPI_COMM_WORLD_SIZE", "PMI_SIZE"})
+        if (const char* s = std::getenv(v)) return std::max(1, std::atoi(s));
+    return 1;
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
     // A file-size limit (ulimit -f) must surface as a write error, not kill the process.
     std::signal(SIGXFSZ, SIG_IGN);
+#ifdef BRICKRAY_HAVE_MPI
+    brickray::cli::dist::Session mpi(argc, argv);
+    const int ranks = brickray::cli::dist::size();
+    const int rank = brickray::cli::dist::rank();
+    // A failed rank ends them all: the others would wait for it in the composite.
+    auto fail = [&](int code) {
+        if (ranks > 1) brickray::cli::dist::abortAll(code);
+        return code;
+    };
+    const std::string who = ranks > 1 ? fmt::format(" (rank {} of {})", rank, ranks) : "";
+#else
+    const int ranks = 1;
+    auto fail = [](int code) { return code; };
+    const std::string who;
+    if (launchedRanks() > 1) {
+        std::fprintf(stderr,
+                     "brickray: started as %d MPI processes, but this build has no MPI "
+                     "(install libopenmpi-dev openmpi-bin paraview-dev and rebuild)\n",
+                     launchedRanks());
+        return 2;
+    }
+#endif
     CLI::App app{"brickray: out-of-core volume rendering (ingest, inspect, render)"};
     app.require_subcommand(1);
     app.set_version_flag("--version", "brickray 0.1.0");
@@ -55,21 +91,27 @@ int main(int argc, char** argv) {
         for (auto& [sub, run] : runs)
             if (sub->parsed()) {
                 command = sub->get_name();
+                if (ranks > 1 && command != "render")
+                    throw brickray::UsageError(fmt::format(
+                        "'{}' runs on one process; under mpirun only 'render' is distributed",
+                        command));
                 return run();
             }
     } catch (const brickray::UsageError& e) {
         // The library names its settings by field; the user typed flags.
-        std::fprintf(stderr, "brickray: %s\n", brickray::cli::messageOf(command, e).c_str());
-        return 2;
+        std::fprintf(stderr, "brickray%s: %s\n", who.c_str(),
+                     brickray::cli::messageOf(command, e).c_str());
+        return fail(2);
     } catch (const brickray::Error& e) {
-        std::fprintf(stderr, "brickray: %s\n", brickray::cli::messageOf(command, e).c_str());
-        return 1;
+        std::fprintf(stderr, "brickray%s: %s\n", who.c_str(),
+                     brickray::cli::messageOf(command, e).c_str());
+        return fail(1);
     } catch (const std::bad_alloc&) {
-        std::fprintf(stderr, "brickray: out of memory (lower --memory-budget?)\n");
-        return 1;
+        std::fprintf(stderr, "brickray%s: out of memory (lower --memory-budget?)\n", who.c_str());
+        return fail(1);
     } catch (const std::exception& e) {
-        std::fprintf(stderr, "brickray: internal error: %s\n", e.what());
-        return 1;
+        std::fprintf(stderr, "brickray%s: internal error: %s\n", who.c_str(), e.what());
+        return fail(1);
     }
     return 2;
 }

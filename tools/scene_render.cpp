@@ -3,6 +3,7 @@
 #include <sys/stat.h>
 
 #include <chrono>
+#include <set>
 
 #include "core/log.h"
 #include "render/fusion.h"
@@ -116,7 +117,11 @@ RenderImage SceneRenderer::render(Scene&& sc, int maxFrames, bool reference,
         return img;
     }
 
-    if (!mCtx) mCtx = std::make_unique<vk::Context>();
+    if (!mCtx) {
+        vk::ContextDesc desc;
+        desc.deviceRank = mDeviceRank;
+        mCtx = std::make_unique<vk::Context>(desc);
+    }
     vk::Context& ctx = *mCtx;
     const SceneKey key = keyOf(sc);
     FusionSettings settings = fs;
@@ -194,6 +199,47 @@ RenderImage SceneRenderer::render(Scene&& sc, int maxFrames, bool reference,
         st["paging"] = pagerStatsJson(rs.pager);
     }
     drawAnnotations(img, s.camera, sc.annotations, sc.annotationTf);
+    return img;
+}
+
+RenderImage SceneRenderer::renderBehind(const RenderSettings& s, const std::vector<float>& front,
+                                        int maxFrames, ProgressReporter& progress) {
+    if (!mCached || !mCached->raycaster) throw Error("renderBehind: no single-store render before");
+    Raycaster& rc = *mCached->raycaster;
+    const uint32_t edge = maxTileEdge(mCtx->properties().limits.maxStorageBufferRange);
+    const uint32_t W = s.camera.width;
+    RenderSettings tileSettings = s;
+    RenderImage img = renderInTiles(s.camera, edge, progress, [&](const Camera& t) {
+        // This tile's part of the front opacities, and its 8x8 blocks that hold any.
+        std::vector<float> a(size_t(t.width) * t.height, 0.f);
+        std::set<uint32_t> blocks;
+        const uint32_t blocksX = (t.width + 7) / 8;
+        for (uint32_t y = 0; y < t.height; ++y)
+            for (uint32_t x = 0; x < t.width; ++x) {
+                const float f = front[size_t(t.tileY + y) * W + t.tileX + x];
+                if (f < 0) continue;
+                a[size_t(y) * t.width + x] = f;
+                blocks.insert((y / 8) * blocksX + x / 8);
+            }
+        RenderImage ti;
+        ti.width = t.width;
+        ti.height = t.height;
+        if (blocks.empty()) {
+            ti.rgba.assign(a.size() * 4, 0.f);
+            ti.aux.assign(a.size() * 4, 0.f);
+            return ti;
+        }
+        tileSettings.camera = t;
+        rc.setFrontOpacity(std::move(a), std::vector<uint32_t>(blocks.begin(), blocks.end()));
+        try {
+            ti = rc.render(tileSettings, maxFrames);
+        } catch (...) {
+            rc.setFrontOpacity({});
+            throw;
+        }
+        rc.setFrontOpacity({});
+        return ti;
+    });
     return img;
 }
 

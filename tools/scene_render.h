@@ -30,13 +30,22 @@ class SceneRenderer {
     /// and budgets, reusing its paged bricks; otherwise it starts afresh.
     RenderImage render(Scene&& scene, int maxFrames, bool reference, ProgressReporter& progress,
                        nlohmann::json& st);
+    /// After render() of a single-store region render (distributed DVR): redraws the pixels
+    /// with an opacity in front of them (`front`, row-major over the image; < 0: not redrawn),
+    /// their rays starting at that opacity. Returns the image; the other pixels are undefined.
+    RenderImage renderBehind(const RenderSettings& s, const std::vector<float>& front,
+                             int maxFrames, ProgressReporter& progress);
     /// The GPU's name ("" before the first GPU render).
     std::string deviceName() const;
+    /// A rank of a distributed render: its device is the (rank mod count)-th GPU of the best
+    /// kind (before the first render).
+    void setDeviceRank(int rank) { mDeviceRank = rank; }
 
   private:
     struct Cached;
     std::unique_ptr<vk::Context> mCtx;
     std::unique_ptr<Cached> mCached;
+    int mDeviceRank = -1;
 };
 
 }  // namespace brickray::cli

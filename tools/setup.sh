@@ -16,6 +16,7 @@ PACKAGES=(
   libglfw3-dev libimgui-dev libstb-dev xvfb xauth
   mricron-data ffmpeg fonts-dejavu-core
   python3-dev pybind11-dev
+  libopenmpi-dev openmpi-bin paraview-dev
   python3-numpy python3-nibabel python3-lz4 python3-xxhash python3-zstandard
 )
 

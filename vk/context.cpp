@@ -106,6 +106,7 @@ Context::Context(const ContextDesc& desc) {
         if (index >= int(n)) throw Error(fmt::format("Vulkan: device index {} of {}", index, n));
         if (index < 0) {
             int best = -1, bestRank = -1;
+            std::vector<int> kind(n);
             for (uint32_t i = 0; i < n; ++i) {
                 VkPhysicalDeviceProperties p;
                 vkGetPhysicalDeviceProperties(devs[i], &p);
@@ -113,9 +114,16 @@ Context::Context(const ContextDesc& desc) {
                            : p.deviceType == VK_PHYSICAL_DEVICE_TYPE_INTEGRATED_GPU ? 2
                            : p.deviceType == VK_PHYSICAL_DEVICE_TYPE_CPU            ? 1
                                                                                     : 0;
+                kind[i] = rank;
                 if (rank > bestRank) best = int(i), bestRank = rank;
             }
             index = best;
+            if (desc.deviceRank >= 0) {
+                std::vector<int> same;
+                for (uint32_t i = 0; i < n; ++i)
+                    if (kind[i] == bestRank) same.push_back(int(i));
+                index = same[size_t(desc.deviceRank) % same.size()];
+            }
         }
         mPhysical = devs[size_t(index)];
         vkGetPhysicalDeviceProperties(mPhysical, &mProps);

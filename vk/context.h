@@ -13,6 +13,9 @@ namespace brickray::vk {
 struct ContextDesc {
     bool validation = false;  ///< enable VK_LAYER_KHRONOS_validation when installed
     int deviceIndex = -1;     ///< -1: first discrete, then integrated, then any (BRICKRAY_DEVICE)
+    /// >= 0 (a rank of a distributed render) with deviceIndex -1: the (rank mod count)-th of
+    /// the devices of the best kind, so ranks on one node spread over its GPUs.
+    int deviceRank = -1;
     /// For a window (the viewer): instance extensions the windowing system needs (surface
     /// ones); the device then also enables VK_KHR_swapchain.
     std::vector<const char*> instanceExtensions;

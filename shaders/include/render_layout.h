@@ -54,12 +54,21 @@ struct RenderParams {
     uint preintEntries, gradEntries;
     uint visibleTable;  // tables[visibleTable + i].x: 1D TF entries before i with alpha > 0
     uint skipCells;     // 1: skip brick cells whose value range cannot change the image
-    uint pad2, pad3;
+    uint region;        // 1: a region render (distributed; see RenderPixel), 0: the whole volume
+    uint regionFront;   // 1: rays start at the opacity in front of them (binding 11; DVR)
+    vec4 regionLo, regionHi;  // region renders: the box [lo, hi) in level-0 corner coordinates
 };
 
 /// One output pixel: colour (premultiplied over the background, alpha = coverage) and the raw
 /// results the tests compare: x distance (mm) to the first hit (-1: none), y finest level
 /// sampled (-1: none), z the mode's scalar (max, min, mean, integral of mu...), w samples.
+/// Region renders (one rank's part of a distributed render, composited sort-last afterwards)
+/// take the lattice samples whose ray parameter lies in the region's half-open interval and
+/// leave colour premultiplied over nothing (the background comes after compositing). With
+/// regionFront, a DVR ray starts at the opacity the regions in front left (so that early
+/// termination stops where the whole ray would) and leaves its own part of the composite.
+/// Average and DRR leave their partial integrals instead of a colour: x the integral of the
+/// value (DRR: of mu) over the ray, y its length (mm).
 struct RenderPixel {
     vec4 color;
     vec4 aux;
@@ -100,7 +109,7 @@ struct FuseParams {
 #ifdef __cplusplus
 static_assert(sizeof(FusedVolume) == 48);
 static_assert(sizeof(FuseParams) == 7 * 16 + 16 + BRICKRAY_MAX_FUSED * (48 + 224));
-static_assert(sizeof(RenderParams) == 10 * 16 + 4 * 16 + 32);
+static_assert(sizeof(RenderParams) == 10 * 16 + 4 * 16 + 32 + 2 * 16);
 static_assert(sizeof(RenderPixel) == 32);
 }  // namespace brickray::gpu
 #endif
