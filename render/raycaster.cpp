@@ -178,6 +178,7 @@ std::string Raycaster::variantName(const ResolvedSettings& r) {
     if (r.s.capPlane >= 0) v += "/cut";
     if (r.s.nearest) v += "/nearest";
     if (r.s.experiment) v += fmt::format("/x{}", r.s.experiment);
+    if (r.s.region) v += "/region";
     return v;
 }
 
@@ -185,7 +186,8 @@ std::vector<vk::SpecConstant> Raycaster::specialization(const ResolvedSettings& 
     return {{0, uint32_t(gpuMode(r.s.mode))}, {1, uint32_t(gpuClassify(r.classify))},
             {2, shaded(r) ? 1u : 0u},         {3, uint32_t(r.s.clips.size())},
             {4, cued(r) ? 1u : 0u},           {5, r.s.capPlane >= 0 ? 1u : 0u},
-            {6, r.s.nearest ? 1u : 0u},       {7, r.s.experiment}};
+            {6, r.s.nearest ? 1u : 0u},       {7, r.s.experiment},
+            {8, r.s.region ? 1u : 0u}};
 }
 
 void Raycaster::bindShared(vk::ComputePipeline& p) const {

@@ -22,6 +22,8 @@ layout(constant_id = 6) const bool NEAREST = false;  // nearest-neighbour sample
 // Development only: a path under evaluation, compiled as its own variant where nonzero
 // (`bench render --ab --experiment N` times it against 0, frames alternated); 0 in the product.
 layout(constant_id = 7) const uint EXPERIMENT = 0u;
+// A region render (one rank's part of a distributed render; R.regionLo/Hi, RenderPixel).
+layout(constant_id = 8) const bool REGION = false;
 
 layout(std430, binding = 0) readonly buffer Params { FrameParams p; };
 layout(std430, binding = 1) readonly buffer Nodes { GpuNode nodes[]; };
@@ -477,7 +479,7 @@ void main() {
         if (clipByPlane(R.clip[i], origin, dir, tn, tf)) capHit = i;
     // A region render takes the samples in [rn, rf) of the lattice the whole ray would have:
     // the lattice still starts at tn.
-    bool region = R.region != 0u;
+    const bool region = REGION;
     float rn = -3.0e38, rf = 3.0e38;
     if (region) regionInterval(o, d, inv, rn, rf);
     float tEnd = min(tf, rf);
