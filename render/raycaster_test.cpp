@@ -13,6 +13,7 @@
 #include "ingest/pyramid_builder.h"
 #include "ingest/synthetic_source.h"
 #include "ingest/test_support.h"
+#include "render/decompose.h"
 #include "render/reference.h"
 
 namespace brickray {
@@ -293,6 +294,69 @@ TEST_F(Render, NoSeamsAcrossBrickFaces) {
                     d.maxAbs * 255, boundary);
         EXPECT_LE(d.maxAbs, 1.0 / 255) << modeName(m);
     }
+}
+
+TEST_F(Render, RegionRendersComposeToTheWholeImage) {
+    // The volume split as a distributed render splits it (2 and 3 regions of B = 8 bricks),
+    // each region drawn on its own; composited in visibility order (DVR: each region's rays
+    // starting at the opacity in front, so early termination stops where the whole ray does;
+    // MIP: the maximum) they give the whole render: the same samples, on the same lattice,
+    // through level changes along the ray (LOD bias 3) and at level 0. (Under MPI, the
+    // ranks' first pass runs in parallel from no front; tests/check_mpi.py covers that.)
+    auto ml = makeSynthetic("synthetic:marschner-lobb?dims=41x37x45&dtype=uint16");
+    auto store = build(*ml, "ml8r.brk", 8);
+    Raycaster rc(*sCtx, *store, PagerOptions{});
+    for (int n : {2, 3})
+        for (double bias : {0.0, 3.0})
+            for (Mode m : {Mode::Dvr, Mode::Mip}) {
+                RenderSettings s = mlSettings();
+                s.camera.lodBias = bias;
+                s.mode = m;
+                if (m != Mode::Dvr) s.tf.reset();
+                const RenderImage whole = rc.render(s, 50);
+                const KdDecomposition kd = decomposeStore(*store, n);
+                const size_t pixels = size_t(whole.width) * whole.height;
+                std::vector<float> C(pixels * 3, 0.f), A(pixels, 0.f), best(pixels, -1e30f);
+                for (int r : kd.visibilityOrder(s.camera, store->meta().affine)) {
+                    RenderSettings rs = s;
+                    rs.region = kd.renderRegion(r);
+                    if (m == Mode::Dvr) rc.setFrontOpacity(A);
+                    const RenderImage part = rc.render(rs, 50);
+                    rc.setFrontOpacity({});
+                    for (size_t i = 0; i < pixels; ++i) {
+                        if (m == Mode::Mip) {
+                            if (part.aux[i * 4 + 3] > 0)
+                                best[i] = std::max(best[i], part.aux[i * 4 + 2]);
+                            continue;
+                        }
+                        const float t = 1.f - A[i];
+                        for (int c = 0; c < 3; ++c) C[i * 3 + c] += t * part.rgba[i * 4 + c];
+                        A[i] += t * part.rgba[i * 4 + 3];
+                    }
+                }
+                double maxDiff = 0;
+                for (size_t i = 0; i < pixels; ++i) {
+                    if (m == Mode::Mip) {
+                        if (whole.aux[i * 4 + 3] > 0) {
+                            const double dd = std::abs(best[i] - whole.aux[i * 4 + 2]);
+                            maxDiff = std::max(maxDiff, dd);
+                        }
+                        continue;
+                    }
+                    for (int c = 0; c < 3; ++c)
+                        maxDiff = std::max(maxDiff,
+                                           double(std::abs(C[i * 3 + c] - whole.rgba[i * 4 + c])));
+                    maxDiff = std::max(maxDiff, double(std::abs(A[i] - whole.rgba[i * 4 + 3])));
+                }
+                std::printf("%d regions, bias %.0f, %s: max difference %.2e\n", n, bias,
+                            modeName(m), maxDiff);
+                // The samples are the same; their values are not bit for bit where a region
+                // render holds a brick in another atlas slot (lavapipe's 8-bit filter weights
+                // round the shifted texture coordinate differently): measured at most 1.5/255
+                // (DVR) and 6e-5 of the value (MIP, at coarse levels).
+                const double tol = m == Mode::Mip ? 1e-4 * store->meta().valueMax : 2.0 / 255;
+                EXPECT_LE(maxDiff, tol) << n << " " << bias << " " << modeName(m);
+            }
 }
 
 int footprintLevel(double t, const Camera& v, const StoreMeta& m) {
