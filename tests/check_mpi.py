@@ -13,14 +13,13 @@ Usage: check_mpi.py BRICKRAY MPIRUN WORKDIR CH2BETTER_NII BLOBS_STORE"""
 import json
 import os
 import signal
-import struct
 import subprocess
 import sys
 import time
-import zlib
 
 import nibabel as nib
 import numpy as np
+from png8 import read_png
 
 BR, MPIRUN, WORK, CH2, BLOBS = sys.argv[1:6]
 MPI = [MPIRUN, "--oversubscribe", "--allow-run-as-root", "--bind-to", "none"]
@@ -28,50 +27,6 @@ ENV = dict(os.environ, XDG_RUNTIME_DIR=os.environ.get("XDG_RUNTIME_DIR", "/tmp")
            OMPI_MCA_btl_vader_single_copy_mechanism="none")
 os.makedirs(WORK, exist_ok=True)
 failures = []
-
-
-def read_png(path):
-    """8-bit RGB or RGBA PNG -> (h, w, 3) int array, with zlib alone."""
-    data = open(path, "rb").read()
-    pos, idat = 8, b""
-    while pos < len(data):
-        n, kind = struct.unpack(">I4s", data[pos:pos + 8])
-        body = data[pos + 8:pos + 8 + n]
-        if kind == b"IHDR":
-            w, h, depth, colour = struct.unpack(">IIBB", body[:10])
-            assert depth == 8 and colour in (2, 6), (path, depth, colour)
-            ch = 3 if colour == 2 else 4
-        elif kind == b"IDAT":
-            idat += body
-        pos += 12 + n
-    raw = np.frombuffer(zlib.decompress(idat), np.uint8)
-    stride = w * ch
-    out = np.zeros((h, stride), np.int32)
-    prev = np.zeros(stride, np.int32)
-    for y in range(h):
-        f = raw[y * (stride + 1)]
-        line = raw[y * (stride + 1) + 1:(y + 1) * (stride + 1)].astype(np.int32)
-        cur = np.zeros(stride, np.int32)
-        if f == 0:
-            cur = line
-        elif f == 2:
-            cur = (line + prev) & 255
-        else:
-            for x in range(stride):
-                a = cur[x - ch] if x >= ch else 0
-                b = prev[x]
-                c = prev[x - ch] if x >= ch else 0
-                if f == 1:
-                    p = a
-                elif f == 3:
-                    p = (a + b) // 2
-                else:
-                    pa, pb, pc = abs(b - c), abs(a - c), abs(a + b - 2 * c)
-                    p = a if pa <= pb and pa <= pc else (b if pb <= pc else c)
-                cur[x] = (line[x] + p) & 255
-        out[y] = cur
-        prev = cur
-    return out.reshape(h, w, ch)[:, :, :3]
 
 
 def run(cmd, timeout=300):
@@ -138,7 +93,7 @@ for store, name, args, iso in cases:
     print(name)
     one = os.path.join(WORK, "one.png")
     render(store, SIZE + args, one)
-    ref = read_png(one)
+    ref = read_png(one)[:, :, :3].astype(np.int32)
     if ref.max() == 0:
         failures.append(name + " (the one-process image is black)")
     for n in (1, 2, 4):
@@ -146,7 +101,7 @@ for store, name, args, iso in cases:
         if os.path.exists(out):
             os.remove(out)
         render(store, SIZE + args, out, n)
-        compare(f"{name}, {n} ranks", ref, read_png(out), iso)
+        compare(f"{name}, {n} ranks", ref, read_png(out)[:, :, :3].astype(np.int32), iso)
 
 # ---- Each rank reads about 1/N ---------------------------------------------------------------
 # MIP at level 0 (every stored brick in view is read: no early termination hides the back).

@@ -4,58 +4,14 @@ and oblique) sampled from nibabel's reading of Colin27 with numpy trilinear inte
 level 0 must match the slice image within 1/255 (8-bit PNGs differ by their rounding only).
 Usage: check_slice.py BRICKRAY WORKDIR"""
 import os
-import struct
 import subprocess
 import sys
-import zlib
 
 import nibabel as nib
 import numpy as np
+from png8 import read_png
 
 CH2 = "/usr/share/mricron/templates/ch2.nii.gz"
-
-
-def read_png(path):
-    """8-bit RGB PNG (non-interlaced) -> (h, w, 3) uint8, with zlib alone."""
-    data = open(path, "rb").read()
-    assert data[:8] == b"\x89PNG\r\n\x1a\n"
-    pos, idat, w, h = 8, b"", 0, 0
-    while pos < len(data):
-        n, kind = struct.unpack(">I4s", data[pos:pos + 8])
-        body = data[pos + 8:pos + 8 + n]
-        if kind == b"IHDR":
-            w, h, depth, colour = struct.unpack(">IIBB", body[:10])
-            assert depth == 8 and colour == 2, "8-bit RGB expected"
-        elif kind == b"IDAT":
-            idat += body
-        pos += 12 + n
-    raw = zlib.decompress(idat)
-    out = np.zeros((h, w * 3), np.int32)
-    stride = w * 3
-    prev = np.zeros(stride, np.int32)
-    for y in range(h):
-        f = raw[y * (stride + 1)]
-        line = np.frombuffer(raw, np.uint8, stride, y * (stride + 1) + 1).astype(np.int32)
-        cur = np.zeros(stride, np.int32)
-        for x in range(stride):
-            a = cur[x - 3] if x >= 3 else 0
-            b = prev[x]
-            c = prev[x - 3] if x >= 3 else 0
-            if f == 0:
-                p = 0
-            elif f == 1:
-                p = a
-            elif f == 2:
-                p = b
-            elif f == 3:
-                p = (a + b) // 2
-            else:
-                pa, pb, pc = abs(b - c), abs(a - c), abs(a + b - 2 * c)
-                p = a if pa <= pb and pa <= pc else b if pb <= pc else c
-            cur[x] = (line[x] + p) & 255
-        out[y] = cur
-        prev = cur
-    return out.reshape(h, w, 3).astype(np.uint8)
 
 
 def trilinear(vol, p):

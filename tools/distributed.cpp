@@ -334,27 +334,25 @@ RenderImage render(Scene&& sc, SceneRenderer& renderer, int maxFrames, ProgressR
     } else {
         // Depth compositing on a key in [0, 0.5] (1: nothing there): the extremum (MIP: the
         // largest value nearest) or the hit distance, scaled by its range over all ranks.
-        float lo = 3e38f, hi = -3e38f;
-        for (size_t i = 0; i < pixels; ++i) {
-            const bool any = rule == Rule::Nearest
-                                 ? part.aux[i * 4] >= 0 && part.rgba[i * 4 + 3] > 0
-                                 : part.aux[i * 4 + 3] > 0;
-            if (!any) continue;
-            const float v = rule == Rule::Nearest ? part.aux[i * 4] : part.aux[i * 4 + 2];
-            lo = std::min(lo, v);
-            hi = std::max(hi, v);
-        }
+        // The pixel's value to composite on, where this rank has one.
+        auto keyed = [&](size_t i, float& v) {
+            if (rule == Rule::Nearest) {
+                v = part.aux[i * 4];
+                return v >= 0 && part.rgba[i * 4 + 3] > 0;
+            }
+            v = part.aux[i * 4 + 2];
+            return part.aux[i * 4 + 3] > 0;
+        };
+        float lo = 3e38f, hi = -3e38f, v = 0;
+        for (size_t i = 0; i < pixels; ++i)
+            if (keyed(i, v)) lo = std::min(lo, v), hi = std::max(hi, v);
         float range[2] = {-lo, hi}, global[2];
         mpiCheck(MPI_Allreduce(range, global, 2, MPI_FLOAT, MPI_MAX, MPI_COMM_WORLD), "allreduce");
         const float glo = -global[0], ghi = global[1];
         const float span = ghi > glo ? ghi - glo : 1.f;
         std::vector<float> depth(pixels, 1.f);
         for (size_t i = 0; i < pixels; ++i) {
-            const bool any = rule == Rule::Nearest
-                                 ? part.aux[i * 4] >= 0 && part.rgba[i * 4 + 3] > 0
-                                 : part.aux[i * 4 + 3] > 0;
-            if (!any) continue;
-            const float v = rule == Rule::Nearest ? part.aux[i * 4] : part.aux[i * 4 + 2];
+            if (!keyed(i, v)) continue;
             const float key = rule == Rule::Max ? (ghi - v) / span : (v - glo) / span;
             depth[i] = 0.5f * std::clamp(key, 0.f, 1.f);
         }
