@@ -237,9 +237,9 @@ vk::ComputePipeline& FusionRenderer::pipeline(const Plan& p, const RenderSetting
                                               uint32_t kinds) {
     const bool shade = base.shade && base.mode == Mode::Dvr;
     const size_t clips = base.clips.size();
-    const std::string name =
-        fmt::format("fuse{}/{}{}/clip{}{}/kinds{:x}", p.fused.size(), modeName(base.mode),
-                    shade ? "/shade" : "", clips, p.masked ? "/mask" : "", kinds);
+    const std::string name = fmt::format(
+        "fuse{}/{}{}/clip{}{}/kinds{:x}{}", p.fused.size(), modeName(base.mode),
+        shade ? "/shade" : "", clips, p.masked ? "/mask" : "", kinds, base.region ? "/region" : "");
     return mRes.pipeline(name, [&] {
         using vk::BindingType;
         const uint32_t V = BRICKRAY_MAX_FUSED;
@@ -257,7 +257,8 @@ vk::ComputePipeline& FusionRenderer::pipeline(const Plan& p, const RenderSetting
              {3, uint32_t(clips)},
              {6, uint32_t(p.fused.size())},
              {7, p.masked ? 1u : 0u},
-             {8, kinds}},
+             {8, kinds},
+             {9, base.region ? 1u : 0u}},
             {1, V, V, V, V, 1, V, 1, 1, V}};
     });
 }
@@ -349,6 +350,29 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
     mFuse.clipCount = uint32_t(base.clips.size());
     mFuse.volumeCount = uint32_t(p.fused.size());
     mFuse.skipCells = base.skipCells ? 1u : 0u;
+    // A region render (distributed): the box in the first fused volume's corner coordinates,
+    // and the opacity in front of each pixel when set for this image.
+    mFuse.regionLo = mFuse.regionHi = v4(0, 0, 0, 0);
+    const bool front = base.region && base.mode == Mode::Dvr && mFrontOpacity.size() == pixels;
+    if (base.region) {
+        // The box is in the first layer's voxel space: that layer must be intermixed.
+        const auto e = std::find(p.fused.begin(), p.fused.end(), size_t(0));
+        if (e == p.fused.end())
+            throw UsageError(
+                "fusion: a region render needs the first store among the "
+                "intermixed volumes (not hidden, not an overlay)");
+        const RenderRegion& g = *base.region;
+        mFuse.regionLo = v4(g.lo[0], g.lo[1], g.lo[2], front ? 1 : 0);
+        mFuse.regionHi = v4(g.hi[0], g.hi[1], g.hi[2], double(e - p.fused.begin()));
+    }
+    const uint64_t frontBytes = front ? pixels * 4 : 4;
+    if (mFront.handle() == VK_NULL_HANDLE || mFront.size() < frontBytes)
+        mFront = vk::Buffer(mCtx, vk::BufferDesc{frontBytes, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
+                                                 vk::MemoryUse::Upload, "fused front opacity"});
+    if (front) {
+        std::memcpy(mFront.mapped(), mFrontOpacity.data(), pixels * 4);
+        mFront.flush();
+    }
 
     // Node marks: what cannot change the image, per layer (never requested); a pager already
     // marked under its layer's key keeps its marks.
@@ -397,11 +421,13 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
         pager.bindTraversal(*mCurrent, e, false);
         mCurrent->bindTexels(9, pager.cellRanges(), e);
     }
-    mCurrent->bindBuffer(0, mParams);  // unused by fuse.comp (its frames are in FuseParams)
+    mCurrent->bindBuffer(0, mFront);  // region renders: the opacity in front (frames: FuseParams)
     mCurrent->bindBuffer(5, mRes.output(pixels));
     mCurrent->bindBuffer(7, mParams);
     mCurrent->bindBuffer(8, mRes.tables());
 }
+
+void FusionRenderer::setFrontOpacity(std::vector<float> alpha) { mFrontOpacity = std::move(alpha); }
 
 std::vector<FrameStats> FusionRenderer::runOne(const FusionSettings& fs, const Plan& p) {
     const Camera& v = fs.base.camera;

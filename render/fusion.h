@@ -81,6 +81,9 @@ class FusionRenderer {
     /// Frames until every layer converged (or saturated, or maxFrames); the last image.
     RenderImage render(const FusionSettings& settings, int maxFrames = 200,
                        FusionStats* stats = nullptr);
+    /// Region renders behind other regions (distributed DVR of several intermixed volumes):
+    /// the opacity in front of each pixel, as Raycaster::setFrontOpacity (all tiles drawn).
+    void setFrontOpacity(std::vector<float> alpha);
     /// One progressive frame over all layers (one submission).
     RenderImage frame(const FusionSettings& settings, FrameStats* fs = nullptr);
     GpuPager& pager(size_t layer) { return *mPagers[layer]; }
@@ -124,7 +127,8 @@ class FusionRenderer {
     std::vector<std::unique_ptr<Raycaster>> mSingle;  ///< per layer, for overlays and 1 layer
     std::unique_ptr<vk::Commands> mCmd;
     PassResources mRes;  ///< pipeline variants, tables, output
-    vk::Buffer mParams;
+    vk::Buffer mParams, mFront;
+    std::vector<float> mFrontOpacity;
     gpu::FuseParams mFuse{};
     vk::ComputePipeline* mCurrent = nullptr;
     uint64_t mHostBudget = 0, mGpuBudget = 0;

@@ -21,6 +21,8 @@ layout(constant_id = 7) const bool MASKED = false;  // some volume is a label ma
 // bit 24 + v: label ids at every level (a mode pyramid), so the label follows the LOD rule.
 // Constant per pipeline, so each volume's sampling is compiled for its kind alone.
 layout(constant_id = 8) const uint KINDS = 0u;
+// A region render (one rank's part of a distributed render; FuseParams.regionLo/Hi).
+layout(constant_id = 9) const bool REGION = false;
 
 float kindOf(int v) { return float((KINDS >> (2u * uint(v))) & 3u); }
 bool outlined(int v) { return ((KINDS >> (16u + uint(v))) & 1u) != 0u; }
@@ -45,6 +47,10 @@ layout(std430, binding = 8) readonly buffer Tables { vec4 tables[]; };
 // Each volume's cell ranges (CellRange as x = lo, y = hi), by slot: texel buffers, since the
 // storage buffers per stage are all taken by bindings 1-5, 7 and 8.
 layout(binding = 9) uniform samplerBuffer cellTex[BRICKRAY_MAX_FUSED];
+// Region renders behind others: the opacity in front of each pixel (binding 0, which the
+// traversal's own parameters take in raycast.comp: the storage-buffer count is at lavapipe's
+// limit of 32 per stage).
+layout(std430, binding = 0) readonly buffer Front { float frontOpacity[]; };
 
 #include "include/traversal.glsl"
 #include "include/classify.glsl"
@@ -577,46 +583,93 @@ void main() {
     EACH(SETUP);
     for (int i = 0; i < CLIPS; ++i) clipByPlane(F.clip[i], origin, dir, tn, tf);
 
+    // A region render takes the samples in [rn, rf) of the lattice the whole ray would have.
+    float rn = -3.0e38, rf = 3.0e38;
+    if (REGION) {
+        // (In the corner coordinates of the volume the split was made over.)
+        FrameParams q = F.frame[int(F.regionHi.w)];
+        vec3 ro = worldToVoxel(q, origin) + 0.5;
+        vec3 rd = worldToVoxel(q, origin + dir) + 0.5 - ro;
+        regionInterval(F.regionLo.xyz, F.regionHi.xyz, ro, rd, 1.0 / rd, rn, rf);
+    }
+    float tEnd = min(tf, rf);
+
     RenderPixel outp;
     outp.color = vec4(0.0);
     outp.aux = vec4(-1.0, -1.0, 0.0, 0.0);
-    if (tf <= tn) {
+    if (tf <= tn || tEnd <= max(tn, rn)) {
         pixels[pix] = outp;
         return;
     }
 
     vec3 C = vec3(0.0);
     float A = 0.0, hitT = -1.0, finest = -1.0, nSamples = 0.0;
+    // (A region behind others: composited on from the opacity in front, see RenderPixel.)
+    if (REGION && MODE == BRICKRAY_MODE_DVR && F.regionLo.w != 0.0) A = frontOpacity[pix];
+    float A0 = A;
     vec3 cC = vec3(0.0);
     float cA = 0.0;
     // Samples at t = base + k ds (t: the next sample at the top of the loop). The step is the
     // finest any volume wants (each by its own LOD rule, kept until its level end); the lattice
     // restarts where it changes. Each volume's located region holds until its end, so the
     // samples between take no level choice, descent or atlas arithmetic.
-    float t = tn, base = tn, ds = 0.0, k = 0.0;
+    // The lattice changes only at its first sample past the nearest level end (every run
+    // below stops there), so it is a function of the ray alone and a region render can start
+    // it anywhere (see raycast.comp).
+    float t = tn, base = tn, ds = 0.0, k = 0.0, dsNew = 3e38;
     float levelsEnd = -1.0, regionsEnd = -1.0;  // the nearest level and region end of any volume
-    uint steps = 0u;
-    while (steps < maxSteps) {
-        if (t >= levelsEnd) {
-            float dsNew = 3e38;
-            levelsEnd = 3e38;
 #define LEVEL(v, s)                             \
     {                                           \
         levelFor(v, s, t, persp);               \
         dsNew = min(dsNew, s.ds);               \
         levelsEnd = min(levelsEnd, s.levelEnd); \
     }
-            EACH(LEVEL);
+    // Every volume's level at t, and the lattice step they give (the finest).
+#define LEVELS()          \
+    {                     \
+        dsNew = 3e38;     \
+        levelsEnd = 3e38; \
+        EACH(LEVEL);      \
+    }
+    LEVELS();
+    ds = dsNew;
+    base = tn + 0.5 * ds;
+    float kEndRay = latticeEnd(base, ds, tEnd);
+    float kLevel = max(latticeEnd(base, ds, levelsEnd), 1.0);
+    if (REGION && rn > tn) {
+        // To the region's first sample, through the level changes the ray makes before it.
+        for (int i = 0; i < 64 && kLevel < 3.0e38; ++i) {
+            float kk = kLevel;
+            t = latticeT(base, kk, ds);
+            if (t >= rn) break;
+            LEVELS();
             if (dsNew != ds) {
-                base = ds == 0.0 ? tn + 0.5 * dsNew : t;
+                base = t;
+                ds = dsNew;
+                kk = 0.0;
+                kEndRay = latticeEnd(base, ds, tEnd);
+            }
+            kLevel = max(latticeEnd(base, ds, levelsEnd), kk + 1.0);
+        }
+        k = latticeEnd(base, ds, rn);
+    }
+    uint steps = 0u;
+    while (steps < maxSteps) {
+        t = latticeT(base, k, ds);
+        if (k >= kLevel) {
+            LEVELS();
+            if (dsNew != ds) {
+                base = t;
                 ds = dsNew;
                 k = 0.0;
+                kEndRay = latticeEnd(base, ds, tEnd);
             }
+            kLevel = max(latticeEnd(base, ds, levelsEnd), k + 1.0);
             regionsEnd = -1.0;  // a volume's new level dropped its region
         }
-        t = base + k * ds;
-        if (t >= tf) break;
+        if (k >= kEndRay) break;
         ++steps;
+        float kStop = min(kEndRay, kLevel);  // samples this lattice takes at most
         if (t >= regionsEnd) {
             regionsEnd = 3e38;
 #define REGION(v, s)                          \
@@ -634,14 +687,13 @@ void main() {
             EACH(SEGMENT);
             if (live == 0.0) {
                 // Nothing can change before the nearest exit: cross to it in one move.
-                k += pending ? 1.0 : max(1.0, ceil((min(tQuiet, tf) - t) / ds));
-                t = base + k * ds;
+                k += pending ? 1.0 : max(1.0, min(ceil((tQuiet - t) / ds), kStop - k));
                 continue;
             }
             // The segment's lattice samples k .. kEnd - 1 (at least this one; within the
             // ray's step bound).
             float k0 = k;
-            float kEnd = min(max(k + 1.0, ceil((min(regionsEnd, tf) - base) / ds)),
+            float kEnd = min(min(max(k + 1.0, ceil((regionsEnd - base) / ds)), kStop),
                              k + float(maxSteps - steps + 1u));
             bool done = false;
             while (k < kEnd) {
@@ -682,7 +734,6 @@ void main() {
                 if (done) break;
             }
             steps += uint(k - k0) - 1u;
-            t = base + k * ds;
             if (done) break;
             continue;
         }
@@ -694,8 +745,7 @@ void main() {
         if (MASKED && masked) allEmpty = true;
         if (allEmpty && !pending) {
             // Nothing can change before the nearest exit: cross to it in one move.
-            k += max(1.0, ceil((min(tQuiet, tf) - t) / ds));
-            t = base + k * ds;
+            k += max(1.0, min(ceil((tQuiet - t) / ds), kStop - k));
             continue;
         }
 
@@ -710,7 +760,6 @@ void main() {
             if (A >= F.terminateOpacity) break;
         }
         k += 1.0;
-        t = base + k * ds;
     }
 
     if (MODE == BRICKRAY_MODE_MIP) {
@@ -722,6 +771,7 @@ void main() {
         C = aSum > 0.0 ? cSum * (A / aSum) : vec3(0.0);
     }
     outp.color = vec4(C, A);
+    if (REGION && A0 > 0.0) outp.color = A0 < 1.0 ? vec4(C, A - A0) / (1.0 - A0) : vec4(0.0);
     outp.aux = vec4(hitT, finest, A, nSamples);
     pixels[pix] = outp;
 }

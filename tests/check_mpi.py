@@ -5,7 +5,8 @@ For every case and N in (1, 2, 4) ranks, `mpirun -np N brickray render` must giv
 process gives: within 1/255 at all but a few pixels and PSNR >= 50 dB (iso: surfaces shaded by
 gradients, whose samples move by lavapipe's 8-bit filter weights where ranks hold a brick in
 another atlas slot, PSNR >= 50 dB alone). A thin opaque sheet lying on a split plane must show
-no seam, seen across it and along it. Each rank reads about 1/N of what one process reads. A
+no seam, seen across it and along it; a fused scene (Colin27 with AAL labels) splits the same
+way. Each rank reads about 1/N of what one process reads. A
 rank whose store cannot be opened, or a rank killed mid-render, ends every rank with a non-zero
 exit within a bounded time and leaves no image.
 
@@ -34,7 +35,7 @@ def run(cmd, timeout=300):
 
 
 def render(store, args, out, ranks=0, stats=None):
-    cmd = [BR, "render", store, "-o", out, "-q"] + args
+    cmd = [BR, "render"] + (store if isinstance(store, list) else [store]) + ["-o", out, "-q"] + args
     if stats:
         cmd += ["--stats", stats]
     if ranks:
@@ -59,6 +60,12 @@ def compare(name, ref, img, iso=False):
 # ---- Stores ----------------------------------------------------------------------------------
 ch2b = os.path.join(WORK, "ch2better.brk")
 run([BR, "ingest", CH2, "-o", ch2b, "--force", "-q"]).check_returncode()
+# A fused scene: Colin27 1 mm with the AAL atlas's labels (split in Colin27's voxel space).
+TEMPLATES = os.path.dirname(CH2)
+ch2 = os.path.join(WORK, "ch2.brk")
+aal = os.path.join(WORK, "aal.brk")
+run([BR, "ingest", os.path.join(TEMPLATES, "ch2.nii.gz"), "-o", ch2, "--force", "-q"]).check_returncode()
+run([BR, "ingest", os.path.join(TEMPLATES, "aal.nii.gz"), "-o", aal, "--force", "-q"]).check_returncode()
 # A thin opaque sheet on the plane between bricks 1 and 2 along x (the first split of 2 and 4
 # ranks over a uniformly stored 128 x 64 x 64 grid), over faint noise that stores every brick.
 rng = np.random.default_rng(7)
@@ -85,6 +92,10 @@ cases = [
     (sheet, "sheet on the split, oblique", ["--eye", "-150,-60,170", "--look-at", "64,32,32",
                                            "--shade"], False),
     (sheet, "sheet on the split, mip", ["--mode", "mip", "--view", "anterior"], False),
+    ([ch2, aal], "fused ch2 + aal labels dvr", ["--labels", "aal", "--select",
+                                                "aal=Hippocampus_L,Precentral_R"], False),
+    ([ch2, aal], "fused ch2 + aal labels dvr shaded, left", ["--labels", "aal", "--shade",
+                                                             "--view", "left"], False),
 ]
 only = os.environ.get("CHECK_MPI_ONLY")
 for store, name, args, iso in cases:
@@ -172,6 +183,12 @@ ok = r.returncode != 0 and "--mode cvp" in r.stderr and not os.path.exists(out)
 print(f"  cvp refused: rc {r.returncode} {'ok' if ok else 'FAIL'}")
 if not ok:
     failures.append("cvp refusal")
+r = run(MPI + ["-np", "2", BR, "render", ch2, aal, "--labels", "aal", "--mode", "mip", "-o", out,
+               "-q"] + SIZE)
+ok = r.returncode != 0 and "--mode mip" in r.stderr and not os.path.exists(out)
+print(f"  fused mip refused: rc {r.returncode} {'ok' if ok else 'FAIL'}")
+if not ok:
+    failures.append("fused mip refusal")
 
 if failures:
     print("FAILED:", failures)

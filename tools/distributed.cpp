@@ -12,6 +12,7 @@
 #include "core/error.h"
 #include "core/log.h"
 #include "render/decompose.h"
+#include "render/fusion.h"
 #include "render/transfer_function.h"
 #include "tools/scene_render.h"
 
@@ -200,12 +201,25 @@ RenderImage render(Scene&& sc, SceneRenderer& renderer, int maxFrames, ProgressR
                    nlohmann::json& st) {
     const auto t0 = Clock::now();
     const int me = rank(), n = size();
-    if (sc.fused)
-        throw UsageError(
-            "several stores or fusion options: fused scenes render on one process (MPI renders "
-            "one store)");
     const RenderSettings base = sc.fusion.base;
     const Rule rule = ruleOf(base.mode);
+    if (sc.fused) {
+        // Intermixed volumes split in the first store's voxel space, composited in DVR.
+        if (base.mode != Mode::Dvr)
+            throw UsageError(fmt::format(
+                "--mode {}: fused scenes render in dvr under MPI (a fused MIP mixes each "
+                "volume's maximum, not one extremum); render it on one process",
+                modeName(base.mode)));
+        for (const FusionLayer& l : sc.fusion.layers)
+            if (l.overlay)
+                throw UsageError(fmt::format(
+                    "--overlay {}: overlays are drawn over the fused image on one process; "
+                    "not under MPI",
+                    l.name));
+        if (FusionRenderer::variantName(sc.fusion).rfind("fuse", 0) != 0)
+            throw UsageError("this fused scene draws one volume: render that store alone");
+        sc.fusion.base.background = {0, 0, 0};  // composed after compositing
+    }
     const ResolvedSettings resolved = sc.resolved;
     const StoreMeta meta = sc.stores[0]->meta();
     const uint32_t W = base.camera.width, H = base.camera.height;
@@ -220,7 +234,7 @@ RenderImage render(Scene&& sc, SceneRenderer& renderer, int maxFrames, ProgressR
     sc.annotations = {};
     renderer.setDeviceRank(me);
 
-    const RenderSettings regionSettings = sc.fusion.base;
+    const FusionSettings regionSettings = sc.fusion;
     nlohmann::json mine;
     RenderImage part = renderer.render(std::move(sc), maxFrames, false, progress, mine);
     uint64_t redrawn = 0;

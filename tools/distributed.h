@@ -4,8 +4,9 @@
 /// its region only (a region render, RenderSettings::region) and IceT composites the parts
 /// sort-last: ordered "over" in the k-d visibility order for DVR, depth compositing for MIP and
 /// MinIP (on the extremum) and iso (on the hit distance); average and DRR sum their partial
-/// integrals (an MPI reduction: IceT has no additive mode). Rank 0 writes the image and the
-/// stats of every rank. One process under mpirun is the N = 1 case of the same code.
+/// integrals (an MPI reduction: IceT has no additive mode). Fused scenes (DVR) split every
+/// volume by the first store's k-d tree. Rank 0 writes the image and the stats of every rank.
+/// One process under mpirun is the N = 1 case of the same code.
 #include <cstdlib>
 #include <nlohmann/json.hpp>
 

@@ -202,13 +202,16 @@ RenderImage SceneRenderer::render(Scene&& sc, int maxFrames, bool reference,
     return img;
 }
 
-RenderImage SceneRenderer::renderBehind(const RenderSettings& s, const std::vector<float>& front,
+RenderImage SceneRenderer::renderBehind(const FusionSettings& fs, const std::vector<float>& front,
                                         int maxFrames, ProgressReporter& progress) {
-    if (!mCached || !mCached->raycaster) throw Error("renderBehind: no single-store render before");
-    Raycaster& rc = *mCached->raycaster;
+    if (!mCached || (!mCached->raycaster && !mCached->fusion))
+        throw Error("renderBehind: no render before");
+    const RenderSettings& s = fs.base;
     const uint32_t edge = maxTileEdge(mCtx->properties().limits.maxStorageBufferRange);
     const uint32_t W = s.camera.width;
-    RenderSettings tileSettings = s;
+    FusionSettings tileSettings = fs;
+    for (size_t i = 0; i < tileSettings.layers.size() && i < mCached->stores.size(); ++i)
+        tileSettings.layers[i].store = mCached->stores[i].get();
     RenderImage img = renderInTiles(s.camera, edge, progress, [&](const Camera& t) {
         // This tile's part of the front opacities, and its 8x8 blocks that hold any.
         std::vector<float> a(size_t(t.width) * t.height, 0.f);
@@ -229,10 +232,24 @@ RenderImage SceneRenderer::renderBehind(const RenderSettings& s, const std::vect
             ti.aux.assign(a.size() * 4, 0.f);
             return ti;
         }
-        tileSettings.camera = t;
+        tileSettings.base.camera = t;
+        if (mCached->fusion) {
+            // (The fused pass draws every pixel of the tile.)
+            FusionRenderer& fr = *mCached->fusion;
+            fr.setFrontOpacity(std::move(a));
+            try {
+                ti = fr.render(tileSettings, maxFrames);
+            } catch (...) {
+                fr.setFrontOpacity({});
+                throw;
+            }
+            fr.setFrontOpacity({});
+            return ti;
+        }
+        Raycaster& rc = *mCached->raycaster;
         rc.setFrontOpacity(std::move(a), std::vector<uint32_t>(blocks.begin(), blocks.end()));
         try {
-            ti = rc.render(tileSettings, maxFrames);
+            ti = rc.render(tileSettings.base, maxFrames);
         } catch (...) {
             rc.setFrontOpacity({});
             throw;

@@ -33,7 +33,8 @@ class SceneRenderer {
     /// After render() of a single-store region render (distributed DVR): redraws the pixels
     /// with an opacity in front of them (`front`, row-major over the image; < 0: not redrawn),
     /// their rays starting at that opacity. Returns the image; the other pixels are undefined.
-    RenderImage renderBehind(const RenderSettings& s, const std::vector<float>& front,
+    /// Fused scenes too (fs: the scene's fusion settings, the same stores by path).
+    RenderImage renderBehind(const FusionSettings& fs, const std::vector<float>& front,
                              int maxFrames, ProgressReporter& progress);
     /// The GPU's name ("" before the first GPU render).
     std::string deviceName() const;

@@ -102,13 +102,17 @@ struct FuseParams {
     float terminateOpacity;  // early ray termination (the host composes the background)
     uint clipCount, volumeCount;
     uint skipCells;  // 1: skip brick cells whose value range cannot change the image
+    // Region renders (the REGION variant): the box [lo, hi) in the level-0 corner coordinates
+    // of fused volume regionHi.w (the ray parameter t is every volume's), see RenderPixel;
+    // regionLo.w: 1 when rays start at the opacity in front (binding 0).
+    vec4 regionLo, regionHi;
     FusedVolume vol[BRICKRAY_MAX_FUSED];
     FrameParams frame[BRICKRAY_MAX_FUSED];  // each volume's pager parameters this frame
 };
 
 #ifdef __cplusplus
 static_assert(sizeof(FusedVolume) == 48);
-static_assert(sizeof(FuseParams) == 7 * 16 + 16 + BRICKRAY_MAX_FUSED * (48 + 224));
+static_assert(sizeof(FuseParams) == 7 * 16 + 16 + 32 + BRICKRAY_MAX_FUSED * (48 + 224));
 static_assert(sizeof(RenderParams) == 10 * 16 + 4 * 16 + 32 + 2 * 16);
 static_assert(sizeof(RenderPixel) == 32);
 }  // namespace brickray::gpu

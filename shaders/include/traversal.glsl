@@ -57,6 +57,45 @@ float boxExit(vec3 lo, vec3 hi, vec3 o, vec3 d, vec3 inv) {
     return min(min(d.x != 0.0 ? te.x : 3e38, d.y != 0.0 ? te.y : 3e38), d.z != 0.0 ? te.z : 3e38);
 }
 
+// ---- Lattice and regions (distributed renders) --------------------------------------------
+
+// Sample k of the lattice base + k ds. One expression (no contraction into a fused multiply-add
+// at some call sites only), so every place that asks which samples lie before a ray parameter
+// gets the same answer: a region render and its neighbour split the samples exactly.
+float latticeT(float base, float k, float ds) {
+    precise float t = base + k * ds;
+    return t;
+}
+
+// The first lattice index whose sample lies at or after t (the samples before it: [0, index)).
+float latticeEnd(float base, float ds, float t) {
+    if (t >= 3.0e38) return 3.0e38;
+    float k = max(ceil((t - base) / ds), 0.0);
+    if (k > 0.0 && latticeT(base, k - 1.0, ds) >= t)
+        k -= 1.0;
+    else if (latticeT(base, k, ds) < t)
+        k += 1.0;
+    return k;
+}
+
+// The ray's half-open interval [rn, rf) inside the region box [lo, hi) (a ray parallel to a
+// face: inside when lo <= o < hi on that axis). The faces two regions share give both the same
+// parameter (the same expression of the same numbers), so no sample falls in both or neither.
+void regionInterval(vec3 lo3, vec3 hi3, vec3 o, vec3 d, vec3 inv, out float rn, out float rf) {
+    rn = -3.0e38;
+    rf = 3.0e38;
+    for (int i = 0; i < 3; ++i) {
+        float lo = lo3[i], hi = hi3[i];
+        if (d[i] == 0.0) {
+            if (o[i] < lo || o[i] >= hi) rf = -3.0e38;
+        } else {
+            float a = (lo - o[i]) * inv[i], b = (hi - o[i]) * inv[i];
+            rn = max(rn, min(a, b));
+            rf = min(rf, max(a, b));
+        }
+    }
+}
+
 // The LOD rule: the level whose voxel matches the pixel footprint at ray parameter t (t * pixel
 // angle * bias; orthographic: the pixel size * bias), clamped to the pyramid.
 int wantLevel(FrameParams q, float t, bool persp) {
