@@ -15,10 +15,10 @@ Usage: check_viewer.py BRICKRAY WORKDIR ch2 STORE | blobs STORE | delay STORE [D
 import json
 import math
 import os
-import struct
 import subprocess
 import sys
-import zlib
+
+import png8
 
 exe, work, case, store = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4]
 os.makedirs(work, exist_ok=True)
@@ -27,44 +27,10 @@ errors = []
 
 
 def read_png(path):
-    """8-bit RGB/RGBA non-interlaced PNG -> (w, h, list of RGB tuples)."""
-    data = open(path, "rb").read()
-    assert data[:8] == b"\x89PNG\r\n\x1a\n", f"{path}: not a PNG"
-    pos, idat, w = 8, b"", 0
-    while pos < len(data):
-        n, kind = struct.unpack(">I4s", data[pos:pos + 8])
-        body = data[pos + 8:pos + 8 + n]
-        if kind == b"IHDR":
-            w, h, depth, ctype, _, _, interlace = struct.unpack(">IIBBBBB", body)
-            assert depth == 8 and ctype in (2, 6) and interlace == 0, f"{path}: unsupported PNG"
-            ch = 3 if ctype == 2 else 4
-        elif kind == b"IDAT":
-            idat += body
-        pos += 12 + n
-    raw = zlib.decompress(idat)
-    stride = w * ch
-    rows, prev = [], bytearray(stride)
-    for y in range(h):
-        f = raw[y * (stride + 1)]
-        line = bytearray(raw[y * (stride + 1) + 1:(y + 1) * (stride + 1)])
-        for i in range(stride):
-            a = line[i - ch] if i >= ch else 0
-            b = prev[i]
-            c = prev[i - ch] if i >= ch else 0
-            if f == 1:
-                line[i] = (line[i] + a) & 255
-            elif f == 2:
-                line[i] = (line[i] + b) & 255
-            elif f == 3:
-                line[i] = (line[i] + (a + b) // 2) & 255
-            elif f == 4:
-                p = a + b - c
-                pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
-                line[i] = (line[i] + (a if pa <= pb and pa <= pc else b if pb <= pc else c)) & 255
-        rows.append(line)
-        prev = line
-    px = [tuple(r[x * ch:x * ch + 3]) for r in rows for x in range(w)]
-    return w, h, px
+    """8-bit RGB/RGBA PNG -> (w, h, list of RGB tuples)."""
+    a = png8.read_png(path)
+    h, w = a.shape[:2]
+    return w, h, [tuple(int(v) for v in p[:3]) for p in a.reshape(-1, a.shape[2])]
 
 
 def compare(shot, ref, what):
