@@ -353,7 +353,7 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
     // A region render (distributed): the box in the first fused volume's corner coordinates,
     // and the opacity in front of each pixel when set for this image.
     mFuse.regionLo = mFuse.regionHi = v4(0, 0, 0, 0);
-    const bool front = base.region && base.mode == Mode::Dvr && mFrontOpacity.size() == pixels;
+    const bool front = mRes.uploadFront(pixels, base.region && base.mode == Mode::Dvr);
     if (base.region) {
         // The box is in the first layer's voxel space: that layer must be intermixed.
         const auto e = std::find(p.fused.begin(), p.fused.end(), size_t(0));
@@ -364,14 +364,6 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
         const RenderRegion& g = *base.region;
         mFuse.regionLo = v4(g.lo[0], g.lo[1], g.lo[2], front ? 1 : 0);
         mFuse.regionHi = v4(g.hi[0], g.hi[1], g.hi[2], double(e - p.fused.begin()));
-    }
-    const uint64_t frontBytes = front ? pixels * 4 : 4;
-    if (mFront.handle() == VK_NULL_HANDLE || mFront.size() < frontBytes)
-        mFront = vk::Buffer(mCtx, vk::BufferDesc{frontBytes, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
-                                                 vk::MemoryUse::Upload, "fused front opacity"});
-    if (front) {
-        std::memcpy(mFront.mapped(), mFrontOpacity.data(), pixels * 4);
-        mFront.flush();
     }
 
     // Node marks: what cannot change the image, per layer (never requested); a pager already
@@ -421,13 +413,16 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
         pager.bindTraversal(*mCurrent, e, false);
         mCurrent->bindTexels(9, pager.cellRanges(), e);
     }
-    mCurrent->bindBuffer(0, mFront);  // region renders: the opacity in front (frames: FuseParams)
+    mCurrent->bindBuffer(
+        0, mRes.front());  // region renders: the opacity in front (frames: FuseParams)
     mCurrent->bindBuffer(5, mRes.output(pixels));
     mCurrent->bindBuffer(7, mParams);
     mCurrent->bindBuffer(8, mRes.tables());
 }
 
-void FusionRenderer::setFrontOpacity(std::vector<float> alpha) { mFrontOpacity = std::move(alpha); }
+void FusionRenderer::setFrontOpacity(std::vector<float> alpha) {
+    mRes.setFrontOpacity(std::move(alpha));
+}
 
 std::vector<FrameStats> FusionRenderer::runOne(const FusionSettings& fs, const Plan& p) {
     const Camera& v = fs.base.camera;

@@ -127,8 +127,7 @@ class FusionRenderer {
     std::vector<std::unique_ptr<Raycaster>> mSingle;  ///< per layer, for overlays and 1 layer
     std::unique_ptr<vk::Commands> mCmd;
     PassResources mRes;  ///< pipeline variants, tables, output
-    vk::Buffer mParams, mFront;
-    std::vector<float> mFrontOpacity;
+    vk::Buffer mParams;
     gpu::FuseParams mFuse{};
     vk::ComputePipeline* mCurrent = nullptr;
     uint64_t mHostBudget = 0, mGpuBudget = 0;

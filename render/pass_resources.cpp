@@ -39,4 +39,17 @@ const vk::Buffer& PassResources::output(uint64_t pixels) {
     return mOutput;
 }
 
+bool PassResources::uploadFront(uint64_t pixels, bool use) {
+    const bool upload = use && hasFront(pixels);
+    const uint64_t bytes = upload ? pixels * 4 : 4;
+    if (mFront.handle() == VK_NULL_HANDLE || mFront.size() < bytes)
+        mFront = vk::Buffer(mCtx, vk::BufferDesc{bytes, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
+                                                 vk::MemoryUse::Upload, "front opacity"});
+    if (upload) {
+        std::memcpy(mFront.mapped(), mFrontOpacity.data(), bytes);
+        mFront.flush();
+    }
+    return upload;
+}
+
 }  // namespace brickray

@@ -36,10 +36,23 @@ class PassResources {
     const vk::Buffer& output(uint64_t pixels);
     const vk::Buffer& output() const { return mOutput; }
 
+    /// Region renders behind other regions (distributed DVR): the opacity in front of each
+    /// pixel of the image, kept until set again (empty: none).
+    void setFrontOpacity(std::vector<float> alpha) { mFrontOpacity = std::move(alpha); }
+    /// Whether that opacity is for an image of `pixels` pixels.
+    bool hasFront(uint64_t pixels) const {
+        return !mFrontOpacity.empty() && mFrontOpacity.size() == pixels;
+    }
+    /// The buffer to bind for it (never empty); uploads the opacity when `use` and it is for
+    /// an image of `pixels` pixels, and returns whether it did.
+    bool uploadFront(uint64_t pixels, bool use);
+    const vk::Buffer& front() const { return mFront; }
+
   private:
     vk::Context& mCtx;
     std::map<std::string, std::unique_ptr<vk::ComputePipeline>> mPipelines;
-    vk::Buffer mTables, mOutput;
+    vk::Buffer mTables, mOutput, mFront;
+    std::vector<float> mFrontOpacity;
     std::string mTablesKey;
     uint64_t mOutputPixels = 0;
 };

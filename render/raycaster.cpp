@@ -196,7 +196,7 @@ void Raycaster::bindShared(vk::ComputePipeline& p) const {
     p.bindBuffer(8, mRes.tables());
     p.bindBuffer(9, mTiles);
     p.bindBuffer(10, mPager->cellRanges());
-    p.bindBuffer(11, mFront);
+    p.bindBuffer(11, mRes.front());
 }
 
 vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r) {
@@ -281,24 +281,14 @@ void Raycaster::prepare(const RenderSettings& settings) {
     p.visibleTable = mVisibleTable;
     p.skipCells = settings.skipCells ? 1u : 0u;
     if (settings.region) {
-        p.region = 1u;
         const RenderRegion& g = *settings.region;
         p.regionLo = {float(g.lo[0]), float(g.lo[1]), float(g.lo[2]), 0.f};
         p.regionHi = {float(g.hi[0]), float(g.hi[1]), float(g.hi[2]), 0.f};
     }
     // The opacity in front of each pixel (region renders behind others), for this image only.
-    const uint64_t imagePixels = uint64_t(settings.camera.width) * settings.camera.height;
-    const bool front =
-        settings.region && settings.mode == Mode::Dvr && mFrontOpacity.size() == imagePixels;
-    const uint64_t frontBytes = std::max<uint64_t>(front ? imagePixels * 4 : 4, 4);
-    if (mFront.handle() == VK_NULL_HANDLE || mFront.size() < frontBytes)
-        mFront = vk::Buffer(mCtx, vk::BufferDesc{frontBytes, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
-                                                 vk::MemoryUse::Upload, "front opacity"});
-    if (front) {
-        std::memcpy(mFront.mapped(), mFrontOpacity.data(), imagePixels * 4);
-        mFront.flush();
+    if (mRes.uploadFront(uint64_t(settings.camera.width) * settings.camera.height,
+                         settings.region && settings.mode == Mode::Dvr))
         p.regionFront = 1u;
-    }
     std::memcpy(mParams.mapped(), &p, sizeof p);
     mParams.flush();
 
@@ -347,7 +337,7 @@ void Raycaster::prepare(const RenderSettings& settings) {
 }
 
 void Raycaster::setFrontOpacity(std::vector<float> alpha, std::vector<uint32_t> tiles) {
-    mFrontOpacity = std::move(alpha);
+    mRes.setFrontOpacity(std::move(alpha));
     mFrontTiles = std::move(tiles);
 }
 
@@ -450,7 +440,7 @@ RenderImage Raycaster::render(const RenderSettings& settings, int maxFrames, Ren
     }
     prepare(settings);
     if (!mFrontTiles.empty() &&
-        mFrontOpacity.size() == size_t(settings.camera.width) * settings.camera.height)
+        mRes.hasFront(uint64_t(settings.camera.width) * settings.camera.height))
         setTiles(mFrontTiles);
     const Camera& v = settings.camera;
     FrameStats last;

@@ -112,9 +112,8 @@ class Raycaster {
     std::unique_ptr<GpuPager> mOwnedPager;
     GpuPager* mPager = nullptr;
     PassResources mRes;  ///< pipeline variants, tables, output
-    vk::Buffer mParams, mTiles, mFront;
-    std::vector<float> mFrontOpacity;
-    std::vector<uint32_t> mFrontTiles;
+    vk::Buffer mParams, mTiles;
+    std::vector<uint32_t> mFrontTiles;  ///< the tiles a render behind others draws
     uint32_t mTileCount = 0, mDispatchTiles = 0;
     ResolvedSettings mResolved;
     std::optional<RenderSettings> mResolvedFor;  ///< the settings mResolved was resolved from

@@ -631,6 +631,19 @@ void main() {
         levelsEnd = 3e38; \
         EACH(LEVEL);      \
     }
+    // The level change at the first lattice sample t past the nearest level end (the main
+    // loop and a region render's replay of the ray before its region take the same steps).
+#define LEVEL_STEP()                                            \
+    {                                                           \
+        LEVELS();                                               \
+        if (dsNew != ds) {                                      \
+            base = t;                                           \
+            ds = dsNew;                                         \
+            k = 0.0;                                            \
+            kEndRay = latticeEnd(base, ds, tEnd);               \
+        }                                                       \
+        kLevel = max(latticeEnd(base, ds, levelsEnd), k + 1.0); \
+    }
     LEVELS();
     ds = dsNew;
     base = tn + 0.5 * ds;
@@ -639,17 +652,10 @@ void main() {
     if (REGION && rn > tn) {
         // To the region's first sample, through the level changes the ray makes before it.
         for (int i = 0; i < 64 && kLevel < 3.0e38; ++i) {
-            float kk = kLevel;
-            t = latticeT(base, kk, ds);
+            k = kLevel;
+            t = latticeT(base, k, ds);
             if (t >= rn) break;
-            LEVELS();
-            if (dsNew != ds) {
-                base = t;
-                ds = dsNew;
-                kk = 0.0;
-                kEndRay = latticeEnd(base, ds, tEnd);
-            }
-            kLevel = max(latticeEnd(base, ds, levelsEnd), kk + 1.0);
+            LEVEL_STEP();
         }
         k = latticeEnd(base, ds, rn);
     }
@@ -657,14 +663,7 @@ void main() {
     while (steps < maxSteps) {
         t = latticeT(base, k, ds);
         if (k >= kLevel) {
-            LEVELS();
-            if (dsNew != ds) {
-                base = t;
-                ds = dsNew;
-                k = 0.0;
-                kEndRay = latticeEnd(base, ds, tEnd);
-            }
-            kLevel = max(latticeEnd(base, ds, levelsEnd), k + 1.0);
+            LEVEL_STEP();
             regionsEnd = -1.0;  // a volume's new level dropped its region
         }
         if (k >= kEndRay) break;

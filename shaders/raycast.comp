@@ -415,6 +415,30 @@ vec3 isoColorAt(vec3 o, vec3 d, int want, float t, vec3 dir) {
     return col;
 }
 
+// ---- Lattice -----------------------------------------------------------------------------
+
+// The level change at the first lattice sample t past the level's end: the wanted level there
+// and, when it differs, a new lattice from t (k = 0, the ray's end index again); then where
+// this lattice's level ends (at least the next sample: a footprint that rounds to this level
+// again). Returns whether the lattice changed. The main loop and a region render's replay of
+// the ray before its region both take these steps, so both have the whole ray's lattice.
+bool levelStep(float t, bool persp, float invD, float tEnd, inout int want, inout float tLevelEnd,
+               inout float base, inout float ds, inout float k, inout float kEndRay,
+               inout float kLevel) {
+    int w = wantLevel(p, t, persp);
+    tLevelEnd = levelEnd(p, w, persp);
+    bool changed = w != want;
+    if (changed) {
+        want = w;
+        ds = p.stepVoxels * exp2(float(want)) * invD;
+        base = t;
+        k = 0.0;
+        kEndRay = latticeEnd(base, ds, tEnd);
+    }
+    kLevel = max(latticeEnd(base, ds, tLevelEnd), k + 1.0);
+    return changed;
+}
+
 // ---- Main --------------------------------------------------------------------------------
 
 void main() {
@@ -504,24 +528,15 @@ void main() {
     float kLevel = max(latticeEnd(base, ds, tLevelEnd), 1.0);
     if (region && rn > tn) {
         // To the region's first sample, through the level changes the ray makes before it.
-        // (The same steps as the loop's level change below.)
         float tPrev = -1.0;
         int wantPrev = want;
         for (int i = 0; i < 64 && kLevel < 3.0e38; ++i) {
-            float kk = kLevel, tSwitch = latticeT(base, kk, ds);
+            k = kLevel;
+            float tSwitch = latticeT(base, k, ds);
             if (tSwitch >= rn) break;
-            tPrev = latticeT(base, kk - 1.0, ds);
+            tPrev = latticeT(base, k - 1.0, ds);
             wantPrev = want;
-            int w = wantLevel(p, tSwitch, persp);
-            tLevelEnd = levelEnd(p, w, persp);
-            if (w != want) {
-                want = w;
-                ds = p.stepVoxels * exp2(float(want)) * invD;
-                base = tSwitch;
-                kk = 0.0;
-                kEndRay = latticeEnd(base, ds, tEnd);
-            }
-            kLevel = max(latticeEnd(base, ds, tLevelEnd), kk + 1.0);
+            levelStep(tSwitch, persp, invD, tEnd, want, tLevelEnd, base, ds, k, kEndRay, kLevel);
         }
         k = latticeEnd(base, ds, rn);
         if (k > 0.0) {
@@ -539,7 +554,7 @@ void main() {
             havePrev = sampled;
         }
     }
-    float t = latticeT(base, k, ds);
+    float t;
     uint steps = 0u;
     // Brick segments: the wanted level holds until tLevelEnd and the located region (a brick
     // of that level, or a constant or skipped box) until tRegionEnd, so the samples between
@@ -548,21 +563,9 @@ void main() {
     Located L;
     while (!done && steps < p.maxSteps) {
         t = latticeT(base, k, ds);
-        if (k >= kLevel) {
-            // The first sample past the level's end: a new lattice from here if it changes.
-            int w = wantLevel(p, t, persp);
-            tLevelEnd = levelEnd(p, w, persp);
-            if (w != want) {
-                want = w;
-                ds = p.stepVoxels * exp2(float(want)) * invD;
-                base = t;
-                k = 0.0;
-                kEndRay = latticeEnd(base, ds, tEnd);
-                tRegionEnd = -1.0;
-            }
-            // (At least the next sample: a footprint that rounds to this level again.)
-            kLevel = max(latticeEnd(base, ds, tLevelEnd), k + 1.0);
-        }
+        if (k >= kLevel &&
+            levelStep(t, persp, invD, tEnd, want, tLevelEnd, base, ds, k, kEndRay, kLevel))
+            tRegionEnd = -1.0;  // the located region was of the old level
         if (k >= kEndRay) break;
         ++steps;
         // Samples this lattice takes at most before the ray or the level ends.

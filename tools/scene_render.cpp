@@ -3,6 +3,7 @@
 #include <sys/stat.h>
 
 #include <chrono>
+#include <functional>
 #include <set>
 
 #include "core/log.h"
@@ -233,29 +234,21 @@ RenderImage SceneRenderer::renderBehind(const FusionSettings& fs, const std::vec
             return ti;
         }
         tileSettings.base.camera = t;
-        if (mCached->fusion) {
-            // (The fused pass draws every pixel of the tile.)
-            FusionRenderer& fr = *mCached->fusion;
-            fr.setFrontOpacity(std::move(a));
-            try {
-                ti = fr.render(tileSettings, maxFrames);
-            } catch (...) {
-                fr.setFrontOpacity({});
-                throw;
-            }
-            fr.setFrontOpacity({});
-            return ti;
-        }
-        Raycaster& rc = *mCached->raycaster;
-        rc.setFrontOpacity(std::move(a), std::vector<uint32_t>(blocks.begin(), blocks.end()));
-        try {
-            ti = rc.render(tileSettings.base, maxFrames);
-        } catch (...) {
-            rc.setFrontOpacity({});
-            throw;
-        }
-        rc.setFrontOpacity({});
-        return ti;
+        // The front applies to this render only, however it ends (the fused pass draws every
+        // pixel of the tile; the raycaster the blocks that hold a front).
+        auto setFront = [&](std::vector<float> f, std::vector<uint32_t> tiles) {
+            if (mCached->fusion)
+                mCached->fusion->setFrontOpacity(std::move(f));
+            else
+                mCached->raycaster->setFrontOpacity(std::move(f), std::move(tiles));
+        };
+        struct Clear {
+            std::function<void()> f;
+            ~Clear() { f(); }
+        } clear{[&] { setFront({}, {}); }};
+        setFront(std::move(a), std::vector<uint32_t>(blocks.begin(), blocks.end()));
+        return mCached->fusion ? mCached->fusion->render(tileSettings, maxFrames)
+                               : mCached->raycaster->render(tileSettings.base, maxFrames);
     });
     return img;
 }

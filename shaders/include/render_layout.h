@@ -52,11 +52,12 @@ struct RenderParams {
     float pad0, pad1;
     uint clipCount, capPlane;  // capPlane: plane index drawn as a cut face, or 0xffffffff
     uint preintEntries, gradEntries;
-    uint visibleTable;        // tables[visibleTable + i].x: 1D TF entries before i with alpha > 0
-    uint skipCells;           // 1: skip brick cells whose value range cannot change the image
-    uint region;              // 1: a region render (the REGION variant; see RenderPixel)
-    uint regionFront;         // 1: rays start at the opacity in front of them (binding 11; DVR)
-    vec4 regionLo, regionHi;  // region renders: the box [lo, hi) in level-0 corner coordinates
+    uint visibleTable;  // tables[visibleTable + i].x: 1D TF entries before i with alpha > 0
+    uint skipCells;     // 1: skip brick cells whose value range cannot change the image
+    uint regionFront;   // 1: rays start at the opacity in front of them (binding 11; DVR)
+    uint pad3;
+    vec4 regionLo, regionHi;  // region renders (the REGION variant; see RenderPixel): the box
+                              // [lo, hi) in level-0 corner coordinates
 };
 
 /// One output pixel: colour (premultiplied over the background, alpha = coverage) and the raw
