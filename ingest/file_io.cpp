@@ -1,19 +1,73 @@
 #include "file_io.h"
 
 #include <fcntl.h>
+#include <signal.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cerrno>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <mutex>
 #include <vector>
 
 #include "core/error.h"
 
 namespace brickray {
+
+namespace {
+
+/// Named temporaries removed when the process is told to end (SIGTERM, SIGINT, SIGHUP: what
+/// mpirun sends every rank when one of them fails): a fixed table, so that the handler neither
+/// allocates nor locks.
+constexpr int kTempSlots = 8;
+struct TempSlot {
+    std::atomic<bool> claimed{false}, ready{false};
+    char path[4096];
+};
+TempSlot gTemps[kTempSlots];
+
+void removeTempsAndReraise(int sig) {
+    for (TempSlot& t : gTemps)
+        if (t.ready.load()) ::unlink(t.path);
+    ::signal(sig, SIG_DFL);
+    ::raise(sig);
+}
+
+/// The slot now holding path, or -1 (table full, path too long: then only a crash's usual
+/// leftover, the temporary name).
+int removeOnTermination(const std::string& path) {
+    static std::once_flag once;
+    std::call_once(once, [] {
+        for (int sig : {SIGTERM, SIGINT, SIGHUP}) {
+            struct sigaction old {};
+            if (::sigaction(sig, nullptr, &old) != 0 || old.sa_handler != SIG_DFL) continue;
+            struct sigaction sa {};
+            sa.sa_handler = removeTempsAndReraise;
+            sigemptyset(&sa.sa_mask);
+            ::sigaction(sig, &sa, nullptr);
+        }
+    });
+    if (path.size() >= sizeof(TempSlot::path)) return -1;
+    for (int i = 0; i < kTempSlots; ++i) {
+        if (gTemps[i].claimed.exchange(true)) continue;
+        std::memcpy(gTemps[i].path, path.c_str(), path.size() + 1);
+        gTemps[i].ready.store(true);
+        return i;
+    }
+    return -1;
+}
+
+void keepOnTermination(int slot) {
+    if (slot < 0) return;
+    gTemps[slot].ready.store(false);
+    gTemps[slot].claimed.store(false);
+}
+
+}  // namespace
 
 File File::openRead(const std::string& path) {
     File f;
@@ -31,6 +85,14 @@ File File::create(const std::string& path) {
     f.mPath = path;
     f.mFd = ::open(path.c_str(), O_RDWR | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
     if (f.mFd < 0) throwErrno("create", path, errno);
+    return f;
+}
+
+File File::openWrite(const std::string& path) {
+    File f;
+    f.mPath = path;
+    f.mFd = ::open(path.c_str(), O_WRONLY | O_CLOEXEC);
+    if (f.mFd < 0) throwErrno("open for writing", path, errno);
     return f;
 }
 
@@ -207,12 +269,15 @@ void File::close() {
     }
 }
 
-AtomicOutputFile::AtomicOutputFile(const std::string& finalPath)
+AtomicOutputFile::AtomicOutputFile(const std::string& finalPath, bool shared)
     : mFinalPath(finalPath), mTempPath(finalPath + ".partial-" + std::to_string(::getpid())) {
     // Prefer an unnamed O_TMPFILE: a crash before commit leaves nothing behind at all.
-    mFile = File::createAnonymous(parentDirectory(finalPath), finalPath);
+    if (!shared) mFile = File::createAnonymous(parentDirectory(finalPath), finalPath);
     mAnonymous = mFile.isOpen();
-    if (!mAnonymous) mFile = File::create(mTempPath);
+    if (!mAnonymous) {
+        mFile = File::create(mTempPath);
+        if (shared) mSignalSlot = removeOnTermination(mTempPath);
+    }
 }
 
 AtomicOutputFile::~AtomicOutputFile() {
@@ -220,6 +285,7 @@ AtomicOutputFile::~AtomicOutputFile() {
         mFile = File();
         if (!mAnonymous || mLinked) removeQuietly(mTempPath);
     }
+    keepOnTermination(mSignalSlot);
 }
 
 void AtomicOutputFile::commit() {
@@ -236,12 +302,25 @@ void AtomicOutputFile::commit() {
     if (::rename(mTempPath.c_str(), mFinalPath.c_str()) != 0)
         throwErrno("rename '" + mTempPath + "' to", mFinalPath, errno);
     mCommitted = true;
+    keepOnTermination(mSignalSlot);
+    mSignalSlot = -1;
     std::string dir = parentDirectory(mFinalPath);
     int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
     if (dfd >= 0) {
         ::fsync(dfd);
         ::close(dfd);
     }
+}
+
+TemporaryName::TemporaryName(std::string path)
+    : mPath(std::move(path)), mSlot(removeOnTermination(mPath)) {}
+
+void TemporaryName::remove() {
+    if (mPath.empty()) return;
+    removeQuietly(mPath);
+    keepOnTermination(mSlot);
+    mSlot = -1;
+    mPath.clear();
 }
 
 bool endsWith(const std::string& s, const std::string& suffix) {

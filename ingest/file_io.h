@@ -14,6 +14,8 @@ class File {
     static File openRead(const std::string& path);
     /// Creates (truncating) for read+write; throws IoError.
     static File create(const std::string& path);
+    /// Opens an existing file for writing, without truncating it; throws IoError.
+    static File openWrite(const std::string& path);
     /// Creates an unnamed temporary file in dir (O_TMPFILE); returns a closed File when the
     /// file system cannot, and throws IoError when dir is not writable.
     static File createAnonymous(const std::string& dir, const std::string& nameForMessages);
@@ -52,7 +54,10 @@ class File {
 /// leaves only the temporary name, which no reader mistakes for the final file.
 class AtomicOutputFile {
   public:
-    explicit AtomicOutputFile(const std::string& finalPath);
+    /// shared: the temporary is a named file from the start (other processes open it by
+    /// tempPath()); it is removed when SIGTERM/SIGINT/SIGHUP end the process, and a crash
+    /// (SIGKILL) can leave that name behind, never a file at the final path.
+    explicit AtomicOutputFile(const std::string& finalPath, bool shared = false);
     ~AtomicOutputFile();
     File& file() { return mFile; }
     const std::string& tempPath() const { return mTempPath; }
@@ -64,6 +69,25 @@ class AtomicOutputFile {
     File mFile;
     bool mAnonymous = false, mLinked = false;
     bool mCommitted = false;
+    int mSignalSlot = -1;  ///< shared: the name is removed if a signal ends the process
+};
+
+/// A file's name that is removed when this object ends, and also when SIGTERM, SIGINT or
+/// SIGHUP end the process (what mpirun sends the other ranks when one fails).
+class TemporaryName {
+  public:
+    TemporaryName() = default;
+    explicit TemporaryName(std::string path);
+    ~TemporaryName() { remove(); }
+    TemporaryName(const TemporaryName&) = delete;
+    TemporaryName& operator=(const TemporaryName&) = delete;
+    const std::string& path() const { return mPath; }
+    /// Removes the name now (open descriptors keep the file).
+    void remove();
+
+  private:
+    std::string mPath;
+    int mSlot = -1;
 };
 
 /// Sequential writer of a large region of a file, starting at a 4096-aligned offset: full

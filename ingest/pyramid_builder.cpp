@@ -5,6 +5,9 @@
 //  2. The store is written: header and index space, the coarse levels copied from scratch in
 //     Morton order, then level 0 recomputed from the source in Morton-ordered cubes of bricks
 //     and appended directly. The header, metadata and index are filled in last.
+// Several processes (BuildOptions::group) split both passes by Morton ranges of subtrees: each
+// rank builds level 1 and writes level 0 for its own subtrees; rank 0 gathers level 1, builds
+// the levels above it, and the ranks place their level 0 one after another in the store.
 #include "pyramid_builder.h"
 
 #include <tbb/enumerable_thread_specific.h>
@@ -273,6 +276,21 @@ class Level0Histogram {
                 for (int64_t x = 0; x < in.extent(0); ++x) ++bins[binOf(double(row[x]))];
             }
     }
+    /// The per-value counts over all threads (empty for floats), and how many voxels they hold.
+    std::vector<uint64_t> exactCounts() const {
+        std::vector<uint64_t> out(mBins, 0);
+        for (const auto& vc : mCounts)
+            for (size_t v = 0; v < mBins; ++v) out[v] += vc[v];
+        return out;
+    }
+    uint64_t counted() const { return mCounted; }
+    /// Adds another process's exactCounts().
+    void addCounts(const std::vector<uint64_t>& counts, uint64_t counted) {
+        BRICKRAY_CHECK_EQ(counts.size(), mBins);
+        auto& h = mCounts.local();
+        for (size_t v = 0; v < mBins; ++v) h[v] += counts[v];
+        mCounted += counted;
+    }
     std::vector<uint64_t> reduce(const std::function<size_t(double)>& binOf, uint64_t& counted) {
         std::vector<uint64_t> out(kHistogramBins, 0);
         for (const auto& vc : mCounts)
@@ -288,6 +306,51 @@ class Level0Histogram {
     int64_t mBase;
     tbb::enumerable_thread_specific<std::vector<uint64_t>> mCounts;
     std::atomic<uint64_t> mCounted{0};
+};
+
+/// Plain values and vectors of them as bytes, for BuildGroup's collectives.
+class Packer {
+  public:
+    template <typename T>
+    Packer& put(const T& v) {
+        static_assert(std::is_trivially_copyable_v<T>);
+        bytes.append(reinterpret_cast<const char*>(&v), sizeof v);
+        return *this;
+    }
+    template <typename T>
+    Packer& put(const std::vector<T>& v) {
+        put(uint64_t(v.size()));
+        bytes.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
+        return *this;
+    }
+    std::string bytes;
+};
+
+class Unpacker {
+  public:
+    explicit Unpacker(const std::string& bytes) : mBytes(bytes) {}
+    template <typename T>
+    T get() {
+        static_assert(std::is_trivially_copyable_v<T>);
+        T v;
+        take(&v, sizeof v);
+        return v;
+    }
+    template <typename T>
+    std::vector<T> getVector() {
+        std::vector<T> v(size_t(get<uint64_t>()));
+        take(v.data(), v.size() * sizeof(T));
+        return v;
+    }
+
+  private:
+    void take(void* dst, size_t n) {
+        BRICKRAY_CHECK_LE(mAt + n, mBytes.size());
+        std::memcpy(dst, mBytes.data() + mAt, n);
+        mAt += n;
+    }
+    const std::string& mBytes;
+    size_t mAt = 0;
 };
 
 }  // namespace
@@ -344,16 +407,29 @@ class StoreBuild {
         return std::chrono::duration<double>(Clock::now() - t).count();
     }
 
-    // Pass 1: the coarse levels into scratch (level 1 classifies level 0 on the way).
-    void buildCoarseLevel(int l);
+    // Several processes: the units of work (Morton ranges of level-K subtrees, K = mUnitLevel)
+    // and the files the ranks share.
+    void planRanks();
+    void connectRanks(const std::string& outPath);
+    // Pass 1: the coarse levels into scratch (level 1 classifies level 0 on the way), over
+    // boxes of the level's bricks.
+    void buildCoarseLevel(int l, const std::vector<Box3>& boxes);
     void buildTile(int l, int64_t i0, int64_t i1, int64_t j0, int64_t j1, int64_t k,
                    LevelCounts& counts);
     void classifyWholeVolume();  ///< a volume of one brick (L == 1)
+    /// Several processes: every rank's level 0 and 1 records, counts and histogram to rank 0
+    /// (which takes their level-1 bricks into its scratch); the histogram span to all.
+    void mergePass1();
+    /// The level-0 value range and the histogram's span (FORMAT.md 2.3).
+    void computeValueRange();
     // The layout: metadata reserved at its largest, index and data offsets.
     void planLayout();
     // Pass 2: the coarse levels copied from scratch, then level 0 from the source.
     void writeCoarseLevels();
     void writeLevel0();
+    /// Several processes: the ranks' level 0 placed one after another in the store, and their
+    /// records, histogram bins and times to rank 0.
+    void placeLevel0();
     // Histogram, metadata, index, preamble, trailer; then the rename.
     void writeHeaderAndCommit();
 
@@ -410,11 +486,33 @@ class StoreBuild {
     uint64_t mFloatCounted = 0;
     Clock::time_point mWriteStart;
     std::array<std::atomic<uint64_t>, size_t(Stage::Count)> mStageNs{};
+    std::atomic<uint64_t> mSourceRead{0};  ///< voxel bytes read from the source
+    double mValueMin = 0, mValueMax = 0;   ///< level-0 value range
+    // Several processes: this rank, the level whose bricks' subtrees are the units of work,
+    // the level-1 bricks this rank builds, its own level-0 records, and the files shared.
+    BuildGroup* mGroup = nullptr;
+    int mRank = 0, mRanks = 1, mUnitLevel = 0;
+    std::vector<Box3> mLevel1Boxes;
+    /// The same blocks as Morton-aligned cubes of level-0 bricks: (code, q) is the cube of
+    /// 2^q bricks per edge whose bricks' codes start at code << 3q.
+    std::vector<std::pair<uint64_t, int>> mLevel0Blocks;
+    std::vector<BrickRecord> mOwnLevel0;
+    uint64_t mOwnLevel0Bytes = 0;
+    uint64_t mLevel0Start = 0;  ///< where this rank's level 0 begins in the file it writes
+    std::optional<TemporaryName> mPartName;  ///< ranks > 0: their part file's name, until shared
+    std::vector<File> mPeerParts;            ///< rank 0: the part files of ranks 1..N-1
+    File mSharedOut;                         ///< ranks > 0: the store rank 0 writes
 };
 
 StoreBuild::StoreBuild(VolumeSource& source, const std::string& outPath, const BuildOptions& opts)
     : mOpts(opts) {
     validateDims(source.info().dims, source.info().sourcePath);
+    mGroup = opts.group;
+    if (mGroup) {
+        mRank = mGroup->rank();
+        mRanks = mGroup->size();
+        BRICKRAY_CHECK(mRanks >= 1 && mRank >= 0 && mRank < mRanks);
+    }
     // The background: the user's, the format's own, or the value the volume's edges hold.
     std::optional<double> chosen = opts.background;
     if (chosen && !(std::isfinite(*chosen) && castToDType(source.info().dtype, *chosen) == *chosen))
@@ -458,17 +556,23 @@ StoreBuild::StoreBuild(VolumeSource& source, const std::string& outPath, const B
                                 info.sourcePath, g[a], a));
     }
 
-    // Output and scratch first, so an unwritable destination fails before any work.
-    mOut.emplace(outPath);
-    mScratch = File::createAnonymous(parentDirectory(outPath), outPath + " (scratch)");
-    if (!mScratch.isOpen()) {
-        std::string name = outPath + ".scratch-" + std::to_string(::getpid());
-        mScratch = File::create(name);
-        removeQuietly(name);  // unlinked: the open descriptor keeps it until we finish
+    // Output and scratch first, so an unwritable destination fails before any work. The other
+    // ranks' scratch is a part file rank 0 reads their level 1 from.
+    if (mRank == 0) {
+        mOut.emplace(outPath, mRanks > 1);
+        mScratch = File::createAnonymous(parentDirectory(outPath), outPath + " (scratch)");
+        if (!mScratch.isOpen()) {
+            std::string name = outPath + ".scratch-" + std::to_string(::getpid());
+            mScratch = File::create(name);
+            removeQuietly(name);  // unlinked: the open descriptor keeps it until we finish
+        }
+    } else {
+        mPartName.emplace(fmt::format("{}.part{}-{}", outPath, mRank, ::getpid()));
+        mScratch = File::create(mPartName->path());
     }
 
-    // Source checksum in the background.
-    if (!info.sourceFile.empty())
+    // Source checksum in the background (rank 0 writes the metadata).
+    if (!info.sourceFile.empty() && mRank == 0)
         mHasher.t = std::thread([this, file = info.sourceFile] {
             try {
                 auto t = timed(Stage::HashSource);
@@ -489,6 +593,107 @@ StoreBuild::StoreBuild(VolumeSource& source, const std::string& outPath, const B
     mHist0 = std::make_unique<Level0Histogram>(mType);
     mProgress = std::make_unique<ProgressReporter>(opts.progress, opts.onProgress);
     mThreads = size_t(tbb::this_task_arena::max_concurrency());
+    planRanks();
+    if (mRanks > 1) connectRanks(outPath);
+}
+
+void StoreBuild::planRanks() {
+    if (L == 1) {  // one brick: rank 0 classifies and writes it
+        if (mRank == 0) mLevel0Blocks = {{0, 0}};
+        return;
+    }
+    const Box3 whole{{0, 0, 0}, mLevels[1]->bricks};
+    if (mRanks == 1) {
+        mLevel1Boxes = {whole};
+        return;
+    }
+    // The units: the bricks of the coarsest level with at least 16 per rank (level 1 when none
+    // has), in Morton order, cut into runs of equal weight (level-0 voxels, 1 for a unit the
+    // source knows to be background). A run of units is a Morton range of bricks at every
+    // finer level, so each rank's level 0 is one contiguous run of the store's.
+    auto units = [&](int l) {
+        const Vec3i& g = mLevels[size_t(l)]->bricks;
+        return uint64_t(g[0]) * uint64_t(g[1]) * uint64_t(g[2]);
+    };
+    mUnitLevel = 1;
+    for (int l = L - 1; l >= 1; --l)
+        if (units(l) >= 16 * uint64_t(mRanks)) {
+            mUnitLevel = l;
+            break;
+        }
+    const Vec3i g = mLevels[size_t(mUnitLevel)]->bricks;
+    const Vec3i dims0 = mLevels[0]->dims;
+    const int64_t unitVoxels = int64_t(B) << mUnitLevel;  // level-0 voxels per unit edge
+    int64_t side = 1;
+    while (side < std::max({g[0], g[1], g[2]})) side *= 2;
+    const uint64_t codes = uint64_t(side * side * side);
+    std::vector<uint64_t> order;  // Morton codes of the units inside the grid
+    std::vector<double> weight;
+    for (uint64_t code = 0; code < codes; ++code) {
+        Vec3i u = mortonDecode(code);
+        if (u[0] >= g[0] || u[1] >= g[1] || u[2] >= g[2]) continue;
+        Box3 box;
+        for (int a = 0; a < 3; ++a) {
+            box.lo[a] = u[a] * unitVoxels;
+            box.hi[a] = std::min(box.lo[a] + unitVoxels, dims0[a]);
+        }
+        order.push_back(code);
+        weight.push_back(mSrc->isBackground(box) ? 1.0 : double(box.count()));
+    }
+    double total = 0;
+    for (double w : weight) total += w;
+    // A unit goes to the rank whose share holds its middle: this rank owns the codes
+    // [codeLo, codeHi).
+    uint64_t codeLo = codes, codeHi = codes;
+    double before = 0;
+    for (size_t n = 0; n < order.size(); ++n) {
+        const int owner = std::min(mRanks - 1, int((before + 0.5 * weight[n]) / total * mRanks));
+        before += weight[n];
+        if (owner == mRank && codeLo == codes) codeLo = order[n];
+        if (owner > mRank) {
+            codeHi = order[n];
+            break;
+        }
+    }
+    // Built as the largest aligned blocks of units inside the range (fewer, larger tiles: less
+    // of the source read twice for the aprons).
+    for (uint64_t c = codeLo; c < codeHi;) {
+        int j = 0;
+        while (mUnitLevel + j + 1 <= L - 1 && c % (uint64_t(1) << (3 * (j + 1))) == 0 &&
+               c + (uint64_t(1) << (3 * (j + 1))) <= codeHi)
+            ++j;
+        const Vec3i block = mortonDecode(c >> (3 * j));
+        const int64_t span = int64_t(1) << (mUnitLevel + j - 1);  // level-1 bricks per edge
+        Box3 b;
+        for (int a = 0; a < 3; ++a) {
+            b.lo[a] = block[a] * span;
+            b.hi[a] = std::min(b.lo[a] + span, whole.hi[a]);
+        }
+        if (!b.empty()) {
+            mLevel1Boxes.push_back(b);
+            mLevel0Blocks.push_back({c >> (3 * j), mUnitLevel + j});
+        }
+        c += uint64_t(1) << (3 * j);
+    }
+}
+
+void StoreBuild::connectRanks(const std::string& outPath) {
+    // Rank 0 opens every part file, the others the store being written; then the part files'
+    // names go (a crash from here on leaves only the store's temporary name behind).
+    std::vector<std::string> names =
+        mGroup->allGather(mRank == 0 ? mOut->tempPath() : mPartName->path());
+    const char* shared = "; the ranks must share the output's file system";
+    try {
+        if (mRank == 0) {
+            for (int r = 1; r < mRanks; ++r) mPeerParts.push_back(File::openRead(names[size_t(r)]));
+        } else {
+            mSharedOut = File::openWrite(names[0]);
+        }
+    } catch (const IoError& e) {
+        throw IoError(fmt::format("'{}' (rank {}): {}{}", outPath, mRank, e.what(), shared));
+    }
+    mGroup->allGather({});
+    if (mRank > 0) mPartName->remove();
 }
 
 bool StoreBuild::classify(const char* region, const Box3& rb, const Vec3i& b, const Vec3i& ldims,
@@ -527,18 +732,48 @@ size_t StoreBuild::binOf(double v) const {
 }
 
 BuildSummary StoreBuild::run() {
-    for (int l = 1; l < L; ++l) buildCoarseLevel(l);
-    if (L == 1) classifyWholeVolume();
-    LevelState& l0 = *mLevels[0];
-    const uint64_t level0Bricks = uint64_t(l0.bricks[0]) * l0.bricks[1] * l0.bricks[2];
-    mSummary.levels[0].empty =
-        level0Bricks - mSummary.levels[0].stored - mSummary.levels[0].constant;
-    planLayout();
-    mWriteStart = Clock::now();
-    writeCoarseLevels();
+    // Pass 1: level 1 (this rank's part of it), classifying level 0 on the way.
+    if (L == 1) {
+        if (mRank == 0) classifyWholeVolume();
+    } else {
+        buildCoarseLevel(1, mLevel1Boxes);
+    }
+    if (mRanks > 1) {
+        mLevels[0]->finish();  // sorted by Morton: writeLevel0 visits them in order
+        mOwnLevel0 = mLevels[0]->records;
+        mergePass1();
+    } else {
+        computeValueRange();
+    }
+    mLevels[0]->finish();
+    if (L > 1) mLevels[1]->finish();
+    if (mRank == 0) {
+        for (int l = 2; l < L; ++l)
+            buildCoarseLevel(l, {Box3{{0, 0, 0}, mLevels[size_t(l)]->bricks}});
+        planLayout();
+        mWriteStart = Clock::now();
+        writeCoarseLevels();
+    }
+    // Pass 2: level 0 (rank 0's into the store, the other ranks' into their part files first).
     writeLevel0();
+    if (mRanks > 1) placeLevel0();
+    if (mRank != 0) {
+        mSummary.seconds = secondsSince(mStart);
+        return mSummary;
+    }
+    {
+        const uint64_t level0Bytes =
+            mRanks > 1 ? mDataEnd - mMeta.levels[0].dataOffset : mOwnLevel0Bytes;
+        if (mRanks == 1) mDataEnd = mWriter->position();
+        BRICKRAY_CHECK_EQ(mDataEnd, mMeta.levels[0].dataOffset + level0Bytes);
+        mSummary.levels[0].storedBytes = level0Bytes;
+        mMeta.levels[0].dataBytes = level0Bytes;
+        for (const LevelSummary& ls : mSummary.levels) mSummary.storedBytes += ls.storedBytes;
+    }
     writeHeaderAndCommit();
     mSummary.denseBytes = mTotalVoxels * eb;
+    mSummary.unitLevel = mUnitLevel;
+    if (mRanks == 1) mSummary.sourceBytesRead = mSourceRead;
     mSummary.nanCount = mCensus.nans;
     mSummary.infCount = mCensus.infs;
     mSummary.seconds = secondsSince(mStart);
@@ -565,12 +800,18 @@ BuildSummary StoreBuild::run() {
 
 // ---- Pass 1 ------------------------------------------------------------------------------
 
-void StoreBuild::buildCoarseLevel(int l) {
+void StoreBuild::buildCoarseLevel(int l, const std::vector<Box3>& boxes) {
     auto tLevel = Clock::now();
     LevelState& state = *mLevels[size_t(l)];
-    // Tile plan: tx*ty bricks of one brick layer; halve until region + child region fit half
-    // the budget.
-    int64_t tx = state.bricks[0], ty = state.bricks[1];
+    // Tile plan: tx*ty bricks of one brick layer of a box; halve until region + child region
+    // fit half the budget.
+    int64_t tx = 1, ty = 1;
+    uint64_t levelBricks = 0;
+    for (const Box3& b : boxes) {
+        tx = std::max(tx, b.extent(0));
+        ty = std::max(ty, b.extent(1));
+        levelBricks += b.count();
+    }
     auto tileCost = [&](int64_t x, int64_t y) {
         uint64_t region = uint64_t(x * B + 2) * uint64_t(y * B + 2) * E * eb;
         uint64_t childRegion = uint64_t(2 * x * B + 4) * uint64_t(2 * y * B + 4) * (2 * E) * eb;
@@ -583,27 +824,27 @@ void StoreBuild::buildCoarseLevel(int l) {
             ty = (ty + 1) / 2;
     }
     mSummary.workingSetBytes = std::max(mSummary.workingSetBytes, tileCost(tx, ty));
-    const uint64_t levelBricks = uint64_t(state.bricks[0]) * state.bricks[1] * state.bricks[2];
     mProgress->begin(fmt::format("level {}", l), levelBricks);
     LevelCounts counts;
-    for (int64_t k = 0; k < state.bricks[2]; ++k)
-        for (int64_t j0 = 0; j0 < state.bricks[1]; j0 += ty)
-            for (int64_t i0 = 0; i0 < state.bricks[0]; i0 += tx)
-                buildTile(l, i0, std::min(i0 + tx, state.bricks[0]), j0,
-                          std::min(j0 + ty, state.bricks[1]), k, counts);
+    for (const Box3& box : boxes)
+        for (int64_t k = box.lo[2]; k < box.hi[2]; ++k)
+            for (int64_t j0 = box.lo[1]; j0 < box.hi[1]; j0 += ty)
+                for (int64_t i0 = box.lo[0]; i0 < box.hi[0]; i0 += tx)
+                    buildTile(l, i0, std::min(i0 + tx, box.hi[0]), j0, std::min(j0 + ty, box.hi[1]),
+                              k, counts);
     mProgress->end();
     if (l == 1) {
-        mLevels[0]->finish();
         mSummary.levels[0].stored = counts.level0Stored;
         mSummary.levels[0].constant = counts.level0Constant;
+    } else {
+        state.finish();  // levels 0 and 1 once every rank's are in (run)
     }
-    state.finish();
     LevelSummary& ls = mSummary.levels[size_t(l)];
     ls.stored = counts.stored;
     ls.constant = counts.constant;
     ls.storedBytes = counts.storedBytes;
-    ls.empty = levelBricks - ls.stored - ls.constant;
-    mSummary.storedBytes += ls.storedBytes;
+    ls.empty =
+        uint64_t(state.bricks[0]) * state.bricks[1] * state.bricks[2] - ls.stored - ls.constant;
     ls.seconds = secondsSince(tLevel);
     logDebug("level {}: {} stored, {} constant in {:.2f} s (tiles of {}x{} bricks)", l, ls.stored,
              ls.constant, ls.seconds, tx, ty);
@@ -646,6 +887,7 @@ void StoreBuild::buildTile(int l, int64_t i0, int64_t i1, int64_t j0, int64_t j1
         {
             auto t = timed(Stage::ReadSource);
             src.read(cb, childRegion.data());
+            mSourceRead += childRegion.size();
         }
         if (mType == DType::Float32) {
             auto t = timed(Stage::Sanitize);
@@ -757,6 +999,7 @@ void StoreBuild::classifyWholeVolume() {
     {
         auto t = timed(Stage::ReadSource);
         mSrc->read(all, region.data());
+        mSourceRead += region.size();
     }
     if (mType == DType::Float32) {
         auto t = timed(Stage::Sanitize);
@@ -770,7 +1013,98 @@ void StoreBuild::classifyWholeVolume() {
         ++(rec.flags == kBrickStored ? mSummary.levels[0].stored : mSummary.levels[0].constant);
         l0.add(rec);
     }
-    l0.finish();
+}
+
+void StoreBuild::computeValueRange() {
+    const LevelState& l0 = *mLevels[0];
+    const uint64_t level0Bricks = uint64_t(l0.bricks[0]) * l0.bricks[1] * l0.bricks[2];
+    mSummary.levels[0].empty =
+        level0Bricks - mSummary.levels[0].stored - mSummary.levels[0].constant;
+    double mn = std::numeric_limits<double>::infinity(), mx = -mn;
+    for (const auto& r : l0.records) {
+        mn = std::min(mn, r.minValue);
+        mx = std::max(mx, r.maxValue);
+    }
+    const bool someBackground = mSummary.levels[0].empty > 0 || l0.records.empty();
+    if (someBackground) {
+        mn = std::min(mn, mBackground);
+        mx = std::max(mx, mBackground);
+    }
+    mValueMin = mHistLo = mn;
+    mValueMax = mHistHi = mx;
+    // The histogram (and so every default window and TF placed by it) spans the finite
+    // input values: one clamped +-Inf voxel must not squeeze the data into one bin. The
+    // clamped voxels count in the end bins.
+    if (mCensus.infs > 0 && mCensus.finiteMin <= mCensus.finiteMax) {
+        double lo = mCensus.finiteMin, hi = mCensus.finiteMax;
+        if (someBackground) lo = std::min(lo, mBackground), hi = std::max(hi, mBackground);
+        mHistLo = lo;
+        mHistHi = hi;
+    }
+}
+
+void StoreBuild::mergePass1() {
+    LevelState& l0 = *mLevels[0];
+    const std::vector<BrickRecord> none;
+    const std::vector<BrickRecord>& level1 = L > 1 ? mLevels[1]->records : none;
+    const LevelSummary& s0 = mSummary.levels[0];
+    const LevelSummary s1 = L > 1 ? mSummary.levels[1] : LevelSummary{};
+    if (mRank > 0) mScratch.sync();  // rank 0 reads this rank's level 1 from it
+    Packer p;
+    p.put(l0.records).put(level1).put(s0.stored).put(s0.constant);
+    p.put(s1.stored).put(s1.constant).put(s1.storedBytes);
+    p.put(uint64_t(mCensus.nans)).put(uint64_t(mCensus.infs));
+    p.put(mCensus.finiteMin).put(mCensus.finiteMax);
+    p.put(mHist0->exactCounts()).put(mHist0->counted());
+    std::vector<std::string> parts = mGroup->gather(p.bytes);
+    Packer span;
+    if (mRank == 0) {
+        LevelSummary& m0 = mSummary.levels[0];
+        for (int r = 1; r < mRanks; ++r) {
+            Unpacker u(parts[size_t(r)]);
+            for (const BrickRecord& rec : u.getVector<BrickRecord>()) l0.records.push_back(rec);
+            std::vector<BrickRecord> theirs = u.getVector<BrickRecord>();
+            const File& part = mPeerParts[size_t(r - 1)];
+            for (BrickRecord& rec : theirs) {
+                if (rec.flags == kBrickStored) {
+                    auto t = timed(Stage::ReadScratch);
+                    const uint64_t at = mScratchEnd.fetch_add(rec.size);
+                    mScratch.copyFrom(part, rec.offset, rec.size, at);
+                    rec.offset = at;
+                }
+                mLevels[1]->records.push_back(rec);
+            }
+            m0.stored += u.get<uint64_t>();
+            m0.constant += u.get<uint64_t>();
+            const uint64_t stored1 = u.get<uint64_t>(), constant1 = u.get<uint64_t>();
+            const uint64_t bytes1 = u.get<uint64_t>();
+            if (L > 1) {
+                LevelSummary& m1 = mSummary.levels[1];
+                m1.stored += stored1;
+                m1.constant += constant1;
+                m1.storedBytes += bytes1;
+            }
+            mCensus.nans += u.get<uint64_t>();
+            mCensus.infs += u.get<uint64_t>();
+            const double lo = u.get<double>(), hi = u.get<double>();
+            mCensus.addRange(lo, hi);
+            const std::vector<uint64_t> counts = u.getVector<uint64_t>();
+            mHist0->addCounts(counts, u.get<uint64_t>());
+        }
+        mPeerParts.clear();  // their level 1 is in this rank's scratch now
+        if (L > 1) {
+            LevelSummary& m1 = mSummary.levels[1];
+            const Vec3i& g = mLevels[1]->bricks;
+            m1.empty = uint64_t(g[0]) * g[1] * g[2] - m1.stored - m1.constant;
+        }
+        computeValueRange();
+        span.put(mHistLo).put(mHistHi);
+    }
+    // The histogram's span, for the float bins every rank counts while it writes level 0.
+    std::vector<std::string> all = mGroup->allGather(span.bytes);
+    Unpacker u(all[0]);
+    mHistLo = u.get<double>();
+    mHistHi = u.get<double>();
 }
 
 // ---- Layout ------------------------------------------------------------------------------
@@ -804,31 +1138,10 @@ void StoreBuild::planLayout() {
     meta.timeCount = info.timePoints;
     meta.toolVersion = toolVersion();
     meta.created = isoNow();
-    {
-        double mn = std::numeric_limits<double>::infinity(), mx = -mn;
-        for (const auto& r : l0.records) {
-            mn = std::min(mn, r.minValue);
-            mx = std::max(mx, r.maxValue);
-        }
-        if (mSummary.levels[0].empty > 0 || l0.records.empty()) {
-            mn = std::min(mn, mBackground);
-            mx = std::max(mx, mBackground);
-        }
-        meta.valueMin = meta.histogram.lo = mn;
-        meta.valueMax = meta.histogram.hi = mx;
-        // The histogram (and so every default window and TF placed by it) spans the finite
-        // input values: one clamped +-Inf voxel must not squeeze the data into one bin. The
-        // clamped voxels count in the end bins.
-        if (mCensus.infs > 0 && mCensus.finiteMin <= mCensus.finiteMax) {
-            double lo = mCensus.finiteMin, hi = mCensus.finiteMax;
-            if (mSummary.levels[0].empty > 0 || l0.records.empty())
-                lo = std::min(lo, mBackground), hi = std::max(hi, mBackground);
-            meta.histogram.lo = lo;
-            meta.histogram.hi = hi;
-        }
-    }
-    mHistLo = meta.histogram.lo;
-    mHistHi = meta.histogram.hi;
+    meta.valueMin = mValueMin;
+    meta.valueMax = mValueMax;
+    meta.histogram.lo = mHistLo;
+    meta.histogram.hi = mHistHi;
     mTotalVoxels = uint64_t(info.dims[0]) * info.dims[1] * info.dims[2];
     meta.levels.resize(size_t(L));
     mTotalRecords = 0;
@@ -891,7 +1204,18 @@ void StoreBuild::writeCoarseLevels() {
 void StoreBuild::writeLevel0() {
     // Level 0 in aligned cubes of 2^q bricks per edge, visited in Morton order of the cubes,
     // so bricks come out in Morton order. q is the largest that fits half the budget.
+    // Several processes: this rank's records (a Morton range), into its part file after its
+    // scratch, or (rank 0) into the store.
     LevelState& l0 = *mLevels[0];
+    std::vector<BrickRecord>& records = mRanks > 1 ? mOwnLevel0 : l0.records;
+    if (mRank > 0) {
+        mLevel0Start = (mScratchEnd + kDataAlignment - 1) / kDataAlignment * kDataAlignment;
+        mWriter.emplace(
+            mScratch, mLevel0Start,
+            std::min<uint64_t>(64 << 20, std::max<uint64_t>(mOpts.memoryBudgetBytes / 8, 4 << 20)));
+    } else {
+        mLevel0Start = mWriter->position();
+    }
     const VolumeInfo& info = mSrc->info();
     const bool isFloat = mType == DType::Float32;
     int q = 0;
@@ -901,33 +1225,44 @@ void StoreBuild::writeLevel0() {
     };
     while (q < 6 && cubeCost(q + 1) <= mOpts.memoryBudgetBytes / 2) ++q;
     mSummary.workingSetBytes = std::max(mSummary.workingSetBytes, cubeCost(q));
-    const int64_t cubeEdge = int64_t(1) << q;
-    const Vec3i cubes{(l0.bricks[0] + cubeEdge - 1) / cubeEdge,
-                      (l0.bricks[1] + cubeEdge - 1) / cubeEdge,
-                      (l0.bricks[2] + cubeEdge - 1) / cubeEdge};
-    int64_t side = 1;
-    while (side < std::max({cubes[0], cubes[1], cubes[2]})) side *= 2;
+    // The blocks to write: the whole grid, or this rank's (planRanks); each in cubes of at most
+    // 2^q bricks per edge.
+    std::vector<std::pair<uint64_t, int>> blocks = mLevel0Blocks;
+    if (mRanks == 1) {
+        int whole = 0;
+        while ((int64_t(1) << whole) < std::max({l0.bricks[0], l0.bricks[1], l0.bricks[2]}))
+            ++whole;
+        blocks = {{0, whole}};
+    }
     std::vector<char> region;
     std::vector<std::vector<char>> encoded;
     mFloatBins.assign(kHistogramBins, 0);
     std::mutex floatMutex;
     uint64_t level0Bytes = 0;
     auto tLevel0 = Clock::now();
-    mProgress->begin("level 0", l0.records.size());
-    size_t recordCursor = 0;  // l0.records is sorted by Morton: cubes consume it in order
-    for (uint64_t code = 0; code < uint64_t(side * side * side); ++code) {
-        Vec3i c = mortonDecode(code);
-        if (c[0] >= cubes[0] || c[1] >= cubes[1] || c[2] >= cubes[2]) continue;
-        const uint64_t first = code << (3 * q), last = (code + 1) << (3 * q);
+    mProgress->begin("level 0", records.size());
+    size_t recordCursor = 0;  // records are sorted by Morton: cubes consume them in order
+    auto writeCube = [&](uint64_t code, int qc) {
+        const Vec3i c = mortonDecode(code);
+        const int64_t edge = int64_t(1) << qc;
+        if (c[0] * edge >= l0.bricks[0] || c[1] * edge >= l0.bricks[1] ||
+            c[2] * edge >= l0.bricks[2])
+            return;
+        const uint64_t first = code << (3 * qc), last = (code + 1) << (3 * qc);
         size_t begin = recordCursor;
-        while (recordCursor < l0.records.size() && l0.records[recordCursor].morton < last)
-            ++recordCursor;
-        BRICKRAY_CHECK(begin == recordCursor || l0.records[begin].morton >= first);
-        if (begin == recordCursor) continue;
-        Box3 bricksBox{{c[0] * cubeEdge, c[1] * cubeEdge, c[2] * cubeEdge},
-                       {std::min((c[0] + 1) * cubeEdge, l0.bricks[0]),
-                        std::min((c[1] + 1) * cubeEdge, l0.bricks[1]),
-                        std::min((c[2] + 1) * cubeEdge, l0.bricks[2])}};
+        while (recordCursor < records.size() && records[recordCursor].morton < last) ++recordCursor;
+        BRICKRAY_CHECK(begin == recordCursor || records[begin].morton >= first);
+        if (begin == recordCursor) return;
+        // The bricks of the cube that have records (a cube another rank shares, or a sparse
+        // one, is read only where this rank writes).
+        Box3 bricksBox{l0.bricks, {0, 0, 0}};
+        for (size_t n = begin; n < recordCursor; ++n) {
+            const Vec3i b = mortonDecode(records[n].morton);
+            for (int a = 0; a < 3; ++a) {
+                bricksBox.lo[a] = std::min(bricksBox.lo[a], b[a]);
+                bricksBox.hi[a] = std::max(bricksBox.hi[a], b[a] + 1);
+            }
+        }
         Box3 rb;
         for (int a = 0; a < 3; ++a) {
             rb.lo[a] = std::max<int64_t>(bricksBox.lo[a] * B - 1, 0);
@@ -937,6 +1272,7 @@ void StoreBuild::writeLevel0() {
         {
             auto t = timed(Stage::ReadSource);
             mSrc->read(rb, region.data());
+            mSourceRead += region.size();
         }
         if (isFloat) {  // counted in pass 1
             auto t = timed(Stage::Sanitize);
@@ -946,7 +1282,7 @@ void StoreBuild::writeLevel0() {
         const size_t count = recordCursor - begin;
         encoded.resize(std::max(encoded.size(), count));
         tbb::parallel_for(size_t(0), count, [&](size_t n) {
-            BrickRecord& r = l0.records[begin + n];
+            BrickRecord& r = records[begin + n];
             Vec3i b = mortonDecode(r.morton);
             Box3 in = brickInteriorBox(b, B, l0.dims);
             if (r.flags == kBrickConstant) {
@@ -984,27 +1320,87 @@ void StoreBuild::writeLevel0() {
         });
         auto tWrite = timed(Stage::Write);
         for (size_t n = 0; n < count; ++n) {
-            BrickRecord& r = l0.records[begin + n];
+            BrickRecord& r = records[begin + n];
             if (r.flags != kBrickStored) continue;
             r.offset = mWriter->position();
             mWriter->append(encoded[n].data(), encoded[n].size());
             level0Bytes += r.size;
         }
         mProgress->update(count, rb.count() * eb);
+    };
+    for (const auto& [code, level] : blocks) {
+        const int qc = std::min(q, level);
+        const uint64_t n = uint64_t(1) << (3 * (level - qc));
+        for (uint64_t i = 0; i < n; ++i) writeCube((code << (3 * (level - qc))) + i, qc);
     }
-    mDataEnd = mWriter->position();
+    BRICKRAY_CHECK_EQ(recordCursor, records.size());
+    BRICKRAY_CHECK_EQ(mWriter->position(), mLevel0Start + level0Bytes);
     {
         auto t = timed(Stage::Write);
         mWriter->finish();
     }
     mProgress->end();
-    mSummary.levels[0].storedBytes = level0Bytes;
+    mOwnLevel0Bytes = level0Bytes;
     mSummary.levels[0].seconds = secondsSince(tLevel0);
-    mSummary.storedBytes += level0Bytes;
-    mMeta.levels[0].dataBytes = level0Bytes;
-    BRICKRAY_CHECK_EQ(mDataEnd, mMeta.levels[0].dataOffset + level0Bytes);
-    logDebug("level 0: {} stored bricks in cubes of {}^3 bricks", mSummary.levels[0].stored,
-             cubeEdge);
+    logDebug("level 0: {} bricks in cubes of up to {}^3 bricks", records.size(), int64_t(1) << q);
+}
+
+void StoreBuild::placeLevel0() {
+    // Rank 0 places the ranks' level 0 one after another: their Morton ranges in rank order.
+    std::vector<std::string> sizes = mGroup->gather(Packer().put(mOwnLevel0Bytes).bytes);
+    Packer plan;
+    if (mRank == 0) {
+        std::vector<uint64_t> at;
+        uint64_t next = mMeta.levels[0].dataOffset;
+        for (const std::string& b : sizes) {
+            at.push_back(next);
+            next += Unpacker(b).get<uint64_t>();
+        }
+        mDataEnd = next;
+        plan.put(at);
+    }
+    const std::vector<uint64_t> at =
+        Unpacker(mGroup->allGather(plan.bytes)[0]).getVector<uint64_t>();
+    if (mRank > 0) {
+        const uint64_t mine = at[size_t(mRank)];
+        for (BrickRecord& r : mOwnLevel0)
+            if (r.flags == kBrickStored) r.offset = r.offset - mLevel0Start + mine;
+        auto t = timed(Stage::Write);
+        if (mOwnLevel0Bytes) mSharedOut.copyFrom(mScratch, mLevel0Start, mOwnLevel0Bytes, mine);
+        mSharedOut.sync();
+        mSharedOut.close();
+        mScratch = File();
+    }
+    // Every rank's records, histogram bins, times and share to rank 0 (after its bytes are
+    // synced: rank 0 commits the store when this returns).
+    RankSummary share;
+    share.seconds = secondsSince(mStart);
+    share.sourceBytesRead = mSourceRead;
+    for (const BrickRecord& r : mOwnLevel0) share.level0Stored += r.flags == kBrickStored;
+    share.level0Bytes = mOwnLevel0Bytes;
+    std::vector<uint64_t> stageNs;
+    for (const auto& ns : mStageNs) stageNs.push_back(ns);
+    Packer p;
+    p.put(mOwnLevel0).put(mFloatBins).put(mFloatCounted).put(stageNs).put(share);
+    std::vector<std::string> parts = mGroup->gather(p.bytes);
+    if (mRank != 0) return;
+    LevelState& l0 = *mLevels[0];
+    l0.records.clear();
+    mFloatBins.assign(kHistogramBins, 0);
+    mFloatCounted = 0;
+    for (size_t n = 0; n < size_t(Stage::Count); ++n) mStageNs[n] = 0;
+    for (const std::string& b : parts) {
+        Unpacker u(b);
+        for (const BrickRecord& r : u.getVector<BrickRecord>()) l0.records.push_back(r);
+        const std::vector<uint64_t> bins = u.getVector<uint64_t>();
+        for (size_t i = 0; i < bins.size(); ++i) mFloatBins[i] += bins[i];
+        mFloatCounted += u.get<uint64_t>();
+        const std::vector<uint64_t> ns = u.getVector<uint64_t>();
+        for (size_t n = 0; n < ns.size(); ++n) mStageNs[n] += ns[n];
+        mSummary.ranks.push_back(u.get<RankSummary>());
+        mSummary.sourceBytesRead += mSummary.ranks.back().sourceBytesRead;
+    }
+    l0.finish();
 }
 
 void StoreBuild::writeHeaderAndCommit() {

@@ -20,6 +20,22 @@ enum class Downsample { Mean, Max, Min, Mode };
 Downsample parseDownsample(const std::string& name);
 const char* downsampleName(Downsample d);
 
+/// The processes of one multi-process ingest (`mpirun -np N brickray ingest`): the caller's
+/// transport (tools/distributed.cpp, over MPI). Every rank calls buildStore with the same
+/// source, path and options; each builds the bricks of a Morton range of subtrees, and rank 0
+/// writes the coarse levels, the index and the header of the one store (FORMAT.md section 6).
+class BuildGroup {
+  public:
+    virtual ~BuildGroup() = default;
+    virtual int rank() const = 0;
+    virtual int size() const = 0;
+    /// Every rank's bytes, indexed by rank, on every rank. A collective: every rank calls the
+    /// group's collectives in the same order.
+    virtual std::vector<std::string> allGather(const std::string& mine) = 0;
+    /// Every rank's bytes on rank 0 (the others get an empty vector). A collective.
+    virtual std::vector<std::string> gather(const std::string& mine) = 0;
+};
+
 struct BuildOptions {
     int brickEdge = kDefaultBrickEdge;               ///< B, voxels per brick edge without apron
     uint64_t memoryBudgetBytes = uint64_t(2) << 30;  ///< bound on the builder's working memory
@@ -32,6 +48,7 @@ struct BuildOptions {
     /// source's own where its format defines one (VolumeSource::backgroundKnown); else the
     /// value that dominates the volume's edges (edgeBackground), else the source's (0).
     std::optional<double> background;
+    BuildGroup* group = nullptr;  ///< several processes share the work (nullptr: one)
 };
 
 struct LevelSummary {
@@ -53,8 +70,19 @@ struct StageSeconds {
     double hashSource = 0;   ///< the source file's checksum (a background thread)
 };
 
+/// One rank's share of a multi-process ingest.
+struct RankSummary {
+    double seconds = 0;            ///< from the start to its level-0 bricks placed in the store
+    uint64_t sourceBytesRead = 0;  ///< bytes of voxels it read from the source
+    uint64_t level0Stored = 0;     ///< level-0 bricks it wrote
+    uint64_t level0Bytes = 0;
+};
+
 struct BuildSummary {
-    StageSeconds stages;
+    StageSeconds stages;           ///< in a multi-process ingest, summed over the ranks (on rank 0)
+    uint64_t sourceBytesRead = 0;  ///< voxel bytes read from the source (all ranks)
+    std::vector<RankSummary> ranks;  ///< multi-process ingest: each rank's share (on rank 0)
+    int unitLevel = 0;  ///< multi-process ingest: the level whose bricks' subtrees ranks own
     std::vector<LevelSummary> levels;
     uint64_t storedBytes = 0;  ///< brick bytes on disk (all levels)
     uint64_t fileBytes = 0;    ///< store file size
@@ -68,7 +96,9 @@ struct BuildSummary {
 };
 
 /// Ingests src into a new store at outPath (replacing any file there only on success).
-/// Throws FormatError/IoError/UsageError; on any failure nothing is left at outPath.
+/// Throws FormatError/IoError/UsageError; on any failure nothing is left at outPath. With
+/// opts.group, every rank calls it and the store is the one a single process writes, byte for
+/// byte but for the creation time; the summary's totals are complete on rank 0.
 /// NaN voxels become the background value and +-Inf the largest finite float of that sign;
 /// both are counted in the summary and the metadata.
 BuildSummary buildStore(VolumeSource& src, const std::string& outPath, const BuildOptions& opts);

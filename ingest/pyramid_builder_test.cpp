@@ -5,12 +5,18 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <condition_variable>
+#include <filesystem>
+#include <fstream>
 #include <map>
+#include <mutex>
 #include <random>
 #include <set>
+#include <thread>
 
 #include "core/morton.h"
 #include "ingest/brick_layout.h"
+#include "ingest/file_io.h"
 #include "ingest/store_reader.h"
 #include "ingest/test_support.h"
 
@@ -388,6 +394,159 @@ TEST(PyramidBuilder, ModeDownsamplingKeepsTheMostFrequentId) {
                 }
         EXPECT_EQ(bad, 0u) << "level " << l;
         child.swap(level);
+    }
+}
+
+}  // namespace
+}  // namespace brickray
+
+namespace brickray {
+namespace {
+
+/// The ranks of a multi-process ingest as threads of this process: collectives meet at a
+/// barrier (generation-counted, so one group serves every collective in turn).
+class ThreadGroup {
+  public:
+    explicit ThreadGroup(int n) : mN(n), mSlots(size_t(n)) {}
+    std::vector<std::string> exchange(int rank, const std::string& mine, bool toAll) {
+        std::unique_lock<std::mutex> lock(mMutex);
+        const uint64_t gen = mGeneration;
+        mSlots[size_t(rank)] = mine;
+        if (++mArrived == mN) {
+            mResult = mSlots;
+            mArrived = 0;
+            ++mGeneration;
+            mCv.notify_all();
+        } else {
+            mCv.wait(lock, [&] { return mGeneration != gen; });
+        }
+        if (!toAll && rank != 0) return {};
+        return mResult;
+    }
+    int size() const { return mN; }
+
+  private:
+    int mN;
+    std::mutex mMutex;
+    std::condition_variable mCv;
+    std::vector<std::string> mSlots, mResult;
+    int mArrived = 0;
+    uint64_t mGeneration = 0;
+};
+
+class ThreadRank final : public BuildGroup {
+  public:
+    ThreadRank(ThreadGroup& g, int rank) : mGroup(g), mRank(rank) {}
+    int rank() const override { return mRank; }
+    int size() const override { return mGroup.size(); }
+    std::vector<std::string> allGather(const std::string& mine) override {
+        return mGroup.exchange(mRank, mine, true);
+    }
+    std::vector<std::string> gather(const std::string& mine) override {
+        return mGroup.exchange(mRank, mine, false);
+    }
+
+  private:
+    ThreadGroup& mGroup;
+    int mRank;
+};
+
+/// A store's bytes with the creation time and the two checksums that cover it blanked.
+std::string storeBytesButCreation(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    std::string b((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    EXPECT_GT(b.size(), 80u) << path;
+    const size_t at = b.find("\"created\"");
+    EXPECT_NE(at, std::string::npos);
+    const size_t end = b.find(',', at);
+    std::fill(b.begin() + long(at), b.begin() + long(end), 'x');
+    std::fill(b.begin() + 56, b.begin() + 64, 0);
+    std::fill(b.end() - 8, b.end(), 0);
+    return b;
+}
+
+TEST(PyramidBuilder, SeveralRanksWriteTheOneProcessStore) {
+    // Every dtype path that the ranks merge (exact integer histograms, float bins, the NaN and
+    // infinity census), an empty corner, small bricks for several levels, budgets that cut
+    // tiles, and rank counts up to more ranks than units.
+    auto f = [](double scale) {
+        return [=](int64_t x, int64_t y, int64_t z) {
+            if (x < 20 && y < 20 && z < 12) return 0.0;
+            if (x == 30 && y == 31 && z == 17) return std::nan("");
+            if (x == 5 && y == 40 && z == 30) return std::numeric_limits<double>::infinity();
+            return scale * (0.5 + 0.4 * std::sin(x * 0.3) * std::cos(y * 0.2 + z * 0.1) +
+                            0.1 * noiseAt(x, y, z));
+        };
+    };
+    struct Case {
+        Vec3i dims;
+        DType type;
+        int brick;
+        Codec codec;
+        uint64_t budget;
+        std::vector<int> ranks;
+    };
+    const std::vector<Case> cases = {
+        {{61, 47, 39}, DType::Float32, 8, Codec::Lz4, 1 << 20, {2, 3}},
+        {{61, 47, 39}, DType::UInt16, 8, Codec::Zstd, uint64_t(64) << 20, {4}},
+        {{70, 9, 33}, DType::UInt8, 16, Codec::None, uint64_t(64) << 20, {2}},
+        {{12, 10, 9}, DType::Int16, 16, Codec::Lz4, uint64_t(64) << 20, {3}},  // one brick
+    };
+    for (const Case& c : cases) {
+        const double scale = c.type == DType::Float32 ? 1e3 : c.type == DType::UInt8 ? 255 : 3e4;
+        BuildOptions opts;
+        opts.brickEdge = c.brick;
+        opts.progress = false;
+        opts.threads = 1;
+        opts.compression = c.codec;
+        opts.memoryBudgetBytes = c.budget;
+        const std::string one = tempPath("one_rank.brk");
+        testing_support::FunctionSource src(c.dims, c.type, f(scale));
+        const BuildSummary s1 = buildStore(src, one, opts);
+        const std::string ref = storeBytesButCreation(one);
+        for (int n : c.ranks) {
+            SCOPED_TRACE(fmt::format("{} {}x{}x{} brick {} at {} ranks", dtypeName(c.type),
+                                     c.dims[0], c.dims[1], c.dims[2], c.brick, n));
+            const std::string out = tempPath("ranks.brk");
+            ThreadGroup group(n);
+            std::vector<BuildSummary> summaries(static_cast<size_t>(n));
+            std::vector<std::string> errors(static_cast<size_t>(n));
+            std::vector<std::thread> threads;
+            for (int r = 0; r < n; ++r)
+                threads.emplace_back([&, r] {
+                    try {
+                        testing_support::FunctionSource mine(c.dims, c.type, f(scale));
+                        ThreadRank rank(group, r);
+                        BuildOptions o = opts;
+                        o.group = &rank;
+                        summaries[size_t(r)] = buildStore(mine, out, o);
+                    } catch (const std::exception& e) {
+                        errors[size_t(r)] = e.what();
+                    }
+                });
+            for (auto& t : threads) t.join();
+            for (const std::string& e : errors) EXPECT_EQ(e, "");
+            const std::string got = storeBytesButCreation(out);
+            const auto diff = std::mismatch(got.begin(), got.end(), ref.begin(), ref.end());
+            EXPECT_TRUE(got == ref) << "sizes " << got.size() << " and " << ref.size()
+                                    << ", first difference at byte " << (diff.first - got.begin());
+            const BuildSummary& s = summaries[0];
+            ASSERT_EQ(s.ranks.size(), size_t(n));
+            EXPECT_EQ(s.nanCount, s1.nanCount);
+            EXPECT_EQ(s.infCount, s1.infCount);
+            EXPECT_EQ(s.fileBytes, s1.fileBytes);
+            uint64_t level0 = 0, read = 0;
+            for (const RankSummary& r : s.ranks)
+                level0 += r.level0Stored, read += r.sourceBytesRead;
+            EXPECT_EQ(level0, s1.levels[0].stored);
+            EXPECT_EQ(read, s.sourceBytesRead);
+            EXPECT_NO_THROW(Store::open(out));
+            // Nothing but the store remains in its folder.
+            for (const auto& e : std::filesystem::directory_iterator(parentDirectory(out)))
+                EXPECT_EQ(e.path().string().find("ranks.brk."), std::string::npos) << e.path();
+            removeQuietly(out);
+        }
+        removeQuietly(one);
     }
 }
 

@@ -93,4 +93,11 @@ if(BRICKRAY_HAVE_MPI)
             ${CMAKE_CURRENT_BINARY_DIR}/fixture_blobs1024.brk)
   set_tests_properties(mpi_render PROPERTIES FIXTURES_REQUIRED blobs_store LABELS gpu
     TIMEOUT 900 ENVIRONMENT XDG_RUNTIME_DIR=/tmp)
+  # Distributed ingest: mpirun -np 2, 3, 4 writes the one-process store byte for byte (every
+  # dtype, codecs, one-brick and two-level volumes), each rank reads its share, faults clean up.
+  add_test(NAME mpi_ingest
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_mpi_ingest.py
+            $<TARGET_FILE:brickray> ${MPIEXEC_PROGRAM} ${CMAKE_CURRENT_BINARY_DIR}/mpi_ingest
+            /usr/share/mricron/templates)
+  set_tests_properties(mpi_ingest PROPERTIES TIMEOUT 300)
 endif()

@@ -14,6 +14,7 @@
 #include "ingest/file_io.h"
 #include "ingest/pyramid_builder.h"
 #include "ingest/volume_source.h"
+#include "tools/distributed.h"
 
 namespace brickray::cli {
 
@@ -54,6 +55,15 @@ void refuseUnless(const CLI::App& app, const std::string& flag, bool applies,
 }
 
 namespace {
+
+/// Whether this process reports (one process, or rank 0 of an `mpirun` ingest).
+bool leadRank() {
+#ifdef BRICKRAY_HAVE_MPI
+    return !dist::active() || dist::rank() == 0;
+#else
+    return true;
+#endif
+}
 
 uint64_t defaultBudget() {
     return std::min<uint64_t>(uint64_t(2) << 30, physicalMemoryBytes() / 4);
@@ -139,7 +149,15 @@ nlohmann::json runOneIngest(const IngestOptions& opts, const CLI::App& app,
                             const IngestHooks& hooks, int64_t channel, int64_t time) {
     const IngestOptions* o = &opts;
     {
-        bool quiet = logLevel() >= LogLevel::Warn;
+        // Under mpirun every rank takes a share of the work and rank 0 reports.
+        const bool quiet = logLevel() >= LogLevel::Warn || !leadRank();
+        std::unique_ptr<BuildGroup> group;
+#ifdef BRICKRAY_HAVE_MPI
+        if (dist::active() && dist::size() > 1) {
+            if (hooks.source) throw UsageError("an array is ingested by one process");
+            group = dist::buildGroup();
+        }
+#endif
         SourceOptions so;
         so.memoryBudgetBytes = o->budget.empty() ? defaultBudget() : parseByteSize(o->budget);
         if (so.memoryBudgetBytes < (16u << 20))
@@ -193,6 +211,7 @@ nlohmann::json runOneIngest(const IngestOptions& opts, const CLI::App& app,
         bo.background = o->background;
         bo.progress = !quiet;
         bo.onProgress = hooks.progress;
+        bo.group = group.get();
         if (fileExists(o->output) && !o->force)
             throw UsageError(
                 fmt::format("output '{}' exists (use --force to replace it)", o->output));
@@ -212,10 +231,14 @@ nlohmann::json runOneIngest(const IngestOptions& opts, const CLI::App& app,
             refuseUnless(app, f, fmtName == "zarr" || fmtName == "nifti", as);
         for (const char* f : {"--series", "--allow-uneven"})
             refuseUnless(app, f, fmtName == "dicom", as);
-        logInfo("ingest '{}': {}x{}x{} {} ({}) -> '{}'", o->input, vi.dims[0], vi.dims[1],
-                vi.dims[2], dtypeName(vi.dtype), vi.sourceFormat, o->output);
+        if (!quiet)
+            logInfo("ingest '{}': {}x{}x{} {} ({}) -> '{}'{}", o->input, vi.dims[0], vi.dims[1],
+                    vi.dims[2], dtypeName(vi.dtype), vi.sourceFormat, o->output,
+                    group ? fmt::format(" on {} ranks", group->size()) : std::string());
         BuildSummary s = buildStore(*src, o->output, bo);
         s.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        nlohmann::json j;
+        if (!leadRank()) return j;  // rank 0 has the totals
         // Conversions the reader applied are information; replaced voxels are a warning.
         for (const auto& n : s.notes) logInfo("{}: {}", o->input, n);
         if (s.nanCount || s.infCount)
@@ -230,7 +253,6 @@ nlohmann::json runOneIngest(const IngestOptions& opts, const CLI::App& app,
             constant += l.constant;
             empty += l.empty;
         }
-        nlohmann::json j;
         {
             j["input"] = o->input;
             j["output"] = o->output;
@@ -265,6 +287,17 @@ nlohmann::json runOneIngest(const IngestOptions& opts, const CLI::App& app,
                                   {"checksum", st.checksum},      {"write", st.write},
                                   {"hash_source", st.hashSource}};
             j["mb_per_s"] = double(s.denseBytes) / (1 << 20) / std::max(s.seconds, 1e-9);
+            j["source_bytes_read"] = s.sourceBytesRead;
+            if (!s.ranks.empty()) {
+                nlohmann::json rk = nlohmann::json::array();
+                for (const RankSummary& r : s.ranks)
+                    rk.push_back({{"seconds", r.seconds},
+                                  {"source_bytes_read", r.sourceBytesRead},
+                                  {"level0_stored", r.level0Stored},
+                                  {"level0_bytes", r.level0Bytes}});
+                j["mpi"] = {
+                    {"ranks", s.ranks.size()}, {"unit_level", s.unitLevel}, {"per_rank", rk}};
+            }
         }
         if (!quiet) {
             std::fprintf(stderr,
@@ -314,9 +347,10 @@ nlohmann::json runIngest(const IngestOptions& opts, const CLI::App& app, const I
     for (const Job& j : jobs)
         if (fileExists(j.out) && !opts.force)
             throw UsageError(fmt::format("output '{}' exists (use --force to replace it)", j.out));
-    logInfo("'{}': {} channel{}, {} time point{}: {} stores", opts.input, info.channels,
-            info.channels == 1 ? "" : "s", info.timePoints, info.timePoints == 1 ? "" : "s",
-            jobs.size());
+    if (leadRank())
+        logInfo("'{}': {} channel{}, {} time point{}: {} stores", opts.input, info.channels,
+                info.channels == 1 ? "" : "s", info.timePoints, info.timePoints == 1 ? "" : "s",
+                jobs.size());
     nlohmann::json all = nlohmann::json::array();
     for (const Job& j : jobs) {
         IngestOptions one = opts;
@@ -334,7 +368,7 @@ Run addIngest(CLI::App& app) {
     addIngestOptions(app, *o);
     return [o, &app]() -> int {
         const nlohmann::json j = runIngest(*o, app, {});
-        if (o->json) std::printf("%s\n", j.dump(2).c_str());
+        if (o->json && leadRank()) std::printf("%s\n", j.dump(2).c_str());
         return 0;
     };
 }

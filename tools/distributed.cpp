@@ -11,6 +11,7 @@
 
 #include "core/error.h"
 #include "core/log.h"
+#include "ingest/pyramid_builder.h"
 #include "render/decompose.h"
 #include "render/fusion.h"
 #include "render/transfer_function.h"
@@ -155,6 +156,62 @@ std::vector<nlohmann::json> gatherJson(const nlohmann::json& mine) {
                 all.substr(size_t(offsets[size_t(i)]), size_t(lens[size_t(i)]))));
     return out;
 }
+
+/// BuildGroup over MPI_COMM_WORLD: byte strings of any length (sent in pieces of at most
+/// 1 GiB, MPI's counts being int).
+class MpiBuildGroup final : public BuildGroup {
+  public:
+    int rank() const override { return dist::rank(); }
+    int size() const override { return dist::size(); }
+    std::vector<std::string> gather(const std::string& mine) override {
+        std::vector<std::string> all;
+        if (rank() != 0) {
+            send(mine, 0);
+            return all;
+        }
+        all.resize(size_t(size()));
+        all[0] = mine;
+        for (int r = 1; r < size(); ++r) all[size_t(r)] = receive(r);
+        return all;
+    }
+    std::vector<std::string> allGather(const std::string& mine) override {
+        std::vector<std::string> all = gather(mine);
+        all.resize(size_t(size()));
+        for (std::string& part : all) broadcast(part);
+        return all;
+    }
+
+  private:
+    static constexpr uint64_t kPiece = uint64_t(1) << 30;
+    static void send(const std::string& bytes, int to) {
+        uint64_t n = bytes.size();
+        mpiCheck(MPI_Send(&n, 1, MPI_UINT64_T, to, 0, MPI_COMM_WORLD), "send");
+        for (uint64_t at = 0; at < n; at += kPiece)
+            mpiCheck(MPI_Send(bytes.data() + at, int(std::min(kPiece, n - at)), MPI_BYTE, to, 1,
+                              MPI_COMM_WORLD),
+                     "send");
+    }
+    static std::string receive(int from) {
+        uint64_t n = 0;
+        mpiCheck(MPI_Recv(&n, 1, MPI_UINT64_T, from, 0, MPI_COMM_WORLD, MPI_STATUS_IGNORE),
+                 "receive");
+        std::string bytes(size_t(n), '\0');
+        for (uint64_t at = 0; at < n; at += kPiece)
+            mpiCheck(MPI_Recv(bytes.data() + at, int(std::min(kPiece, n - at)), MPI_BYTE, from, 1,
+                              MPI_COMM_WORLD, MPI_STATUS_IGNORE),
+                     "receive");
+        return bytes;
+    }
+    static void broadcast(std::string& bytes) {
+        uint64_t n = bytes.size();
+        mpiCheck(MPI_Bcast(&n, 1, MPI_UINT64_T, 0, MPI_COMM_WORLD), "broadcast");
+        bytes.resize(size_t(n));
+        for (uint64_t at = 0; at < n; at += kPiece)
+            mpiCheck(MPI_Bcast(bytes.data() + at, int(std::min(kPiece, n - at)), MPI_BYTE, 0,
+                               MPI_COMM_WORLD),
+                     "broadcast");
+    }
+};
 
 uint64_t peakRssBytes() {
     struct rusage ru {};
@@ -445,5 +502,7 @@ RenderImage render(Scene&& sc, SceneRenderer& renderer, int maxFrames, ProgressR
     }
     return img;
 }
+
+std::unique_ptr<BuildGroup> buildGroup() { return std::make_unique<MpiBuildGroup>(); }
 
 }  // namespace brickray::cli::dist

@@ -8,12 +8,16 @@
 /// volume by the first store's k-d tree. Rank 0 writes the image and the stats of every rank.
 /// One process under mpirun is the N = 1 case of the same code.
 #include <cstdlib>
+#include <memory>
 #include <nlohmann/json.hpp>
 
 #include "core/progress.h"
 #include "render/raycaster.h"
 #include "tools/scene.h"
 
+namespace brickray {
+class BuildGroup;
+}
 namespace brickray::cli {
 class SceneRenderer;
 }
@@ -47,6 +51,9 @@ int size();
 /// exactly from per-rank parts (UsageError naming it).
 RenderImage render(Scene&& sc, SceneRenderer& renderer, int maxFrames, ProgressReporter& progress,
                    nlohmann::json& st);
+
+/// The ranks as the processes of one ingest (`mpirun -np N brickray ingest`).
+std::unique_ptr<BuildGroup> buildGroup();
 #endif
 
 }  // namespace brickray::cli::dist

@@ -36,7 +36,7 @@ int main(int argc, char** argv) {
     };
     const std::string who = ranks > 1 ? fmt::format(" (rank {} of {})", rank, ranks) : "";
 #else
-    const int ranks = 1;
+    const int ranks = 1, rank = 0;
     auto fail = [](int code) { return code; };
     const std::string who;
     if (launchedRanks() > 1) {
@@ -91,10 +91,14 @@ int main(int argc, char** argv) {
         for (auto& [sub, run] : runs)
             if (sub->parsed()) {
                 command = sub->get_name();
-                if (ranks > 1 && command != "render")
+                if (ranks > 1 && command != "render" && command != "ingest")
                     throw brickray::UsageError(fmt::format(
-                        "'{}' runs on one process; under mpirun only 'render' is distributed",
+                        "'{}' runs on one process; under mpirun only 'render' and 'ingest' are "
+                        "distributed",
                         command));
+                // A distributed ingest reports from rank 0; the others only say what fails.
+                if (ranks > 1 && rank != 0 && command == "ingest")
+                    brickray::setLogLevel(brickray::LogLevel::Warn);
                 return run();
             }
     } catch (const brickray::UsageError& e) {
