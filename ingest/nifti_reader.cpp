@@ -82,9 +82,18 @@ std::unique_ptr<VolumeSource> openNifti(const std::string& path, const SourceOpt
     }
     if (!nim) throw FormatError(fmt::format("'{}': not a readable NIfTI-1 header", path));
     FileElem elem;
+    int samples = 1;  // RGB24 and RGBA32 voxels: 3 or 4 interleaved uint8 channels
     switch (nim->datatype) {
         case DT_UINT8:
             elem = FileElem::U8;
+            break;
+        case DT_RGB24:
+            elem = FileElem::U8;
+            samples = 3;
+            break;
+        case DT_RGBA32:
+            elem = FileElem::U8;
+            samples = 4;
             break;
         case DT_INT8:
             elem = FileElem::I8;
@@ -110,7 +119,7 @@ std::unique_ptr<VolumeSource> openNifti(const std::string& path, const SourceOpt
         default:
             throw FormatError(fmt::format(
                 "'{}': unsupported NIfTI datatype {} ({}); supported: uint8, int8, uint16, "
-                "int16, uint32, int32, float32, float64",
+                "int16, uint32, int32, float32, float64, RGB24, RGBA32",
                 path, nim->datatype, nifti_datatype_string(nim->datatype)));
     }
     if (nim->ndim < 1 || nim->dim[1] <= 0 || nim->dim[2] <= 0 || nim->dim[3] <= 0)
@@ -125,7 +134,12 @@ std::unique_ptr<VolumeSource> openNifti(const std::string& path, const SourceOpt
     info.sourceFile = nim->iname ? nim->iname : path;
     // Dimension 4 is time, 5 the components (channels) of a voxel; 6 and 7 must be 1.
     const int64_t nt = nim->ndim >= 4 ? std::max<int64_t>(1, nim->dim[4]) : 1;
-    const int64_t nu = nim->ndim >= 5 ? std::max<int64_t>(1, nim->dim[5]) : 1;
+    const int64_t components = nim->ndim >= 5 ? std::max<int64_t>(1, nim->dim[5]) : 1;
+    if (samples > 1 && components > 1)
+        throw FormatError(fmt::format(
+            "'{}': {} voxels with {} components (dimension 5): only one of the two is read", path,
+            nifti_datatype_string(nim->datatype), components));
+    const int64_t nu = samples > 1 ? samples : components;
     for (int d = 6; d <= nim->ndim && d <= 7; ++d)
         if (nim->dim[d] > 1)
             throw FormatError(fmt::format(
@@ -139,11 +153,19 @@ std::unique_ptr<VolumeSource> openNifti(const std::string& path, const SourceOpt
         return index;
     };
     info.timePoint = pickIn(opts.timeIndex, nt, "time point", "timeIndex");
-    info.channel = pickIn(opts.channelIndex, nu, "component", "channelIndex");
+    info.channel =
+        pickIn(opts.channelIndex, nu, samples > 1 ? "channel" : "component", "channelIndex");
     info.timePoints = nt;
     info.channels = nu;
     if (nt > 1) info.notes.push_back(fmt::format("time point {} of {}", info.timePoint, nt));
-    if (nu > 1) info.notes.push_back(fmt::format("component {} of {}", info.channel, nu));
+    if (samples > 1) {
+        static const char* kNames[] = {"red", "green", "blue", "alpha"};
+        info.channelName = kNames[info.channel];
+        info.notes.push_back(fmt::format("{} channel of {} voxels", info.channelName,
+                                         nifti_datatype_string(nim->datatype)));
+    } else if (nu > 1) {
+        info.notes.push_back(fmt::format("component {} of {}", info.channel, nu));
+    }
     // Affine: sform when set, else qform, else pixdim scaling (NIfTI method 1).
     const mat44* m = nullptr;
     if (nim->sform_code > 0)
@@ -171,10 +193,15 @@ std::unique_ptr<VolumeSource> openNifti(const std::string& path, const SourceOpt
     // The chosen volume: NIfTI orders x, y, z, t, then components.
     const uint64_t volumeBytes = uint64_t(info.dims[0]) * uint64_t(info.dims[1]) *
                                  uint64_t(info.dims[2]) * uint64_t(nim->nbyper);
+    const int64_t planar = samples > 1 ? 0 : info.channel;  // RGB samples are interleaved
     const uint64_t voxOffset =
-        uint64_t(nim->iname_offset) + uint64_t(info.timePoint + nt * info.channel) * volumeBytes;
-    if (gz) return openRasterFile(info, elem, swap, info.sourceFile, 0, true, opts, voxOffset);
-    return openRasterFile(info, elem, swap, info.sourceFile, voxOffset, false, opts);
+        uint64_t(nim->iname_offset) + uint64_t(info.timePoint + nt * planar) * volumeBytes;
+    const int sample = samples > 1 ? int(info.channel) : 0;
+    if (gz)
+        return openRasterFile(info, elem, swap, info.sourceFile, 0, true, opts, voxOffset, samples,
+                              sample);
+    return openRasterFile(info, elem, swap, info.sourceFile, voxOffset, false, opts, 0, samples,
+                          sample);
 }
 
 }  // namespace brickray

@@ -1134,6 +1134,7 @@ void StoreBuild::planLayout() {
     meta.gridClass = info.gridClass;
     meta.channel = info.channel;
     meta.channelCount = info.channels;
+    meta.channelName = info.channelName;
     meta.timePoint = info.timePoint;
     meta.timeCount = info.timePoints;
     meta.toolVersion = toolVersion();

@@ -4,6 +4,7 @@
 #include <unistd.h>
 #include <zlib.h>
 
+#include <cstring>
 #include <vector>
 
 #include "core/log.h"
@@ -126,26 +127,42 @@ void RasterSource::read(const Box3& box, void* dst) {
 
 std::unique_ptr<VolumeSource> openRasterFile(VolumeInfo info, FileElem elem, bool swapBytes,
                                              const std::string& path, uint64_t dataOffset, bool gz,
-                                             const SourceOptions& opts, uint64_t decodedSkip) {
+                                             const SourceOptions& opts, uint64_t decodedSkip,
+                                             int samples, int sample) {
     validateDims(info.dims, info.sourcePath);
+    BRICKRAY_CHECK(samples >= 1 && sample >= 0 && sample < samples);
     const uint64_t voxels =
         uint64_t(info.dims[0]) * uint64_t(info.dims[1]) * uint64_t(info.dims[2]);
-    const uint64_t bytes = voxels * fileElemBytes(elem);
+    const size_t eb = fileElemBytes(elem);
+    const uint64_t bytes = voxels * eb * uint64_t(samples);
     info.dtype = storedTypeFor(elem);
+    // Interleaved samples: a run of voxels is read whole and the one sample picked out.
+    auto pick = [eb, samples, sample](RasterSource::ByteReader all) -> RasterSource::ByteReader {
+        if (samples == 1) return all;
+        return [=](uint64_t off, size_t n, void* dst) {
+            std::vector<char> run(n * size_t(samples));
+            all(off * uint64_t(samples), run.size(), run.data());
+            char* out = static_cast<char*>(dst);
+            for (size_t v = 0; v < n / eb; ++v)
+                std::memcpy(out + v * eb, run.data() + (v * size_t(samples) + size_t(sample)) * eb,
+                            eb);
+        };
+    };
     if (!gz) {
         auto file = std::make_shared<File>(File::openRead(path));
         uint64_t have = file->size();
         if (have < dataOffset + bytes)
             throw FormatError(fmt::format(
-                "'{}': file has {} bytes but the header needs {} (offset {} + {} voxels of {})",
-                path, have, dataOffset + bytes, dataOffset, voxels, fileElemName(elem)));
+                "'{}': file has {} bytes but the header needs {} (offset {} + {} voxels of {}{})",
+                path, have, dataOffset + bytes, dataOffset, voxels,
+                samples > 1 ? fmt::format("{} x ", samples) : "", fileElemName(elem)));
         // pread, not mmap: mapped pages would count in the process's RSS and blur the
         // memory budget; page-cache pages read through pread do not.
         File* f = file.get();
         auto reader = [f, dataOffset](uint64_t off, size_t n, void* dst) {
             f->readAt(dst, n, dataOffset + off, "voxels");
         };
-        return std::make_unique<RasterSource>(std::move(info), elem, swapBytes, reader, file);
+        return std::make_unique<RasterSource>(std::move(info), elem, swapBytes, pick(reader), file);
     }
     // gzip: decode once (memory when it fits a quarter of the budget, else a spill file).
     int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
@@ -187,7 +204,7 @@ std::unique_ptr<VolumeSource> openRasterFile(VolumeInfo info, FileElem elem, boo
     gzclose(gzf);
     SpilledStream* s = stream.get();
     auto reader = [s](uint64_t off, size_t n, void* dst) { s->readAt(dst, n, off); };
-    return std::make_unique<RasterSource>(std::move(info), elem, swapBytes, reader, stream);
+    return std::make_unique<RasterSource>(std::move(info), elem, swapBytes, pick(reader), stream);
 }
 
 }  // namespace brickray

@@ -63,8 +63,11 @@ class RasterSource : public VolumeSource {
 /// starts at dataOffset and the voxels start decodedSkip bytes into the decoded stream (NIfTI's
 /// vox_offset counts decoded bytes). Compressed data is decoded once into memory or a spill
 /// file, within the memory budget. Checks the file holds all voxels (FormatError otherwise).
+/// samples > 1: each voxel holds that many interleaved elements (NIfTI RGB24: 3 uint8) and the
+/// source reads the one at index sample.
 std::unique_ptr<VolumeSource> openRasterFile(VolumeInfo info, FileElem elem, bool swapBytes,
                                              const std::string& path, uint64_t dataOffset, bool gz,
-                                             const SourceOptions& opts, uint64_t decodedSkip = 0);
+                                             const SourceOptions& opts, uint64_t decodedSkip = 0,
+                                             int samples = 1, int sample = 0);
 
 }  // namespace brickray

@@ -249,6 +249,77 @@ TEST(Readers, TiffFolderAndMultiPage) {
     std::remove(multi.c_str());
 }
 
+TEST(Readers, RgbTiffAndNiftiRgb24ReadOneChannelEach) {
+    // Interleaved samples: channel c of every voxel, named by its colour; a bad index is refused
+    // naming the count.
+    const Vec3i d{13, 9, 5};
+    auto rgba = pattern<uint8_t>({d[0] * 4, d[1], d[2]}, 3);  // 4 samples per voxel
+    auto channelOf = [&](int c) {
+        std::vector<uint8_t> v(size_t(d[0] * d[1] * d[2]));
+        for (size_t i = 0; i < v.size(); ++i) v[i] = rgba[i * 4 + size_t(c)];
+        return v;
+    };
+    auto interleaved = [&](int samples) {
+        std::vector<uint8_t> v(size_t(d[0] * d[1] * d[2] * samples));
+        for (size_t i = 0; i < v.size() / size_t(samples); ++i)
+            for (int c = 0; c < samples; ++c)
+                v[i * size_t(samples) + size_t(c)] = rgba[i * 4 + size_t(c)];
+        return v;
+    };
+    const std::string tif = tempPath("rgb.tif");
+    {
+        OIIO::ImageSpec spec{int(d[0]), int(d[1]), 3, OIIO::TypeDesc::UINT8};
+        auto data = interleaved(3);
+        auto out = OIIO::ImageOutput::create("tiff");
+        std::vector<OIIO::ImageSpec> specs(size_t(d[2]), spec);
+        ASSERT_TRUE(out->open(tif, int(specs.size()), specs.data()));
+        for (int64_t z = 0; z < d[2]; ++z) {
+            if (z > 0) {
+                ASSERT_TRUE(out->open(tif, spec, OIIO::ImageOutput::AppendSubimage));
+            }
+            out->write_image(OIIO::TypeDesc::UINT8, data.data() + z * d[0] * d[1] * 3);
+        }
+        out->close();
+    }
+    std::vector<std::string> niis;
+    for (int samples : {3, 4}) {
+        const std::string nii = tempPath(fmt::format("rgb{}.nii.gz", samples));
+        auto data = interleaved(samples);
+        writeNifti(nii, d, samples == 3 ? DT_RGB24 : DT_RGBA32, data.data(), true);
+        niis.push_back(nii);
+    }
+    const char* names[] = {"red", "green", "blue", "alpha"};
+    for (const std::string& p : {tif, niis[0], niis[1]}) {
+        const int samples = p == niis[1] ? 4 : 3;
+        for (int c = 0; c < samples; ++c) {
+            SCOPED_TRACE(fmt::format("{} channel {}", p, c));
+            SourceOptions o;
+            o.channelIndex = c;
+            auto s = openSource(p, o);
+            EXPECT_EQ(s->info().dims, d);
+            EXPECT_EQ(s->info().dtype, DType::UInt8);
+            EXPECT_EQ(s->info().channels, samples);
+            EXPECT_EQ(s->info().channel, c);
+            EXPECT_EQ(s->info().channelName, names[c]);
+            const auto v = channelOf(c);
+            expectBoxEquals(*s, v, d, {{0, 0, 0}, d});
+            expectBoxEquals(*s, v, d, {{3, 2, 1}, {12, 8, 4}});
+        }
+        SourceOptions bad;
+        bad.channelIndex = samples;
+        try {
+            openSource(p, bad);
+            ADD_FAILURE() << "channel " << samples << " of " << p << " was accepted";
+        } catch (const UsageError& e) {
+            EXPECT_NE(std::string(e.what()).find(fmt::format("{} channels", samples)),
+                      std::string::npos)
+                << e.what();
+        }
+    }
+    std::remove(tif.c_str());
+    for (const auto& n : niis) std::remove(n.c_str());
+}
+
 TEST(Readers, VdbSparseFloatGrid) {
     openvdb::initialize();
     auto grid = openvdb::FloatGrid::create(0.0f);

@@ -64,7 +64,10 @@ std::string metaToJson(const StoreMeta& m, int indent) {
     j["inf_count"] = m.infCount;
     j["notes"] = m.notes;
     if (!m.gridClass.empty()) j["grid_class"] = m.gridClass;
-    if (m.channelCount > 1) j["channel"] = {{"index", m.channel}, {"count", m.channelCount}};
+    if (m.channelCount > 1) {
+        j["channel"] = {{"index", m.channel}, {"count", m.channelCount}};
+        if (!m.channelName.empty()) j["channel"]["name"] = m.channelName;
+    }
     if (m.timeCount > 1) j["time"] = {{"index", m.timePoint}, {"count", m.timeCount}};
     j["tool"] = m.toolVersion;
     j["created"] = m.created;
@@ -119,6 +122,7 @@ StoreMeta metaFromJson(const std::string& text, const std::string& path) {
         if (j.contains("channel")) {
             m.channel = j["channel"].at("index").get<int64_t>();
             m.channelCount = j["channel"].at("count").get<int64_t>();
+            m.channelName = j["channel"].value("name", std::string());
         }
         if (j.contains("time")) {
             m.timePoint = j["time"].at("index").get<int64_t>();

@@ -11,7 +11,7 @@ namespace brickray {
 constexpr char kStoreMagic[8] = {'B', 'R', 'I', 'C', 'K', 'R', 'A', 'Y'};
 constexpr char kTrailerMagic[8] = {'B', 'R', 'K', 'E', 'N', 'D', '\0', '\0'};
 constexpr uint32_t kFormatMajor = 1;
-constexpr uint32_t kFormatMinor = 3;
+constexpr uint32_t kFormatMinor = 4;
 constexpr uint64_t kPreambleBytes = 64;
 constexpr uint64_t kTrailerBytes = 16;
 constexpr uint64_t kDataAlignment = 4096;
@@ -97,6 +97,9 @@ struct StoreMeta {
     /// Which channel and time point of a multi-channel or time-series input this store holds
     /// (counts 1: a single volume). Format 1.3.
     int64_t channel = 0, channelCount = 1, timePoint = 0, timeCount = 1;
+    /// The channel's colour in its input (red, green, blue, alpha for RGB(A) inputs); empty
+    /// when the input names none. Format 1.4.
+    std::string channelName;
     std::string toolVersion;
     std::string created;
 

@@ -1,5 +1,6 @@
 // TIFF stacks through OpenImageIO: a folder of single-page files (sorted by name) or one
-// multi-page file. Each page is one z plane; pages must agree in size, channels and type.
+// multi-page file. Each page is one z plane; pages must agree in size, channels and type. A
+// multi-channel (RGB, RGBA, ...) stack is read one channel at a time (SourceOptions::channelIndex).
 #include <OpenImageIO/imageio.h>
 
 #include <algorithm>
@@ -40,11 +41,21 @@ class TiffSource : public VolumeSource {
             throw FormatError(
                 fmt::format("'{}': cannot open TIFF: {}", mFiles[0], OIIO::geterror()));
         const OIIO::ImageSpec& spec = in->spec();
-        if (spec.nchannels != 1)
-            throw FormatError(
-                fmt::format("'{}': TIFF has {} channels; only single-channel "
-                            "(grey) stacks are supported",
-                            mFiles[0], spec.nchannels));
+        mInfo.channels = spec.nchannels;
+        if (opts.channelIndex < 0 || opts.channelIndex >= spec.nchannels)
+            throw SettingError(
+                "channelIndex",
+                fmt::format(" {}: '{}' has {} channel{} (0..{})", opts.channelIndex, mFiles[0],
+                            spec.nchannels, spec.nchannels == 1 ? "" : "s", spec.nchannels - 1));
+        mInfo.channel = opts.channelIndex;
+        if (spec.nchannels > 1) {
+            const std::string name = spec.channel_name(int(mInfo.channel));
+            for (auto [code, colour] :
+                 {std::pair{"R", "red"}, {"G", "green"}, {"B", "blue"}, {"A", "alpha"}})
+                if (name == code) mInfo.channelName = colour;
+            mInfo.notes.push_back(fmt::format("channel {} ({}) of {}", mInfo.channel,
+                                              name.empty() ? "unnamed" : name, spec.nchannels));
+        }
         if (spec.depth > 1)
             throw FormatError(fmt::format("'{}': volume TIFFs (depth {}) are not supported",
                                           mFiles[0], spec.depth));
@@ -116,13 +127,14 @@ class TiffSource : public VolumeSource {
         if (!mInput->seek_subimage(sub, 0))
             throw FormatError(fmt::format("'{}': cannot read page {}", file, sub));
         const OIIO::ImageSpec& spec = mInput->spec();
-        if (spec.width != mInfo.dims[0] || spec.height != mInfo.dims[1] || spec.nchannels != 1 ||
-            spec.format != mType)
+        if (spec.width != mInfo.dims[0] || spec.height != mInfo.dims[1] ||
+            spec.nchannels != mInfo.channels || spec.format != mType)
             throw FormatError(
-                fmt::format("'{}': page {} is {}x{}x{}ch {} but the stack is {}x{}x1ch {}", file,
+                fmt::format("'{}': page {} is {}x{}x{}ch {} but the stack is {}x{}x{}ch {}", file,
                             sub, spec.width, spec.height, spec.nchannels, spec.format.c_str(),
-                            mInfo.dims[0], mInfo.dims[1], mType.c_str()));
-        if (!mInput->read_image(sub, 0, 0, 1, mType, dst))
+                            mInfo.dims[0], mInfo.dims[1], mInfo.channels, mType.c_str()));
+        const int c = int(mInfo.channel);
+        if (!mInput->read_image(sub, 0, c, c + 1, mType, dst))
             throw FormatError(
                 fmt::format("'{}': reading page {} failed: {}", file, sub, mInput->geterror()));
     }

@@ -27,6 +27,7 @@ struct VolumeInfo {
     /// Multi-channel and time-series inputs (OME-Zarr c and t axes, NIfTI dims 5 and 4): the
     /// channel and time point this source reads, and how many the input holds.
     int64_t channel = 0, channels = 1, timePoint = 0, timePoints = 1;
+    std::string channelName;  ///< red, green, blue, alpha for RGB(A) inputs
 };
 
 /// Voxels of a volume in level-0 voxel space. read() may be called from several threads at

@@ -31,7 +31,9 @@ std::optional<std::array<double, 3>> channelColour(const std::string& name) {
 
 }  // namespace
 
-std::string channelPreset(int64_t channel) {
+std::string channelPreset(int64_t channel, const std::string& name) {
+    if (name == "red" || name == "green" || name == "blue") return name;
+    if (name == "alpha") return "grey";
     static const char* kOrder[] = {"green", "magenta", "cyan", "yellow", "red", "blue"};
     return kOrder[size_t(channel % 6)];
 }

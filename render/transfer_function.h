@@ -46,9 +46,10 @@ TransferFunction parseTransferFunction(const std::string& json, const std::strin
 /// a Slicer .vp). All but the CT presets place their ramps by the store's histogram.
 TransferFunction loadTransferFunction(const std::string& nameOrPath, const StoreMeta& meta);
 std::vector<std::string> transferFunctionPresets();
-/// The default preset of channel c of a multi-channel input: green, magenta, cyan, yellow,
-/// red, blue, then again.
-std::string channelPreset(int64_t channel);
+/// The default preset of channel c of a multi-channel input: its own colour when the input
+/// names it (red, green, blue; grey for alpha), else green, magenta, cyan, yellow, red, blue,
+/// then again.
+std::string channelPreset(int64_t channel, const std::string& name = "");
 std::string transferFunctionToJson(const TransferFunction& tf);
 
 /// The value below which `fraction` of the level-0 voxels lie (data units), from the store's

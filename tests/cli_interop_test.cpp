@@ -228,6 +228,59 @@ TEST_F(Cli, ChannelsAndTimePointsIngestAsSeparateStoresAndChannelsGetTheirColour
     EXPECT_NEAR(at(left, mid, 0), at(left, mid, 2), 0.05f);
 }
 
+TEST_F(Cli, RgbVoxelsIngestAsThreeChannelsThatRenderInTheirOwnColours) {
+    // NIfTI RGB24: the left third of x is red, the middle green, the right blue.
+    const int nx = 48, ny = 20, nz = 16;
+    std::vector<uint8_t> rgb(size_t(nx) * ny * nz * 3, 10);
+    for (int z = 0; z < nz; ++z)
+        for (int y = 0; y < ny; ++y)
+            for (int x = 0; x < nx; ++x)
+                rgb[((size_t(z) * ny + y) * nx + x) * 3 + size_t(3 * x / nx)] = 250;
+    {
+        int dims[8] = {3, nx, ny, nz, 1, 1, 1, 1};
+        nifti_image* nim = nifti_make_new_nim(dims, DT_RGB24, 0);
+        nim->data = rgb.data();
+        nifti_set_filenames(nim, path("rgb.nii").c_str(), 0, 1);
+        nifti_image_write(nim);
+        nim->data = nullptr;
+        nifti_image_free(nim);
+    }
+    RunResult r =
+        run("ingest " + path("rgb.nii") + " -o " + path("rgb.brk") + " --channel all --json -q");
+    ASSERT_EQ(r.code, 0) << r.err;
+    EXPECT_EQ(nlohmann::json::parse(r.out)["channels"], 3);
+    const char* names[] = {"red", "green", "blue"};
+    for (int c = 0; c < 3; ++c) {
+        RunResult info = run("info " + path(fmt::format("rgb_c{}.brk", c)) + " --json");
+        ASSERT_EQ(info.code, 0) << info.err;
+        EXPECT_EQ(nlohmann::json::parse(info.out)["channel"]["name"], names[c]);
+    }
+    RunResult img = run("render " + path("rgb_c0.brk") + " " + path("rgb_c1.brk") + " " +
+                        path("rgb_c2.brk") + " --size 96x40 --mode mip -q -o " + path("rgb.png"));
+    ASSERT_EQ(img.code, 0) << img.err;
+    uint32_t w = 0, h = 0;
+    std::vector<float> px = readImageRgb(path("rgb.png"), w, h);
+    // The anterior view puts +x on the image's left: blue, green, red from left to right, over
+    // the columns the volume covers on the middle row.
+    const uint32_t y = h / 2;
+    uint32_t x0 = w, x1 = 0;
+    for (uint32_t x = 0; x < w; ++x) {
+        const float* p = &px[(size_t(y) * w + x) * 3];
+        if (std::max({p[0], p[1], p[2]}) > 0.5f) x0 = std::min(x0, x), x1 = std::max(x1, x);
+    }
+    ASSERT_LT(x0 + 6, x1);
+    for (int third = 0; third < 3; ++third) {
+        const uint32_t x = x0 + uint32_t((x1 - x0) * (2 * third + 1) / 6);
+        const int c = 2 - third;  // the channel drawn there
+        const float* p = &px[(size_t(y) * w + x) * 3];
+        SCOPED_TRACE(fmt::format("x {}: {} {} {}", x, p[0], p[1], p[2]));
+        for (int o = 0; o < 3; ++o)
+            if (o != c) {
+                EXPECT_GT(p[c], p[o] + 0.3f);
+            }
+    }
+}
+
 TEST_F(Cli, SlicesShowTheVoxelsOfThePlaneAtTheLevelTheirPixelsNeed) {
     // v(x, y, z) = 4x + 2y + z: linear, so every level and every trilinear sample is exact.
     const int nx = 40, ny = 24, nz = 16;

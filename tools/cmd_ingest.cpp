@@ -102,8 +102,8 @@ void addIngestOptions(CLI::App& app, IngestOptions& opts) {
     app.add_option("--vdb-grid", o->vdbGrid,
                    "OpenVDB input: grid name (default: first float grid)");
     app.add_option("--channel", o->channel,
-                   "OME-Zarr or NIfTI (dim 5) input: channel index, or all (one store per "
-                   "channel: OUT_c0.brk, ...)")
+                   "OME-Zarr, NIfTI (dim 5, RGB24, RGBA32) or RGB(A) TIFF input: channel "
+                   "index, or all (one store per channel: OUT_c0.brk, ...)")
         ->capture_default_str();
     app.add_option("--time", o->time,
                    "OME-Zarr or NIfTI (dim 4) input: time index, or all (one store per time "
@@ -227,8 +227,9 @@ nlohmann::json runOneIngest(const IngestOptions& opts, const CLI::App& app,
         refuseUnless(app, "--spacing", fmtName == "raw" || fmtName == "tiff" || fmtName == "zarr",
                      as + " (it carries its own spacing)");
         refuseUnless(app, "--vdb-grid", fmtName == "vdb", as);
-        for (const char* f : {"--channel", "--time"})
-            refuseUnless(app, f, fmtName == "zarr" || fmtName == "nifti", as);
+        refuseUnless(app, "--channel", fmtName == "zarr" || fmtName == "nifti" || fmtName == "tiff",
+                     as);
+        refuseUnless(app, "--time", fmtName == "zarr" || fmtName == "nifti", as);
         for (const char* f : {"--series", "--allow-uneven"})
             refuseUnless(app, f, fmtName == "dicom", as);
         if (!quiet)

@@ -101,8 +101,9 @@ Run addInfo(CLI::App& app) {
                     m.histogram.hi,
                     m.infCount ? " (the finite values; clamped Inf in the end bins)" : "");
         if (m.channelCount > 1)
-            std::printf("channel    %lld of %lld\n", (long long)m.channel,
-                        (long long)m.channelCount);
+            std::printf("channel    %lld of %lld%s\n", (long long)m.channel,
+                        (long long)m.channelCount,
+                        m.channelName.empty() ? "" : (" (" + m.channelName + ")").c_str());
         if (m.timeCount > 1)
             std::printf("time       %lld of %lld\n", (long long)m.timePoint,
                         (long long)m.timeCount);

@@ -375,7 +375,7 @@ Scene buildScene(const SceneOptions& o) {
     for (FusionLayer& l : layers) {
         const StoreMeta& lm = l.store->meta();
         if (l.role == LayerRole::Intensity && !l.tf && lm.channelCount > 1)
-            l.tf = loadTransferFunction(channelPreset(lm.channel), lm);
+            l.tf = loadTransferFunction(channelPreset(lm.channel, lm.channelName), lm);
     }
     const bool fused = stores.size() > 1 || !o.labels.empty() || !o.masks.empty() ||
                        !o.overlays.empty() || !o.transforms.empty() || !o.hide.empty() ||
