@@ -320,7 +320,7 @@ class Packer {
     template <typename T>
     Packer& put(const std::vector<T>& v) {
         put(uint64_t(v.size()));
-        bytes.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
+        if (!v.empty()) bytes.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
         return *this;
     }
     std::string bytes;
@@ -345,6 +345,7 @@ class Unpacker {
 
   private:
     void take(void* dst, size_t n) {
+        if (n == 0) return;  // an empty vector's data() may be null
         BRICKRAY_CHECK_LE(mAt + n, mBytes.size());
         std::memcpy(dst, mBytes.data() + mAt, n);
         mAt += n;

@@ -543,7 +543,7 @@ TEST(PyramidBuilder, SeveralRanksWriteTheOneProcessStore) {
             EXPECT_NO_THROW(Store::open(out));
             // Nothing but the store remains in its folder.
             for (const auto& e : std::filesystem::directory_iterator(parentDirectory(out)))
-                EXPECT_EQ(e.path().string().find("ranks.brk."), std::string::npos) << e.path();
+                EXPECT_NE(e.path().string().rfind(out + ".", 0), 0u) << e.path();
             removeQuietly(out);
         }
         removeQuietly(one);
