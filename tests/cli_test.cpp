@@ -232,9 +232,15 @@ TEST_F(Cli, BadInputsGiveOneLineErrorsAndNoStore) {
     writeNiftiRaw(path("cplx.nii"), {8, 8, 8}, DT_COMPLEX64, cplx.data(), cplx.size() * 4);
     expectFailure(run("ingest " + path("cplx.nii") + " -o " + out), 1, "unsupported NIfTI datatype",
                   out);
+    // RGB24 voxels: a file short of its third sample per voxel, and a fourth channel.
     std::vector<uint8_t> rgb(8 * 8 * 8 * 3, 1);
     writeNiftiRaw(path("rgb.nii"), {8, 8, 8}, DT_RGB24, rgb.data(), rgb.size());
-    expectFailure(run("ingest " + path("rgb.nii") + " -o " + out), 1, "rgb.nii", out);
+    std::filesystem::resize_file(path("rgb.nii"),
+                                 std::filesystem::file_size(path("rgb.nii")) - 512);
+    expectFailure(run("ingest " + path("rgb.nii") + " -o " + out), 1, "3 x uint8", out);
+    writeNiftiRaw(path("rgb.nii"), {8, 8, 8}, DT_RGB24, rgb.data(), rgb.size());
+    expectFailure(run("ingest " + path("rgb.nii") + " -o " + out + " --channel 3"), 2,
+                  "--channel 3", out);
 
     // Raw whose size disagrees with --dims; zero and absurd dims.
     { std::ofstream(path("s.raw"), std::ios::binary) << std::string(1000, 'a'); }
