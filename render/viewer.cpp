@@ -122,6 +122,7 @@ ViewerFrame Viewer::renderFrame(bool moving, vk::Window* window, bool drawUi,
         r.gpuBytes += p.gpuBytes;
         r.loadsPending += p.loadsPending;
     }
+    r.bytesReadTotal += mBytesReadEarlier;  // and the series' earlier renderers
     r.bytesRead = r.bytesReadTotal - mBytesReadBefore;
     mBytesReadBefore = r.bytesReadTotal;
     mLastRgba = toRgba8(mLast);
@@ -148,7 +149,29 @@ void Viewer::writeScreenshot(const std::string& path, const std::vector<uint8_t>
     logInfo("screenshot {}", path);
 }
 
-void Viewer::applyStep(const ViewerStep& s) { applyScriptStep(mScene, s); }
+void Viewer::setTime(int t) {
+    const int n = int(mOpts.series.size());
+    if (n == 0) throw UsageError(fmt::format("time {}: the viewer shows no series (--series)", t));
+    if (t < 0 || t >= n)
+        throw UsageError(
+            fmt::format("time {}: the series has {} time points (0..{})", t, n, n - 1));
+    if (t == mTime) return;
+    // Another store in the first layer: a renderer of its own (its pager, GPU pool and
+    // convergence start over; the byte counters continue).
+    uint64_t readBefore = 0;
+    for (size_t i = 0; i < mRenderer->layerCount(); ++i)
+        readBefore += mRenderer->pager(i).stats().bytesRead;
+    mScene.layers[0].store = mOpts.series[size_t(t)];
+    mRenderer.reset();
+    mRenderer = std::make_unique<FusionRenderer>(mCtx, mScene.layers, mPagerOptions);
+    mBytesReadEarlier += readBefore;
+    mTime = t;
+}
+
+void Viewer::applyStep(const ViewerStep& s) {
+    applyScriptStep(mScene, s);
+    if (s.time) setTime(*s.time);
+}
 
 std::vector<ViewerFrame> Viewer::runScript(const ViewerScript& script, vk::Window* window) {
     std::vector<ViewerFrame> frames;
@@ -213,6 +236,7 @@ void Viewer::run(vk::Window& window) {
         j["c"] = {b.camera.eye,        b.camera.lookAt, b.camera.up,    b.camera.lodBias,
                   b.camera.stepVoxels, window.width(),  window.height()};
         j["s"] = b.shade;
+        j["t"] = mTime;
         for (const auto& c : b.clips) j["clip"].push_back({c.normal, c.offset});
         for (const auto& l : mScene.layers)
             j["l"].push_back({l.visible, l.tf ? transferFunctionToJson(*l.tf) : ""});
@@ -307,6 +331,12 @@ void Viewer::run(vk::Window& window) {
             if (pressed(GLFW_KEY_LEFT_BRACKET))
                 b.camera.stepVoxels = std::max(0.0625, b.camera.stepVoxels / 2);
             if (pressed(GLFW_KEY_C)) ui.clipOn = !ui.clipOn;
+            // . and , step through a series' time points (wrapping round).
+            if (!mOpts.series.empty()) {
+                const int n = int(mOpts.series.size());
+                if (pressed(GLFW_KEY_PERIOD)) setTime((mTime + 1) % n);
+                if (pressed(GLFW_KEY_COMMA)) setTime((mTime + n - 1) % n);
+            }
             applyClip();
             for (int d = 1; d <= 9; ++d)
                 if (pressed(GLFW_KEY_0 + d) && size_t(d) <= mScene.layers.size()) {

@@ -32,6 +32,10 @@ struct ViewerOptions {
     double movingLodFactor = 2;
     double movingStepFactor = 2;
     bool hud = true;
+    /// A time series (`view --series`): the stores of its time points, in order; the first
+    /// layer of the scene shows one of them (a key steps, the panel's slider scrubs, a script
+    /// step's "time" picks). Empty: no series.
+    std::vector<const Store*> series;
     /// Drawn into every frame (scale bar, orientation letters, colour bar); the colour bar
     /// shows the first intensity volume's TF as the viewer edits it, else this one.
     Annotations annotations;
@@ -65,6 +69,9 @@ class Viewer {
     std::vector<ViewerFrame> runScript(const ViewerScript& script, vk::Window* window);
 
     const FusionSettings& scene() const { return mScene; }
+    /// Shows time point t of the series (UsageError outside it).
+    void setTime(int t);
+    int time() const { return mTime; }
 
   private:
     struct Ui;
@@ -82,7 +89,8 @@ class Viewer {
     std::unique_ptr<FusionRenderer> mRenderer;
     RenderImage mLast;
     std::vector<uint8_t> mLastRgba;
-    uint64_t mFrame = 0, mBytesReadBefore = 0;
+    uint64_t mFrame = 0, mBytesReadBefore = 0, mBytesReadEarlier = 0;
+    int mTime = 0;
     double mLastFrameTime = 0, mStreamRate = 0;
     std::unique_ptr<Ui> mUi;
 };

@@ -78,7 +78,13 @@ ViewerScript parseViewerScript(const std::string& text, const std::string& sourc
                 st.frames = int(number("frames"));
             else if (k == "hold")
                 st.hold = int(number("hold"));
-            else if (k == "screenshot")
+            else if (k == "time") {
+                const double t = number("time");
+                if (t != std::floor(t) || t < 0)
+                    throw UsageError(fmt::format(
+                        "'{}' step {}: \"time\" must be a time point index >= 0", source, n));
+                st.time = int(t);
+            } else if (k == "screenshot")
                 st.screenshot = text();
             else if (k == "screenshot_ui")
                 st.screenshotUi = flag();

@@ -6,7 +6,8 @@
 /// "anterior", "frames": N (move there over N frames; 0 jumps), "hold": M (still frames after,
 /// ending early once converged), "screenshot": "file.png" (the image without the UI unless
 /// "screenshot_ui": true; offscreen: the rendered image), "mode": "mip", "tf": "hot",
-/// "lod_bias": 1, "step": 0.5, "shade": true, "hide": ["vol"], "show": ["vol"]}, ...]}.
+/// "lod_bias": 1, "step": 0.5, "shade": true, "hide": ["vol"], "show": ["vol"], "time": 2 (the
+/// time point of a series, `view --series`)}, ...]}.
 #include <optional>
 #include <string>
 #include <vector>
@@ -28,6 +29,7 @@ struct ViewerStep {
     std::optional<double> lodBias, step;
     std::optional<bool> shade;
     std::vector<std::string> hide, show;
+    std::optional<int> time;  ///< a time point of the viewer's series
 };
 
 struct ViewerScript {

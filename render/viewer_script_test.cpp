@@ -13,7 +13,8 @@ TEST(ViewerScript, ReadsEveryKey) {
     const ViewerScript s = parseViewerScript(R"({"steps": [
         {"eye": [1, 2, 3], "look_at": [4, 5, 6], "up": [0, 0, 1], "frames": 12, "hold": 3,
          "screenshot": "a.png", "screenshot_ui": true, "mode": "mip", "tf": "hot",
-         "lod_bias": 2, "step": 0.25, "shade": false, "hide": ["aal"], "show": ["ch2", "pet"]},
+         "lod_bias": 2, "step": 0.25, "shade": false, "hide": ["aal"], "show": ["ch2", "pet"],
+         "time": 2},
         {"view": "left"}]})",
                                              "s.json");
     ASSERT_EQ(s.steps.size(), 2u);
@@ -32,9 +33,10 @@ TEST(ViewerScript, ReadsEveryKey) {
     EXPECT_EQ(*a.shade, false);
     EXPECT_EQ(a.hide, std::vector<std::string>{"aal"});
     EXPECT_EQ(a.show, (std::vector<std::string>{"ch2", "pet"}));
+    EXPECT_EQ(*a.time, 2);
     const ViewerStep& b = s.steps[1];
     EXPECT_EQ(b.view, "left");
-    EXPECT_FALSE(b.eye || b.mode || b.lodBias || b.step || b.shade);
+    EXPECT_FALSE(b.eye || b.mode || b.lodBias || b.step || b.shade || b.time);
     EXPECT_EQ(b.frames, 0);
 }
 
@@ -59,6 +61,8 @@ TEST(ViewerScript, MalformedScriptsNameTheFileStepAndKey) {
         {R"({"steps": [{"hide": "aal"}]})", "\"hide\" must be a list"},
         {R"({"steps": [{"show": [1]}]})", "\"show\" must be a list of volume names"},
         {R"({"steps": [{"zoom": 2}]})", "unknown key \"zoom\""},
+        {R"({"steps": [{"time": 1.5}]})", "\"time\" must be a time point index >= 0"},
+        {R"({"steps": [{"time": -1}]})", "\"time\" must be a time point index >= 0"},
     };
     for (const Case& c : cases) {
         try {

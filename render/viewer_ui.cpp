@@ -50,6 +50,10 @@ void Viewer::buildUi(const ViewerFrame& last) {
     if (ImGui::SliderFloat("LOD bias", &bias, 0.f, 8.f)) b.camera.lodBias = bias;
     if (ImGui::SliderFloat("step (voxels)", &step, 0.1f, 4.f)) b.camera.stepVoxels = step;
     ImGui::Checkbox("shade", &b.shade);
+    if (!mOpts.series.empty()) {  // a series: the slider scrubs, . and , step
+        int t = mTime;
+        if (ImGui::SliderInt("time", &t, 0, int(mOpts.series.size()) - 1)) setTime(t);
+    }
     // Clip plane.
     ImGui::Checkbox("clip", &ui.clipOn);
     ImGui::SameLine();

@@ -228,6 +228,65 @@ TEST_F(Cli, ChannelsAndTimePointsIngestAsSeparateStoresAndChannelsGetTheirColour
     EXPECT_NEAR(at(left, mid, 0), at(left, mid, 2), 0.05f);
 }
 
+TEST_F(Cli, TheViewerStepsThroughATimeSeries) {
+    // Three time points: a bright block that moves along x, over a faint ramp.
+    const int nx = 40, ny = 24, nz = 20, nt = 3;
+    const size_t n3 = size_t(nx) * ny * nz;
+    std::vector<uint16_t> all(n3 * nt);
+    for (int t = 0; t < nt; ++t)
+        for (int z = 0; z < nz; ++z)
+            for (int y = 0; y < ny; ++y)
+                for (int x = 0; x < nx; ++x) {
+                    const bool block = x >= 4 + 12 * t && x < 12 + 12 * t && y > 6 && y < 18;
+                    all[size_t(t) * n3 + (size_t(z) * ny + y) * nx + x] =
+                        uint16_t(block ? 3000 : 100 + x);
+                }
+    writeNifti5(path("beat.nii.gz"), nx, ny, nz, nt, 1, all);
+    ASSERT_EQ(
+        run("ingest " + path("beat.nii.gz") + " -o " + path("beat.brk") + " --time all -q").code,
+        0);
+    std::string stores;
+    for (int t = 0; t < nt; ++t) stores += " " + path(fmt::format("beat_t{}.brk", t));
+    const std::string flags = " --size 80x48 --mode mip --window 0,3000 -q";
+    for (int t = 0; t < nt; ++t)
+        ASSERT_EQ(run("render " + path(fmt::format("beat_t{}.brk", t)) + flags + " -o " +
+                      path(fmt::format("r{}.png", t)))
+                      .code,
+                  0);
+    {
+        std::ofstream f(path("s.json"));
+        f << "{\"steps\": [";
+        for (int t : {0, 2, 1})
+            f << (t == 0 ? "" : ",") << "{\"time\": " << t << ", \"hold\": 40, \"screenshot\": \""
+              << path(fmt::format("v{}.png", t)) << "\"}";
+        f << "]}";
+    }
+    RunResult v = run("view" + stores + " --series --offscreen --script " + path("s.json") + flags);
+    ASSERT_EQ(v.code, 0) << v.err;
+    for (int t = 0; t < nt; ++t) {
+        const PngDiff d =
+            comparePngs(path(fmt::format("v{}.png", t)), path(fmt::format("r{}.png", t)));
+        EXPECT_LE(d.maxAbs, 2.0 / 255) << "time point " << t;
+    }
+    EXPECT_GT(comparePngs(path("v0.png"), path("v2.png")).maxAbs, 0.5);  // the block moved
+    // A time point outside the series, and a store that is not of it.
+    {
+        std::ofstream f(path("bad.json"));
+        f << "{\"steps\": [{\"time\": 3, \"hold\": 1}]}";
+    }
+    RunResult bad =
+        run("view" + stores + " --series --offscreen --script " + path("bad.json") + flags);
+    EXPECT_EQ(bad.code, 2);
+    EXPECT_NE(bad.err.find("3 time points"), std::string::npos) << bad.err;
+    std::vector<uint16_t> other(size_t(nx) * ny * 7, 5);
+    writeNifti5(path("other.nii"), nx, ny, 7, 1, 1, other);
+    ASSERT_EQ(run("ingest " + path("other.nii") + " -o " + path("other.brk") + " -q").code, 0);
+    RunResult mixed = run("view " + path("beat_t0.brk") + " " + path("other.brk") +
+                          " --series --offscreen --script " + path("s.json") + flags);
+    EXPECT_EQ(mixed.code, 2);
+    EXPECT_NE(mixed.err.find("other.brk"), std::string::npos) << mixed.err;
+}
+
 TEST_F(Cli, RgbVoxelsIngestAsThreeChannelsThatRenderInTheirOwnColours) {
     // NIfTI RGB24: the left third of x is red, the middle green, the right blue.
     const int nx = 48, ny = 20, nz = 16;

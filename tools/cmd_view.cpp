@@ -7,6 +7,7 @@
 
 #include "commands.h"
 #include "core/log.h"
+#include "ingest/store_reader.h"
 #include "render/viewer.h"
 #include "tools/scene.h"
 #include "vk/window.h"
@@ -17,7 +18,7 @@ Run addView(CLI::App& app) {
     struct Opts {
         SceneOptions scene;
         std::string script, frameStats;
-        bool offscreen = false, noHud = false;
+        bool offscreen = false, noHud = false, series = false;
         uint32_t loaderDelayUs = 0;
         double movingLod = 2, movingStep = 2;
         int movingDivisor = 2;
@@ -32,6 +33,10 @@ Run addView(CLI::App& app) {
     app.add_option("--frame-stats", o->frameStats,
                    "write per-frame statistics of a script as JSON ('-': stdout)");
     app.add_flag("--no-hud", o->noHud, "hide the HUD and panel");
+    app.add_flag("--series", o->series,
+                 "the stores are the time points of one series (e.g. OUT_t0.brk OUT_t1.brk ..., "
+                 "from ingest --time all), shown one at a time: . and , step, the panel's slider "
+                 "scrubs, a script step's \"time\" picks");
     app.add_option("--loader-delay-us", o->loaderDelayUs,
                    "artificial delay per brick read (a slow disk; tests and demos)");
     app.add_option("--moving-resolution", o->movingDivisor,
@@ -59,12 +64,38 @@ Run addView(CLI::App& app) {
             ss << f.rdbuf();
             script = parseViewerScript(ss.str(), o->script);
         }
-        Scene sc = buildScene(o->scene);
+        // A series: the scene is built on the first time point; the others must match it.
+        SceneOptions so = o->scene;
+        std::vector<std::unique_ptr<Store>> later;
+        if (o->series) {
+            if (so.stores.size() < 2)
+                throw UsageError("--series needs the stores of two or more time points");
+            for (size_t i = 1; i < so.stores.size(); ++i)
+                later.push_back(Store::open(so.stores[i]));
+            so.stores.resize(1);
+        }
+        Scene sc = buildScene(so);
+        if (o->series) {
+            const StoreMeta& a = sc.stores[0]->meta();
+            for (size_t i = 0; i < later.size(); ++i) {
+                const StoreMeta& m = later[i]->meta();
+                if (m.dims != a.dims || m.dtype != a.dtype || m.affine != a.affine)
+                    throw UsageError(fmt::format(
+                        "--series: '{}' is {}x{}x{} {} with another affine or size than the first "
+                        "time point '{}' ({}x{}x{} {})",
+                        o->scene.stores[i + 1], m.dims[0], m.dims[1], m.dims[2], dtypeName(m.dtype),
+                        o->scene.stores[0], a.dims[0], a.dims[1], a.dims[2], dtypeName(a.dtype)));
+            }
+        }
         sc.pager.loaderDelayUs = o->loaderDelayUs;
         ViewerOptions vo;
         vo.annotations = sc.annotations;
         vo.annotationTf = sc.annotationTf;
         vo.hud = !o->noHud;
+        if (o->series) {
+            vo.series.push_back(sc.stores[0].get());
+            for (const auto& s : later) vo.series.push_back(s.get());
+        }
         vo.movingLodFactor = o->movingLod;
         vo.movingDivisor = o->movingDivisor;
         vo.movingStepFactor = o->movingStep;
