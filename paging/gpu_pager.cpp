@@ -58,11 +58,7 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
       mCache(mProvider, opts.hostBudgetBytes),
       mLoader(mCache, opts.loaderThreads),
       mBrickBytes(store.meta().brickBytes()) {
-    mFinestVoxelMm = std::numeric_limits<double>::infinity();
-    for (int c = 0; c < 3; ++c)
-        mFinestVoxelMm = std::min(
-            mFinestVoxelMm,
-            std::hypot(mWorldFromVoxel(0, c), mWorldFromVoxel(1, c), mWorldFromVoxel(2, c)));
+    setFinestVoxel();
     mProvider.setDelayMicroseconds(opts.loaderDelayUs);
     if (opts.faults) mProvider.setFaults(opts.faults);
     buildNodes();
@@ -269,6 +265,30 @@ void computeCellRanges(DType t, const void* brick, uint32_t brickEdge, gpu::Cell
             return cellRangesOf(static_cast<const int16_t*>(brick), E, e, n, out);
         case DType::Float32:
             return cellRangesOf(static_cast<const float*>(brick), E, e, n, out);
+    }
+}
+
+void GpuPager::setFinestVoxel() {
+    mFinestVoxelMm = std::numeric_limits<double>::infinity();
+    for (int c = 0; c < 3; ++c)
+        mFinestVoxelMm = std::min(
+            mFinestVoxelMm,
+            std::hypot(mWorldFromVoxel(0, c), mWorldFromVoxel(1, c), mWorldFromVoxel(2, c)));
+}
+
+void GpuPager::setRegistration(const Mat4& registration) {
+    if (registration == mOpts.registration) return;
+    mOpts.registration = registration;
+    mWorldFromVoxel = registration * mStore.meta().affine;
+    setFinestVoxel();
+    const int B = mStore.meta().brickEdge;
+    for (size_t idx = 0; idx < mNodeKeys.size(); ++idx) {
+        const uint32_t l = mNodeKeys[idx].level;
+        const Vec3i b = mortonDecode(mNodeKeys[idx].morton);
+        const double s = double(int64_t(1) << l);
+        const Vec3d v{(B * (b[0] + 0.5)) * s - 0.5, (B * (b[1] + 0.5)) * s - 0.5,
+                      (B * (b[2] + 0.5)) * s - 0.5};
+        mNodeCentreWorld[idx] = mWorldFromVoxel.transformPoint(v);
     }
 }
 

@@ -178,6 +178,10 @@ class GpuPager {
     uint64_t slotCount() const { return mSlotCount; }
     /// The volume's voxel -> world matrix (registration * store affine).
     const Mat4& worldFromVoxel() const { return mWorldFromVoxel; }
+    const Mat4& registration() const { return mOpts.registration; }
+    /// Moves the volume in the world (a new registration): the next frame draws it there with
+    /// the bricks it has (nothing is reloaded; the LOD rule re-evaluates what it wants).
+    void setRegistration(const Mat4& registration);
     /// The shortest voxel edge of level 0 in world mm (the LOD rule's unit).
     double finestVoxelMm() const { return mFinestVoxelMm; }
     const Store& store() const { return mStore; }
@@ -186,6 +190,7 @@ class GpuPager {
 
   private:
     void buildNodes();
+    void setFinestVoxel();  ///< mFinestVoxelMm from mWorldFromVoxel
     uint32_t allocateSlot();
     /// Uploads ready bricks (coarse first) within the per-frame budget. With onlyWanted, bricks
     /// the last frame did not ask for are dropped (their loads finished too late to matter).

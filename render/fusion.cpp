@@ -475,6 +475,9 @@ RenderImage FusionRenderer::compose(const FusionSettings& fs, const Plan& p) {
 RenderImage FusionRenderer::frame(const FusionSettings& fs, FrameStats* out) {
     if (fs.layers.size() != mLayers.size())
         throw UsageError("fusion: the settings name another number of volumes");
+    // A volume moved (the viewer's nudges and registrations): its pager places it anew.
+    for (size_t i = 0; i < fs.layers.size(); ++i)
+        mPagers[i]->setRegistration(fs.layers[i].registration);
     const Plan& p = planFor(fs);
     prepare(fs, p);
     std::vector<FrameStats> stats = runOne(fs, p);
@@ -504,6 +507,8 @@ RenderImage FusionRenderer::render(const FusionSettings& fs, int maxFrames, Fusi
     auto t0 = std::chrono::steady_clock::now();
     if (fs.layers.size() != mLayers.size())
         throw UsageError("fusion: the settings name another number of volumes");
+    for (size_t i = 0; i < fs.layers.size(); ++i)
+        mPagers[i]->setRegistration(fs.layers[i].registration);
     const Plan& p = planFor(fs);
     prepare(fs, p);
     const std::vector<size_t> used = p.used();

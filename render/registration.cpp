@@ -225,6 +225,10 @@ double rotationDegrees(const Mat4& m) {
     return std::acos(std::clamp((tr - 1) / 2, -1.0, 1.0)) / kDeg;
 }
 
+Mat4 rigidAbout(const Vec3d& rotationDeg, const Vec3d& t, const Vec3d& c) {
+    return paramMatrix({rotationDeg[0], rotationDeg[1], rotationDeg[2], t[0], t[1], t[2]}, c);
+}
+
 double displacementMm(const Mat4& m, const Vec3d& c) { return norm(sub(m.transformPoint(c), c)); }
 
 RegistrationResult registerStores(const Store& fixed, const Store& moving,

@@ -52,6 +52,10 @@ RegistrationResult registerStores(const Store& fixed, const Store& moving,
                                   const RegistrationOptions& opts,
                                   const std::function<void(const RegistrationStep&)>& onStep = {});
 
+/// A rigid motion about centre c: rotations (degrees, about x, then y, then z) and then a
+/// translation t (mm), as the registration's parameters compose them.
+Mat4 rigidAbout(const Vec3d& rotationDeg, const Vec3d& t, const Vec3d& c);
+
 /// The rotation angle (degrees) of an affine's linear part and its translation at point c: how
 /// far a matrix is from the identity (tests and reports).
 double rotationDegrees(const Mat4& m);

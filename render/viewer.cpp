@@ -12,6 +12,7 @@
 #include "core/error.h"
 #include "core/log.h"
 #include "render/image_io.h"
+#include "render/registration.h"
 #include "render/viewer_ui.h"
 #include "vk/window.h"
 
@@ -168,9 +169,54 @@ void Viewer::setTime(int t) {
     mTime = t;
 }
 
+int Viewer::movingIndex() const {
+    const int n = int(mScene.layers.size());
+    if (mOpts.movingLayer >= 0) {
+        if (mOpts.movingLayer == 0 || mOpts.movingLayer >= n)
+            throw UsageError(
+                fmt::format("moving volume {}: the scene's volumes are 0..{} and 0 "
+                            "is the fixed one",
+                            mOpts.movingLayer, n - 1));
+        return mOpts.movingLayer;
+    }
+    for (int i = 1; i < n; ++i)
+        if (mScene.layers[size_t(i)].role == LayerRole::Intensity) return i;
+    throw UsageError(
+        "nudge/register: the scene needs a second intensity volume to move onto the first");
+}
+
+void Viewer::nudge(const std::array<double, 6>& p) {
+    FusionLayer& l = mScene.layers[size_t(movingIndex())];
+    const auto [lo, hi] = worldBounds(l.store->meta());
+    const Vec3d centre = l.registration.transformPoint(scale(add(lo, hi), 0.5));
+    l.registration = rigidAbout({p[3], p[4], p[5]}, {p[0], p[1], p[2]}, centre) * l.registration;
+}
+
+void Viewer::registerMoving() {
+    const int m = movingIndex();
+    FusionLayer& l = mScene.layers[size_t(m)];
+    RegistrationOptions o;
+    o.init = l.registration;
+    const auto t0 = Clock::now();
+    const RegistrationResult r = registerStores(*mScene.layers[0].store, *l.store, o);
+    l.registration = r.matrix;
+    std::vector<double> rows;
+    for (int i = 0; i < 4; ++i)
+        for (int j = 0; j < 4; ++j) rows.push_back(r.matrix(i, j));
+    mRegistrations.push_back({{"moving", l.name},
+                              {"metric", r.metric},
+                              {"metric_name", regMetricName(o.metric)},
+                              {"matrix", rows},
+                              {"seconds", msSince(t0) / 1000}});
+    logInfo("registered {} onto {}: {} {:.4f} in {:.1f} s", l.name, mScene.layers[0].name,
+            regMetricName(o.metric), r.metric, msSince(t0) / 1000);
+}
+
 void Viewer::applyStep(const ViewerStep& s) {
     applyScriptStep(mScene, s);
     if (s.time) setTime(*s.time);
+    if (s.nudge) nudge(*s.nudge);
+    if (s.registerMoving) registerMoving();
 }
 
 std::vector<ViewerFrame> Viewer::runScript(const ViewerScript& script, vk::Window* window) {
@@ -237,6 +283,9 @@ void Viewer::run(vk::Window& window) {
                   b.camera.stepVoxels, window.width(),  window.height()};
         j["s"] = b.shade;
         j["t"] = mTime;
+        for (const auto& l : mScene.layers)
+            for (int r = 0; r < 3; ++r)
+                for (int c = 0; c < 4; ++c) j["r"].push_back(l.registration(r, c));
         for (const auto& c : b.clips) j["clip"].push_back({c.normal, c.offset});
         for (const auto& l : mScene.layers)
             j["l"].push_back({l.visible, l.tf ? transferFunctionToJson(*l.tf) : ""});
@@ -331,6 +380,30 @@ void Viewer::run(vk::Window& window) {
             if (pressed(GLFW_KEY_LEFT_BRACKET))
                 b.camera.stepVoxels = std::max(0.0625, b.camera.stepVoxels / 2);
             if (pressed(GLFW_KEY_C)) ui.clipOn = !ui.clipOn;
+            // Nudges of the moving volume: J/L, K/I, U/O along x, y, z by 1 mm (with Shift:
+            // rotations by 1 degree about those axes); G registers it from there.
+            {
+                const bool shift = key(GLFW_KEY_LEFT_SHIFT) || key(GLFW_KEY_RIGHT_SHIFT);
+                const int keys[6] = {GLFW_KEY_J, GLFW_KEY_L, GLFW_KEY_K,
+                                     GLFW_KEY_I, GLFW_KEY_U, GLFW_KEY_O};
+                for (int i = 0; i < 6; ++i)
+                    if (pressed(keys[i])) {
+                        std::array<double, 6> p{};
+                        p[size_t((shift ? 3 : 0) + i / 2)] = i % 2 ? 1 : -1;
+                        try {
+                            nudge(p);
+                        } catch (const UsageError& e) {
+                            ui.error = e.what();
+                        }
+                    }
+                if (pressed(GLFW_KEY_G)) {
+                    try {
+                        registerMoving();
+                    } catch (const Error& e) {
+                        ui.error = e.what();
+                    }
+                }
+            }
             // . and , step through a series' time points (wrapping round).
             if (!mOpts.series.empty()) {
                 const int n = int(mOpts.series.size());

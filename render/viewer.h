@@ -36,6 +36,9 @@ struct ViewerOptions {
     /// layer of the scene shows one of them (a key steps, the panel's slider scrubs, a script
     /// step's "time" picks). Empty: no series.
     std::vector<const Store*> series;
+    /// The volume that nudges move and registration aligns onto the first one (a layer
+    /// index; -1: the second volume when there are two or more intensity volumes).
+    int movingLayer = -1;
     /// Drawn into every frame (scale bar, orientation letters, colour bar); the colour bar
     /// shows the first intensity volume's TF as the viewer edits it, else this one.
     Annotations annotations;
@@ -72,6 +75,14 @@ class Viewer {
     /// Shows time point t of the series (UsageError outside it).
     void setTime(int t);
     int time() const { return mTime; }
+    /// Moves the moving volume (movingLayer) by a rigid motion about its current centre:
+    /// translations (mm) and rotations (degrees) in world axes.
+    void nudge(const std::array<double, 6>& p);
+    /// Registers the moving volume onto the first from its current pose (mutual information,
+    /// render/registration.h); the result is kept in registrations().
+    void registerMoving();
+    /// Every registration run: metric, matrix, seconds.
+    const nlohmann::json& registrations() const { return mRegistrations; }
 
   private:
     struct Ui;
@@ -91,6 +102,8 @@ class Viewer {
     std::vector<uint8_t> mLastRgba;
     uint64_t mFrame = 0, mBytesReadBefore = 0, mBytesReadEarlier = 0;
     int mTime = 0;
+    int movingIndex() const;  ///< the moving layer (UsageError when there is none)
+    nlohmann::json mRegistrations = nlohmann::json::array();
     double mLastFrameTime = 0, mStreamRate = 0;
     std::unique_ptr<Ui> mUi;
 };

@@ -1,5 +1,6 @@
 #include "render/viewer_script.h"
 
+#include <algorithm>
 #include <nlohmann/json.hpp>
 
 #include "core/error.h"
@@ -78,6 +79,17 @@ ViewerScript parseViewerScript(const std::string& text, const std::string& sourc
                 st.frames = int(number("frames"));
             else if (k == "hold")
                 st.hold = int(number("hold"));
+            else if (k == "nudge") {
+                if (!v.is_array() || v.size() != 6 ||
+                    !std::all_of(v.begin(), v.end(), [](const auto& x) { return x.is_number(); }))
+                    throw UsageError(fmt::format(
+                        "'{}' step {}: \"nudge\" must be [tx, ty, tz, rx, ry, rz] (mm, degrees)",
+                        source, n));
+                std::array<double, 6> p{};
+                for (size_t i = 0; i < 6; ++i) p[i] = v[i].get<double>();
+                st.nudge = p;
+            } else if (k == "register")
+                st.registerMoving = flag();
             else if (k == "time") {
                 const double t = number("time");
                 if (t != std::floor(t) || t < 0)

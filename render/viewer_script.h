@@ -7,7 +7,10 @@
 /// ending early once converged), "screenshot": "file.png" (the image without the UI unless
 /// "screenshot_ui": true; offscreen: the rendered image), "mode": "mip", "tf": "hot",
 /// "lod_bias": 1, "step": 0.5, "shade": true, "hide": ["vol"], "show": ["vol"], "time": 2 (the
-/// time point of a series, `view --series`)}, ...]}.
+/// time point of a series, `view --series`), "nudge": [tx, ty, tz, rx, ry, rz] (moves the
+/// moving volume by mm and degrees), "register": true (registers it onto the first from its
+/// pose)}, ...]}.
+#include <array>
 #include <optional>
 #include <string>
 #include <vector>
@@ -29,7 +32,9 @@ struct ViewerStep {
     std::optional<double> lodBias, step;
     std::optional<bool> shade;
     std::vector<std::string> hide, show;
-    std::optional<int> time;  ///< a time point of the viewer's series
+    std::optional<int> time;                     ///< a time point of the viewer's series
+    std::optional<std::array<double, 6>> nudge;  ///< tx, ty, tz (mm), rx, ry, rz (degrees)
+    bool registerMoving = false;                 ///< "register": true
 };
 
 struct ViewerScript {

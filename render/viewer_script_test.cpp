@@ -14,7 +14,7 @@ TEST(ViewerScript, ReadsEveryKey) {
         {"eye": [1, 2, 3], "look_at": [4, 5, 6], "up": [0, 0, 1], "frames": 12, "hold": 3,
          "screenshot": "a.png", "screenshot_ui": true, "mode": "mip", "tf": "hot",
          "lod_bias": 2, "step": 0.25, "shade": false, "hide": ["aal"], "show": ["ch2", "pet"],
-         "time": 2},
+         "time": 2, "nudge": [1, 2, 3, 4, 5, 6], "register": true},
         {"view": "left"}]})",
                                              "s.json");
     ASSERT_EQ(s.steps.size(), 2u);
@@ -34,9 +34,12 @@ TEST(ViewerScript, ReadsEveryKey) {
     EXPECT_EQ(a.hide, std::vector<std::string>{"aal"});
     EXPECT_EQ(a.show, (std::vector<std::string>{"ch2", "pet"}));
     EXPECT_EQ(*a.time, 2);
+    EXPECT_EQ(*a.nudge, (std::array<double, 6>{1, 2, 3, 4, 5, 6}));
+    EXPECT_TRUE(a.registerMoving);
     const ViewerStep& b = s.steps[1];
     EXPECT_EQ(b.view, "left");
-    EXPECT_FALSE(b.eye || b.mode || b.lodBias || b.step || b.shade || b.time);
+    EXPECT_FALSE(b.eye || b.mode || b.lodBias || b.step || b.shade || b.time || b.nudge ||
+                 b.registerMoving);
     EXPECT_EQ(b.frames, 0);
 }
 
@@ -63,6 +66,8 @@ TEST(ViewerScript, MalformedScriptsNameTheFileStepAndKey) {
         {R"({"steps": [{"zoom": 2}]})", "unknown key \"zoom\""},
         {R"({"steps": [{"time": 1.5}]})", "\"time\" must be a time point index >= 0"},
         {R"({"steps": [{"time": -1}]})", "\"time\" must be a time point index >= 0"},
+        {R"({"steps": [{"nudge": [1, 2]}]})", "\"nudge\" must be [tx, ty, tz, rx, ry, rz]"},
+        {R"({"steps": [{"register": 1}]})", "\"register\" must be true or false"},
     };
     for (const Case& c : cases) {
         try {

@@ -34,6 +34,12 @@ void Viewer::buildUi(const ViewerFrame& last) {
                 mPagerOptions.hostBudgetBytes / 1048576.0, last.gpuBytes / 1048576.0,
                 mPagerOptions.gpuBudgetBytes / 1048576.0);
     ImGui::Text("streamed %.2f MB/s", mStreamRate / 1048576.0);
+    if (!mRegistrations.empty()) {
+        const nlohmann::json& r = mRegistrations.back();
+        ImGui::Text("registered %s: %s %.4f (%.1f s)", r["moving"].get<std::string>().c_str(),
+                    r["metric_name"].get<std::string>().c_str(), r["metric"].get<double>(),
+                    r["seconds"].get<double>());
+    }
     ImGui::End();
 
     // Panel.

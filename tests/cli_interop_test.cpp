@@ -287,6 +287,44 @@ TEST_F(Cli, TheViewerStepsThroughATimeSeries) {
     EXPECT_NE(mixed.err.find("other.brk"), std::string::npos) << mixed.err;
 }
 
+TEST_F(Cli, TheViewerNudgesAndRegistersTheMovingVolume) {
+    // Colin27 over itself moved 6 mm along x: a nudge of -6 mm puts it back exactly, and a
+    // registration from a pose 5 mm and 5 degrees off finds the alignment again.
+    const std::string ch2 = ingestCh2();
+    ASSERT_FALSE(ch2.empty());
+    {
+        std::ofstream(path("t6.txt")) << "1 0 0 6\n0 1 0 0\n0 0 1 0\n0 0 0 1\n";
+        std::ofstream f(path("s.json"));
+        f << R"({"steps": [{"view": "left", "hold": 40, "screenshot": ")" << path("before.png")
+          << R"("}, {"nudge": [-6, 0, 0, 0, 0, 0], "hold": 40, "screenshot": ")"
+          << path("nudged.png")
+          << R"("}, {"nudge": [3, -4, 2, 5, 0, -3], "register": true, "hold": 40, "screenshot": ")"
+          << path("registered.png") << R"("}]})";
+    }
+    const std::string scene =
+        ch2 + " " + ch2 + " --tf 1=grey --tf 2=hot --weight 2=0.5" + " --size 120x120 -q";
+    RunResult v =
+        run("view " + scene + " --transform 2=" + path("t6.txt") + " --offscreen --script " +
+            path("s.json") + " --frame-stats " + path("fs.json"));
+    ASSERT_EQ(v.code, 0) << v.err;
+    ASSERT_EQ(run("render " + scene + " --view left -o " + path("aligned.png")).code, 0);
+    EXPECT_GT(comparePngs(path("before.png"), path("aligned.png")).maxAbs, 0.1);
+    EXPECT_LE(comparePngs(path("nudged.png"), path("aligned.png")).maxAbs, 2.0 / 255);
+    const PngDiff reg = comparePngs(path("registered.png"), path("aligned.png"));
+    EXPECT_GE(reg.psnr, 40) << "max " << reg.maxAbs;
+    std::ifstream f(path("fs.json"));
+    const nlohmann::json stats = nlohmann::json::parse(f);
+    ASSERT_EQ(stats["registrations"].size(), 1u);
+    const nlohmann::json& r = stats["registrations"][0];
+    EXPECT_EQ(r["metric_name"], "mi");
+    EXPECT_GT(r["metric"].get<double>(), 0.5);
+    for (int i : {3, 7, 11}) EXPECT_LT(std::abs(r["matrix"][size_t(i)].get<double>()), 0.5);
+    // One volume has nothing to move onto.
+    RunResult one = run("view " + ch2 + " --size 64x64 -q --offscreen --script " + path("s.json"));
+    EXPECT_EQ(one.code, 2);
+    EXPECT_NE(one.err.find("second intensity volume"), std::string::npos) << one.err;
+}
+
 TEST_F(Cli, RgbVoxelsIngestAsThreeChannelsThatRenderInTheirOwnColours) {
     // NIfTI RGB24: the left third of x is red, the middle green, the right blue.
     const int nx = 48, ny = 20, nz = 16;

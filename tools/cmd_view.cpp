@@ -28,7 +28,8 @@ Run addView(CLI::App& app) {
     o->scene.modeFixed = false;  // M cycles the modes: options of every mode may apply
     app.add_option("--script", o->script,
                    "scripted session (JSON: steps with eye/look_at/view, frames, hold, "
-                   "screenshot, mode, tf, lod_bias, step, shade, hide, show)");
+                   "screenshot, mode, tf, lod_bias, step, shade, hide, show, time, nudge, "
+                   "register)");
     app.add_flag("--offscreen", o->offscreen, "run the script without a window");
     app.add_option("--frame-stats", o->frameStats,
                    "write per-frame statistics of a script as JSON ('-': stdout)");
@@ -134,6 +135,7 @@ Run addView(CLI::App& app) {
                           {"converged_at_end", !frames.empty() && frames.back().converged},
                           {"bytes_read", frames.empty() ? 0 : frames.back().bytesReadTotal}};
         out["frames"] = list;
+        out["registrations"] = viewer.registrations();
         logInfo("{} frames ({} presented), median {:.1f} ms, longest {:.1f} ms", frames.size(),
                 presented, sorted.empty() ? 0.0 : sorted[sorted.size() / 2],
                 sorted.empty() ? 0.0 : sorted.back());
