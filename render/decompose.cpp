@@ -165,6 +165,42 @@ KdDecomposition decomposeStore(const Store& store, int n) {
     return d;
 }
 
+void addWeights(const Vec3i& bricks, int brickEdge, std::vector<uint64_t>& weights,
+                const Mat4& toGrid, int otherBrickEdge,
+                const std::vector<std::pair<Vec3i, uint64_t>>& otherBricks) {
+    for (const auto& [b, bytes] : otherBricks) {
+        const double h = 0.5 * otherBrickEdge;
+        const Vec3d c =
+            toGrid.transformPoint({b[0] * otherBrickEdge + h - 0.5, b[1] * otherBrickEdge + h - 0.5,
+                                   b[2] * otherBrickEdge + h - 0.5});
+        int64_t g[3];
+        for (int a = 0; a < 3; ++a)
+            g[a] = std::clamp<int64_t>(int64_t(std::floor((c[a] + 0.5) / brickEdge)), 0,
+                                       bricks[a] - 1);
+        weights[size_t((g[2] * bricks[1] + g[1]) * bricks[0] + g[0])] += bytes;
+    }
+}
+
+KdDecomposition decomposeScene(const std::vector<const Store*>& stores,
+                               const std::vector<Mat4>& worldFromVoxel, int n) {
+    BRICKRAY_CHECK(!stores.empty() && stores.size() == worldFromVoxel.size());
+    const StoreMeta& m = stores[0]->meta();
+    const Vec3i bricks = m.levels.at(0).bricks;
+    std::vector<uint64_t> w(size_t(bricks[0] * bricks[1] * bricks[2]), 1);
+    const Mat4 gridFromWorld = worldFromVoxel[0].inverseAffine();
+    for (size_t i = 0; i < stores.size(); ++i) {
+        std::vector<std::pair<Vec3i, uint64_t>> list;
+        for (const BrickRecord& r : stores[i]->records(0))
+            if (r.size) list.push_back({mortonDecode(r.morton), r.size});
+        addWeights(bricks, m.brickEdge, w, gridFromWorld * worldFromVoxel[i],
+                   stores[i]->meta().brickEdge, list);
+    }
+    KdDecomposition d = decomposeGrid(bricks, w, n, int(m.levels.size()) - 1);
+    d.brickEdge = m.brickEdge;
+    d.dims = m.dims;
+    return d;
+}
+
 RenderRegion KdDecomposition::renderRegion(int i) const {
     const Region& r = regions.at(size_t(i));
     RenderRegion g;

@@ -49,4 +49,17 @@ KdDecomposition decomposeGrid(const Vec3i& bricks, const std::vector<uint64_t>& 
 /// The split of a store's level 0 (weights: stored bytes + 1 per brick) into n regions.
 KdDecomposition decomposeStore(const Store& store, int n);
 
+/// A fused scene's split: over the first store's level-0 grid, weighted by the stored bytes of
+/// every store's level-0 bricks where they lie in the world (a brick counts in the grid brick
+/// under its centre, clamped to the grid), so ranks balance the bytes of all the volumes.
+/// worldFromVoxel[i]: store i's voxel -> world matrix (its registration times its affine).
+KdDecomposition decomposeScene(const std::vector<const Store*>& stores,
+                               const std::vector<Mat4>& worldFromVoxel, int n);
+/// Adds bricks of another volume to a grid's weights: each brick (level-0 voxel box
+/// [lo, lo + edge) of that volume, its stored bytes) counts in the grid brick that holds its
+/// centre, mapped by toGrid (that volume's voxels -> the grid's level-0 voxels).
+void addWeights(const Vec3i& bricks, int brickEdge, std::vector<uint64_t>& weights,
+                const Mat4& toGrid, int otherBrickEdge,
+                const std::vector<std::pair<Vec3i, uint64_t>>& otherBricks);
+
 }  // namespace brickray

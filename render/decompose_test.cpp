@@ -56,6 +56,26 @@ TEST(Decompose, BalancesByWeightNotByVolume) {
     EXPECT_EQ(d.alignLevel, 0);
 }
 
+TEST(Decompose, OtherVolumesWeighWhereTheyLieInTheWorld) {
+    // A second volume at half the resolution (its voxel v is the grid's 2v + 0.5): its brick
+    // (2, 0, 0) is centred on grid voxel (79.5, 15.5, 15.5), on the corner of grid bricks 4/5,
+    // 0/1, 0/1 (rounded up: (5, 1, 1)); one beyond the grid's -x and +z faces counts in the
+    // edge brick (0, 1, 1). With the bytes there the split moves to them.
+    const Vec3i b{8, 2, 2};
+    std::vector<uint64_t> w(32, 1);
+    const Mat4 toGrid = Mat4::translate(0.5, 0.5, 0.5) * Mat4::scale(2, 2, 2);
+    addWeights(b, 16, w, toGrid, 16, {{{2, 0, 0}, 5000}, {{-3, 0, 1}, 7}});
+    auto at = [&](int x, int y, int z) { return w[size_t((z * 2 + y) * 8 + x)]; };
+    EXPECT_EQ(at(5, 1, 1), 5001u);
+    EXPECT_EQ(at(0, 1, 1), 8u);
+    EXPECT_EQ(at(0, 0, 0), 1u);
+    const KdDecomposition d = decomposeGrid(b, w, 2, 3);
+    expectPartition(d, b);
+    EXPECT_EQ(d.nodes[0].axis, 0);
+    EXPECT_GE(d.nodes[0].split, 5);
+    EXPECT_LE(d.nodes[0].split, 6);
+}
+
 TEST(Decompose, MoreRegionsThanBricksLeavesSomeEmpty) {
     const Vec3i b{1, 1, 2};
     KdDecomposition d = decomposeGrid(b, uniform(b), 4, 1);

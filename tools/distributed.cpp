@@ -282,8 +282,20 @@ RenderImage render(Scene&& sc, SceneRenderer& renderer, int maxFrames, ProgressR
     const uint32_t W = base.camera.width, H = base.camera.height;
     const size_t pixels = size_t(W) * H;
 
-    // This rank's region, the same split on every rank (it depends on the store alone).
-    const KdDecomposition kd = decomposeStore(*sc.stores[0], n);
+    // This rank's region, the same split on every rank (it depends on the stores alone): over
+    // the first store's grid, balanced by the bytes of every volume of the scene.
+    std::vector<const Store*> stores;
+    std::vector<Mat4> worldFromVoxel;
+    if (sc.fused) {
+        for (const FusionLayer& l : sc.fusion.layers) {
+            stores.push_back(l.store);
+            worldFromVoxel.push_back(l.registration * l.store->meta().affine);
+        }
+    } else {
+        stores.push_back(sc.stores[0].get());
+        worldFromVoxel.push_back(sc.stores[0]->meta().affine);
+    }
+    const KdDecomposition kd = decomposeScene(stores, worldFromVoxel, n);
     const std::vector<int> order = kd.visibilityOrder(base.camera, meta.affine);
     sc.fusion.base.region = kd.renderRegion(me);
     const Annotations annotations = sc.annotations;
