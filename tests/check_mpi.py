@@ -13,13 +13,13 @@ exit within a bounded time and leaves no image.
 Usage: check_mpi.py BRICKRAY MPIRUN WORKDIR CH2BETTER_NII BLOBS_STORE"""
 import json
 import os
-import signal
 import subprocess
 import sys
 import time
 
 import nibabel as nib
 import numpy as np
+from mpi_faults import kill_one_rank
 from png8 import read_png
 
 BR, MPIRUN, WORK, CH2, BLOBS = sys.argv[1:6]
@@ -155,26 +155,9 @@ if not ok:
 # A rank killed while rendering: mpirun ends the rest, non-zero, in bounded time.
 cmd = MPI + ["-np", "2", BR, "render", BLOBS, "-o", out, "-q", "--size", "256x256", "--tf",
              "hot", "--max-frames", "400"]
-p = subprocess.Popen(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-victim = None
-for _ in range(200):
-    time.sleep(0.05)
-    pids = subprocess.run(["pgrep", "-P", str(p.pid)], capture_output=True, text=True).stdout.split()
-    if len(pids) >= 2:
-        victim = int(pids[-1])
-        break
-time.sleep(0.5)
-t0 = time.time()
-if victim:
-    os.kill(victim, signal.SIGKILL)
-try:
-    p.communicate(timeout=60)
-    rc = p.returncode
-except subprocess.TimeoutExpired:
-    p.kill()
-    rc = None
-ok = victim is not None and rc not in (0, None) and not os.path.exists(out)
-print(f"  rank killed: rc {rc} {time.time() - t0:.1f} s after the kill {'ok' if ok else 'FAIL'}")
+rc, after, killed = kill_one_rank(cmd, ENV)
+ok = killed and rc not in (0, None) and not os.path.exists(out)
+print(f"  rank killed: rc {rc} {after:.1f} s after the kill {'ok' if ok else 'FAIL'}")
 if not ok:
     failures.append("killed rank")
 # What cannot be composited exactly is refused, naming the mode.

@@ -14,7 +14,6 @@ Usage: check_mpi_ingest.py BRICKRAY MPIRUN WORKDIR TEMPLATES_DIR"""
 import json
 import os
 import shutil
-import signal
 import struct
 import subprocess
 import sys
@@ -22,6 +21,7 @@ import time
 
 import nibabel as nib
 import numpy as np
+from mpi_faults import kill_one_rank
 
 BR, MPIRUN, WORK, TEMPLATES = sys.argv[1:5]
 MPI = [MPIRUN, "--oversubscribe", "--allow-run-as-root", "--bind-to", "none"]
@@ -135,29 +135,12 @@ if not ok:
 # temporary goes with them.
 cmd = MPI + ["-np", "2", BR, "ingest", "synthetic:noise?dims=512x512x384", "-o", out, "-q",
              "--compress", "zstd"]
-p = subprocess.Popen(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-victim = None
-for _ in range(200):
-    time.sleep(0.05)
-    pids = subprocess.run(["pgrep", "-P", str(p.pid)], capture_output=True, text=True).stdout.split()
-    if len(pids) >= 2:
-        victim = int(pids[-1])
-        break
-time.sleep(1.0)
-t0 = time.time()
-if victim:
-    os.kill(victim, signal.SIGKILL)
-try:
-    p.communicate(timeout=60)
-    rc = p.returncode
-except subprocess.TimeoutExpired:
-    p.kill()
-    rc = None
+rc, after, killed = kill_one_rank(cmd, ENV, settle=1.0)
 time.sleep(0.5)
-ok = victim is not None and rc not in (0, None) and not os.path.exists(out)
+ok = killed and rc not in (0, None) and not os.path.exists(out)
 # The killed rank's own part file was unlinked once rank 0 held it: nothing may remain.
 ok = ok and not leftovers()
-print(f"  rank killed: rc {rc} {time.time() - t0:.1f} s after the kill, leftovers {leftovers()} "
+print(f"  rank killed: rc {rc} {after:.1f} s after the kill, leftovers {leftovers()} "
       f"{'ok' if ok else 'FAIL'}")
 if not ok:
     failures.append("killed rank")
