@@ -16,6 +16,7 @@ if [ "${SANITIZERS:-1}" != "0" ]; then
   cmake -S . -B "$BUILD_DIR-asan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBRICKRAY_SANITIZE=address
   cmake --build "$BUILD_DIR-asan" -j "$JOBS"
   ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
+    LSAN_OPTIONS=suppressions="$PWD/tests/lsan_lavapipe.supp":print_suppressions=0 \
     ctest --test-dir "$BUILD_DIR-asan" --output-on-failure -j "$JOBS"
   cmake -S . -B "$BUILD_DIR-tsan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBRICKRAY_SANITIZE=thread
   cmake --build "$BUILD_DIR-tsan" -j "$JOBS" --target paging_tests
