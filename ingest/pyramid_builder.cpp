@@ -77,9 +77,13 @@ struct LevelState {
         std::lock_guard<std::mutex> lock(mutex);
         records.push_back(r);
     }
-    void finish() {
+    void sortByMorton() {
         std::sort(records.begin(), records.end(),
                   [](const BrickRecord& a, const BrickRecord& b) { return a.morton < b.morton; });
+    }
+    /// Sorted and indexed (find) once every record is in.
+    void finish() {
+        sortByMorton();
         index.build(records);
     }
 };
@@ -740,13 +744,14 @@ BuildSummary StoreBuild::run() {
         buildCoarseLevel(1, mLevel1Boxes);
     }
     if (mRanks > 1) {
-        mLevels[0]->finish();  // sorted by Morton: writeLevel0 visits them in order
+        mLevels[0]->sortByMorton();  // writeLevel0 visits them in order
         mOwnLevel0 = mLevels[0]->records;
         mergePass1();
     } else {
         computeValueRange();
     }
-    mLevels[0]->finish();
+    // Level 0 is only ever walked in Morton order; level 1 is looked up to build level 2.
+    mLevels[0]->sortByMorton();
     if (L > 1) mLevels[1]->finish();
     if (mRank == 0) {
         for (int l = 2; l < L; ++l)
@@ -1402,7 +1407,7 @@ void StoreBuild::placeLevel0() {
         mSummary.ranks.push_back(u.get<RankSummary>());
         mSummary.sourceBytesRead += mSummary.ranks.back().sourceBytesRead;
     }
-    l0.finish();
+    l0.sortByMorton();  // the index is written from the records; nothing looks them up now
 }
 
 void StoreBuild::writeHeaderAndCommit() {
