@@ -3,7 +3,7 @@
 add_library(brickray_render STATIC transfer_function.cpp render_settings.cpp raycaster.cpp
   reference.cpp image_io.cpp labels.cpp fusion.cpp tiles.cpp diagnostics.cpp
   pass_resources.cpp camera.cpp fusion_reference.cpp viewer_script.cpp tf_formats.cpp annotations.cpp slice.cpp
-  registration.cpp mesh.cpp decompose.cpp)
+  slice_views.cpp registration.cpp mesh.cpp decompose.cpp)
 target_include_directories(brickray_render PUBLIC ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR})
 target_link_libraries(brickray_render PUBLIC brickray_paging
   PRIVATE OpenImageIO::OpenImageIO OpenVDB::openvdb nlohmann_json::nlohmann_json)
@@ -29,7 +29,7 @@ if(BRICKRAY_BUILD_TESTS)
   # CPU-only unit tests of the settings, transfer functions and label tables (no device).
   add_executable(render_settings_tests render_settings_test.cpp transfer_function_test.cpp
     labels_test.cpp viewer_script_test.cpp tf_formats_test.cpp
-    annotations_test.cpp decompose_test.cpp)
+    annotations_test.cpp decompose_test.cpp slice_views_test.cpp)
   target_link_libraries(render_settings_tests PRIVATE brickray_render GTest::gtest_main)
   gtest_discover_tests(render_settings_tests DISCOVERY_TIMEOUT 60)
   brickray_render_test(stability_tests stability_test.cpp)

@@ -14,8 +14,6 @@
 
 namespace brickray {
 
-namespace {
-
 /// One level of one store sampled at level voxel positions (voxel centres at integers), from
 /// decoded bricks in a bounded LRU cache.
 class BrickSampler {
@@ -118,6 +116,8 @@ class BrickSampler {
     std::unordered_map<uint64_t, decltype(mLru)::iterator> mIndex;
 };
 
+namespace {
+
 double finestSpacing(const StoreMeta& m) {
     double s = 1e300;
     for (int c = 0; c < 3; ++c)
@@ -206,13 +206,28 @@ SlicePlane slicePlane(const FusionSettings& fs, const std::string& plane, std::o
     return sp;
 }
 
+SliceRenderer::SliceRenderer(uint64_t cacheBytes) : mCacheBytes(cacheBytes) {}
+SliceRenderer::~SliceRenderer() = default;
+
 RenderImage renderSlice(const FusionSettings& fs, const SlicePlane& sp, uint64_t cacheBytes) {
+    return SliceRenderer(cacheBytes).render(fs, sp);
+}
+
+int SliceRenderer::levelFor(const FusionSettings& fs, size_t layer, const SlicePlane& sp) {
+    const FusionLayer& l = fs.layers.at(layer);
+    const StoreMeta& m = l.store->meta();
+    if (l.role != LayerRole::Intensity && m.downsample != "mode") return 0;
+    const double ratio = sp.pixelMm * std::max(sp.camera.lodBias, 1e-6) / finestSpacing(m);
+    return std::clamp(int(std::floor(std::log2(std::max(ratio, 1e-9)))), 0, m.levelCount() - 1);
+}
+
+RenderImage SliceRenderer::render(const FusionSettings& fs, const SlicePlane& sp) {
     const Camera& cam = sp.camera;
     const CameraBasis basis = cameraBasis(cam);
     const double toPlane = norm(sub(cam.lookAt, cam.eye));
     struct Layer {
         const FusionLayer* l;
-        std::unique_ptr<BrickSampler> sampler;
+        BrickSampler* sampler;
         Mat4 worldToVoxel;  ///< world -> level-0 voxel index
         double levelScale;  ///< 2^level
         TransferFunction tf;
@@ -221,19 +236,16 @@ RenderImage renderSlice(const FusionSettings& fs, const SlicePlane& sp, uint64_t
     };
     std::vector<Layer> layers;
     bool firstIntensity = true;
-    for (const FusionLayer& l : fs.layers) {
+    for (size_t li = 0; li < fs.layers.size(); ++li) {
+        const FusionLayer& l = fs.layers[li];
         if (!l.visible) continue;
         const StoreMeta& m = l.store->meta();
-        Layer L{&l};
+        Layer L{&l, nullptr};
         const bool intensity = l.role == LayerRole::Intensity;
-        const bool anyLevel = intensity || m.downsample == "mode";
-        int level = 0;
-        if (anyLevel) {
-            const double ratio = sp.pixelMm * std::max(cam.lodBias, 1e-6) / finestSpacing(m);
-            level = std::clamp(int(std::floor(std::log2(std::max(ratio, 1e-9)))), 0,
-                               m.levelCount() - 1);
-        }
-        L.sampler = std::make_unique<BrickSampler>(*l.store, level, cacheBytes);
+        const int level = levelFor(fs, li, sp);
+        std::unique_ptr<BrickSampler>& sampler = mSamplers[{l.store, level}];
+        if (!sampler) sampler = std::make_unique<BrickSampler>(*l.store, level, mCacheBytes);
+        L.sampler = sampler.get();
         L.worldToVoxel = (l.registration * m.affine).inverseAffine();
         L.levelScale = std::exp2(level);
         if (intensity) {

@@ -1,13 +1,16 @@
 #pragma once
-/// Slices through a fused scene (`brickray slice`, the viewer's slice views to come): a plane
+/// Slices through a fused scene (`brickray slice`, the viewer's slice views): a plane
 /// in world mm drawn as an image with the fusion's rules for a slice: the first intensity
 /// volume in its grey window, the other intensity volumes over it through their TFs (alpha
 /// times weight), label volumes in their table's colours at their label opacity (outlines:
 /// boundary voxels only), masks hiding what lies outside their selected labels. Each volume is
 /// sampled from its bricks at the level the pixel size needs (the render's footprint rule with
 /// the LOD bias), through a bounded cache of decoded bricks: never a dense copy of a volume.
+#include <map>
+#include <memory>
 #include <optional>
 #include <string>
+#include <tuple>
 
 #include "render/camera.h"
 #include "render/fusion.h"
@@ -32,8 +35,27 @@ struct SlicePlane {
 SlicePlane slicePlane(const FusionSettings& fs, const std::string& plane, std::optional<double> at,
                       uint32_t width = 0, uint32_t height = 0);
 
-/// The slice image (RGBA over the scene's background; alpha 1 where some volume drew).
-/// cacheBytes bounds each volume's decoded-brick cache.
+class BrickSampler;
+
+/// Draws slices and keeps each volume level's decoded-brick cache between them (the viewer's
+/// slice views page through slices without decoding a brick twice while it stays cached).
+/// Not thread-safe: one renderer per thread.
+class SliceRenderer {
+  public:
+    /// cacheBytes bounds each (volume, level) cache of decoded bricks.
+    explicit SliceRenderer(uint64_t cacheBytes = uint64_t(256) << 20);
+    ~SliceRenderer();
+    /// The slice image (RGBA over the scene's background; alpha 1 where some volume drew).
+    RenderImage render(const FusionSettings& fs, const SlicePlane& plane);
+    /// The level volume `layer` of fs is sampled at for this plane (the footprint rule).
+    static int levelFor(const FusionSettings& fs, size_t layer, const SlicePlane& plane);
+
+  private:
+    uint64_t mCacheBytes;
+    std::map<std::tuple<const Store*, int>, std::unique_ptr<BrickSampler>> mSamplers;
+};
+
+/// One slice from a fresh SliceRenderer.
 RenderImage renderSlice(const FusionSettings& fs, const SlicePlane& plane,
                         uint64_t cacheBytes = uint64_t(256) << 20);
 

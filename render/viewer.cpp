@@ -36,23 +36,29 @@ std::vector<uint8_t> toRgba8(const RenderImage& img) {
 }  // namespace
 
 nlohmann::json ViewerFrame::toJson() const {
-    return {{"frame", frame},
-            {"step", step},
-            {"moving", moving},
-            {"converged", converged},
-            {"presented", presented},
-            {"frame_ms", frameMs},
-            {"gpu_ms", gpuMs},
-            {"render_size", {renderWidth, renderHeight}},
-            {"resident_bricks", resident},
-            {"resident_per_level", residentPerLevel},
-            {"requests", requests},
-            {"uploads", uploads},
-            {"loads_pending", loadsPending},
-            {"bytes_read", bytesRead},
-            {"bytes_read_total", bytesReadTotal},
-            {"host_bytes", hostBytes},
-            {"gpu_bytes", gpuBytes}};
+    nlohmann::json j = {{"frame", frame},
+                        {"step", step},
+                        {"moving", moving},
+                        {"converged", converged},
+                        {"presented", presented},
+                        {"frame_ms", frameMs},
+                        {"gpu_ms", gpuMs},
+                        {"render_size", {renderWidth, renderHeight}},
+                        {"resident_bricks", resident},
+                        {"resident_per_level", residentPerLevel},
+                        {"requests", requests},
+                        {"uploads", uploads},
+                        {"loads_pending", loadsPending},
+                        {"bytes_read", bytesRead},
+                        {"bytes_read_total", bytesReadTotal},
+                        {"host_bytes", hostBytes},
+                        {"gpu_bytes", gpuBytes}};
+    if (crosshair) {
+        j["crosshair"] = *crosshair;
+        j["slices"] = slices;
+    }
+    if (registering) j["registering"] = true;
+    return j;
 }
 
 // ---- Viewer ------------------------------------------------------------------------------
@@ -63,53 +69,86 @@ Viewer::Viewer(vk::Context& ctx, const FusionSettings& scene, const PagerOptions
     (void)FusionRenderer::plan(mScene);  // usage errors before the window shows
     mRenderer = std::make_unique<FusionRenderer>(ctx, mScene.layers, pager);
     mUi->baseClips = mScene.base.clips;
+    const auto [lo, hi] = worldBounds(mScene.layers[0].store->meta());
+    mCrosshair = opts.crosshair ? *opts.crosshair : scale(add(lo, hi), 0.5);
+    // Each slice view's decoded-brick cache: a share of the host budget.
+    for (auto& r : mSliceRenderers)
+        r = std::make_unique<SliceRenderer>(
+            std::max<uint64_t>(pager.hostBudgetBytes / 8, 16 << 20));
 }
 
-Viewer::~Viewer() = default;
+Viewer::~Viewer() {
+    if (mPendingRegistration.valid()) mPendingRegistration.wait();
+}
 
 ViewerFrame Viewer::renderFrame(bool moving, vk::Window* window, bool drawUi,
                                 std::vector<uint8_t>* capture) {
     const auto t0 = Clock::now();
+    finishRegistration(false);
     FusionSettings fs = mScene;
     if (window) {
         fs.base.camera.width = window->width();
         fs.base.camera.height = window->height();
     }
-    const uint32_t fullW = fs.base.camera.width, fullH = fs.base.camera.height;
-    const bool reduced = moving && mOpts.movingDivisor > 1;
-    if (moving) {
-        fs.base.camera.lodBias = std::max(fs.base.camera.lodBias, 0.25) * mOpts.movingLodFactor;
-        fs.base.camera.stepVoxels *= mOpts.movingStepFactor;
-    }
-    if (reduced) {
-        // Fewer, larger pixels over the same view (the footprint rule coarsens with them).
-        const double d = mOpts.movingDivisor;
-        fs.base.camera.width = std::max(1u, uint32_t(std::lround(fullW / d)));
-        fs.base.camera.height = std::max(1u, uint32_t(std::lround(fullH / d)));
+    mWindowW = fs.base.camera.width, mWindowH = fs.base.camera.height;
+    const ViewLayout views = layoutViews(mOpts.layout, mWindowW, mWindowH);
+    ViewerFrame r;
+    RenderImage whole;
+    if (mOpts.layout != ViewerLayout::ThreeD) {
+        whole.width = mWindowW, whole.height = mWindowH;
+        whole.rgba.assign(size_t(mWindowW) * mWindowH * 4, 0.f);
+        for (size_t i = 3; i < whole.rgba.size(); i += 4) whole.rgba[i] = 1;
+        updateSlices(views, r);
+        for (int v = 0; v < kSliceViews; ++v)
+            blitImage(whole, mSliceImages[size_t(v)], views.slices[size_t(v)]);
     }
     FrameStats f;
-    mLast = mRenderer->frame(fs, &f);
-    if (reduced) mLast = resizeImage(mLast, fullW, fullH);
-    if (mOpts.annotations.any()) {
-        Camera whole = mScene.base.camera;
-        whole.width = fullW, whole.height = fullH;
-        const TransferFunction* tf = &mOpts.annotationTf;
-        for (const FusionLayer& l : mScene.layers)
-            if (l.role == LayerRole::Intensity) {
-                if (l.tf)
-                    tf = &*l.tf;
-                else if (mScene.base.tf)
-                    tf = &*mScene.base.tf;
-                break;
+    if (!views.view3d.empty()) {
+        fs.base.camera.width = views.view3d.w;
+        fs.base.camera.height = views.view3d.h;
+        const uint32_t fullW = fs.base.camera.width, fullH = fs.base.camera.height;
+        const bool reduced = moving && mOpts.movingDivisor > 1;
+        if (moving) {
+            fs.base.camera.lodBias = std::max(fs.base.camera.lodBias, 0.25) * mOpts.movingLodFactor;
+            fs.base.camera.stepVoxels *= mOpts.movingStepFactor;
+        }
+        if (reduced) {
+            // Fewer, larger pixels over the same view (the footprint rule coarsens with them).
+            const double d = mOpts.movingDivisor;
+            fs.base.camera.width = std::max(1u, uint32_t(std::lround(fullW / d)));
+            fs.base.camera.height = std::max(1u, uint32_t(std::lround(fullH / d)));
+        }
+        mLast = mRenderer->frame(fs, &f);
+        if (reduced) mLast = resizeImage(mLast, fullW, fullH);
+        Camera cam3d = mScene.base.camera;
+        cam3d.width = fullW, cam3d.height = fullH;
+        if (mOpts.annotations.any()) {
+            const TransferFunction* tf = &mOpts.annotationTf;
+            for (const FusionLayer& l : mScene.layers)
+                if (l.role == LayerRole::Intensity) {
+                    if (l.tf)
+                        tf = &*l.tf;
+                    else if (mScene.base.tf)
+                        tf = &*mScene.base.tf;
+                    break;
+                }
+            drawAnnotations(mLast, cam3d, mOpts.annotations, *tf);
+        }
+        if (mOpts.layout != ViewerLayout::ThreeD) {
+            if (mOpts.showPlanes) {
+                const auto [lo, hi] = worldBounds(mScene.layers[0].store->meta());
+                drawPlaneOutlines(mLast, cam3d, lo, hi, mCrosshair);
             }
-        drawAnnotations(mLast, whole, mOpts.annotations, *tf);
+            blitImage(whole, mLast, views.view3d);
+        }
     }
-    ViewerFrame r;
+    if (mOpts.layout != ViewerLayout::ThreeD) mLast = std::move(whole);
+    r.registering = registering();
     r.frame = ++mFrame;
     r.moving = moving;
-    r.renderWidth = fs.base.camera.width;
-    r.renderHeight = fs.base.camera.height;
-    r.converged = mRenderer->converged() && !moving;
+    r.renderWidth = views.view3d.empty() ? 0 : fs.base.camera.width;
+    r.renderHeight = views.view3d.empty() ? 0 : fs.base.camera.height;
+    r.converged = (views.view3d.empty() || mRenderer->converged()) && !moving && !registering();
     r.gpuMs = f.gpuMs;
     r.requests = f.requests;
     r.uploads = f.uploads;
@@ -192,24 +231,176 @@ void Viewer::nudge(const std::array<double, 6>& p) {
     l.registration = rigidAbout({p[3], p[4], p[5]}, {p[0], p[1], p[2]}, centre) * l.registration;
 }
 
-void Viewer::registerMoving() {
+void Viewer::registerMoving(bool wait) {
+    if (registering()) throw UsageError("register: a registration is already running");
     const int m = movingIndex();
-    FusionLayer& l = mScene.layers[size_t(m)];
-    RegistrationOptions o;
-    o.init = l.registration;
-    const auto t0 = Clock::now();
-    const RegistrationResult r = registerStores(*mScene.layers[0].store, *l.store, o);
+    mPending.layer = m;
+    mPending.options = RegistrationOptions{};
+    mPending.options.init = mScene.layers[size_t(m)].registration;
+    mPending.start = Clock::now();
+    // The stores outlive the viewer's layers (the command owns them); the options are copied.
+    const Store* fixed = mScene.layers[0].store;
+    const Store* moving = mScene.layers[size_t(m)].store;
+    mPendingRegistration = std::async(std::launch::async, [fixed, moving, o = mPending.options] {
+        return registerStores(*fixed, *moving, o);
+    });
+    if (wait) finishRegistration(true);
+}
+
+void Viewer::finishRegistration(bool block) {
+    if (!mPendingRegistration.valid()) return;
+    if (!block &&
+        mPendingRegistration.wait_for(std::chrono::seconds(0)) != std::future_status::ready)
+        return;
+    RegistrationResult r;
+    try {
+        r = mPendingRegistration.get();  // rethrows its error
+    } catch (const Error& e) {
+        if (block) throw;
+        mUi->error = e.what();
+        return;
+    }
+    FusionLayer& l = mScene.layers[size_t(mPending.layer)];
     l.registration = r.matrix;
     std::vector<double> rows;
     for (int i = 0; i < 4; ++i)
         for (int j = 0; j < 4; ++j) rows.push_back(r.matrix(i, j));
+    const double seconds = msSince(mPending.start) / 1000;
     mRegistrations.push_back({{"moving", l.name},
                               {"metric", r.metric},
-                              {"metric_name", regMetricName(o.metric)},
+                              {"metric_name", regMetricName(mPending.options.metric)},
                               {"matrix", rows},
-                              {"seconds", msSince(t0) / 1000}});
+                              {"seconds", seconds}});
     logInfo("registered {} onto {}: {} {:.4f} in {:.1f} s", l.name, mScene.layers[0].name,
-            regMetricName(o.metric), r.metric, msSince(t0) / 1000);
+            regMetricName(mPending.options.metric), r.metric, seconds);
+}
+
+FusionSettings Viewer::sliceScene() const {
+    FusionSettings fs = mScene;
+    if (mSliceWindow) fs.base.window = *mSliceWindow;
+    return fs;
+}
+
+void Viewer::updateSlices(const ViewLayout& views, ViewerFrame& r) {
+    const FusionSettings fs = sliceScene();
+    // What the slices show: the crosshair, the views' sizes, the scene's volumes and their
+    // poses, TFs, visibility, window and LOD bias.
+    nlohmann::json k;
+    k["p"] = mCrosshair;
+    for (const ViewRect& v : views.slices) k["v"].push_back({v.w, v.h});
+    for (const FusionLayer& l : fs.layers) {
+        nlohmann::json lj = {uintptr_t(l.store), l.visible, l.weight,
+                             l.tf ? transferFunctionToJson(*l.tf) : ""};
+        for (int i = 0; i < 3; ++i)
+            for (int j = 0; j < 4; ++j) lj.push_back(l.registration(i, j));
+        k["l"].push_back(lj);
+    }
+    if (fs.base.window) k["w"] = *fs.base.window;
+    k["b"] = fs.base.camera.lodBias;
+    k["bg"] = fs.base.background;
+    const std::string key = k.dump();
+    std::array<int, kSliceViews> levels{};
+    for (int v = 0; v < kSliceViews; ++v) {
+        const ViewRect& rect = views.slices[size_t(v)];
+        if (rect.empty()) continue;
+        mSlicePlanes[size_t(v)] = crosshairPlane(fs, v, mCrosshair, rect.w, rect.h);
+        levels[size_t(v)] = SliceRenderer::levelFor(fs, 0, mSlicePlanes[size_t(v)]);
+    }
+    if (key != mSliceKey) {
+        // The three views in parallel, each with its own brick cache.
+        std::array<std::future<RenderImage>, kSliceViews> work;
+        TransferFunction grey;
+        const ResolvedSettings res = resolveSettings(
+            [&] {
+                RenderSettings s = fs.base;
+                s.mode = Mode::Mip;
+                s.tf = fs.layers[0].tf;
+                return s;
+            }(),
+            fs.layers[0].store->meta());
+        grey.points = {{res.windowLo, 0, 0, 0, 1}, {res.windowHi, 1, 1, 1, 1}};
+        Annotations a = mOpts.annotations;
+        a.orientation = true;
+        for (int v = 0; v < kSliceViews; ++v) {
+            if (views.slices[size_t(v)].empty()) continue;
+            work[size_t(v)] = std::async(std::launch::async, [this, v, &fs, &a, &grey] {
+                const SlicePlane& sp = mSlicePlanes[size_t(v)];
+                RenderImage img = mSliceRenderers[size_t(v)]->render(fs, sp);
+                drawCrosshair(img, sp, v, mCrosshair);
+                drawAnnotations(img, sp.camera, a, grey);
+                return img;
+            });
+        }
+        for (int v = 0; v < kSliceViews; ++v)
+            if (work[size_t(v)].valid()) mSliceImages[size_t(v)] = work[size_t(v)].get();
+        mSliceKey = key;
+    }
+    r.crosshair = mCrosshair;
+    r.slices = nlohmann::json::array();
+    for (int v = 0; v < kSliceViews; ++v) {
+        const ViewRect& rect = views.slices[size_t(v)];
+        if (rect.empty()) continue;
+        const SlicePlane& sp = mSlicePlanes[size_t(v)];
+        const auto px = projectToImage(sp.camera, mCrosshair);
+        r.slices.push_back({{"plane", sliceViewName(v)},
+                            {"at", mCrosshair[size_t(sliceViewAxis(v))]},
+                            {"rect", {rect.x, rect.y, rect.w, rect.h}},
+                            {"pixel_mm", sp.pixelMm},
+                            {"level", levels[size_t(v)]},
+                            {"crosshair_px", px ? nlohmann::json(*px) : nlohmann::json()}});
+    }
+}
+
+int Viewer::clickAt(double px, double py) {
+    const ViewLayout views = layoutViews(mOpts.layout, mWindowW, mWindowH);
+    const int v = views.viewAt(px, py);
+    if (v < 0 || v >= kSliceViews) return v;
+    const ViewRect& rect = views.slices[size_t(v)];
+    const SlicePlane sp = crosshairPlane(sliceScene(), v, mCrosshair, rect.w, rect.h);
+    Vec3d p = sliceWorldAt(sp, px - rect.x, py - rect.y);
+    const int axis = sliceViewAxis(v);
+    p[size_t(axis)] = mCrosshair[size_t(axis)];  // stays on this view's plane
+    mCrosshair = p;
+    return v;
+}
+
+int Viewer::scrollAt(double px, double py, double notches) {
+    const ViewLayout views = layoutViews(mOpts.layout, mWindowW, mWindowH);
+    const int v = views.viewAt(px, py);
+    if (v < 0 || v >= kSliceViews) return v;
+    const StoreMeta& m = mScene.layers[0].store->meta();
+    double voxel = 1e300;
+    for (int c = 0; c < 3; ++c)
+        voxel = std::min(voxel, std::hypot(m.affine(0, c), m.affine(1, c), m.affine(2, c)));
+    const auto [lo, hi] = worldBounds(m);
+    const size_t a = size_t(sliceViewAxis(v));
+    mCrosshair[a] = std::clamp(mCrosshair[a] + notches * voxel, lo[a], hi[a]);
+    return v;
+}
+
+void Viewer::setSliceWindow(double lo, double hi) {
+    if (!(hi > lo))
+        throw UsageError(fmt::format("window [{}, {}]: the top must exceed the bottom", lo, hi));
+    mSliceWindow = std::array<double, 2>{lo, hi};
+}
+
+void Viewer::sliceWindowDrag(double dx, double dy) {
+    // Right drag: horizontal widens or narrows the window, vertical moves its centre.
+    std::array<double, 2> w;
+    if (mSliceWindow) {
+        w = *mSliceWindow;
+    } else {
+        RenderSettings s = mScene.base;
+        s.mode = Mode::Mip;
+        s.tf = mScene.layers[0].tf;
+        const ResolvedSettings r = resolveSettings(s, mScene.layers[0].store->meta());
+        w = {r.windowLo, r.windowHi};
+    }
+    const StoreMeta& m = mScene.layers[0].store->meta();
+    const double range = std::max(m.valueMax - m.valueMin, 1e-9);
+    const double width = std::max((w[1] - w[0]) * std::exp(dx * 0.01), range * 1e-4);
+    const double centre = (w[0] + w[1]) / 2 - dy * range / 400;
+    mSliceWindow = std::array<double, 2>{centre - width / 2, centre + width / 2};
 }
 
 void Viewer::applyStep(const ViewerStep& s) {
@@ -217,6 +408,22 @@ void Viewer::applyStep(const ViewerStep& s) {
     if (s.time) setTime(*s.time);
     if (s.nudge) nudge(*s.nudge);
     if (s.registerMoving) registerMoving();
+    if (s.layout) mOpts.layout = *s.layout;
+    if (s.planes) mOpts.showPlanes = *s.planes;
+    if (s.crosshair) mCrosshair = *s.crosshair;
+    if (s.sliceWindow) setSliceWindow((*s.sliceWindow)[0], (*s.sliceWindow)[1]);
+    // Clicks and wheel notches at window pixels, as the mouse gives them (the layout of the
+    // scene's size offscreen, of the window otherwise).
+    if ((s.click || s.scroll) && mWindowW == 0) {
+        mWindowW = mScene.base.camera.width, mWindowH = mScene.base.camera.height;
+    }
+    if (s.click && clickAt((*s.click)[0], (*s.click)[1]) < 0)
+        throw UsageError(fmt::format("script: click at ({}, {}) is in no view of the {} layout",
+                                     (*s.click)[0], (*s.click)[1], viewerLayoutName(mOpts.layout)));
+    if (s.scroll && scrollAt((*s.scroll)[0], (*s.scroll)[1], (*s.scroll)[2]) < 0)
+        throw UsageError(fmt::format("script: scroll at ({}, {}) is in no view of the {} layout",
+                                     (*s.scroll)[0], (*s.scroll)[1],
+                                     viewerLayoutName(mOpts.layout)));
 }
 
 std::vector<ViewerFrame> Viewer::runScript(const ViewerScript& script, vk::Window* window) {
@@ -283,6 +490,9 @@ void Viewer::run(vk::Window& window) {
                   b.camera.stepVoxels, window.width(),  window.height()};
         j["s"] = b.shade;
         j["t"] = mTime;
+        j["x"] = {mCrosshair,       viewerLayoutName(mOpts.layout),
+                  mOpts.showPlanes, mSliceWindow ? nlohmann::json(*mSliceWindow) : nlohmann::json(),
+                  registering(),    mRegistrations.size()};
         for (const auto& l : mScene.layers)
             for (int r = 0; r < 3; ++r)
                 for (int c = 0; c < 4; ++c) j["r"].push_back(l.registration(r, c));
@@ -296,6 +506,7 @@ void Viewer::run(vk::Window& window) {
     bool complete = false;
     while (!window.shouldClose()) {
         window.pollEvents();
+        finishRegistration(false);  // a background registration that finished moves the volume
         ImGuiIO& io = ImGui::GetIO();
         Camera& cam = mScene.base.camera;
         const Camera before = cam;
@@ -305,17 +516,26 @@ void Viewer::run(vk::Window& window) {
         const bool right = glfwGetMouseButton(w, GLFW_MOUSE_BUTTON_RIGHT) == GLFW_PRESS ||
                            glfwGetMouseButton(w, GLFW_MOUSE_BUTTON_MIDDLE) == GLFW_PRESS;
         const double dist = norm(sub(cam.eye, cam.lookAt));
+        mWindowW = window.width(), mWindowH = window.height();
+        const ViewLayout views = layoutViews(mOpts.layout, mWindowW, mWindowH);
+        const double viewH = std::max(1u, views.view3d.empty() ? mWindowH : views.view3d.h);
         if ((left || right) && !io.WantCaptureMouse) {
-            if (ui.dragging) {
-                const double dx = x - ui.lastX, dy = y - ui.lastY;
-                if (left) orbitCamera(cam, -dx * 0.008, -dy * 0.008);
-                if (right) {
+            // A drag belongs to the view it started in: the 3D view orbits and pans, a slice
+            // view moves the crosshair (left) or sets the grey window (right).
+            if (!ui.dragging) ui.dragView = views.viewAt(x, y);
+            const double dx = x - ui.lastX, dy = y - ui.lastY;
+            if (ui.dragView == 3) {
+                if (ui.dragging && left) orbitCamera(cam, -dx * 0.008, -dy * 0.008);
+                if (ui.dragging && right) {
                     const double mmPerPixel =
                         cam.orthoHalfHeight > 0
-                            ? 2 * cam.orthoHalfHeight / window.height()
-                            : 2 * dist * std::tan(cam.fovYDeg * M_PI / 360) / window.height();
+                            ? 2 * cam.orthoHalfHeight / viewH
+                            : 2 * dist * std::tan(cam.fovYDeg * M_PI / 360) / viewH;
                     panCamera(cam, -dx * mmPerPixel, dy * mmPerPixel);
                 }
+            } else if (ui.dragView >= 0) {
+                if (left && views.viewAt(x, y) == ui.dragView) clickAt(x, y);
+                if (right && ui.dragging && (dx != 0 || dy != 0)) sliceWindowDrag(dx, dy);
             }
             ui.dragging = true;
         } else {
@@ -323,8 +543,13 @@ void Viewer::run(vk::Window& window) {
         }
         ui.lastX = x;
         ui.lastY = y;
-        if (!io.WantCaptureMouse && io.MouseWheel != 0)
-            dollyCamera(cam, std::pow(0.9, double(io.MouseWheel)));
+        if (!io.WantCaptureMouse && io.MouseWheel != 0) {
+            const int under = views.viewAt(x, y);
+            if (under >= 0 && under < kSliceViews)
+                scrollAt(x, y, double(io.MouseWheel));
+            else if (under == 3)
+                dollyCamera(cam, std::pow(0.9, double(io.MouseWheel)));
+        }
         if (!io.WantCaptureKeyboard) {
             const double speed = std::max(dist, 10.0) * 0.02;
             auto key = [&](int k) { return glfwGetKey(w, k) == GLFW_PRESS; };
@@ -380,6 +605,12 @@ void Viewer::run(vk::Window& window) {
             if (pressed(GLFW_KEY_LEFT_BRACKET))
                 b.camera.stepVoxels = std::max(0.0625, b.camera.stepVoxels / 2);
             if (pressed(GLFW_KEY_C)) ui.clipOn = !ui.clipOn;
+            // V cycles the layouts (3D, quad, slices), P the plane outlines in the 3D view.
+            if (pressed(GLFW_KEY_V))
+                mOpts.layout = mOpts.layout == ViewerLayout::ThreeD ? ViewerLayout::Quad
+                               : mOpts.layout == ViewerLayout::Quad ? ViewerLayout::Slices
+                                                                    : ViewerLayout::ThreeD;
+            if (pressed(GLFW_KEY_P)) mOpts.showPlanes = !mOpts.showPlanes;
             // Nudges of the moving volume: J/L, K/I, U/O along x, y, z by 1 mm (with Shift:
             // rotations by 1 degree about those axes); G registers it from there.
             {
@@ -398,7 +629,7 @@ void Viewer::run(vk::Window& window) {
                     }
                 if (pressed(GLFW_KEY_G)) {
                     try {
-                        registerMoving();
+                        registerMoving(false);
                     } catch (const Error& e) {
                         ui.error = e.what();
                     }

@@ -7,8 +7,19 @@
 /// bricks per level, pending requests, host/GPU memory against the budgets, bytes/s streamed)
 /// and a panel (mode, TF preset and editor over the histogram, LOD bias, step, a clip plane,
 /// volume visibility); without one it runs scripts offscreen.
+///
+/// Layouts (render/slice_views.h): the 3D view alone, or with three orthogonal slice views of
+/// the fused scene (quad), or the slice views alone; the slices pass through one crosshair
+/// point (a click or drag in a slice moves it, the wheel pages along the view's normal, a
+/// right drag sets the slices' grey window), the 3D view outlines the three planes. Slices are
+/// sampled on the CPU from the stores' bricks at the level their pixel size needs (one cache of
+/// decoded bricks per slice view, kept between frames), never from a dense copy.
 
 /// Scripts: render/viewer_script.h.
+#include <array>
+#include <chrono>
+#include <future>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
@@ -16,6 +27,8 @@
 
 #include "render/annotations.h"
 #include "render/fusion.h"
+#include "render/registration.h"
+#include "render/slice_views.h"
 #include "render/viewer_script.h"
 
 namespace brickray {
@@ -43,6 +56,11 @@ struct ViewerOptions {
     /// shows the first intensity volume's TF as the viewer edits it, else this one.
     Annotations annotations;
     TransferFunction annotationTf;
+    ViewerLayout layout = ViewerLayout::ThreeD;
+    /// The 3D view outlines the slice planes (layouts with slice views; P toggles).
+    bool showPlanes = true;
+    /// The crosshair's first position (world mm); default: the first volume's centre.
+    std::optional<Vec3d> crosshair;
 };
 
 /// One frame's record (the script's per-frame stats).
@@ -57,6 +75,11 @@ struct ViewerFrame {
     uint32_t requests = 0, uploads = 0;  ///< bricks wanted but missing / uploaded this frame
     uint64_t loadsPending = 0;           ///< submitted to the loaders and not finished
     uint64_t bytesRead = 0, bytesReadTotal = 0, hostBytes = 0, gpuBytes = 0;
+    /// Layouts with slice views: the crosshair (world mm) and per slice view its plane, rect
+    /// in the window, pixel size, level per volume and the crosshair's pixel in it.
+    std::optional<Vec3d> crosshair;
+    nlohmann::json slices;
+    bool registering = false;  ///< a registration runs in the background
     nlohmann::json toJson() const;
 };
 
@@ -79,8 +102,24 @@ class Viewer {
     /// translations (mm) and rotations (degrees) in world axes.
     void nudge(const std::array<double, 6>& p);
     /// Registers the moving volume onto the first from its current pose (mutual information,
-    /// render/registration.h); the result is kept in registrations().
-    void registerMoving();
+    /// render/registration.h); the result is kept in registrations(). wait == false: runs in
+    /// the background (the window stays live; the pose changes when it finishes, a nudge
+    /// meanwhile is overridden); a second request while one runs is refused.
+    void registerMoving(bool wait = true);
+    bool registering() const { return mPendingRegistration.valid(); }
+
+    void setLayout(ViewerLayout l) { mOpts.layout = l; }
+    ViewerLayout layout() const { return mOpts.layout; }
+    const Vec3d& crosshair() const { return mCrosshair; }
+    void setCrosshair(const Vec3d& p) { mCrosshair = p; }
+    /// A click at window pixel (px, py) of the last frame's layout: in a slice view it moves the
+    /// crosshair to the world point under it; elsewhere nothing. Returns the view (-1: none).
+    int clickAt(double px, double py);
+    /// The wheel at (px, py): in a slice view the crosshair moves `notches` of the first
+    /// volume's finest voxel along the view's normal (within the volume). Returns the view.
+    int scrollAt(double px, double py, double notches);
+    /// The slices' grey window of the first volume (data units).
+    void setSliceWindow(double lo, double hi);
     /// Every registration run: metric, matrix, seconds.
     const nlohmann::json& registrations() const { return mRegistrations; }
 
@@ -92,6 +131,13 @@ class Viewer {
     void applyStep(const ViewerStep& s);
     void applyClip();  ///< the command line's clip planes plus the panel's
     void writeScreenshot(const std::string& path, const std::vector<uint8_t>* captured);
+    /// The scene the slice views draw (the slices' grey window applied).
+    FusionSettings sliceScene() const;
+    /// Redraws the slice views when what they show changed; records them into r.
+    void updateSlices(const ViewLayout& views, ViewerFrame& r);
+    /// Applies a finished background registration (block: waits for a running one).
+    void finishRegistration(bool block);
+    void sliceWindowDrag(double dx, double dy);
 
     vk::Context& mCtx;
     FusionSettings mScene;
@@ -106,6 +152,22 @@ class Viewer {
     nlohmann::json mRegistrations = nlohmann::json::array();
     double mLastFrameTime = 0, mStreamRate = 0;
     std::unique_ptr<Ui> mUi;
+    // Slice views.
+    Vec3d mCrosshair{0, 0, 0};
+    std::optional<std::array<double, 2>> mSliceWindow;
+    std::array<std::unique_ptr<SliceRenderer>, kSliceViews> mSliceRenderers;
+    std::array<RenderImage, kSliceViews> mSliceImages;
+    std::array<SlicePlane, kSliceViews> mSlicePlanes;
+    std::string mSliceKey;
+    uint32_t mWindowW = 0, mWindowH = 0;  ///< the last frame's whole size
+    // A background registration.
+    struct PendingRegistration {
+        int layer = 0;
+        RegistrationOptions options;
+        std::chrono::steady_clock::time_point start;
+    };
+    std::future<RegistrationResult> mPendingRegistration;
+    PendingRegistration mPending;
 };
 
 }  // namespace brickray

@@ -90,7 +90,37 @@ ViewerScript parseViewerScript(const std::string& text, const std::string& sourc
                 st.nudge = p;
             } else if (k == "register")
                 st.registerMoving = flag();
-            else if (k == "time") {
+            else if (k == "layout") {
+                try {
+                    st.layout = parseViewerLayout(text());
+                } catch (const SettingError& e) {
+                    throw UsageError(
+                        fmt::format("'{}' step {}: \"layout\"{}", source, n, e.detail()));
+                }
+            } else if (k == "planes")
+                st.planes = flag();
+            else if (k == "crosshair")
+                st.crosshair = jsonVec(v, "crosshair", source, n);
+            else if (k == "click" || k == "window" || k == "scroll") {
+                const size_t want = k == "scroll" ? 3 : 2;
+                if (!v.is_array() || v.size() != want ||
+                    !std::all_of(v.begin(), v.end(), [](const auto& x) { return x.is_number(); }))
+                    throw UsageError(fmt::format("'{}' step {}: \"{}\" must be {}", source, n, k,
+                                                 k == "click"    ? "[x, y] (window pixels)"
+                                                 : k == "window" ? "[lo, hi] (data values)"
+                                                                 : "[x, y, notches]"));
+                if (k == "scroll")
+                    st.scroll = std::array<double, 3>{v[0].get<double>(), v[1].get<double>(),
+                                                      v[2].get<double>()};
+                else if (k == "click")
+                    st.click = std::array<double, 2>{v[0].get<double>(), v[1].get<double>()};
+                else {
+                    st.sliceWindow = std::array<double, 2>{v[0].get<double>(), v[1].get<double>()};
+                    if (!((*st.sliceWindow)[1] > (*st.sliceWindow)[0]))
+                        throw UsageError(fmt::format(
+                            "'{}' step {}: \"window\" must be [lo, hi] with hi > lo", source, n));
+                }
+            } else if (k == "time") {
                 const double t = number("time");
                 if (t != std::floor(t) || t < 0)
                     throw UsageError(fmt::format(

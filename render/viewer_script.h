@@ -9,7 +9,10 @@
 /// "lod_bias": 1, "step": 0.5, "shade": true, "hide": ["vol"], "show": ["vol"], "time": 2 (the
 /// time point of a series, `view --series`), "nudge": [tx, ty, tz, rx, ry, rz] (moves the
 /// moving volume by mm and degrees), "register": true (registers it onto the first from its
-/// pose)}, ...]}.
+/// pose), "layout": "3d" | "quad" | "slices", "crosshair": [x, y, z] (world mm), "click": [x,
+/// y] (a left click at that window pixel: in a slice view it moves the crosshair), "scroll":
+/// [x, y, notches] (the wheel there), "window": [lo, hi] (the slices' grey window), "planes":
+/// false (no plane outlines in the 3D view)}, ...]}.
 #include <array>
 #include <optional>
 #include <string>
@@ -18,6 +21,7 @@
 #include "core/math.h"
 #include "render/fusion.h"
 #include "render/render_settings.h"
+#include "render/slice_views.h"
 
 namespace brickray {
 
@@ -35,6 +39,11 @@ struct ViewerStep {
     std::optional<int> time;                     ///< a time point of the viewer's series
     std::optional<std::array<double, 6>> nudge;  ///< tx, ty, tz (mm), rx, ry, rz (degrees)
     bool registerMoving = false;                 ///< "register": true
+    std::optional<ViewerLayout> layout;
+    std::optional<bool> planes;
+    std::optional<Vec3d> crosshair;
+    std::optional<std::array<double, 2>> click, sliceWindow;
+    std::optional<std::array<double, 3>> scroll;
 };
 
 struct ViewerScript {

@@ -34,6 +34,9 @@ void Viewer::buildUi(const ViewerFrame& last) {
                 mPagerOptions.hostBudgetBytes / 1048576.0, last.gpuBytes / 1048576.0,
                 mPagerOptions.gpuBudgetBytes / 1048576.0);
     ImGui::Text("streamed %.2f MB/s", mStreamRate / 1048576.0);
+    if (registering()) ImGui::Text("registering ... (the window stays live)");
+    if (mOpts.layout != ViewerLayout::ThreeD)
+        ImGui::Text("crosshair %.1f, %.1f, %.1f mm", mCrosshair[0], mCrosshair[1], mCrosshair[2]);
     if (!mRegistrations.empty()) {
         const nlohmann::json& r = mRegistrations.back();
         ImGui::Text("registered %s: %s %.4f (%.1f s)", r["moving"].get<std::string>().c_str(),
@@ -56,6 +59,15 @@ void Viewer::buildUi(const ViewerFrame& last) {
     if (ImGui::SliderFloat("LOD bias", &bias, 0.f, 8.f)) b.camera.lodBias = bias;
     if (ImGui::SliderFloat("step (voxels)", &step, 0.1f, 4.f)) b.camera.stepVoxels = step;
     ImGui::Checkbox("shade", &b.shade);
+    {
+        int layout = int(mOpts.layout);
+        if (ImGui::Combo("layout", &layout, "3d\0slices\0quad\0"))
+            mOpts.layout = ViewerLayout(layout);
+        if (mOpts.layout != ViewerLayout::ThreeD) {
+            ImGui::SameLine();
+            ImGui::Checkbox("planes", &mOpts.showPlanes);
+        }
+    }
     if (!mOpts.series.empty()) {  // a series: the slider scrubs, . and , step
         int t = mTime;
         if (ImGui::SliderInt("time", &t, 0, int(mOpts.series.size()) - 1)) setTime(t);
@@ -146,6 +158,10 @@ void Viewer::buildUi(const ViewerFrame& last) {
     if (!ui.error.empty()) ImGui::TextColored(ImVec4(1, 0.4f, 0.3f, 1), "%s", ui.error.c_str());
     ImGui::Text("drag: orbit  right drag: pan  wheel: zoom  WASD/QE: fly  R: reset  Esc: quit");
     ImGui::Text("M: mode  T: TF preset  +/-: LOD bias  [/]: step  C: clip  1-9: volumes  H: UI");
+    ImGui::Text(
+        "V: layout  P: planes  slices: click/drag crosshair, wheel pages, right drag "
+        "window");
+    ImGui::Text("J/L K/I U/O: nudge (Shift: rotate)  G: register  ./,: time");
     ImGui::End();
     // A change the renderer refuses (e.g. a mode fused volumes cannot intermix) is undone.
     try {

@@ -19,6 +19,7 @@ struct Viewer::Ui {
     float clipOffset = 0;
     std::string error;  ///< the last refused change
     bool dragging = false;
+    int dragView = -1;         ///< the view a drag started in (ViewLayout::viewAt)
     std::map<int, bool> keys;  ///< last state of the one-shot keys
     double lastX = 0, lastY = 0;
     ViewerClock::time_point lastMove = ViewerClock::now() - std::chrono::seconds(10);

@@ -325,6 +325,109 @@ TEST_F(Cli, TheViewerNudgesAndRegistersTheMovingVolume) {
     EXPECT_NE(one.err.find("second intensity volume"), std::string::npos) << one.err;
 }
 
+TEST_F(Cli, TheViewerLinksThreeSliceViewsThroughOneCrosshair) {
+    // Colin27 with the AAL atlas in the quad layout, offscreen: every slice view equals
+    // `brickray slice` of its plane through the crosshair (but for the crosshair's lines); a
+    // click in the axial view moves the point there, the wheel in the sagittal view pages x.
+    const std::string ch2 = ingestCh2(), aal = path("aal.brk");
+    ASSERT_FALSE(ch2.empty());
+    ASSERT_EQ(run("ingest " BRICKRAY_TEMPLATES "/aal.nii.gz -o " + aal + " -q").code, 0);
+    const std::string scene = ch2 + " " + aal + " --labels aal -q";
+    // Window pixels of the 320x240 quad layout: axial top right, sagittal bottom right.
+    const double clickX = 161 + 50.25, clickY = 30.5, scrollX = 161 + 60, scrollY = 121 + 60;
+    writeText(path("s.json"), fmt::format(R"({{"steps": [
+        {{"layout": "quad", "crosshair": [10, -20, 15], "view": "left", "hold": 3,
+          "screenshot": "{}"}},
+        {{"click": [{}, {}], "hold": 1, "screenshot": "{}"}},
+        {{"scroll": [{}, {}, -4], "window": [30, 110], "hold": 1, "screenshot": "{}"}}]}})",
+                                          path("q0.png"), clickX, clickY, path("q1.png"), scrollX,
+                                          scrollY, path("q2.png")));
+    RunResult v = run("view " + scene + " --size 320x240 --offscreen --script " + path("s.json") +
+                      " --frame-stats " + path("fs.json"));
+    ASSERT_EQ(v.code, 0) << v.err;
+    std::ifstream f(path("fs.json"));
+    const nlohmann::json stats = nlohmann::json::parse(f);
+    auto lastOfStep = [&](int step) {
+        nlohmann::json last;
+        for (const auto& fr : stats["frames"])
+            if (fr["step"] == step) last = fr;
+        return last;
+    };
+    std::vector<std::array<double, 3>> points;
+    for (int step = 0; step < 3; ++step) {
+        SCOPED_TRACE("step " + std::to_string(step));
+        const nlohmann::json fr = lastOfStep(step);
+        ASSERT_TRUE(fr.contains("crosshair")) << fr.dump();
+        points.push_back(fr["crosshair"].get<std::array<double, 3>>());
+        uint32_t W, H;
+        const std::vector<float> shot =
+            readImageRgb(path("q" + std::to_string(step) + ".png"), W, H);
+        ASSERT_EQ(W, 320u);
+        ASSERT_EQ(H, 240u);
+        ASSERT_EQ(fr["slices"].size(), 3u);
+        for (const auto& s : fr["slices"]) {
+            const std::string plane = s["plane"];
+            const auto rect = s["rect"].get<std::array<uint32_t, 4>>();
+            const auto px = s["crosshair_px"].get<std::array<double, 2>>();
+            const std::string ref = path(fmt::format("{}-{}.png", plane, step));
+            RunResult r =
+                run(fmt::format("slice {} --plane {} --at {} --size {}x{} --annotate "
+                                "orientation{} -o {}",
+                                scene, plane, s["at"].get<double>(), rect[2], rect[3],
+                                step == 2 ? " --window 30,110" : "", ref));
+            ASSERT_EQ(r.code, 0) << r.err;
+            uint32_t w, h;
+            const std::vector<float> want = readImageRgb(ref, w, h);
+            ASSERT_EQ(w, rect[2]);
+            ASSERT_EQ(h, rect[3]);
+            // Every pixel off the crosshair's row and column is the slice's.
+            const int cx = int(std::floor(px[0])), cy = int(std::floor(px[1]));
+            double worst = 0;
+            size_t lit = 0, compared = 0;
+            for (uint32_t y = 0; y < h; ++y)
+                for (uint32_t x = 0; x < w; ++x) {
+                    if (int(x) == cx || int(y) == cy) continue;
+                    ++compared;
+                    for (int c = 0; c < 3; ++c) {
+                        const float a = shot[(size_t(rect[1] + y) * W + rect[0] + x) * 3 + c];
+                        const float b = want[(size_t(y) * w + x) * 3 + c];
+                        worst = std::max(worst, double(std::abs(a - b)));
+                        lit += c == 0 && b > 0.1f;
+                    }
+                }
+            EXPECT_LE(worst, 1.0 / 255) << plane;
+            EXPECT_GT(lit, compared / 4) << plane << ": the slice is nearly empty";
+            // The crosshair's row is drawn (the other planes' lines), not the slice.
+            size_t drawn = 0;
+            for (uint32_t x = 0; x < w; ++x)
+                drawn += std::abs(shot[(size_t(rect[1] + cy) * W + rect[0] + x) * 3] -
+                                  want[(size_t(cy) * w + x) * 3]) > 0.05f;
+            EXPECT_GT(drawn, w / 2) << plane;
+        }
+    }
+    // The click put the crosshair under the clicked pixel of the axial view; z stayed.
+    EXPECT_EQ(points[0], (std::array<double, 3>{10, -20, 15}));
+    const nlohmann::json axial = lastOfStep(1)["slices"][0];
+    EXPECT_EQ(axial["plane"], "axial");
+    EXPECT_NEAR(axial["crosshair_px"][0].get<double>(), clickX - 161, 1e-6);
+    EXPECT_NEAR(axial["crosshair_px"][1].get<double>(), clickY, 1e-6);
+    EXPECT_DOUBLE_EQ(points[1][2], 15);
+    EXPECT_GT(std::abs(points[1][0] - 10) + std::abs(points[1][1] + 20), 5);
+    // Four notches down in the sagittal view: x moved by four 1 mm voxels.
+    EXPECT_NEAR(points[2][0], points[1][0] - 4, 1e-9);
+    EXPECT_DOUBLE_EQ(points[2][1], points[1][1]);
+    // Clicks outside every view and unknown layouts are refused.
+    writeText(path("bad.json"), R"({"steps": [{"layout": "quad", "click": [160, 10]}]})");
+    RunResult bad =
+        run("view " + scene + " --size 320x240 --offscreen --script " + path("bad.json"));
+    EXPECT_EQ(bad.code, 2);
+    EXPECT_NE(bad.err.find("in no view"), std::string::npos) << bad.err;
+    RunResult layout =
+        run("view " + scene + " --layout four-up --offscreen --script " + path("bad.json"));
+    EXPECT_EQ(layout.code, 2);
+    EXPECT_NE(layout.err.find("3d, slices or quad"), std::string::npos) << layout.err;
+}
+
 TEST_F(Cli, RgbVoxelsIngestAsThreeChannelsThatRenderInTheirOwnColours) {
     // NIfTI RGB24: the left third of x is red, the middle green, the right blue.
     const int nx = 48, ny = 20, nz = 16;

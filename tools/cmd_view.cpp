@@ -22,6 +22,8 @@ Run addView(CLI::App& app) {
         uint32_t loaderDelayUs = 0;
         double movingLod = 2, movingStep = 2;
         int movingDivisor = 2;
+        std::string layout = "3d", crosshair;
+        bool noPlanes = false;
     };
     auto o = std::make_shared<Opts>();
     addSceneOptions(app, o->scene);
@@ -29,7 +31,16 @@ Run addView(CLI::App& app) {
     app.add_option("--script", o->script,
                    "scripted session (JSON: steps with eye/look_at/view, frames, hold, "
                    "screenshot, mode, tf, lod_bias, step, shade, hide, show, time, nudge, "
-                   "register)");
+                   "register, layout, crosshair, click, scroll, window, planes)");
+    app.add_option("--layout", o->layout,
+                   "3d (the 3D view), quad (3D + axial, coronal, sagittal slices through one "
+                   "crosshair) or slices (the three slices); V cycles them")
+        ->capture_default_str();
+    app.add_option("--crosshair", o->crosshair,
+                   "X,Y,Z: the slices' crosshair point in world mm (default: the first volume's "
+                   "centre)");
+    app.add_flag("--no-planes", o->noPlanes,
+                 "do not outline the slice planes in the 3D view (P toggles)");
     app.add_flag("--offscreen", o->offscreen, "run the script without a window");
     app.add_option("--frame-stats", o->frameStats,
                    "write per-frame statistics of a script as JSON ('-': stdout)");
@@ -97,6 +108,16 @@ Run addView(CLI::App& app) {
             vo.series.push_back(sc.stores[0].get());
             for (const auto& s : later) vo.series.push_back(s.get());
         }
+        try {
+            vo.layout = parseViewerLayout(o->layout);
+        } catch (const SettingError& e) {
+            throw UsageError(fmt::format("--layout{}", e.detail()));
+        }
+        if (!o->crosshair.empty()) {
+            const auto p = parseTriple(o->crosshair, "--crosshair");
+            vo.crosshair = Vec3d{p[0], p[1], p[2]};
+        }
+        vo.showPlanes = !o->noPlanes;
         vo.movingLodFactor = o->movingLod;
         vo.movingDivisor = o->movingDivisor;
         vo.movingStepFactor = o->movingStep;
