@@ -407,7 +407,7 @@ void Viewer::applyStep(const ViewerStep& s) {
     applyScriptStep(mScene, s);
     if (s.time) setTime(*s.time);
     if (s.nudge) nudge(*s.nudge);
-    if (s.registerMoving) registerMoving();
+    if (s.registerMoving) registerMoving(!s.registerBackground);
     if (s.layout) mOpts.layout = *s.layout;
     if (s.planes) mOpts.showPlanes = *s.planes;
     if (s.crosshair) mCrosshair = *s.crosshair;
@@ -461,6 +461,7 @@ std::vector<ViewerFrame> Viewer::runScript(const ViewerScript& script, vk::Windo
         }
         if (window && window->shouldClose()) break;
     }
+    finishRegistration(true);  // one still running in the background is recorded
     return frames;
 }
 

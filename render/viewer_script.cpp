@@ -88,8 +88,17 @@ ViewerScript parseViewerScript(const std::string& text, const std::string& sourc
                 std::array<double, 6> p{};
                 for (size_t i = 0; i < 6; ++i) p[i] = v[i].get<double>();
                 st.nudge = p;
-            } else if (k == "register")
-                st.registerMoving = flag();
+            } else if (k == "register") {
+                // true: wait for it; "background": as the G key, the frames go on meanwhile.
+                if (v.is_string() && v.get<std::string>() == "background")
+                    st.registerMoving = st.registerBackground = true;
+                else if (v.is_boolean())
+                    st.registerMoving = v.get<bool>();
+                else
+                    throw UsageError(fmt::format(
+                        "'{}' step {}: \"register\" must be true, false or \"background\"",
+                        source, n));
+            }
             else if (k == "layout") {
                 try {
                     st.layout = parseViewerLayout(text());

@@ -9,7 +9,7 @@
 /// "lod_bias": 1, "step": 0.5, "shade": true, "hide": ["vol"], "show": ["vol"], "time": 2 (the
 /// time point of a series, `view --series`), "nudge": [tx, ty, tz, rx, ry, rz] (moves the
 /// moving volume by mm and degrees), "register": true (registers it onto the first from its
-/// pose), "layout": "3d" | "quad" | "slices", "crosshair": [x, y, z] (world mm), "click": [x,
+/// pose; "background": while the frames go on, as the G key does), "layout": "3d" | "quad" | "slices", "crosshair": [x, y, z] (world mm), "click": [x,
 /// y] (a left click at that window pixel: in a slice view it moves the crosshair), "scroll":
 /// [x, y, notches] (the wheel there), "window": [lo, hi] (the slices' grey window), "planes":
 /// false (no plane outlines in the 3D view)}, ...]}.
@@ -39,6 +39,7 @@ struct ViewerStep {
     std::optional<int> time;                     ///< a time point of the viewer's series
     std::optional<std::array<double, 6>> nudge;  ///< tx, ty, tz (mm), rx, ry, rz (degrees)
     bool registerMoving = false;                 ///< "register": true
+    bool registerBackground = false;             ///< "register": "background" (as the G key)
     std::optional<ViewerLayout> layout;
     std::optional<bool> planes;
     std::optional<Vec3d> crosshair;

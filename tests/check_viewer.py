@@ -7,9 +7,13 @@
 - with an artificial loader delay (100 ms per brick by default) no frame waits for a load: the longest
   frame stays under 4x the delay (a frame that waited for its bricks would take the whole
   batch, seconds), many frames are drawn while loads are pending, and the view still
-  converges to the same image.
+  converges to the same image;
+- the quad layout (3D + axial, coronal, sagittal through one crosshair): each presented slice
+  view equals `brickray slice` of its plane through the crosshair off the crosshair's lines,
+  a click in the axial view moves the crosshair under the cursor, and the 3D view is drawn.
 
-Usage: check_viewer.py BRICKRAY WORKDIR ch2 STORE | blobs STORE | delay STORE [DELAY_MS]
+Usage: check_viewer.py BRICKRAY WORKDIR ch2 STORE | blobs STORE | delay STORE [DELAY_MS] |
+       quad STORE
 (sanitizer builds pass a longer delay: their frames are slower)
 """
 import json
@@ -54,13 +58,13 @@ def compare(shot, ref, what):
         errors.append(f"{what}: max {mx}/255, PSNR {psnr:.1f} dB against the headless render")
 
 
-def view(script, name, extra=()):
+def view(script, name, extra=(), size=SIZE):
     path = os.path.join(work, name + ".json")
     with open(path, "w") as f:
         json.dump({"steps": script}, f)
     stats = os.path.join(work, name + "-frames.json")
     cmd = ["xvfb-run", "-a", "-s", "-screen 0 640x480x24", exe, "view", store, "--script", path,
-           "--size", SIZE, "--frame-stats", stats, "-q", *extra]
+           "--size", size, "--frame-stats", stats, "-q", *extra]
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
         sys.exit(f"{' '.join(cmd)} failed ({r.returncode}): {r.stderr.strip()}")
@@ -127,6 +131,54 @@ elif case == "delay":
         errors.append(f"only {pending} frames drawn while loads were pending")
     if not j["summary"]["converged_at_end"]:
         errors.append("the view did not converge with the slow loader")
+elif case == "quad":
+    W, H = 400, 300
+    script = [
+        {"layout": "quad", "view": "anterior", "hold": 200, "screenshot": shot("quad")},
+        # Into the axial view (top right): the crosshair moves under the click.
+        {"click": [330.5, 60.5], "hold": 200, "screenshot": shot("quad-click")},
+        {"hold": 2, "screenshot": shot("quad-ui"), "screenshot_ui": True},
+    ]
+    j = view(script, "quad", size=f"{W}x{H}")
+    s = j["summary"]
+    print(f"quad: {s['frames']} frames, {s['presented']} presented, median "
+          f"{s['median_frame_ms']:.1f} ms")
+    if s["presented"] != s["frames"] or s["frames"] == 0:
+        errors.append(f"quad: {s['presented']} of {s['frames']} frames presented")
+    for step in (0, 1):
+        frame = [f for f in j["frames"] if f["step"] == step][-1]
+        a = png8.read_png(script[step]["screenshot"])[:, :, :3].astype(int)
+        if a.shape[:2] != (H, W):
+            errors.append(f"quad step {step}: screenshot {a.shape[1]}x{a.shape[0]}")
+            continue
+        for sl in frame["slices"]:
+            x0, y0, w, h = sl["rect"]
+            ref = os.path.join(work, f"quad-{step}-{sl['plane']}.png")
+            subprocess.run([exe, "slice", store, "--plane", sl["plane"], "--at", str(sl["at"]),
+                            "--size", f"{w}x{h}", "--annotate", "orientation", "-o", ref, "-q"],
+                           check=True)
+            b = png8.read_png(ref)[:, :, :3].astype(int)
+            got = a[y0:y0 + h, x0:x0 + w]
+            cx, cy = (int(math.floor(v)) for v in sl["crosshair_px"])
+            keep = [(y, x) for y in range(h) for x in range(w) if x != cx and y != cy]
+            diff = max(abs(int(got[y, x, c]) - int(b[y, x, c])) for (y, x) in keep
+                       for c in range(3))
+            lit = sum(1 for (y, x) in keep if b[y, x].max() > 10)
+            print(f"quad step {step} {sl['plane']} at {sl['at']:.2f} mm: max {diff}/255 off the "
+                  f"crosshair, {lit} lit pixels")
+            if diff > 2:
+                errors.append(f"quad step {step} {sl['plane']}: max {diff}/255 against slice")
+            if lit < len(keep) // 5:
+                errors.append(f"quad step {step} {sl['plane']}: nearly empty")
+        x0, y0, w, h = frame["slices"][0]["rect"]
+        if step == 1:
+            px = frame["slices"][0]["crosshair_px"]
+            if abs(px[0] - (330.5 - x0)) > 1e-6 or abs(px[1] - (60.5 - y0)) > 1e-6:
+                errors.append(f"quad: the click at (330.5, 60.5) put the crosshair at {px} of "
+                              f"the axial view at ({x0}, {y0})")
+        lit3d = int((a[:H // 2 - 1, :W // 2 - 1].max(axis=2) > 10).sum())
+        if lit3d < (W // 2) * (H // 2) // 20:
+            errors.append(f"quad step {step}: the 3D view is nearly empty ({lit3d} lit pixels)")
 else:
     sys.exit(f"unknown case {case}")
 

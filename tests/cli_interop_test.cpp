@@ -299,7 +299,9 @@ TEST_F(Cli, TheViewerNudgesAndRegistersTheMovingVolume) {
           << R"("}, {"nudge": [-6, 0, 0, 0, 0, 0], "hold": 40, "screenshot": ")"
           << path("nudged.png")
           << R"("}, {"nudge": [3, -4, 2, 5, 0, -3], "register": true, "hold": 40, "screenshot": ")"
-          << path("registered.png") << R"("}]})";
+          << path("registered.png")
+          << R"("}, {"nudge": [-3, 2, 0, 0, 3, 0], "register": "background", "hold": 400,)"
+          << R"( "screenshot": ")" << path("background.png") << R"("}]})";
     }
     const std::string scene =
         ch2 + " " + ch2 + " --tf 1=grey --tf 2=hot --weight 2=0.5" + " --size 120x120 -q";
@@ -314,11 +316,25 @@ TEST_F(Cli, TheViewerNudgesAndRegistersTheMovingVolume) {
     EXPECT_GE(reg.psnr, 40) << "max " << reg.maxAbs;
     std::ifstream f(path("fs.json"));
     const nlohmann::json stats = nlohmann::json::parse(f);
-    ASSERT_EQ(stats["registrations"].size(), 1u);
-    const nlohmann::json& r = stats["registrations"][0];
-    EXPECT_EQ(r["metric_name"], "mi");
-    EXPECT_GT(r["metric"].get<double>(), 0.5);
-    for (int i : {3, 7, 11}) EXPECT_LT(std::abs(r["matrix"][size_t(i)].get<double>()), 0.5);
+    ASSERT_EQ(stats["registrations"].size(), 2u);
+    for (const nlohmann::json& r : stats["registrations"]) {
+        EXPECT_EQ(r["metric_name"], "mi");
+        EXPECT_GT(r["metric"].get<double>(), 0.5);
+        for (int i : {3, 7, 11}) EXPECT_LT(std::abs(r["matrix"][size_t(i)].get<double>()), 0.5);
+    }
+    // In the background (the G key's way) frames go on while it runs, each far shorter than
+    // the registration, and the pose it finds is shown after.
+    size_t during = 0;
+    double longest = 0;
+    for (const auto& fr : stats["frames"])
+        if (fr.value("registering", false)) {
+            ++during;
+            longest = std::max(longest, fr["frame_ms"].get<double>());
+        }
+    const double seconds = stats["registrations"][1]["seconds"].get<double>();
+    EXPECT_GE(during, 2u);
+    EXPECT_LT(longest, 1000 * seconds);
+    EXPECT_GE(comparePngs(path("background.png"), path("aligned.png")).psnr, 40);
     // One volume has nothing to move onto.
     RunResult one = run("view " + ch2 + " --size 64x64 -q --offscreen --script " + path("s.json"));
     EXPECT_EQ(one.code, 2);
