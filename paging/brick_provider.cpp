@@ -33,15 +33,21 @@ uint64_t StoreBrickProvider::badBricks() const {
     return mBad.size();
 }
 
+void StoreBrickProvider::setStore(const Store& store) {
+    std::lock_guard<std::mutex> lock(mBadMutex);
+    mStore = &store;
+    mBad.clear();
+}
+
 Result<Unit> StoreBrickProvider::read(const BrickKey& key, void* dst) {
     {
         std::lock_guard<std::mutex> lock(mBadMutex);
         if (mBad.count(key))
             return Result<Unit>::failure(ErrorCode::Corrupt, "brick previously found corrupt");
     }
-    if (key.level >= uint32_t(mStore.meta().levelCount()))
+    if (key.level >= uint32_t(mStore->meta().levelCount()))
         return Result<Unit>::failure(ErrorCode::NotFound, "no such level");
-    const BrickRecord* r = mStore.find(int(key.level), mortonDecode(key.morton));
+    const BrickRecord* r = mStore->find(int(key.level), mortonDecode(key.morton));
     if (!r) return Result<Unit>::failure(ErrorCode::NotFound, "background brick");
     if (uint32_t d = mDelayUs.load()) std::this_thread::sleep_for(std::chrono::microseconds(d));
     if (mFaults) {
@@ -52,7 +58,7 @@ Result<Unit> StoreBrickProvider::read(const BrickKey& key, void* dst) {
                                                         key.level, key.morton));
     }
     try {
-        mStore.readBrick(int(key.level), *r, dst);
+        mStore->readBrick(int(key.level), *r, dst);
         mBytesRead += r->size;
         return Unit{};
     } catch (const FormatError& e) {

@@ -44,8 +44,11 @@ class BrickProvider {
 /// fall back to its ancestors. An optional per-read delay simulates slow storage.
 class StoreBrickProvider : public BrickProvider {
   public:
-    explicit StoreBrickProvider(const Store& store) : mStore(store) {}
-    uint64_t brickBytes() const override { return mStore.meta().brickBytes(); }
+    explicit StoreBrickProvider(const Store& store) : mStore(&store) {}
+    uint64_t brickBytes() const override { return mStore->meta().brickBytes(); }
+    /// Reads from another store of the same layout from now on (no read may be running);
+    /// forgets the bricks found corrupt.
+    void setStore(const Store& store);
     Result<Unit> read(const BrickKey& key, void* dst) override;
     void setDelayMicroseconds(uint32_t us) { mDelayUs = us; }
     /// Fault injection (tests): called before each read; a failure code other than Ok makes
@@ -57,7 +60,7 @@ class StoreBrickProvider : public BrickProvider {
     uint64_t badBricks() const;
 
   private:
-    const Store& mStore;
+    const Store* mStore;
     std::atomic<uint32_t> mDelayUs{0};
     std::function<ErrorCode(const BrickKey&)> mFaults;
     std::atomic<uint64_t> mBytesRead{0};

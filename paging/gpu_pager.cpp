@@ -51,7 +51,7 @@ double minStepVoxels(const Vec3i& d) {
 
 GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opts)
     : mCtx(ctx),
-      mStore(store),
+      mStore(&store),
       mOpts(opts),
       mWorldFromVoxel(opts.registration * store.meta().affine),
       mProvider(store),
@@ -155,29 +155,7 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
     mCmd->imageToShaderRead(mAtlas, true);
     mAtlasInitialised = true;
     mCmd->submitAndWait();
-    const uint64_t coarseBytes =
-        uint64_t(double(std::min<uint64_t>(opts.hostBudgetBytes, mSlotCount * mBrickBytes)) *
-                 opts.coarseFraction);
-    mPin = pinCoarseLevels(mCache, store, coarseBytes, opts.coarseLevels);
-    std::vector<HostCache::Handle> batch = mPin.handles;
-    while (!batch.empty()) {
-        mCmd->begin();
-        FrameStats fs;
-        std::vector<HostCache::Handle> part;
-        while (!batch.empty() && part.size() < opts.uploadBricksPerFrame) {
-            part.push_back(batch.back());
-            batch.pop_back();
-        }
-        upload(part, *mCmd, fs, false);
-        mCmd->submitAndWait();
-    }
-    for (const auto& h : mPin.handles) {
-        auto it = mNodeIndex.find(h->key);
-        if (it != mNodeIndex.end() && mNodes[it->second].slot != BRICKRAY_NO_SLOT) {
-            mSlotPinned[mNodes[it->second].slot] = true;
-            ++mStats.pinnedSlots;
-        }
-    }
+    pinCoarseTop();
     logDebug(
         "GPU pager: {} nodes, {} slots ({}x{}x{}) of {}, coarse top to level {} pinned ({} "
         "slots)",
@@ -186,6 +164,114 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
 }
 
 GpuPager::~GpuPager() = default;
+
+void GpuPager::pinCoarseTop() {
+    const uint64_t coarseBytes =
+        uint64_t(double(std::min<uint64_t>(mOpts.hostBudgetBytes, mSlotCount * mBrickBytes)) *
+                 mOpts.coarseFraction);
+    mPin = pinCoarseLevels(mCache, *mStore, coarseBytes, mOpts.coarseLevels);
+    std::vector<HostCache::Handle> batch = mPin.handles;
+    while (!batch.empty()) {  // those not resident yet (upload skips the others)
+        mCmd->begin();
+        FrameStats fs;
+        std::vector<HostCache::Handle> part;
+        while (!batch.empty() && part.size() < mOpts.uploadBricksPerFrame) {
+            part.push_back(batch.back());
+            batch.pop_back();
+        }
+        upload(part, *mCmd, fs, false);
+        mCmd->submitAndWait();
+    }
+    mStats.pinnedSlots = 0;
+    for (const auto& h : mPin.handles) {
+        auto it = mNodeIndex.find(h->key);
+        if (it != mNodeIndex.end() && mNodes[it->second].slot != BRICKRAY_NO_SLOT) {
+            mSlotPinned[mNodes[it->second].slot] = true;
+            ++mStats.pinnedSlots;
+        }
+    }
+}
+
+std::string GpuPager::cannotSwitchTo(const Store& next) const {
+    const StoreMeta &a = mStore->meta(), &b = next.meta();
+    if (a.levelCount() != b.levelCount() || a.brickEdge != b.brickEdge || a.apron != b.apron ||
+        a.dims != b.dims)
+        return "another pyramid (size, levels or brick edge)";
+    if (a.dtype != b.dtype || a.valueScale != b.valueScale || a.valueOffset != b.valueOffset)
+        return "another voxel type or value mapping";
+    for (int l = 0; l < a.levelCount(); ++l) {
+        const auto &ra = mStore->records(l), &rb = next.records(l);
+        if (ra.size() != rb.size()) return fmt::format("other bricks recorded at level {}", l);
+        for (size_t i = 0; i < ra.size(); ++i)
+            if (ra[i].morton != rb[i].morton)
+                return fmt::format("other bricks recorded at level {}", l);
+    }
+    return "";
+}
+
+GpuPager::SwitchStats GpuPager::switchStore(const Store& next) {
+    if (const std::string why = cannotSwitchTo(next); !why.empty())
+        throw Error(fmt::format("'{}' cannot take the place of '{}': {}", next.path(),
+                                mStore->path(), why));
+    // Nothing in flight: loads finish, and what they brought is dropped or kept below.
+    mLoader.waitIdle();
+    for (auto& h : mLoader.takeCompleted()) (void)h;
+    (void)mLoader.takeFailed();
+    mPending.clear();
+    mPin = CoarsePin{};
+    const StoreMeta& m = mStore->meta();
+    auto same = [](const BrickRecord& x, const BrickRecord& y) {
+        if (x.flags != y.flags) return false;
+        if (x.flags == kBrickConstant) return x.minValue == y.minValue;
+        return x.size == y.size && x.codec == y.codec && x.checksum == y.checksum;
+    };
+    // Node i of level l is record i of that level in both stores (the same records).
+    std::vector<bool> differs(mNodes.size(), false);
+    std::unordered_map<BrickKey, bool, BrickKeyHash> differsByKey;
+    SwitchStats st;
+    for (int l = 0; l < m.levelCount(); ++l) {
+        const auto &ra = mStore->records(l), &rb = next.records(l);
+        for (size_t i = 0; i < ra.size(); ++i) {
+            const BrickKey key{uint32_t(l), ra[i].morton};
+            const uint32_t idx = mNodeIndex.at(key);
+            differs[idx] = !same(ra[i], rb[i]);
+            if (differs[idx]) differsByKey[key] = true;
+            gpu::GpuNode& node = mNodes[idx];
+            if (node.slot == BRICKRAY_NO_SLOT) continue;
+            if (!differs[idx]) {
+                ++st.keptSlots;
+                continue;
+            }
+            mSlotNode[node.slot] = -1;
+            mSlotPinned[node.slot] = false;
+            mFreeSlots.push_back(node.slot);
+            node.slot = BRICKRAY_NO_SLOT;
+            ++st.droppedSlots;
+        }
+    }
+    std::fill(mSlotPinned.begin(), mSlotPinned.end(), false);  // re-pinned below
+    const uint64_t before = mCache.stats().residentBricks;
+    st.droppedHost = mCache.evictIf([&](const BrickKey& k) { return differsByKey.count(k) > 0; });
+    st.keptHost = before - st.droppedHost;
+    // The nodes anew (subtree ranges, constants), with the slots kept.
+    std::vector<uint32_t> slots(mNodes.size());
+    for (size_t i = 0; i < mNodes.size(); ++i) slots[i] = mNodes[i].slot;
+    mStore = &next;
+    mProvider.setStore(next);
+    mWorldFromVoxel = mOpts.registration * next.meta().affine;
+    setFinestVoxel();
+    mNodeIndex.clear();
+    buildNodes();
+    for (size_t i = 0; i < mNodes.size(); ++i) mNodes[i].slot = slots[i];
+    mUnreadable.clear();
+    mMarksKey = "none";
+    mConverged = false;
+    mSaturated = false;
+    pinCoarseTop();
+    logDebug("pager: switched to '{}': {} resident bricks kept, {} dropped ({} / {} on the host)",
+             next.path(), st.keptSlots, st.droppedSlots, st.keptHost, st.droppedHost);
+    return st;
+}
 
 uint64_t GpuPager::fixedBytes(const Store& store, const PagerOptions& opts) {
     const StoreMeta& m = store.meta();
@@ -279,9 +365,9 @@ void GpuPager::setFinestVoxel() {
 void GpuPager::setRegistration(const Mat4& registration) {
     if (registration == mOpts.registration) return;
     mOpts.registration = registration;
-    mWorldFromVoxel = registration * mStore.meta().affine;
+    mWorldFromVoxel = registration * mStore->meta().affine;
     setFinestVoxel();
-    const int B = mStore.meta().brickEdge;
+    const int B = mStore->meta().brickEdge;
     for (size_t idx = 0; idx < mNodeKeys.size(); ++idx) {
         const uint32_t l = mNodeKeys[idx].level;
         const Vec3i b = mortonDecode(mNodeKeys[idx].morton);
@@ -293,14 +379,14 @@ void GpuPager::setRegistration(const Mat4& registration) {
 }
 
 void GpuPager::buildNodes() {
-    const StoreMeta& m = mStore.meta();
+    const StoreMeta& m = mStore->meta();
     const int L = m.levelCount();
     const int B = m.brickEdge;
     std::vector<uint64_t> base(size_t(L) + 1, 0);
     uint64_t total = 0;
     for (int l = L - 1; l >= 0; --l) {
         base[size_t(l)] = total;
-        total += mStore.records(l).size();
+        total += mStore->records(l).size();
     }
     mNodes.resize(total);
     mNodeKeys.resize(total);
@@ -310,8 +396,8 @@ void GpuPager::buildNodes() {
     mNodeReadErrors.assign(total, 0);
     mNodeUnreadable.assign(total, false);
     for (int l = L - 1; l >= 0; --l) {
-        const auto& recs = mStore.records(l);
-        const std::vector<BrickRecord>* child = l > 0 ? &mStore.records(l - 1) : nullptr;
+        const auto& recs = mStore->records(l);
+        const std::vector<BrickRecord>* child = l > 0 ? &mStore->records(l - 1) : nullptr;
         for (size_t n = 0; n < recs.size(); ++n) {
             const BrickRecord& r = recs[n];
             gpu::GpuNode g{};
@@ -382,7 +468,7 @@ void GpuPager::upload(std::vector<HostCache::Handle>& ready, vk::Commands& cmd, 
                   if (a->key.level != b->key.level) return a->key.level > b->key.level;
                   return a->key.morton < b->key.morton;
               });
-    const StoreMeta& m = mStore.meta();
+    const StoreMeta& m = mStore->meta();
     const uint32_t E = uint32_t(m.brickEdge + 2);
     char* staging = mStaging.as<char>();
     uint32_t used = 0;
@@ -442,7 +528,7 @@ void GpuPager::upload(std::vector<HostCache::Handle>& ready, vk::Commands& cmd, 
 }
 
 gpu::FrameParams GpuPager::frameParams(const FrameRays& v) const {
-    const StoreMeta& m = mStore.meta();
+    const StoreMeta& m = mStore->meta();
     gpu::FrameParams p{};
     p.eyeWorld = v4(v.origin, 0);
     p.perspective = v.perspective ? 1 : 0;
@@ -564,7 +650,7 @@ FrameStats GpuPager::beginFrame(const FrameRays& view, vk::Commands& cmd) {
                 logInfo(
                     "'{}': the host budget ({}) is full of bricks waiting for upload; loads "
                     "wait for room (a larger host budget converges in fewer frames)",
-                    mStore.path(), formatBytes(double(mOpts.hostBudgetBytes)));
+                    mStore->path(), formatBytes(double(mOpts.hostBudgetBytes)));
             continue;
         }
         ++mReadErrors;
@@ -575,7 +661,7 @@ FrameStats GpuPager::beginFrame(const FrameRays& view, vk::Commands& cmd) {
         logWarn(
             "'{}': brick level {} morton {} is unreadable ({}); its ancestors are drawn "
             "instead",
-            mStore.path(), key.level, key.morton, errorCodeName(code));
+            mStore->path(), key.level, key.morton, errorCodeName(code));
     }
     const uint64_t evictionsBefore = mStats.evictions;
     upload(mPending, cmd, fs, true);
@@ -699,7 +785,7 @@ void GpuPager::uploadAllRequested() {
 }
 
 std::vector<uint64_t> GpuPager::slotsUsedLastFrame() const {
-    std::vector<uint64_t> used(size_t(mStore.meta().levelCount()), 0);
+    std::vector<uint64_t> used(size_t(mStore->meta().levelCount()), 0);
     mSlotStamps.invalidate();
     const uint32_t* stamps = mSlotStamps.as<uint32_t>();
     for (uint64_t s = 0; s < mSlotCount; ++s)

@@ -184,12 +184,29 @@ class GpuPager {
     void setRegistration(const Mat4& registration);
     /// The shortest voxel edge of level 0 in world mm (the LOD rule's unit).
     double finestVoxelMm() const { return mFinestVoxelMm; }
-    const Store& store() const { return mStore; }
+    const Store& store() const { return *mStore; }
+    /// Whether switchStore(next) can keep this pager: the same pyramid (levels, brick edge and
+    /// apron, dtype, value mapping, and the same bricks recorded at every level), as the time
+    /// points of a series have when their empty bricks agree. Else the reason, in words.
+    std::string cannotSwitchTo(const Store& next) const;
+    struct SwitchStats {
+        uint64_t keptSlots = 0;     ///< resident bricks identical in both stores: kept on the GPU
+        uint64_t droppedSlots = 0;  ///< resident bricks that differ: their slots freed
+        uint64_t keptHost = 0, droppedHost = 0;  ///< the same for the host cache's bricks
+    };
+    /// Draws `next` from now on, keeping every resident brick whose stored bytes are the same
+    /// in both (record size, codec and XXH3 checksum; constant bricks by value), on the GPU and
+    /// in the host cache, and re-pinning the coarse top from `next`. The view converges anew
+    /// from there. Throws Error when cannotSwitchTo(next) is not empty. `next` must outlive the
+    /// pager (or the next switch).
+    SwitchStats switchStore(const Store& next);
     /// The frame parameters the shader sees for a view (exposed for CPU references).
     gpu::FrameParams frameParams(const FrameRays& view) const;
 
   private:
     void buildNodes();
+    /// Loads, uploads and pins the coarse top of the store (construction and switchStore).
+    void pinCoarseTop();
     void setFinestVoxel();  ///< mFinestVoxelMm from mWorldFromVoxel
     uint32_t allocateSlot();
     /// Uploads ready bricks (coarse first) within the per-frame budget. With onlyWanted, bricks
@@ -198,7 +215,7 @@ class GpuPager {
                 bool onlyWanted);
 
     vk::Context& mCtx;
-    const Store& mStore;
+    const Store* mStore;
     PagerOptions mOpts;
     Mat4 mWorldFromVoxel;
     double mFinestVoxelMm = 0;

@@ -112,6 +112,25 @@ HostCache::Stats HostCache::stats() const {
     return mStats;
 }
 
+uint64_t HostCache::evictIf(const std::function<bool(const BrickKey&)>& drop) {
+    std::lock_guard<std::mutex> lock(mMutex);
+    uint64_t n = 0;
+    for (auto it = mLru.begin(); it != mLru.end();) {
+        auto e = mEntries.find(*it);
+        if (e->second.brick.use_count() > 1 || !drop(*it)) {
+            ++it;
+            continue;
+        }
+        mStats.residentBytes -= e->second.brick->data.size();
+        --mStats.residentBricks;
+        ++mStats.evictions;
+        ++n;
+        it = mLru.erase(it);
+        mEntries.erase(e);
+    }
+    return n;
+}
+
 void HostCache::clear() {
     std::lock_guard<std::mutex> lock(mMutex);
     makeRoom(mBudget);

@@ -4,6 +4,7 @@
 /// recently used unpinned bricks are evicted; a brick is pinned while any Handle to it lives.
 /// Concurrent requests for one brick load it once. Thread-safe.
 #include <condition_variable>
+#include <functional>
 #include <list>
 #include <memory>
 #include <mutex>
@@ -45,6 +46,9 @@ class HostCache {
     uint64_t brickBytes() const { return mBrickBytes; }
     /// Evicts every unpinned brick (for tests and for budget changes).
     void clear();
+    /// Evicts the unpinned bricks `drop` says no longer hold (e.g. bricks that differ in the
+    /// next store of a series); returns how many were evicted.
+    uint64_t evictIf(const std::function<bool(const BrickKey&)>& drop);
 
   private:
     struct Entry {

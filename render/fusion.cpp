@@ -472,6 +472,17 @@ RenderImage FusionRenderer::compose(const FusionSettings& fs, const Plan& p) {
     return img;
 }
 
+std::optional<GpuPager::SwitchStats> FusionRenderer::switchStore(size_t layer,
+                                                                 const Store& next) {
+    GpuPager& p = *mPagers.at(layer);
+    if (!p.cannotSwitchTo(next).empty()) return std::nullopt;
+    const GpuPager::SwitchStats st = p.switchStore(next);
+    mLayers[layer].store = &next;
+    mPlanFor.reset();
+    mConverged = false;
+    return st;
+}
+
 RenderImage FusionRenderer::frame(const FusionSettings& fs, FrameStats* out) {
     if (fs.layers.size() != mLayers.size())
         throw UsageError("fusion: the settings name another number of volumes");

@@ -87,6 +87,10 @@ class FusionRenderer {
     /// One progressive frame over all layers (one submission).
     RenderImage frame(const FusionSettings& settings, FrameStats* fs = nullptr);
     GpuPager& pager(size_t layer) { return *mPagers[layer]; }
+    /// Layer `layer` draws `next` from now on (a series' next time point): its pager keeps
+    /// the bricks identical in both (GpuPager::switchStore). nullopt, changing nothing, when
+    /// the stores' pyramids differ (the caller makes a new renderer).
+    std::optional<GpuPager::SwitchStats> switchStore(size_t layer, const Store& next);
     /// After frame(): every layer it drew has all it wants resident (or its pool is full).
     bool converged() const { return mConverged; }
     bool saturated() const { return mSaturated; }

@@ -147,7 +147,7 @@ double imageSsim(const RenderImage& a, const RenderImage& ref) {
 }
 
 Raycaster::Raycaster(vk::Context& ctx, const Store& store, const PagerOptions& opts)
-    : mCtx(ctx), mStore(store), mRes(ctx) {
+    : mCtx(ctx), mStore(&store), mRes(ctx) {
     checkRenderable(store);
     mOwnedPager = std::make_unique<GpuPager>(ctx, store, opts);
     mPager = mOwnedPager.get();
@@ -155,8 +155,8 @@ Raycaster::Raycaster(vk::Context& ctx, const Store& store, const PagerOptions& o
 }
 
 Raycaster::Raycaster(vk::Context& ctx, GpuPager& pager)
-    : mCtx(ctx), mStore(pager.store()), mPager(&pager), mRes(ctx) {
-    checkRenderable(mStore);
+    : mCtx(ctx), mStore(&pager.store()), mPager(&pager), mRes(ctx) {
+    checkRenderable(*mStore);
     init();
 }
 
@@ -218,7 +218,7 @@ vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r) {
 }
 
 void Raycaster::prepare(const RenderSettings& settings) {
-    const StoreMeta& m = mStore.meta();
+    const StoreMeta& m = store().meta();
     // The settings' defaults are resolved once for as long as the settings stay the same (a
     // progressive render calls this every frame).
     if (!mResolvedFor || !(*mResolvedFor == settings)) {
@@ -468,7 +468,7 @@ RenderImage Raycaster::render(const RenderSettings& settings, int maxFrames, Ren
         s.lastFrameMs = last.frameMs;
         s.samples = img.samples();
         s.bricksUsed = mPager->slotsUsedLastFrame();
-        s.bricksRequested.assign(size_t(mStore.meta().levelCount()), 0);
+        s.bricksRequested.assign(size_t(store().meta().levelCount()), 0);
         for (const BrickKey& k : mPager->everRequested()) ++s.bricksRequested[k.level];
         s.pager = mPager->stats();
     }

@@ -108,7 +108,8 @@ class Raycaster {
     vk::ComputePipeline& pipeline(const ResolvedSettings& r);
 
     vk::Context& mCtx;
-    const Store& mStore;
+    const Store* mStore;  ///< the pager's store when there is a pager (it can switch)
+    const Store& store() const { return mPager ? mPager->store() : *mStore; }
     std::unique_ptr<GpuPager> mOwnedPager;
     GpuPager* mPager = nullptr;
     PassResources mRes;  ///< pipeline variants, tables, output

@@ -196,15 +196,31 @@ void Viewer::setTime(int t) {
         throw UsageError(
             fmt::format("time {}: the series has {} time points (0..{})", t, n, n - 1));
     if (t == mTime) return;
-    // Another store in the first layer: a renderer of its own (its pager, GPU pool and
-    // convergence start over; the byte counters continue).
-    uint64_t readBefore = 0;
-    for (size_t i = 0; i < mRenderer->layerCount(); ++i)
-        readBefore += mRenderer->pager(i).stats().bytesRead;
-    mScene.layers[0].store = mOpts.series[size_t(t)];
-    mRenderer.reset();
-    mRenderer = std::make_unique<FusionRenderer>(mCtx, mScene.layers, mPagerOptions);
-    mBytesReadEarlier += readBefore;
+    // Another store in the first layer. Where its pyramid has the same bricks recorded, the
+    // renderer stays and keeps every resident brick whose bytes are the same at both time
+    // points (on the GPU and in the host cache); else a renderer of its own (its pager, GPU
+    // pool and convergence start over; the byte counters continue).
+    const Store& next = *mOpts.series[size_t(t)];
+    nlohmann::json rec = {{"from", mTime}, {"to", t}};
+    if (const auto st = mRenderer->switchStore(0, next)) {
+        rec["shared"] = true;
+        rec["kept_gpu_bricks"] = st->keptSlots;
+        rec["dropped_gpu_bricks"] = st->droppedSlots;
+        rec["kept_host_bricks"] = st->keptHost;
+        rec["dropped_host_bricks"] = st->droppedHost;
+    } else {
+        uint64_t readBefore = 0;
+        for (size_t i = 0; i < mRenderer->layerCount(); ++i)
+            readBefore += mRenderer->pager(i).stats().bytesRead;
+        FusionSettings s = mScene;
+        s.layers[0].store = &next;
+        mRenderer.reset();
+        mRenderer = std::make_unique<FusionRenderer>(mCtx, s.layers, mPagerOptions);
+        mBytesReadEarlier += readBefore;
+        rec["shared"] = false;
+    }
+    mScene.layers[0].store = &next;
+    mTimeSteps.push_back(rec);
     mTime = t;
 }
 

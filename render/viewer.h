@@ -122,6 +122,9 @@ class Viewer {
     void setSliceWindow(double lo, double hi);
     /// Every registration run: metric, matrix, seconds.
     const nlohmann::json& registrations() const { return mRegistrations; }
+    /// Every change of time point: from, to, and whether the bricks were shared (how many
+    /// resident bricks were kept and dropped on the GPU and the host).
+    const nlohmann::json& timeSteps() const { return mTimeSteps; }
 
   private:
     struct Ui;
@@ -150,6 +153,7 @@ class Viewer {
     int mTime = 0;
     int movingIndex() const;  ///< the moving layer (UsageError when there is none)
     nlohmann::json mRegistrations = nlohmann::json::array();
+    nlohmann::json mTimeSteps = nlohmann::json::array();
     double mLastFrameTime = 0, mStreamRate = 0;
     std::unique_ptr<Ui> mUi;
     // Slice views.

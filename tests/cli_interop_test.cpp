@@ -243,7 +243,8 @@ TEST_F(Cli, TheViewerStepsThroughATimeSeries) {
                 }
     writeNifti5(path("beat.nii.gz"), nx, ny, nz, nt, 1, all);
     ASSERT_EQ(
-        run("ingest " + path("beat.nii.gz") + " -o " + path("beat.brk") + " --time all -q").code,
+        run("ingest " + path("beat.nii.gz") + " -o " + path("beat.brk") + " --time all --brick 8 -q")
+            .code,
         0);
     std::string stores;
     for (int t = 0; t < nt; ++t) stores += " " + path(fmt::format("beat_t{}.brk", t));
@@ -261,8 +262,19 @@ TEST_F(Cli, TheViewerStepsThroughATimeSeries) {
               << path(fmt::format("v{}.png", t)) << "\"}";
         f << "]}";
     }
-    RunResult v = run("view" + stores + " --series --offscreen --script " + path("s.json") + flags);
+    RunResult v = run("view" + stores + " --series --offscreen --script " + path("s.json") + flags +
+                      " --frame-stats " + path("fs.json"));
     ASSERT_EQ(v.code, 0) << v.err;
+    // Each step kept the bricks the two time points share (those the block is in neither) and
+    // dropped the others; the images are still each time point's own.
+    std::ifstream fsj(path("fs.json"));
+    const nlohmann::json steps = nlohmann::json::parse(fsj)["time_steps"];
+    ASSERT_EQ(steps.size(), 2u);  // 0 -> 2 and 2 -> 1 (the first step shows 0 already)
+    for (const auto& s : steps) {
+        EXPECT_TRUE(s["shared"].get<bool>()) << s.dump();
+        EXPECT_GT(s["kept_gpu_bricks"].get<int>(), 0) << s.dump();
+        EXPECT_GT(s["dropped_gpu_bricks"].get<int>(), 0) << s.dump();
+    }
     for (int t = 0; t < nt; ++t) {
         const PngDiff d =
             comparePngs(path(fmt::format("v{}.png", t)), path(fmt::format("r{}.png", t)));

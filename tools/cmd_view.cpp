@@ -157,6 +157,7 @@ Run addView(CLI::App& app) {
                           {"bytes_read", frames.empty() ? 0 : frames.back().bytesReadTotal}};
         out["frames"] = list;
         out["registrations"] = viewer.registrations();
+        out["time_steps"] = viewer.timeSteps();
         logInfo("{} frames ({} presented), median {:.1f} ms, longest {:.1f} ms", frames.size(),
                 presented, sorted.empty() ? 0.0 : sorted[sorted.size() / 2],
                 sorted.empty() ? 0.0 : sorted.back());
