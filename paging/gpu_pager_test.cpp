@@ -372,6 +372,55 @@ TEST_F(GpuPaging, ASmallStoreTakesOnlyThePoolItCanFill) {
     EXPECT_EQ(pager.stats().evictions, 0u);
 }
 
+TEST_F(GpuPaging, ASwitchToTheNextTimePointKeepsOnlyTheIdenticalBricks) {
+    // The same noise twice and with another seed: switching to the identical store keeps every
+    // resident brick and reads nothing; to the other seed it keeps none (the root and coarse
+    // top are re-pinned from it) and converges to what a fresh pager over it holds.
+    const std::string spec = "synthetic:noise?dims=64x64x64&dtype=uint8";
+    auto a = Store::open(makeStore("a.brk", spec, 16));
+    auto same = Store::open(makeStore("same.brk", spec, 16));
+    auto other = Store::open(makeStore("other.brk", spec + "&seed=7", 16));
+    auto sparse = Store::open(makeStore("sparse.brk", "synthetic:blobs?dims=64x64x64&count=3", 16));
+    LookAtView v;
+    v.eye = {32, 32, -100};
+    v.lookAt = {32, 32, 32};
+    v.width = v.height = 48;
+    v.lodBias = 0;
+    PagerOptions o;
+    GpuPager pager(*mCtx, *a, o);
+    pager.runUntilConverged(v.rays(), 50);
+    ASSERT_TRUE(pager.converged());
+    const std::vector<BrickKey> resident = pager.residentKeys();
+    ASSERT_GT(resident.size(), 8u);
+    EXPECT_FALSE(pager.cannotSwitchTo(*sparse).empty());
+    EXPECT_THROW(pager.switchStore(*sparse), Error);
+    const uint64_t readBefore = pager.stats().bytesRead;
+    GpuPager::SwitchStats st = pager.switchStore(*same);
+    EXPECT_EQ(st.keptSlots, resident.size());
+    EXPECT_EQ(st.droppedSlots, 0u);
+    EXPECT_FALSE(pager.converged());
+    pager.runUntilConverged(v.rays(), 50);
+    EXPECT_TRUE(pager.converged());
+    EXPECT_EQ(&pager.store(), same.get());
+    // Nothing but the coarse top is read again for the identical store.
+    uint64_t coarse = 0;
+    for (int l = a->meta().levelCount() - 1; l >= 0 && l >= a->meta().levelCount() - o.coarseLevels;
+         --l)
+        for (const BrickRecord& r : same->records(l)) coarse += r.size;
+    EXPECT_LE(pager.stats().bytesRead - readBefore, coarse);
+    st = pager.switchStore(*other);
+    EXPECT_EQ(st.keptSlots, 0u);
+    EXPECT_EQ(st.droppedSlots, resident.size());
+    pager.runUntilConverged(v.rays(), 50);
+    EXPECT_TRUE(pager.converged());
+    GpuPager fresh(*mCtx, *other, o);
+    fresh.runUntilConverged(v.rays(), 50);
+    std::vector<BrickKey> x = pager.residentKeys(), y = fresh.residentKeys();
+    std::sort(x.begin(), x.end());
+    std::sort(y.begin(), y.end());
+    EXPECT_EQ(x, y);
+}
+
 TEST_F(GpuPaging, LodBiasAndDistanceShiftRequestsToCoarserLevels) {
     std::string path = makeStore("bias.brk", "synthetic:marschner-lobb?dims=128x128x128", 16);
     auto store = Store::open(path);

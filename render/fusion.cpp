@@ -472,8 +472,7 @@ RenderImage FusionRenderer::compose(const FusionSettings& fs, const Plan& p) {
     return img;
 }
 
-std::optional<GpuPager::SwitchStats> FusionRenderer::switchStore(size_t layer,
-                                                                 const Store& next) {
+std::optional<GpuPager::SwitchStats> FusionRenderer::switchStore(size_t layer, const Store& next) {
     GpuPager& p = *mPagers.at(layer);
     if (!p.cannotSwitchTo(next).empty()) return std::nullopt;
     const GpuPager::SwitchStats st = p.switchStore(next);

@@ -96,10 +96,9 @@ ViewerScript parseViewerScript(const std::string& text, const std::string& sourc
                     st.registerMoving = v.get<bool>();
                 else
                     throw UsageError(fmt::format(
-                        "'{}' step {}: \"register\" must be true, false or \"background\"",
-                        source, n));
-            }
-            else if (k == "layout") {
+                        "'{}' step {}: \"register\" must be true, false or \"background\"", source,
+                        n));
+            } else if (k == "layout") {
                 try {
                     st.layout = parseViewerLayout(text());
                 } catch (const SettingError& e) {

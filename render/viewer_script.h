@@ -9,10 +9,10 @@
 /// "lod_bias": 1, "step": 0.5, "shade": true, "hide": ["vol"], "show": ["vol"], "time": 2 (the
 /// time point of a series, `view --series`), "nudge": [tx, ty, tz, rx, ry, rz] (moves the
 /// moving volume by mm and degrees), "register": true (registers it onto the first from its
-/// pose; "background": while the frames go on, as the G key does), "layout": "3d" | "quad" | "slices", "crosshair": [x, y, z] (world mm), "click": [x,
-/// y] (a left click at that window pixel: in a slice view it moves the crosshair), "scroll":
-/// [x, y, notches] (the wheel there), "window": [lo, hi] (the slices' grey window), "planes":
-/// false (no plane outlines in the 3D view)}, ...]}.
+/// pose; "background": while the frames go on, as the G key does), "layout": "3d" | "quad" |
+/// "slices", "crosshair": [x, y, z] (world mm), "click": [x, y] (a left click at that window pixel:
+/// in a slice view it moves the crosshair), "scroll": [x, y, notches] (the wheel there), "window":
+/// [lo, hi] (the slices' grey window), "planes": false (no plane outlines in the 3D view)}, ...]}.
 #include <array>
 #include <optional>
 #include <string>

@@ -242,10 +242,10 @@ TEST_F(Cli, TheViewerStepsThroughATimeSeries) {
                         uint16_t(block ? 3000 : 100 + x);
                 }
     writeNifti5(path("beat.nii.gz"), nx, ny, nz, nt, 1, all);
-    ASSERT_EQ(
-        run("ingest " + path("beat.nii.gz") + " -o " + path("beat.brk") + " --time all --brick 8 -q")
-            .code,
-        0);
+    ASSERT_EQ(run("ingest " + path("beat.nii.gz") + " -o " + path("beat.brk") +
+                  " --time all --brick 8 -q")
+                  .code,
+              0);
     std::string stores;
     for (int t = 0; t < nt; ++t) stores += " " + path(fmt::format("beat_t{}.brk", t));
     const std::string flags = " --size 80x48 --mode mip --window 0,3000 -q";
