@@ -67,7 +67,13 @@ TEST(ViewerScript, MalformedScriptsNameTheFileStepAndKey) {
         {R"({"steps": [{"time": 1.5}]})", "\"time\" must be a time point index >= 0"},
         {R"({"steps": [{"time": -1}]})", "\"time\" must be a time point index >= 0"},
         {R"({"steps": [{"nudge": [1, 2]}]})", "\"nudge\" must be [tx, ty, tz, rx, ry, rz]"},
-        {R"({"steps": [{"register": 1}]})", "\"register\" must be true or false"},
+        {R"({"steps": [{"register": 1}]})", "\"register\" must be true, false or \"background\""},
+        {R"({"steps": [{"layout": "four-up"}]})", "\"layout\" 'four-up': 3d, slices or quad"},
+        {R"({"steps": [{"click": [3]}]})", "\"click\" must be [x, y] (window pixels)"},
+        {R"({"steps": [{"scroll": [1, 2]}]})", "\"scroll\" must be [x, y, notches]"},
+        {R"({"steps": [{"window": [5, 2]}]})", "\"window\" must be [lo, hi] with hi > lo"},
+        {R"({"steps": [{"crosshair": [1, 2]}]})", "\"crosshair\" must be [x, y, z]"},
+        {R"({"steps": [{"planes": 1}]})", "\"planes\" must be true or false"},
     };
     for (const Case& c : cases) {
         try {
