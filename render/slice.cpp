@@ -262,6 +262,14 @@ RenderImage SliceRenderer::render(const FusionSettings& fs, const SlicePlane& sp
         }
         layers.push_back(std::move(L));
     }
+    // Only the caches this slice uses stay (a series' other time points, other levels go), so
+    // the renderer holds at most one cache per visible volume.
+    for (auto it = mSamplers.begin(); it != mSamplers.end();) {
+        const bool used = std::any_of(layers.begin(), layers.end(), [&](const Layer& L) {
+            return L.sampler == it->second.get();
+        });
+        it = used ? std::next(it) : mSamplers.erase(it);
+    }
     RenderImage img;
     img.width = cam.width, img.height = cam.height;
     img.rgba.assign(size_t(img.width) * img.height * 4, 0.f);

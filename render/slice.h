@@ -42,7 +42,8 @@ class BrickSampler;
 /// Not thread-safe: one renderer per thread.
 class SliceRenderer {
   public:
-    /// cacheBytes bounds each (volume, level) cache of decoded bricks.
+    /// cacheBytes bounds each (volume, level) cache of decoded bricks; a render keeps only the
+    /// caches it used (one per visible volume).
     explicit SliceRenderer(uint64_t cacheBytes = uint64_t(256) << 20);
     ~SliceRenderer();
     /// The slice image (RGBA over the scene's background; alpha 1 where some volume drew).
