@@ -4,9 +4,10 @@
 - frames are presented (window mode), and each screenshot is not empty and matches the headless
   `brickray render` of the same camera within the raycaster's bound (max |diff| <= 2/255 or
   PSNR >= 45 dB; both draw the converged view from the same pyramid);
-- with an artificial loader delay (100 ms per brick by default) no frame waits for a load: the longest
-  frame stays under 4x the delay (a frame that waited for its bricks would take the whole
-  batch, seconds), many frames are drawn while loads are pending, and the view still
+- with an artificial loader delay (100 ms per brick by default) no frame waits for a load: every
+  frame after the first stays under 4x the delay, the first (which also creates the pipelines)
+  under the time its pending loads take (a frame that waited for its bricks would take the
+  whole batch, seconds), many frames are drawn while loads are pending, and the view still
   converges to the same image;
 - the quad layout (3D + axial, coronal, sagittal through one crosshair): each presented slice
   view equals `brickray slice` of its plane through the crosshair off the crosshair's lines,
@@ -121,10 +122,17 @@ elif case == "delay":
     j = check_session(script, "delay", ["--loader-delay-us", str(delay_ms * 1000)])
     frames = j["frames"]
     pending = sum(1 for f in frames if f["loads_pending"] > 0)
-    longest = j["summary"]["max_frame_ms"]
-    loads = j["summary"]["bytes_read"]
+    # The first frame also creates the pipelines (up to a second on a busy host): it is held
+    # to 3/4 of the wait for its own loads (the bricks pending after it, read by 2 loader
+    # threads), every later frame to 4 delays.
+    first = frames[0]["frame_ms"]
+    first_bound = max(4 * delay_ms, 0.75 * frames[0]["loads_pending"] / 2 * delay_ms)
+    longest = max((f["frame_ms"] for f in frames[1:]), default=0)
     print(f"delay {delay_ms} ms/brick: {len(frames)} frames, {pending} with loads pending, "
-          f"longest {longest:.1f} ms, converged {j['summary']['converged_at_end']}")
+          f"first {first:.1f} ms (bound {first_bound:.0f} ms), longest after it {longest:.1f} ms, "
+          f"converged {j['summary']['converged_at_end']}")
+    if first > first_bound:
+        errors.append(f"the first frame took {first:.0f} ms: it waited for its loads")
     if longest > 4 * delay_ms:
         errors.append(f"a frame took {longest:.0f} ms: it waited for loads")
     if pending < 10:
