@@ -297,6 +297,16 @@ FusionSettings Viewer::sliceScene() const {
     return fs;
 }
 
+std::array<double, 2> Viewer::sliceGreyWindow() const {
+    if (mSliceWindow) return *mSliceWindow;
+    // The first volume's grey window as the slices resolve it (render/slice.cpp).
+    RenderSettings s = mScene.base;
+    s.mode = Mode::Mip;
+    s.tf = mScene.layers[0].tf;
+    const ResolvedSettings r = resolveSettings(s, mScene.layers[0].store->meta());
+    return {r.windowLo, r.windowHi};
+}
+
 void Viewer::updateSlices(const ViewLayout& views, ViewerFrame& r) {
     const FusionSettings fs = sliceScene();
     // What the slices show: the crosshair, the views' sizes, the scene's volumes and their
@@ -326,15 +336,8 @@ void Viewer::updateSlices(const ViewLayout& views, ViewerFrame& r) {
         // The three views in parallel, each with its own brick cache.
         std::array<std::future<RenderImage>, kSliceViews> work;
         TransferFunction grey;
-        const ResolvedSettings res = resolveSettings(
-            [&] {
-                RenderSettings s = fs.base;
-                s.mode = Mode::Mip;
-                s.tf = fs.layers[0].tf;
-                return s;
-            }(),
-            fs.layers[0].store->meta());
-        grey.points = {{res.windowLo, 0, 0, 0, 1}, {res.windowHi, 1, 1, 1, 1}};
+        const std::array<double, 2> w = sliceGreyWindow();
+        grey.points = {{w[0], 0, 0, 0, 1}, {w[1], 1, 1, 1, 1}};
         Annotations a = mOpts.annotations;
         a.orientation = true;
         for (int v = 0; v < kSliceViews; ++v) {
@@ -385,9 +388,7 @@ int Viewer::scrollAt(double px, double py, double notches) {
     const int v = views.viewAt(px, py);
     if (v < 0 || v >= kSliceViews) return v;
     const StoreMeta& m = mScene.layers[0].store->meta();
-    double voxel = 1e300;
-    for (int c = 0; c < 3; ++c)
-        voxel = std::min(voxel, std::hypot(m.affine(0, c), m.affine(1, c), m.affine(2, c)));
+    const double voxel = mRenderer->pager(0).finestVoxelMm();
     const auto [lo, hi] = worldBounds(m);
     const size_t a = size_t(sliceViewAxis(v));
     mCrosshair[a] = std::clamp(mCrosshair[a] + notches * voxel, lo[a], hi[a]);
@@ -402,16 +403,7 @@ void Viewer::setSliceWindow(double lo, double hi) {
 
 void Viewer::sliceWindowDrag(double dx, double dy) {
     // Right drag: horizontal widens or narrows the window, vertical moves its centre.
-    std::array<double, 2> w;
-    if (mSliceWindow) {
-        w = *mSliceWindow;
-    } else {
-        RenderSettings s = mScene.base;
-        s.mode = Mode::Mip;
-        s.tf = mScene.layers[0].tf;
-        const ResolvedSettings r = resolveSettings(s, mScene.layers[0].store->meta());
-        w = {r.windowLo, r.windowHi};
-    }
+    const std::array<double, 2> w = sliceGreyWindow();
     const StoreMeta& m = mScene.layers[0].store->meta();
     const double range = std::max(m.valueMax - m.valueMin, 1e-9);
     const double width = std::max((w[1] - w[0]) * std::exp(dx * 0.01), range * 1e-4);

@@ -136,6 +136,8 @@ class Viewer {
     void writeScreenshot(const std::string& path, const std::vector<uint8_t>* captured);
     /// The scene the slice views draw (the slices' grey window applied).
     FusionSettings sliceScene() const;
+    /// The slices' grey window of the first volume: set by a drag or script, else resolved.
+    std::array<double, 2> sliceGreyWindow() const;
     /// Redraws the slice views when what they show changed; records them into r.
     void updateSlices(const ViewLayout& views, ViewerFrame& r);
     /// Applies a finished background registration (block: waits for a running one).
