@@ -225,25 +225,22 @@ GpuPager::SwitchStats GpuPager::switchStore(const Store& next) {
         if (x.flags == kBrickConstant) return x.minValue == y.minValue;
         return x.size == y.size && x.codec == y.codec && x.checksum == y.checksum;
     };
-    // Node i of level l is record i of that level in both stores (the same records).
-    std::vector<bool> differs(mNodes.size(), false);
+    // Record i of a level is the same brick in both stores (the same records).
     std::unordered_map<BrickKey, bool, BrickKeyHash> differsByKey;
     SwitchStats st;
     for (int l = 0; l < m.levelCount(); ++l) {
         const auto &ra = mStore->records(l), &rb = next.records(l);
         for (size_t i = 0; i < ra.size(); ++i) {
             const BrickKey key{uint32_t(l), ra[i].morton};
-            const uint32_t idx = mNodeIndex.at(key);
-            differs[idx] = !same(ra[i], rb[i]);
-            if (differs[idx]) differsByKey[key] = true;
-            gpu::GpuNode& node = mNodes[idx];
+            const bool differs = !same(ra[i], rb[i]);
+            if (differs) differsByKey[key] = true;
+            gpu::GpuNode& node = mNodes[mNodeIndex.at(key)];
             if (node.slot == BRICKRAY_NO_SLOT) continue;
-            if (!differs[idx]) {
+            if (!differs) {
                 ++st.keptSlots;
                 continue;
             }
             mSlotNode[node.slot] = -1;
-            mSlotPinned[node.slot] = false;
             mFreeSlots.push_back(node.slot);
             node.slot = BRICKRAY_NO_SLOT;
             ++st.droppedSlots;
