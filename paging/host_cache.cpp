@@ -112,12 +112,11 @@ HostCache::Stats HostCache::stats() const {
     return mStats;
 }
 
-uint64_t HostCache::evictIf(const std::function<bool(const BrickKey&)>& drop) {
-    std::lock_guard<std::mutex> lock(mMutex);
+uint64_t HostCache::evictUnpinned(const std::function<bool(const BrickKey&)>& drop) {
     uint64_t n = 0;
     for (auto it = mLru.begin(); it != mLru.end();) {
         auto e = mEntries.find(*it);
-        if (e->second.brick.use_count() > 1 || !drop(*it)) {
+        if (e->second.brick.use_count() > 1 || (drop && !drop(*it))) {
             ++it;
             continue;
         }
@@ -131,21 +130,15 @@ uint64_t HostCache::evictIf(const std::function<bool(const BrickKey&)>& drop) {
     return n;
 }
 
+uint64_t HostCache::evictIf(const std::function<bool(const BrickKey&)>& drop) {
+    std::lock_guard<std::mutex> lock(mMutex);
+    return evictUnpinned(drop);
+}
+
 void HostCache::clear() {
     std::lock_guard<std::mutex> lock(mMutex);
     makeRoom(mBudget);
-    for (auto it = mLru.begin(); it != mLru.end();) {
-        auto e = mEntries.find(*it);
-        if (e->second.brick.use_count() > 1) {
-            ++it;
-            continue;
-        }
-        mStats.residentBytes -= e->second.brick->data.size();
-        --mStats.residentBricks;
-        ++mStats.evictions;
-        it = mLru.erase(it);
-        mEntries.erase(e);
-    }
+    evictUnpinned(nullptr);
 }
 
 }  // namespace brickray

@@ -56,6 +56,9 @@ class HostCache {
         std::shared_ptr<Brick> brick;       ///< the cache's own reference
         std::list<BrickKey>::iterator lru;  ///< valid when Ready
     };
+    /// Evicts the unpinned Ready bricks `drop` selects (nullptr: all); returns how many. Needs
+    /// mMutex.
+    uint64_t evictUnpinned(const std::function<bool(const BrickKey&)>& drop);
     /// Evicts LRU unpinned bricks until `bytes` more fit; false if impossible. Needs mMutex.
     bool makeRoom(uint64_t bytes);
 
