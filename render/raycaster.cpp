@@ -1,5 +1,6 @@
 #include "render/raycaster.h"
 
+#include <algorithm>
 #include <bit>
 #include <chrono>
 #include <cmath>
@@ -179,15 +180,22 @@ std::string Raycaster::variantName(const ResolvedSettings& r) {
     if (r.s.nearest) v += "/nearest";
     if (r.s.experiment) v += fmt::format("/x{}", r.s.experiment);
     if (r.s.region) v += "/region";
+    if (r.s.shadows) v += "/shadows";
+    if (r.s.ao) v += "/ao";
     return v;
 }
 
 std::vector<vk::SpecConstant> Raycaster::specialization(const ResolvedSettings& r) {
-    return {{0, uint32_t(gpuMode(r.s.mode))}, {1, uint32_t(gpuClassify(r.classify))},
-            {2, shaded(r) ? 1u : 0u},         {3, uint32_t(r.s.clips.size())},
-            {4, cued(r) ? 1u : 0u},           {5, r.s.capPlane >= 0 ? 1u : 0u},
-            {6, r.s.nearest ? 1u : 0u},       {7, r.s.experiment},
-            {8, r.s.region ? 1u : 0u}};
+    return {{0, uint32_t(gpuMode(r.s.mode))},
+            {1, uint32_t(gpuClassify(r.classify))},
+            {2, shaded(r) ? 1u : 0u},
+            {3, uint32_t(r.s.clips.size())},
+            {4, cued(r) ? 1u : 0u},
+            {5, r.s.capPlane >= 0 ? 1u : 0u},
+            {6, r.s.nearest ? 1u : 0u},
+            {7, r.s.experiment},
+            {8, r.s.region ? 1u : 0u},
+            {9, r.lit() ? uint32_t(BRICKRAY_LIGHTING_LIT) : uint32_t(BRICKRAY_LIGHTING_NONE)}};
 }
 
 void Raycaster::bindShared(vk::ComputePipeline& p) const {
@@ -199,9 +207,17 @@ void Raycaster::bindShared(vk::ComputePipeline& p) const {
     p.bindBuffer(11, mRes.front());
 }
 
-vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r) {
-    const std::string name = variantName(r);
+vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r, bool lightGrid) {
+    const std::string name = variantName(r) + (lightGrid ? "/lightgrid" : "");
     auto make = [&] {
+        std::vector<vk::SpecConstant> spec = specialization(r);
+        if (lightGrid) {
+            // The grid pass samples values only: no gradients, cut face or depth cue.
+            for (vk::SpecConstant& c : spec) {
+                if (c.id == 2 || c.id == 4 || c.id == 5) c.value = 0;
+                if (c.id == 9) c.value = BRICKRAY_LIGHTING_GRID;
+            }
+        }
         using vk::BindingType;
         return vk::ComputePipelineDesc{
             "raycast " + name,
@@ -210,9 +226,10 @@ vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r) {
             {BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
              BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
              BindingType::SampledImage, BindingType::StorageBuffer, BindingType::StorageBuffer,
-             BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer},
+             BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
+             BindingType::StorageBuffer},
             0,
-            specialization(r)};
+            spec};
     };
     return mRes.pipeline(name, make, [&](vk::ComputePipeline& p) { mPager->bindTraversal(p); });
 }
@@ -245,6 +262,7 @@ void Raycaster::prepare(const RenderSettings& settings) {
         built.data.clear();
         mTableLayout = built;
     }
+    mTablesKeyUsed = tablesKey;
     const TfTables& t = mTableLayout;
 
     gpu::RenderParams p{};
@@ -289,8 +307,6 @@ void Raycaster::prepare(const RenderSettings& settings) {
     if (mRes.uploadFront(uint64_t(settings.camera.width) * settings.camera.height,
                          settings.region && settings.mode == Mode::Dvr))
         p.regionFront = 1u;
-    std::memcpy(mParams.mapped(), &p, sizeof p);
-    mParams.flush();
 
     // What cannot change the image under these settings (stored-unit subtree ranges).
     const double margin = (t.storedHi - t.storedLo) / (t.entries - 1);  // one table entry
@@ -322,7 +338,12 @@ void Raycaster::prepare(const RenderSettings& settings) {
     }
     mPager->setInvisible("raycast|" + invisibleKey, invisible);
 
-    mCurrent = &pipeline(r);
+    prepareLighting(r, p);
+    std::memcpy(mParams.mapped(), &p, sizeof p);
+    mParams.flush();
+
+    mCurrent = &pipeline(r, false);
+    mLightPass = r.lit() ? &pipeline(r, true) : nullptr;
     const uint64_t pixels = uint64_t(settings.camera.width) * settings.camera.height;
     mRes.output(pixels);
     const uint32_t tiles = tileCount(settings.camera);
@@ -333,7 +354,73 @@ void Raycaster::prepare(const RenderSettings& settings) {
         mTileCount = tiles;
     }
     bindShared(*mCurrent);
+    mCurrent->bindBuffer(12, mLight);
+    if (mLightPass) {
+        bindShared(*mLightPass);
+        mLightPass->bindBuffer(12, mLight);
+    }
     setAllTiles();
+}
+
+void Raycaster::prepareLighting(const ResolvedSettings& r, gpu::RenderParams& p) {
+    uint64_t nodes = 1;
+    if (r.lit()) {
+        const StoreMeta& m = store().meta();
+        const int level = r.lightLevel;
+        const Vec3i d = levelDims(m.dims, level);
+        mLightDims = {uint32_t(d[0]), uint32_t(d[1]), uint32_t(d[2])};
+        nodes = uint64_t(d[0]) * d[1] * d[2];
+        // Steps of one grid cell: the level's finest voxel edge (mm).
+        const double cellMm = mPager->finestVoxelMm() * std::ldexp(1.0, level);
+        p.lightDir = v4(r.lightDir[0], r.lightDir[1], r.lightDir[2], r.s.shadows ? 1 : 0);
+        p.lightGrid = v4(std::ldexp(1.0, level), level, cellMm, r.s.ao ? r.s.aoStrength : 0);
+        // AO steps of about a cell from the inner radius (a finest voxel) to the radius.
+        const double inner = mPager->finestVoxelMm(), span = r.aoRadiusMm - inner;
+        const int aoSteps = std::clamp(int(std::ceil(span / cellMm)), 2, 32);
+        p.aoParams = v4(inner, aoSteps, span / aoSteps, r.s.ao ? r.s.aoDirections : 0);
+        p.lightDims = {mLightDims[0], mLightDims[1], mLightDims[2], 0};
+        // The clip planes in level-0 corner coordinates u: world x = W (u - 1/2).
+        const Mat4& W = mPager->worldFromVoxel();
+        for (size_t i = 0; i < r.s.clips.size(); ++i) {
+            const gpu::vec4 c = p.clip[i];
+            const double n[3] = {c.x, c.y, c.z};
+            double nu[3], w = c.w;
+            for (int a = 0; a < 3; ++a) {
+                nu[a] = n[0] * W(0, a) + n[1] * W(1, a) + n[2] * W(2, a);
+                w -= 0.5 * nu[a];
+            }
+            for (int b = 0; b < 3; ++b) w += n[b] * W(b, 3);
+            p.clipVoxel[i] = v4(nu[0], nu[1], nu[2], w);
+        }
+    }
+    const uint64_t bytes = 16 + 8 * nodes;
+    if (mLight.handle() == VK_NULL_HANDLE || mLight.size() < bytes) {
+        mLight = vk::Buffer(mCtx, vk::BufferDesc{bytes,
+                                                 VK_BUFFER_USAGE_STORAGE_BUFFER_BIT |
+                                                     VK_BUFFER_USAGE_TRANSFER_DST_BIT |
+                                                     VK_BUFFER_USAGE_TRANSFER_SRC_BIT,
+                                                 vk::MemoryUse::DeviceOnly, "light grid"});
+        mLightKeyDrawn.clear();
+    }
+    if (mLightHeader.handle() == VK_NULL_HANDLE) {
+        mLightHeader =
+            vk::Buffer(mCtx, vk::BufferDesc{16, VK_BUFFER_USAGE_TRANSFER_DST_BIT,
+                                            vk::MemoryUse::Readback, "light grid header"});
+        std::memset(mLightHeader.mapped(), 0, 16);
+        mLightHeader.flush();
+    }
+    mLightNodes = r.lit() ? nodes : 0;
+    // What the grid depends on: its parameters, the TF tables, the store and its pose.
+    mLightKey.clear();
+    if (r.lit()) {
+        const char* b = reinterpret_cast<const char*>(&p.lightDir);
+        const char* e = reinterpret_cast<const char*>(&p.clipVoxel[BRICKRAY_MAX_CLIP_PLANES]);
+        mLightKey.assign(b, e);
+        mLightKey += mTablesKeyUsed;
+        mLightKey += fmt::format("|{}|{}", static_cast<const void*>(&store()), p.clipCount);
+        const Mat4& W = mPager->worldFromVoxel();
+        mLightKey.append(reinterpret_cast<const char*>(W.m.data()), sizeof(double) * 16);
+    }
 }
 
 void Raycaster::setFrontOpacity(std::vector<float> alpha, std::vector<uint32_t> tiles) {
@@ -369,7 +456,31 @@ std::vector<uint32_t> Raycaster::missedTiles(uint64_t frame) const {
 }
 
 void Raycaster::record(vk::Commands& cmd) const {
-    if (mDispatchTiles > 0) cmd.dispatch(*mCurrent, mDispatchTiles, 1, 1);
+    if (mDispatchTiles == 0) return;
+    // The light grid first, unless the one drawn last is still what these settings make: it
+    // met no missing brick (the header copied back after it says so) and its key is the same.
+    bool gridPass = false;
+    if (mLightPass) {
+        mLightHeader.invalidate();
+        const bool missed = mLightHeader.as<uint32_t>()[0] != 0;
+        gridPass = missed || mLightKey != mLightKeyDrawn;
+    }
+    if (gridPass) {
+        cmd.fillBuffer(mLight, 0, "light grid header", 0, 16);
+        cmd.barrier();
+        // 64 nodes per workgroup, rows of 1024 workgroups.
+        const uint64_t groups = (mLightNodes + 63) / 64;
+        const uint32_t x = uint32_t(std::min<uint64_t>(groups, 1024));
+        cmd.dispatch(*mLightPass, x, uint32_t((groups + x - 1) / x), 1);
+        cmd.barrier();
+        mLightKeyDrawn = mLightKey;
+        ++mLightPasses;
+    }
+    cmd.dispatch(*mCurrent, mDispatchTiles, 1, 1);
+    if (gridPass) {
+        cmd.barrier();
+        cmd.copyBuffer(mLight, mLightHeader, 16, "light grid header readback");
+    }
 }
 
 RenderImage readRenderPixels(const vk::Buffer& pixels, uint32_t w, uint32_t h) {

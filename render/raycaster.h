@@ -5,6 +5,7 @@
 /// constants, compiled on first use and kept. Before each render the node table is marked
 /// with what cannot change the image under the settings (transparent under the TF, below the
 /// iso value...), so those bricks are skipped and never requested.
+#include <array>
 #include <map>
 #include <memory>
 #include <string>
@@ -16,6 +17,10 @@
 #include "vk/context.h"
 
 namespace brickray {
+
+namespace gpu {
+struct RenderParams;
+}
 
 /// A rendered image: premultiplied colour over the background (alpha = coverage), and per
 /// pixel aux = (first-hit distance mm or -1, finest level sampled or -1, mode scalar, samples).
@@ -92,6 +97,8 @@ class Raycaster {
     /// Tiles whose rays met a missing brick in frame `frame` (read back after it).
     std::vector<uint32_t> missedTiles(uint64_t frame) const;
     static uint32_t tileCount(const Camera& v);
+    /// Light-grid passes recorded so far (shadows and AO; a grid is kept while it stays valid).
+    uint64_t lightGridPasses() const { return mLightPasses; }
 
     /// For another pass over the same settings (the benchmark's dense baseline): resolves
     /// settings, fills the render parameters and tables, sizes the output; then bindShared
@@ -105,7 +112,11 @@ class Raycaster {
 
   private:
     void init();
-    vk::ComputePipeline& pipeline(const ResolvedSettings& r);
+    /// The variant for r; lightGrid: its light-grid pass (LIGHTING_GRID).
+    vk::ComputePipeline& pipeline(const ResolvedSettings& r, bool lightGrid);
+    /// Fills p's lighting fields and sizes the light grid (a node when unlit: binding 12 is
+    /// always bound).
+    void prepareLighting(const ResolvedSettings& r, gpu::RenderParams& p);
 
     vk::Context& mCtx;
     const Store* mStore;  ///< the pager's store when there is a pager (it can switch)
@@ -121,6 +132,16 @@ class Raycaster {
     TfTables mTableLayout;       ///< the uploaded tables' layout (data dropped after upload)
     uint32_t mVisibleTable = 0;  ///< where the visible-entry counts follow the TF tables
     vk::ComputePipeline* mCurrent = nullptr;
+    vk::ComputePipeline* mLightPass = nullptr;  ///< the light grid's pass when lit
+    vk::Buffer mLight;                          ///< gpu light grid (raycast.comp binding 12)
+    vk::Buffer mLightHeader;                    ///< its header, copied back after a grid pass
+    uint64_t mLightNodes = 0;
+    std::string mTablesKeyUsed;  ///< the key of the tables this render uses
+    /// What the light grid depends on now, and what the grid last drawn was drawn for.
+    std::string mLightKey;
+    mutable std::string mLightKeyDrawn;
+    mutable uint64_t mLightPasses = 0;  ///< grid passes recorded (tests: the cache holds)
+    std::array<uint32_t, 3> mLightDims{0, 0, 0};
 };
 
 }  // namespace brickray

@@ -101,6 +101,65 @@ struct Ctx {
     V3 shade(const V3& color, const V3& grad, const V3& dir) const {
         return shadeHeadlight(r.s, color, grad, dir);
     }
+    // ---- Lighting (shadows, AO): exact rays from every sample, at level 0 ----
+    Mat4 fwd;                      // level-0 voxel -> world
+    V3 lightVox{0, 0, 0};          // the light direction's corner-coordinate change per mm
+    std::vector<V3> aoVox;         // the AO directions', likewise
+    double shadowDs = 0;           // shadow ray step (mm)
+    double aoDs = 0, aoInner = 0;  // AO step and inner radius (mm)
+    int aoSteps = 0;
+    V3 voxelDir(const V3& w) const {
+        return {inv(0, 0) * w[0] + inv(0, 1) * w[1] + inv(0, 2) * w[2],
+                inv(1, 0) * w[0] + inv(1, 1) * w[1] + inv(1, 2) * w[2],
+                inv(2, 0) * w[0] + inv(2, 1) * w[1] + inv(2, 2) * w[2]};
+    }
+    bool clipped(const V3& u) const {
+        const V3 w = fwd.transformPoint(sub(u, {0.5, 0.5, 0.5}));
+        for (const ClipPlane& c : r.s.clips)
+            if (dot(c.normal, w) + c.offset < 0) return true;
+        return false;
+    }
+    /// Transmittance of the TF's opacity from u along dv over at most n steps of ds mm
+    /// (samples at s0 + (j + 1/2) ds) to the volume's edge.
+    double transmittance(const V3& u, const V3& dv, double s0, double ds, int64_t n) const {
+        double T = 1;
+        for (int64_t j = 0; j < n; ++j) {
+            const V3 q = add(u, brickray::scale(dv, s0 + (double(j) + 0.5) * ds));
+            bool inside = true;
+            for (size_t a = 0; a < 3; ++a) inside &= q[a] >= 0 && q[a] <= double(vol.dims[a]);
+            if (!inside) break;
+            if (clipped(q)) continue;
+            T *= 1 - correct(tf(value(q))[3], ds);
+            if (T < 1e-9) return 0;
+        }
+        return T;
+    }
+    /// The lit colour of a DVR sample (raycast.comp lightSample, with exact rays).
+    V3 light(const V3& color, const V3& grad, const V3& u, const V3& dir) const {
+        const RenderSettings& s = r.s;
+        const double T = s.shadows ? transmittance(u, lightVox, 0, shadowDs, INT64_MAX) : 1;
+        double occ = 1;
+        if (s.ao) {
+            double sum = 0;
+            for (const V3& dv : aoVox) sum += transmittance(u, dv, aoInner, aoDs, aoSteps);
+            occ = std::min(1.0, 2 * sum / double(aoVox.size()));  // relative to a half space
+        }
+        const double ambient = s.ambient * (1 - (s.ao ? s.aoStrength : 0) * (1 - occ));
+        const double gl = norm(grad);
+        V3 c;
+        if (!s.shade || gl <= 1e-20) {
+            c = brickray::scale(color, ambient + s.diffuse * T);
+        } else {
+            const V3 l = s.shadows ? r.lightDir : brickray::scale(dir, -1);
+            const V3 n = brickray::scale(grad, 1 / gl), h0 = sub(l, dir);
+            const V3 h = brickray::scale(h0, 1 / norm(h0));
+            const double nl = std::abs(dot(n, l)), nh = std::abs(dot(n, h));
+            const double spec = s.specular * T * std::pow(nh, s.shininess);
+            c = add(brickray::scale(color, ambient + s.diffuse * T * nl), {spec, spec, spec});
+        }
+        for (double& v : c) v = std::min(v, 1.0);
+        return c;
+    }
     /// Classified then interpolated (premultiplied rgb, alpha).
     Rgba preClassified(const V3& u) const {
         const double x = u[0] - 0.5, y = u[1] - 0.5, z = u[2] - 0.5;
@@ -234,7 +293,10 @@ void renderPixel(const Ctx& cx, const V3& origin, const V3& dir, float* rgba, fl
                 const double a = cx.correct(q[3], ds);
                 k = {q[0] * a, q[1] * a, q[2] * a, a};
             }
-            if (shade && k[3] > 0) {
+            if (cx.r.lit() && k[3] > 0) {
+                V3 col = cx.light({k[0] / k[3], k[1] / k[3], k[2] / k[3]}, grad, u, dir);
+                k = {col[0] * k[3], col[1] * k[3], col[2] * k[3], k[3]};
+            } else if (shade && k[3] > 0) {
                 V3 col = cx.shade({k[0] / k[3], k[1] / k[3], k[2] / k[3]}, grad, dir);
                 k = {col[0] * k[3], col[1] * k[3], col[2] * k[3], k[3]};
             }
@@ -397,6 +459,18 @@ RenderImage renderReference(const Store& store, const DenseVolume& volume,
     cx.thr = toStored(r.threshold);
     cx.drrK = r.drrScale * meta.valueScale / (r.windowHi - r.windowLo);
     cx.tfDist = r.tf.distanceMm;
+    if (r.lit()) {
+        cx.fwd = registration * meta.affine;
+        const double voxelMm = finestVoxelMm(cx.fwd);
+        cx.lightVox = cx.voxelDir(r.lightDir);
+        cx.shadowDs = settings.camera.stepVoxels * voxelMm;
+        const auto& dirs = aoDirectionTable();
+        for (uint32_t i = 0; i < settings.aoDirections; ++i)
+            cx.aoVox.push_back(cx.voxelDir(dirs[i]));
+        cx.aoInner = voxelMm;
+        cx.aoSteps = std::max(1, int(std::ceil((r.aoRadiusMm - voxelMm) / (0.5 * voxelMm))));
+        cx.aoDs = (r.aoRadiusMm - voxelMm) / cx.aoSteps;
+    }
 
     RenderImage img;
     img.width = cam.width;

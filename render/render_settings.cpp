@@ -1,6 +1,8 @@
 #include "render/render_settings.h"
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "core/error.h"
 #include "paging/gpu_pager.h"
@@ -157,6 +159,81 @@ bool shadingApplies(Mode m) {
     return m == Mode::Dvr || m == Mode::Mida || m == Mode::MipDvr || m == Mode::Iso;
 }
 
+namespace {
+
+void resolveLighting(ResolvedSettings& r, const StoreMeta& meta) {
+    const RenderSettings& s = r.s;
+    if (!(s.aoStrength >= 0 && s.aoStrength <= 1))
+        throw SettingError("aoStrength", " must be in [0, 1]");
+    if (s.aoDirections != 6 && s.aoDirections != 14 && s.aoDirections != 26)
+        throw SettingError("aoDirections", fmt::format(" {}: 6, 14 or 26", s.aoDirections));
+    if (s.lightResolution < 8 || s.lightResolution > 256)
+        throw SettingError("lightResolution", fmt::format(" {}: 8 ... 256", s.lightResolution));
+    if (s.aoRadiusMm && !(*s.aoRadiusMm > 0 && std::isfinite(*s.aoRadiusMm)))
+        throw SettingError("aoRadiusMm", " must be positive");
+    // Other modes draw no lit samples (as --shade in MIP): the switches are off there.
+    if (!lightingApplies(s.mode)) r.s.shadows = r.s.ao = false;
+    if (!r.lit()) return;
+    r.lightLevel = lightGridLevel(meta, s.lightResolution);
+    const double cellMm = finestVoxelMm(meta.affine) * std::ldexp(1.0, r.lightLevel);
+    r.aoRadiusMm = s.aoRadiusMm ? *s.aoRadiusMm : 3 * cellMm;
+    const double voxelMm = finestVoxelMm(meta.affine);
+    if (s.ao && !(r.aoRadiusMm > 1.5 * voxelMm))
+        throw SettingError("aoRadiusMm",
+                           fmt::format(" {:g}: more than 1.5 voxels ({:g} mm); occlusion is "
+                                       "taken from one voxel out to the radius",
+                                       r.aoRadiusMm, 1.5 * voxelMm));
+    if (s.light) {
+        const double l = norm(*s.light);
+        if (!(l > 0 && std::isfinite(l))) throw SettingError("light", ": the direction is zero");
+        r.lightDir = scale(*s.light, 1 / l);
+    } else {
+        const CameraBasis b = cameraBasis(s.camera);
+        const Vec3d d = sub(b.up, b.forward);  // above and behind the eye
+        r.lightDir = scale(d, 1 / norm(d));
+    }
+}
+
+}  // namespace
+
+bool lightingApplies(Mode m) { return m == Mode::Dvr; }
+
+int lightGridLevel(const StoreMeta& meta, uint32_t resolution) {
+    const int n = meta.levelCount();
+    for (int l = 0; l < n; ++l) {
+        const Vec3i d = levelDims(meta.dims, l);
+        if (std::max({d[0], d[1], d[2]}) <= int64_t(resolution)) return l;
+    }
+    return std::max(0, n - 1);
+}
+
+double finestVoxelMm(const Mat4& a) {
+    double v = std::numeric_limits<double>::infinity();
+    for (int c = 0; c < 3; ++c) v = std::min(v, std::hypot(a(0, c), a(1, c), a(2, c)));
+    return v;
+}
+
+const std::array<Vec3d, 26>& aoDirectionTable() {
+    static const std::array<Vec3d, 26> dirs = [] {
+        std::array<Vec3d, 26> d{};
+        size_t n = 0;
+        // Axes, cube corners, edge midpoints: the 26 neighbours of a voxel, by distance.
+        for (int want = 1; want <= 3; ++want)
+            for (int z = -1; z <= 1; ++z)
+                for (int y = -1; y <= 1; ++y)
+                    for (int x = -1; x <= 1; ++x) {
+                        const int nz = std::abs(x) + std::abs(y) + std::abs(z);
+                        // corners (3 non-zero) come before edges (2 non-zero)
+                        const int rank = nz == 1 ? 1 : nz == 3 ? 2 : nz == 2 ? 3 : 0;
+                        if (rank != want) continue;
+                        const Vec3d v{double(x), double(y), double(z)};
+                        d[n++] = scale(v, 1 / norm(v));
+                    }
+        return d;
+    }();
+    return dirs;
+}
+
 ResolvedSettings resolveSettings(const RenderSettings& s, const StoreMeta& meta) {
     ResolvedSettings r;
     r.s = s;
@@ -226,6 +303,7 @@ ResolvedSettings resolveSettings(const RenderSettings& s, const StoreMeta& meta)
     Vec3d c{(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, (lo[2] + hi[2]) / 2};
     const Vec3d& e = s.camera.eye;
     r.cueOrigin = std::max(0.0, norm({e[0] - c[0], e[1] - c[1], e[2] - c[2]}) - diag / 2);
+    resolveLighting(r, meta);
     return r;
 }
 

@@ -69,6 +69,22 @@ struct RenderSettings {
     std::vector<ClipPlane> clips;        ///< at most 6 (boxes and slabs are expanded to planes)
     int capPlane = -1;                   ///< index in clips drawn as a cut face of original values
     std::optional<RenderRegion> region;  ///< distributed renders: this process's part
+    /// Volumetric lighting of DVR samples (README "Shadows and ambient occlusion"): shadows
+    /// from a directional light, and ambient occlusion by the TF's opacity within a radius.
+    /// The raycaster takes both from a light grid it builds each frame from the resident
+    /// bricks of one coarse level (see lightGridLevel); the reference marches exact rays.
+    bool shadows = false;
+    /// World direction towards the light; default above and behind the eye (up - forward).
+    std::optional<Vec3d> light;
+    /// AO: the unoccluded fraction of the directions, min(1, 2 mean transmittance) (relative
+    /// to a half space: an open flat surface is unoccluded), the transmittance taken from one
+    /// finest voxel (a surface's own boundary layer does not occlude it) out to the radius.
+    bool ao = false;
+    std::optional<double> aoRadiusMm;  ///< default: 3 cells of the light grid
+    double aoStrength = 1;             ///< [0, 1]: how far occlusion darkens the ambient term
+    uint32_t aoDirections = 14;        ///< 6 (axes), 14 (+ cube diagonals) or 26 (+ edges)
+    /// The light grid's longest axis has at most this many nodes (8 ... 256).
+    uint32_t lightResolution = 96;
     bool operator==(const RenderSettings&) const = default;
 };
 
@@ -79,11 +95,27 @@ struct ResolvedSettings {
     TransferFunction tf;
     double windowLo = 0, windowHi = 1, iso = 0, threshold = 0, drrScale = 1;
     double cueOrigin = 0;  ///< distance (mm) from the eye where depth cueing starts
+    /// Lighting (shadows or ao): the unit world direction towards the light (shadows), the AO
+    /// radius (mm), and the light grid's level (lightGridLevel).
+    Vec3d lightDir{0, 0, 0};
+    double aoRadiusMm = 0;
+    int lightLevel = 0;
+    bool lit() const { return s.shadows || s.ao; }
 };
 ResolvedSettings resolveSettings(const RenderSettings& s, const StoreMeta& meta);
 /// Whether --shade and --depth-cue act in a mode (dvr, mida, mip-dvr; iso is always shaded).
 /// The GPU variants and the reference both follow this.
 bool shadingApplies(Mode m);
+/// Whether --shadows and --ao act in a mode (DVR).
+bool lightingApplies(Mode m);
+/// The light grid's level: the finest whose longest axis has at most `resolution` voxels (the
+/// coarsest level when none has).
+int lightGridLevel(const StoreMeta& meta, uint32_t resolution);
+/// Finest level-0 voxel edge (mm) of an affine: the shortest column of its 3x3 part.
+double finestVoxelMm(const Mat4& worldFromVoxel);
+/// The world directions of AO (unit): 6 axes, then the 8 cube diagonals, then the 12 edge
+/// diagonals; AO over n directions takes the first n.
+const std::array<Vec3d, 26>& aoDirectionTable();
 
 /// World bounding box of a store's level-0 voxel corners.
 std::array<Vec3d, 2> worldBounds(const StoreMeta& meta);

@@ -24,6 +24,8 @@ layout(constant_id = 6) const bool NEAREST = false;  // nearest-neighbour sample
 layout(constant_id = 7) const uint EXPERIMENT = 0u;
 // A region render (one rank's part of a distributed render; R.regionLo/Hi, RenderPixel).
 layout(constant_id = 8) const bool REGION = false;
+// Volumetric lighting: the pass that fills the light grid, or the raycast that reads it.
+layout(constant_id = 9) const int LIGHTING = BRICKRAY_LIGHTING_NONE;
 
 layout(std430, binding = 0) readonly buffer Params { FrameParams p; };
 layout(std430, binding = 1) readonly buffer Nodes { GpuNode nodes[]; };
@@ -45,6 +47,15 @@ layout(std430, binding = 10) readonly buffer Cells { CellRange cellRanges[]; };
 #ifndef BRICKRAY_DENSE_BASELINE
 // Region renders behind others (R.regionFront): the opacity in front of each pixel.
 layout(std430, binding = 11) readonly buffer Front { float frontOpacity[]; };
+// The light grid (see "Light grid" below).
+layout(std430, binding = 12) buffer LightGrid {
+    uint lightMissed;  // 1: this grid pass met a missing brick (the host clears it before)
+    uint lightPad0, lightPad1, lightPad2;
+    vec2 lightCells[];  // (transmittance towards the light, ambient occlusion), x fastest
+};
+const bool LIT = LIGHTING == BRICKRAY_LIGHTING_LIT;
+#else
+const bool LIT = false;
 #endif
 
 #include "include/traversal.glsl"
@@ -366,6 +377,123 @@ Sample sampleNode(Located L, vec3 u) {
 
 vec3 shade(vec3 color, vec3 grad, vec3 dir) { return shadeHeadlight(R.light, color, grad, dir); }
 
+// ---- Light grid ----------------------------------------------------------------------------
+// Shadows and ambient occlusion come from a grid whose nodes are the voxel centres of one level
+// (R.lightGrid.y; node g at level-0 corner position (g + 1/2) 2^level), filled each frame by a
+// pass of its own (LIGHTING_GRID) from that level's resident bricks (missing ones requested,
+// their resident ancestors sampled meanwhile; the host keeps a grid that met none for as long as
+// what it depends on stays the same). A node holds the transmittance of the 1D TF's
+// opacity along the ray towards the light (samples at (j + 1/2) step, to the volume's edge) and
+// the unoccluded fraction min(1, 2 mean T) of the AO directions: T between the inner radius (a
+// finest voxel: a surface's own boundary layer does not occlude it) and the AO radius, relative
+// to a half space (an open flat surface is unoccluded). A DVR sample takes both by
+// trilinear interpolation (lightSample). The CPU reference marches the same rays exactly from
+// every sample.
+
+#ifndef BRICKRAY_DENSE_BASELINE
+// The AO directions (world, unnormalised): the 6 axes, the 8 cube corners, the 12 edges;
+// R.aoParams.w of them are used (render_settings.h aoDirectionTable lists the same groups).
+const vec3 AO_DIRS[BRICKRAY_AO_MAX_DIRECTIONS] = vec3[](
+    vec3(1, 0, 0), vec3(-1, 0, 0), vec3(0, 1, 0), vec3(0, -1, 0), vec3(0, 0, 1), vec3(0, 0, -1),
+    vec3(1, 1, 1), vec3(-1, 1, 1), vec3(1, -1, 1), vec3(-1, -1, 1), vec3(1, 1, -1), vec3(-1, 1, -1),
+    vec3(1, -1, -1), vec3(-1, -1, -1), vec3(1, 1, 0), vec3(-1, 1, 0), vec3(1, -1, 0),
+    vec3(-1, -1, 0), vec3(1, 0, 1), vec3(-1, 0, 1), vec3(1, 0, -1), vec3(-1, 0, -1), vec3(0, 1, 1),
+    vec3(0, -1, 1), vec3(0, 1, -1), vec3(0, -1, -1));
+
+// A world direction's change of level-0 corner coordinates per mm.
+vec3 voxelDirection(vec3 w) {
+    return vec3(dot(p.worldToVoxel0.xyz, w), dot(p.worldToVoxel1.xyz, w),
+                dot(p.worldToVoxel2.xyz, w));
+}
+
+// The TF's opacity of a step of ds mm at u from the level's resident bricks (0 where clipped
+// away, skipped as invisible, or outside).
+float opacityAt(vec3 u, int level, float ds) {
+    for (int i = 0; i < CLIPS; ++i)
+        if (dot(R.clipVoxel[i].xyz, u) + R.clipVoxel[i].w < 0.0) return 0.0;
+    Located L = locateCached(u, level);
+    if (L.kind != REGION_SAMPLE && L.kind != REGION_CONST) return 0.0;
+    return correctAlpha(tf1(sampleNode(L, u).v).a, ds);
+}
+
+// Transmittance from u along dv (corner coordinates per mm) over at most n steps of ds mm,
+// samples at s0 + (j + 1/2) ds, to the volume's edge; 0 below 1e-3.
+float transmittance(vec3 u, vec3 dv, float s0, float ds, int level, int n) {
+    float T = 1.0;
+    for (int j = 0; j < n; ++j) {
+        vec3 q = u + (s0 + (float(j) + 0.5) * ds) * dv;
+        if (any(lessThan(q, vec3(0.0))) || any(greaterThan(q, p.dims0.xyz))) break;
+        T *= 1.0 - opacityAt(q, level, ds);
+        if (T < 1e-3) return 0.0;
+    }
+    return T;
+}
+
+void lightGridMain() {
+    uvec3 n = R.lightDims.xyz;
+    uint idx =
+        (gl_WorkGroupID.y * gl_NumWorkGroups.x + gl_WorkGroupID.x) * 64u + gl_LocalInvocationIndex;
+    if (idx >= n.x * n.y * n.z) return;
+    uvec3 g = uvec3(idx % n.x, (idx / n.x) % n.y, idx / (n.x * n.y));
+    B = p.brickEdge;
+    levels = int(p.levels);
+    missed = false;
+    best = -3.0e38;
+    int level = int(R.lightGrid.y);
+    vec3 u = min((vec3(g) + 0.5) * R.lightGrid.x, p.dims0.xyz);
+    float T = 1.0, ao = 1.0;
+    if (R.lightDir.w != 0.0)
+        T = transmittance(u, voxelDirection(R.lightDir.xyz), 0.0, R.lightGrid.z, level, 16384);
+    int dirs = int(R.aoParams.w);
+    if (dirs > 0) {
+        float sum = 0.0;
+        for (int i = 0; i < dirs; ++i)
+            sum += transmittance(u, voxelDirection(normalize(AO_DIRS[i])), R.aoParams.x,
+                                 R.aoParams.z, level, int(R.aoParams.y));
+        ao = min(1.0, 2.0 * sum / float(dirs));
+    }
+    lightCells[idx] = vec2(T, ao);
+    if (missed) lightMissed = 1u;
+}
+
+// The grid's (transmittance, occlusion) at u, trilinear between nodes (clamped at the edges).
+vec2 lightAt(vec3 u) {
+    uvec3 n = R.lightDims.xyz;
+    vec3 g = clamp(u / R.lightGrid.x - 0.5, vec3(0.0), vec3(n) - 1.0);
+    uvec3 a = uvec3(g), b = min(a + 1u, n - 1u);
+    vec3 f = g - vec3(a);
+    uint sy = n.x, sz = n.x * n.y;
+    vec2 c00 =
+        mix(lightCells[a.x + sy * a.y + sz * a.z], lightCells[b.x + sy * a.y + sz * a.z], f.x);
+    vec2 c10 =
+        mix(lightCells[a.x + sy * b.y + sz * a.z], lightCells[b.x + sy * b.y + sz * a.z], f.x);
+    vec2 c01 =
+        mix(lightCells[a.x + sy * a.y + sz * b.z], lightCells[b.x + sy * a.y + sz * b.z], f.x);
+    vec2 c11 =
+        mix(lightCells[a.x + sy * b.y + sz * b.z], lightCells[b.x + sy * b.y + sz * b.z], f.x);
+    return mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
+}
+
+// A lit DVR sample's colour: ambient x (1 - strength (1 - occlusion)) + transmittance x
+// (diffuse, and with SHADE Blinn-Phong's |n.l| diffuse and specular; two-sided). The light is
+// R.lightDir with shadows, the headlight otherwise. Clamped to [0, 1].
+vec3 lightSample(vec3 rgb, vec3 grad, vec3 u, vec3 dir) {
+    vec2 la = lightAt(u);
+    bool shadows = R.lightDir.w != 0.0;
+    float T = shadows ? la.x : 1.0;
+    float ambient = R.light.x * (1.0 - R.lightGrid.w * (1.0 - la.y));
+    float gl = length(grad);
+    if (!SHADE || gl <= 1e-20) return min(rgb * (ambient + R.light.y * T), vec3(1.0));
+    vec3 l = shadows ? R.lightDir.xyz : -dir;
+    vec3 nrm = grad / gl;
+    float nl = abs(dot(nrm, l)), nh = abs(dot(nrm, normalize(l - dir)));
+    return min(rgb * (ambient + R.light.y * T * nl) + vec3(R.light.z * T * pow(nh, R.light.w)),
+               vec3(1.0));
+}
+#else
+vec3 lightSample(vec3 rgb, vec3 grad, vec3 u, vec3 dir) { return rgb; }
+#endif
+
 // ---- Iso surfaces ------------------------------------------------------------------------
 // The surface is where the value crosses the iso value in either direction (a CT's bone from
 // the air, a level set's zero from its positive outside): the first change of side along the
@@ -442,6 +570,12 @@ bool levelStep(float t, bool persp, float invD, float tEnd, inout int want, inou
 // ---- Main --------------------------------------------------------------------------------
 
 void main() {
+#ifndef BRICKRAY_DENSE_BASELINE
+    if (LIGHTING == BRICKRAY_LIGHTING_GRID) {
+        lightGridMain();
+        return;
+    }
+#endif
     uint tilesX = (p.width + 7u) / 8u, tileCount = tilesX * ((p.height + 7u) / 8u);
     uint tile = tiles[gl_WorkGroupID.x];
     uvec2 px = uvec2(tile % tilesX, tile / tilesX) * 8u + gl_LocalInvocationID.xy;
@@ -709,7 +843,10 @@ void main() {
                     vec4 q = tf1(v);
                     float a = correctAlpha(q.a, ds);
                     vec3 rgb = q.rgb;
-                    if (SHADE && a > 0.0) {
+                    if (LIT && a > 0.0) {
+                        vec3 g = SHADE && !constant ? gradientAt(tc, h, L.level) : vec3(0.0);
+                        rgb = lightSample(rgb, g, o + (base + k * ds) * d, dir);
+                    } else if (SHADE && a > 0.0) {
                         // The gradient by central differences at +-half a voxel of the level
                         // (inside the apron); constant regions have none (unlit by direction).
                         rgb = shade(rgb, constant ? vec3(0.0) : gradientAt(tc, h, L.level), dir);
@@ -805,7 +942,10 @@ void main() {
                 float a = correctAlpha(q.a, ds);
                 k = vec4(q.rgb * a, a);
             }
-            if (SHADE && k.a > 0.0) k.rgb = shade(k.rgb / k.a, s.grad, dir) * k.a;
+            if (LIT && k.a > 0.0)
+                k.rgb = lightSample(k.rgb / k.a, s.grad, u, dir) * k.a;
+            else if (SHADE && k.a > 0.0)
+                k.rgb = shade(k.rgb / k.a, s.grad, dir) * k.a;
             if (DEPTH_CUE) k.rgb *= exp(-R.cueRate * max(t - R.cueOrigin, 0.0));
             idempotent = k.a <= 0.0;
             if (MODE == BRICKRAY_MODE_MIDA) {
@@ -886,5 +1026,9 @@ void main() {
     }
     outp.aux = vec4(hitT, finest, scalar, nSamples);
     pixels[pix] = outp;
+    // (A light grid that met a missing brick changes when it arrives: every tile again.)
+#ifndef BRICKRAY_DENSE_BASELINE
+    if (LIT && lightMissed != 0u) missed = true;
+#endif
     if (missed) tiles[tileCount + tile] = p.frame;
 }

@@ -89,6 +89,10 @@ void refuseInapplicable(const SceneOptions& o, Mode mode, const std::vector<Fusi
                      inMode + "(dvr, mida, mip-dvr and iso only)");
         refuseUnless(app, "--depth-cue", shadingApplies(mode),
                      inMode + "(dvr, mida, mip-dvr and iso only)");
+        for (const char* f : {"--shadows", "--ao"})
+            refuseUnless(app, f, lightingApplies(mode) && !fused,
+                         fused ? std::string("to a fused scene (single-volume dvr only)")
+                               : inMode + "(dvr only)");
         refuseUnless(app, "--window",
                      !(mode == Mode::Dvr || mode == Mode::Iso || mode == Mode::Depth) ||
                          !o.cutPlane.empty() || fused,
@@ -259,6 +263,20 @@ void addSceneOptions(CLI::App& app, SceneOptions& o) {
     app.add_option("--interp", o.interp, "sampling: linear (trilinear) or nearest (comparison)")
         ->capture_default_str();
     app.add_flag("--shade", o.shade, "Blinn-Phong shading from central-difference gradients");
+    app.add_flag("--shadows", o.shadows,
+                 "dvr: shadows from a directional light (a light grid of the resident bricks "
+                 "at a coarse level, rebuilt each frame)");
+    app.add_option("--light", o.light,
+                   "X,Y,Z: world direction towards the light (default above and behind the eye)");
+    app.add_flag("--ao", o.ao, "dvr: ambient occlusion by the TF's opacity within a radius");
+    app.add_option("--ao-radius", o.aoRadius, "AO radius in mm (default 3 light-grid cells)");
+    app.add_option("--ao-strength", o.aoStrength, "AO: 0 none .. 1 full darkening of ambient")
+        ->capture_default_str();
+    app.add_option("--ao-directions", o.aoDirections, "AO directions: 6, 14 or 26")
+        ->capture_default_str();
+    app.add_option("--light-resolution", o.lightResolution,
+                   "longest axis of the light grid (nodes, 8-256): picks its level")
+        ->capture_default_str();
     app.add_option("--annotate", o.annotate,
                    "draw into the image: scale (a scale bar in mm), orientation (R/L, A/P, S/I "
                    "at the edges), colorbar (the first volume's TF), all; comma-separated");
@@ -394,6 +412,13 @@ Scene buildScene(const SceneOptions& o) {
     s.mipWeight = o.blend;
     s.drrScale = o.drrScale;
     s.shade = o.shade;
+    s.shadows = o.shadows;
+    s.ao = o.ao;
+    if (!o.light.empty()) s.light = vec3(o.light, "--light");
+    s.aoRadiusMm = o.aoRadius;
+    s.aoStrength = o.aoStrength;
+    s.aoDirections = o.aoDirections;
+    s.lightResolution = o.lightResolution;
     s.skipCells = !o.noSkipCells;
     if (o.interp != "linear" && o.interp != "nearest")
         throw UsageError(fmt::format("--interp: '{}' (linear or nearest)", o.interp));
@@ -421,6 +446,15 @@ Scene buildScene(const SceneOptions& o) {
         s.capPlane = int(s.clips.size()) - 1;
     }
     refuseInapplicable(o, s.mode, layers, fused);
+    if (o.app) {
+        const bool lit = o.shadows || o.ao;
+        refuseUnless(*o.app, "--light", o.shadows, "without --shadows");
+        for (const char* f : {"--ao-radius", "--ao-strength", "--ao-directions"})
+            refuseUnless(*o.app, f, o.ao, "without --ao");
+        refuseUnless(*o.app, "--light-resolution", lit, "without --shadows or --ao");
+    }
+    if ((o.shadows || o.ao) && fused)
+        throw UsageError("--shadows and --ao: single-volume dvr only (not in a fused scene)");
     ResolvedSettings resolved = resolveSettings(s, m);  // usage errors before any GPU work
     sc.fusion = FusionSettings{s, layers};
     sc.fused = fused;

@@ -51,6 +51,13 @@ struct SceneOptions {
     double depthCue = 0, ert = 0.99, depthOpacity = 0.5;
     std::optional<double> iso, threshold, drrScale;
     bool shade = false, noSkipCells = false;
+    /// Lighting (render_settings.h): --shadows, --light, --ao, --ao-radius, --ao-strength,
+    /// --ao-directions, --light-resolution.
+    bool shadows = false, ao = false;
+    std::string light;
+    std::optional<double> aoRadius;
+    double aoStrength = 1;
+    uint32_t aoDirections = 14, lightResolution = 96;
     /// The command line the options came from (set by addSceneOptions): which were given.
     const CLI::App* app = nullptr;
     /// render: the mode is fixed, so options of other modes are refused; view: the mode can

@@ -70,8 +70,9 @@ void Commands::dispatch(const ComputePipeline& p, uint32_t x, uint32_t y, uint32
     stamp(p.name());
 }
 
-void Commands::fillBuffer(const Buffer& b, uint32_t value, const char* name) {
-    vkCmdFillBuffer(mCmd, b.handle(), 0, VK_WHOLE_SIZE, value);
+void Commands::fillBuffer(const Buffer& b, uint32_t value, const char* name, uint64_t offset,
+                          uint64_t size) {
+    vkCmdFillBuffer(mCmd, b.handle(), offset, size ? size : VK_WHOLE_SIZE, value);
     stamp(name);
 }
 

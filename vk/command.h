@@ -23,7 +23,9 @@ class Commands {
     void begin();
     void dispatch(const ComputePipeline& p, uint32_t x, uint32_t y, uint32_t z,
                   const void* push = nullptr, uint32_t pushBytes = 0);
-    void fillBuffer(const Buffer& b, uint32_t value, const char* name);
+    /// Fills bytes [offset, offset + size) of b (size 0: to the end) with the 32-bit value.
+    void fillBuffer(const Buffer& b, uint32_t value, const char* name, uint64_t offset = 0,
+                    uint64_t size = 0);
     void copyBuffer(const Buffer& src, const Buffer& dst, uint64_t bytes, const char* name);
     /// Copies a tightly packed (w, h, d) block from src at srcOffset into image at (x, y, z).
     void copyBufferToImage(const Buffer& src, uint64_t srcOffset, const Image3D& image, int32_t x,

@@ -11,6 +11,9 @@ using uint = uint32_t;
 struct vec4 {
     float x, y, z, w;
 };
+struct uvec4 {
+    uint x, y, z, w;
+};
 #endif
 
 #define BRICKRAY_NO_SLOT 0xFFFFFFFFu

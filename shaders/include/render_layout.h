@@ -31,6 +31,12 @@ namespace brickray::gpu {
 
 #define BRICKRAY_MAX_CLIP_PLANES 6
 
+// Lighting passes (specialization constant 9).
+#define BRICKRAY_LIGHTING_NONE 0
+#define BRICKRAY_LIGHTING_GRID 1  // the pass that fills the light grid (binding 12)
+#define BRICKRAY_LIGHTING_LIT 2   // the raycast that reads it
+#define BRICKRAY_AO_MAX_DIRECTIONS 26
+
 /// Per-render parameters. Values are in stored units (the shader's sample units); lengths in
 /// world millimetres.
 struct RenderParams {
@@ -58,6 +64,15 @@ struct RenderParams {
     uint pad3;
     vec4 regionLo, regionHi;  // region renders (the REGION variant; see RenderPixel): the box
                               // [lo, hi) in level-0 corner coordinates
+    // Volumetric lighting (the LIGHTING variants; see raycast.comp "Light grid"): a grid of
+    // (transmittance towards the light, ambient occlusion) at the voxel centres of one level.
+    vec4 lightDir;    // xyz: unit world direction towards the light; w: 1 shadows, 0 none
+    vec4 lightGrid;   // x: level-0 voxels per cell (2^level); y: its level; z: the shadow ray's
+                      // step (mm); w: AO strength in [0, 1]
+    vec4 aoParams;    // x: inner radius (mm, where the steps start); y: steps per direction;
+                      // z: step (mm); w: directions (0: no AO)
+    uvec4 lightDims;  // xyz: grid nodes per axis; w unused
+    vec4 clipVoxel[BRICKRAY_MAX_CLIP_PLANES];  // the clip planes in level-0 corner coordinates
 };
 
 /// One output pixel: colour (premultiplied over the background, alpha = coverage) and the raw
@@ -114,7 +129,8 @@ struct FuseParams {
 #ifdef __cplusplus
 static_assert(sizeof(FusedVolume) == 48);
 static_assert(sizeof(FuseParams) == 7 * 16 + 16 + 32 + BRICKRAY_MAX_FUSED * (48 + 224));
-static_assert(sizeof(RenderParams) == 10 * 16 + 4 * 16 + 32 + 2 * 16);
+static_assert(sizeof(RenderParams) ==
+              10 * 16 + 4 * 16 + 32 + 2 * 16 + 4 * 16 + BRICKRAY_MAX_CLIP_PLANES * 16);
 static_assert(sizeof(RenderPixel) == 32);
 }  // namespace brickray::gpu
 #endif
