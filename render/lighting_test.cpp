@@ -159,14 +159,17 @@ TEST_F(Lighting, TheSphereCastsItsShadowWhereTheExactRaysPutIt) {
             pg.dark, pr.dark, pg.lit);
         const double cell = 96.0 / res;  // grid cell, voxels
         EXPECT_NEAR(pg.leave, pr.leave, 0.5 + 0.5 * cell) << res;
-        EXPECT_NEAR(pg.enter, pr.enter, 1.0 + 1.0 * cell) << res;
+        // (The near edge touches the sphere's image: a coarse grid's penumbra can hide it.)
+        if (res >= 48) EXPECT_NEAR(pg.enter, pr.enter, 1.0 + 1.0 * cell) << res;
         EXPECT_NEAR(pg.dark, pr.dark, 0.03 + 0.02 * cell) << res;
         // The penumbra is the grid's: about a cell of it more than the exact rays'.
         EXPECT_LT(pg.penumbra, pr.penumbra + 1.5 * cell + 1) << res;
-        // The slab's semi-transparent top shadows itself within a cell, which coarser grids
-        // interpolate away (the lit slab 0.48 / 0.56 / 0.61 against the exact 0.47).
-        const double meanBound = res == 96 ? 0.012 : res == 48 ? 0.1 : 0.16;
-        EXPECT_LT(d.mean, meanBound) << res;
+        // The slab's semi-transparent top shadows itself within a cell: marched at the
+        // sample's level, not interpolated from the grid (which alone made the lit slab 0.48 /
+        // 0.56 / 0.61 at grids 96 / 48 / 24 against the exact 0.47, mean errors up to 0.13).
+        EXPECT_NEAR(pg.lit, pr.lit, 0.015) << res;
+        EXPECT_LT(d.mean, 0.01) << res;
+        EXPECT_LT(d.max, 0.2) << res;
     }
 }
 

@@ -387,8 +387,8 @@ vec3 shade(vec3 color, vec3 grad, vec3 dir) { return shadeHeadlight(R.light, col
 // the unoccluded fraction min(1, 2 mean T) of the AO directions: T between the inner radius (a
 // finest voxel: a surface's own boundary layer does not occlude it) and the AO radius, relative
 // to a half space (an open flat surface is unoccluded). A DVR sample takes both by
-// trilinear interpolation (lightSample). The CPU reference marches the same rays exactly from
-// every sample.
+// trilinear interpolation (lightSample; shadows march their first cell at the sample's level,
+// shadowAt). The CPU reference marches the same rays exactly from every sample.
 
 #ifndef BRICKRAY_DENSE_BASELINE
 // The AO directions (world, unnormalised): the 6 axes, the 8 cube corners, the 12 edges;
@@ -474,13 +474,27 @@ vec2 lightAt(vec3 u) {
     return mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
 }
 
+// The transmittance towards the light at u of a sample at `level`: the first grid cell of the
+// way is marched here at the sample's own level, one step per voxel of it (at most 8; a
+// surface's semi-transparent layer shadows itself within a cell, which the grid alone would
+// interpolate away), and the grid gives the rest from one cell on.
+float shadowAt(vec3 u, int level) {
+    vec3 dv = voxelDirection(R.lightDir.xyz);
+    float span = R.lightGrid.z;  // one cell (mm)
+    int n = clamp(int(exp2(R.lightGrid.y - float(level))), 1, 8);
+    float T = transmittance(u, dv, 0.0, span / float(n), level, n);
+    vec3 far = u + span * dv;
+    if (T <= 0.0 || any(lessThan(far, vec3(0.0))) || any(greaterThan(far, p.dims0.xyz))) return T;
+    return T * lightAt(far).x;
+}
+
 // A lit DVR sample's colour: ambient x (1 - strength (1 - occlusion)) + transmittance x
 // (diffuse, and with SHADE Blinn-Phong's |n.l| diffuse and specular; two-sided). The light is
 // R.lightDir with shadows, the headlight otherwise. Clamped to [0, 1].
-vec3 lightSample(vec3 rgb, vec3 grad, vec3 u, vec3 dir) {
-    vec2 la = lightAt(u);
+vec3 lightSample(vec3 rgb, vec3 grad, vec3 u, vec3 dir, int level) {
     bool shadows = R.lightDir.w != 0.0;
-    float T = shadows ? la.x : 1.0;
+    vec2 la = R.aoParams.w > 0.0 ? lightAt(u) : vec2(1.0);
+    float T = shadows ? shadowAt(u, level) : 1.0;
     float ambient = R.light.x * (1.0 - R.lightGrid.w * (1.0 - la.y));
     float gl = length(grad);
     if (!SHADE || gl <= 1e-20) return min(rgb * (ambient + R.light.y * T), vec3(1.0));
@@ -491,7 +505,7 @@ vec3 lightSample(vec3 rgb, vec3 grad, vec3 u, vec3 dir) {
                vec3(1.0));
 }
 #else
-vec3 lightSample(vec3 rgb, vec3 grad, vec3 u, vec3 dir) { return rgb; }
+vec3 lightSample(vec3 rgb, vec3 grad, vec3 u, vec3 dir, int level) { return rgb; }
 #endif
 
 // ---- Iso surfaces ------------------------------------------------------------------------
@@ -845,7 +859,7 @@ void main() {
                     vec3 rgb = q.rgb;
                     if (LIT && a > 0.0) {
                         vec3 g = SHADE && !constant ? gradientAt(tc, h, L.level) : vec3(0.0);
-                        rgb = lightSample(rgb, g, o + (base + k * ds) * d, dir);
+                        rgb = lightSample(rgb, g, o + (base + k * ds) * d, dir, want);
                     } else if (SHADE && a > 0.0) {
                         // The gradient by central differences at +-half a voxel of the level
                         // (inside the apron); constant regions have none (unlit by direction).
@@ -943,7 +957,7 @@ void main() {
                 k = vec4(q.rgb * a, a);
             }
             if (LIT && k.a > 0.0)
-                k.rgb = lightSample(k.rgb / k.a, s.grad, u, dir) * k.a;
+                k.rgb = lightSample(k.rgb / k.a, s.grad, u, dir, want) * k.a;
             else if (SHADE && k.a > 0.0)
                 k.rgb = shade(k.rgb / k.a, s.grad, dir) * k.a;
             if (DEPTH_CUE) k.rgb *= exp(-R.cueRate * max(t - R.cueOrigin, 0.0));

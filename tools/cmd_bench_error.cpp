@@ -37,7 +37,7 @@ Run addBenchErrorTime(CLI::App& bench) {
         BudgetFlags budgets;
         double referenceStep = 0.125;
         int repeats = 3;
-        bool shade = false;
+        bool shade = false, shadows = false, ao = false;
     };
     auto o = std::make_shared<Opts>();
     CLI::App* app = bench.add_subcommand(
@@ -49,6 +49,11 @@ Run addBenchErrorTime(CLI::App& bench) {
     app->add_option("--mode", o->mode, "compositing mode")->capture_default_str();
     app->add_option("--tf", o->tf, "transfer function (default: the mode's)");
     app->add_flag("--shade", o->shade, "shaded");
+    app->add_flag("--shadows", o->shadows,
+                  "with shadows (dvr; adds the light grid's resolution as a knob)");
+    app->add_flag("--ao", o->ao,
+                  "with ambient occlusion (dvr; adds the light grid's resolution and the AO "
+                  "directions as knobs; the reference takes 26 directions)");
     app->add_option("--repeats", o->repeats, "timed frames per setting (median)")
         ->capture_default_str();
     app->add_option("--reference-step", o->referenceStep,
@@ -63,6 +68,10 @@ Run addBenchErrorTime(CLI::App& bench) {
         RenderSettings base;
         base.mode = parseMode(o->mode);
         base.shade = o->shade;
+        base.shadows = o->shadows;
+        base.ao = o->ao;
+        if ((o->shadows || o->ao) && base.mode != Mode::Dvr)
+            throw UsageError("--shadows and --ao: --mode dvr only");
         if (!o->tf.empty()) base.tf = loadTransferFunction(o->tf, m);
         base.camera = cameraFrom(app, o->camera, m);
         base.camera.lodBias = 1;
@@ -77,6 +86,7 @@ Run addBenchErrorTime(CLI::App& bench) {
         truthSettings.camera.lodBias = 0;
         truthSettings.camera.stepVoxels = o->referenceStep;
         truthSettings.terminateOpacity = 1;
+        truthSettings.aoDirections = 26;  // the finest angular quadrature (AO)
         const RenderImage truth = renderReference(*store, vol, truthSettings);
 
         std::vector<Knob> knobs;
@@ -109,6 +119,18 @@ Run addBenchErrorTime(CLI::App& bench) {
                 RenderSettings s = base;
                 s.classify = c;
                 add("classify", classifyName(c), s, po.gpuBudgetBytes);
+            }
+        if (base.shadows || base.ao)
+            for (uint32_t res : {24u, 48u, 96u, 128u, 192u}) {
+                RenderSettings s = base;
+                s.lightResolution = res;
+                add("light_resolution", std::to_string(res), s, po.gpuBudgetBytes);
+            }
+        if (base.ao)
+            for (uint32_t dirs : {6u, 14u, 26u}) {
+                RenderSettings s = base;
+                s.aoDirections = dirs;
+                add("ao_directions", std::to_string(dirs), s, po.gpuBudgetBytes);
             }
         // Budgets relative to what the base view uses: 2x, 1x, 1/2, 1/4 of its bricks (below 1x
         // the pool saturates and coarser levels stand in).
