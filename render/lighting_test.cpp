@@ -258,6 +258,61 @@ TEST_F(Lighting, AFrameDrawnBeforeTheLightGridsBricksArriveIsDrawnAgain) {
     EXPECT_GT(diff(other, again).max, 0.1);
 }
 
+// Iso surfaces: exact rays from the hit (no grid), hard shadows and hemisphere occlusion.
+TEST_F(Lighting, IsoSurfacesCastHardShadowsAndTakeOcclusionLikeTheReference) {
+    FunctionSource src({kW, kH, kD}, DType::Float32, sphereOverSlab);
+    auto store = Store::open(buildTestStore(src, "iso_shadow_scene.brk", 16));
+    const DenseVolume vol = DenseVolume::load(*store);
+    Raycaster rc(*sCtx, *store, PagerOptions{});
+    RenderSettings s = topView();
+    s.tf.reset();
+    s.mode = Mode::Iso;
+    s.iso = 0.25;  // the slab's and the sphere's surfaces
+    s.shadows = true;
+    s.light = Vec3d{-1, 0, 1};
+    const RenderImage ref = renderReference(*store, vol, s);
+    const RenderImage gpu = rc.render(s, 50);
+    const ShadowProfile pr = shadowProfile(ref, 32), pg = shadowProfile(gpu, 32);
+    size_t off = 0;
+    for (size_t i = 0; i < gpu.rgba.size(); i += 4)
+        off += std::abs(gpu.rgba[i] - ref.rgba[i]) > 0.05;
+    std::printf(
+        "iso shadows: edge %.2f (ref %.2f), shadow %.3f lit %.3f (ref %.3f %.3f); %zu of %u "
+        "pixels differ > 0.05\n",
+        pg.leave, pr.leave, pg.dark, pg.lit, pr.dark, pr.lit, off, kW * kH);
+    ASSERT_LT(pr.dark, 0.6 * pr.lit);
+    EXPECT_NEAR(pr.leave, 50 + 8 * std::sqrt(2.0), 2.0);
+    EXPECT_NEAR(pg.leave, pr.leave, 1.0);
+    EXPECT_NEAR(pg.dark, pr.dark, 0.01);
+    EXPECT_NEAR(pg.lit, pr.lit, 0.01);
+    EXPECT_LT(double(off), 0.03 * kW * kH) << "only the hard shadow's edge pixels differ";
+
+    FunctionSource trench({kW, kH, kD}, DType::Float32, trenchSlab);
+    auto tstore = Store::open(buildTestStore(trench, "iso_ao_scene.brk", 16));
+    const DenseVolume tvol = DenseVolume::load(*tstore);
+    Raycaster trc(*sCtx, *tstore, PagerOptions{});
+    RenderSettings a = topView();
+    a.tf.reset();
+    a.mode = Mode::Iso;
+    a.iso = 0.25;
+    a.ao = true;
+    a.aoRadiusMm = 6;
+    a.aoDirections = 26;
+    a.ambient = 0.6;  // (no specular: the top stays below 1)
+    a.diffuse = 0.2;
+    a.specular = 0;
+    const RenderImage aref = renderReference(*tstore, tvol, a);
+    const RenderImage agpu = trc.render(a, 50);
+    const ImageDiff d = diff(agpu, aref);
+    const double top = luma(aref, 20, 32), floor = luma(aref, 47, 32);
+    std::printf("iso ao: top %.3f floor %.3f (reference %.3f %.3f); mean %.4f max %.3f\n",
+                luma(agpu, 20, 32), luma(agpu, 47, 32), top, floor, d.mean, d.max);
+    ASSERT_LT(floor, 0.85 * top) << "the trench's floor is occluded";
+    EXPECT_NEAR(luma(agpu, 20, 32), top, 0.01);
+    EXPECT_NEAR(luma(agpu, 47, 32), floor, 0.03);
+    EXPECT_LT(d.mean, 0.01);
+}
+
 TEST(LightingSettings, DirectionsAndDefaults) {
     const auto& dirs = aoDirectionTable();
     for (size_t i = 0; i < 26; ++i) {
@@ -290,6 +345,8 @@ TEST(LightingSettings, DirectionsAndDefaults) {
     EXPECT_NEAR(r.aoRadiusMm, 3 * 4, 1e-12);  // 3 cells of level 2 (1 mm voxels)
     s.mode = Mode::Mip;
     EXPECT_FALSE(resolveSettings(s, m).lit()) << "MIP has no lit samples";
+    s.mode = Mode::Iso;
+    EXPECT_TRUE(resolveSettings(s, m).lit());
     s.mode = Mode::Dvr;
     s.light = Vec3d{0, 0, 0};
     EXPECT_THROW(resolveSettings(s, m), SettingError);

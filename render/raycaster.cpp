@@ -343,7 +343,8 @@ void Raycaster::prepare(const RenderSettings& settings) {
     mParams.flush();
 
     mCurrent = &pipeline(r, false);
-    mLightPass = r.lit() ? &pipeline(r, true) : nullptr;
+    // Iso surfaces cast their rays from the hit: no grid.
+    mLightPass = r.lit() && r.s.mode != Mode::Iso ? &pipeline(r, true) : nullptr;
     const uint64_t pixels = uint64_t(settings.camera.width) * settings.camera.height;
     mRes.output(pixels);
     const uint32_t tiles = tileCount(settings.camera);
@@ -369,7 +370,7 @@ void Raycaster::prepareLighting(const ResolvedSettings& r, gpu::RenderParams& p)
         const int level = r.lightLevel;
         const Vec3i d = levelDims(m.dims, level);
         mLightDims = {uint32_t(d[0]), uint32_t(d[1]), uint32_t(d[2])};
-        nodes = uint64_t(d[0]) * d[1] * d[2];
+        if (r.s.mode != Mode::Iso) nodes = uint64_t(d[0]) * d[1] * d[2];
         // Steps of one grid cell: the level's finest voxel edge (mm).
         const double cellMm = mPager->finestVoxelMm() * std::ldexp(1.0, level);
         p.lightDir = v4(r.lightDir[0], r.lightDir[1], r.lightDir[2], r.s.shadows ? 1 : 0);

@@ -99,6 +99,8 @@ class Raycaster {
     static uint32_t tileCount(const Camera& v);
     /// Light-grid passes recorded so far (shadows and AO; a grid is kept while it stays valid).
     uint64_t lightGridPasses() const { return mLightPasses; }
+    /// The next lit frame rebuilds the light grid (benchmarks: the cost of a moving light).
+    void invalidateLightGrid() { mLightKeyDrawn.clear(); }
 
     /// For another pass over the same settings (the benchmark's dense baseline): resolves
     /// settings, fills the render parameters and tables, sizes the output; then bindShared

@@ -160,6 +160,49 @@ struct Ctx {
         for (double& v : c) v = std::min(v, 1.0);
         return c;
     }
+    /// Iso: whether the ray from u along world direction w meets the side of the iso value the
+    /// viewer is not on (viewerAbove: the viewer's side is at or above it) between from and to
+    /// mm (quarter-voxel steps).
+    bool isoBlocked(const V3& u, const V3& w, bool viewerAbove, double from, double to) const {
+        const V3 dv = voxelDir(w);
+        const double step = 0.25 * finestVoxelMm(fwd);
+        for (double t = from; t <= to; t += step) {
+            const V3 q = add(u, brickray::scale(dv, t));
+            for (size_t a = 0; a < 3; ++a)
+                if (q[a] < 0 || q[a] > double(vol.dims[a])) return false;
+            if ((value(q) >= iso) != viewerAbove) return true;
+        }
+        return false;
+    }
+    /// The lit iso colour (raycast.comp isoLit, exact rays at level 0).
+    V3 isoLight(const V3& color, const V3& grad, const V3& u, const V3& dir,
+                bool viewerAbove) const {
+        const RenderSettings& s = r.s;
+        const double gl = norm(grad), voxel = finestVoxelMm(fwd);
+        const V3 n = gl > 1e-20 ? brickray::scale(grad, (viewerAbove ? 1 : -1) / gl)
+                                : brickray::scale(dir, -1);
+        const V3 l = s.shadows ? r.lightDir : brickray::scale(dir, -1);
+        const double T = s.shadows && isoBlocked(u, l, viewerAbove, voxel, 1e300) ? 0 : 1;
+        double occ = 1;
+        if (s.ao) {
+            double open = 0, count = 0;
+            const auto& dirs = aoDirectionTable();
+            for (uint32_t i = 0; i < s.aoDirections; ++i) {
+                if (dot(dirs[i], n) <= 1e-6) continue;
+                ++count;
+                open += isoBlocked(u, dirs[i], viewerAbove, voxel, r.aoRadiusMm) ? 0 : 1;
+            }
+            if (count > 0) occ = open / count;
+        }
+        const double ambient = s.ambient * (1 - s.aoStrength * (1 - occ));
+        const V3 h0 = sub(l, dir);
+        double nl = std::abs(dot(n, l)), nh = std::abs(dot(n, brickray::scale(h0, 1 / norm(h0))));
+        if (gl <= 1e-20) nl = nh = 1;
+        const double spec = s.specular * T * std::pow(nh, s.shininess);
+        V3 c = add(brickray::scale(color, ambient + s.diffuse * T * nl), {spec, spec, spec});
+        for (double& v : c) v = std::min(v, 1.0);
+        return c;
+    }
     /// Classified then interpolated (premultiplied rgb, alpha).
     Rgba preClassified(const V3& u) const {
         const double x = u[0] - 0.5, y = u[1] - 0.5, z = u[2] - 0.5;
@@ -255,8 +298,9 @@ void renderPixel(const Ctx& cx, const V3& origin, const V3& dir, float* rgba, fl
                 }
                 hitT = b;
                 const V3 uh = add(o, scale(d, b));
-                V3 col =
-                    cx.shade({s.isoColor[0], s.isoColor[1], s.isoColor[2]}, cx.gradient(uh), dir);
+                const V3 iso{s.isoColor[0], s.isoColor[1], s.isoColor[2]};
+                V3 col = cx.r.lit() ? cx.isoLight(iso, cx.gradient(uh), uh, dir, !above)
+                                    : cx.shade(iso, cx.gradient(uh), dir);
                 if (cue) col = scale(col, cueFactor(b));
                 C = col;
                 A = 1;
@@ -293,7 +337,11 @@ void renderPixel(const Ctx& cx, const V3& origin, const V3& dir, float* rgba, fl
                 const double a = cx.correct(q[3], ds);
                 k = {q[0] * a, q[1] * a, q[2] * a, a};
             }
-            if (cx.r.lit() && k[3] > 0) {
+            // (A lit sample behind opacity 1 - 1e-6 adds less than 1e-6: its exact light rays,
+            // hundreds of samples each, are not marched.)
+            if (cx.r.lit() && k[3] > 0 && A > 1 - 1e-6) {
+                k = {0, 0, 0, k[3]};
+            } else if (cx.r.lit() && k[3] > 0) {
                 V3 col = cx.light({k[0] / k[3], k[1] / k[3], k[2] / k[3]}, grad, u, dir);
                 k = {col[0] * k[3], col[1] * k[3], col[2] * k[3], k[3]};
             } else if (shade && k[3] > 0) {

@@ -196,7 +196,7 @@ void resolveLighting(ResolvedSettings& r, const StoreMeta& meta) {
 
 }  // namespace
 
-bool lightingApplies(Mode m) { return m == Mode::Dvr; }
+bool lightingApplies(Mode m) { return m == Mode::Dvr || m == Mode::Iso; }
 
 int lightGridLevel(const StoreMeta& meta, uint32_t resolution) {
     const int n = meta.levelCount();

@@ -106,7 +106,8 @@ ResolvedSettings resolveSettings(const RenderSettings& s, const StoreMeta& meta)
 /// Whether --shade and --depth-cue act in a mode (dvr, mida, mip-dvr; iso is always shaded).
 /// The GPU variants and the reference both follow this.
 bool shadingApplies(Mode m);
-/// Whether --shadows and --ao act in a mode (DVR).
+/// Whether --shadows and --ao act in a mode (DVR through the light grid; iso by exact rays from
+/// the hit).
 bool lightingApplies(Mode m);
 /// The light grid's level: the finest whose longest axis has at most `resolution` voxels (the
 /// coarsest level when none has).

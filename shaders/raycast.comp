@@ -548,11 +548,69 @@ float isoCrossing(vec3 o, vec3 d, int want, float from, float a, float b, float 
 }
 
 // The shaded surface colour at ray parameter t (unlit where no brick is sampled there).
-vec3 isoColorAt(vec3 o, vec3 d, int want, float t, vec3 dir) {
+#ifndef BRICKRAY_DENSE_BASELINE
+// Lit iso surfaces (LIGHTING_LIT in iso mode; no light grid): rays from the hit at the ray's
+// level. A ray is blocked where it meets the far side of the iso value (the side the viewer is
+// not on); its samples start one voxel of the level off the surface, a voxel apart.
+bool isoBlocked(vec3 u, vec3 w, float side, int want, float fromMm, float toMm) {
+    vec3 dv = voxelDirection(w);
+    float step = p.finestVoxelMm * exp2(float(want));
+    for (int j = 0; j < 4096; ++j) {
+        float s = fromMm + float(j) * step;
+        if (s > toMm) break;
+        vec3 q = u + s * dv;
+        if (any(lessThan(q, vec3(0.0))) || any(greaterThan(q, p.dims0.xyz))) break;
+        bool sampled;
+        float v;
+        if (isoSideAt(q, want, sampled, v) != side) return true;
+    }
+    return false;
+}
+
+// The surface colour at u (world gradient grad) lit as lightSample lights DVR: shadows from
+// R.lightDir (0 or 1: the surface is opaque), occlusion as the open fraction of the AO
+// directions in the hemisphere the viewer's side faces (from a voxel out to the radius).
+vec3 isoLit(vec3 u, vec3 grad, vec3 dir, float side, int want) {
+    float gl = length(grad);
+    vec3 nrm = gl > 1e-20 ? side * grad / gl : -dir;  // towards the viewer's side
+    float voxel = p.finestVoxelMm * exp2(float(want));
+    bool shadows = R.lightDir.w != 0.0;
+    vec3 l = shadows ? R.lightDir.xyz : -dir;
+    float T = shadows && isoBlocked(u, l, side, want, voxel, 3.0e38) ? 0.0 : 1.0;
+    float occ = 1.0;
+    int dirs = int(R.aoParams.w);
+    if (dirs > 0) {
+        float open = 0.0, count = 0.0;
+        float radius = R.aoParams.x + R.aoParams.y * R.aoParams.z;
+        for (int i = 0; i < dirs; ++i) {
+            vec3 w = normalize(AO_DIRS[i]);
+            if (dot(w, nrm) <= 1e-6) continue;
+            count += 1.0;
+            if (!isoBlocked(u, w, side, want, max(voxel, R.aoParams.x), radius)) open += 1.0;
+        }
+        if (count > 0.0) occ = open / count;
+    }
+    float ambient = R.light.x * (1.0 - R.lightGrid.w * (1.0 - occ));
+    float nl = abs(dot(nrm, l)), nh = abs(dot(nrm, normalize(l - dir)));
+    if (gl <= 1e-20) nl = nh = 1.0;
+    return min(
+        R.isoColor.rgb * (ambient + R.light.y * T * nl) + vec3(R.light.z * T * pow(nh, R.light.w)),
+        vec3(1.0));
+}
+#endif
+
+// The iso surface's colour at ray parameter t, reached from `side` of the iso value.
+vec3 isoColorAt(vec3 o, vec3 d, int want, float t, vec3 dir, float side) {
     vec3 u = o + t * d;
     Located L = locateCached(u, want);
-    vec3 col =
-        shade(R.isoColor.rgb, L.kind == REGION_SAMPLE ? sampleNode(L, u).grad : vec3(0.0), dir);
+    vec3 grad = L.kind == REGION_SAMPLE ? sampleNode(L, u).grad : vec3(0.0);
+    vec3 col;
+#ifndef BRICKRAY_DENSE_BASELINE
+    if (LIT)
+        col = isoLit(u, grad, dir, side, want);
+    else
+#endif
+        col = shade(R.isoColor.rgb, grad, dir);
     if (DEPTH_CUE) col *= exp(-R.cueRate * max(t - R.cueOrigin, 0.0));
     return col;
 }
@@ -744,7 +802,7 @@ void main() {
                 if (isoSide != 0.0 && side != isoSide) {
                     hitT =
                         isoCrossing(o, d, want, isoSide, isoKnownT, t, prevV, havePrev, 0.0, false);
-                    C = isoColorAt(o, d, want, hitT, dir);
+                    C = isoColorAt(o, d, want, hitT, dir, isoSide);
                     A = 1.0;
                     break;
                 }
@@ -923,7 +981,7 @@ void main() {
                 isoSide = side;  // the first sample tells which side the ray starts on
             } else if (side != isoSide) {
                 hitT = isoCrossing(o, d, want, isoSide, isoKnownT, t, prevV, havePrev, v, true);
-                C = isoColorAt(o, d, want, hitT, dir);
+                C = isoColorAt(o, d, want, hitT, dir, isoSide);
                 A = 1.0;
                 done = true;
             }

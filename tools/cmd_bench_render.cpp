@@ -123,7 +123,7 @@ Run addBenchRender(CLI::App& bench) {
         CameraFlags camera;
         BudgetFlags budgets;
         int repeats = 5;
-        bool shade = false, reference = true, ab = false;
+        bool shade = false, reference = true, ab = false, lighting = false;
         uint32_t experiment = 1;
     };
     auto o = std::make_shared<Opts>();
@@ -138,6 +138,9 @@ Run addBenchRender(CLI::App& bench) {
     app->add_option("--repeats", o->repeats, "timed frames per setting (median)")
         ->capture_default_str();
     app->add_flag("--shade", o->shade, "shaded DVR, iso, MIDA and MIP-DVR");
+    app->add_flag("--lighting", o->lighting,
+                  "DVR: also time --shadows, --ao and both against the unlit frame (frames "
+                  "alternated), with the light grid kept and rebuilt every frame");
     app->add_flag("!--no-reference", o->reference, "skip the CPU reference (and the errors)");
     app->add_flag("--ab", o->ab,
                   "development: also time the shader path under evaluation against the "
@@ -246,6 +249,42 @@ Run addBenchRender(CLI::App& bench) {
                         r["no_cell_skip"] = {{"frame_ms_median", msOff},
                                              {"samples", all.samples()},
                                              {"skip_vs_no_skip", errorJson(imageError(img, all))}};
+                    }
+                    if (bias > 0 && mode == Mode::Dvr && o->lighting) {
+                        // Lit frames against the unlit one, alternated so all see the same
+                        // host load: with the light grid kept (a still view) and rebuilt each
+                        // frame (a moving light or camera).
+                        struct Lit {
+                            const char* name;
+                            bool shadows, ao;
+                        };
+                        nlohmann::json lj;
+                        for (const Lit& x : {Lit{"shadows", true, false}, Lit{"ao", false, true},
+                                             Lit{"shadows_ao", true, true}}) {
+                            RenderSettings l = s;
+                            l.shadows = x.shadows;
+                            l.ao = x.ao;
+                            rc.render(l, 300, &st);
+                            std::vector<double> plain, kept, rebuilt;
+                            for (int i = 0; i < o->repeats; ++i) {
+                                FrameStats fs;
+                                rc.frame(s, &fs);
+                                plain.push_back(fs.gpuMs);
+                                rc.frame(l, &fs);
+                                kept.push_back(fs.gpuMs);
+                                rc.invalidateLightGrid();
+                                rc.frame(l, &fs);
+                                rebuilt.push_back(fs.gpuMs);
+                            }
+                            const double p0 = median(plain);
+                            lj[x.name] = {
+                                {"unlit_ms", p0},
+                                {"grid_kept_ms", median(kept)},
+                                {"grid_rebuilt_ms", median(rebuilt)},
+                                {"kept_over_unlit", median(kept) / std::max(p0, 1e-9)},
+                                {"rebuilt_over_unlit", median(rebuilt) / std::max(p0, 1e-9)}};
+                        }
+                        r["lighting"] = lj;
                     }
                     if (bias > 0 && o->ab) {
                         // Alternate frames so both paths see the same host load.

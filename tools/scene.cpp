@@ -91,8 +91,8 @@ void refuseInapplicable(const SceneOptions& o, Mode mode, const std::vector<Fusi
                      inMode + "(dvr, mida, mip-dvr and iso only)");
         for (const char* f : {"--shadows", "--ao"})
             refuseUnless(app, f, lightingApplies(mode) && !fused,
-                         fused ? std::string("to a fused scene (single-volume dvr only)")
-                               : inMode + "(dvr only)");
+                         fused ? std::string("to a fused scene (single-volume dvr and iso only)")
+                               : inMode + "(dvr and iso only)");
         refuseUnless(app, "--window",
                      !(mode == Mode::Dvr || mode == Mode::Iso || mode == Mode::Depth) ||
                          !o.cutPlane.empty() || fused,
@@ -264,11 +264,12 @@ void addSceneOptions(CLI::App& app, SceneOptions& o) {
         ->capture_default_str();
     app.add_flag("--shade", o.shade, "Blinn-Phong shading from central-difference gradients");
     app.add_flag("--shadows", o.shadows,
-                 "dvr: shadows from a directional light (a light grid of the resident bricks "
-                 "at a coarse level, rebuilt each frame)");
+                 "dvr and iso: shadows from a directional light (dvr: a light grid of the "
+                 "resident bricks at a coarse level; iso: exact rays from the hit)");
     app.add_option("--light", o.light,
                    "X,Y,Z: world direction towards the light (default above and behind the eye)");
-    app.add_flag("--ao", o.ao, "dvr: ambient occlusion by the TF's opacity within a radius");
+    app.add_flag("--ao", o.ao,
+                 "dvr and iso: ambient occlusion (dvr: by the TF's opacity) within a radius");
     app.add_option("--ao-radius", o.aoRadius, "AO radius in mm (default 3 light-grid cells)");
     app.add_option("--ao-strength", o.aoStrength, "AO: 0 none .. 1 full darkening of ambient")
         ->capture_default_str();
@@ -451,10 +452,12 @@ Scene buildScene(const SceneOptions& o) {
         refuseUnless(*o.app, "--light", o.shadows, "without --shadows");
         for (const char* f : {"--ao-radius", "--ao-strength", "--ao-directions"})
             refuseUnless(*o.app, f, o.ao, "without --ao");
-        refuseUnless(*o.app, "--light-resolution", lit, "without --shadows or --ao");
+        refuseUnless(*o.app, "--light-resolution", lit && s.mode != Mode::Iso,
+                     "without --shadows or --ao, and in iso mode (exact rays from the hit)");
     }
     if ((o.shadows || o.ao) && fused)
-        throw UsageError("--shadows and --ao: single-volume dvr only (not in a fused scene)");
+        throw UsageError(
+            "--shadows and --ao: single-volume dvr and iso only (not in a fused scene)");
     ResolvedSettings resolved = resolveSettings(s, m);  // usage errors before any GPU work
     sc.fusion = FusionSettings{s, layers};
     sc.fused = fused;
