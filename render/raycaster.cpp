@@ -227,7 +227,7 @@ vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r, bool lightGr
              BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
              BindingType::SampledImage, BindingType::StorageBuffer, BindingType::StorageBuffer,
              BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
-             BindingType::StorageBuffer},
+             BindingType::StorageBuffer, BindingType::SampledImage},
             0,
             spec};
     };
@@ -356,9 +356,11 @@ void Raycaster::prepare(const RenderSettings& settings) {
     }
     bindShared(*mCurrent);
     mCurrent->bindBuffer(12, mLight);
+    mCurrent->bindImage(13, mLightImage);
     if (mLightPass) {
         bindShared(*mLightPass);
         mLightPass->bindBuffer(12, mLight);
+        mLightPass->bindImage(13, mLightImage);
     }
     setAllTiles();
 }
@@ -369,8 +371,10 @@ void Raycaster::prepareLighting(const ResolvedSettings& r, gpu::RenderParams& p)
         const StoreMeta& m = store().meta();
         const int level = r.lightLevel;
         const Vec3i d = levelDims(m.dims, level);
-        mLightDims = {uint32_t(d[0]), uint32_t(d[1]), uint32_t(d[2])};
-        if (r.s.mode != Mode::Iso) nodes = uint64_t(d[0]) * d[1] * d[2];
+        if (r.s.mode != Mode::Iso) {
+            mLightDims = {uint32_t(d[0]), uint32_t(d[1]), uint32_t(d[2])};
+            nodes = uint64_t(d[0]) * d[1] * d[2];
+        }
         // Steps of one grid cell: the level's finest voxel edge (mm).
         const double cellMm = mPager->finestVoxelMm() * std::ldexp(1.0, level);
         p.lightDir = v4(r.lightDir[0], r.lightDir[1], r.lightDir[2], r.s.shadows ? 1 : 0);
@@ -394,13 +398,31 @@ void Raycaster::prepareLighting(const ResolvedSettings& r, gpu::RenderParams& p)
             p.clipVoxel[i] = v4(nu[0], nu[1], nu[2], w);
         }
     }
-    const uint64_t bytes = 16 + 8 * nodes;
+    const bool grid = nodes > 1 || (r.lit() && r.s.mode != Mode::Iso);
+    const uint64_t bytes = 16 + 4 * nodes;
     if (mLight.handle() == VK_NULL_HANDLE || mLight.size() < bytes) {
         mLight = vk::Buffer(mCtx, vk::BufferDesc{bytes,
                                                  VK_BUFFER_USAGE_STORAGE_BUFFER_BIT |
                                                      VK_BUFFER_USAGE_TRANSFER_DST_BIT |
                                                      VK_BUFFER_USAGE_TRANSFER_SRC_BIT,
                                                  vk::MemoryUse::DeviceOnly, "light grid"});
+        mLightKeyDrawn.clear();
+    }
+    // The texture: the grid's size when there is a grid; otherwise whatever is there (unlit and
+    // iso variants never read it; an unlit frame between lit ones keeps the lit grid).
+    const vk::Image3DDesc& id = mLightImage.desc();
+    if (mLightImage.handle() == VK_NULL_HANDLE ||
+        (grid &&
+         (id.width != mLightDims[0] || id.height != mLightDims[1] || id.depth != mLightDims[2]))) {
+        if (!grid) mLightDims = {1, 1, 1};
+        vk::Image3DDesc desc;
+        desc.width = mLightDims[0];
+        desc.height = mLightDims[1];
+        desc.depth = mLightDims[2];
+        desc.format = VK_FORMAT_R16G16_UNORM;  // (T, occlusion) in [0, 1]; linear filtering
+        desc.name = "light grid texture";
+        mLightImage = vk::Image3D(mCtx, desc);
+        mLightImageFresh = true;
         mLightKeyDrawn.clear();
     }
     if (mLightHeader.handle() == VK_NULL_HANDLE) {
@@ -458,6 +480,10 @@ std::vector<uint32_t> Raycaster::missedTiles(uint64_t frame) const {
 
 void Raycaster::record(vk::Commands& cmd) const {
     if (mDispatchTiles == 0) return;
+    if (mLightImageFresh) {
+        cmd.imageToShaderRead(mLightImage, true);
+        mLightImageFresh = false;
+    }
     // The light grid first, unless the one drawn last is still what these settings make: it
     // met no missing brick (the header copied back after it says so) and its key is the same.
     bool gridPass = false;
@@ -474,6 +500,10 @@ void Raycaster::record(vk::Commands& cmd) const {
         const uint32_t x = uint32_t(std::min<uint64_t>(groups, 1024));
         cmd.dispatch(*mLightPass, x, uint32_t((groups + x - 1) / x), 1);
         cmd.barrier();
+        cmd.imageToTransferDst(mLightImage);
+        cmd.copyBufferToImage(mLight, 16, mLightImage, 0, 0, 0, mLightDims[0], mLightDims[1],
+                              mLightDims[2]);
+        cmd.imageToShaderRead(mLightImage, false);
         mLightKeyDrawn = mLightKey;
         ++mLightPasses;
     }

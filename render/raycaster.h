@@ -15,6 +15,7 @@
 #include "render/pass_resources.h"
 #include "render/render_settings.h"
 #include "vk/context.h"
+#include "vk/image.h"
 
 namespace brickray {
 
@@ -137,6 +138,8 @@ class Raycaster {
     vk::ComputePipeline* mLightPass = nullptr;  ///< the light grid's pass when lit
     vk::Buffer mLight;                          ///< gpu light grid (raycast.comp binding 12)
     vk::Buffer mLightHeader;                    ///< its header, copied back after a grid pass
+    vk::Image3D mLightImage;  ///< the grid's nodes as a texture (binding 13; 1 texel unlit)
+    mutable bool mLightImageFresh = false;  ///< created, not yet in the shader-read layout
     uint64_t mLightNodes = 0;
     std::string mTablesKeyUsed;  ///< the key of the tables this render uses
     /// What the light grid depends on now, and what the grid last drawn was drawn for.

@@ -48,11 +48,13 @@ layout(std430, binding = 10) readonly buffer Cells { CellRange cellRanges[]; };
 // Region renders behind others (R.regionFront): the opacity in front of each pixel.
 layout(std430, binding = 11) readonly buffer Front { float frontOpacity[]; };
 // The light grid (see "Light grid" below).
+// The grid pass writes the buffer; the host copies its nodes into the texture the rays sample.
 layout(std430, binding = 12) buffer LightGrid {
     uint lightMissed;  // 1: this grid pass met a missing brick (the host clears it before)
     uint lightPad0, lightPad1, lightPad2;
-    vec2 lightCells[];  // (transmittance towards the light, ambient occlusion), x fastest
+    uint lightCells[];  // packUnorm2x16(transmittance towards the light, occlusion), x fastest
 };
+layout(binding = 13) uniform sampler3D lightTexture;  // the same nodes, RG16 unorm, trilinear
 const bool LIT = LIGHTING == BRICKRAY_LIGHTING_LIT;
 #else
 const bool LIT = false;
@@ -452,26 +454,14 @@ void lightGridMain() {
                                  R.aoParams.z, level, int(R.aoParams.y));
         ao = min(1.0, 2.0 * sum / float(dirs));
     }
-    lightCells[idx] = vec2(T, ao);
+    lightCells[idx] = packUnorm2x16(vec2(T, ao));
     if (missed) lightMissed = 1u;
 }
 
-// The grid's (transmittance, occlusion) at u, trilinear between nodes (clamped at the edges).
+// The grid's (transmittance, occlusion) at u, trilinear between nodes (clamped at the edges):
+// node g sits at texture coordinate (g + 1/2) / n.
 vec2 lightAt(vec3 u) {
-    uvec3 n = R.lightDims.xyz;
-    vec3 g = clamp(u / R.lightGrid.x - 0.5, vec3(0.0), vec3(n) - 1.0);
-    uvec3 a = uvec3(g), b = min(a + 1u, n - 1u);
-    vec3 f = g - vec3(a);
-    uint sy = n.x, sz = n.x * n.y;
-    vec2 c00 =
-        mix(lightCells[a.x + sy * a.y + sz * a.z], lightCells[b.x + sy * a.y + sz * a.z], f.x);
-    vec2 c10 =
-        mix(lightCells[a.x + sy * b.y + sz * a.z], lightCells[b.x + sy * b.y + sz * a.z], f.x);
-    vec2 c01 =
-        mix(lightCells[a.x + sy * a.y + sz * b.z], lightCells[b.x + sy * a.y + sz * b.z], f.x);
-    vec2 c11 =
-        mix(lightCells[a.x + sy * b.y + sz * b.z], lightCells[b.x + sy * b.y + sz * b.z], f.x);
-    return mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
+    return texture(lightTexture, u / (R.lightGrid.x * vec3(R.lightDims.xyz))).rg;
 }
 
 // The transmittance towards the light at u of a sample at `level`: the first grid cell of the
