@@ -379,3 +379,42 @@ TEST_F(Cli, TheSweepsFindingsAreRefusedAtTheDoor) {
 
 }  // namespace
 }  // namespace brickray
+
+namespace brickray {
+namespace {
+
+TEST_F(Cli, ShadowsAndOcclusionDarkenTheRenderAndTheirFlagsAreCheckedAtTheDoor) {
+    const std::string store = ingestCh2();
+    ASSERT_FALSE(store.empty());
+    const std::string r = "render " + store + " --size 96x96 --view anterior -q --shade -o ";
+    const std::string plain = path("plain.png"), lit = path("lit.png"), ao = path("ao.png");
+    ASSERT_EQ(run(r + plain).code, 0);
+    const std::string stats = path("lit.json");
+    ASSERT_EQ(run(r + lit + " --shadows --light 1,0.6,0.5 --stats " + stats).code, 0);
+    ASSERT_EQ(run(r + ao + " --ao --ao-radius 4 --ao-directions 26 --ao-strength 1").code, 0);
+    const double p = meanRgb(plain), l = meanRgb(lit), a = meanRgb(ao);
+    std::printf("mean rgb: plain %.4f, shadows %.4f, ao %.4f\n", p, l, a);
+    EXPECT_LT(l, 0.9 * p) << "shadows darken the head";
+    EXPECT_LT(a, p) << "occlusion darkens the ambient term";
+    EXPECT_GT(a, 0.5 * p);
+    std::ifstream in(stats);
+    const std::string js((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    EXPECT_NE(js.find("dvr/post/shade/shadows"), std::string::npos);
+
+    const std::string out = path("x.png");
+    const std::string q = "render " + store + " --size 16x16 -o " + out + " ";
+    expectFailure(run(q + "--mode mip --shadows"), 2, "--shadows does not apply to --mode mip",
+                  out);
+    expectFailure(run(q + "--light 0,0,1"), 2, "--light does not apply without --shadows", out);
+    expectFailure(run(q + "--ao-radius 3"), 2, "--ao-radius does not apply without --ao", out);
+    expectFailure(run(q + "--shadows --light 0,0,0"), 2, "--light: the direction is zero", out);
+    expectFailure(run(q + "--ao --ao-directions 7"), 2, "--ao-directions 7: 6, 14 or 26", out);
+    expectFailure(run(q + "--ao --ao-radius 1"), 2, "--ao-radius 1: more than 1.5 voxels", out);
+    expectFailure(run(q + "--mode iso --shadows --light-resolution 32"), 2,
+                  "--light-resolution does not apply", out);
+    expectFailure(run("render " + store + " " + store + " --size 16x16 -o " + out + " --shadows"),
+                  2, "--shadows does not apply to a fused scene", out);
+}
+
+}  // namespace
+}  // namespace brickray

@@ -260,6 +260,12 @@ RenderImage render(Scene&& sc, SceneRenderer& renderer, int maxFrames, ProgressR
     const int me = rank(), n = size();
     const RenderSettings base = sc.fusion.base;
     const Rule rule = ruleOf(base.mode);
+    // A rank's light grid would see only the bricks its region holds: shadows and occlusion
+    // from the other ranks' parts are not exchanged.
+    if (sc.resolved.lit())
+        throw UsageError(
+            "--shadows and --ao: not under MPI (a rank's light rays would see only its own "
+            "region); render on one process");
     if (sc.fused) {
         // Intermixed volumes split in the first store's voxel space, composited in DVR.
         if (base.mode != Mode::Dvr)
