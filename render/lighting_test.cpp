@@ -123,17 +123,32 @@ ShadowProfile shadowProfile(const RenderImage& im, uint32_t y) {
     return p;
 }
 
+// A scene's store, its level 0 for the reference, and a raycaster over it.
+struct Scene {
+    std::unique_ptr<Store> store;
+    DenseVolume vol;
+    std::unique_ptr<Raycaster> rc;
+};
+Scene makeScene(vk::Context& ctx, double (*field)(int64_t, int64_t, int64_t), const char* name,
+                int brick = 16) {
+    FunctionSource src({kW, kH, kD}, DType::Float32, field);
+    Scene sc;
+    sc.store = Store::open(buildTestStore(src, name, brick));
+    sc.vol = DenseVolume::load(*sc.store);
+    sc.rc = std::make_unique<Raycaster>(ctx, *sc.store, PagerOptions{});
+    return sc;
+}
+
 TEST_F(Lighting, TheSphereCastsItsShadowWhereTheExactRaysPutIt) {
-    FunctionSource src({kW, kH, kD}, DType::Float32, sphereOverSlab);
-    auto store = Store::open(buildTestStore(src, "shadow_scene.brk", 16));
-    const DenseVolume vol = DenseVolume::load(*store);
-    Raycaster rc(*sCtx, *store, PagerOptions{});
+    Scene sc = makeScene(*sCtx, sphereOverSlab, "shadow_scene.brk", 16);
+    const DenseVolume& vol = sc.vol;
+    Raycaster& rc = *sc.rc;
     RenderSettings s = topView();
     s.shade = true;
     const RenderImage plain = rc.render(s, 50);
     s.shadows = true;
     s.light = Vec3d{-1, 0, 1};
-    const RenderImage ref = renderReference(*store, vol, s);
+    const RenderImage ref = renderReference(*sc.store, vol, s);
     const uint32_t row = 32;  // through the sphere's centre
     const ShadowProfile pr = shadowProfile(ref, row), pp = shadowProfile(plain, row);
     std::printf("reference: lit %.3f, shadow %.3f, edges %.2f .. %.2f, penumbra %.2f px\n", pr.lit,
@@ -189,10 +204,9 @@ TransferFunction opaqueTf() {
 }
 
 TEST_F(Lighting, AmbientOcclusionDarkensTheTrenchAsTheExactRaysDo) {
-    FunctionSource src({kW, kH, kD}, DType::Float32, trenchSlab);
-    auto store = Store::open(buildTestStore(src, "ao_scene.brk", 16));
-    const DenseVolume vol = DenseVolume::load(*store);
-    Raycaster rc(*sCtx, *store, PagerOptions{});
+    Scene sc = makeScene(*sCtx, trenchSlab, "ao_scene.brk", 16);
+    const DenseVolume& vol = sc.vol;
+    Raycaster& rc = *sc.rc;
     RenderSettings s = topView();
     s.tf = opaqueTf();
     s.ao = true;
@@ -201,7 +215,7 @@ TEST_F(Lighting, AmbientOcclusionDarkensTheTrenchAsTheExactRaysDo) {
     s.diffuse = 0.4;
     for (uint32_t dirs : {6u, 14u, 26u}) {
         s.aoDirections = dirs;
-        const RenderImage ref = renderReference(*store, vol, s);
+        const RenderImage ref = renderReference(*sc.store, vol, s);
         const double top = luma(ref, 20, 32), floor = luma(ref, 47, 32);
         const RenderStats st{};
         const RenderImage gpu = rc.render(s, 50);
@@ -260,17 +274,16 @@ TEST_F(Lighting, AFrameDrawnBeforeTheLightGridsBricksArriveIsDrawnAgain) {
 
 // Iso surfaces: exact rays from the hit (no grid), hard shadows and hemisphere occlusion.
 TEST_F(Lighting, IsoSurfacesCastHardShadowsAndTakeOcclusionLikeTheReference) {
-    FunctionSource src({kW, kH, kD}, DType::Float32, sphereOverSlab);
-    auto store = Store::open(buildTestStore(src, "iso_shadow_scene.brk", 16));
-    const DenseVolume vol = DenseVolume::load(*store);
-    Raycaster rc(*sCtx, *store, PagerOptions{});
+    Scene sc = makeScene(*sCtx, sphereOverSlab, "iso_shadow_scene.brk", 16);
+    const DenseVolume& vol = sc.vol;
+    Raycaster& rc = *sc.rc;
     RenderSettings s = topView();
     s.tf.reset();
     s.mode = Mode::Iso;
     s.iso = 0.25;  // the slab's and the sphere's surfaces
     s.shadows = true;
     s.light = Vec3d{-1, 0, 1};
-    const RenderImage ref = renderReference(*store, vol, s);
+    const RenderImage ref = renderReference(*sc.store, vol, s);
     const RenderImage gpu = rc.render(s, 50);
     const ShadowProfile pr = shadowProfile(ref, 32), pg = shadowProfile(gpu, 32);
     size_t off = 0;
@@ -287,10 +300,9 @@ TEST_F(Lighting, IsoSurfacesCastHardShadowsAndTakeOcclusionLikeTheReference) {
     EXPECT_NEAR(pg.lit, pr.lit, 0.01);
     EXPECT_LT(double(off), 0.03 * kW * kH) << "only the hard shadow's edge pixels differ";
 
-    FunctionSource trench({kW, kH, kD}, DType::Float32, trenchSlab);
-    auto tstore = Store::open(buildTestStore(trench, "iso_ao_scene.brk", 16));
-    const DenseVolume tvol = DenseVolume::load(*tstore);
-    Raycaster trc(*sCtx, *tstore, PagerOptions{});
+    Scene tsc = makeScene(*sCtx, trenchSlab, "iso_ao_scene.brk", 16);
+    const DenseVolume& tvol = tsc.vol;
+    Raycaster& trc = *tsc.rc;
     RenderSettings a = topView();
     a.tf.reset();
     a.mode = Mode::Iso;
@@ -301,7 +313,7 @@ TEST_F(Lighting, IsoSurfacesCastHardShadowsAndTakeOcclusionLikeTheReference) {
     a.ambient = 0.6;  // (no specular: the top stays below 1)
     a.diffuse = 0.2;
     a.specular = 0;
-    const RenderImage aref = renderReference(*tstore, tvol, a);
+    const RenderImage aref = renderReference(*tsc.store, tvol, a);
     const RenderImage agpu = trc.render(a, 50);
     const ImageDiff d = diff(agpu, aref);
     const double top = luma(aref, 20, 32), floor = luma(aref, 47, 32);
