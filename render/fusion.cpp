@@ -217,6 +217,11 @@ std::string FusionRenderer::variantName(const FusionSettings& settings) {
     return v;
 }
 
+bool FusionRenderer::lightable(const FusionSettings& settings) {
+    const Plan p = plan(settings);
+    return p.single && p.overlays.empty();
+}
+
 uint32_t FusionRenderer::fusedKinds(const FusionSettings& fs, const Plan& p) {
     uint32_t kinds = 0;
     for (size_t e = 0; e < p.fused.size(); ++e) {

@@ -97,6 +97,9 @@ class FusionRenderer {
     size_t layerCount() const { return mPagers.size(); }
     /// The pass name for settings, e.g. "fuse3/dvr/shade+mip" ("dvr/post" for one layer).
     static std::string variantName(const FusionSettings& settings);
+    /// Whether shadows and AO can light the scene: one intensity volume drawn by the
+    /// raycaster, no overlays (the fused pass and overlays are unlit).
+    static bool lightable(const FusionSettings& settings);
 
     /// Which layers intermix, which are overlays, their resolved settings (validates).
     struct Plan {

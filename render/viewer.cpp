@@ -497,7 +497,7 @@ void Viewer::run(vk::Window& window) {
         j["m"] = modeName(b.mode);
         j["c"] = {b.camera.eye,        b.camera.lookAt, b.camera.up,    b.camera.lodBias,
                   b.camera.stepVoxels, window.width(),  window.height()};
-        j["s"] = b.shade;
+        j["s"] = {b.shade, b.shadows, b.ao};
         j["t"] = mTime;
         j["x"] = {mCrosshair,       viewerLayoutName(mOpts.layout),
                   mOpts.showPlanes, mSliceWindow ? nlohmann::json(*mSliceWindow) : nlohmann::json(),

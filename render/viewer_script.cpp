@@ -155,6 +155,10 @@ ViewerScript parseViewerScript(const std::string& text, const std::string& sourc
                 st.step = number("step");
             else if (k == "shade")
                 st.shade = flag();
+            else if (k == "shadows")
+                st.shadows = flag();
+            else if (k == "ao")
+                st.ao = flag();
             else if (k == "hide")
                 st.hide = names();
             else if (k == "show")
@@ -180,6 +184,10 @@ void applyScriptStep(FusionSettings& scene, const ViewerStep& step) {
     if (step.lodBias) b.camera.lodBias = *step.lodBias;
     if (step.step) b.camera.stepVoxels = *step.step;
     if (step.shade) b.shade = *step.shade;
+    if (step.shadows) b.shadows = *step.shadows;
+    if (step.ao) b.ao = *step.ao;
+    if ((step.shadows || step.ao) && (b.shadows || b.ao) && !FusionRenderer::lightable(scene))
+        throw UsageError("script: \"shadows\" and \"ao\" light single-volume scenes only");
     auto find = [&](const std::string& name) -> FusionLayer& {
         for (auto& l : scene.layers)
             if (l.name == name) return l;

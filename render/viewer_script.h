@@ -6,7 +6,8 @@
 /// "anterior", "frames": N (move there over N frames; 0 jumps), "hold": M (still frames after,
 /// ending early once converged), "screenshot": "file.png" (the image without the UI unless
 /// "screenshot_ui": true; offscreen: the rendered image), "mode": "mip", "tf": "hot",
-/// "lod_bias": 1, "step": 0.5, "shade": true, "hide": ["vol"], "show": ["vol"], "time": 2 (the
+/// "lod_bias": 1, "step": 0.5, "shade": true, "shadows": true, "ao": true (single-volume
+/// DVR and iso), "hide": ["vol"], "show": ["vol"], "time": 2 (the
 /// time point of a series, `view --series`), "nudge": [tx, ty, tz, rx, ry, rz] (moves the
 /// moving volume by mm and degrees), "register": true (registers it onto the first from its
 /// pose; "background": while the frames go on, as the G key does), "layout": "3d" | "quad" |
@@ -34,7 +35,7 @@ struct ViewerStep {
     std::optional<Mode> mode;
     std::string tf;
     std::optional<double> lodBias, step;
-    std::optional<bool> shade;
+    std::optional<bool> shade, shadows, ao;
     std::vector<std::string> hide, show;
     std::optional<int> time;                     ///< a time point of the viewer's series
     std::optional<std::array<double, 6>> nudge;  ///< tx, ty, tz (mm), rx, ry, rz (degrees)

@@ -13,7 +13,7 @@ TEST(ViewerScript, ReadsEveryKey) {
     const ViewerScript s = parseViewerScript(R"({"steps": [
         {"eye": [1, 2, 3], "look_at": [4, 5, 6], "up": [0, 0, 1], "frames": 12, "hold": 3,
          "screenshot": "a.png", "screenshot_ui": true, "mode": "mip", "tf": "hot",
-         "lod_bias": 2, "step": 0.25, "shade": false, "hide": ["aal"], "show": ["ch2", "pet"],
+         "lod_bias": 2, "step": 0.25, "shade": false, "shadows": true, "ao": false, "hide": ["aal"], "show": ["ch2", "pet"],
          "time": 2, "nudge": [1, 2, 3, 4, 5, 6], "register": true},
         {"view": "left"}]})",
                                              "s.json");
@@ -31,6 +31,8 @@ TEST(ViewerScript, ReadsEveryKey) {
     EXPECT_EQ(*a.lodBias, 2);
     EXPECT_EQ(*a.step, 0.25);
     EXPECT_EQ(*a.shade, false);
+    EXPECT_EQ(*a.shadows, true);
+    EXPECT_EQ(*a.ao, false);
     EXPECT_EQ(a.hide, std::vector<std::string>{"aal"});
     EXPECT_EQ(a.show, (std::vector<std::string>{"ch2", "pet"}));
     EXPECT_EQ(*a.time, 2);
@@ -60,6 +62,7 @@ TEST(ViewerScript, MalformedScriptsNameTheFileStepAndKey) {
         {R"({"steps": [{"lod_bias": -2}]})", "lod_bias must be >= 0"},
         {R"({"steps": [{"view": 3}]})", "\"view\" must be a string"},
         {R"({"steps": [{"shade": "yes"}]})", "\"shade\" must be true or false"},
+        {R"({"steps": [{"shadows": 1}]})", "\"shadows\" must be true or false"},
         {R"({"steps": [{"mode": "xyz"}]})", "step 1: \"mode\": unknown mode 'xyz'"},
         {R"({"steps": [{"hide": "aal"}]})", "\"hide\" must be a list"},
         {R"({"steps": [{"show": [1]}]})", "\"show\" must be a list of volume names"},

@@ -59,6 +59,13 @@ void Viewer::buildUi(const ViewerFrame& last) {
     if (ImGui::SliderFloat("LOD bias", &bias, 0.f, 8.f)) b.camera.lodBias = bias;
     if (ImGui::SliderFloat("step (voxels)", &step, 0.1f, 4.f)) b.camera.stepVoxels = step;
     ImGui::Checkbox("shade", &b.shade);
+    if (FusionRenderer::lightable(mScene) && lightingApplies(b.mode)) {
+        // Shadows and occlusion light single-volume DVR and iso.
+        ImGui::SameLine();
+        ImGui::Checkbox("shadows", &b.shadows);
+        ImGui::SameLine();
+        ImGui::Checkbox("ao", &b.ao);
+    }
     {
         int layout = int(mOpts.layout);
         if (ImGui::Combo("layout", &layout, "3d\0slices\0quad\0"))

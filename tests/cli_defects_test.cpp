@@ -416,5 +416,28 @@ TEST_F(Cli, ShadowsAndOcclusionDarkenTheRenderAndTheirFlagsAreCheckedAtTheDoor) 
                   2, "--shadows does not apply to a fused scene", out);
 }
 
+TEST_F(Cli, TheViewerTurnsShadowsOnFromItsScriptAsTheRenderDrawsThem) {
+    const std::string store = ingestCh2();
+    ASSERT_FALSE(store.empty());
+    {
+        std::ofstream f(path("lit.json"));
+        f << "{\"steps\": [{\"view\": \"anterior\", \"hold\": 50, \"screenshot\": \""
+          << path("v0.png") << "\"}, {\"shadows\": true, \"hold\": 50, \"screenshot\": \""
+          << path("v1.png") << "\"}]}";
+    }
+    const std::string flags = " --size 64x64 --shade -q";
+    RunResult r = run("view " + store + " --offscreen --script " + path("lit.json") + flags);
+    ASSERT_EQ(r.code, 0) << r.err;
+    ASSERT_EQ(
+        run("render " + store + " --view anterior --shadows -o " + path("r1.png") + flags).code, 0);
+    const PngDiff d = comparePngs(path("v1.png"), path("r1.png"));
+    EXPECT_LE(d.maxAbs, 2.0 / 255) << "the lit screenshot is the lit render";
+    EXPECT_LT(meanRgb(path("v1.png")), 0.9 * meanRgb(path("v0.png")));
+    // A fused scene is not lit: the script step is refused.
+    expectFailure(
+        run("view " + store + " " + store + " --offscreen --script " + path("lit.json") + flags), 2,
+        "light single-volume scenes only", "");
+}
+
 }  // namespace
 }  // namespace brickray
