@@ -175,7 +175,9 @@ TEST_F(Lighting, TheSphereCastsItsShadowWhereTheExactRaysPutIt) {
         const double cell = 96.0 / res;  // grid cell, voxels
         EXPECT_NEAR(pg.leave, pr.leave, 0.5 + 0.5 * cell) << res;
         // (The near edge touches the sphere's image: a coarse grid's penumbra can hide it.)
-        if (res >= 48) EXPECT_NEAR(pg.enter, pr.enter, 1.0 + 1.0 * cell) << res;
+        if (res >= 48) {
+            EXPECT_NEAR(pg.enter, pr.enter, 1.0 + 1.0 * cell) << res;
+        }
         EXPECT_NEAR(pg.dark, pr.dark, 0.03 + 0.02 * cell) << res;
         // The penumbra is the grid's: about a cell of it more than the exact rays'.
         EXPECT_LT(pg.penumbra, pr.penumbra + 1.5 * cell + 1) << res;
