@@ -107,6 +107,18 @@ class ModuleTest(unittest.TestCase):
         err = ref[..., :3].astype(np.float64) - gpu[..., :3]
         psnr = -10 * np.log10(max(float(np.mean(err ** 2)), 1e-12))
         self.assertGreater(psnr, 40, f"GPU against the CPU reference: {psnr:.1f} dB")
+        # Shadows and AO as keywords: the CLI's lit image, and refused where the flag is.
+        lit, sl = r.render(out, size=(48, 48), shade=True, shadows=True, light=(1, 0.6, 0.5),
+                           ao=True)
+        self.assertIn("shadows/ao", sl["variant"])
+        brickray.write_image(self.path("lit_py.png"), lit)
+        self.cli("render", out, "--size", "48x48", "--shade", "--shadows", "--light", "1,0.6,0.5",
+                 "--ao", "-q", "-o", self.path("lit_cli.png"))
+        with open(self.path("lit_py.png"), "rb") as a, open(self.path("lit_cli.png"), "rb") as b:
+            self.assertEqual(a.read(), b.read(), "the lit Python and CLI images differ")
+        with self.assertRaises(brickray.UsageError) as c:
+            r.render(out, size=(16, 16), mode="mip", shadows=True)
+        self.assertIn("shadows", str(c.exception))
 
     def test_slices_are_the_voxels_of_their_plane(self):
         vol = phantom()
