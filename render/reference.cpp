@@ -144,14 +144,22 @@ struct Ctx {
             for (const V3& dv : aoVox) sum += transmittance(u, dv, aoInner, aoDs, aoSteps);
             occ = std::min(1.0, 2 * sum / double(aoVox.size()));  // relative to a half space
         }
-        const double ambient = s.ambient * (1 - (s.ao ? s.aoStrength : 0) * (1 - occ));
         const double gl = norm(grad);
+        return litColor(color, occ, T, s.shade && gl > 1e-20, brickray::scale(grad, 1 / gl), dir);
+    }
+    /// Colour lit with occlusion occ and transmittance T (raycast.comp litColor): ambient x (1 -
+    /// strength (1 - occ)) + T x (diffuse, and with a normal n two-sided Blinn-Phong's |n.l|
+    /// diffuse and specular), clamped to [0, 1].
+    V3 litColor(const V3& color, double occ, double T, bool hasNormal, const V3& n,
+                const V3& dir) const {
+        const RenderSettings& s = r.s;
+        const double ambient = s.ambient * (1 - (s.ao ? s.aoStrength : 0) * (1 - occ));
         V3 c;
-        if (!s.shade || gl <= 1e-20) {
+        if (!hasNormal) {
             c = brickray::scale(color, ambient + s.diffuse * T);
         } else {
             const V3 l = s.shadows ? r.lightDir : brickray::scale(dir, -1);
-            const V3 n = brickray::scale(grad, 1 / gl), h0 = sub(l, dir);
+            const V3 h0 = sub(l, dir);
             const V3 h = brickray::scale(h0, 1 / norm(h0));
             const double nl = std::abs(dot(n, l)), nh = std::abs(dot(n, h));
             const double spec = s.specular * T * std::pow(nh, s.shininess);
@@ -194,14 +202,7 @@ struct Ctx {
             }
             if (count > 0) occ = open / count;
         }
-        const double ambient = s.ambient * (1 - s.aoStrength * (1 - occ));
-        const V3 h0 = sub(l, dir);
-        double nl = std::abs(dot(n, l)), nh = std::abs(dot(n, brickray::scale(h0, 1 / norm(h0))));
-        if (gl <= 1e-20) nl = nh = 1;
-        const double spec = s.specular * T * std::pow(nh, s.shininess);
-        V3 c = add(brickray::scale(color, ambient + s.diffuse * T * nl), {spec, spec, spec});
-        for (double& v : c) v = std::min(v, 1.0);
-        return c;
+        return litColor(color, occ, T, gl > 1e-20, n, dir);
     }
     /// Classified then interpolated (premultiplied rgb, alpha).
     Rgba preClassified(const V3& u) const {

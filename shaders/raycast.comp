@@ -478,21 +478,24 @@ float shadowAt(vec3 u, int level) {
     return T * lightAt(far).x;
 }
 
-// A lit DVR sample's colour: ambient x (1 - strength (1 - occlusion)) + transmittance x
-// (diffuse, and with SHADE Blinn-Phong's |n.l| diffuse and specular; two-sided). The light is
-// R.lightDir with shadows, the headlight otherwise. Clamped to [0, 1].
-vec3 lightSample(vec3 rgb, vec3 grad, vec3 u, vec3 dir, int level) {
-    bool shadows = R.lightDir.w != 0.0;
-    vec2 la = R.aoParams.w > 0.0 ? lightAt(u) : vec2(1.0);
-    float T = shadows ? shadowAt(u, level) : 1.0;
-    float ambient = R.light.x * (1.0 - R.lightGrid.w * (1.0 - la.y));
-    float gl = length(grad);
-    if (!SHADE || gl <= 1e-20) return min(rgb * (ambient + R.light.y * T), vec3(1.0));
-    vec3 l = shadows ? R.lightDir.xyz : -dir;
-    vec3 nrm = grad / gl;
+// Colour rgb lit with occlusion occ and transmittance T: ambient x (1 - strength (1 - occ)) +
+// T x (diffuse, and with a normal Blinn-Phong's |n.l| diffuse and specular; two-sided) from
+// light l (R.lightDir with shadows, the headlight otherwise). Clamped to [0, 1].
+vec3 litColor(vec3 rgb, float occ, float T, bool hasNormal, vec3 nrm, vec3 dir) {
+    float ambient = R.light.x * (1.0 - R.lightGrid.w * (1.0 - occ));
+    if (!hasNormal) return min(rgb * (ambient + R.light.y * T), vec3(1.0));
+    vec3 l = R.lightDir.w != 0.0 ? R.lightDir.xyz : -dir;
     float nl = abs(dot(nrm, l)), nh = abs(dot(nrm, normalize(l - dir)));
     return min(rgb * (ambient + R.light.y * T * nl) + vec3(R.light.z * T * pow(nh, R.light.w)),
                vec3(1.0));
+}
+
+// A lit DVR sample's colour (litColor; unshaded: no normal).
+vec3 lightSample(vec3 rgb, vec3 grad, vec3 u, vec3 dir, int level) {
+    vec2 la = R.aoParams.w > 0.0 ? lightAt(u) : vec2(1.0);
+    float T = R.lightDir.w != 0.0 ? shadowAt(u, level) : 1.0;
+    float gl = length(grad);
+    return litColor(rgb, la.y, T, SHADE && gl > 1e-20, grad / max(gl, 1e-30), dir);
 }
 #else
 vec3 lightSample(vec3 rgb, vec3 grad, vec3 u, vec3 dir, int level) { return rgb; }
@@ -580,12 +583,7 @@ vec3 isoLit(vec3 u, vec3 grad, vec3 dir, float side, int want) {
         }
         if (count > 0.0) occ = open / count;
     }
-    float ambient = R.light.x * (1.0 - R.lightGrid.w * (1.0 - occ));
-    float nl = abs(dot(nrm, l)), nh = abs(dot(nrm, normalize(l - dir)));
-    if (gl <= 1e-20) nl = nh = 1.0;
-    return min(
-        R.isoColor.rgb * (ambient + R.light.y * T * nl) + vec3(R.light.z * T * pow(nh, R.light.w)),
-        vec3(1.0));
+    return litColor(R.isoColor.rgb, occ, T, gl > 1e-20, nrm, dir);
 }
 #endif
 
