@@ -343,8 +343,7 @@ void Raycaster::prepare(const RenderSettings& settings) {
     mParams.flush();
 
     mCurrent = &pipeline(r, false);
-    // Iso surfaces cast their rays from the hit: no grid.
-    mLightPass = r.lit() && r.s.mode != Mode::Iso ? &pipeline(r, true) : nullptr;
+    mLightPass = mLightNodes > 0 ? &pipeline(r, true) : nullptr;
     const uint64_t pixels = uint64_t(settings.camera.width) * settings.camera.height;
     mRes.output(pixels);
     const uint32_t tiles = tileCount(settings.camera);
@@ -366,12 +365,14 @@ void Raycaster::prepare(const RenderSettings& settings) {
 }
 
 void Raycaster::prepareLighting(const ResolvedSettings& r, gpu::RenderParams& p) {
+    // Lit DVR has a grid; iso surfaces cast their rays from the hit.
+    const bool grid = r.lit() && r.s.mode != Mode::Iso;
     uint64_t nodes = 1;
     if (r.lit()) {
         const StoreMeta& m = store().meta();
         const int level = r.lightLevel;
         const Vec3i d = levelDims(m.dims, level);
-        if (r.s.mode != Mode::Iso) {
+        if (grid) {
             mLightDims = {uint32_t(d[0]), uint32_t(d[1]), uint32_t(d[2])};
             nodes = uint64_t(d[0]) * d[1] * d[2];
         }
@@ -398,7 +399,6 @@ void Raycaster::prepareLighting(const ResolvedSettings& r, gpu::RenderParams& p)
             p.clipVoxel[i] = v4(nu[0], nu[1], nu[2], w);
         }
     }
-    const bool grid = nodes > 1 || (r.lit() && r.s.mode != Mode::Iso);
     const uint64_t bytes = 16 + 4 * nodes;
     if (mLight.handle() == VK_NULL_HANDLE || mLight.size() < bytes) {
         mLight = vk::Buffer(mCtx, vk::BufferDesc{bytes,
@@ -432,7 +432,7 @@ void Raycaster::prepareLighting(const ResolvedSettings& r, gpu::RenderParams& p)
         std::memset(mLightHeader.mapped(), 0, 16);
         mLightHeader.flush();
     }
-    mLightNodes = r.lit() ? nodes : 0;
+    mLightNodes = grid ? nodes : 0;  // 0: no grid pass
     // What the grid depends on: its parameters, the TF tables, the store and its pose.
     mLightKey.clear();
     if (r.lit()) {
