@@ -22,6 +22,23 @@ set_target_properties(NIFTI::niftiio PROPERTIES IMPORTED_LOCATION ${NIFTIIO_LIBR
 list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB)
 find_package(OpenVDB REQUIRED)
 
+# Assimp (libassimp-dev): reads the meshes of hybrid renders (OBJ, PLY, STL, glTF...). Its
+# Debian config names draco::draco and minizip without defining them: give them the libraries.
+find_package(assimp CONFIG REQUIRED)
+foreach(_dep draco::draco minizip)
+  if(NOT TARGET ${_dep})
+    add_library(${_dep} INTERFACE IMPORTED)
+  endif()
+endforeach()
+find_library(BRICKRAY_DRACO_LIB draco)
+find_library(BRICKRAY_MINIZIP_LIB minizip)
+if(BRICKRAY_DRACO_LIB)
+  set_target_properties(draco::draco PROPERTIES INTERFACE_LINK_LIBRARIES ${BRICKRAY_DRACO_LIB})
+endif()
+if(BRICKRAY_MINIZIP_LIB)
+  set_target_properties(minizip PROPERTIES INTERFACE_LINK_LIBRARIES ${BRICKRAY_MINIZIP_LIB})
+endif()
+
 # OpenImageIO: the config package names /usr/include/opencv4 even when it does not
 # exist (Debian packaging bug); drop include directories that are not there.
 find_package(OpenImageIO CONFIG REQUIRED)

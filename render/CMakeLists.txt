@@ -3,10 +3,10 @@
 add_library(brickray_render STATIC transfer_function.cpp render_settings.cpp raycaster.cpp
   reference.cpp image_io.cpp labels.cpp fusion.cpp tiles.cpp diagnostics.cpp
   pass_resources.cpp camera.cpp fusion_reference.cpp viewer_script.cpp tf_formats.cpp annotations.cpp slice.cpp
-  slice_views.cpp registration.cpp mesh.cpp decompose.cpp)
+  slice_views.cpp registration.cpp mesh.cpp mesh_io.cpp mesh_layers.cpp mesh_trace.cpp decompose.cpp)
 target_include_directories(brickray_render PUBLIC ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR})
 target_link_libraries(brickray_render PUBLIC brickray_paging
-  PRIVATE OpenImageIO::OpenImageIO OpenVDB::openvdb nlohmann_json::nlohmann_json)
+  PRIVATE OpenImageIO::OpenImageIO OpenVDB::openvdb nlohmann_json::nlohmann_json assimp::assimp)
 target_compile_options(brickray_render PRIVATE -Wno-missing-field-initializers)
 add_dependencies(brickray_render brickray_shaders)
 
@@ -35,4 +35,5 @@ if(BRICKRAY_BUILD_TESTS)
   brickray_render_test(stability_tests stability_test.cpp)
   brickray_render_test(fusion_tests fusion_test.cpp)
   brickray_render_test(lighting_tests lighting_test.cpp)
+  brickray_render_test(hybrid_tests hybrid_test.cpp)
 endif()

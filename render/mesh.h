@@ -37,6 +37,11 @@ struct MeshStats {
 };
 MeshStats meshStats(const Mesh& m);
 
+/// Reads a triangle mesh (OBJ, PLY, STL, OFF, glTF... through Assimp) in the file's units
+/// (world mm): polygons triangulated, identical vertices joined, smooth normals where the file
+/// has none; every mesh of the file's scene in one. IoError names the file and the problem.
+Mesh readMeshFile(const std::string& path);
+
 /// Writes meshes to .obj (one object per mesh, normals) or .ply (binary little-endian, one mesh
 /// or all merged) through a temporary name; IoError names the file.
 void writeMeshes(const std::string& path, const std::vector<Mesh>& meshes);

@@ -167,6 +167,7 @@ void Raycaster::init() {
         VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_DST_BIT;
     mParams = vk::Buffer(ctx, vk::BufferDesc{sizeof(gpu::RenderParams), storage,
                                              vk::MemoryUse::Upload, "render params"});
+    mMeshes = std::make_unique<MeshLayers>(ctx);
 }
 
 Raycaster::~Raycaster() = default;
@@ -182,6 +183,7 @@ std::string Raycaster::variantName(const ResolvedSettings& r) {
     if (r.s.region) v += "/region";
     if (r.s.shadows) v += "/shadows";
     if (r.s.ao) v += "/ao";
+    if (!r.s.meshes.empty()) v += "/mesh";
     return v;
 }
 
@@ -195,7 +197,8 @@ std::vector<vk::SpecConstant> Raycaster::specialization(const ResolvedSettings& 
             {6, r.s.nearest ? 1u : 0u},
             {7, r.s.experiment},
             {8, r.s.region ? 1u : 0u},
-            {9, r.lit() ? uint32_t(BRICKRAY_LIGHTING_LIT) : uint32_t(BRICKRAY_LIGHTING_NONE)}};
+            {9, r.lit() ? uint32_t(BRICKRAY_LIGHTING_LIT) : uint32_t(BRICKRAY_LIGHTING_NONE)},
+            {10, r.s.meshes.empty() ? 0u : 1u}};
 }
 
 void Raycaster::bindShared(vk::ComputePipeline& p) const {
@@ -216,6 +219,7 @@ vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r, bool lightGr
             for (vk::SpecConstant& c : spec) {
                 if (c.id == 2 || c.id == 4 || c.id == 5) c.value = 0;
                 if (c.id == 9) c.value = BRICKRAY_LIGHTING_GRID;
+                if (c.id == 10) c.value = 0;
             }
         }
         using vk::BindingType;
@@ -227,7 +231,7 @@ vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r, bool lightGr
              BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
              BindingType::SampledImage, BindingType::StorageBuffer, BindingType::StorageBuffer,
              BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
-             BindingType::StorageBuffer, BindingType::SampledImage},
+             BindingType::StorageBuffer, BindingType::SampledImage, BindingType::StorageBuffer},
             0,
             spec};
     };
@@ -339,6 +343,9 @@ void Raycaster::prepare(const RenderSettings& settings) {
     mPager->setInvisible("raycast|" + invisibleKey, invisible);
 
     prepareLighting(r, p);
+    const uint32_t meshLayers =
+        mMeshes->prepare(settings.meshes, settings.meshLayers, frameRays(settings.camera));
+    p.meshLayers = {meshLayers, settings.camera.width * settings.camera.height, 0, 0};
     std::memcpy(mParams.mapped(), &p, sizeof p);
     mParams.flush();
 
@@ -356,8 +363,10 @@ void Raycaster::prepare(const RenderSettings& settings) {
     bindShared(*mCurrent);
     mCurrent->bindBuffer(12, mLight);
     mCurrent->bindImage(13, mLightImage);
+    mCurrent->bindBuffer(14, mMeshes->buffer());
     if (mLightPass) {
         bindShared(*mLightPass);
+        mLightPass->bindBuffer(14, mMeshes->buffer());
         mLightPass->bindBuffer(12, mLight);
         mLightPass->bindImage(13, mLightImage);
     }
@@ -507,6 +516,7 @@ void Raycaster::record(vk::Commands& cmd) const {
         mLightKeyDrawn = mLightKey;
         ++mLightPasses;
     }
+    mMeshes->record(cmd);
     cmd.dispatch(*mCurrent, mDispatchTiles, 1, 1);
     if (gridPass) {
         cmd.barrier();

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "paging/gpu_pager.h"
+#include "render/mesh_layers.h"
 #include "render/pass_resources.h"
 #include "render/render_settings.h"
 #include "vk/context.h"
@@ -102,6 +103,8 @@ class Raycaster {
     uint64_t lightGridPasses() const { return mLightPasses; }
     /// The next lit frame rebuilds the light grid (benchmarks: the cost of a moving light).
     void invalidateLightGrid() { mLightKeyDrawn.clear(); }
+    /// Mesh layer draws recorded so far (hybrid rendering; kept while the view stays).
+    uint64_t meshDraws() const { return mMeshes->draws(); }
 
     /// For another pass over the same settings (the benchmark's dense baseline): resolves
     /// settings, fills the render parameters and tables, sizes the output; then bindShared
@@ -147,6 +150,7 @@ class Raycaster {
     mutable std::string mLightKeyDrawn;
     mutable uint64_t mLightPasses = 0;  ///< grid passes recorded (tests: the cache holds)
     std::array<uint32_t, 3> mLightDims{0, 0, 0};
+    std::unique_ptr<MeshLayers> mMeshes;  ///< hybrid rendering's layers (binding 14)
 };
 
 }  // namespace brickray

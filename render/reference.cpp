@@ -3,11 +3,13 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <optional>
 #include <thread>
 
 #include "core/bytes.h"
 #include "core/error.h"
 #include "core/log.h"
+#include "render/mesh_trace.h"
 
 namespace brickray {
 
@@ -204,6 +206,39 @@ struct Ctx {
         }
         return litColor(color, occ, T, gl > 1e-20, n, dir);
     }
+    // ---- Meshes (hybrid rendering): exact hits, shaded as raycast.comp meshSample ----
+    const MeshTracer* meshes = nullptr;
+    /// The premultiplied colour of a mesh hit at corner coordinates u on the ray along dir.
+    Rgba meshColor(const MeshHit& h, const V3& u, const V3& dir) const {
+        const V3 rgb{h.color[0], h.color[1], h.color[2]};
+        const bool hasNormal = norm(h.normal) > 0;
+        const V3 nf = dot(h.normal, dir) > 0 ? brickray::scale(h.normal, -1) : h.normal;
+        V3 c;
+        if (r.lit()) {
+            bool inside = true;
+            for (size_t a = 0; a < 3; ++a) inside &= u[a] >= 0 && u[a] <= double(vol.dims[a]);
+            if (!inside) {
+                c = litColor(rgb, 1, 1, hasNormal, nf, dir);
+            } else if (r.s.mode == Mode::Iso) {
+                const bool above = value(u) >= iso;
+                c = isoLight(rgb, above ? nf : brickray::scale(nf, -1), u, dir, above);
+            } else {
+                const double T =
+                    r.s.shadows ? transmittance(u, lightVox, 0, shadowDs, INT64_MAX) : 1;
+                double occ = 1;
+                if (r.s.ao) {
+                    double sum = 0;
+                    for (const V3& dv : aoVox) sum += transmittance(u, dv, aoInner, aoDs, aoSteps);
+                    occ = std::min(1.0, 2 * sum / double(aoVox.size()));
+                }
+                c = litColor(rgb, occ, T, hasNormal, nf, dir);
+            }
+        } else {
+            c = shade(rgb, nf, dir);
+        }
+        const double a = h.color[3];
+        return {c[0] * a, c[1] * a, c[2] * a, a};
+    }
     /// Classified then interpolated (premultiplied rgb, alpha).
     Rgba preClassified(const V3& u) const {
         const double x = u[0] - 0.5, y = u[1] - 0.5, z = u[2] - 0.5;
@@ -254,28 +289,63 @@ void renderPixel(const Ctx& cx, const V3& origin, const V3& dir, float* rgba, fl
     for (int c = 0; c < 3; ++c) rgba[c] = float(bg[size_t(c)]);
     rgba[3] = 0;
     aux[0] = -1, aux[1] = -1, aux[2] = 0, aux[3] = 0;
-    if (tf <= tn) return;
-
     V3 C{0, 0, 0};
     double A = 0, hitT = -1, samples = 0;
-    double best = mode == Mode::MinIp ? 1e300 : -1e300, bestT = -1;
-    double sum = 0, length = 0, prevV = 0, cvpMax = -1e300, midaMax = 0;
-    bool havePrev = false, rising = false, done = false;
-    const double ds = s.camera.stepVoxels / norm(d);
-    if (s.capPlane >= 0 && capHit == s.capPlane) {
-        const double g = cx.grey(cx.value(add(o, scale(d, tn))));
-        C = {g, g, g};
-        A = 1;
-        hitT = tn;
-        done = true;
-    }
+    // Meshes: composited before every sample at or past their hit; no sample past the first
+    // opaque one.
+    const std::vector<MeshHit> hits =
+        cx.meshes ? cx.meshes->hits(origin, dir, s.meshLayers) : std::vector<MeshHit>{};
+    size_t nextHit = 0;
+    double tEnd = tf;
+    for (const MeshHit& h : hits)
+        if (h.color[3] >= 1) {
+            tEnd = std::min(tEnd, h.t);
+            break;
+        }
     const bool cue = s.depthCue > 0 && shadingApplies(mode);
     auto cueFactor = [&](double t) {
         return std::exp(-s.depthCue * std::max(t - cx.r.cueOrigin, 0.0));
     };
+    auto meshesBefore = [&](double t) {
+        for (; nextHit < hits.size() && hits[nextHit].t <= t; ++nextHit) {
+            const MeshHit& h = hits[nextHit];
+            Rgba k = cx.meshColor(h, add(o, scale(d, h.t)), dir);
+            if (cue) {
+                const double f = cueFactor(h.t);
+                k[0] *= f, k[1] *= f, k[2] *= f;
+            }
+            for (int c = 0; c < 3; ++c) C[size_t(c)] += (1 - A) * k[size_t(c)];
+            A += (1 - A) * k[3];
+            if (hitT < 0 && A >= s.depthOpacity) hitT = h.t;
+        }
+    };
+    if (tf <= tn || tEnd <= tn) {
+        meshesBefore(1e300);
+        for (int c = 0; c < 3; ++c) rgba[c] = float(C[size_t(c)] + (1 - A) * bg[size_t(c)]);
+        rgba[3] = float(A);
+        aux[0] = float(hitT);
+        return;
+    }
+
+    double best = mode == Mode::MinIp ? 1e300 : -1e300, bestT = -1;
+    double sum = 0, length = 0, prevV = 0, cvpMax = -1e300, midaMax = 0;
+    bool havePrev = false, rising = false, done = false;
+    const double ds = s.camera.stepVoxels / norm(d);
+    // An opaque surface (iso hit, cut face) at t: the meshes in front, then it.
+    auto opaque = [&](double t, const V3& col) {
+        meshesBefore(t);
+        for (int c = 0; c < 3; ++c) C[size_t(c)] += (1 - A) * col[size_t(c)];
+        A = 1;
+        if (hitT < 0) hitT = t;
+    };
+    if (s.capPlane >= 0 && capHit == s.capPlane) {
+        const double g = cx.grey(cx.value(add(o, scale(d, tn))));
+        opaque(tn, {g, g, g});
+        done = true;
+    }
     for (int64_t k = 0; !done; ++k) {
         const double t = tn + (double(k) + 0.5) * ds;
-        if (!(t < tf)) break;
+        if (!(t < tEnd)) break;
         const V3 u = add(o, scale(d, t));
         const double v = cx.value(u);
         ++samples;
@@ -297,14 +367,12 @@ void renderPixel(const Ctx& cx, const V3& origin, const V3& dir, float* rgba, fl
                     const double m = 0.5 * (a + b);
                     ((cx.value(add(o, scale(d, m))) >= cx.iso) == above ? b : a) = m;
                 }
-                hitT = b;
                 const V3 uh = add(o, scale(d, b));
                 const V3 iso{s.isoColor[0], s.isoColor[1], s.isoColor[2]};
                 V3 col = cx.r.lit() ? cx.isoLight(iso, cx.gradient(uh), uh, dir, !above)
                                     : cx.shade(iso, cx.gradient(uh), dir);
                 if (cue) col = scale(col, cueFactor(b));
-                C = col;
-                A = 1;
+                opaque(b, col);
                 done = true;
             }
         } else if (mode == Mode::Cvp) {
@@ -318,6 +386,7 @@ void renderPixel(const Ctx& cx, const V3& origin, const V3& dir, float* rgba, fl
                 done = true;
             }
         } else {
+            meshesBefore(t);
             Rgba k;
             V3 grad{0, 0, 0};
             const bool shade = s.shade && shadingApplies(mode);
@@ -376,6 +445,7 @@ void renderPixel(const Ctx& cx, const V3& origin, const V3& dir, float* rgba, fl
         prevV = v;
         havePrev = true;
     }
+    if (mode == Mode::Dvr || !done) meshesBefore(1e300);  // behind the samples (iso: unless hit)
     double scalar = 0;
     if (mode == Mode::Mip || mode == Mode::MinIp || mode == Mode::Cvp || mode == Mode::Average) {
         bool any = samples > 0;
@@ -520,6 +590,13 @@ RenderImage renderReference(const Store& store, const DenseVolume& volume,
         cx.aoSteps = std::max(1, int(std::ceil((r.aoRadiusMm - voxelMm) / (0.5 * voxelMm))));
         cx.aoDs = (r.aoRadiusMm - voxelMm) / cx.aoSteps;
     }
+
+    std::optional<MeshTracer> tracer;
+    if (!settings.meshes.empty()) {
+        tracer.emplace(settings.meshes);
+        cx.meshes = &*tracer;
+    }
+    if (r.lit() || cx.meshes) cx.fwd = registration * meta.affine;
 
     RenderImage img;
     img.width = cam.width;

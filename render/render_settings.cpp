@@ -6,6 +6,7 @@
 
 #include "core/error.h"
 #include "paging/gpu_pager.h"
+#include "shaders/include/render_layout.h"
 
 namespace brickray {
 
@@ -198,6 +199,8 @@ void resolveLighting(ResolvedSettings& r, const StoreMeta& meta) {
 
 bool lightingApplies(Mode m) { return m == Mode::Dvr || m == Mode::Iso; }
 
+bool meshesApply(Mode m) { return m == Mode::Dvr || m == Mode::Iso; }
+
 int lightGridLevel(const StoreMeta& meta, uint32_t resolution) {
     const int n = meta.levelCount();
     for (int l = 0; l < n; ++l) {
@@ -304,6 +307,21 @@ ResolvedSettings resolveSettings(const RenderSettings& s, const StoreMeta& meta)
     const Vec3d& e = s.camera.eye;
     r.cueOrigin = std::max(0.0, norm({e[0] - c[0], e[1] - c[1], e[2] - c[2]}) - diag / 2);
     resolveLighting(r, meta);
+    if (!s.meshes.empty()) {
+        if (!meshesApply(s.mode))
+            throw SettingError("meshes", fmt::format(": meshes are drawn in dvr and iso, not {}",
+                                                     modeName(s.mode)));
+        if (s.meshLayers < 1 || s.meshLayers > BRICKRAY_MAX_MESH_LAYERS)
+            throw SettingError(
+                "meshLayers", fmt::format(" {}: 1 ... {}", s.meshLayers, BRICKRAY_MAX_MESH_LAYERS));
+        if (s.region) throw SettingError("meshes", ": not in region (distributed) renders");
+        for (const SceneMesh& m : s.meshes) {
+            if (!m.mesh) throw SettingError("meshes", ": a mesh is empty");
+            for (double v : m.color)
+                if (!(v >= 0 && v <= 1))
+                    throw SettingError("meshes", ": colour and opacity must be in [0, 1]");
+        }
+    }
     return r;
 }
 

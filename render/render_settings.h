@@ -2,6 +2,7 @@
 /// What to render: compositing mode, classification, transfer function, camera, shading,
 /// clipping. Values are data units unless a name says stored; lengths are world millimetres.
 #include <array>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -38,6 +39,16 @@ struct ClipPlane {
 struct RenderRegion {
     Vec3d lo{0, 0, 0}, hi{0, 0, 0};
     bool operator==(const RenderRegion&) const = default;
+};
+
+struct Mesh;  // render/mesh.h
+
+/// A triangle mesh drawn with the volume (hybrid rendering, README "Meshes in the volume"):
+/// positions in world mm, a colour and an opacity (1: opaque, rays stop at it).
+struct SceneMesh {
+    std::shared_ptr<const Mesh> mesh;
+    std::array<double, 4> color{0.9, 0.9, 0.9, 1};
+    bool operator==(const SceneMesh&) const = default;
 };
 
 struct RenderSettings {
@@ -85,6 +96,11 @@ struct RenderSettings {
     uint32_t aoDirections = 14;        ///< 6 (axes), 14 (+ cube diagonals) or 26 (+ edges)
     /// The light grid's longest axis has at most this many nodes (8 ... 256).
     uint32_t lightResolution = 96;
+    /// Meshes composited in depth order with the samples (dvr and iso): the first meshLayers
+    /// surfaces along each ray (1 ... BRICKRAY_MAX_MESH_LAYERS, depth peeling), shaded (and
+    /// lit, with shadows or ao) like the volume's samples.
+    std::vector<SceneMesh> meshes;
+    uint32_t meshLayers = 4;
     bool operator==(const RenderSettings&) const = default;
 };
 
@@ -109,6 +125,8 @@ bool shadingApplies(Mode m);
 /// Whether --shadows and --ao act in a mode (DVR through the light grid; iso by exact rays from
 /// the hit).
 bool lightingApplies(Mode m);
+/// Whether meshes can be drawn in a mode (dvr and iso: the modes with a depth order).
+bool meshesApply(Mode m);
 /// The light grid's level: the finest whose longest axis has at most `resolution` voxels (the
 /// coarsest level when none has).
 int lightGridLevel(const StoreMeta& meta, uint32_t resolution);

@@ -1,6 +1,9 @@
 brickray_add_shader(page_traverse page_traverse.comp kPageTraverseSpv)
 brickray_add_shader(raycast raycast.comp kRaycastSpv)
 brickray_add_shader(fuse fuse.comp kFuseSpv)
+# Hybrid rendering: meshes rasterised into depth-peeled layers.
+brickray_add_shader(mesh_vert mesh.vert kMeshVertSpv)
+brickray_add_shader(mesh_frag mesh.frag kMeshFragSpv)
 # The dense single-texture baseline of `brickray bench render` (benchmark only).
 brickray_add_shader(raycast_dense_baseline raycast.comp kRaycastDenseBaselineSpv
   -DBRICKRAY_DENSE_BASELINE)

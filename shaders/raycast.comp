@@ -56,8 +56,13 @@ layout(std430, binding = 12) buffer LightGrid {
 };
 layout(binding = 13) uniform sampler3D lightTexture;  // the same nodes, RG16 unorm, trilinear
 const bool LIT = LIGHTING == BRICKRAY_LIGHTING_LIT;
+// Hybrid rendering: meshes composited in depth order (dvr and iso; see "Meshes" below).
+layout(constant_id = 10) const bool MESH = false;
+layout(std430, binding = 14) readonly buffer MeshLayers { uvec4 meshWords[]; };
+#include "include/mesh.glsl"
 #else
 const bool LIT = false;
+const bool MESH = false;
 #endif
 
 #include "include/traversal.glsl"
@@ -563,7 +568,7 @@ bool isoBlocked(vec3 u, vec3 w, float side, int want, float fromMm, float toMm) 
 // The surface colour at u (world gradient grad) lit as lightSample lights DVR: shadows from
 // R.lightDir (0 or 1: the surface is opaque), occlusion as the open fraction of the AO
 // directions in the hemisphere the viewer's side faces (from a voxel out to the radius).
-vec3 isoLit(vec3 u, vec3 grad, vec3 dir, float side, int want) {
+vec3 isoLit(vec3 rgb, vec3 u, vec3 grad, vec3 dir, float side, int want) {
     float gl = length(grad);
     vec3 nrm = gl > 1e-20 ? side * grad / gl : -dir;  // towards the viewer's side
     float voxel = p.finestVoxelMm * exp2(float(want));
@@ -583,7 +588,7 @@ vec3 isoLit(vec3 u, vec3 grad, vec3 dir, float side, int want) {
         }
         if (count > 0.0) occ = open / count;
     }
-    return litColor(R.isoColor.rgb, occ, T, gl > 1e-20, nrm, dir);
+    return litColor(rgb, occ, T, gl > 1e-20, nrm, dir);
 }
 #endif
 
@@ -595,12 +600,78 @@ vec3 isoColorAt(vec3 o, vec3 d, int want, float t, vec3 dir, float side) {
     vec3 col;
 #ifndef BRICKRAY_DENSE_BASELINE
     if (LIT)
-        col = isoLit(u, grad, dir, side, want);
+        col = isoLit(R.isoColor.rgb, u, grad, dir, side, want);
     else
 #endif
         col = shade(R.isoColor.rgb, grad, dir);
     if (DEPTH_CUE) col *= exp(-R.cueRate * max(t - R.cueOrigin, 0.0));
     return col;
+}
+
+// ---- Meshes ------------------------------------------------------------------------------
+// A ray composites its pixel's mesh layers (include/mesh.glsl) in depth order with its samples:
+// a mesh fragment at ray parameter t goes before every sample at or past t, and a ray takes no
+// sample past its first opaque fragment (the CPU reference intersects the triangles exactly and
+// does the same). Fragments are shaded as the samples are: the headlight, or lit as the mode
+// lights (the light grid in DVR, exact rays against the surface in iso); one outside the
+// volume's box has no shadow or occlusion from it.
+
+vec3 rayOrigin, rayDir;  // this ray (world)
+#ifndef BRICKRAY_DENSE_BASELINE
+MeshRay meshes;
+
+// The premultiplied colour of layer k's fragment at ray parameter t (u = o + t d).
+vec4 meshSample(uint k, float t, vec3 o, vec3 d) {
+    vec4 c;
+    vec3 n;
+    meshLayerSurface(meshes, k, c, n);
+    vec3 dir = rayDir;
+    bool hasNormal = dot(n, n) > 0.0;
+    vec3 nf = dot(n, dir) > 0.0 ? -n : n;  // towards the viewer
+    vec3 rgb;
+    if (LIT) {
+        vec3 u = o + t * d;
+        int level = wantLevel(p, t, p.perspective != 0u);
+        bool inside = all(greaterThanEqual(u, vec3(0.0))) && all(lessThanEqual(u, p.dims0.xyz));
+        if (!inside) {
+            rgb = litColor(c.rgb, 1.0, 1.0, hasNormal, nf, dir);
+        } else if (MODE == BRICKRAY_MODE_ISO) {
+            bool sampled;
+            float v;
+            float side = isoSideAt(u, level, sampled, v);
+            rgb = isoLit(c.rgb, u, side * nf, dir, side, level);
+        } else {
+            float occ = R.aoParams.w > 0.0 ? lightAt(u).y : 1.0;
+            float T = R.lightDir.w != 0.0 ? shadowAt(u, level) : 1.0;
+            rgb = litColor(c.rgb, occ, T, hasNormal, nf, dir);
+        }
+    } else {
+        rgb = shade(c.rgb, nf, dir);
+    }
+    if (DEPTH_CUE) rgb *= exp(-R.cueRate * max(t - R.cueOrigin, 0.0));
+    return vec4(rgb * c.a, c.a);
+}
+
+// Composites the mesh fragments at or before ray parameter t not composited yet.
+void meshesBefore(float t, vec3 o, vec3 d, inout vec3 C, inout float A, inout vec3 cC,
+                  inout float cA, inout float hitT) {
+    while (meshes.nextT < 3.0e38 && meshes.nextT <= t) {
+        over(C, A, cC, cA, meshSample(meshes.next, meshes.nextT, o, d));
+        if (hitT < 0.0 && A >= R.depthOpacity) hitT = meshes.nextT;
+        meshAdvance(meshes, rayOrigin, rayDir);
+    }
+}
+#else
+void meshesBefore(float t, vec3 o, vec3 d, inout vec3 C, inout float A, inout vec3 cC,
+                  inout float cA, inout float hitT) {}
+#endif
+
+// An opaque surface (an iso hit, the cut face) at t: the meshes in front of it, then it.
+void opaqueSurface(float t, vec3 col, vec3 o, vec3 d, inout vec3 C, inout float A, inout vec3 cC,
+                   inout float cA, inout float hitT) {
+    if (MESH) meshesBefore(t, o, d, C, A, cC, cA, hitT);
+    over(C, A, cC, cA, vec4(col, 1.0));
+    if (hitT < 0.0) hitT = t;
 }
 
 // ---- Lattice -----------------------------------------------------------------------------
@@ -662,12 +733,28 @@ void main() {
     float rn = -3.0e38, rf = 3.0e38;
     if (region) regionInterval(R.regionLo.xyz, R.regionHi.xyz, o, d, inv, rn, rf);
     float tEnd = min(tf, rf);
+    rayOrigin = origin;
+    rayDir = dir;
+#ifndef BRICKRAY_DENSE_BASELINE
+    if (MESH) {
+        meshes = meshRay(pix, R.meshLayers.y, R.meshLayers.x, origin, dir);
+        tEnd = min(tEnd, meshOpaqueT(meshes, origin, dir));
+    }
+#endif
 
     RenderPixel outp;
     outp.color = vec4(R.background.rgb, 0.0);
     outp.aux = vec4(-1.0, -1.0, 0.0, 0.0);
     if (tf <= tn || p.nodeCount == 0u || tEnd <= max(tn, rn)) {
         if (region) outp.color = vec4(0.0);
+        if (MESH) {
+            // No samples: the meshes alone.
+            vec3 C = vec3(0.0), cC = vec3(0.0);
+            float A = 0.0, cA = 0.0, hitT = -1.0;
+            meshesBefore(3.0e38, o, d, C, A, cC, cA, hitT);
+            outp.color = vec4(C + (1.0 - A) * R.background.rgb, A);
+            outp.aux.x = hitT;
+        }
         pixels[pix] = outp;
         return;
     }
@@ -702,9 +789,7 @@ void main() {
         Located L = locateCached(u, wantLevel(p, tn, persp));
         if (L.kind == REGION_SAMPLE || L.kind == REGION_CONST) {
             float g = grey(sampleNode(L, u).v);
-            C = vec3(g);
-            A = 1.0;
-            hitT = tn;
+            opaqueSurface(tn, vec3(g), o, d, C, A, cC, cA, hitT);
             done = true;
         }
     }
@@ -788,10 +873,11 @@ void main() {
                 // that arrives from the other side crossed just before it.
                 float side = L.rangeLo >= R.isoValue ? 1.0 : -1.0;
                 if (isoSide != 0.0 && side != isoSide) {
-                    hitT =
+                    float th =
                         isoCrossing(o, d, want, isoSide, isoKnownT, t, prevV, havePrev, 0.0, false);
-                    C = isoColorAt(o, d, want, hitT, dir, isoSide);
-                    A = 1.0;
+                    opaqueSurface(th, isoColorAt(o, d, want, th, dir, isoSide), o, d, C, A, cC, cA,
+                                  hitT);
+                    done = true;
                     break;
                 }
                 isoSide = side;
@@ -900,6 +986,13 @@ void main() {
                 } else if (MODE == BRICKRAY_MODE_DRR) {
                     sum += max(v - R.drrMuLow, 0.0) * R.drrMuScale * ds;
                 } else {
+                    if (MESH) {
+                        meshesBefore(base + k * ds, o, d, C, A, cC, cA, hitT);
+                        if (A >= R.terminateOpacity) {
+                            done = true;
+                            break;
+                        }
+                    }
                     vec4 q = tf1(v);
                     float a = correctAlpha(q.a, ds);
                     vec3 rgb = q.rgb;
@@ -968,9 +1061,9 @@ void main() {
             if (isoSide == 0.0) {
                 isoSide = side;  // the first sample tells which side the ray starts on
             } else if (side != isoSide) {
-                hitT = isoCrossing(o, d, want, isoSide, isoKnownT, t, prevV, havePrev, v, true);
-                C = isoColorAt(o, d, want, hitT, dir, isoSide);
-                A = 1.0;
+                float th = isoCrossing(o, d, want, isoSide, isoKnownT, t, prevV, havePrev, v, true);
+                opaqueSurface(th, isoColorAt(o, d, want, th, dir, isoSide), o, d, C, A, cC, cA,
+                              hitT);
                 done = true;
             }
             isoKnownT = L.kind == REGION_CONST ? t + (run - 1.0) * ds : t;
@@ -988,6 +1081,7 @@ void main() {
             }
         } else {
             // DVR, MIDA, MIP-DVR, depth: classify, correct, shade, composite front to back.
+            if (MESH) meshesBefore(t, o, d, C, A, cC, cA, hitT);
             vec4 k;  // premultiplied rgb, alpha for this step
             if (CLASSIFY == BRICKRAY_CLASSIFY_PREINT) {
                 // The table is for segments of the finest step: exact there, corrected above.
@@ -1030,6 +1124,11 @@ void main() {
             k += run;
         else
             k += 1.0;
+    }
+
+    // The meshes behind the last sample (an iso hit hides them).
+    if (MESH) {
+        if (MODE == BRICKRAY_MODE_DVR || !done) meshesBefore(3.0e38, o, d, C, A, cC, cA, hitT);
     }
 
     // Resolve per mode into colour (premultiplied) and the scalar result.

@@ -266,6 +266,10 @@ RenderImage render(Scene&& sc, SceneRenderer& renderer, int maxFrames, ProgressR
         throw UsageError(
             "--shadows and --ao: not under MPI (a rank's light rays would see only its own "
             "region); render on one process");
+    if (!base.meshes.empty())
+        throw UsageError(
+            "--mesh: not under MPI (meshes are composited per ray, not per region); render on "
+            "one process");
     if (sc.fused) {
         // Intermixed volumes split in the first store's voxel space, composited in DVR.
         if (base.mode != Mode::Dvr)

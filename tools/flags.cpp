@@ -37,6 +37,8 @@ std::string flagOf(const std::string& command, const std::string& field) {
         {"aoStrength", "--ao-strength"},
         {"aoDirections", "--ao-directions"},
         {"lightResolution", "--light-resolution"},
+        {"meshes", "--mesh"},
+        {"meshLayers", "--mesh-layers"},
         {"depthOpacity", "--depth-opacity"},
         {"drrScale", "--drr-scale"},
         {"eye", "--eye"},

@@ -1,6 +1,7 @@
 // The scene options shared by `render` and `view` (see scene.h).
 #include "tools/scene.h"
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -8,6 +9,7 @@
 #include "commands.h"
 #include "core/bytes.h"
 #include "ingest/file_io.h"
+#include "render/mesh.h"
 
 namespace brickray::cli {
 
@@ -23,6 +25,32 @@ ClipPlane plane(const std::string& s, const char* flag) {
     if (v[0] == 0 && v[1] == 0 && v[2] == 0)
         throw UsageError(fmt::format("{} '{}': the normal is zero", flag, s));
     return {{v[0], v[1], v[2]}, v[3]};
+}
+
+/// --mesh FILE[=R,G,B[,A]]: the mesh read (IoError names the file) with its colour.
+SceneMesh sceneMesh(const std::string& spec) {
+    SceneMesh m;
+    std::string path = spec;
+    const size_t eq = spec.rfind('=');
+    if (eq != std::string::npos &&
+        spec.find_first_not_of("0123456789.,eE+- ", eq + 1) == std::string::npos) {
+        path = spec.substr(0, eq);
+        const std::string c = spec.substr(eq + 1);
+        const size_t n = std::count(c.begin(), c.end(), ',') + 1;
+        if (n != 3 && n != 4)
+            throw UsageError(fmt::format("--mesh '{}': the colour is R,G,B or R,G,B,A", spec));
+        const std::vector<double> v = parseNumbers(c, n, "--mesh");
+        for (size_t i = 0; i < n; ++i) {
+            if (!(v[i] >= 0 && v[i] <= 1))
+                throw UsageError(
+                    fmt::format("--mesh '{}': colour and opacity must be in [0, 1]", spec));
+            m.color[i] = v[i];
+        }
+        if (n == 4 && !(v[3] > 0))
+            throw UsageError(fmt::format("--mesh '{}': an opacity of 0 draws nothing", spec));
+    }
+    m.mesh = std::make_shared<const Mesh>(readMeshFile(path));
+    return m;
 }
 
 /// Per-volume option values "NAME=VALUE" (NAME: a store's file stem or its 1-based index).
@@ -89,6 +117,8 @@ void refuseInapplicable(const SceneOptions& o, Mode mode, const std::vector<Fusi
                      inMode + "(dvr, mida, mip-dvr and iso only)");
         refuseUnless(app, "--depth-cue", shadingApplies(mode),
                      inMode + "(dvr, mida, mip-dvr and iso only)");
+        refuseUnless(app, "--mesh", meshesApply(mode), inMode + "(dvr and iso only)");
+        refuseUnless(app, "--mesh-layers", meshesApply(mode), inMode + "(dvr and iso only)");
         for (const char* f : {"--shadows", "--ao"})
             refuseUnless(app, f, lightingApplies(mode) && !fused,
                          fused ? std::string("to a fused scene (single-volume dvr and iso only)")
@@ -278,6 +308,13 @@ void addSceneOptions(CLI::App& app, SceneOptions& o) {
     app.add_option("--light-resolution", o.lightResolution,
                    "longest axis of the light grid (nodes, 8-256): picks its level")
         ->capture_default_str();
+    app.add_option("--mesh", o.meshes,
+                   "FILE[=R,G,B[,A]]: a triangle mesh (OBJ, PLY, STL...; world mm) drawn in depth "
+                   "order with the volume, colour and opacity in [0, 1] (default 0.9 grey, "
+                   "opaque); repeatable; dvr and iso");
+    app.add_option("--mesh-layers", o.meshLayers,
+                   "semi-transparent meshes: surfaces composited per ray (depth peeling, 1-8)")
+        ->capture_default_str();
     app.add_option("--annotate", o.annotate,
                    "draw into the image: scale (a scale bar in mm), orientation (R/L, A/P, S/I "
                    "at the edges), colorbar (the first volume's TF), all; comma-separated");
@@ -421,6 +458,9 @@ Scene buildScene(const SceneOptions& o) {
     s.aoDirections = o.aoDirections;
     s.lightResolution = o.lightResolution;
     s.skipCells = !o.noSkipCells;
+    for (const std::string& spec : o.meshes) s.meshes.push_back(sceneMesh(spec));
+    s.meshLayers = o.meshLayers;
+    if (o.app) refuseUnless(*o.app, "--mesh-layers", !o.meshes.empty(), "without --mesh");
     if (o.interp != "linear" && o.interp != "nearest")
         throw UsageError(fmt::format("--interp: '{}' (linear or nearest)", o.interp));
     s.nearest = o.interp == "nearest";
@@ -455,6 +495,8 @@ Scene buildScene(const SceneOptions& o) {
         refuseUnless(*o.app, "--light-resolution", lit && s.mode != Mode::Iso,
                      "without --shadows or --ao, and in iso mode (exact rays from the hit)");
     }
+    if (!o.meshes.empty() && fused)
+        throw UsageError("--mesh: single-volume scenes only (not in a fused scene)");
     if ((o.shadows || o.ao) && fused)
         throw UsageError(
             "--shadows and --ao: single-volume dvr and iso only (not in a fused scene)");

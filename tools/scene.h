@@ -58,6 +58,9 @@ struct SceneOptions {
     std::optional<double> aoRadius;
     double aoStrength = 1;
     uint32_t aoDirections = 14, lightResolution = 96;
+    /// Hybrid rendering: --mesh FILE[=R,G,B[,A]] (repeatable) and --mesh-layers.
+    std::vector<std::string> meshes;
+    uint32_t meshLayers = 4;
     /// The command line the options came from (set by addSceneOptions): which were given.
     const CLI::App* app = nullptr;
     /// render: the mode is fixed, so options of other modes are refused; view: the mode can

@@ -15,7 +15,7 @@ PACKAGES=(
   liblz4-dev libzstd-dev libxxhash-dev
   libglfw3-dev libimgui-dev libstb-dev xvfb xauth
   mricron-data ffmpeg fonts-dejavu-core
-  python3-dev pybind11-dev
+  python3-dev pybind11-dev libassimp-dev
   libopenmpi-dev openmpi-bin paraview-dev
   python3-numpy python3-nibabel python3-lz4 python3-xxhash python3-zstandard
 )

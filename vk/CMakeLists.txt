@@ -1,6 +1,7 @@
 # brickray_vk: the thin RAII layer over Vulkan; the only code that calls vk*. It depends on
 # nothing of ours but core/, so paging (GPU brick pool) and render can both use it.
-add_library(brickray_vk STATIC context.cpp buffer.cpp image.cpp pipeline.cpp command.cpp)
+add_library(brickray_vk STATIC context.cpp buffer.cpp image.cpp pipeline.cpp command.cpp
+  raster.cpp)
 target_include_directories(brickray_vk PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(brickray_vk PUBLIC brickray_core Vulkan::Vulkan fmt::fmt)
 target_compile_options(brickray_vk PRIVATE -Wno-missing-field-initializers)

@@ -35,6 +35,10 @@ class Commands {
     /// Full memory barrier between all previous and all later commands (compute, transfer,
     /// host): simple and correct; the frame has few phases.
     void barrier();
+    /// The command buffer being recorded (vk/ code that records its own commands: raster.cpp),
+    /// and a named timestamp after what it recorded.
+    VkCommandBuffer handle() const { return mCmd; }
+    void mark(const std::string& name) { stamp(name); }
     /// Ends, submits and waits for completion; returns per-name GPU milliseconds.
     std::vector<std::pair<std::string, double>> submitAndWait();
 

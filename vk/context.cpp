@@ -132,7 +132,12 @@ Context::Context(const ContextDesc& desc) {
         vkGetPhysicalDeviceQueueFamilyProperties(mPhysical, &qn, nullptr);
         std::vector<VkQueueFamilyProperties> qf(qn);
         vkGetPhysicalDeviceQueueFamilyProperties(mPhysical, &qn, qf.data());
+        // A family with graphics and compute when there is one (meshes are rasterised; every
+        // device with graphics has such a family), else any compute family.
         bool found = false;
+        const VkQueueFlags both = VK_QUEUE_COMPUTE_BIT | VK_QUEUE_GRAPHICS_BIT;
+        for (uint32_t i = 0; i < qn && !found; ++i)
+            if ((qf[i].queueFlags & both) == both) mQueueFamily = i, found = mGraphics = true;
         for (uint32_t i = 0; i < qn && !found; ++i)
             if (qf[i].queueFlags & VK_QUEUE_COMPUTE_BIT) mQueueFamily = i, found = true;
         if (!found)

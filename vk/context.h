@@ -42,6 +42,8 @@ class Context {
     const VkPhysicalDeviceProperties& properties() const { return mProps; }
     /// Arrays of buffers and textures may be indexed by a dynamically uniform index (fusion).
     bool arrayIndexing() const { return mArrayIndexing; }
+    /// The queue also takes graphics work (vk::PeelRaster: meshes).
+    bool graphics() const { return mGraphics; }
     const VkPhysicalDeviceMemoryProperties& memoryProperties() const { return mMemProps; }
     std::string deviceName() const { return mProps.deviceName; }
     /// Memory type index with all of `required` (and preferably `preferred`) flags.
@@ -63,6 +65,7 @@ class Context {
     std::string mPipelineCachePath;  ///< where the cache is loaded from and saved to
     uint32_t mQueueFamily = 0;
     bool mArrayIndexing = false;
+    bool mGraphics = false;
     VkPhysicalDeviceProperties mProps{};
     VkPhysicalDeviceMemoryProperties mMemProps{};
 };

@@ -73,6 +73,7 @@ struct RenderParams {
                       // z: step (mm); w: directions (0: no AO)
     uvec4 lightDims;  // xyz: grid nodes per axis; w unused
     vec4 clipVoxel[BRICKRAY_MAX_CLIP_PLANES];  // the clip planes in level-0 corner coordinates
+    uvec4 meshLayers;  // the MESH variant: x mesh layers drawn (binding 14), y pixels per layer
 };
 
 /// One output pixel: colour (premultiplied over the background, alpha = coverage) and the raw
@@ -89,6 +90,25 @@ struct RenderPixel {
     vec4 color;
     vec4 aux;
 };
+
+// ---- Meshes (hybrid rendering: shaders/mesh.vert, mesh.frag; render/mesh_layers.h) --------
+
+#define BRICKRAY_MAX_MESH_LAYERS 8
+
+/// Push constants of one mesh's draw into a depth-peeled layer.
+struct MeshPush {
+    vec4 clipRow[4];  // rows of the world -> clip-space matrix
+    vec4 color;       // the mesh's colour and opacity (not premultiplied)
+    uint peel;        // 0: the first layer; else fragments at or before the last layer's depth go
+    uint mesh;        // the mesh's index (fragments keep mesh + 1)
+    uint pad0, pad1;
+};
+
+/// A mesh layer buffer holds, for layer k (front to back) and pixel i of the dispatch (row
+/// major, row 0 at the top), two uvec4 at [(2k + 0) * pixels + i] and [(2k + 1) * pixels + i]:
+/// the fragment's world position (float bits) and colour (packUnorm4x8), and its unit world
+/// normal (float bits) and mesh + 1 (0: no fragment in this layer).
+#define BRICKRAY_MESH_WORDS 2
 
 // ---- Fusion (shaders/fuse.comp) ----------------------------------------------------------
 
@@ -130,7 +150,8 @@ struct FuseParams {
 static_assert(sizeof(FusedVolume) == 48);
 static_assert(sizeof(FuseParams) == 7 * 16 + 16 + 32 + BRICKRAY_MAX_FUSED * (48 + 224));
 static_assert(sizeof(RenderParams) ==
-              10 * 16 + 4 * 16 + 32 + 2 * 16 + 4 * 16 + BRICKRAY_MAX_CLIP_PLANES * 16);
+              10 * 16 + 4 * 16 + 32 + 2 * 16 + 4 * 16 + BRICKRAY_MAX_CLIP_PLANES * 16 + 16);
+static_assert(sizeof(MeshPush) == 96);
 static_assert(sizeof(RenderPixel) == 32);
 }  // namespace brickray::gpu
 #endif
