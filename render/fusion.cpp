@@ -157,6 +157,7 @@ FusionRenderer::Plan FusionRenderer::plan(const FusionSettings& fs) {
             if (!s.tf && !firstIntensity && *l.overlay != Mode::Iso)
                 s.tf = loadTransferFunction("hot", l.store->meta());
             s.background = {0, 0, 0};
+            s.meshes.clear();  // drawn by the fused pass (or the single layer), under overlays
             p.settings[i] = s;
             p.resolved[i] = resolveSettings(s, l.store->meta());
             p.overlays.push_back(i);
@@ -209,6 +210,7 @@ std::string FusionRenderer::variantName(const FusionSettings& settings) {
         if (settings.base.shade && settings.base.mode == Mode::Dvr) v += "/shade";
         if (!settings.base.clips.empty()) v += fmt::format("/clip{}", settings.base.clips.size());
         if (p.masked) v += "/mask";
+        if (!settings.base.meshes.empty()) v += "/mesh";
     }
     for (size_t i : p.overlays) {
         if (!v.empty()) v += '+';
@@ -242,9 +244,10 @@ vk::ComputePipeline& FusionRenderer::pipeline(const Plan& p, const RenderSetting
                                               uint32_t kinds) {
     const bool shade = base.shade && base.mode == Mode::Dvr;
     const size_t clips = base.clips.size();
-    const std::string name = fmt::format(
-        "fuse{}/{}{}/clip{}{}/kinds{:x}{}", p.fused.size(), modeName(base.mode),
-        shade ? "/shade" : "", clips, p.masked ? "/mask" : "", kinds, base.region ? "/region" : "");
+    const std::string name =
+        fmt::format("fuse{}/{}{}/clip{}{}/kinds{:x}{}{}", p.fused.size(), modeName(base.mode),
+                    shade ? "/shade" : "", clips, p.masked ? "/mask" : "", kinds,
+                    base.region ? "/region" : "", base.meshes.empty() ? "" : "/mesh");
     return mRes.pipeline(name, [&] {
         using vk::BindingType;
         const uint32_t V = BRICKRAY_MAX_FUSED;
@@ -255,7 +258,7 @@ vk::ComputePipeline& FusionRenderer::pipeline(const Plan& p, const RenderSetting
             {BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
              BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
              BindingType::SampledImage, BindingType::StorageBuffer, BindingType::StorageBuffer,
-             BindingType::TexelBuffer},
+             BindingType::TexelBuffer, BindingType::TexelBuffer},
             0,
             {{0, uint32_t(base.mode == Mode::Mip ? BRICKRAY_MODE_MIP : BRICKRAY_MODE_DVR)},
              {2, shade ? 1u : 0u},
@@ -263,8 +266,9 @@ vk::ComputePipeline& FusionRenderer::pipeline(const Plan& p, const RenderSetting
              {6, uint32_t(p.fused.size())},
              {7, p.masked ? 1u : 0u},
              {8, kinds},
-             {9, base.region ? 1u : 0u}},
-            {1, V, V, V, V, 1, V, 1, 1, V}};
+             {9, base.region ? 1u : 0u},
+             {10, base.meshes.empty() ? 0u : 1u}},
+            {1, V, V, V, V, 1, V, 1, 1, V, 1}};
     });
 }
 
@@ -355,6 +359,13 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
     mFuse.clipCount = uint32_t(base.clips.size());
     mFuse.volumeCount = uint32_t(p.fused.size());
     mFuse.skipCells = base.skipCells ? 1u : 0u;
+    // Meshes: their layers for this view (drawn by runOne before the pass).
+    if (!mMeshes) mMeshes = std::make_unique<MeshLayers>(mCtx, true);
+    // (A fused pass reads them as a texel buffer: more than the device's maxTexelBufferElements
+    // throws, naming the limit.)
+    const uint32_t meshLayers =
+        mMeshes->prepare(base.meshes, base.meshLayers, frameRays(base.camera));
+    mFuse.meshLayers = {meshLayers, uint32_t(pixels), 0, 0};
     // A region render (distributed): the box in the first fused volume's corner coordinates,
     // and the opacity in front of each pixel when set for this image.
     mFuse.regionLo = mFuse.regionHi = v4(0, 0, 0, 0);
@@ -421,6 +432,7 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
     mCurrent->bindBuffer(
         0, mRes.front());  // region renders: the opacity in front (frames: FuseParams)
     mCurrent->bindBuffer(5, mRes.output(pixels));
+    mCurrent->bindTexels(10, mMeshes->buffer());
     mCurrent->bindBuffer(7, mParams);
     mCurrent->bindBuffer(8, mRes.tables());
 }
@@ -443,8 +455,10 @@ std::vector<FrameStats> FusionRenderer::runOne(const FusionSettings& fs, const P
         mParams.flush();
     }
     mCmd->barrier();
-    if (!p.single && !p.fused.empty())
+    if (!p.single && !p.fused.empty()) {
+        mMeshes->record(*mCmd);
         mCmd->dispatch(*mCurrent, (v.width + 7) / 8, (v.height + 7) / 8, 1);
+    }
     if (p.single) mSingle[p.fused[0]]->record(*mCmd);
     for (size_t i : p.overlays) mSingle[i]->record(*mCmd);
     mCmd->barrier();

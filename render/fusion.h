@@ -137,6 +137,7 @@ class FusionRenderer {
     vk::Buffer mParams;
     gpu::FuseParams mFuse{};
     vk::ComputePipeline* mCurrent = nullptr;
+    std::unique_ptr<MeshLayers> mMeshes;  ///< hybrid rendering's layers (fused pass binding 10)
     uint64_t mHostBudget = 0, mGpuBudget = 0;
     bool mConverged = false, mSaturated = false;
     Plan mPlan;

@@ -2,8 +2,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 
 #include "core/error.h"
+#include "render/mesh_trace.h"
 
 namespace brickray {
 
@@ -35,8 +37,8 @@ std::array<double, 4> lutAt(const RefLayer& r, double id) {
     return {e[0], e[1], e[2], e[3]};
 }
 
-void fusedPixel(const FusionSettings& fs, const std::vector<RefLayer>& L, const Vec3d& origin,
-                const Vec3d& dir, float* rgba, float* aux) {
+void fusedPixel(const FusionSettings& fs, const std::vector<RefLayer>& L, const MeshTracer* tracer,
+                const Vec3d& origin, const Vec3d& dir, float* rgba, float* aux) {
     const RenderSettings& b = fs.base;
     const size_t n = L.size();
     std::vector<Vec3d> o(n), d(n);
@@ -59,9 +61,30 @@ void fusedPixel(const FusionSettings& fs, const std::vector<RefLayer>& L, const 
     std::vector<bool> seen(n, false);
     const bool mip = b.mode == Mode::Mip;
     const bool shadeOn = b.shade && !mip;
+    // Meshes (as the single-volume reference): before every sample at or past their hit, no
+    // sample past the first opaque one, shaded by the headlight.
+    const std::vector<MeshHit> hits =
+        tracer ? tracer->hits(origin, dir, b.meshLayers) : std::vector<MeshHit>{};
+    size_t nextHit = 0;
+    double tEnd = tf;
+    for (const MeshHit& h : hits)
+        if (h.color[3] >= 1) {
+            tEnd = std::min(tEnd, h.t);
+            break;
+        }
+    auto meshesBefore = [&](double t) {
+        for (; nextHit < hits.size() && hits[nextHit].t <= t; ++nextHit) {
+            const MeshHit& h = hits[nextHit];
+            const Vec3d nf = dot(h.normal, dir) > 0 ? scale(h.normal, -1) : h.normal;
+            const Vec3d c = shadeHeadlight(b, {h.color[0], h.color[1], h.color[2]}, nf, dir);
+            C = add(C, scale(c, (1 - A) * h.color[3]));
+            A += (1 - A) * h.color[3];
+            if (hitT < 0 && A >= 0.5) hitT = h.t;
+        }
+    };
     for (int64_t k = 0; tf > tn; ++k) {
         const double t = tn + (double(k) + 0.5) * ds;
-        if (!(t < tf)) break;
+        if (!(t < tEnd)) break;
         bool masked = false;
         double alpha = 0, aSum = 0;
         Vec3d cSum{0, 0, 0};
@@ -137,12 +160,14 @@ void fusedPixel(const FusionSettings& fs, const std::vector<RefLayer>& L, const 
             cSum = add(cSum, scale(col, a));
         }
         if (!mip && aSum > 0) {
+            meshesBefore(t);
             C = add(C, scale(cSum, (1 - A) * alpha / aSum));
             A += (1 - A) * alpha;
             if (hitT < 0 && A >= 0.5) hitT = t;
             if (A >= b.terminateOpacity) break;
         }
     }
+    if (!mip) meshesBefore(1e300);
     if (mip) {
         double alpha = 0, aSum = 0;
         Vec3d cSum{0, 0, 0};
@@ -207,10 +232,13 @@ RenderImage renderFusionReference(const FusionSettings& fs,
             }
             L.push_back(std::move(r));
         }
+        std::optional<MeshTracer> tracer;
+        if (!fs.base.meshes.empty()) tracer.emplace(fs.base.meshes);
         forEachPixel(cam, threads,
                      [&](uint32_t x, uint32_t y, const Vec3d& origin, const Vec3d& dir) {
                          const size_t i = (size_t(y) * cam.width + x) * 4;
-                         fusedPixel(fs, L, origin, dir, &img.rgba[i], &img.aux[i]);
+                         fusedPixel(fs, L, tracer ? &*tracer : nullptr, origin, dir, &img.rgba[i],
+                                    &img.aux[i]);
                      });
     }
     for (size_t li : p.overlays)

@@ -10,6 +10,8 @@
 #include <cstdio>
 
 #include "ingest/test_support.h"
+#include "render/fusion.h"
+#include "render/fusion_reference.h"
 #include "render/mesh.h"
 #include "render/mesh_trace.h"
 #include "render/raycaster.h"
@@ -231,6 +233,53 @@ TEST_F(Hybrid, AMeshInTheBlocksShadowIsDarkened) {
     std::printf("sphere top: unlit %.3f, in shadow %.3f\n", a.r, b.r);
     EXPECT_LT(b.r, 0.6 * a.r);
     compare(s, "shadowed mesh", 0.006, 0.03);
+}
+
+// A second volume: a soft ball at (48, 40, 24), radius 10, fused with the block.
+double ball(int64_t x, int64_t y, int64_t z) {
+    const double r =
+        std::sqrt((x - 48.0) * (x - 48.0) + (y - 40.0) * (y - 40.0) + (z - 24.0) * (z - 24.0));
+    return std::clamp(0.5 - (r - 10), 0.0, 1.0);
+}
+
+TEST_F(Hybrid, FusedVolumesTakeMeshesToo) {
+    FunctionSource src({kN, kN, kN}, DType::Float32, ball);
+    std::unique_ptr<Store> second = Store::open(buildTestStore(src, "hybrid_ball.brk", 16));
+    const DenseVolume secondVol = DenseVolume::load(*second);
+    FusionSettings fs;
+    fs.base = topView();
+    fs.base.tf.reset();
+    fs.base.shade = true;
+    FusionLayer a, b;
+    a.store = sStore;
+    a.name = "block";
+    a.tf = blockTf();
+    b.store = second.get();
+    b.name = "ball";
+    b.tf = blockTf();
+    b.tf->points = {{0.0, 0, 0, 0, 0}, {0.3, 0.9, 0.3, 0.2, 0}, {1.0, 0.9, 0.3, 0.2, 0.3}};
+    fs.layers = {a, b};
+    // An opaque sphere in the ball, a semi-transparent one over the block.
+    fs.base.meshes = {{sphereMesh({48, 40, 24}, 6), {0.2, 0.4, 1, 1}},
+                      {sphereMesh({20, 20, 40}, 8), {1, 1, 0.2, 0.5}}};
+    FusionRenderer fr(*sCtx, fs.layers, PagerOptions{});
+    FusionStats st;
+    const RenderImage gpu = fr.render(fs, 50, &st);
+    ASSERT_TRUE(st.converged);
+    const RenderImage ref = renderFusionReference(fs, {sVol, &secondVol});
+    const ImageDiff d = diff(gpu, ref);
+    std::printf("fused (%s): mean |rgb - ref| %.4f, max %.3f, %.2f%% of pixels off by > 0.05\n",
+                st.variant.c_str(), d.mean, d.max, 100 * d.offFraction);
+    EXPECT_NE(st.variant.find("/mesh"), std::string::npos);
+    EXPECT_LT(d.mean, 0.004);
+    EXPECT_LT(d.offFraction, 0.03);
+    // The opaque sphere inside the ball (4 mm under its top): blue under the ball's red.
+    const Px in = pixelAt(gpu, 48, 40);
+    std::printf("in the ball: %.3f %.3f %.3f\n", in.r, in.g, in.b);
+    EXPECT_GT(in.b, 0.05);
+    EXPECT_GT(in.r, in.b);
+    fs.base.meshes.clear();
+    EXPECT_GT(diff(gpu, fr.render(fs, 50)).mean, 0.01);
 }
 
 TEST(MeshTracer, FindsBothSidesOfASphereInOrderAndSharedEdgesOnce) {

@@ -47,9 +47,11 @@ std::array<std::array<double, 4>, 4> clipRows(const FrameRays& r, double nearMm,
 
 }  // namespace
 
-MeshLayers::MeshLayers(vk::Context& ctx) : mCtx(ctx) {
-    mLayers = vk::Buffer(ctx, vk::BufferDesc{32, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
-                                             vk::MemoryUse::DeviceOnly, "mesh layers"});
+MeshLayers::MeshLayers(vk::Context& ctx, bool texelView)
+    : mCtx(ctx), mTexelFormat(texelView ? VK_FORMAT_R32G32B32A32_UINT : VK_FORMAT_UNDEFINED) {
+    mLayers =
+        vk::Buffer(ctx, vk::BufferDesc{32, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
+                                       vk::MemoryUse::DeviceOnly, "mesh layers", mTexelFormat});
 }
 
 MeshLayers::~MeshLayers() = default;
@@ -149,7 +151,7 @@ uint32_t MeshLayers::prepare(const std::vector<SceneMesh>& meshes, uint32_t laye
         mLayers = vk::Buffer(
             mCtx, vk::BufferDesc{
                       bytes, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_DST_BIT,
-                      vk::MemoryUse::DeviceOnly, "mesh layers"});
+                      vk::MemoryUse::DeviceOnly, "mesh layers", mTexelFormat});
         mKeyDrawn.clear();
     }
     mLayerCount = wanted;

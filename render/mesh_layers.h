@@ -23,7 +23,9 @@ namespace brickray {
 
 class MeshLayers {
   public:
-    explicit MeshLayers(vk::Context& ctx);
+    /// texelView: the buffer is also a uniform texel buffer of RGBA32_UINT (the fused pass
+    /// reads it so; its size is then bounded by maxTexelBufferElements).
+    explicit MeshLayers(vk::Context& ctx, bool texelView = false);
     ~MeshLayers();
 
     /// What the next record() draws for a dispatch with these rays: returns the layers the
@@ -46,6 +48,7 @@ class MeshLayers {
     };
     const Uploaded& upload(const Mesh& mesh);
     vk::Context& mCtx;
+    VkFormat mTexelFormat;
     std::map<const Mesh*, std::shared_ptr<const Mesh>> mKeep;  ///< keeps uploaded meshes alive
     std::map<const Mesh*, Uploaded> mUploaded;
     /// Rasterisers by dispatch size (a render's probe frames are smaller), the last few kept.

@@ -23,6 +23,8 @@ layout(constant_id = 7) const bool MASKED = false;  // some volume is a label ma
 layout(constant_id = 8) const uint KINDS = 0u;
 // A region render (one rank's part of a distributed render; FuseParams.regionLo/Hi).
 layout(constant_id = 9) const bool REGION = false;
+// Hybrid rendering: meshes composited in depth order (DVR; as raycast.comp's "Meshes").
+layout(constant_id = 10) const bool MESH = false;
 
 float kindOf(int v) { return float((KINDS >> (2u * uint(v))) & 3u); }
 bool outlined(int v) { return ((KINDS >> (16u + uint(v))) & 1u) != 0u; }
@@ -51,9 +53,32 @@ layout(binding = 9) uniform samplerBuffer cellTex[BRICKRAY_MAX_FUSED];
 // traversal's own parameters take in raycast.comp: the storage-buffer count is at lavapipe's
 // limit of 32 per stage).
 layout(std430, binding = 0) readonly buffer Front { float frontOpacity[]; };
+// The mesh layers (a texel buffer: the storage buffers are all taken).
+layout(binding = 10) uniform usamplerBuffer meshTex;
+#define MESH_WORD(i) texelFetch(meshTex, int(i))
 
 #include "include/traversal.glsl"
 #include "include/classify.glsl"
+#include "include/mesh.glsl"
+
+// ---- Meshes (hybrid rendering) -------------------------------------------------------------
+// As in raycast.comp: a fragment at ray parameter t goes before every sample at or past t; no
+// sample past the first opaque one; shaded by the headlight.
+vec3 rayDir;
+MeshRay meshes;
+
+void meshesBefore(float t, vec3 origin, inout vec3 C, inout float A, inout vec3 cC, inout float cA,
+                  inout float hitT) {
+    while (meshes.nextT < 3.0e38 && meshes.nextT <= t) {
+        vec4 c;
+        vec3 n;
+        meshLayerSurface(meshes, meshes.next, c, n);
+        vec3 nf = dot(n, rayDir) > 0.0 ? -n : n;
+        over(C, A, cC, cA, vec4(shadeHeadlight(F.light, c.rgb, nf, rayDir) * c.a, c.a));
+        if (hitT < 0.0 && A >= 0.5) hitT = meshes.nextT;
+        meshAdvance(meshes, origin, rayDir);
+    }
+}
 
 void request(int v, uint node) {
     if (atomicExchange(NS[v].requestedFrame[node], F.frame[v].frame) != F.frame[v].frame) {
@@ -593,11 +618,24 @@ void main() {
         regionInterval(F.regionLo.xyz, F.regionHi.xyz, ro, rd, 1.0 / rd, rn, rf);
     }
     float tEnd = min(tf, rf);
+    rayDir = dir;
+    if (MESH) {
+        meshes = meshRay(pix, F.meshLayers.y, F.meshLayers.x, origin, dir);
+        tEnd = min(tEnd, meshOpaqueT(meshes, origin, dir));
+    }
 
     RenderPixel outp;
     outp.color = vec4(0.0);
     outp.aux = vec4(-1.0, -1.0, 0.0, 0.0);
     if (tf <= tn || tEnd <= max(tn, rn)) {
+        if (MESH) {
+            // No samples: the meshes alone.
+            vec3 C = vec3(0.0), cC = vec3(0.0);
+            float A = 0.0, cA = 0.0, hitT = -1.0;
+            meshesBefore(3.0e38, origin, C, A, cC, cA, hitT);
+            outp.color = vec4(C, A);
+            outp.aux.x = hitT;
+        }
         pixels[pix] = outp;
         return;
     }
@@ -722,6 +760,7 @@ void main() {
 #define SEGMIX(v, s) segmentMix(v, s, tk, ds, alpha, aSum, cSum, nSamples)
                     EACH(SEGMIX);
                     if (aSum > 0.0) {
+                        if (MESH) meshesBefore(tk, origin, C, A, cC, cA, hitT);
                         over(C, A, cC, cA, vec4(cSum * (alpha / aSum), alpha));
                         if (hitT < 0.0 && A >= 0.5) hitT = tk;
                         if (A >= F.terminateOpacity) {
@@ -754,6 +793,7 @@ void main() {
 #define MIX(v, s) mixVol(v, s, t, ds, dir, alpha, aSum, cSum, nSamples, hitT)
         EACH(MIX);
         if (MODE != BRICKRAY_MODE_MIP && aSum > 0.0) {
+            if (MESH) meshesBefore(t, origin, C, A, cC, cA, hitT);
             over(C, A, cC, cA, vec4(cSum * (alpha / aSum), alpha));
             if (hitT < 0.0 && A >= 0.5) hitT = t;
             if (A >= F.terminateOpacity) break;
@@ -761,6 +801,9 @@ void main() {
         k += 1.0;
     }
 
+    if (MESH) {
+        if (MODE == BRICKRAY_MODE_DVR) meshesBefore(3.0e38, origin, C, A, cC, cA, hitT);
+    }
     if (MODE == BRICKRAY_MODE_MIP) {
         float alpha = 0.0, aSum = 0.0;
         vec3 cSum = vec3(0.0);

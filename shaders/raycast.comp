@@ -59,6 +59,7 @@ const bool LIT = LIGHTING == BRICKRAY_LIGHTING_LIT;
 // Hybrid rendering: meshes composited in depth order (dvr and iso; see "Meshes" below).
 layout(constant_id = 10) const bool MESH = false;
 layout(std430, binding = 14) readonly buffer MeshLayers { uvec4 meshWords[]; };
+#define MESH_WORD(i) meshWords[i]
 #include "include/mesh.glsl"
 #else
 const bool LIT = false;

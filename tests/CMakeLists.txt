@@ -1,6 +1,7 @@
 # Cross-module tests: the CLI end to end on real data (Colin27 from mricron-data), bad inputs,
 # crash safety and corruption detection.
-add_executable(cli_tests cli_test.cpp cli_defects_test.cpp cli_movie_test.cpp cli_interop_test.cpp levelset_fixture.cpp)
+add_executable(cli_tests cli_test.cpp cli_defects_test.cpp cli_movie_test.cpp cli_interop_test.cpp
+  cli_hybrid_test.cpp levelset_fixture.cpp)
 target_link_libraries(cli_tests PRIVATE brickray_ingest brickray_render GTest::gtest_main NIFTI::niftiio
   GDCM::gdcm OpenVDB::openvdb)
 target_compile_definitions(cli_tests PRIVATE BRICKRAY_EXE="$<TARGET_FILE:brickray>"

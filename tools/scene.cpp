@@ -495,8 +495,6 @@ Scene buildScene(const SceneOptions& o) {
         refuseUnless(*o.app, "--light-resolution", lit && s.mode != Mode::Iso,
                      "without --shadows or --ao, and in iso mode (exact rays from the hit)");
     }
-    if (!o.meshes.empty() && fused)
-        throw UsageError("--mesh: single-volume scenes only (not in a fused scene)");
     if ((o.shadows || o.ao) && fused)
         throw UsageError(
             "--shadows and --ao: single-volume dvr and iso only (not in a fused scene)");

@@ -17,6 +17,7 @@ uint64_t texelBytes(VkFormat f) {
         case VK_FORMAT_R32G32_SFLOAT:
             return 8;
         case VK_FORMAT_R32G32B32A32_SFLOAT:
+        case VK_FORMAT_R32G32B32A32_UINT:
             return 16;
         default:
             throw Error("texel buffers of VkFormat " + std::to_string(int(f)) +

@@ -1,6 +1,6 @@
 // Hybrid rendering: the rasterised mesh layers of a ray's pixel (render_layout.h "mesh layer
-// buffer"), visited front to back as the ray's samples pass them. The including shader declares
-// the buffer, meshWords[] (uvec4), at a binding of its own.
+// buffer"), visited front to back as the ray's samples pass them. The including shader defines
+// MESH_WORD(i), the buffer's uvec4 i (a storage buffer or a uniform texel buffer of its own).
 #ifndef BRICKRAY_MESH_GLSL
 #define BRICKRAY_MESH_GLSL
 
@@ -14,8 +14,8 @@ struct MeshRay {
 // none in this or any later layer).
 float meshLayerT(MeshRay m, uint k, vec3 origin, vec3 dir) {
     if (k >= m.layers) return 3.0e38;
-    if (meshWords[(2u * k + 1u) * m.pixels + m.pixel].w == 0u) return 3.0e38;
-    vec3 w = uintBitsToFloat(meshWords[2u * k * m.pixels + m.pixel].xyz);
+    if (MESH_WORD((2u * k + 1u) * m.pixels + m.pixel).w == 0u) return 3.0e38;
+    vec3 w = uintBitsToFloat(MESH_WORD(2u * k * m.pixels + m.pixel).xyz);
     return max(dot(w - origin, dir), 0.0);
 }
 
@@ -27,8 +27,8 @@ MeshRay meshRay(uint pixel, uint pixels, uint layers, vec3 origin, vec3 dir) {
 
 // Layer k's colour and opacity (not premultiplied) and unit world normal (0: none).
 void meshLayerSurface(MeshRay m, uint k, out vec4 color, out vec3 normal) {
-    color = unpackUnorm4x8(meshWords[2u * k * m.pixels + m.pixel].w);
-    normal = uintBitsToFloat(meshWords[(2u * k + 1u) * m.pixels + m.pixel].xyz);
+    color = unpackUnorm4x8(MESH_WORD(2u * k * m.pixels + m.pixel).w);
+    normal = uintBitsToFloat(MESH_WORD((2u * k + 1u) * m.pixels + m.pixel).xyz);
 }
 
 // Where the ray meets its first opaque mesh (3e38: nowhere): it takes no sample from there on.

@@ -142,13 +142,14 @@ struct FuseParams {
     // of fused volume regionHi.w (the ray parameter t is every volume's), see RenderPixel;
     // regionLo.w: 1 when rays start at the opacity in front (binding 0).
     vec4 regionLo, regionHi;
+    uvec4 meshLayers;  // the MESH variant: x mesh layers drawn (binding 10), y pixels per layer
     FusedVolume vol[BRICKRAY_MAX_FUSED];
     FrameParams frame[BRICKRAY_MAX_FUSED];  // each volume's pager parameters this frame
 };
 
 #ifdef __cplusplus
 static_assert(sizeof(FusedVolume) == 48);
-static_assert(sizeof(FuseParams) == 7 * 16 + 16 + 32 + BRICKRAY_MAX_FUSED * (48 + 224));
+static_assert(sizeof(FuseParams) == 7 * 16 + 16 + 32 + 16 + BRICKRAY_MAX_FUSED * (48 + 224));
 static_assert(sizeof(RenderParams) ==
               10 * 16 + 4 * 16 + 32 + 2 * 16 + 4 * 16 + BRICKRAY_MAX_CLIP_PLANES * 16 + 16);
 static_assert(sizeof(MeshPush) == 96);
