@@ -119,6 +119,27 @@ class ModuleTest(unittest.TestCase):
         with self.assertRaises(brickray.UsageError) as c:
             r.render(out, size=(16, 16), mode="mip", shadows=True)
         self.assertIn("shadows", str(c.exception))
+        # A mesh as a keyword (a list repeats the flag): the CLI's hybrid image.
+        cx, cy, cz = 30, 22, 19  # the phantom's ball (world = voxel index)
+        with open(self.path("oct.obj"), "w") as f:
+            for d in ((20, 0, 0), (-20, 0, 0), (0, 20, 0), (0, -20, 0), (0, 0, 20), (0, 0, -20)):
+                f.write(f"v {cx + d[0]} {cy + d[1]} {cz + d[2]}\n")
+            for t in ((1, 3, 5), (3, 2, 5), (2, 4, 5), (4, 1, 5), (3, 1, 6), (2, 3, 6), (4, 2, 6),
+                      (1, 4, 6)):
+                f.write("f %d %d %d\n" % t)
+        spec = self.path("oct.obj") + "=1,0.2,0.1,0.7"
+        plain, _ = r.render(out, size=(48, 48))
+        hy, sh = r.render(out, size=(48, 48), mesh=[spec])
+        self.assertIn("/mesh", sh["variant"])
+        brickray.write_image(self.path("mesh_py.png"), hy)
+        self.cli("render", out, "--size", "48x48", "--mesh", spec, "-q", "-o",
+                 self.path("mesh_cli.png"))
+        with open(self.path("mesh_py.png"), "rb") as a, open(self.path("mesh_cli.png"), "rb") as b:
+            self.assertEqual(a.read(), b.read(), "the hybrid Python and CLI images differ")
+        self.assertGreater(float(np.abs(hy - plain).max()), 0.1, "the mesh shows")
+        with self.assertRaises(brickray.IoError) as c:
+            r.render(out, size=(16, 16), mesh=[self.path("none.obj")])
+        self.assertIn("none.obj", str(c.exception))
 
     def test_slices_are_the_voxels_of_their_plane(self):
         vol = phantom()
