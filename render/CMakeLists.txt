@@ -29,7 +29,7 @@ if(BRICKRAY_BUILD_TESTS)
   # CPU-only unit tests of the settings, transfer functions and label tables (no device).
   add_executable(render_settings_tests render_settings_test.cpp transfer_function_test.cpp
     labels_test.cpp viewer_script_test.cpp tf_formats_test.cpp
-    annotations_test.cpp decompose_test.cpp slice_views_test.cpp)
+    annotations_test.cpp decompose_test.cpp slice_views_test.cpp mesh_test.cpp)
   target_link_libraries(render_settings_tests PRIVATE brickray_render GTest::gtest_main)
   gtest_discover_tests(render_settings_tests DISCOVERY_TIMEOUT 60)
   brickray_render_test(stability_tests stability_test.cpp)

@@ -4,6 +4,7 @@
 #include <sstream>
 
 #include "commands.h"
+#include "core/bytes.h"
 #include "core/log.h"
 #include "render/labels.h"
 #include "render/mesh.h"
@@ -12,7 +13,7 @@ namespace brickray::cli {
 
 Run addMesh(CLI::App& app) {
     struct Opts {
-        std::string store, output, labels, labelList;
+        std::string store, output, labels, labelList, budget;
         std::optional<double> iso;
         int level = 0;
         bool json = false;
@@ -27,6 +28,9 @@ Run addMesh(CLI::App& app) {
                    "a label volume: ids or names (comma-separated) meshed one surface each");
     app.add_option("--label-list", o->labelList,
                    "the label list for names (default: the one beside the source file)");
+    app.add_option("--memory-budget", o->budget,
+                   "bound on the voxels one brick layer of the surface holds, e.g. 256M "
+                   "(default: none; the mesh itself comes on top)");
     app.add_flag("--json", o->json, "print each surface's topology and measures as JSON");
     return [o, &app]() -> int {
         const bool labels = !o->labels.empty();
@@ -35,6 +39,8 @@ Run addMesh(CLI::App& app) {
                 "give --iso V (an intensity surface) or --labels IDS (label surfaces)");
         refuseUnless(app, "--label-list", labels, "without --labels");
         auto store = Store::open(o->store);
+        MeshOptions mo;
+        if (!o->budget.empty()) mo.memoryBudgetBytes = parseByteSize(o->budget);
         std::vector<Mesh> meshes;
         if (labels) {
             const std::string list = o->labelList.empty()
@@ -45,14 +51,14 @@ Run addMesh(CLI::App& app) {
             std::stringstream ss(o->labels);
             for (std::string item; std::getline(ss, item, ',');) items.push_back(item);
             for (uint32_t id : table.resolve(items)) {
-                Mesh m = extractIsosurface(*store, 0.5, o->level, id);
+                Mesh m = extractIsosurface(*store, 0.5, o->level, id, mo);
                 m.name = table.name(id);
                 for (char& c : m.name)
                     if (c == ' ') c = '_';
                 meshes.push_back(std::move(m));
             }
         } else {
-            meshes.push_back(extractIsosurface(*store, *o->iso, o->level));
+            meshes.push_back(extractIsosurface(*store, *o->iso, o->level, std::nullopt, mo));
         }
         writeMeshes(o->output, meshes);
         nlohmann::json all = nlohmann::json::array();
