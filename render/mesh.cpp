@@ -276,15 +276,32 @@ MeshStats meshStats(const Mesh& m) {
     MeshStats s;
     s.vertices = m.points.size();
     s.triangles = m.triangles.size();
-    // Edges as sorted 64-bit keys (a map of millions of edges would take ten times the mesh).
+    // Edges as sorted 64-bit keys, in passes over ranges of their first vertex so that the
+    // keys held stay near 32 MB (a map of millions of edges would take ten times the mesh).
+    const uint64_t allKeys = m.triangles.size() * 3;
+    const uint64_t passes = std::max<uint64_t>(1, (allKeys * 8 + (32u << 20) - 1) / (32u << 20));
+    const uint64_t span = (m.points.size() + passes - 1) / passes + 1;
     std::vector<uint64_t> keys;
-    keys.reserve(m.triangles.size() * 3);
-    for (const auto& t : m.triangles) {
-        for (int e = 0; e < 3; ++e) {
-            uint32_t a = t[size_t(e)], b = t[size_t((e + 1) % 3)];
-            if (a > b) std::swap(a, b);
-            keys.push_back(uint64_t(a) << 32 | b);
+    for (uint64_t p = 0; p < passes; ++p) {
+        const uint64_t lo = p * span, hi = lo + span;
+        keys.clear();
+        for (const auto& t : m.triangles)
+            for (int e = 0; e < 3; ++e) {
+                uint32_t a = t[size_t(e)], b = t[size_t((e + 1) % 3)];
+                if (a > b) std::swap(a, b);
+                if (a >= lo && a < hi) keys.push_back(uint64_t(a) << 32 | b);
+            }
+        std::sort(keys.begin(), keys.end());
+        for (size_t i = 0; i < keys.size();) {
+            size_t j = i;
+            while (j < keys.size() && keys[j] == keys[i]) ++j;
+            ++s.edges;
+            s.boundaryEdges += j - i == 1;
+            s.nonManifoldEdges += j - i > 2;
+            i = j;
         }
+    }
+    for (const auto& t : m.triangles) {
         const auto& p0 = m.points[t[0]];
         const auto& p1 = m.points[t[1]];
         const auto& p2 = m.points[t[2]];
@@ -292,15 +309,6 @@ MeshStats meshStats(const Mesh& m) {
         const Vec3d n = cross(sub(b, a), sub(c, a));
         s.area += 0.5 * norm(n);
         s.volume += dot(a, cross(b, c)) / 6;
-    }
-    std::sort(keys.begin(), keys.end());
-    for (size_t i = 0; i < keys.size();) {
-        size_t j = i;
-        while (j < keys.size() && keys[j] == keys[i]) ++j;
-        ++s.edges;
-        s.boundaryEdges += j - i == 1;
-        s.nonManifoldEdges += j - i > 2;
-        i = j;
     }
     s.euler = int64_t(s.vertices) - int64_t(s.edges) + int64_t(s.triangles);
     return s;
