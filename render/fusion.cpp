@@ -13,6 +13,7 @@
 #include "core/error.h"
 #include "paging/budget_split.h"
 #include "shaders/fuse.spv.h"
+#include "shaders/fuse_mesh.spv.h"
 #include "shaders/include/render_layout.h"
 
 namespace brickray {
@@ -253,8 +254,8 @@ vk::ComputePipeline& FusionRenderer::pipeline(const Plan& p, const RenderSetting
         const uint32_t V = BRICKRAY_MAX_FUSED;
         return vk::ComputePipelineDesc{
             name,
-            kFuseSpv,
-            sizeof(kFuseSpv),
+            base.meshes.empty() ? kFuseSpv : kFuseMeshSpv,
+            base.meshes.empty() ? sizeof(kFuseSpv) : sizeof(kFuseMeshSpv),
             {BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
              BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
              BindingType::SampledImage, BindingType::StorageBuffer, BindingType::StorageBuffer,
@@ -266,8 +267,7 @@ vk::ComputePipeline& FusionRenderer::pipeline(const Plan& p, const RenderSetting
              {6, uint32_t(p.fused.size())},
              {7, p.masked ? 1u : 0u},
              {8, kinds},
-             {9, base.region ? 1u : 0u},
-             {10, base.meshes.empty() ? 0u : 1u}},
+             {9, base.region ? 1u : 0u}},
             {1, V, V, V, V, 1, V, 1, 1, V, 1}};
     });
 }

@@ -66,12 +66,7 @@ void fusedPixel(const FusionSettings& fs, const std::vector<RefLayer>& L, const 
     const std::vector<MeshHit> hits =
         tracer ? tracer->hits(origin, dir, b.meshLayers) : std::vector<MeshHit>{};
     size_t nextHit = 0;
-    double tEnd = tf;
-    for (const MeshHit& h : hits)
-        if (h.color[3] >= 1) {
-            tEnd = std::min(tEnd, h.t);
-            break;
-        }
+    const double tEnd = firstOpaqueT(hits, tf);
     auto meshesBefore = [&](double t) {
         for (; nextHit < hits.size() && hits[nextHit].t <= t; ++nextHit) {
             const MeshHit& h = hits[nextHit];

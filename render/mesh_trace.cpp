@@ -8,6 +8,12 @@
 
 namespace brickray {
 
+double firstOpaqueT(const std::vector<MeshHit>& hits, double tf) {
+    for (const MeshHit& h : hits)
+        if (h.color[3] >= 1) return std::min(tf, h.t);
+    return tf;
+}
+
 MeshTracer::MeshTracer(const std::vector<SceneMesh>& meshes) {
     for (uint32_t m = 0; m < meshes.size(); ++m) {
         const Mesh& mesh = *meshes[m].mesh;

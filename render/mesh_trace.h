@@ -17,6 +17,9 @@ struct MeshHit {
     std::array<double, 4> color{};  ///< the mesh's colour and opacity
 };
 
+/// Where a ray with these hits stops taking samples: its first opaque hit, or tf.
+double firstOpaqueT(const std::vector<MeshHit>& hits, double tf);
+
 class MeshTracer {
   public:
     explicit MeshTracer(const std::vector<SceneMesh>& meshes);

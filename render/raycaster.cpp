@@ -10,6 +10,7 @@
 #include "core/error.h"
 #include "shaders/include/render_layout.h"
 #include "shaders/raycast.spv.h"
+#include "shaders/raycast_mesh.spv.h"
 
 namespace brickray {
 
@@ -197,8 +198,7 @@ std::vector<vk::SpecConstant> Raycaster::specialization(const ResolvedSettings& 
             {6, r.s.nearest ? 1u : 0u},
             {7, r.s.experiment},
             {8, r.s.region ? 1u : 0u},
-            {9, r.lit() ? uint32_t(BRICKRAY_LIGHTING_LIT) : uint32_t(BRICKRAY_LIGHTING_NONE)},
-            {10, r.s.meshes.empty() ? 0u : 1u}};
+            {9, r.lit() ? uint32_t(BRICKRAY_LIGHTING_LIT) : uint32_t(BRICKRAY_LIGHTING_NONE)}};
 }
 
 void Raycaster::bindShared(vk::ComputePipeline& p) const {
@@ -219,14 +219,15 @@ vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r, bool lightGr
             for (vk::SpecConstant& c : spec) {
                 if (c.id == 2 || c.id == 4 || c.id == 5) c.value = 0;
                 if (c.id == 9) c.value = BRICKRAY_LIGHTING_GRID;
-                if (c.id == 10) c.value = 0;
             }
         }
         using vk::BindingType;
+        // Meshes: the SPIR-V compiled with them (its light grid pass needs none).
+        const bool mesh = !r.s.meshes.empty() && !lightGrid;
         return vk::ComputePipelineDesc{
             "raycast " + name,
-            kRaycastSpv,
-            sizeof(kRaycastSpv),
+            mesh ? kRaycastMeshSpv : kRaycastSpv,
+            mesh ? sizeof(kRaycastMeshSpv) : sizeof(kRaycastSpv),
             {BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
              BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
              BindingType::SampledImage, BindingType::StorageBuffer, BindingType::StorageBuffer,

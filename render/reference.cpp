@@ -296,12 +296,7 @@ void renderPixel(const Ctx& cx, const V3& origin, const V3& dir, float* rgba, fl
     const std::vector<MeshHit> hits =
         cx.meshes ? cx.meshes->hits(origin, dir, s.meshLayers) : std::vector<MeshHit>{};
     size_t nextHit = 0;
-    double tEnd = tf;
-    for (const MeshHit& h : hits)
-        if (h.color[3] >= 1) {
-            tEnd = std::min(tEnd, h.t);
-            break;
-        }
+    const double tEnd = firstOpaqueT(hits, tf);
     const bool cue = s.depthCue > 0 && shadingApplies(mode);
     auto cueFactor = [&](double t) {
         return std::exp(-s.depthCue * std::max(t - cx.r.cueOrigin, 0.0));

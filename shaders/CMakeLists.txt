@@ -1,6 +1,8 @@
 brickray_add_shader(page_traverse page_traverse.comp kPageTraverseSpv)
 brickray_add_shader(raycast raycast.comp kRaycastSpv)
 brickray_add_shader(fuse fuse.comp kFuseSpv)
+brickray_add_shader(raycast_mesh raycast.comp kRaycastMeshSpv -DBRICKRAY_MESH)
+brickray_add_shader(fuse_mesh fuse.comp kFuseMeshSpv -DBRICKRAY_MESH)
 # Hybrid rendering: meshes rasterised into depth-peeled layers.
 brickray_add_shader(mesh_vert mesh.vert kMeshVertSpv)
 brickray_add_shader(mesh_frag mesh.frag kMeshFragSpv)

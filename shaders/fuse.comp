@@ -23,8 +23,13 @@ layout(constant_id = 7) const bool MASKED = false;  // some volume is a label ma
 layout(constant_id = 8) const uint KINDS = 0u;
 // A region render (one rank's part of a distributed render; FuseParams.regionLo/Hi).
 layout(constant_id = 9) const bool REGION = false;
-// Hybrid rendering: meshes composited in depth order (DVR; as raycast.comp's "Meshes").
-layout(constant_id = 10) const bool MESH = false;
+// Hybrid rendering: meshes composited in depth order (DVR; as raycast.comp's "Meshes"), in a
+// SPIR-V of its own (-DBRICKRAY_MESH).
+#ifdef BRICKRAY_MESH
+const bool MESH = true;
+#else
+const bool MESH = false;
+#endif
 
 float kindOf(int v) { return float((KINDS >> (2u * uint(v))) & 3u); }
 bool outlined(int v) { return ((KINDS >> (16u + uint(v))) & 1u) != 0u; }
@@ -53,18 +58,23 @@ layout(binding = 9) uniform samplerBuffer cellTex[BRICKRAY_MAX_FUSED];
 // traversal's own parameters take in raycast.comp: the storage-buffer count is at lavapipe's
 // limit of 32 per stage).
 layout(std430, binding = 0) readonly buffer Front { float frontOpacity[]; };
+#ifdef BRICKRAY_MESH
 // The mesh layers (a texel buffer: the storage buffers are all taken).
 layout(binding = 10) uniform usamplerBuffer meshTex;
 #define MESH_WORD(i) texelFetch(meshTex, int(i))
+#endif
 
 #include "include/traversal.glsl"
 #include "include/classify.glsl"
+#ifdef BRICKRAY_MESH
 #include "include/mesh.glsl"
+#endif
 
 // ---- Meshes (hybrid rendering) -------------------------------------------------------------
 // As in raycast.comp: a fragment at ray parameter t goes before every sample at or past t; no
 // sample past the first opaque one; shaded by the headlight.
 vec3 rayDir;
+#ifdef BRICKRAY_MESH
 MeshRay meshes;
 
 void meshesBefore(float t, vec3 origin, inout vec3 C, inout float A, inout vec3 cC, inout float cA,
@@ -79,6 +89,10 @@ void meshesBefore(float t, vec3 origin, inout vec3 C, inout float A, inout vec3 
         meshAdvance(meshes, origin, rayDir);
     }
 }
+#else
+void meshesBefore(float t, vec3 origin, inout vec3 C, inout float A, inout vec3 cC, inout float cA,
+                  inout float hitT) {}
+#endif
 
 void request(int v, uint node) {
     if (atomicExchange(NS[v].requestedFrame[node], F.frame[v].frame) != F.frame[v].frame) {
@@ -619,10 +633,10 @@ void main() {
     }
     float tEnd = min(tf, rf);
     rayDir = dir;
-    if (MESH) {
-        meshes = meshRay(pix, F.meshLayers.y, F.meshLayers.x, origin, dir);
-        tEnd = min(tEnd, meshOpaqueT(meshes, origin, dir));
-    }
+#ifdef BRICKRAY_MESH
+    meshes = meshRay(pix, F.meshLayers.y, F.meshLayers.x, origin, dir);
+    tEnd = min(tEnd, meshOpaqueT(meshes, origin, dir));
+#endif
 
     RenderPixel outp;
     outp.color = vec4(0.0);

@@ -56,11 +56,17 @@ layout(std430, binding = 12) buffer LightGrid {
 };
 layout(binding = 13) uniform sampler3D lightTexture;  // the same nodes, RG16 unorm, trilinear
 const bool LIT = LIGHTING == BRICKRAY_LIGHTING_LIT;
-// Hybrid rendering: meshes composited in depth order (dvr and iso; see "Meshes" below).
-layout(constant_id = 10) const bool MESH = false;
+// Hybrid rendering: meshes composited in depth order (dvr and iso; see "Meshes" below), in a
+// SPIR-V of its own (-DBRICKRAY_MESH): a specialization constant left the code in every
+// variant, and lavapipe took 0.8 s longer to compile each.
+#ifdef BRICKRAY_MESH
+const bool MESH = true;
 layout(std430, binding = 14) readonly buffer MeshLayers { uvec4 meshWords[]; };
 #define MESH_WORD(i) meshWords[i]
 #include "include/mesh.glsl"
+#else
+const bool MESH = false;
+#endif
 #else
 const bool LIT = false;
 const bool MESH = false;
@@ -618,7 +624,7 @@ vec3 isoColorAt(vec3 o, vec3 d, int want, float t, vec3 dir, float side) {
 // volume's box has no shadow or occlusion from it.
 
 vec3 rayOrigin, rayDir;  // this ray (world)
-#ifndef BRICKRAY_DENSE_BASELINE
+#ifdef BRICKRAY_MESH
 MeshRay meshes;
 
 // The premultiplied colour of layer k's fragment at ray parameter t (u = o + t d).
@@ -736,11 +742,9 @@ void main() {
     float tEnd = min(tf, rf);
     rayOrigin = origin;
     rayDir = dir;
-#ifndef BRICKRAY_DENSE_BASELINE
-    if (MESH) {
-        meshes = meshRay(pix, R.meshLayers.y, R.meshLayers.x, origin, dir);
-        tEnd = min(tEnd, meshOpaqueT(meshes, origin, dir));
-    }
+#ifdef BRICKRAY_MESH
+    meshes = meshRay(pix, R.meshLayers.y, R.meshLayers.x, origin, dir);
+    tEnd = min(tEnd, meshOpaqueT(meshes, origin, dir));
 #endif
 
     RenderPixel outp;
