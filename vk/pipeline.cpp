@@ -103,8 +103,7 @@ VkWriteDescriptorSet ComputePipeline::write(uint32_t binding, uint32_t element,
     // (A write past the layout is undefined: lavapipe corrupted its heap.)
     if (binding >= mBindings.size())
         throw Error("'" + mName + "': binding " + std::to_string(binding) +
-                    " is not in its layout (" + std::to_string(mBindings.size()) +
-                    " bindings)");
+                    " is not in its layout (" + std::to_string(mBindings.size()) + " bindings)");
     VkWriteDescriptorSet w{VK_STRUCTURE_TYPE_WRITE_DESCRIPTOR_SET};
     w.dstSet = mSet;
     w.dstBinding = binding;
