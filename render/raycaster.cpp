@@ -303,6 +303,30 @@ void Raycaster::prepare(const RenderSettings& settings) {
     p.gradEntries = t.gradEntries;
     p.visibleTable = mVisibleTable;
     p.skipCells = settings.skipCells ? 1u : 0u;
+    // MIP and MinIP classify only their extremum, so values past the TF's (or the grey
+    // window's) clamped ends all give one colour: a ray stops once its extremum gets there,
+    // and where that colour is transparent, subtrees wholly on that side are invisible (the
+    // extremum is either there too, or elsewhere). The grey window with a hair of margin.
+    const bool grey = r.classify == Classify::None;
+    const double hair = 1e-6 * std::abs(whi - wlo);
+    const double inf = std::numeric_limits<double>::infinity();
+    double clearBelow = -inf, clearAbove = inf;  // stored values whose colour is transparent
+    p.extremumStop = settings.mode == Mode::MinIp ? -3e38f : 3e38f;
+    if (!settings.exactExtremum) {
+        if (settings.mode == Mode::Mip)
+            p.extremumStop = float(grey ? std::max(wlo, whi) + hair : t.flatAbove);
+        else if (settings.mode == Mode::MinIp)
+            p.extremumStop = float(grey ? std::min(wlo, whi) - hair : t.flatBelow);
+        if (grey) {
+            if (whi > wlo)
+                clearBelow = wlo - hair;
+            else
+                clearAbove = wlo + hair;
+        } else {
+            if (t.clearBelow) clearBelow = t.flatBelow;
+            if (t.clearAbove) clearAbove = t.flatAbove;
+        }
+    }
     if (settings.region) {
         const RenderRegion& g = *settings.region;
         p.regionLo = {float(g.lo[0]), float(g.lo[1]), float(g.lo[2]), 0.f};
@@ -317,7 +341,8 @@ void Raycaster::prepare(const RenderSettings& settings) {
     const double margin = (t.storedHi - t.storedLo) / (t.entries - 1);  // one table entry
     const double isoS = toStored(r.iso), thrS = toStored(r.threshold);
     const std::string invisibleKey =
-        fmt::format("{}|{}|{}|{}|{}", modeName(settings.mode), tablesKey, isoS, thrS, wlo);
+        fmt::format("{}|{}|{}|{}|{}|{}|{}", modeName(settings.mode), tablesKey, isoS, thrS, wlo,
+                    clearBelow, clearAbove);
     std::function<bool(float, float)> invisible;
     switch (settings.mode) {
         case Mode::Dvr:
@@ -338,8 +363,16 @@ void Raycaster::prepare(const RenderSettings& settings) {
         case Mode::Drr:
             invisible = [wlo](float, float hi) { return hi <= wlo; };
             break;
+        case Mode::Mip:  // and dynamically against the running extremum
+            if (clearBelow > -inf)
+                invisible = [clearBelow](float, float hi) { return hi <= clearBelow; };
+            break;
+        case Mode::MinIp:
+            if (clearAbove < inf)
+                invisible = [clearAbove](float lo, float) { return lo >= clearAbove; };
+            break;
         default:
-            break;  // MIP / MinIP skip dynamically; average, MIDA and MIP-DVR see everything
+            break;  // average, MIDA and MIP-DVR see everything
     }
     mPager->setInvisible("raycast|" + invisibleKey, invisible);
 

@@ -493,6 +493,95 @@ TEST_F(Render, TransparentBricksAreNeverRequested) {
     EXPECT_LT(requested, all.pager().everRequested().size());
 }
 
+// MIP and MinIP classify only the extremum: a ray stops once it reaches the value past which
+// the TF (grey window) clamps, and subtrees wholly where the colour is transparent are never
+// requested. Neither may change a pixel; `exactExtremum` marches every ray to its end.
+TEST_F(Render, ExtremaStopWhereTheColourCannotChange) {
+    // A bright ball (up to 250) in faint noise (5..15); `dark` flips it for MinIP.
+    auto volume = [](bool dark) {
+        return [dark](int64_t x, int64_t y, int64_t z) {
+            const double r =
+                std::sqrt(double((x - 30) * (x - 30) + (y - 34) * (y - 34) + (z - 31) * (z - 31)));
+            const double noise = double((x * 7 + y * 13 + z * 29) % 11);
+            const double v = r < 20 ? std::min(250.0, 20 + 30 * (20 - r)) : 5 + noise;
+            return dark ? 255 - v : v;
+        };
+    };
+    for (const bool dark : {false, true}) {
+        FunctionSource src({64, 64, 64}, DType::UInt8, volume(dark), dark ? "dark" : "bright");
+        auto store = build(src, dark ? "extrema-dark.brk" : "extrema-bright.brk", 8);
+        const DenseVolume vol = DenseVolume::load(*store);
+        for (const bool grey : {true, false}) {
+            RenderSettings s;
+            s.camera = defaultCamera(store->meta(), "left", 64, 64, 30);
+            s.camera.lodBias = 0;
+            s.camera.stepVoxels = 0.5;
+            s.mode = dark ? Mode::MinIp : Mode::Mip;
+            // MIP: clear below 30, flat from 200; MinIP: flat below 55, clear from 225 (with
+            // the TF; the grey window's top is white, which MinIP cannot skip).
+            const double clearEnd = dark ? 225 : 30, flatEnd = dark ? 55 : 200;
+            const bool clears = !(dark && grey);
+            if (grey) {
+                s.window =
+                    std::array<double, 2>{std::min(clearEnd, flatEnd), std::max(clearEnd, flatEnd)};
+            } else {
+                TransferFunction tf;
+                tf.points = {{std::min(clearEnd, flatEnd), 1, 0.5, 0.2, dark ? 1.0 : 0.0},
+                             {std::max(clearEnd, flatEnd), 0.2, 0.6, 1, dark ? 0.0 : 1.0}};
+                s.tf = tf;
+            }
+            RenderSettings exact = s;
+            exact.exactExtremum = true;
+            Raycaster fast(*sCtx, *store, PagerOptions{}), full(*sCtx, *store, PagerOptions{});
+            RenderImage a = fast.render(s, 50), b = full.render(exact, 50);
+            RenderImage ref = renderReference(*store, vol, s);
+            double rgba = 0, samplesA = 0, samplesB = 0;
+            int stopped = 0;
+            for (size_t i = 0; i < a.rgba.size(); i += 4) {
+                for (int c = 0; c < 4; ++c)
+                    rgba = std::max(rgba, double(std::abs(a.rgba[i + c] - b.rgba[i + c])));
+                samplesA += a.aux[i + 3], samplesB += b.aux[i + 3];
+                const float va = a.aux[i + 2], vb = b.aux[i + 2];
+                if (a.aux[i + 3] == 0) continue;  // it met only transparent bricks
+                const bool past = dark ? va <= flatEnd : va >= flatEnd;
+                if (!past) {
+                    // A ray that never got there took the same samples, or skipped only
+                    // transparent ones and ended transparent too.
+                    const bool clear = clears && (dark ? va >= clearEnd && vb >= clearEnd
+                                                       : va <= clearEnd && vb <= clearEnd);
+                    if (!clear) EXPECT_EQ(va, vb) << "pixel " << i / 4;
+                } else {
+                    stopped += a.aux[i + 3] < b.aux[i + 3];  // it stopped there
+                    EXPECT_TRUE(dark ? vb <= va : vb >= va) << "pixel " << i / 4;
+                }
+            }
+            const ImageError d = imageError(a, ref);
+            std::printf(
+                "%s %s: stopped rays %d, samples %.0f of %.0f, max |rgba| vs exact %.2g, "
+                "vs reference %.2f/255\n",
+                dark ? "minip" : "mip", grey ? "grey" : "tf", stopped, samplesA, samplesB, rgba,
+                d.maxAbs * 255);
+            EXPECT_LE(rgba, 1e-6) << "the colour past the clamp is the clamp's";
+            EXPECT_GT(stopped, 100);
+            EXPECT_LT(samplesA, clears ? 0.8 * samplesB : samplesB);
+            EXPECT_TRUE(d.maxAbs <= 2.0 / 255 || d.psnr >= 45);
+            // No brick wholly where the colour is transparent was requested (the noise's).
+            if (!clears) continue;
+            size_t requested = 0;
+            for (const BrickKey& k : fast.pager().everRequested()) {
+                const BrickRecord* r = store->find(int(k.level), mortonDecode(k.morton));
+                ASSERT_NE(r, nullptr);
+                if (dark)
+                    EXPECT_LE(r->subtreeMin, clearEnd) << "a brick all transparent was requested";
+                else
+                    EXPECT_GE(r->subtreeMax, clearEnd) << "a brick all transparent was requested";
+                ++requested;
+            }
+            EXPECT_LT(requested, full.pager().everRequested().size());
+        }
+    }
+}
+
 TEST(RenderVariants, LeaveOutWhatTheSceneDoesNotNeed) {
     auto src = makeSynthetic("synthetic:sphere?dims=16x16x16");
     auto store = build(*src, "variants.brk", 8);

@@ -68,6 +68,10 @@ struct RenderSettings {
     bool nearest = false;  ///< nearest-neighbour sampling instead of trilinear (comparison)
     /// Skip the min/max cells inside bricks that cannot change the image (off: comparison).
     bool skipCells = true;
+    /// MIP and MinIP: march every ray to its end, so the depth (aux x, EXR Z) and scalar (aux
+    /// z) are the true extremum's. Off (default): a ray stops once its extremum reaches the
+    /// value past which the TF (or grey window) gives the same colour; the colour is the same.
+    bool exactExtremum = false;
     /// Development only (bench render --ab): the raycaster's EXPERIMENT specialization
     /// constant, a shader path under evaluation; 0 in the product.
     uint32_t experiment = 0;

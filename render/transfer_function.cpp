@@ -290,6 +290,18 @@ TfTables buildTfTables(const TransferFunction& tf, const StoreMeta& meta, bool p
         Rgba k = tf.eval(valueAt(i, t.entries));
         t.data.push_back({float(k[0]), float(k[1]), float(k[2]), float(k[3])});
     }
+    {
+        // Past entry j (before entry i) every lookup mixes equal entries: the first index of
+        // the flat tail and the last of the flat head, half an entry inside.
+        const uint32_t n = t.entries;
+        uint32_t j = n - 1, i = 0;
+        while (j > 0 && t.data[j - 1] == t.data[n - 1]) --j;
+        while (i + 1 < n && t.data[i + 1] == t.data[0]) ++i;
+        t.flatAbove = a + (b - a) * (double(j) + 0.5) / (n - 1);
+        t.flatBelow = a + (b - a) * (double(i) - 0.5) / (n - 1);
+        t.clearBelow = t.data[0][3] <= 0;
+        t.clearAbove = t.data[n - 1][3] <= 0;
+    }
     if (preintegrated) {
         t.preintEntries = std::max<uint32_t>(preintEntries, 2);
         t.preintLengthMm = preintLengthMm > 0 ? preintLengthMm : tf.distanceMm;

@@ -8,6 +8,7 @@
 ///    "points": [[value, r, g, b, a], ...],          // data units, colours and alpha in [0, 1]
 ///    "gradient": [[magnitude, factor], ...]}        // optional: data units per mm -> alpha factor
 #include <array>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -65,7 +66,12 @@ struct TfTables {
     double preintLengthMm = 0;  ///< the segment length the pre-integrated table is for
     uint32_t entries = 0, preintEntries = 0, gradEntries = 0;
     double gradHi = 1;
-    std::vector<std::array<float, 4>> data;  ///< 1D, then pre-integrated, then 2D
+    /// Stored values at or below / at or above which the 1D table gives exactly its first /
+    /// last entry (with half an entry to spare): where a MIP or MinIP's colour stops changing.
+    double flatBelow = -std::numeric_limits<double>::infinity();
+    double flatAbove = std::numeric_limits<double>::infinity();
+    bool clearBelow = false, clearAbove = false;  ///< the first / last entry has alpha 0
+    std::vector<std::array<float, 4>> data;       ///< 1D, then pre-integrated, then 2D
 };
 /// With pre-integration the tables span the data range too (a segment's end values must not
 /// be clamped to the TF's points: that would change how much of it lies in a narrow feature),

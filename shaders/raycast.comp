@@ -982,9 +982,21 @@ void main() {
                 if (!constant) v = texture(atlas, tc).r * vScale + vOffset;
                 ++nSamples;
                 if (MODE == BRICKRAY_MODE_MIP) {
-                    if (v > best) best = v, bestT = base + k * ds;
+                    if (v > best) {
+                        best = v, bestT = base + k * ds;
+                        if (best >= R.extremumStop) {  // the colour cannot change any more
+                            done = true;
+                            break;
+                        }
+                    }
                 } else if (MODE == BRICKRAY_MODE_MINIP) {
-                    if (v < best) best = v, bestT = base + k * ds;
+                    if (v < best) {
+                        best = v, bestT = base + k * ds;
+                        if (best <= R.extremumStop) {
+                            done = true;
+                            break;
+                        }
+                    }
                 } else if (MODE == BRICKRAY_MODE_AVERAGE) {
                     sum += v * ds;
                     len += ds;
@@ -1050,11 +1062,13 @@ void main() {
             if (v > best) {
                 best = v;
                 bestT = t;
+                done = best >= R.extremumStop;
             }
         } else if (MODE == BRICKRAY_MODE_MINIP) {
             if (v < best) {
                 best = v;
                 bestT = t;
+                done = best <= R.extremumStop;
             }
         } else if (MODE == BRICKRAY_MODE_AVERAGE) {
             sum += v * ds * run;

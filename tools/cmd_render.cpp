@@ -43,6 +43,8 @@ Run addRender(CLI::App& app) {
         // (GPU knobs stay allowed with --reference: "the same scene on the CPU" is the use.)
         refuseUnless(app, "--bits", endsWith(o->output, ".png"), "to EXR output (always float)");
         Scene sc = buildScene(o->scene);
+        // EXR's Z channel is the depth of MIP's maximum (MinIP's minimum): march to it.
+        if (endsWith(o->output, ".exr")) sc.fusion.base.exactExtremum = true;
         const RenderSettings s = sc.fusion.base;
         const ResolvedSettings resolved = sc.resolved;
         const StoreMeta meta0 = sc.stores[0]->meta();

@@ -55,7 +55,11 @@ struct RenderParams {
     float drrMuLow, drrMuScale;  // DRR: mu above low (stored), per mm at 1/(window) above low
     float gradHigh;              // 2D TF: gradient magnitude of the table's last row (per mm)
     float preintLengthMm;        // segment length of the pre-integrated table
-    float pad0, pad1;
+    // MIP (MinIP): a ray stops once its maximum reaches (minimum falls to) this stored value,
+    // past which its colour cannot change (the TF's or the grey window's clamped end);
+    // +-3e38: never.
+    float extremumStop;
+    float pad1;
     uint clipCount, capPlane;  // capPlane: plane index drawn as a cut face, or 0xffffffff
     uint preintEntries, gradEntries;
     uint visibleTable;  // tables[visibleTable + i].x: 1D TF entries before i with alpha > 0
