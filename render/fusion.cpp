@@ -288,7 +288,7 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
 
     // What the tables and node marks depend on: each fused layer (which one, its TF or label
     // selection, weight, role) and the mode. Unchanged frames rebuild nothing.
-    std::string key = modeName(base.mode);
+    std::string key = std::string(modeName(base.mode)) + (base.exactExtremum ? "|exact" : "");
     std::map<size_t, std::string> layerKeys;  // what each layer's node marks depend on
     for (size_t i : p.fused) {
         const FusionLayer& l = fs.layers[i];
@@ -330,12 +330,17 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
                 fv.weight = float(l.weight);
                 fv.firstEntry = first;
                 fv.visibleTable = appendVisibleCounts(tables, first, t.entries);
+                fv.extremumStop = 3e38f;
                 if (base.mode == Mode::Mip && r.classify == Classify::None) {
                     const double lo = (r.windowLo - m.valueOffset) / m.valueScale;
                     const double hi = (r.windowHi - m.valueOffset) / m.valueScale;
                     fv.greyWindow = 1;
                     fv.windowLo = float(lo);
                     fv.windowScale = float(1 / (hi - lo));
+                    if (!base.exactExtremum)  // (the grey window with a hair of margin)
+                        fv.extremumStop = float(std::max(lo, hi) + 1e-6 * std::abs(hi - lo));
+                } else if (base.mode == Mode::Mip && !base.exactExtremum) {
+                    fv.extremumStop = float(t.flatAbove);
                 }
             } else {
                 const auto& lut = lutOf(i);

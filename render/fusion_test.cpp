@@ -274,6 +274,28 @@ TEST_F(Fusion, FourIntensityVolumesAndALabelVolumeMatchTheReference) {
         EXPECT_TRUE(st.converged);
         EXPECT_GT(covered, 500);
         EXPECT_TRUE(d.maxAbs <= 2.0 / 255 || d.psnr >= 45) << d.psnr;
+        if (mode != Mode::Mip) continue;
+        // A volume whose maximum reached its TF's clamped top samples no more: the same
+        // colour from fewer samples than marching every ray to its end (the Marschner-Lobb
+        // volume's TF made flat from 35% of its range).
+        FusionSettings sat = fs;
+        const double top = stores[0]->meta().valueMax;
+        sat.layers[0].tf->points = {{0.1 * top, 0.9, 0.6, 0.3, 0}, {0.35 * top, 1, 1, 1, 1}};
+        FusionSettings exact = sat;
+        exact.base.exactExtremum = true;
+        FusionRenderer stopping(*sCtx, sat.layers, PagerOptions{});
+        FusionRenderer full(*sCtx, sat.layers, PagerOptions{});
+        gpu = stopping.render(sat, 60);
+        RenderImage all = full.render(exact, 60);
+        double rgba = 0, samples = 0, samplesAll = 0;
+        for (size_t i = 0; i < gpu.rgba.size(); ++i)
+            rgba = std::max(rgba, double(std::abs(gpu.rgba[i] - all.rgba[i])));
+        for (size_t i = 3; i < gpu.aux.size(); i += 4)
+            samples += gpu.aux[i], samplesAll += all.aux[i];
+        std::printf("[ fusion ] MIP stopping at the TFs' tops: %.0f of %.0f samples, max %.2g\n",
+                    samples, samplesAll, rgba);
+        EXPECT_LE(rgba, 1e-4);  // (segments end elsewhere: texture coordinates round apart)
+        EXPECT_LT(samples, 0.9 * samplesAll);
     }
 }
 

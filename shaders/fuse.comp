@@ -148,6 +148,14 @@ struct Vol {
     bool cIdle;
 };
 
+// MIP: past its extremumStop a volume's colour is its TF's (grey window's) clamped end, which
+// a maximum of 3e38 gives too; then every subtree is skipped as unable to beat it. Whether so.
+bool saturate(int v, inout Vol s) {
+    if (s.best < F.vol[v].extremumStop) return false;
+    s.best = 3.0e38;
+    return true;
+}
+
 const int REGION_OUT = 4;
 
 // The atlases by constant index: lavapipe samples a dynamically indexed sampler array through
@@ -401,6 +409,7 @@ void mixVol(int v, inout Vol s, float t, float ds, vec3 dir, inout float alpha, 
         if (kind == float(BRICKRAY_FUSED_INTENSITY) && s.sv > s.best) {
             s.best = s.sv;
             if (v == 0) hitT = t;
+            saturate(v, s);
         }
         return;
     }
@@ -472,6 +481,7 @@ void segmentVol(int v, inout Vol s, float t, float ds, inout float tQuiet, inout
             if (intensity && c > s.best) {
                 s.best = c;
                 if (v == 0) hitT = t;
+                saturate(v, s);
             }
         } else {
             s.segA = correctAlphaTo(min(1.0, q.a * F.vol[v].weight), ds,
@@ -589,6 +599,7 @@ void segmentMax(int v, inout Vol s, float tk, inout float hitT, inout float nSam
     if (val > s.best) {
         s.best = val;
         if (v == 0) hitT = tk;
+        if (saturate(v, s)) s.seg = SEG_SILENT;
     }
 }
 

@@ -133,7 +133,10 @@ struct FusedVolume {
     uint greyWindow;    // 1: MIP without a TF, through the grey window below
     uint visibleTable;  // tables[visibleTable + i].x: entries of its table before i with alpha > 0
     float windowLo, windowScale;  // stored units: low, 1 / (high - low)
-    float pad1, pad2;
+    // MIP: once its maximum reaches this stored value (where its TF or grey window clamps) the
+    // volume's colour cannot change: its maximum becomes 3e38 and it samples no more.
+    float extremumStop;
+    float pad2;
 };
 
 struct FuseParams {
