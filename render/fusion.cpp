@@ -330,18 +330,17 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
                 fv.weight = float(l.weight);
                 fv.firstEntry = first;
                 fv.visibleTable = appendVisibleCounts(tables, first, t.entries);
-                fv.extremumStop = 3e38f;
-                if (base.mode == Mode::Mip && r.classify == Classify::None) {
-                    const double lo = (r.windowLo - m.valueOffset) / m.valueScale;
-                    const double hi = (r.windowHi - m.valueOffset) / m.valueScale;
+                const bool grey = base.mode == Mode::Mip && r.classify == Classify::None;
+                const double lo = (r.windowLo - m.valueOffset) / m.valueScale;
+                const double hi = (r.windowHi - m.valueOffset) / m.valueScale;
+                if (grey) {
                     fv.greyWindow = 1;
                     fv.windowLo = float(lo);
                     fv.windowScale = float(1 / (hi - lo));
-                    if (!base.exactExtremum)  // (the grey window with a hair of margin)
-                        fv.extremumStop = float(std::max(lo, hi) + 1e-6 * std::abs(hi - lo));
-                } else if (base.mode == Mode::Mip && !base.exactExtremum) {
-                    fv.extremumStop = float(t.flatAbove);
                 }
+                fv.extremumStop = base.mode == Mode::Mip && !base.exactExtremum
+                                      ? float(extremumClamp(t, grey, lo, hi).flatAbove)
+                                      : 3e38f;
             } else {
                 const auto& lut = lutOf(i);
                 tables.insert(tables.end(), lut.begin(), lut.end());

@@ -306,26 +306,16 @@ void Raycaster::prepare(const RenderSettings& settings) {
     // MIP and MinIP classify only their extremum, so values past the TF's (or the grey
     // window's) clamped ends all give one colour: a ray stops once its extremum gets there,
     // and where that colour is transparent, subtrees wholly on that side are invisible (the
-    // extremum is either there too, or elsewhere). The grey window with a hair of margin.
-    const bool grey = r.classify == Classify::None;
-    const double hair = 1e-6 * std::abs(whi - wlo);
+    // extremum is either there too, or elsewhere).
     const double inf = std::numeric_limits<double>::infinity();
-    double clearBelow = -inf, clearAbove = inf;  // stored values whose colour is transparent
+    double clearBelow = -inf, clearAbove = inf;
     p.extremumStop = settings.mode == Mode::MinIp ? -3e38f : 3e38f;
     if (!settings.exactExtremum) {
-        if (settings.mode == Mode::Mip)
-            p.extremumStop = float(grey ? std::max(wlo, whi) + hair : t.flatAbove);
-        else if (settings.mode == Mode::MinIp)
-            p.extremumStop = float(grey ? std::min(wlo, whi) - hair : t.flatBelow);
-        if (grey) {
-            if (whi > wlo)
-                clearBelow = wlo - hair;
-            else
-                clearAbove = wlo + hair;
-        } else {
-            if (t.clearBelow) clearBelow = t.flatBelow;
-            if (t.clearAbove) clearAbove = t.flatAbove;
-        }
+        const ExtremumClamp c = extremumClamp(t, r.classify == Classify::None, wlo, whi);
+        if (settings.mode == Mode::Mip) p.extremumStop = float(c.flatAbove);
+        if (settings.mode == Mode::MinIp) p.extremumStop = float(c.flatBelow);
+        clearBelow = c.clearBelow;
+        clearAbove = c.clearAbove;
     }
     if (settings.region) {
         const RenderRegion& g = *settings.region;

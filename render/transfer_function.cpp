@@ -250,6 +250,17 @@ Rgba preintegrate(const TransferFunction& tf, double sf, double sb, double lengt
     return {C[0], C[1], C[2], A};
 }
 
+ExtremumClamp extremumClamp(const TfTables& t, bool grey, double wlo, double whi) {
+    const double inf = std::numeric_limits<double>::infinity();
+    if (!grey)
+        return {t.flatBelow, t.flatAbove, t.clearBelow ? t.flatBelow : -inf,
+                t.clearAbove ? t.flatAbove : inf};
+    // Grey = clamp((v - wlo) / (whi - wlo), 0, 1): 0 (transparent) on wlo's side.
+    const double hair = 1e-6 * std::abs(whi - wlo);
+    const double lo = std::min(wlo, whi) - hair, hi = std::max(wlo, whi) + hair;
+    return {lo, hi, whi > wlo ? lo : -inf, whi > wlo ? inf : hi};
+}
+
 uint32_t appendVisibleCounts(std::vector<std::array<float, 4>>& tables, size_t first,
                              uint32_t entries) {
     if (first + entries > tables.size())

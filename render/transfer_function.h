@@ -88,6 +88,16 @@ TfTables buildTfTables(const TransferFunction& tf, const StoreMeta& meta, bool p
 uint32_t appendVisibleCounts(std::vector<std::array<float, 4>>& tables, size_t first,
                              uint32_t entries);
 
+/// Where a classified extremum (MIP, MinIP) stops changing colour, in stored units: at or
+/// below flatBelow (at or above flatAbove) every value gives the first (last) colour, and
+/// that colour is transparent at or below clearBelow (at or above clearAbove; +-infinity where
+/// it is not). From the 1D table `t`, or with `grey` from the grey window [wlo, whi] (stored;
+/// reversed when the value scale is negative), with a hair of margin for float rounding.
+struct ExtremumClamp {
+    double flatBelow, flatAbove, clearBelow, clearAbove;
+};
+ExtremumClamp extremumClamp(const TfTables& t, bool grey, double wlo, double whi);
+
 /// Pre-integrated colour (premultiplied) and alpha of a segment of length lengthMm whose value
 /// goes linearly from sf to sb (data units), integrated numerically in double (steps substeps).
 Rgba preintegrate(const TransferFunction& tf, double sf, double sb, double lengthMm, int steps);

@@ -110,6 +110,47 @@ TEST(TransferFunction, TablesSampleTheFunctionInStoredUnits) {
     }
 }
 
+TEST(TransferFunction, ExtremaClampWhereEveryLookupGivesTheEndEntry) {
+    StoreMeta m = byteMeta();
+    m.valueScale = 2;  // data = 2 * stored + 5: the ramp's points at stored 2.5, 7.5, 17.5
+    m.valueOffset = 5;
+    const TransferFunction tf = parseTransferFunction(kRamp, "ramp");
+    // Pre-integrated tables span the data range [0, 255], so both ends have flat runs.
+    const TfTables t = buildTfTables(tf, m, true, false, 256, 2);
+    const double entry = (t.storedHi - t.storedLo) / (t.entries - 1);
+    const ExtremumClamp c = extremumClamp(t, false, 0, 1);
+    EXPECT_GE(c.flatAbove, 17.5);
+    EXPECT_LE(c.flatAbove, 17.5 + 1.5 * entry);
+    EXPECT_LE(c.flatBelow, 2.5);
+    EXPECT_GE(c.flatBelow, 2.5 - 1.5 * entry);
+    EXPECT_EQ(c.clearBelow, c.flatBelow);  // the first point has alpha 0, the last 0.2
+    EXPECT_EQ(c.clearAbove, std::numeric_limits<double>::infinity());
+    // The shaders' lookup (tfLookup): linear between entries, clamped.
+    auto lookup = [&](double v) {
+        const double x = std::clamp((v - t.storedLo) / entry, 0.0, double(t.entries - 1));
+        const size_t i = std::min(size_t(x), size_t(t.entries - 2));
+        std::array<float, 4> k;
+        for (int q = 0; q < 4; ++q)
+            k[q] = float(t.data[i][q] + (t.data[i + 1][q] - t.data[i][q]) * (x - double(i)));
+        return k;
+    };
+    const auto first = t.data.front(), last = t.data[t.entries - 1];  // (pre-integrated after)
+    for (double v = c.flatAbove; v < 300; v += 0.37) EXPECT_EQ(lookup(v), last) << v;
+    for (double v = c.flatBelow; v > -50; v -= 0.37) EXPECT_EQ(lookup(v), first) << v;
+    EXPECT_NE(lookup(c.flatAbove - 2 * entry), last);
+    EXPECT_NE(lookup(c.flatBelow + 2 * entry), first);
+    // The grey window: transparent on its low side, whichever way round it lies in storage.
+    const ExtremumClamp g = extremumClamp(t, true, 30, 60);
+    EXPECT_NEAR(g.flatBelow, 30, 1e-3);
+    EXPECT_GT(g.flatAbove, 60);
+    EXPECT_NEAR(g.flatAbove, 60, 1e-3);
+    EXPECT_EQ(g.clearBelow, g.flatBelow);
+    EXPECT_EQ(g.clearAbove, std::numeric_limits<double>::infinity());
+    const ExtremumClamp r = extremumClamp(t, true, 60, 30);  // a negative value scale
+    EXPECT_EQ(r.clearAbove, r.flatAbove);
+    EXPECT_EQ(r.clearBelow, -std::numeric_limits<double>::infinity());
+}
+
 TEST(TransferFunction, VisibleCountsCountTheEntriesWithAlphaBefore) {
     std::vector<std::array<float, 4>> tables = {{9, 9, 9, 9},  // another table before
                                                 {0, 0, 0, 0}, {1, 0, 0, 0.5f}, {0, 0, 0, 0},
