@@ -423,6 +423,31 @@ TEST_F(Cli, RenderWritesImagesMatchingTheReference) {
               0);
     EXPECT_TRUE(fs::exists(path("d.png")));
     EXPECT_TRUE(fs::exists(path("m.exr")));
+    // A MIP through a TF flat from 60 (most of the brain): a PNG's rays may stop at the first
+    // voxel past 60, but EXR's Z is the depth of the true maximum, as the reference finds it.
+    {
+        std::ofstream f(path("flat60.json"));
+        f << R"({"points": [[20, 1, 1, 1, 0], [60, 1, 0.8, 0.6, 1]]})";
+    }
+    const std::string mip =
+        " --size 32x32 --lod-bias 0 --mode mip --view left --tf " + path("flat60.json") + " -q";
+    ASSERT_EQ(run("render " + store + " -o " + path("z.exr") + mip).code, 0);
+    ASSERT_EQ(run("render " + store + " -o " + path("zref.exr") + mip + " --reference").code, 0);
+    uint32_t w = 0, h = 0, w2 = 0, h2 = 0;
+    int n = 0, n2 = 0;
+    const std::vector<float> z = readImageChannels(path("z.exr"), w, h, n);
+    const std::vector<float> zr = readImageChannels(path("zref.exr"), w2, h2, n2);
+    ASSERT_EQ(n, 5);
+    ASSERT_EQ(z.size(), zr.size());
+    int hits = 0, near = 0;
+    for (size_t i = 4; i < z.size(); i += 5) {
+        if (zr[i] < 0) continue;
+        ++hits;
+        near += std::abs(z[i] - zr[i]) <= 1.5;  // mm: trilinear ties along a plateau aside
+    }
+    std::printf("MIP EXR depth: %d of %d hits within 1.5 mm of the reference's\n", near, hits);
+    EXPECT_GT(hits, 300);
+    EXPECT_GE(near, 0.95 * hits);
 }
 
 TEST_F(Cli, FusedRenderOfCh2AalAndAPetLikeVolumeMatchesTheReference) {
