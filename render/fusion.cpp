@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <map>
 #include <numeric>
 #include <thread>
@@ -302,7 +303,7 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
             for (const auto& sel : l.select) k += "," + sel;
         }
         key += fmt::format("|{}:", i) + k;
-        layerKeys[i] = "fusion|" + std::string(modeName(base.mode)) + "|" + k;
+        layerKeys[i] = "fusion|" + key + "|" + k;
     }
     std::map<size_t, std::vector<std::array<float, 4>>> luts;  // built at most once here
     auto lutOf = [&](size_t i) -> const std::vector<std::array<float, 4>>& {
@@ -396,10 +397,22 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
         if (pager.marksKey() == k) continue;
         if (l.role == LayerRole::Intensity) {
             if (base.mode == Mode::Mip) {
+                // A subtree whose values all map to a transparent colour adds nothing to the
+                // volume's maximum's colour (see ExtremumClamp).
+                double clear = -std::numeric_limits<double>::infinity();
+                const ResolvedSettings& r = p.resolved[i];
+                if (!base.exactExtremum) {
+                    const double lo = (r.windowLo - m.valueOffset) / m.valueScale;
+                    const double hi = (r.windowHi - m.valueOffset) / m.valueScale;
+                    const bool grey = r.classify == Classify::None;
+                    clear = extremumClamp(grey ? TfTables{} : buildTfTables(r.tf, m, false, false),
+                                          grey, lo, hi)
+                                .clearBelow;
+                }
+                const double w = l.weight;
                 pager.setInvisible(
-                    k, l.weight > 0 ? nullptr : std::function<bool(float, float)>([](float, float) {
-                        return true;
-                    }));
+                    k, std::function<bool(float, float)>(
+                           [w, clear](float, float hi) { return w <= 0 || hi <= clear; }));
                 continue;
             }
             const TransferFunction tf = p.resolved[i].tf;

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <filesystem>
 
+#include "core/morton.h"
 #include "ingest/pyramid_builder.h"
 #include "ingest/synthetic_source.h"
 #include "ingest/test_support.h"
@@ -277,10 +278,10 @@ TEST_F(Fusion, FourIntensityVolumesAndALabelVolumeMatchTheReference) {
         if (mode != Mode::Mip) continue;
         // A volume whose maximum reached its TF's clamped top samples no more: the same
         // colour from fewer samples than marching every ray to its end (the Marschner-Lobb
-        // volume's TF made flat from 35% of its range).
+        // volume's TF clear below 30% of its range and flat from 45%).
         FusionSettings sat = fs;
         const double top = stores[0]->meta().valueMax;
-        sat.layers[0].tf->points = {{0.1 * top, 0.9, 0.6, 0.3, 0}, {0.35 * top, 1, 1, 1, 1}};
+        sat.layers[0].tf->points = {{0.3 * top, 0.9, 0.6, 0.3, 0}, {0.45 * top, 1, 1, 1, 1}};
         FusionSettings exact = sat;
         exact.base.exactExtremum = true;
         FusionRenderer stopping(*sCtx, sat.layers, PagerOptions{});
@@ -295,7 +296,18 @@ TEST_F(Fusion, FourIntensityVolumesAndALabelVolumeMatchTheReference) {
         std::printf("[ fusion ] MIP stopping at the TFs' tops: %.0f of %.0f samples, max %.2g\n",
                     samples, samplesAll, rgba);
         EXPECT_LE(rgba, 1e-4);  // (segments end elsewhere: texture coordinates round apart)
-        EXPECT_LT(samples, 0.9 * samplesAll);
+        EXPECT_LT(samples, 0.95 * samplesAll);
+        // Its bricks wholly below the clear head are never requested.
+        size_t requested = 0;
+        for (const BrickKey& k : stopping.pager(0).everRequested()) {
+            const BrickRecord* r = stores[0]->find(int(k.level), mortonDecode(k.morton));
+            ASSERT_NE(r, nullptr);
+            EXPECT_GT(r->subtreeMax, 0.3 * top - 1) << "a brick all transparent was requested";
+            ++requested;
+        }
+        std::printf("[ fusion ] MIP: %zu of %zu bricks requested\n", requested,
+                    full.pager(0).everRequested().size());
+        EXPECT_LT(requested, full.pager(0).everRequested().size());
     }
 }
 
