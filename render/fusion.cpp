@@ -65,6 +65,12 @@ std::vector<std::array<float, 4>> labelLut(const FusionLayer& l) {
 
 namespace {
 
+/// The grey window in stored units (reversed when the value scale is negative).
+std::pair<double, double> storedWindow(const ResolvedSettings& r, const StoreMeta& m) {
+    return {(r.windowLo - m.valueOffset) / m.valueScale,
+            (r.windowHi - m.valueOffset) / m.valueScale};
+}
+
 gpu::vec4 v4(double x, double y, double z, double w) {
     return {float(x), float(y), float(z), float(w)};
 }
@@ -332,8 +338,7 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
                 fv.firstEntry = first;
                 fv.visibleTable = appendVisibleCounts(tables, first, t.entries);
                 const bool grey = base.mode == Mode::Mip && r.classify == Classify::None;
-                const double lo = (r.windowLo - m.valueOffset) / m.valueScale;
-                const double hi = (r.windowHi - m.valueOffset) / m.valueScale;
+                const auto [lo, hi] = storedWindow(r, m);
                 if (grey) {
                     fv.greyWindow = 1;
                     fv.windowLo = float(lo);
@@ -402,8 +407,7 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
                 double clear = -std::numeric_limits<double>::infinity();
                 const ResolvedSettings& r = p.resolved[i];
                 if (!base.exactExtremum) {
-                    const double lo = (r.windowLo - m.valueOffset) / m.valueScale;
-                    const double hi = (r.windowHi - m.valueOffset) / m.valueScale;
+                    const auto [lo, hi] = storedWindow(r, m);
                     const bool grey = r.classify == Classify::None;
                     clear = extremumClamp(grey ? TfTables{} : buildTfTables(r.tf, m, false, false),
                                           grey, lo, hi)
