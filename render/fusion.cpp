@@ -295,7 +295,9 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
 
     // What the tables and node marks depend on: each fused layer (which one, its TF or label
     // selection, weight, role) and the mode. Unchanged frames rebuild nothing.
-    std::string key = std::string(modeName(base.mode)) + (base.exactExtremum ? "|exact" : "");
+    const std::string modeKey =
+        std::string(modeName(base.mode)) + (base.exactExtremum ? "|exact" : "");
+    std::string key = modeKey;
     std::map<size_t, std::string> layerKeys;  // what each layer's node marks depend on
     for (size_t i : p.fused) {
         const FusionLayer& l = fs.layers[i];
@@ -309,7 +311,7 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
             for (const auto& sel : l.select) k += "," + sel;
         }
         key += fmt::format("|{}:", i) + k;
-        layerKeys[i] = "fusion|" + key + "|" + k;
+        layerKeys[i] = "fusion|" + modeKey + "|" + k;
     }
     std::map<size_t, std::vector<std::array<float, 4>>> luts;  // built at most once here
     auto lutOf = [&](size_t i) -> const std::vector<std::array<float, 4>>& {
