@@ -982,20 +982,16 @@ void main() {
                 if (!constant) v = texture(atlas, tc).r * vScale + vOffset;
                 ++nSamples;
                 if (MODE == BRICKRAY_MODE_MIP) {
+                    // Past the stop the colour cannot change: this is the segment's last
+                    // sample (one loop exit keeps lavapipe's loop fast; `done` follows it).
                     if (v > best) {
                         best = v, bestT = base + k * ds;
-                        if (best >= R.extremumStop) {  // the colour cannot change any more
-                            done = true;
-                            break;
-                        }
+                        if (best >= R.extremumStop) kEnd = k + 1.0;
                     }
                 } else if (MODE == BRICKRAY_MODE_MINIP) {
                     if (v < best) {
                         best = v, bestT = base + k * ds;
-                        if (best <= R.extremumStop) {
-                            done = true;
-                            break;
-                        }
+                        if (best <= R.extremumStop) kEnd = k + 1.0;
                     }
                 } else if (MODE == BRICKRAY_MODE_AVERAGE) {
                     sum += v * ds;
@@ -1038,6 +1034,8 @@ void main() {
                 k += 1.0;
             }
             steps += uint(k - k0);
+            if (MODE == BRICKRAY_MODE_MIP && best >= R.extremumStop) done = true;
+            if (MODE == BRICKRAY_MODE_MINIP && best <= R.extremumStop) done = true;
             if (nSamples > n0) {
                 if (L.kind == REGION_SAMPLE)
                     finest = finest < 0.0 ? float(L.level) : min(finest, float(L.level));
