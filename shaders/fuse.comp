@@ -599,7 +599,6 @@ void segmentMax(int v, inout Vol s, float tk, inout float hitT, inout float nSam
     if (val > s.best) {
         s.best = val;
         if (v == 0) hitT = tk;
-        if (saturate(v, s)) s.seg = SEG_SILENT;
     }
 }
 
@@ -798,6 +797,12 @@ void main() {
             }
             steps += uint(k - k0) - 1u;
             if (done) break;
+            if (MODE == BRICKRAY_MODE_MIP) {
+                // Once per segment, not per sample (in the loop the test cost fused MIP ~7%
+                // where nothing stops): a volume past its stop samples no more after it.
+#define SATURATE(v, s) saturate(v, s)
+                EACH(SATURATE);
+            }
             continue;
         }
 
