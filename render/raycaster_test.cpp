@@ -536,7 +536,7 @@ TEST_F(Render, ExtremaStopWhereTheColourCannotChange) {
             RenderImage a = fast.render(s, 50), b = full.render(exact, 50);
             RenderImage ref = renderReference(*store, vol, s);
             double rgba = 0, samplesA = 0, samplesB = 0;
-            int stopped = 0;
+            int stopped = 0, reached = 0;
             for (size_t i = 0; i < a.rgba.size(); i += 4) {
                 for (int c = 0; c < 4; ++c)
                     rgba = std::max(rgba, double(std::abs(a.rgba[i + c] - b.rgba[i + c])));
@@ -551,18 +551,23 @@ TEST_F(Render, ExtremaStopWhereTheColourCannotChange) {
                                                        : va <= clearEnd && vb <= clearEnd);
                     if (!clear) EXPECT_EQ(va, vb) << "pixel " << i / 4;
                 } else {
+                    ++reached;
                     stopped += a.aux[i + 3] < b.aux[i + 3];  // it stopped there
                     EXPECT_TRUE(dark ? vb <= va : vb >= va) << "pixel " << i / 4;
                 }
             }
             const ImageError d = imageError(a, ref);
             std::printf(
-                "%s %s: stopped rays %d, samples %.0f of %.0f, max |rgba| vs exact %.2g, "
-                "vs reference %.2f/255\n",
-                dark ? "minip" : "mip", grey ? "grey" : "tf", stopped, samplesA, samplesB, rgba,
-                d.maxAbs * 255);
+                "%s %s: stopped rays %d of %d reaching the clamp, samples %.0f of %.0f, max |rgba| "
+                "vs exact %.2g, vs reference %.2f/255\n",
+                dark ? "minip" : "mip", grey ? "grey" : "tf", stopped, reached, samplesA, samplesB,
+                rgba, d.maxAbs * 255);
             EXPECT_LE(rgba, 1e-6) << "the colour past the clamp is the clamp's";
-            EXPECT_GT(stopped, 100);
+            // A ray stops at the end of the segment where it reaches the clamp: it saves
+            // samples where a later segment would have been sampled (not where every brick
+            // after it is skipped anyway).
+            EXPECT_GT(reached, 100);
+            EXPECT_GT(stopped, reached / 4);
             EXPECT_LT(samplesA, clears ? 0.8 * samplesB : samplesB);
             EXPECT_TRUE(d.maxAbs <= 2.0 / 255 || d.psnr >= 45);
             // No brick wholly where the colour is transparent was requested (the noise's).

@@ -982,17 +982,13 @@ void main() {
                 if (!constant) v = texture(atlas, tc).r * vScale + vOffset;
                 ++nSamples;
                 if (MODE == BRICKRAY_MODE_MIP) {
-                    // Past the stop the colour cannot change: this is the segment's last
-                    // sample (one loop exit keeps lavapipe's loop fast; `done` follows it).
-                    if (v > best) {
-                        best = v, bestT = base + k * ds;
-                        if (best >= R.extremumStop) kEnd = k + 1.0;
-                    }
+                    // Past the stop the colour cannot change: the ray ends with the segment
+                    // (`done` below). Tested once per segment, not per new maximum: in the loop
+                    // the test cost more than the samples it saved (ch2better MIP 163 -> 158 ms
+                    // with 1.05x the samples; ch2 grey MIP 82 -> 79 ms).
+                    if (v > best) best = v, bestT = base + k * ds;
                 } else if (MODE == BRICKRAY_MODE_MINIP) {
-                    if (v < best) {
-                        best = v, bestT = base + k * ds;
-                        if (best <= R.extremumStop) kEnd = k + 1.0;
-                    }
+                    if (v < best) best = v, bestT = base + k * ds;
                 } else if (MODE == BRICKRAY_MODE_AVERAGE) {
                     sum += v * ds;
                     len += ds;
