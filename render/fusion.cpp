@@ -266,7 +266,7 @@ vk::ComputePipeline& FusionRenderer::pipeline(const Plan& p, const RenderSetting
             {BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
              BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
              BindingType::SampledImage, BindingType::StorageBuffer, BindingType::StorageBuffer,
-             BindingType::TexelBuffer, BindingType::TexelBuffer},
+             BindingType::TexelBuffer, BindingType::TexelBuffer, BindingType::StorageTexelBuffer},
             0,
             {{0, uint32_t(base.mode == Mode::Mip ? BRICKRAY_MODE_MIP : BRICKRAY_MODE_DVR)},
              {2, shade ? 1u : 0u},
@@ -275,7 +275,7 @@ vk::ComputePipeline& FusionRenderer::pipeline(const Plan& p, const RenderSetting
              {7, p.masked ? 1u : 0u},
              {8, kinds},
              {9, base.region ? 1u : 0u}},
-            {1, V, V, V, V, 1, V, 1, 1, V, 1}};
+            {1, V, V, V, V, 1, V, 1, 1, V, 1, 1}};
     });
 }
 
@@ -378,6 +378,24 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
     const uint32_t meshLayers =
         mMeshes->prepare(base.meshes, base.meshLayers, frameRays(base.camera));
     mFuse.meshLayers = {meshLayers, uint32_t(pixels), 0, 0};
+    // Tiles: every one is drawn until render() narrows them to those that missed a brick.
+    const uint32_t tiles = Raycaster::tileCount(base.camera);
+    if (tiles != mTileCount) {
+        mTileStamps =
+            vk::Buffer(mCtx, vk::BufferDesc{uint64_t(tiles) * 4, 0, vk::MemoryUse::Readback,
+                                            "fuse tiles", VK_FORMAT_R32_UINT, true});
+        std::memset(mTileStamps.mapped(), 0, size_t(tiles) * 4);
+        mTileStamps.flush();
+        mTileCount = tiles;
+    }
+    const uint64_t paramBytes = sizeof(gpu::FuseParams) + uint64_t(tiles) * 4;
+    if (mParams.size() < paramBytes)
+        mParams = vk::Buffer(mCtx, vk::BufferDesc{paramBytes, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
+                                                  vk::MemoryUse::Upload, "fuse params"});
+    mFuse.tilesX = (base.camera.width + 7) / 8;
+    std::vector<uint32_t> all(tiles);
+    for (uint32_t i = 0; i < tiles; ++i) all[i] = i;
+    setTiles(std::move(all));
     // A region render (distributed): the box in the first fused volume's corner coordinates,
     // and the opacity in front of each pixel when set for this image.
     mFuse.regionLo = mFuse.regionHi = v4(0, 0, 0, 0);
@@ -458,6 +476,18 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
     mCurrent->bindTexels(10, mMeshes->buffer());
     mCurrent->bindBuffer(7, mParams);
     mCurrent->bindBuffer(8, mRes.tables());
+    mCurrent->bindStorageTexels(11, mTileStamps);
+}
+
+void FusionRenderer::setTiles(std::vector<uint32_t> tiles) { mDrawTiles = std::move(tiles); }
+
+std::vector<uint32_t> FusionRenderer::missedTiles() const {
+    mTileStamps.invalidate();
+    const uint32_t* stamps = mTileStamps.as<uint32_t>();
+    std::vector<uint32_t> missed;
+    for (uint32_t i = 0; i < mTileCount; ++i)
+        if (stamps[i] == mTileFrame) missed.push_back(i);
+    return missed;
 }
 
 void FusionRenderer::setFrontOpacity(std::vector<float> alpha) {
@@ -474,13 +504,16 @@ std::vector<FrameStats> FusionRenderer::runOne(const FusionSettings& fs, const P
     if (!p.single && !p.fused.empty()) {
         for (size_t e = 0; e < p.fused.size(); ++e)
             mFuse.frame[e] = mPagers[p.fused[e]]->frameParams(rays);
+        mFuse.tileFrame = ++mTileFrame;
         std::memcpy(mParams.mapped(), &mFuse, sizeof mFuse);
+        std::memcpy(static_cast<uint8_t*>(mParams.mapped()) + sizeof mFuse, mDrawTiles.data(),
+                    mDrawTiles.size() * 4);
         mParams.flush();
     }
     mCmd->barrier();
     if (!p.single && !p.fused.empty()) {
         mMeshes->record(*mCmd);
-        mCmd->dispatch(*mCurrent, (v.width + 7) / 8, (v.height + 7) / 8, 1);
+        if (!mDrawTiles.empty()) mCmd->dispatch(*mCurrent, uint32_t(mDrawTiles.size()), 1, 1);
     }
     if (p.single) mSingle[p.fused[0]]->record(*mCmd);
     for (size_t i : p.overlays) mSingle[i]->record(*mCmd);
@@ -561,16 +594,38 @@ RenderImage FusionRenderer::render(const FusionSettings& fs, int maxFrames, Fusi
         throw UsageError("fusion: the settings name another number of volumes");
     for (size_t i = 0; i < fs.layers.size(); ++i)
         mPagers[i]->setRegistration(fs.layers[i].registration);
+    double gpuTotal = 0, lastGpu = 0;
+    int probeFrames = 0;
+    {
+        // Discovery, as Raycaster::render: one ray per 8x8 pixels at the same levels asks every
+        // layer for (nearly) every brick the image needs, for 1/64 of a frame; all of it is
+        // loaded and uploaded before the first full frame.
+        FusionSettings probe = fs;
+        probe.base.camera = probeView(fs.base.camera, 8);
+        const Plan& pp = planFor(probe);
+        prepare(probe, pp);
+        const std::vector<FrameStats> s = runOne(probe, pp);
+        ++probeFrames;
+        for (size_t i : pp.used()) {
+            if (s[i].requests > 0) mPagers[i]->uploadAllRequested();
+            gpuTotal = s[i].gpuMs;  // one submission for all layers
+        }
+    }
     const Plan& p = planFor(fs);
     prepare(fs, p);
     const std::vector<size_t> used = p.used();
-    double gpuTotal = 0, lastGpu = 0;
     std::vector<GpuPager*> pagers;
     for (size_t i : used) pagers.push_back(mPagers[i].get());
+    // After one full frame only the fused pass's tiles whose rays met a missing brick are drawn
+    // again (the others are final). Overlays draw whole frames, so with them every tile is.
+    const bool retile = !p.single && !p.fused.empty() && p.overlays.empty();
+    bool first = true;
     // Offline: everything a frame asked for is loaded and uploaded before the next.
     const Convergence c = runUntilConverged(
         pagers,
         [&] {
+            if (!first && retile) setTiles(missedTiles());
+            first = false;
             const std::vector<FrameStats> s = runOne(fs, p);
             lastGpu = s[used[0]].gpuMs;
             gpuTotal += lastGpu;
@@ -581,7 +636,7 @@ RenderImage FusionRenderer::render(const FusionSettings& fs, int maxFrames, Fusi
         std::max(1, maxFrames), true);
     mConverged = c.converged;
     mSaturated = c.saturated;
-    const int frames = c.frames;
+    const int frames = probeFrames + c.frames;
     const bool converged = c.converged, saturated = c.saturated;
     RenderImage img = compose(fs, p);
     if (stats) {
@@ -593,6 +648,9 @@ RenderImage FusionRenderer::render(const FusionSettings& fs, int maxFrames, Fusi
         st.gpuMsTotal = gpuTotal;
         st.lastFrameGpuMs = lastGpu;
         st.samples = img.samples();
+        const bool fusedPass = !p.single && !p.fused.empty();
+        st.tiles = fusedPass ? mTileCount : 0;
+        st.lastFrameTiles = fusedPass ? uint32_t(mDrawTiles.size()) : 0;
         st.layers.clear();
         st.gpuBytes = st.hostBytes = 0;
         for (auto& pg : mPagers) {

@@ -65,6 +65,9 @@ struct FusionStats {
     bool converged = false, saturated = false;
     double totalMs = 0, gpuMsTotal = 0, lastFrameGpuMs = 0;
     uint64_t samples = 0;
+    /// The fused pass's 8x8 tiles, and how many the last frame drew (after the first full
+    /// frame only those whose rays met a missing brick; 0 when no fused pass ran).
+    uint32_t tiles = 0, lastFrameTiles = 0;
     uint64_t gpuBytes = 0, gpuBudgetBytes = 0, hostBytes = 0, hostBudgetBytes = 0;
     std::vector<PagerStats> layers;  ///< per layer, in the order given
 };
@@ -127,6 +130,10 @@ class FusionRenderer {
     vk::ComputePipeline& pipeline(const Plan& plan, const RenderSettings& base, uint32_t kinds);
     RenderImage compose(const FusionSettings& settings, const Plan& plan);
     std::vector<FrameStats> runOne(const FusionSettings& settings, const Plan& plan);
+    /// The tiles the fused pass draws from the next frame on (prepare: all of them).
+    void setTiles(std::vector<uint32_t> tiles);
+    /// The tiles whose rays met a missing brick in the last frame.
+    std::vector<uint32_t> missedTiles() const;
 
     vk::Context& mCtx;
     std::vector<FusionLayer> mLayers;
@@ -134,8 +141,11 @@ class FusionRenderer {
     std::vector<std::unique_ptr<Raycaster>> mSingle;  ///< per layer, for overlays and 1 layer
     std::unique_ptr<vk::Commands> mCmd;
     PassResources mRes;  ///< pipeline variants, tables, output
-    vk::Buffer mParams;
+    vk::Buffer mParams;  ///< FuseParams, then the tiles drawn (binding 7)
     gpu::FuseParams mFuse{};
+    vk::Buffer mTileStamps;  ///< per tile, the frame whose rays met a missing brick (binding 11)
+    std::vector<uint32_t> mDrawTiles;
+    uint32_t mTileCount = 0, mTileFrame = 0;
     vk::ComputePipeline* mCurrent = nullptr;
     std::unique_ptr<MeshLayers> mMeshes;  ///< hybrid rendering's layers (fused pass binding 10)
     uint64_t mHostBudget = 0, mGpuBudget = 0;

@@ -482,6 +482,37 @@ TEST_F(RealData, Ch2WithThePetLikeVolumeMatchesTheReference) {
     expectMatchesReference(fs, {sVols[0], sVols[2]}, "ch2 + pet fused MIP", 600);
 }
 
+TEST_F(RealData, AFusedRenderDrawsAgainOnlyTheTilesThatMissedABrick) {
+    // After the probe and one full frame, render() draws only the 8x8 tiles whose rays met a
+    // missing brick: the image must equal a render with everything resident (the same
+    // renderer, so the same atlas slots), drawn whole in one frame.
+    FusionSettings fs;
+    fs.base.camera = defaultCamera(sCh2->meta(), "anterior", 128, 128, 30);
+    fs.layers = {layer(sCh2, "ch2"), layer(sPet, "pet")};
+    for (const Mode m : {Mode::Dvr, Mode::Mip}) {
+        fs.base.mode = m;
+        FusionRenderer fr(*sCtx, fs.layers, PagerOptions{});
+        FusionStats cold, warm;
+        const RenderImage a = fr.render(fs, 100, &cold);
+        const RenderImage b = fr.render(fs, 100, &warm);
+        double diff = 0;
+        for (size_t i = 0; i < a.rgba.size(); ++i)
+            diff = std::max(diff, double(std::abs(a.rgba[i] - b.rgba[i])));
+        std::printf(
+            "[ fusion ] %s: cold %d frames, last drew %u of %u tiles; warm %d frames, "
+            "%u tiles; max |cold - warm| %.2g\n",
+            modeName(m), cold.frames, cold.lastFrameTiles, cold.tiles, warm.frames,
+            warm.lastFrameTiles, diff);
+        EXPECT_TRUE(cold.converged);
+        EXPECT_GE(cold.frames, 3) << "probe, full frame, the missed tiles";
+        EXPECT_GT(cold.lastFrameTiles, 0u);
+        EXPECT_LT(cold.lastFrameTiles, cold.tiles / 2);
+        EXPECT_EQ(warm.frames, 2) << "probe and one full frame";
+        EXPECT_EQ(warm.lastFrameTiles, warm.tiles);
+        EXPECT_LE(diff, 1e-6) << "a tile left undrawn is not final";
+    }
+}
+
 TEST_F(RealData, TheSharedBudgetIsNeverExceeded) {
     FusionSettings fs = scene(64);
     fs.base.camera.lodBias = 0.5;

@@ -49,7 +49,11 @@ layout(std430, binding = 4) buffer SlotStamps { uint slotUsedFrame[]; } SS[BRICK
 // clang-format on
 layout(std430, binding = 5) writeonly buffer Output { RenderPixel pixels[]; };
 layout(binding = 6) uniform sampler3D atlas[BRICKRAY_MAX_FUSED];
-layout(std430, binding = 7) readonly buffer Fuse { FuseParams F; };
+// The parameters, then the indices of the tiles this dispatch draws (one workgroup each).
+layout(std430, binding = 7) readonly buffer Fuse {
+    FuseParams F;
+    uint drawTiles[];
+};
 layout(std430, binding = 8) readonly buffer Tables { vec4 tables[]; };
 // Each volume's cell ranges (CellRange as x = lo, y = hi), by slot: texel buffers, since the
 // storage buffers per stage are all taken by bindings 1-5, 7 and 8.
@@ -63,6 +67,10 @@ layout(std430, binding = 0) readonly buffer Front { float frontOpacity[]; };
 layout(binding = 10) uniform usamplerBuffer meshTex;
 #define MESH_WORD(i) texelFetch(meshTex, int(i))
 #endif
+// Per tile: the frame (F.tileFrame) in which one of its rays met a missing brick (a storage
+// texel buffer: the storage buffers are all taken).
+layout(binding = 11, r32ui) uniform writeonly uimageBuffer tileMissed;
+bool missed = false;  // this ray met a brick it wanted and found missing
 
 #include "include/traversal.glsl"
 #include "include/classify.glsl"
@@ -95,6 +103,7 @@ void meshesBefore(float t, vec3 origin, inout vec3 C, inout float A, inout vec3 
 #endif
 
 void request(int v, uint node) {
+    missed = true;
     if (atomicExchange(NS[v].requestedFrame[node], F.frame[v].frame) != F.frame[v].frame) {
         uint i = atomicAdd(Q[v].header[0], 1u);
         if (i < F.frame[v].requestCapacity) Q[v].list[i] = node;
@@ -613,7 +622,8 @@ void segmentMax(int v, inout Vol s, float tk, inout float hitT, inout float nSam
     if (VOLUMES > 6) X(6, V6)
 
 void main() {
-    uvec2 px = gl_GlobalInvocationID.xy;
+    uint tile = drawTiles[gl_WorkGroupID.x];
+    uvec2 px = uvec2(tile % F.tilesX, tile / F.tilesX) * 8u + gl_LocalInvocationID.xy;
     FrameParams p0 = F.frame[0];
     if (px.x >= p0.width || px.y >= p0.height) return;
     uint pix = px.y * p0.width + px.x;
@@ -846,4 +856,5 @@ void main() {
     if (REGION && A0 > 0.0) outp.color = A0 < 1.0 ? vec4(C, A - A0) / (1.0 - A0) : vec4(0.0);
     outp.aux = vec4(hitT, finest, A, nSamples);
     pixels[pix] = outp;
+    if (missed) imageStore(tileMissed, int(tile), uvec4(F.tileFrame));
 }

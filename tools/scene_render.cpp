@@ -170,6 +170,10 @@ RenderImage SceneRenderer::render(Scene&& sc, int maxFrames, bool reference,
             return ti;
         });
         gpuStats(rs);
+        if (rs.tiles) {
+            st["tiles"] = rs.tiles;
+            st["last_frame_tiles"] = rs.lastFrameTiles;
+        }
         st["gpu_bytes"] = rs.gpuBytes;
         st["gpu_budget_bytes"] = rs.gpuBudgetBytes;
         st["host_peak_bytes_sum"] = rs.hostBytes;

@@ -43,6 +43,13 @@ Buffer::Buffer(const Context& ctx, const BufferDesc& desc)
                                     desc.name, texels,
                                     ctx.properties().limits.maxTexelBufferElements));
         bi.usage |= VK_BUFFER_USAGE_UNIFORM_TEXEL_BUFFER_BIT;
+        if (desc.storageTexels) {
+            if (!(fp.bufferFeatures & VK_FORMAT_FEATURE_STORAGE_TEXEL_BUFFER_BIT))
+                throw Error(
+                    fmt::format("'{}': the device cannot write VkFormat {} as a texel buffer",
+                                desc.name, int(desc.texelFormat)));
+            bi.usage |= VK_BUFFER_USAGE_STORAGE_TEXEL_BUFFER_BIT;
+        }
     }
     bi.sharingMode = VK_SHARING_MODE_EXCLUSIVE;
     std::string step = "vkCreateBuffer '" + desc.name + "'";

@@ -23,6 +23,9 @@ struct BufferDesc {
     /// Not VK_FORMAT_UNDEFINED: the buffer is also a uniform texel buffer of this format, and
     /// owns a view of all of it (texelView()).
     VkFormat texelFormat = VK_FORMAT_UNDEFINED;
+    /// With texelFormat: the view is also a storage texel buffer (written by shaders; it takes
+    /// no storage-buffer binding, of which a stage has few).
+    bool storageTexels = false;
 };
 
 class Buffer {

@@ -16,7 +16,7 @@ ComputePipeline::ComputePipeline(const Context& ctx, const ComputePipelineDesc& 
         check(vkCreateShaderModule(mDevice, &mi, nullptr, &mModule),
               ("vkCreateShaderModule '" + mName + "'").c_str());
         std::vector<VkDescriptorSetLayoutBinding> lb;
-        uint32_t nBuf = 0, nImg = 0, nTexel = 0;
+        uint32_t nBuf = 0, nImg = 0, nTexel = 0, nStorageTexel = 0;
         for (uint32_t i = 0; i < desc.bindings.size(); ++i) {
             VkDescriptorSetLayoutBinding b{};
             b.binding = i;
@@ -28,6 +28,9 @@ ComputePipeline::ComputePipeline(const Context& ctx, const ComputePipelineDesc& 
             } else if (desc.bindings[i] == BindingType::TexelBuffer) {
                 b.descriptorType = VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER;
                 nTexel += b.descriptorCount;
+            } else if (desc.bindings[i] == BindingType::StorageTexelBuffer) {
+                b.descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_TEXEL_BUFFER;
+                nStorageTexel += b.descriptorCount;
             } else {
                 b.descriptorType = VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER;
                 nImg += b.descriptorCount;
@@ -67,6 +70,8 @@ ComputePipeline::ComputePipeline(const Context& ctx, const ComputePipelineDesc& 
         if (nBuf) sizes.push_back({VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, nBuf});
         if (nImg) sizes.push_back({VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, nImg});
         if (nTexel) sizes.push_back({VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER, nTexel});
+        if (nStorageTexel)
+            sizes.push_back({VK_DESCRIPTOR_TYPE_STORAGE_TEXEL_BUFFER, nStorageTexel});
         VkDescriptorPoolCreateInfo dpi{VK_STRUCTURE_TYPE_DESCRIPTOR_POOL_CREATE_INFO};
         dpi.maxSets = 1;
         dpi.poolSizeCount = uint32_t(sizes.size());
@@ -134,6 +139,16 @@ void ComputePipeline::bindTexels(uint32_t binding, const Buffer& buffer, uint32_
         throw Error("'" + mName + "': binding " + std::to_string(binding) +
                     " needs a texel buffer");
     VkWriteDescriptorSet w = write(binding, element, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER);
+    w.pTexelBufferView = &view;
+    vkUpdateDescriptorSets(mDevice, 1, &w, 0, nullptr);
+}
+
+void ComputePipeline::bindStorageTexels(uint32_t binding, const Buffer& buffer, uint32_t element) {
+    const VkBufferView view = buffer.texelView();
+    if (!view)
+        throw Error("'" + mName + "': binding " + std::to_string(binding) +
+                    " needs a texel buffer");
+    VkWriteDescriptorSet w = write(binding, element, VK_DESCRIPTOR_TYPE_STORAGE_TEXEL_BUFFER);
     w.pTexelBufferView = &view;
     vkUpdateDescriptorSets(mDevice, 1, &w, 0, nullptr);
 }

@@ -11,7 +11,7 @@
 
 namespace brickray::vk {
 
-enum class BindingType { StorageBuffer, SampledImage, TexelBuffer };
+enum class BindingType { StorageBuffer, SampledImage, TexelBuffer, StorageTexelBuffer };
 
 struct SpecConstant {
     uint32_t id;
@@ -41,6 +41,8 @@ class ComputePipeline {
     void bindImage(uint32_t binding, const Image3D& image, uint32_t element = 0);
     /// A uniform texel buffer: the buffer's texelView().
     void bindTexels(uint32_t binding, const Buffer& buffer, uint32_t element = 0);
+    /// A storage texel buffer: the texelView() of a buffer made with storageTexels.
+    void bindStorageTexels(uint32_t binding, const Buffer& buffer, uint32_t element = 0);
     VkPipeline handle() const { return mPipeline; }
     VkPipelineLayout layout() const { return mLayout; }
     VkDescriptorSet set() const { return mSet; }

@@ -150,13 +150,18 @@ struct FuseParams {
     // regionLo.w: 1 when rays start at the opacity in front (binding 0).
     vec4 regionLo, regionHi;
     uvec4 meshLayers;  // the MESH variant: x mesh layers drawn (binding 10), y pixels per layer
+    // The 8x8 tiles drawn (their indices follow FuseParams in its buffer, row-major over the
+    // image, tilesX per row); a tile whose rays met a missing brick is stamped with tileFrame
+    // (binding 11), so that the next frame draws only those again.
+    uint tilesX, tileFrame;
+    uint tilePad0, tilePad1;
     FusedVolume vol[BRICKRAY_MAX_FUSED];
     FrameParams frame[BRICKRAY_MAX_FUSED];  // each volume's pager parameters this frame
 };
 
 #ifdef __cplusplus
 static_assert(sizeof(FusedVolume) == 48);
-static_assert(sizeof(FuseParams) == 7 * 16 + 16 + 32 + 16 + BRICKRAY_MAX_FUSED * (48 + 224));
+static_assert(sizeof(FuseParams) == 7 * 16 + 16 + 32 + 16 + 16 + BRICKRAY_MAX_FUSED * (48 + 224));
 static_assert(sizeof(RenderParams) ==
               10 * 16 + 4 * 16 + 32 + 2 * 16 + 4 * 16 + BRICKRAY_MAX_CLIP_PLANES * 16 + 16);
 static_assert(sizeof(MeshPush) == 96);
