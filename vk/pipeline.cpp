@@ -134,21 +134,20 @@ void ComputePipeline::bindImage(uint32_t binding, const Image3D& image, uint32_t
 }
 
 void ComputePipeline::bindTexels(uint32_t binding, const Buffer& buffer, uint32_t element) {
-    const VkBufferView view = buffer.texelView();
-    if (!view)
-        throw Error("'" + mName + "': binding " + std::to_string(binding) +
-                    " needs a texel buffer");
-    VkWriteDescriptorSet w = write(binding, element, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER);
-    w.pTexelBufferView = &view;
-    vkUpdateDescriptorSets(mDevice, 1, &w, 0, nullptr);
+    bindTexelView(binding, buffer, element, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER);
 }
 
 void ComputePipeline::bindStorageTexels(uint32_t binding, const Buffer& buffer, uint32_t element) {
+    bindTexelView(binding, buffer, element, VK_DESCRIPTOR_TYPE_STORAGE_TEXEL_BUFFER);
+}
+
+void ComputePipeline::bindTexelView(uint32_t binding, const Buffer& buffer, uint32_t element,
+                                    VkDescriptorType type) {
     const VkBufferView view = buffer.texelView();
     if (!view)
         throw Error("'" + mName + "': binding " + std::to_string(binding) +
                     " needs a texel buffer");
-    VkWriteDescriptorSet w = write(binding, element, VK_DESCRIPTOR_TYPE_STORAGE_TEXEL_BUFFER);
+    VkWriteDescriptorSet w = write(binding, element, type);
     w.pTexelBufferView = &view;
     vkUpdateDescriptorSets(mDevice, 1, &w, 0, nullptr);
 }

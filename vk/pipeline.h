@@ -52,6 +52,9 @@ class ComputePipeline {
     void release();  ///< destroys the Vulkan handles made so far
     /// A descriptor write of one element of `binding` in this pipeline's set.
     VkWriteDescriptorSet write(uint32_t binding, uint32_t element, VkDescriptorType type) const;
+    /// Binds buffer's texel view as a descriptor of `type`.
+    void bindTexelView(uint32_t binding, const Buffer& buffer, uint32_t element,
+                       VkDescriptorType type);
     VkDevice mDevice;
     std::string mName;
     VkShaderModule mModule = VK_NULL_HANDLE;
