@@ -377,7 +377,8 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
     // throws, naming the limit.)
     const uint32_t meshLayers =
         mMeshes->prepare(base.meshes, base.meshLayers, frameRays(base.camera));
-    mFuse.meshLayers = {meshLayers, uint32_t(pixels), 0, 0};
+    mFuse.meshLayerCount = meshLayers;
+    mFuse.meshLayerPixels = uint32_t(pixels);
     // Tiles: every one is drawn until render() narrows them to those that missed a brick.
     const uint32_t tiles = Raycaster::tileCount(base.camera);
     if (tiles != mTileCount) {
@@ -399,6 +400,7 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
     // A region render (distributed): the box in the first fused volume's corner coordinates,
     // and the opacity in front of each pixel when set for this image.
     mFuse.regionLo = mFuse.regionHi = v4(0, 0, 0, 0);
+    mFuse.regionFront = mFuse.regionVolume = 0;
     const bool front = mRes.uploadFront(pixels, base.region && base.mode == Mode::Dvr);
     if (base.region) {
         // The box is in the first layer's voxel space: that layer must be intermixed.
@@ -408,8 +410,10 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
                 "fusion: a region render needs the first store among the "
                 "intermixed volumes (not hidden, not an overlay)");
         const RenderRegion& g = *base.region;
-        mFuse.regionLo = v4(g.lo[0], g.lo[1], g.lo[2], front ? 1 : 0);
-        mFuse.regionHi = v4(g.hi[0], g.hi[1], g.hi[2], double(e - p.fused.begin()));
+        mFuse.regionLo = v4(g.lo[0], g.lo[1], g.lo[2], 0);
+        mFuse.regionHi = v4(g.hi[0], g.hi[1], g.hi[2], 0);
+        mFuse.regionFront = front ? 1u : 0u;
+        mFuse.regionVolume = uint32_t(e - p.fused.begin());
     }
 
     // Node marks: what cannot change the image, per layer (never requested); a pager already

@@ -369,7 +369,8 @@ void Raycaster::prepare(const RenderSettings& settings) {
     prepareLighting(r, p);
     const uint32_t meshLayers =
         mMeshes->prepare(settings.meshes, settings.meshLayers, frameRays(settings.camera));
-    p.meshLayers = {meshLayers, settings.camera.width * settings.camera.height, 0, 0};
+    p.meshLayerCount = meshLayers;
+    p.meshLayerPixels = settings.camera.width * settings.camera.height;
     std::memcpy(mParams.mapped(), &p, sizeof p);
     mParams.flush();
 
@@ -411,12 +412,19 @@ void Raycaster::prepareLighting(const ResolvedSettings& r, gpu::RenderParams& p)
         }
         // Steps of one grid cell: the level's finest voxel edge (mm).
         const double cellMm = mPager->finestVoxelMm() * std::ldexp(1.0, level);
-        p.lightDir = v4(r.lightDir[0], r.lightDir[1], r.lightDir[2], r.s.shadows ? 1 : 0);
-        p.lightGrid = v4(std::ldexp(1.0, level), level, cellMm, r.s.ao ? r.s.aoStrength : 0);
+        p.lightDir = v4(r.lightDir[0], r.lightDir[1], r.lightDir[2], 0);
+        p.shadows = r.s.shadows ? 1u : 0u;
+        p.lightLevel = level;
+        p.lightCellVoxels = float(std::ldexp(1.0, level));
+        p.shadowStepMm = float(cellMm);
+        p.aoStrength = float(r.s.ao ? r.s.aoStrength : 0);
         // AO steps of about a cell from the inner radius (a finest voxel) to the radius.
         const double inner = mPager->finestVoxelMm(), span = r.aoRadiusMm - inner;
         const int aoSteps = std::clamp(int(std::ceil(span / cellMm)), 2, 32);
-        p.aoParams = v4(inner, aoSteps, span / aoSteps, r.s.ao ? r.s.aoDirections : 0);
+        p.aoInnerMm = float(inner);
+        p.aoSteps = uint32_t(aoSteps);
+        p.aoStepMm = float(span / aoSteps);
+        p.aoDirections = r.s.ao ? uint32_t(r.s.aoDirections) : 0u;
         p.lightDims = {mLightDims[0], mLightDims[1], mLightDims[2], 0};
         // The clip planes in level-0 corner coordinates u: world x = W (u - 1/2).
         const Mat4& W = mPager->worldFromVoxel();

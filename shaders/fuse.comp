@@ -646,7 +646,7 @@ void main() {
     float rn = -3.0e38, rf = 3.0e38;
     if (REGION) {
         // (In the corner coordinates of the volume the split was made over.)
-        FrameParams q = F.frame[int(F.regionHi.w)];
+        FrameParams q = F.frame[F.regionVolume];
         vec3 ro = worldToVoxel(q, origin) + 0.5;
         vec3 rd = worldToVoxel(q, origin + dir) + 0.5 - ro;
         regionInterval(F.regionLo.xyz, F.regionHi.xyz, ro, rd, 1.0 / rd, rn, rf);
@@ -654,7 +654,7 @@ void main() {
     float tEnd = min(tf, rf);
     rayDir = dir;
 #ifdef BRICKRAY_MESH
-    meshes = meshRay(pix, F.meshLayers.y, F.meshLayers.x, origin, dir);
+    meshes = meshRay(pix, F.meshLayerPixels, F.meshLayerCount, origin, dir);
     tEnd = min(tEnd, meshOpaqueT(meshes, origin, dir));
 #endif
 
@@ -677,7 +677,7 @@ void main() {
     vec3 C = vec3(0.0);
     float A = 0.0, hitT = -1.0, finest = -1.0, nSamples = 0.0;
     // (A region behind others: composited on from the opacity in front, see RenderPixel.)
-    if (REGION && MODE == BRICKRAY_MODE_DVR && F.regionLo.w != 0.0) A = frontOpacity[pix];
+    if (REGION && MODE == BRICKRAY_MODE_DVR && F.regionFront != 0u) A = frontOpacity[pix];
     float A0 = A;
     vec3 cC = vec3(0.0);
     float cA = 0.0;

@@ -393,7 +393,7 @@ vec3 shade(vec3 color, vec3 grad, vec3 dir) { return shadeHeadlight(R.light, col
 
 // ---- Light grid ----------------------------------------------------------------------------
 // Shadows and ambient occlusion come from a grid whose nodes are the voxel centres of one level
-// (R.lightGrid.y; node g at level-0 corner position (g + 1/2) 2^level), filled each frame by a
+// (R.lightLevel; node g at level-0 corner position (g + 1/2) 2^level), filled each frame by a
 // pass of its own (LIGHTING_GRID) from that level's resident bricks (missing ones requested,
 // their resident ancestors sampled meanwhile; the host keeps a grid that met none for as long as
 // what it depends on stays the same). A node holds the transmittance of the 1D TF's
@@ -406,7 +406,7 @@ vec3 shade(vec3 color, vec3 grad, vec3 dir) { return shadeHeadlight(R.light, col
 
 #ifndef BRICKRAY_DENSE_BASELINE
 // The AO directions (world, unnormalised): the 6 axes, the 8 cube corners, the 12 edges;
-// R.aoParams.w of them are used (render_settings.h aoDirectionTable lists the same groups).
+// R.aoDirections of them are used (render_settings.h aoDirectionTable lists the same groups).
 const vec3 AO_DIRS[BRICKRAY_AO_MAX_DIRECTIONS] = vec3[](
     vec3(1, 0, 0), vec3(-1, 0, 0), vec3(0, 1, 0), vec3(0, -1, 0), vec3(0, 0, 1), vec3(0, 0, -1),
     vec3(1, 1, 1), vec3(-1, 1, 1), vec3(1, -1, 1), vec3(-1, -1, 1), vec3(1, 1, -1), vec3(-1, 1, -1),
@@ -453,17 +453,17 @@ void lightGridMain() {
     levels = int(p.levels);
     missed = false;
     best = -3.0e38;
-    int level = int(R.lightGrid.y);
-    vec3 u = min((vec3(g) + 0.5) * R.lightGrid.x, p.dims0.xyz);
+    int level = R.lightLevel;
+    vec3 u = min((vec3(g) + 0.5) * R.lightCellVoxels, p.dims0.xyz);
     float T = 1.0, ao = 1.0;
-    if (R.lightDir.w != 0.0)
-        T = transmittance(u, voxelDirection(R.lightDir.xyz), 0.0, R.lightGrid.z, level, 16384);
-    int dirs = int(R.aoParams.w);
+    if (R.shadows != 0u)
+        T = transmittance(u, voxelDirection(R.lightDir.xyz), 0.0, R.shadowStepMm, level, 16384);
+    int dirs = int(R.aoDirections);
     if (dirs > 0) {
         float sum = 0.0;
         for (int i = 0; i < dirs; ++i)
-            sum += transmittance(u, voxelDirection(normalize(AO_DIRS[i])), R.aoParams.x,
-                                 R.aoParams.z, level, int(R.aoParams.y));
+            sum += transmittance(u, voxelDirection(normalize(AO_DIRS[i])), R.aoInnerMm, R.aoStepMm,
+                                 level, int(R.aoSteps));
         ao = min(1.0, 2.0 * sum / float(dirs));
     }
     lightCells[idx] = packUnorm2x16(vec2(T, ao));
@@ -473,7 +473,7 @@ void lightGridMain() {
 // The grid's (transmittance, occlusion) at u, trilinear between nodes (clamped at the edges):
 // node g sits at texture coordinate (g + 1/2) / n.
 vec2 lightAt(vec3 u) {
-    return texture(lightTexture, u / (R.lightGrid.x * vec3(R.lightDims.xyz))).rg;
+    return texture(lightTexture, u / (R.lightCellVoxels * vec3(R.lightDims.xyz))).rg;
 }
 
 // The transmittance towards the light at u of a sample at `level`: the first grid cell of the
@@ -482,8 +482,8 @@ vec2 lightAt(vec3 u) {
 // interpolate away), and the grid gives the rest from one cell on.
 float shadowAt(vec3 u, int level) {
     vec3 dv = voxelDirection(R.lightDir.xyz);
-    float span = R.lightGrid.z;  // one cell (mm)
-    int n = clamp(int(exp2(R.lightGrid.y - float(level))), 1, 8);
+    float span = R.shadowStepMm;  // one cell (mm)
+    int n = clamp(int(exp2(float(R.lightLevel - level))), 1, 8);
     float T = transmittance(u, dv, 0.0, span / float(n), level, n);
     vec3 far = u + span * dv;
     if (T <= 0.0 || any(lessThan(far, vec3(0.0))) || any(greaterThan(far, p.dims0.xyz))) return T;
@@ -494,9 +494,9 @@ float shadowAt(vec3 u, int level) {
 // T x (diffuse, and with a normal Blinn-Phong's |n.l| diffuse and specular; two-sided) from
 // light l (R.lightDir with shadows, the headlight otherwise). Clamped to [0, 1].
 vec3 litColor(vec3 rgb, float occ, float T, bool hasNormal, vec3 nrm, vec3 dir) {
-    float ambient = R.light.x * (1.0 - R.lightGrid.w * (1.0 - occ));
+    float ambient = R.light.x * (1.0 - R.aoStrength * (1.0 - occ));
     if (!hasNormal) return min(rgb * (ambient + R.light.y * T), vec3(1.0));
-    vec3 l = R.lightDir.w != 0.0 ? R.lightDir.xyz : -dir;
+    vec3 l = R.shadows != 0u ? R.lightDir.xyz : -dir;
     float nl = abs(dot(nrm, l)), nh = abs(dot(nrm, normalize(l - dir)));
     return min(rgb * (ambient + R.light.y * T * nl) + vec3(R.light.z * T * pow(nh, R.light.w)),
                vec3(1.0));
@@ -504,8 +504,8 @@ vec3 litColor(vec3 rgb, float occ, float T, bool hasNormal, vec3 nrm, vec3 dir) 
 
 // A lit DVR sample's colour (litColor; unshaded: no normal).
 vec3 lightSample(vec3 rgb, vec3 grad, vec3 u, vec3 dir, int level) {
-    vec2 la = R.aoParams.w > 0.0 ? lightAt(u) : vec2(1.0);
-    float T = R.lightDir.w != 0.0 ? shadowAt(u, level) : 1.0;
+    vec2 la = R.aoDirections > 0u ? lightAt(u) : vec2(1.0);
+    float T = R.shadows != 0u ? shadowAt(u, level) : 1.0;
     float gl = length(grad);
     return litColor(rgb, la.y, T, SHADE && gl > 1e-20, grad / max(gl, 1e-30), dir);
 }
@@ -579,19 +579,19 @@ vec3 isoLit(vec3 rgb, vec3 u, vec3 grad, vec3 dir, float side, int want) {
     float gl = length(grad);
     vec3 nrm = gl > 1e-20 ? side * grad / gl : -dir;  // towards the viewer's side
     float voxel = p.finestVoxelMm * exp2(float(want));
-    bool shadows = R.lightDir.w != 0.0;
+    bool shadows = R.shadows != 0u;
     vec3 l = shadows ? R.lightDir.xyz : -dir;
     float T = shadows && isoBlocked(u, l, side, want, voxel, 3.0e38) ? 0.0 : 1.0;
     float occ = 1.0;
-    int dirs = int(R.aoParams.w);
+    int dirs = int(R.aoDirections);
     if (dirs > 0) {
         float open = 0.0, count = 0.0;
-        float radius = R.aoParams.x + R.aoParams.y * R.aoParams.z;
+        float radius = R.aoInnerMm + float(R.aoSteps) * R.aoStepMm;
         for (int i = 0; i < dirs; ++i) {
             vec3 w = normalize(AO_DIRS[i]);
             if (dot(w, nrm) <= 1e-6) continue;
             count += 1.0;
-            if (!isoBlocked(u, w, side, want, max(voxel, R.aoParams.x), radius)) open += 1.0;
+            if (!isoBlocked(u, w, side, want, max(voxel, R.aoInnerMm), radius)) open += 1.0;
         }
         if (count > 0.0) occ = open / count;
     }
@@ -648,8 +648,8 @@ vec4 meshSample(uint k, float t, vec3 o, vec3 d) {
             float side = isoSideAt(u, level, sampled, v);
             rgb = isoLit(c.rgb, u, side * nf, dir, side, level);
         } else {
-            float occ = R.aoParams.w > 0.0 ? lightAt(u).y : 1.0;
-            float T = R.lightDir.w != 0.0 ? shadowAt(u, level) : 1.0;
+            float occ = R.aoDirections > 0u ? lightAt(u).y : 1.0;
+            float T = R.shadows != 0u ? shadowAt(u, level) : 1.0;
             rgb = litColor(c.rgb, occ, T, hasNormal, nf, dir);
         }
     } else {
@@ -743,7 +743,7 @@ void main() {
     rayOrigin = origin;
     rayDir = dir;
 #ifdef BRICKRAY_MESH
-    meshes = meshRay(pix, R.meshLayers.y, R.meshLayers.x, origin, dir);
+    meshes = meshRay(pix, R.meshLayerPixels, R.meshLayerCount, origin, dir);
     tEnd = min(tEnd, meshOpaqueT(meshes, origin, dir));
 #endif
 

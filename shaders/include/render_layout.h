@@ -70,14 +70,23 @@ struct RenderParams {
                               // [lo, hi) in level-0 corner coordinates
     // Volumetric lighting (the LIGHTING variants; see raycast.comp "Light grid"): a grid of
     // (transmittance towards the light, ambient occlusion) at the voxel centres of one level.
-    vec4 lightDir;    // xyz: unit world direction towards the light; w: 1 shadows, 0 none
-    vec4 lightGrid;   // x: level-0 voxels per cell (2^level); y: its level; z: the shadow ray's
-                      // step (mm); w: AO strength in [0, 1]
-    vec4 aoParams;    // x: inner radius (mm, where the steps start); y: steps per direction;
-                      // z: step (mm); w: directions (0: no AO)
-    uvec4 lightDims;  // xyz: grid nodes per axis; w unused
+    vec4 lightDir;          // xyz: unit world direction towards the light (w unused)
+    uint shadows;           // 1: shadows towards lightDir
+    uint aoDirections;      // ambient occlusion's directions (0: no AO)
+    uint aoSteps;           // its steps per direction
+    int lightLevel;         // the level of the light grid
+    float lightCellVoxels;  // level-0 voxels per grid cell (2^lightLevel)
+    float shadowStepMm;     // the shadow ray's step (one cell, mm)
+    float aoStrength;       // in [0, 1]
+    float aoInnerMm;        // AO: inner radius (mm, where its steps start)
+    float aoStepMm;         // AO: step (mm)
+    uint lightPad0, lightPad1, lightPad2;
+    uvec4 lightDims;                           // xyz: grid nodes per axis (w unused)
     vec4 clipVoxel[BRICKRAY_MAX_CLIP_PLANES];  // the clip planes in level-0 corner coordinates
-    uvec4 meshLayers;  // the MESH variant: x mesh layers drawn (binding 14), y pixels per layer
+    // (Everything from lightDir to here is what the light grid depends on: see Raycaster.)
+    uint meshLayerCount;   // the MESH variant: mesh layers drawn (binding 14)
+    uint meshLayerPixels;  // and pixels per layer
+    uint meshPad0, meshPad1;
 };
 
 /// One output pixel: colour (premultiplied over the background, alpha = coverage) and the raw
@@ -145,11 +154,14 @@ struct FuseParams {
     float terminateOpacity;  // early ray termination (the host composes the background)
     uint clipCount, volumeCount;
     uint skipCells;  // 1: skip brick cells whose value range cannot change the image
-    // Region renders (the REGION variant): the box [lo, hi) in the level-0 corner coordinates
-    // of fused volume regionHi.w (the ray parameter t is every volume's), see RenderPixel;
-    // regionLo.w: 1 when rays start at the opacity in front (binding 0).
+    // Region renders (the REGION variant): the box [lo, hi) (xyz; w unused) in the level-0
+    // corner coordinates of fused volume regionVolume (the ray parameter t is every volume's),
+    // see RenderPixel.
     vec4 regionLo, regionHi;
-    uvec4 meshLayers;  // the MESH variant: x mesh layers drawn (binding 10), y pixels per layer
+    uint regionFront;  // 1: rays start at the opacity in front (binding 0)
+    uint regionVolume;
+    uint meshLayerCount;   // the MESH variant: mesh layers drawn (binding 10)
+    uint meshLayerPixels;  // and pixels per layer
     // The 8x8 tiles drawn (their indices follow FuseParams in its buffer, row-major over the
     // image, tilesX per row); a tile whose rays met a missing brick is stamped with tileFrame
     // (binding 11), so that the next frame draws only those again.
@@ -163,7 +175,7 @@ struct FuseParams {
 static_assert(sizeof(FusedVolume) == 48);
 static_assert(sizeof(FuseParams) == 7 * 16 + 16 + 32 + 16 + 16 + BRICKRAY_MAX_FUSED * (48 + 224));
 static_assert(sizeof(RenderParams) ==
-              10 * 16 + 4 * 16 + 32 + 2 * 16 + 4 * 16 + BRICKRAY_MAX_CLIP_PLANES * 16 + 16);
+              10 * 16 + 4 * 16 + 32 + 2 * 16 + 5 * 16 + BRICKRAY_MAX_CLIP_PLANES * 16 + 16);
 static_assert(sizeof(MeshPush) == 96);
 static_assert(sizeof(RenderPixel) == 32);
 }  // namespace brickray::gpu
