@@ -380,23 +380,23 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
     mFuse.meshLayerCount = meshLayers;
     mFuse.meshLayerPixels = uint32_t(pixels);
     // Tiles: every one is drawn until render() narrows them to those that missed a brick.
+    // The stamps buffer only grows (the probe's image is smaller): a stamp is a frame number,
+    // and older frames' stamps never equal the current one.
     const uint32_t tiles = Raycaster::tileCount(base.camera);
-    if (tiles != mTileCount) {
+    if (mTileStamps.size() < uint64_t(tiles) * 4) {
         mTileStamps =
             vk::Buffer(mCtx, vk::BufferDesc{uint64_t(tiles) * 4, 0, vk::MemoryUse::Readback,
                                             "fuse tiles", VK_FORMAT_R32_UINT, true});
         std::memset(mTileStamps.mapped(), 0, size_t(tiles) * 4);
         mTileStamps.flush();
-        mTileCount = tiles;
     }
+    mTileCount = tiles;
     const uint64_t paramBytes = sizeof(gpu::FuseParams) + uint64_t(tiles) * 4;
     if (mParams.size() < paramBytes)
         mParams = vk::Buffer(mCtx, vk::BufferDesc{paramBytes, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
                                                   vk::MemoryUse::Upload, "fuse params"});
     mFuse.tilesX = (base.camera.width + 7) / 8;
-    std::vector<uint32_t> all(tiles);
-    for (uint32_t i = 0; i < tiles; ++i) all[i] = i;
-    setTiles(std::move(all));
+    setTiles(allTiles(tiles));
     // A region render (distributed): the box in the first fused volume's corner coordinates,
     // and the opacity in front of each pixel when set for this image.
     mFuse.regionLo = mFuse.regionHi = v4(0, 0, 0, 0);
@@ -487,11 +487,7 @@ void FusionRenderer::setTiles(std::vector<uint32_t> tiles) { mDrawTiles = std::m
 
 std::vector<uint32_t> FusionRenderer::missedTiles() const {
     mTileStamps.invalidate();
-    const uint32_t* stamps = mTileStamps.as<uint32_t>();
-    std::vector<uint32_t> missed;
-    for (uint32_t i = 0; i < mTileCount; ++i)
-        if (stamps[i] == mTileFrame) missed.push_back(i);
-    return missed;
+    return tilesStamped(mTileStamps.as<uint32_t>(), mTileCount, mTileFrame);
 }
 
 void FusionRenderer::setFrontOpacity(std::vector<float> alpha) {

@@ -6,6 +6,19 @@
 
 namespace brickray {
 
+std::vector<uint32_t> allTiles(uint32_t n) {
+    std::vector<uint32_t> all(n);
+    for (uint32_t i = 0; i < n; ++i) all[i] = i;
+    return all;
+}
+
+std::vector<uint32_t> tilesStamped(const uint32_t* stamps, uint32_t n, uint32_t frame) {
+    std::vector<uint32_t> out;
+    for (uint32_t i = 0; i < n; ++i)
+        if (stamps[i] == frame) out.push_back(i);
+    return out;
+}
+
 vk::ComputePipeline& PassResources::pipeline(
     const std::string& name, const std::function<vk::ComputePipelineDesc()>& make,
     const std::function<void(vk::ComputePipeline&)>& onCreate) {

@@ -15,6 +15,11 @@
 
 namespace brickray {
 
+/// The 8x8 work tiles of a pass (indices row-major over the image): all n of them, and those
+/// whose stamp equals `frame` (a pass stamps a tile whose rays met a missing brick).
+std::vector<uint32_t> allTiles(uint32_t n);
+std::vector<uint32_t> tilesStamped(const uint32_t* stamps, uint32_t n, uint32_t frame);
+
 class PassResources {
   public:
     explicit PassResources(vk::Context& ctx) : mCtx(ctx) {}

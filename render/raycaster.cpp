@@ -504,19 +504,11 @@ void Raycaster::setTiles(const std::vector<uint32_t>& list) {
     mDispatchTiles = uint32_t(list.size());
 }
 
-void Raycaster::setAllTiles() {
-    std::vector<uint32_t> all(mTileCount);
-    for (uint32_t i = 0; i < mTileCount; ++i) all[i] = i;
-    setTiles(all);
-}
+void Raycaster::setAllTiles() { setTiles(allTiles(mTileCount)); }
 
 std::vector<uint32_t> Raycaster::missedTiles(uint64_t frame) const {
     mTiles.invalidate();
-    const uint32_t* stamps = mTiles.as<uint32_t>() + mTileCount;
-    std::vector<uint32_t> out;
-    for (uint32_t i = 0; i < mTileCount; ++i)
-        if (stamps[i] == uint32_t(frame)) out.push_back(i);
-    return out;
+    return tilesStamped(mTiles.as<uint32_t>() + mTileCount, mTileCount, uint32_t(frame));
 }
 
 void Raycaster::record(vk::Commands& cmd) const {
