@@ -1,13 +1,13 @@
-// Two passes over the source, so level 0 (seven eighths of the data) is written exactly once:
-//  1. Levels 1..L-1 are built tile by tile: level 1 from source regions (classifying the level-0
-//     bricks they cover on the way: empty / constant / stored, min/max, histogram), each coarser
-//     level from the one below it, kept in an unlinked scratch file (1/7 of the data).
-//  2. The store is written: header and index space, the coarse levels copied from scratch in
-//     Morton order, then level 0 recomputed from the source in Morton-ordered cubes of bricks
-//     and appended directly. The header, metadata and index are filled in last.
-// Several processes (BuildOptions::group) split both passes by Morton ranges of subtrees: each
-// rank builds level 1 and writes level 0 for its own subtrees; rank 0 gathers level 1, builds
-// the levels above it, and the ranks place their level 0 one after another in the store.
+// One read of the source:
+//  1. Level 1 is built tile by tile from source regions, classifying and encoding the level-0
+//     bricks they cover on the way (empty / constant / stored, min/max, histogram); each
+//     coarser level is built from the one below it. Every stored brick goes into an unlinked
+//     scratch file as it is encoded.
+//  2. The store is written: header and index space, the coarse levels and then level 0 copied
+//     from scratch in Morton order. The header, metadata and index are filled in last.
+// Several processes (BuildOptions::group) split the work by Morton ranges of subtrees: each
+// rank builds level 1 and level 0 for its own subtrees; rank 0 gathers level 1, builds the
+// levels above it, and the ranks place their level 0 one after another in the store.
 #include "pyramid_builder.h"
 
 #include <tbb/enumerable_thread_specific.h>
@@ -429,7 +429,7 @@ class StoreBuild {
     void computeValueRange();
     // The layout: metadata reserved at its largest, index and data offsets.
     void planLayout();
-    // Pass 2: the coarse levels copied from scratch, then level 0 from the source.
+    // Pass 2: the coarse levels, then level 0, copied from scratch in Morton order.
     void writeCoarseLevels();
     void writeLevel0();
     /// Several processes: the ranks' level 0 placed one after another in the store, and their
@@ -444,6 +444,8 @@ class StoreBuild {
                   bool hasChildren, std::vector<char>& buf, BrickRecord& rec);
     /// Encodes a stored brick's buffer; returns the bytes to write (thread-local).
     std::vector<char>& encode(const std::vector<char>& buf, BrickRecord& rec);
+    /// Appends an encoded brick to the scratch file (any thread); rec.offset is where.
+    void writeScratch(const std::vector<char>& enc, BrickRecord& rec);
     size_t binOf(double v) const;
     StageTimer timed(Stage s) { return StageTimer(mStageNs[size_t(s)]); }
 
@@ -498,9 +500,6 @@ class StoreBuild {
     BuildGroup* mGroup = nullptr;
     int mRank = 0, mRanks = 1, mUnitLevel = 0;
     std::vector<Box3> mLevel1Boxes;
-    /// The same blocks as Morton-aligned cubes of level-0 bricks: (code, q) is the cube of
-    /// 2^q bricks per edge whose bricks' codes start at code << 3q.
-    std::vector<std::pair<uint64_t, int>> mLevel0Blocks;
     std::vector<BrickRecord> mOwnLevel0;
     uint64_t mOwnLevel0Bytes = 0;
     uint64_t mLevel0Start = 0;  ///< where this rank's level 0 begins in the file it writes
@@ -604,7 +603,6 @@ StoreBuild::StoreBuild(VolumeSource& source, const std::string& outPath, const B
 
 void StoreBuild::planRanks() {
     if (L == 1) {  // one brick: rank 0 classifies and writes it
-        if (mRank == 0) mLevel0Blocks = {{0, 0}};
         return;
     }
     const Box3 whole{{0, 0, 0}, mLevels[1]->bricks};
@@ -674,10 +672,7 @@ void StoreBuild::planRanks() {
             b.lo[a] = block[a] * span;
             b.hi[a] = std::min(b.lo[a] + span, whole.hi[a]);
         }
-        if (!b.empty()) {
-            mLevel1Boxes.push_back(b);
-            mLevel0Blocks.push_back({c >> (3 * j), mUnitLevel + j});
-        }
+        if (!b.empty()) mLevel1Boxes.push_back(b);
         c += uint64_t(1) << (3 * j);
     }
 }
@@ -727,6 +722,12 @@ std::vector<char>& StoreBuild::encode(const std::vector<char>& buf, BrickRecord&
     auto t = timed(Stage::Checksum);
     rec.checksum = checksum64(enc.data(), enc.size());
     return enc;
+}
+
+void StoreBuild::writeScratch(const std::vector<char>& enc, BrickRecord& rec) {
+    rec.offset = mScratchEnd.fetch_add(enc.size());
+    auto t = timed(Stage::Write);
+    mScratch.writeAt(enc.data(), enc.size(), rec.offset);
 }
 
 size_t StoreBuild::binOf(double v) const {
@@ -810,7 +811,7 @@ void StoreBuild::buildCoarseLevel(int l, const std::vector<Box3>& boxes) {
     auto tLevel = Clock::now();
     LevelState& state = *mLevels[size_t(l)];
     // Tile plan: tx*ty bricks of one brick layer of a box; halve until region + child region
-    // fit half the budget.
+    // fit half the budget, rows (ty) first, so the source is read in whole rows while it can.
     int64_t tx = 1, ty = 1;
     uint64_t levelBricks = 0;
     for (const Box3& b : boxes) {
@@ -824,10 +825,10 @@ void StoreBuild::buildCoarseLevel(int l, const std::vector<Box3>& boxes) {
         return region + childRegion + mThreads * mBrickBytes * 4;
     };
     while (tileCost(tx, ty) > mOpts.memoryBudgetBytes / 2 && (tx > 1 || ty > 1)) {
-        if (tx >= ty)
-            tx = (tx + 1) / 2;
-        else
+        if (ty > 1)
             ty = (ty + 1) / 2;
+        else
+            tx = (tx + 1) / 2;
     }
     mSummary.workingSetBytes = std::max(mSummary.workingSetBytes, tileCost(tx, ty));
     mProgress->begin(fmt::format("level {}", l), levelBricks);
@@ -912,7 +913,7 @@ void StoreBuild::buildTile(int l, int64_t i0, int64_t i1, int64_t j0, int64_t j1
                 decodeBrick(st.data(), r.size, Codec(r.codec), o, mBrickBytes, "scratch brick");
             });
     }
-    // Level 0: classify the children of this tile (they are written in pass 2).
+    // Level 0: classify and encode the children of this tile (copied out in pass 2).
     // childInfo[n] = {recorded, subtreeMin, subtreeMax} by child position.
     const int64_t cx0 = 2 * i0, cy0 = 2 * j0, cz0 = 2 * k;
     const int64_t cnx = 2 * (i1 - i0), cny = 2 * (j1 - j0);
@@ -936,7 +937,12 @@ void StoreBuild::buildTile(int l, int64_t i0, int64_t i1, int64_t j0, int64_t j1
                 mHist0->addInterior(buf.data(), int(E), brickInteriorBox(c, B, child.dims),
                                     rec.minValue, rec.flags == kBrickConstant);
             }
-            ++(rec.flags == kBrickStored ? counts.level0Stored : counts.level0Constant);
+            if (rec.flags == kBrickStored) {
+                writeScratch(encode(buf, rec), rec);
+                ++counts.level0Stored;
+            } else {
+                ++counts.level0Constant;
+            }
             childInfo[size_t(n)] = {true, rec.minValue, rec.maxValue};
             child.add(rec);
         });
@@ -981,12 +987,9 @@ void StoreBuild::buildTile(int l, int64_t i0, int64_t i1, int64_t j0, int64_t j1
         BrickRecord rec;
         if (!classify(region.data(), rb, b, state.dims, hasChildren, buf, rec)) return;
         if (rec.flags == kBrickStored) {
-            auto& enc = encode(buf, rec);
-            rec.offset = mScratchEnd.fetch_add(enc.size());
-            auto t = timed(Stage::Write);
-            mScratch.writeAt(enc.data(), enc.size(), rec.offset);
+            writeScratch(encode(buf, rec), rec);
             ++counts.stored;
-            counts.storedBytes += enc.size();
+            counts.storedBytes += rec.size;
         } else {
             ++counts.constant;
         }
@@ -1016,6 +1019,7 @@ void StoreBuild::classifyWholeVolume() {
     BrickRecord rec;
     if (classify(region.data(), all, {0, 0, 0}, info.dims, false, buf, rec)) {
         mHist0->addInterior(buf.data(), int(E), all, rec.minValue, rec.flags == kBrickConstant);
+        if (rec.flags == kBrickStored) writeScratch(encode(buf, rec), rec);
         ++(rec.flags == kBrickStored ? mSummary.levels[0].stored : mSummary.levels[0].constant);
         l0.add(rec);
     }
@@ -1205,151 +1209,93 @@ void StoreBuild::writeCoarseLevels() {
             mWriter->append(stored.data(), r.size);
         }
     }
-    mScratch = File();  // the coarse levels are in place; release the scratch space
 }
 
 void StoreBuild::writeLevel0() {
-    // Level 0 in aligned cubes of 2^q bricks per edge, visited in Morton order of the cubes,
-    // so bricks come out in Morton order. q is the largest that fits half the budget.
-    // Several processes: this rank's records (a Morton range), into its part file after its
-    // scratch, or (rank 0) into the store.
+    // Pass 1 encoded level 0 into scratch in the order its tiles ran; here it is copied out in
+    // Morton order (the records are sorted), in batches that fit an eighth of the budget, read
+    // by all threads. Float bins need the histogram's span, known only now: float bricks are
+    // decoded on the way and binned. Several processes: this rank's records (a Morton range),
+    // into its part file after its scratch, or (rank 0) into the store.
     LevelState& l0 = *mLevels[0];
     std::vector<BrickRecord>& records = mRanks > 1 ? mOwnLevel0 : l0.records;
+    const uint64_t bufferBytes =
+        std::min<uint64_t>(64 << 20, std::max<uint64_t>(mOpts.memoryBudgetBytes / 8, 4 << 20));
     if (mRank > 0) {
         mLevel0Start = (mScratchEnd + kDataAlignment - 1) / kDataAlignment * kDataAlignment;
-        mWriter.emplace(
-            mScratch, mLevel0Start,
-            std::min<uint64_t>(64 << 20, std::max<uint64_t>(mOpts.memoryBudgetBytes / 8, 4 << 20)));
+        mWriter.emplace(mScratch, mLevel0Start, bufferBytes);
     } else {
         mLevel0Start = mWriter->position();
     }
-    const VolumeInfo& info = mSrc->info();
     const bool isFloat = mType == DType::Float32;
-    int q = 0;
-    auto cubeCost = [&](int qq) {
-        uint64_t edge = (uint64_t(B) << qq) + 2;
-        return edge * edge * edge * eb + (uint64_t(1) << (3 * qq)) * mBrickBytes * 2;
-    };
-    while (q < 6 && cubeCost(q + 1) <= mOpts.memoryBudgetBytes / 2) ++q;
-    mSummary.workingSetBytes = std::max(mSummary.workingSetBytes, cubeCost(q));
-    // The blocks to write: the whole grid, or this rank's (planRanks); each in cubes of at most
-    // 2^q bricks per edge.
-    std::vector<std::pair<uint64_t, int>> blocks = mLevel0Blocks;
-    if (mRanks == 1) {
-        int whole = 0;
-        while ((int64_t(1) << whole) < std::max({l0.bricks[0], l0.bricks[1], l0.bricks[2]}))
-            ++whole;
-        blocks = {{0, whole}};
-    }
-    std::vector<char> region;
-    std::vector<std::vector<char>> encoded;
     mFloatBins.assign(kHistogramBins, 0);
     std::mutex floatMutex;
     uint64_t level0Bytes = 0;
     auto tLevel0 = Clock::now();
     mProgress->begin("level 0", records.size());
-    size_t recordCursor = 0;  // records are sorted by Morton: cubes consume them in order
-    auto writeCube = [&](uint64_t code, int qc) {
-        const Vec3i c = mortonDecode(code);
-        const int64_t edge = int64_t(1) << qc;
-        if (c[0] * edge >= l0.bricks[0] || c[1] * edge >= l0.bricks[1] ||
-            c[2] * edge >= l0.bricks[2])
-            return;
-        const uint64_t first = code << (3 * qc), last = (code + 1) << (3 * qc);
-        size_t begin = recordCursor;
-        while (recordCursor < records.size() && records[recordCursor].morton < last) ++recordCursor;
-        BRICKRAY_CHECK(begin == recordCursor || records[begin].morton >= first);
-        if (begin == recordCursor) return;
-        // The bricks of the cube that have records (a cube another rank shares, or a sparse
-        // one, is read only where this rank writes).
-        Box3 bricksBox{l0.bricks, {0, 0, 0}};
-        for (size_t n = begin; n < recordCursor; ++n) {
-            const Vec3i b = mortonDecode(records[n].morton);
-            for (int a = 0; a < 3; ++a) {
-                bricksBox.lo[a] = std::min(bricksBox.lo[a], b[a]);
-                bricksBox.hi[a] = std::max(bricksBox.hi[a], b[a] + 1);
-            }
+    std::vector<char> batch;
+    std::vector<uint64_t> at;
+    for (size_t begin = 0; begin < records.size();) {
+        size_t end = begin;
+        uint64_t bytes = 0;
+        at.clear();
+        while (end < records.size()) {
+            const uint64_t size = records[end].flags == kBrickStored ? records[end].size : 0;
+            if (end > begin && bytes + size > bufferBytes) break;
+            at.push_back(bytes);
+            bytes += size;
+            ++end;
         }
-        Box3 rb;
-        for (int a = 0; a < 3; ++a) {
-            rb.lo[a] = std::max<int64_t>(bricksBox.lo[a] * B - 1, 0);
-            rb.hi[a] = std::min<int64_t>(bricksBox.hi[a] * B + 1, l0.dims[a]);
-        }
-        region.resize(rb.count() * eb);
-        {
-            auto t = timed(Stage::ReadSource);
-            mSrc->read(rb, region.data());
-            mSourceRead += region.size();
-        }
-        if (isFloat) {  // counted in pass 1
-            auto t = timed(Stage::Sanitize);
-            sanitizeFloats(reinterpret_cast<float*>(region.data()), rb, rb, float(mBackground),
-                           nullptr);
-        }
-        const size_t count = recordCursor - begin;
-        encoded.resize(std::max(encoded.size(), count));
-        tbb::parallel_for(size_t(0), count, [&](size_t n) {
-            BrickRecord& r = records[begin + n];
-            Vec3i b = mortonDecode(r.morton);
-            Box3 in = brickInteriorBox(b, B, l0.dims);
+        batch.resize(bytes);
+        tbb::parallel_for(begin, end, [&](size_t n) {
+            const BrickRecord& r = records[n];
+            const Box3 in = brickInteriorBox(mortonDecode(r.morton), B, l0.dims);
             if (r.flags == kBrickConstant) {
                 if (isFloat) {
                     std::lock_guard<std::mutex> lock(floatMutex);
                     mFloatBins[binOf(r.minValue)] += in.count();
                     mFloatCounted += in.count();
                 }
-                encoded[n].clear();
                 return;
             }
-            auto& buf = mBrickBuf.local();
-            std::optional<StageTimer> tClassify;
-            tClassify.emplace(mStageNs[size_t(Stage::Classify)]);
-            buf.resize(mBrickBytes);
-            extractBrick(region.data(), rb, eb, b, B, l0.dims, buf.data());
-            double mn, mx;
-            brickMinMax(mType, buf.data(), mBrickVoxels, mn, mx);
-            if (mn != r.minValue || mx != r.maxValue)
-                throw FormatError(fmt::format(
-                    "'{}': the input changed while it was being ingested (brick {},{},{} had "
-                    "range {}..{}, now {}..{})",
-                    info.sourcePath, b[0], b[1], b[2], r.minValue, r.maxValue, mn, mx));
-            if (isFloat) {
-                std::vector<uint64_t> local(kHistogramBins, 0);
-                mHist0->addFloat([this](double v) { return binOf(v); },
-                                 reinterpret_cast<const float*>(buf.data()), int(E), in, local);
-                std::lock_guard<std::mutex> lock(floatMutex);
-                for (int i = 0; i < kHistogramBins; ++i) mFloatBins[size_t(i)] += local[size_t(i)];
-                mFloatCounted += in.count();
+            char* stored = batch.data() + at[n - begin];
+            {
+                auto t = timed(Stage::ReadScratch);
+                mScratch.readAt(stored, r.size, r.offset, "scratch brick");
             }
-            tClassify.reset();
-            std::vector<char>& enc = encode(buf, r);
-            encoded[n].assign(enc.begin(), enc.end());
+            if (!isFloat) return;
+            auto t = timed(Stage::Classify);
+            auto& buf = mBrickBuf.local();
+            buf.resize(mBrickBytes);
+            decodeBrick(stored, r.size, Codec(r.codec), buf.data(), mBrickBytes, "scratch brick");
+            std::vector<uint64_t> local(kHistogramBins, 0);
+            mHist0->addFloat([this](double v) { return binOf(v); },
+                             reinterpret_cast<const float*>(buf.data()), int(E), in, local);
+            std::lock_guard<std::mutex> lock(floatMutex);
+            for (int i = 0; i < kHistogramBins; ++i) mFloatBins[size_t(i)] += local[size_t(i)];
+            mFloatCounted += in.count();
         });
         auto tWrite = timed(Stage::Write);
-        for (size_t n = 0; n < count; ++n) {
-            BrickRecord& r = records[begin + n];
+        for (size_t n = begin; n < end; ++n) {
+            BrickRecord& r = records[n];
             if (r.flags != kBrickStored) continue;
             r.offset = mWriter->position();
-            mWriter->append(encoded[n].data(), encoded[n].size());
+            mWriter->append(batch.data() + at[n - begin], r.size);
             level0Bytes += r.size;
         }
-        mProgress->update(count, rb.count() * eb);
-    };
-    for (const auto& [code, level] : blocks) {
-        const int qc = std::min(q, level);
-        const uint64_t n = uint64_t(1) << (3 * (level - qc));
-        for (uint64_t i = 0; i < n; ++i) writeCube((code << (3 * (level - qc))) + i, qc);
+        mProgress->update(end - begin, bytes);
+        begin = end;
     }
-    BRICKRAY_CHECK_EQ(recordCursor, records.size());
     BRICKRAY_CHECK_EQ(mWriter->position(), mLevel0Start + level0Bytes);
     {
         auto t = timed(Stage::Write);
         mWriter->finish();
     }
     mProgress->end();
+    if (mRank == 0) mScratch = File();  // every brick is in place; release the scratch space
     mOwnLevel0Bytes = level0Bytes;
     mSummary.levels[0].seconds = secondsSince(tLevel0);
-    logDebug("level 0: {} bricks in cubes of up to {}^3 bricks", records.size(), int64_t(1) << q);
+    logDebug("level 0: {} bricks copied from scratch in Morton order", records.size());
 }
 
 void StoreBuild::placeLevel0() {

@@ -89,7 +89,7 @@ struct BuildSummary {
     uint64_t denseBytes = 0;   ///< level-0 voxels x bytes per voxel
     uint64_t nanCount = 0, infCount = 0;
     double seconds = 0;
-    double writeSeconds = 0;  ///< pass 2: copying the coarse levels, writing level 0
+    double writeSeconds = 0;  ///< pass 2: copying the levels from scratch into the store
     uint64_t peakRssBytes = 0;
     uint64_t workingSetBytes = 0;  ///< planned tile buffers (what the budget bounds)
     std::vector<std::string> notes;

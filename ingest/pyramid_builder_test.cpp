@@ -15,10 +15,13 @@
 #include <thread>
 
 #include "core/morton.h"
+#include "ingest/brick_codec.h"
 #include "ingest/brick_layout.h"
 #include "ingest/file_io.h"
 #include "ingest/store_reader.h"
 #include "ingest/test_support.h"
+#include "ingest/volume_source.h"
+#include "ingest/volume_writer.h"
 
 namespace brickray {
 namespace {
@@ -115,7 +118,7 @@ void checkStoreAgainstReference(const Vec3i& dims, DType t, int B, uint64_t budg
     std::vector<Level> ref{{dims, v}};
     for (int l = 1; l < L; ++l) ref.push_back(downsampleRef(ref.back(), t));
     const int E = B + 2;
-    std::vector<char> brick(m.brickBytes());
+    std::vector<char> brick(m.brickBytes()), refBrick(m.brickBytes()), encoded;
     for (int l = 0; l < L; ++l) {
         std::vector<double> got = readAll(*store, l);
         ASSERT_EQ(got.size(), ref[size_t(l)].v.size());
@@ -144,16 +147,29 @@ void checkStoreAgainstReference(const Vec3i& dims, DType t, int B, uint64_t budg
                     dispatchDType(t, [&](auto tag) {
                         using T = decltype(tag);
                         const T* p = reinterpret_cast<const T*>(brick.data());
+                        T* q = reinterpret_cast<T*>(refBrick.data());
                         size_t bad = 0;
                         for (int z = 0; z < E; ++z)
                             for (int y = 0; y < E; ++y)
-                                for (int x = 0; x < E; ++x)
-                                    bad += double(p[(z * E + y) * E + x]) !=
-                                           ref[size_t(l)].at(i * B + x - 1, j * B + y - 1,
-                                                             k * B + z - 1);
+                                for (int x = 0; x < E; ++x) {
+                                    const size_t n = size_t((z * E + y) * E + x);
+                                    q[n] = T(ref[size_t(l)].at(i * B + x - 1, j * B + y - 1,
+                                                               k * B + z - 1));
+                                    bad += double(p[n]) != double(q[n]);
+                                }
                         EXPECT_EQ(bad, 0u)
                             << "brick level " << l << " " << i << "," << j << "," << k;
                     });
+                    // Brick for brick the bytes any build of these voxels writes: the
+                    // reference brick encoded here has the record's codec, size and checksum.
+                    if (r->flags == kBrickStored) {
+                        const Codec c =
+                            encodeBrick(refBrick.data(), refBrick.size(), codec, encoded);
+                        EXPECT_EQ(uint8_t(c), r->codec);
+                        EXPECT_EQ(encoded.size(), r->size);
+                        EXPECT_EQ(checksum64(encoded.data(), encoded.size()), r->checksum)
+                            << "brick level " << l << " " << i << "," << j << "," << k;
+                    }
                 }
     }
 
@@ -179,6 +195,11 @@ void checkStoreAgainstReference(const Vec3i& dims, DType t, int B, uint64_t budg
         EXPECT_EQ(lastEnd + kTrailerBytes, store->fileSize());
     }
     EXPECT_EQ(sum.fileBytes, store->fileSize());
+    // One read of the source: every voxel once, plus the tiles' one-voxel aprons (reading it
+    // again for level 0, as a second pass would, makes this at least 2).
+    const double dense = double(dims[0] * dims[1] * dims[2]) * double(dtypeBytes(t));
+    EXPECT_LT(double(sum.sourceBytesRead), 1.8 * dense) << sum.sourceBytesRead << " bytes read";
+    EXPECT_GE(double(sum.sourceBytesRead), dense);
     std::remove(path.c_str());
 }
 
@@ -211,6 +232,76 @@ TEST(PyramidBuilder, MatchesReferenceAllTypesOddDims) {
                                f(4095, 0));
     checkStoreAgainstReference({1, 1, 1}, DType::UInt8, 8, uint64_t(2) << 30, Codec::Lz4,
                                [](int64_t, int64_t, int64_t) { return 42.0; });
+}
+
+TEST(PyramidBuilder, NiftiRawAndSyntheticInputsOfOneVolumeGiveTheSameBricks) {
+    // The same voxels through three readers (in memory, a .nii.gz and a raw file read in whole
+    // rows): the stores' records are identical, brick for brick (offsets and checksums too).
+    const Vec3i dims{77, 58, 41};
+    std::vector<double> v(size_t(dims[0] * dims[1] * dims[2]));
+    for (int64_t z = 0; z < dims[2]; ++z)
+        for (int64_t y = 0; y < dims[1]; ++y)
+            for (int64_t x = 0; x < dims[0]; ++x)
+                v[size_t((z * dims[1] + y) * dims[0] + x)] =
+                    x < 10 ? 0.0 : std::floor(1000 + 900 * std::sin(0.1 * x + 0.2 * y - 0.3 * z));
+    auto slab = [&](int64_t z0, int64_t nz, void* dst) {
+        auto* o = static_cast<uint16_t*>(dst);
+        const size_t plane = size_t(dims[0] * dims[1]);
+        for (size_t i = 0; i < size_t(nz) * plane; ++i) o[i] = uint16_t(v[size_t(z0) * plane + i]);
+    };
+    const std::string nii = tempPath("same.nii.gz"), raw = tempPath("same.raw");
+    writeVolume(nii, dims, DType::UInt16, Mat4{}, 1, 0, slab);
+    writeVolume(raw, dims, DType::UInt16, Mat4{}, 1, 0, slab);
+    BuildOptions opts;
+    opts.brickEdge = 16;
+    opts.memoryBudgetBytes = 4 << 20;
+    opts.progress = false;
+    auto records = [&](VolumeSource& src) {
+        const std::string path = tempPath("same.brk");
+        buildStore(src, path, opts);
+        std::vector<BrickRecord> all;
+        auto store = Store::open(path);
+        // Offsets from the first brick's: the metadata (which names the source) may differ in
+        // length.
+        const uint64_t base = store->meta().levels.back().dataOffset;
+        for (int l = 0; l < store->meta().levelCount(); ++l)
+            for (BrickRecord r : store->records(l)) {
+                if (r.flags == kBrickStored) r.offset -= base;
+                all.push_back(r);
+            }
+        std::remove(path.c_str());
+        return all;
+    };
+    MemorySource memory(dims, DType::UInt16, v);
+    const std::vector<BrickRecord> want = records(memory);
+    SourceOptions so;
+    auto fromNifti = openSource(nii, so);
+    so.rawDims = dims;
+    so.rawDType = "uint16";
+    auto fromRaw = openSource(raw, so);
+    for (VolumeSource* src : {fromNifti.get(), fromRaw.get()}) {
+        SCOPED_TRACE(src->info().sourceFormat);
+        const std::vector<BrickRecord> got = records(*src);
+        ASSERT_EQ(got.size(), want.size());
+        EXPECT_GT(got.size(), 20u);
+        for (size_t i = 0; i < got.size(); ++i)
+            EXPECT_EQ(std::memcmp(&got[i], &want[i], sizeof(BrickRecord)), 0) << "record " << i;
+    }
+    std::remove(nii.c_str());
+    std::remove(raw.c_str());
+}
+
+TEST(PyramidBuilder, EveryBrickEdgeWritesTheReferenceBricksFromOneRead) {
+    // Odd dims, each brick edge, a budget small enough that level 1 is built in several tiles
+    // per brick layer (so tile aprons are read twice, and nothing else is).
+    auto f = [](int64_t x, int64_t y, int64_t z) {
+        if (x + y < 20) return 0.0;
+        return 3000 + 2000 * std::sin(x * 0.11) * std::cos(y * 0.07 - z * 0.05) +
+               500 * noiseAt(x, y, z);
+    };
+    for (int B : {8, 16, 32, 64})
+        checkStoreAgainstReference({131, 97, 75}, DType::UInt16, B, uint64_t(12) << 20, Codec::Lz4,
+                                   f);
 }
 
 TEST(PyramidBuilder, RoundedMeanTiesTowardPlusInfinity) {
