@@ -197,6 +197,10 @@ void File::sync() {
     if (::fsync(mFd) != 0) throwErrno("fsync", mPath, errno);
 }
 
+void File::willNeed(uint64_t offset, uint64_t n) const {
+    ::posix_fadvise(mFd, off_t(offset), off_t(n), POSIX_FADV_WILLNEED);
+}
+
 File File::reopenDirect() const {
     File f;
     f.mPath = mPath;
@@ -259,6 +263,78 @@ void SequentialWriter::finish() {
     flushBlocks(false);
     flushBlocks(true);
     mDirect = File();
+}
+
+namespace {
+constexpr uint64_t kDirectAlign = 4096;
+uint64_t alignUp(uint64_t v) { return (v + kDirectAlign - 1) / kDirectAlign * kDirectAlign; }
+}  // namespace
+
+ChunkedAppender::Chunk::~Chunk() { std::free(buf); }
+
+ChunkedAppender::ChunkedAppender(File& file, std::atomic<uint64_t>& end, size_t chunkBytes,
+                                 bool direct)
+    : mFile(file),
+      mDirect(direct ? file.reopenDirect() : File()),
+      mEnd(end),
+      mCap(alignUp(chunkBytes)) {}
+
+uint64_t availableMemoryBytes() {
+    std::FILE* f = std::fopen("/proc/meminfo", "r");
+    if (!f) return 0;
+    char line[256];
+    unsigned long long kib = 0;
+    while (std::fgets(line, sizeof line, f))
+        if (std::sscanf(line, "MemAvailable: %llu kB", &kib) == 1) break;
+    std::fclose(f);
+    return uint64_t(kib) * 1024;
+}
+
+uint64_t ChunkedAppender::reserve(uint64_t n) {
+    uint64_t old = mEnd.load();
+    while (!mEnd.compare_exchange_weak(old, alignUp(old) + n)) {
+    }
+    return alignUp(old);
+}
+
+uint64_t ChunkedAppender::append(Chunk& c, const void* data, size_t n) {
+    if (n > mCap) {  // larger than a chunk: on its own
+        const uint64_t at = reserve(n);
+        mFile.writeAt(data, n, at);
+        return at;
+    }
+    if (c.reserved && c.used + n > mCap) flush(c);
+    if (!c.buf) {
+        c.buf = static_cast<char*>(std::aligned_alloc(kDirectAlign, mCap));
+        if (!c.buf) throw std::bad_alloc();
+    }
+    if (!c.reserved) {
+        c.base = reserve(mCap);
+        c.used = 0;
+        c.reserved = true;
+    }
+    std::memcpy(c.buf + c.used, data, n);
+    const uint64_t at = c.base + c.used;
+    c.used += n;
+    return at;
+}
+
+void ChunkedAppender::flush(Chunk& c) {
+    if (!c.reserved) return;
+    c.reserved = false;
+    if (c.used == 0) return;
+    const size_t blocks = size_t(alignUp(c.used));
+    std::memset(c.buf + c.used, 0, blocks - c.used);
+    size_t done = 0;
+    while (mDirect.isOpen() && done < blocks) {
+        ssize_t r = ::pwrite(mDirect.fd(), c.buf + done, blocks - done, off_t(c.base + done));
+        if (r < 0 && errno == EINTR) continue;
+        if (r < 0 && (errno == EINVAL || errno == EOPNOTSUPP)) break;  // buffered after all
+        if (r < 0) throwErrno("write", mFile.path(), errno);
+        if (r == 0) throwErrno("write", mFile.path(), ENOSPC);
+        done += size_t(r);
+    }
+    if (done < c.used) mFile.writeAt(c.buf + done, c.used - done, c.base + done);
 }
 
 void File::close() {

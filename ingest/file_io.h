@@ -1,6 +1,7 @@
 #pragma once
 /// Thin POSIX file wrappers: full-length pread/pwrite that throw IoError/FormatError naming
 /// the file, and crash-safe output (write to a temporary name, fsync, rename, fsync the folder).
+#include <atomic>
 #include <cstdint>
 #include <string>
 
@@ -38,6 +39,8 @@ class File {
     void writeAt(const void* src, size_t n, uint64_t offset);
     /// Copies n bytes from src at srcOffset to this file at dstOffset (copy_file_range).
     void copyFrom(const File& src, uint64_t srcOffset, uint64_t n, uint64_t dstOffset);
+    /// Asks the kernel to start reading [offset, offset + n) in the background (a hint).
+    void willNeed(uint64_t offset, uint64_t n) const;
     void sync();
     void close();
     /// A second descriptor on the same file opened with O_DIRECT for large aligned writes, or a
@@ -111,6 +114,47 @@ class SequentialWriter {
     char* mBuf = nullptr;
     size_t mCap, mUsed = 0;
 };
+
+/// Appends records from many threads to one file in large writes, optionally direct (O_DIRECT,
+/// so data far larger than memory does not churn the page cache). Each writer fills its own aligned
+/// chunk, reserved at the file's end
+/// (`end`, shared with anyone else appending, kept 4096-aligned here); a record's offset is
+/// known at once, its bytes are readable after flush(). The unused tail of a flushed chunk
+/// stays a hole.
+class ChunkedAppender {
+  public:
+    /// One writer's chunk; use one per thread, and flush them all before reading back.
+    class Chunk {
+      public:
+        Chunk() = default;
+        Chunk(const Chunk&) = delete;
+        Chunk& operator=(const Chunk&) = delete;
+        ~Chunk();
+
+      private:
+        friend class ChunkedAppender;
+        char* buf = nullptr;
+        uint64_t base = 0;
+        size_t used = 0;
+        bool reserved = false;
+    };
+    /// direct: write around the page cache where the file system allows it.
+    ChunkedAppender(File& file, std::atomic<uint64_t>& end, size_t chunkBytes, bool direct);
+    /// Copies n bytes into c (thread-safe across chunks); returns their file offset.
+    uint64_t append(Chunk& c, const void* data, size_t n);
+    /// Writes what c holds; c then starts a new chunk with its next append.
+    void flush(Chunk& c);
+
+  private:
+    uint64_t reserve(uint64_t n);
+    File& mFile;
+    File mDirect;
+    std::atomic<uint64_t>& mEnd;
+    size_t mCap;
+};
+
+/// MemAvailable of /proc/meminfo in bytes (0 when unknown).
+uint64_t availableMemoryBytes();
 
 /// True if s ends with suffix (file-name extension checks).
 bool endsWith(const std::string& s, const std::string& suffix);

@@ -444,8 +444,10 @@ class StoreBuild {
                   bool hasChildren, std::vector<char>& buf, BrickRecord& rec);
     /// Encodes a stored brick's buffer; returns the bytes to write (thread-local).
     std::vector<char>& encode(const std::vector<char>& buf, BrickRecord& rec);
-    /// Appends an encoded brick to the scratch file (any thread); rec.offset is where.
+    /// Appends an encoded brick to the scratch file (any thread); rec.offset is where. Readable
+    /// after flushScratch() (called when a level is built).
     void writeScratch(const std::vector<char>& enc, BrickRecord& rec);
+    void flushScratch();
     size_t binOf(double v) const;
     StageTimer timed(Stage s) { return StageTimer(mStageNs[size_t(s)]); }
 
@@ -470,6 +472,8 @@ class StoreBuild {
     std::optional<AtomicOutputFile> mOut;
     File mScratch;
     std::atomic<uint64_t> mScratchEnd{0};
+    std::optional<ChunkedAppender> mScratchAppender;
+    tbb::enumerable_thread_specific<ChunkedAppender::Chunk> mScratchChunks;
     std::string mSourceChecksum;
     uint64_t mSourceBytes = 0;
     std::exception_ptr mHashError;
@@ -575,6 +579,23 @@ StoreBuild::StoreBuild(VolumeSource& source, const std::string& outPath, const B
         mScratch = File::create(mPartName->path());
     }
 
+    // Encoded bricks go to scratch in chunks of up to 8 MiB per thread (a sixteenth of the
+    // budget over the threads). The scratch holds about the whole store: in the page cache
+    // when that fits easily (pass 2 then reads it from memory), else around it.
+    mThreads = size_t(tbb::this_task_arena::max_concurrency());
+    {
+        const Vec3i& d = info.dims;
+        const double bound = double(d[0]) * double(d[1]) * double(d[2]) * double(eb) *
+                             std::pow(double(E) / B, 3) * 8 / 7 / mRanks;
+        const bool direct = opts.directScratch.value_or(bound > double(availableMemoryBytes()) / 4);
+        mScratchAppender.emplace(
+            mScratch, mScratchEnd,
+            std::clamp<uint64_t>(opts.memoryBudgetBytes / (16 * mThreads), 256 << 10, 8 << 20),
+            direct);
+        logDebug("scratch {} the page cache (up to {:.1f} GiB)", direct ? "around" : "in",
+                 bound / double(1 << 30));
+    }
+
     // Source checksum in the background (rank 0 writes the metadata).
     if (!info.sourceFile.empty() && mRank == 0)
         mHasher.t = std::thread([this, file = info.sourceFile] {
@@ -596,7 +617,6 @@ StoreBuild::StoreBuild(VolumeSource& source, const std::string& outPath, const B
     }
     mHist0 = std::make_unique<Level0Histogram>(mType);
     mProgress = std::make_unique<ProgressReporter>(opts.progress, opts.onProgress);
-    mThreads = size_t(tbb::this_task_arena::max_concurrency());
     planRanks();
     if (mRanks > 1) connectRanks(outPath);
 }
@@ -725,9 +745,13 @@ std::vector<char>& StoreBuild::encode(const std::vector<char>& buf, BrickRecord&
 }
 
 void StoreBuild::writeScratch(const std::vector<char>& enc, BrickRecord& rec) {
-    rec.offset = mScratchEnd.fetch_add(enc.size());
     auto t = timed(Stage::Write);
-    mScratch.writeAt(enc.data(), enc.size(), rec.offset);
+    rec.offset = mScratchAppender->append(mScratchChunks.local(), enc.data(), enc.size());
+}
+
+void StoreBuild::flushScratch() {
+    auto t = timed(Stage::Write);
+    for (ChunkedAppender::Chunk& c : mScratchChunks) mScratchAppender->flush(c);
 }
 
 size_t StoreBuild::binOf(double v) const {
@@ -839,6 +863,7 @@ void StoreBuild::buildCoarseLevel(int l, const std::vector<Box3>& boxes) {
                 for (int64_t i0 = box.lo[0]; i0 < box.hi[0]; i0 += tx)
                     buildTile(l, i0, std::min(i0 + tx, box.hi[0]), j0, std::min(j0 + ty, box.hi[1]),
                               k, counts);
+    flushScratch();  // the next level reads this one
     mProgress->end();
     if (l == 1) {
         mSummary.levels[0].stored = counts.level0Stored;
@@ -1020,6 +1045,7 @@ void StoreBuild::classifyWholeVolume() {
     if (classify(region.data(), all, {0, 0, 0}, info.dims, false, buf, rec)) {
         mHist0->addInterior(buf.data(), int(E), all, rec.minValue, rec.flags == kBrickConstant);
         if (rec.flags == kBrickStored) writeScratch(encode(buf, rec), rec);
+        flushScratch();
         ++(rec.flags == kBrickStored ? mSummary.levels[0].stored : mSummary.levels[0].constant);
         l0.add(rec);
     }
@@ -1233,19 +1259,35 @@ void StoreBuild::writeLevel0() {
     uint64_t level0Bytes = 0;
     auto tLevel0 = Clock::now();
     mProgress->begin("level 0", records.size());
-    std::vector<char> batch;
-    std::vector<uint64_t> at;
-    for (size_t begin = 0; begin < records.size();) {
-        size_t end = begin;
-        uint64_t bytes = 0;
-        at.clear();
-        while (end < records.size()) {
-            const uint64_t size = records[end].flags == kBrickStored ? records[end].size : 0;
-            if (end > begin && bytes + size > bufferBytes) break;
-            at.push_back(bytes);
-            bytes += size;
-            ++end;
+    // The batches: runs of records, their bricks' places in the batch buffer.
+    std::vector<size_t> batchStart{0};
+    std::vector<uint64_t> at(records.size());
+    for (size_t n = 0, bytes = 0; n < records.size(); ++n) {
+        const uint64_t size = records[n].flags == kBrickStored ? records[n].size : 0;
+        if (n > batchStart.back() && bytes + size > bufferBytes) {
+            batchStart.push_back(n);
+            bytes = 0;
         }
+        at[n] = bytes;
+        bytes += size;
+    }
+    if (records.empty()) batchStart.clear();
+    batchStart.push_back(records.size());
+    // The scratch was written around the page cache: the next batch's bricks are asked for
+    // while this one is copied, so the disk reads ahead of the copy.
+    auto prefetch = [&](size_t b) {
+        if (b + 1 >= batchStart.size()) return;
+        for (size_t n = batchStart[b]; n < batchStart[b + 1]; ++n)
+            if (records[n].flags == kBrickStored)
+                mScratch.willNeed(records[n].offset, records[n].size);
+    };
+    prefetch(0);
+    std::vector<char> batch;
+    for (size_t b = 0; b + 1 < batchStart.size(); ++b) {
+        const size_t begin = batchStart[b], end = batchStart[b + 1];
+        prefetch(b + 1);
+        const BrickRecord& last = records[end - 1];
+        const uint64_t bytes = at[end - 1] + (last.flags == kBrickStored ? last.size : 0);
         batch.resize(bytes);
         tbb::parallel_for(begin, end, [&](size_t n) {
             const BrickRecord& r = records[n];
@@ -1258,7 +1300,7 @@ void StoreBuild::writeLevel0() {
                 }
                 return;
             }
-            char* stored = batch.data() + at[n - begin];
+            char* stored = batch.data() + at[n];
             {
                 auto t = timed(Stage::ReadScratch);
                 mScratch.readAt(stored, r.size, r.offset, "scratch brick");
@@ -1280,11 +1322,10 @@ void StoreBuild::writeLevel0() {
             BrickRecord& r = records[n];
             if (r.flags != kBrickStored) continue;
             r.offset = mWriter->position();
-            mWriter->append(batch.data() + at[n - begin], r.size);
+            mWriter->append(batch.data() + at[n], r.size);
             level0Bytes += r.size;
         }
         mProgress->update(end - begin, bytes);
-        begin = end;
     }
     BRICKRAY_CHECK_EQ(mWriter->position(), mLevel0Start + level0Bytes);
     {
@@ -1292,7 +1333,10 @@ void StoreBuild::writeLevel0() {
         mWriter->finish();
     }
     mProgress->end();
-    if (mRank == 0) mScratch = File();  // every brick is in place; release the scratch space
+    if (mRank == 0) {  // every brick is in place; release the scratch space
+        mScratchAppender.reset();
+        mScratch = File();
+    }
     mOwnLevel0Bytes = level0Bytes;
     mSummary.levels[0].seconds = secondsSince(tLevel0);
     logDebug("level 0: {} bricks copied from scratch in Morton order", records.size());
@@ -1322,6 +1366,7 @@ void StoreBuild::placeLevel0() {
         if (mOwnLevel0Bytes) mSharedOut.copyFrom(mScratch, mLevel0Start, mOwnLevel0Bytes, mine);
         mSharedOut.sync();
         mSharedOut.close();
+        mScratchAppender.reset();
         mScratch = File();
     }
     // Every rank's records, histogram bins, times and share to rank 0 (after its bytes are

@@ -49,6 +49,9 @@ struct BuildOptions {
     /// value that dominates the volume's edges (edgeBackground), else the source's (0).
     std::optional<double> background;
     BuildGroup* group = nullptr;  ///< several processes share the work (nullptr: one)
+    /// Scratch written around the page cache (O_DIRECT): true, false, or unset = when the
+    /// scratch (about the store's size) would take more than a quarter of the available memory.
+    std::optional<bool> directScratch;
 };
 
 struct LevelSummary {
@@ -60,7 +63,7 @@ struct LevelSummary {
 /// run on several threads and beside each other, so they may add up to more than the wall time).
 struct StageSeconds {
     double readSource = 0;   ///< the input's reads (a .gz input is inflated when opened, before)
-    double readScratch = 0;  ///< coarse bricks read back from the scratch file and decoded
+    double readScratch = 0;  ///< bricks read back from the scratch file (and decoded)
     double sanitize = 0;     ///< float NaN/Inf clean-up
     double downsample = 0;   ///< 2x2x2 filtering into the next coarser level
     double classify = 0;     ///< brick extraction, min/max, empty/constant tests, histogram

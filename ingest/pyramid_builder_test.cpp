@@ -236,7 +236,8 @@ TEST(PyramidBuilder, MatchesReferenceAllTypesOddDims) {
 
 TEST(PyramidBuilder, NiftiRawAndSyntheticInputsOfOneVolumeGiveTheSameBricks) {
     // The same voxels through three readers (in memory, a .nii.gz and a raw file read in whole
-    // rows): the stores' records are identical, brick for brick (offsets and checksums too).
+    // rows), with the scratch in the page cache and around it: the stores' records are
+    // identical, brick for brick (offsets and checksums too).
     const Vec3i dims{77, 58, 41};
     std::vector<double> v(size_t(dims[0] * dims[1] * dims[2]));
     for (int64_t z = 0; z < dims[2]; ++z)
@@ -273,13 +274,16 @@ TEST(PyramidBuilder, NiftiRawAndSyntheticInputsOfOneVolumeGiveTheSameBricks) {
         return all;
     };
     MemorySource memory(dims, DType::UInt16, v);
+    opts.directScratch = false;  // through the page cache, and around it for the others
     const std::vector<BrickRecord> want = records(memory);
+    opts.directScratch = true;
     SourceOptions so;
     auto fromNifti = openSource(nii, so);
     so.rawDims = dims;
     so.rawDType = "uint16";
     auto fromRaw = openSource(raw, so);
-    for (VolumeSource* src : {fromNifti.get(), fromRaw.get()}) {
+    for (VolumeSource* src :
+         {static_cast<VolumeSource*>(&memory), fromNifti.get(), fromRaw.get()}) {
         SCOPED_TRACE(src->info().sourceFormat);
         const std::vector<BrickRecord> got = records(*src);
         ASSERT_EQ(got.size(), want.size());

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Ingest benchmark: throughput of `brickray ingest` against merely reading the same bytes
-# (cat > /dev/null, warm page cache), and peak RSS under --memory-budget. Prints JSON (also
-# written to $BENCH_DIR/ingest.json). Medians over REPEATS runs.
+# Ingest benchmark: `brickray ingest` against merely reading the same bytes, both cold (the
+# input evicted from the page cache before each run with posix_fadvise(DONTNEED); the read is
+# `dd iflag=direct`), and peak RSS under --memory-budget. Prints JSON (also written to
+# $BENCH_DIR/ingest.json). Medians over REPEATS runs.
 # Usage: tools/bench_ingest.sh [SIZE]    (SIZE of the generated cube, default 1024)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -19,6 +20,7 @@ if [ ! -f "$RAW" ]; then
   "$BR" generate "synthetic:marschner-lobb?dims=${SIZE}x${SIZE}x${SIZE}&dtype=uint16" -o "$RAW" -q
 fi
 
+evict() { python3 -c 'import os,sys; fd=os.open(sys.argv[1], os.O_RDONLY); os.posix_fadvise(fd, 0, 0, os.POSIX_FADV_DONTNEED); os.close(fd)' "$1"; }
 median() { sort -g | awk '{a[NR]=$1} END {print (NR%2 ? a[(NR+1)/2] : (a[NR/2]+a[NR/2+1])/2)}'; }
 timeit() {  # seconds of one run of "$@"
   local t0 t1; t0=$(date +%s.%N); "$@" >/dev/null 2>&1; t1=$(date +%s.%N)
@@ -27,12 +29,13 @@ timeit() {  # seconds of one run of "$@"
 bench_case() {  # name input budget codec [ingest flags...]
   local name=$1 input=$2 budget=$3 codec=$4; shift 4
   local cat_s zcat_s="null" runs=() rss=() json
-  cat "$input" >/dev/null  # warm the page cache
-  cat_s=$(for _ in $(seq "$REPEATS"); do timeit cat "$input"; done | median)
+  cat_s=$(for _ in $(seq "$REPEATS"); do
+            evict "$input"; timeit dd if="$input" of=/dev/null bs=8M iflag=direct; done | median)
   if [[ "$input" == *.gz ]]; then
-    zcat_s=$(for _ in $(seq "$REPEATS"); do timeit zcat "$input"; done | median)
+    zcat_s=$(for _ in $(seq "$REPEATS"); do evict "$input"; timeit zcat "$input"; done | median)
   fi
   for _ in $(seq "$REPEATS"); do
+    evict "$input"
     json=$("$BR" ingest "$input" -o "$BENCH_DIR/bench.brk" --force -q --json \
            --memory-budget "$budget" --compress "$codec" "$@")
     runs+=("$(echo "$json" | python3 -c 'import json,sys; print(json.load(sys.stdin)["seconds"])')")
@@ -49,11 +52,11 @@ dense = j["dense_bytes"]
 out = {
     "case": name, "input": inp, "input_bytes": os.path.getsize(inp), "dense_bytes": dense,
     "dims": j["dims"], "dtype": j["dtype"], "memory_budget": budget, "codec": codec,
-    "cat_s": float(cat_s), "zcat_s": None if zcat_s == "null" else float(zcat_s),
+    "cold_read_s": float(cat_s), "zcat_s": None if zcat_s == "null" else float(zcat_s),
     "ingest_s_median": float(ingest_s),
     "ingest_MBps": dense / 2**20 / float(ingest_s),
-    "cat_MBps": os.path.getsize(inp) / 2**20 / max(float(cat_s), 1e-9),
-    "ingest_over_cat": float(ingest_s) / max(float(cat_s), 1e-9),
+    "cold_read_MBps": os.path.getsize(inp) / 2**20 / max(float(cat_s), 1e-9),
+    "ingest_over_cold_read": float(ingest_s) / max(float(cat_s), 1e-9),
     "peak_rss_MiB": int(peak) / 2**20, "store_bytes": j["file_bytes"],
     "bricks_stored": j["bricks_stored"], "bricks_empty": j["bricks_empty"],
     "stage_seconds_last_run": j.get("stage_seconds"),
