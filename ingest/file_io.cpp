@@ -232,6 +232,17 @@ void SequentialWriter::append(const void* data, size_t n) {
     }
 }
 
+char* SequentialWriter::reserve(size_t n) {
+    if (mCap - mUsed < n) flushBlocks(false);
+    return mCap - mUsed < n ? nullptr : mBuf + mUsed;
+}
+
+void SequentialWriter::commit(size_t n) {
+    BRICKRAY_CHECK_LE(mUsed + n, mCap);
+    mUsed += n;
+    if (mUsed == mCap) flushBlocks(false);
+}
+
 void SequentialWriter::flushBlocks(bool all) {
     constexpr size_t kAlign = 4096;
     size_t blocks = all ? mUsed : mUsed / kAlign * kAlign;

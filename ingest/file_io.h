@@ -103,6 +103,10 @@ class SequentialWriter {
     /// Offset at which the next appended byte will land.
     uint64_t position() const { return mOffset + mUsed; }
     void append(const void* data, size_t n);
+    /// n bytes of the buffer to fill in place (from any threads), then commit(n); nullptr when
+    /// n does not fit (append instead).
+    char* reserve(size_t n);
+    void commit(size_t n);
     /// Writes what is buffered (call once at the end).
     void finish();
 

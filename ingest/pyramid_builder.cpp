@@ -1259,12 +1259,14 @@ void StoreBuild::writeLevel0() {
     uint64_t level0Bytes = 0;
     auto tLevel0 = Clock::now();
     mProgress->begin("level 0", records.size());
-    // The batches: runs of records, their bricks' places in the batch buffer.
+    // The batches: runs of records, their bricks' places in the batch; a batch fits the
+    // writer's buffer beside the unaligned tail it keeps (SequentialWriter).
+    const uint64_t batchLimit = bufferBytes / 4096 * 4096 - 4096;
     std::vector<size_t> batchStart{0};
     std::vector<uint64_t> at(records.size());
     for (size_t n = 0, bytes = 0; n < records.size(); ++n) {
         const uint64_t size = records[n].flags == kBrickStored ? records[n].size : 0;
-        if (n > batchStart.back() && bytes + size > bufferBytes) {
+        if (n > batchStart.back() && bytes + size > batchLimit) {
             batchStart.push_back(n);
             bytes = 0;
         }
@@ -1288,7 +1290,12 @@ void StoreBuild::writeLevel0() {
         prefetch(b + 1);
         const BrickRecord& last = records[end - 1];
         const uint64_t bytes = at[end - 1] + (last.flags == kBrickStored ? last.size : 0);
-        batch.resize(bytes);
+        // Read straight into the writer's buffer where the batch fits there.
+        char* dst = mWriter->reserve(bytes);
+        if (!dst) {
+            batch.resize(bytes);
+            dst = batch.data();
+        }
         tbb::parallel_for(begin, end, [&](size_t n) {
             const BrickRecord& r = records[n];
             const Box3 in = brickInteriorBox(mortonDecode(r.morton), B, l0.dims);
@@ -1300,7 +1307,7 @@ void StoreBuild::writeLevel0() {
                 }
                 return;
             }
-            char* stored = batch.data() + at[n];
+            char* stored = dst + at[n];
             {
                 auto t = timed(Stage::ReadScratch);
                 mScratch.readAt(stored, r.size, r.offset, "scratch brick");
@@ -1318,13 +1325,14 @@ void StoreBuild::writeLevel0() {
             mFloatCounted += in.count();
         });
         auto tWrite = timed(Stage::Write);
-        for (size_t n = begin; n < end; ++n) {
-            BrickRecord& r = records[n];
-            if (r.flags != kBrickStored) continue;
-            r.offset = mWriter->position();
-            mWriter->append(batch.data() + at[n], r.size);
-            level0Bytes += r.size;
-        }
+        const uint64_t start = mWriter->position();
+        for (size_t n = begin; n < end; ++n)
+            if (records[n].flags == kBrickStored) records[n].offset = start + at[n];
+        if (dst == batch.data())
+            mWriter->append(dst, bytes);
+        else
+            mWriter->commit(bytes);
+        level0Bytes += bytes;
         mProgress->update(end - begin, bytes);
     }
     BRICKRAY_CHECK_EQ(mWriter->position(), mLevel0Start + level0Bytes);
