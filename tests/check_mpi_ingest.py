@@ -71,9 +71,9 @@ def check(name, src, args, rank_counts, balanced=True):
         same = [got[0] == ref[0], got[1] == ref[1], got[2] == ref[2]]
         v = run([BR, "verify", out, "-q"])
         per = [r["source_bytes_read"] for r in s["mpi"]["per_rank"]]
-        # Each rank reads its share and the aprons around its blocks (the one-process ingest
-        # reads the source twice as well): 25% over in all (small bricks of a small volume are
-        # the worst case), no rank above 1.4 / N of it.
+        # Each rank reads its share once, and the aprons around its blocks (as the one-process
+        # ingest reads its tiles'): 25% over in all (small bricks of a small volume are the
+        # worst case), no rank above 1.4 / N of it.
         one_bytes = s1["source_bytes_read"]
         share_ok = len(per) == n and sum(per) <= 1.25 * one_bytes and (
             not balanced or max(per) <= 1.4 * one_bytes / n)
