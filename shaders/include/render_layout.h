@@ -59,13 +59,13 @@ struct RenderParams {
     // past which its colour cannot change (the TF's or the grey window's clamped end);
     // +-3e38: never.
     float extremumStop;
-    float pad1;
+    uint meshLayerCount;       // the MESH variant: mesh layers drawn (binding 14)
     uint clipCount, capPlane;  // capPlane: plane index drawn as a cut face, or 0xffffffff
     uint preintEntries, gradEntries;
-    uint visibleTable;  // tables[visibleTable + i].x: 1D TF entries before i with alpha > 0
-    uint skipCells;     // 1: skip brick cells whose value range cannot change the image
-    uint regionFront;   // 1: rays start at the opacity in front of them (binding 11; DVR)
-    uint pad3;
+    uint visibleTable;        // tables[visibleTable + i].x: 1D TF entries before i with alpha > 0
+    uint skipCells;           // 1: skip brick cells whose value range cannot change the image
+    uint regionFront;         // 1: rays start at the opacity in front of them (binding 11; DVR)
+    uint meshLayerPixels;     // the MESH variant: pixels per mesh layer
     vec4 regionLo, regionHi;  // region renders (the REGION variant; see RenderPixel): the box
                               // [lo, hi) in level-0 corner coordinates
     // Volumetric lighting (the LIGHTING variants; see raycast.comp "Light grid"): a grid of
@@ -84,9 +84,6 @@ struct RenderParams {
     uvec4 lightDims;                           // xyz: grid nodes per axis (w unused)
     vec4 clipVoxel[BRICKRAY_MAX_CLIP_PLANES];  // the clip planes in level-0 corner coordinates
     // (Everything from lightDir to here is what the light grid depends on: see Raycaster.)
-    uint meshLayerCount;   // the MESH variant: mesh layers drawn (binding 14)
-    uint meshLayerPixels;  // and pixels per layer
-    uint meshPad0, meshPad1;
 };
 
 /// One output pixel: colour (premultiplied over the background, alpha = coverage) and the raw
@@ -175,7 +172,7 @@ struct FuseParams {
 static_assert(sizeof(FusedVolume) == 48);
 static_assert(sizeof(FuseParams) == 7 * 16 + 16 + 32 + 16 + 16 + BRICKRAY_MAX_FUSED * (48 + 224));
 static_assert(sizeof(RenderParams) ==
-              10 * 16 + 4 * 16 + 32 + 2 * 16 + 5 * 16 + BRICKRAY_MAX_CLIP_PLANES * 16 + 16);
+              10 * 16 + 4 * 16 + 32 + 2 * 16 + 5 * 16 + BRICKRAY_MAX_CLIP_PLANES * 16);
 static_assert(sizeof(MeshPush) == 96);
 static_assert(sizeof(RenderPixel) == 32);
 }  // namespace brickray::gpu
