@@ -1275,8 +1275,8 @@ void StoreBuild::writeLevel0() {
     }
     if (records.empty()) batchStart.clear();
     batchStart.push_back(records.size());
-    // The scratch was written around the page cache: the next batch's bricks are asked for
-    // while this one is copied, so the disk reads ahead of the copy.
+    // The next batch's bricks are asked for while this one is copied: where the scratch went
+    // around the page cache the disk reads ahead of the copy (in the cache it costs nothing).
     auto prefetch = [&](size_t b) {
         if (b + 1 >= batchStart.size()) return;
         for (size_t n = batchStart[b]; n < batchStart[b + 1]; ++n)
