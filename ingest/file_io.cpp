@@ -209,9 +209,30 @@ File File::reopenDirect() const {
     return f;
 }
 
+namespace {
+constexpr uint64_t kAlign = 4096;  ///< O_DIRECT's offset, length and buffer alignment
+uint64_t alignUp(uint64_t v) { return (v + kAlign - 1) / kAlign * kAlign; }
+
+/// Writes the aligned n bytes at p to offset through the O_DIRECT descriptor; returns how many
+/// went, fewer than n only when the file system refuses direct writes after all (the caller
+/// writes the rest buffered).
+size_t writeDirect(const File& direct, const char* p, size_t n, uint64_t offset,
+                   const std::string& path) {
+    size_t done = 0;
+    while (done < n) {
+        ssize_t r = ::pwrite(direct.fd(), p + done, n - done, off_t(offset + done));
+        if (r < 0 && errno == EINTR) continue;
+        if (r < 0 && (errno == EINVAL || errno == EOPNOTSUPP)) break;
+        if (r < 0) throwErrno("write", path, errno);
+        if (r == 0) throwErrno("write", path, ENOSPC);
+        done += size_t(r);
+    }
+    return done;
+}
+}  // namespace
+
 SequentialWriter::SequentialWriter(File& file, uint64_t startOffset, size_t bufferBytes)
     : mFile(file), mOffset(startOffset) {
-    constexpr size_t kAlign = 4096;
     mCap = std::max<size_t>(bufferBytes / kAlign * kAlign, 1 << 20);
     mBuf = static_cast<char*>(std::aligned_alloc(kAlign, mCap));
     if (!mBuf) throw std::bad_alloc();
@@ -244,24 +265,15 @@ void SequentialWriter::commit(size_t n) {
 }
 
 void SequentialWriter::flushBlocks(bool all) {
-    constexpr size_t kAlign = 4096;
     size_t blocks = all ? mUsed : mUsed / kAlign * kAlign;
     if (blocks == 0) return;
     bool direct = mDirect.isOpen() && blocks % kAlign == 0;
     if (direct) {
-        size_t done = 0;
-        while (done < blocks) {
-            ssize_t r = ::pwrite(mDirect.fd(), mBuf + done, blocks - done, off_t(mOffset + done));
-            if (r < 0 && errno == EINTR) continue;
-            if (r < 0 && (errno == EINVAL || errno == EOPNOTSUPP)) {  // not after all
-                mDirect = File();
-                break;
-            }
-            if (r < 0) throwErrno("write", mFile.path(), errno);
-            if (r == 0) throwErrno("write", mFile.path(), ENOSPC);
-            done += size_t(r);
+        const size_t done = writeDirect(mDirect, mBuf, blocks, mOffset, mFile.path());
+        if (done < blocks) {  // not after all
+            mDirect = File();
+            mFile.writeAt(mBuf + done, blocks - done, mOffset + done);
         }
-        if (done < blocks) mFile.writeAt(mBuf + done, blocks - done, mOffset + done);
     } else {
         mFile.writeAt(mBuf, blocks, mOffset);
     }
@@ -276,11 +288,6 @@ void SequentialWriter::finish() {
     mDirect = File();
 }
 
-namespace {
-constexpr uint64_t kDirectAlign = 4096;
-uint64_t alignUp(uint64_t v) { return (v + kDirectAlign - 1) / kDirectAlign * kDirectAlign; }
-}  // namespace
-
 ChunkedAppender::Chunk::~Chunk() { std::free(buf); }
 
 ChunkedAppender::ChunkedAppender(File& file, std::atomic<uint64_t>& end, size_t chunkBytes,
@@ -289,17 +296,6 @@ ChunkedAppender::ChunkedAppender(File& file, std::atomic<uint64_t>& end, size_t 
       mDirect(direct ? file.reopenDirect() : File()),
       mEnd(end),
       mCap(alignUp(chunkBytes)) {}
-
-uint64_t availableMemoryBytes() {
-    std::FILE* f = std::fopen("/proc/meminfo", "r");
-    if (!f) return 0;
-    char line[256];
-    unsigned long long kib = 0;
-    while (std::fgets(line, sizeof line, f))
-        if (std::sscanf(line, "MemAvailable: %llu kB", &kib) == 1) break;
-    std::fclose(f);
-    return uint64_t(kib) * 1024;
-}
 
 uint64_t ChunkedAppender::reserve(uint64_t n) {
     uint64_t old = mEnd.load();
@@ -316,7 +312,7 @@ uint64_t ChunkedAppender::append(Chunk& c, const void* data, size_t n) {
     }
     if (c.reserved && c.used + n > mCap) flush(c);
     if (!c.buf) {
-        c.buf = static_cast<char*>(std::aligned_alloc(kDirectAlign, mCap));
+        c.buf = static_cast<char*>(std::aligned_alloc(kAlign, mCap));
         if (!c.buf) throw std::bad_alloc();
     }
     if (!c.reserved) {
@@ -336,16 +332,21 @@ void ChunkedAppender::flush(Chunk& c) {
     if (c.used == 0) return;
     const size_t blocks = size_t(alignUp(c.used));
     std::memset(c.buf + c.used, 0, blocks - c.used);
-    size_t done = 0;
-    while (mDirect.isOpen() && done < blocks) {
-        ssize_t r = ::pwrite(mDirect.fd(), c.buf + done, blocks - done, off_t(c.base + done));
-        if (r < 0 && errno == EINTR) continue;
-        if (r < 0 && (errno == EINVAL || errno == EOPNOTSUPP)) break;  // buffered after all
-        if (r < 0) throwErrno("write", mFile.path(), errno);
-        if (r == 0) throwErrno("write", mFile.path(), ENOSPC);
-        done += size_t(r);
-    }
+    // Chunks flush from several threads, so a refusal of direct writes is not remembered.
+    const size_t done =
+        mDirect.isOpen() ? writeDirect(mDirect, c.buf, blocks, c.base, mFile.path()) : 0;
     if (done < c.used) mFile.writeAt(c.buf + done, c.used - done, c.base + done);
+}
+
+uint64_t availableMemoryBytes() {
+    std::FILE* f = std::fopen("/proc/meminfo", "r");
+    if (!f) return 0;
+    char line[256];
+    unsigned long long kib = 0;
+    while (std::fgets(line, sizeof line, f))
+        if (std::sscanf(line, "MemAvailable: %llu kB", &kib) == 1) break;
+    std::fclose(f);
+    return uint64_t(kib) * 1024;
 }
 
 void File::close() {

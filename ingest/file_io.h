@@ -120,11 +120,10 @@ class SequentialWriter {
 };
 
 /// Appends records from many threads to one file in large writes, optionally direct (O_DIRECT,
-/// so data far larger than memory does not churn the page cache). Each writer fills its own aligned
-/// chunk, reserved at the file's end
-/// (`end`, shared with anyone else appending, kept 4096-aligned here); a record's offset is
-/// known at once, its bytes are readable after flush(). The unused tail of a flushed chunk
-/// stays a hole.
+/// so data far larger than memory does not churn the page cache). Each writer fills its own
+/// aligned chunk, reserved at the file's end (`end`, shared with anyone else appending, kept
+/// 4096-aligned here); a record's offset is known at once, its bytes are readable after
+/// flush(). The unused tail of a flushed chunk stays a hole.
 class ChunkedAppender {
   public:
     /// One writer's chunk; use one per thread, and flush them all before reading back.
