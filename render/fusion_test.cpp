@@ -485,13 +485,16 @@ TEST_F(RealData, Ch2WithThePetLikeVolumeMatchesTheReference) {
 TEST_F(RealData, AFusedRenderDrawsAgainOnlyTheTilesThatMissedABrick) {
     // After the probe and one full frame, render() draws only the 8x8 tiles whose rays met a
     // missing brick: the image must equal a render with everything resident (the same
-    // renderer, so the same atlas slots), drawn whole in one frame.
+    // renderer, so the same atlas slots), drawn whole in one frame. The probe finds nearly
+    // every brick of this view, so a small request buffer makes frames miss some.
     FusionSettings fs;
     fs.base.camera = defaultCamera(sCh2->meta(), "anterior", 128, 128, 30);
     fs.layers = {layer(sCh2, "ch2"), layer(sPet, "pet")};
+    PagerOptions po;
+    po.requestCapacity = 12;
     for (const Mode m : {Mode::Dvr, Mode::Mip}) {
         fs.base.mode = m;
-        FusionRenderer fr(*sCtx, fs.layers, PagerOptions{});
+        FusionRenderer fr(*sCtx, fs.layers, po);
         FusionStats cold, warm;
         const RenderImage a = fr.render(fs, 100, &cold);
         const RenderImage b = fr.render(fs, 100, &warm);

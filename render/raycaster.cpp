@@ -8,6 +8,7 @@
 #include <limits>
 
 #include "core/error.h"
+#include "core/log.h"
 #include "shaders/include/render_layout.h"
 #include "shaders/raycast.spv.h"
 #include "shaders/raycast_mesh.spv.h"
@@ -592,7 +593,7 @@ Camera probeView(const Camera& v, uint32_t k) {
     if (v.orthoHalfHeight > 0)
         p.orthoHalfHeight = v.orthoHalfHeight * grow;
     else
-        p.fovYDeg = 2 * std::atan(std::tan(v.fovYDeg * M_PI / 360) * grow) * 360 / M_PI;
+        p.fovYDeg = 2 * std::atan(std::tan(v.fovYDeg * M_PI / 360) * grow) * 180 / M_PI;
     p.lodBias = v.lodBias / k;
     return p;
 }
@@ -612,6 +613,7 @@ RenderImage Raycaster::render(const RenderSettings& settings, int maxFrames, Ren
             mPager->runFrame(frameRays(probe.camera), [&](vk::Commands& cmd) { record(cmd); });
         gpuTotal += pf.gpuMs;
         ++probeFrames;
+        logDebug("render: discovery frame {:.1f} ms, {} bricks asked for", pf.gpuMs, pf.requests);
         if (pf.requests > 0) mPager->uploadAllRequested();
     }
     prepare(settings);
@@ -626,6 +628,8 @@ RenderImage Raycaster::render(const RenderSettings& settings, int maxFrames, Ren
         if (last.frame > 0) setTiles(missedTiles(last.frame));
         last = mPager->runFrame(frameRays(v), [&](vk::Commands& cmd) { record(cmd); });
         gpuTotal += last.gpuMs;
+        logDebug("render: frame {} {:.1f} ms, {} bricks asked for, {} uploaded", last.frame,
+                 last.gpuMs, last.requests, last.uploads);
         return last;
     };
     const int frames =

@@ -430,6 +430,36 @@ TEST_F(Render, LevelOfDetailFollowsTheFootprint) {
     EXPECT_GT(prev, 0.005) << "the coarsest bias must differ from level 0";
 }
 
+// `render`'s discovery frame asks for the bricks at the levels the full frame wants, so the
+// full frame that follows finds them resident: one discovery and one full frame, also in
+// perspective, where the levels change along each ray. (Its field of view was once doubled,
+// which asked for a coarser level everywhere and cost a round of loads and a frame.)
+TEST_F(Render, DiscoveryAsksForTheLevelsTheFrameWants) {
+    auto ml = makeSynthetic("synthetic:marschner-lobb?dims=128x128x128&dtype=uint8");
+    auto store = build(*ml, "ml128.brk", 16);
+    TransferFunction tf;
+    tf.points = {{0, 1, 1, 1, 0.002}, {255, 1, 0.8, 0.6, 0.01}};  // faint: rays cross it all
+    for (bool ortho : {false, true}) {
+        Raycaster rc(*sCtx, *store, PagerOptions{});
+        RenderSettings s;
+        s.camera = defaultCamera(store->meta(), "anterior", 128, 128, 30);
+        if (ortho) s.camera.orthoHalfHeight = 100;
+        s.tf = tf;
+        s.terminateOpacity = 1;
+        RenderStats st;
+        rc.render(s, 20, &st);
+        int levels = 0;
+        for (uint64_t n : st.bricksRequested) levels += n > 0;
+        std::printf("%s: %d frames, bricks requested per level:", ortho ? "ortho" : "persp",
+                    st.frames);
+        for (uint64_t n : st.bricksRequested) std::printf(" %llu", (unsigned long long)n);
+        std::printf("\n");
+        EXPECT_TRUE(st.converged);
+        EXPECT_EQ(st.frames, 2) << (ortho ? "ortho" : "perspective");
+        if (!ortho) EXPECT_GE(levels, 2) << "the view should span levels";
+    }
+}
+
 TEST_F(Render, OpacityCorrectionMakesTheStepIrrelevant) {
     // A band-limited scene (the smooth-shelled ball, a soft TF) sampled at 0.25 and at 1 voxel:
     // with alpha corrected to the step the images agree; summing uncorrected alphas would make

@@ -8,6 +8,7 @@
 #include <functional>
 
 #include "core/error.h"
+#include "render/raycaster.h"
 
 namespace brickray {
 namespace {
@@ -136,6 +137,55 @@ TEST(RenderSettings, InvalidValuesNameTheirSetting) {
             EXPECT_EQ(std::string(e.what()).find("--"), std::string::npos) << e.what();
         }
     }
+}
+
+}  // namespace
+}  // namespace brickray
+
+namespace brickray {
+namespace {
+
+// The discovery frame's view (one ray per k x k pixels) spans the same frustum and gives each
+// ray the footprint, so the levels, that the full view's rays have there.
+TEST(ProbeView, SameFrustumAndFootprintAtOneRayPerKPixels) {
+    for (bool ortho : {false, true})
+        for (uint32_t k : {1u, 2u, 8u})
+            for (auto [w, h] : {std::pair{512u, 512u}, std::pair{96u, 64u}}) {
+                Camera v;
+                v.eye = {10, -400, 30};
+                v.lookAt = {0, 0, 0};
+                v.up = {0, 0, 1};
+                v.width = w;
+                v.height = h;
+                v.fovYDeg = 30;
+                v.orthoHalfHeight = ortho ? 120 : 0;
+                v.lodBias = 1.5;
+                const Camera p = probeView(v, k);
+                EXPECT_EQ(p.width, w / k);
+                EXPECT_EQ(p.height, h / k);
+                const CameraBasis bv = cameraBasis(v), bp = cameraBasis(p);
+                const std::string what =
+                    fmt::format("{} k={} {}x{}", ortho ? "ortho" : "persp", k, w, h);
+                EXPECT_NEAR(bp.pixelSize, k * bv.pixelSize, 1e-9 * bv.pixelSize) << what;
+                EXPECT_NEAR(bp.pixelSize * p.lodBias, bv.pixelSize * v.lodBias, 1e-9 * bv.pixelSize)
+                    << what;
+                // Probe pixel (i, j) is the centre of v's pixels k i .. k i + k - 1: between
+                // v's pixels k i + k/2 - 1 and k i + k/2 (for k = 1, pixel i itself).
+                for (auto [i, j] : {std::pair{0u, 0u}, std::pair{w / k - 1, h / k - 1}}) {
+                    Vec3d po, pd, ao, ad, bo, bd;
+                    pixelRay(p, i, j, po, pd);
+                    const uint32_t a = k == 1 ? 0 : k / 2 - 1, b = k == 1 ? 0 : k / 2;
+                    pixelRay(v, k * i + a, k * j + a, ao, ad);
+                    pixelRay(v, k * i + b, k * j + b, bo, bd);
+                    const Vec3d mo = scale(add(ao, bo), 0.5), md = scale(add(ad, bd), 0.5);
+                    const Vec3d un = scale(md, 1 / norm(md));
+                    const double angle = norm(sub(scale(pd, 1 / norm(pd)), un));
+                    if (ortho)
+                        EXPECT_LT(norm(sub(po, mo)), 1e-3 * bv.pixelSize) << what;
+                    else
+                        EXPECT_LT(angle, 1e-2 * bv.pixelSize) << what << " pixel " << i;
+                }
+            }
 }
 
 }  // namespace
