@@ -113,16 +113,33 @@ T modeOf8(const T (&v)[8]) {
 }
 
 /// Downsamples a child-level region (covering childBox(box)) into box (FORMAT.md section 4).
+/// Every filter maps eight equal children to their value: a row whose four child rows hold only
+/// `background` is background, found by a scan far cheaper than the filter (sparse volumes are
+/// mostly such rows).
 template <typename T>
 void downsampleRegion(const T* child, const Box3& cb, const Vec3i& cd, Downsample filter, T* out,
-                      const Box3& box) {
+                      const Box3& box, T background) {
     const int64_t cx = cb.extent(0), cy = cb.extent(1);
+    const int64_t xLo = 2 * box.lo[0], xHi = std::min(2 * box.hi[0], cd[0]);
     tbb::parallel_for(box.lo[2], box.hi[2], [&](int64_t z) {
         int64_t zs[2] = {2 * z, std::min(2 * z + 1, cd[2] - 1)};
         for (int64_t y = box.lo[1]; y < box.hi[1]; ++y) {
             int64_t ys[2] = {2 * y, std::min(2 * y + 1, cd[1] - 1)};
             T* o = out +
                    (size_t(z - box.lo[2]) * box.extent(1) + size_t(y - box.lo[1])) * box.extent(0);
+            bool empty = true;
+            for (int c = 0; c < 4 && empty; ++c) {
+                const T* row =
+                    child +
+                    (size_t(zs[c >> 1] - cb.lo[2]) * cy + size_t(ys[c & 1] - cb.lo[1])) * cx;
+                bool differs = false;
+                for (int64_t x = xLo; x < xHi; ++x) differs |= row[x - cb.lo[0]] != background;
+                empty = !differs;
+            }
+            if (empty) {
+                std::fill(o, o + box.extent(0), background);
+                continue;
+            }
             for (int64_t x = box.lo[0]; x < box.hi[0]; ++x) {
                 int64_t xs[2] = {2 * x, std::min(2 * x + 1, cd[0] - 1)};
                 double sum = 0;
@@ -422,6 +439,14 @@ class StoreBuild {
     void buildTile(int l, int64_t i0, int64_t i1, int64_t j0, int64_t j1, int64_t k,
                    LevelCounts& counts);
     void classifyWholeVolume();  ///< a volume of one brick (L == 1)
+    /// BuildOptions::maxBelowOccupancy. Before pass 1: the max when the source's own empty
+    /// regions (VolumeSource::isBackground) already bound the occupancy below the limit. After
+    /// it (the exact count): level 1 is rebuilt with the max, from the source again and level 0
+    /// as classified. Every rank decides alike.
+    bool sparseRuleApplies() const;
+    void maxWhenKnownSparse();
+    void maxWhenSparse();
+    void chooseMax(double occupancy, bool bound);
     /// Several processes: every rank's level 0 and 1 records, counts and histogram to rank 0
     /// (which takes their level-1 bricks into its scratch); the histogram span to all.
     void mergePass1();
@@ -459,6 +484,8 @@ class StoreBuild {
     };
 
     const BuildOptions& mOpts;
+    Downsample mFilter = Downsample::Mean;  ///< the pyramid's filter (maxWhenSparse may change it)
+    bool mLevel0Classified = false;         ///< pass 1 again: level 1 only, level 0 is known
     Clock::time_point mStart = Clock::now();
     std::string mBackgroundNote;
     std::optional<BackgroundOverride> mOverride;
@@ -513,7 +540,7 @@ class StoreBuild {
 };
 
 StoreBuild::StoreBuild(VolumeSource& source, const std::string& outPath, const BuildOptions& opts)
-    : mOpts(opts) {
+    : mOpts(opts), mFilter(opts.downsample) {
     validateDims(source.info().dims, source.info().sourcePath);
     mGroup = opts.group;
     if (mGroup) {
@@ -766,7 +793,9 @@ BuildSummary StoreBuild::run() {
     if (L == 1) {
         if (mRank == 0) classifyWholeVolume();
     } else {
+        maxWhenKnownSparse();
         buildCoarseLevel(1, mLevel1Boxes);
+        maxWhenSparse();
     }
     if (mRanks > 1) {
         mLevels[0]->sortByMorton();  // writeLevel0 visits them in order
@@ -865,7 +894,7 @@ void StoreBuild::buildCoarseLevel(int l, const std::vector<Box3>& boxes) {
                               k, counts);
     flushScratch();  // the next level reads this one
     mProgress->end();
-    if (l == 1) {
+    if (l == 1 && !mLevel0Classified) {
         mSummary.levels[0].stored = counts.level0Stored;
         mSummary.levels[0].constant = counts.level0Constant;
     } else {
@@ -947,7 +976,7 @@ void StoreBuild::buildTile(int l, int64_t i0, int64_t i1, int64_t j0, int64_t j1
         double lo = 0, hi = 0;
     };
     std::vector<ChildInfo> childInfo(size_t(cnx * cny * 2));
-    if (fromSource) {
+    if (fromSource && !mLevel0Classified) {
         tbb::parallel_for(int64_t(0), cnx * cny * 2, [&](int64_t n) {
             Vec3i c{cx0 + n % cnx, cy0 + (n / cnx) % cny, cz0 + n / (cnx * cny)};
             if (c[0] >= child.bricks[0] || c[1] >= child.bricks[1] || c[2] >= child.bricks[2])
@@ -973,7 +1002,7 @@ void StoreBuild::buildTile(int l, int64_t i0, int64_t i1, int64_t j0, int64_t j1
         });
     }
     auto childOf = [&](const Vec3i& c) -> ChildInfo {
-        if (fromSource) {
+        if (fromSource && !mLevel0Classified) {
             int64_t n = ((c[2] - cz0) * cny + (c[1] - cy0)) * cnx + (c[0] - cx0);
             return childInfo[size_t(n)];
         }
@@ -986,8 +1015,8 @@ void StoreBuild::buildTile(int l, int64_t i0, int64_t i1, int64_t j0, int64_t j1
     tDown.emplace(mStageNs[size_t(Stage::Downsample)]);
     dispatchDType(mType, [&](auto tag) {
         using T = decltype(tag);
-        downsampleRegion<T>(reinterpret_cast<const T*>(childRegion.data()), cb, child.dims,
-                            mOpts.downsample, reinterpret_cast<T*>(region.data()), rb);
+        downsampleRegion<T>(reinterpret_cast<const T*>(childRegion.data()), cb, child.dims, mFilter,
+                            reinterpret_cast<T*>(region.data()), rb, T(mBackground));
     });
     tDown.reset();
 
@@ -1023,6 +1052,73 @@ void StoreBuild::buildTile(int l, int64_t i0, int64_t i1, int64_t j0, int64_t j1
         state.add(rec);
     });
     mProgress->update(uint64_t(nTile), cb.count() * eb);
+}
+
+bool StoreBuild::sparseRuleApplies() const {
+    // (A level set keeps the mean: a max would move its surface.)
+    return mOpts.maxBelowOccupancy > 0 && mFilter != Downsample::Max && L >= 2 &&
+           mSrc->info().gridClass != "level_set";
+}
+
+void StoreBuild::maxWhenKnownSparse() {
+    if (!sparseRuleApplies()) return;
+    // Units of 2^s bricks per axis, at most about 2^21 of them; a unit the source cannot call
+    // background counts all its bricks as holding data (an upper bound).
+    const Vec3i& g = mLevels[0]->bricks;
+    const double total = double(g[0]) * double(g[1]) * double(g[2]);
+    int s = 0;
+    while (total / std::exp2(3.0 * s) > double(1 << 21)) ++s;
+    const int64_t u = int64_t(1) << s;
+    const double limit = mOpts.maxBelowOccupancy * total;
+    const Vec3i& dims = mSrc->info().dims;
+    double withData = 0;
+    for (int64_t z = 0; z < g[2] && withData < limit; z += u)
+        for (int64_t y = 0; y < g[1] && withData < limit; y += u)
+            for (int64_t x = 0; x < g[0] && withData < limit; x += u) {
+                Box3 box;
+                const int64_t lo[3] = {x, y, z};
+                double bricks = 1;
+                for (int a = 0; a < 3; ++a) {
+                    const int64_t hi = std::min(lo[a] + u, g[a]);
+                    bricks *= double(hi - lo[a]);
+                    box.lo[a] = std::max<int64_t>(lo[a] * B - 1, 0);
+                    box.hi[a] = std::min<int64_t>(hi * B + 1, dims[a]);
+                }
+                if (!mSrc->isBackground(box)) withData += bricks;
+            }
+    if (withData < limit) chooseMax(withData / total, true);
+}
+
+void StoreBuild::chooseMax(double occupancy, bool bound) {
+    mFilter = Downsample::Max;
+    const std::string note = fmt::format(
+        "sparse: {}{:.3g}% of the level-0 bricks hold data, so each coarse voxel is the max of "
+        "its children (small features stay visible at every level; --downsample mean averages)",
+        bound ? "at most " : "", 100 * occupancy);
+    mSummary.notes.push_back(note);
+    logDebug("{}", note);
+}
+
+void StoreBuild::maxWhenSparse() {
+    if (!sparseRuleApplies()) return;
+    uint64_t withData = mSummary.levels[0].stored + mSummary.levels[0].constant;
+    if (mRanks > 1) {
+        Packer p;
+        p.put(withData);
+        withData = 0;
+        for (const std::string& part : mGroup->allGather(p.bytes))
+            withData += Unpacker(part).get<uint64_t>();
+    }
+    const Vec3i& g = mLevels[0]->bricks;
+    const double occupancy = double(withData) / (double(g[0]) * double(g[1]) * double(g[2]));
+    if (occupancy >= mOpts.maxBelowOccupancy) return;
+    chooseMax(occupancy, false);
+    // Level 1 again, with the max; level 0's records (and scratch bricks) stay as they are.
+    mLevels[0]->finish();
+    mLevels[1]->records.clear();
+    mSummary.levels[1] = LevelSummary{};
+    mLevel0Classified = true;
+    buildCoarseLevel(1, mLevel1Boxes);
 }
 
 void StoreBuild::classifyWholeVolume() {
@@ -1159,7 +1255,7 @@ void StoreBuild::planLayout() {
     meta.valueScale = info.valueScale;
     meta.valueOffset = info.valueOffset;
     meta.brickEdge = B;
-    meta.downsample = downsampleName(mOpts.downsample);
+    meta.downsample = downsampleName(mFilter);
     meta.compression = codecName(mOpts.compression);
     meta.sourcePath = info.sourcePath;
     meta.sourceFormat = info.sourceFormat;

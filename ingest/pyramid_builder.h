@@ -36,10 +36,20 @@ class BuildGroup {
     virtual std::vector<std::string> gather(const std::string& mine) = 0;
 };
 
+/// `--downsample auto`'s bound on the fraction of level-0 bricks with data below which a volume
+/// counts as sparse (BuildOptions::maxBelowOccupancy).
+inline constexpr double kSparseOccupancy = 0.1;
+
 struct BuildOptions {
     int brickEdge = kDefaultBrickEdge;               ///< B, voxels per brick edge without apron
     uint64_t memoryBudgetBytes = uint64_t(2) << 30;  ///< bound on the builder's working memory
     Downsample downsample = Downsample::Mean;
+    /// A sparse volume's coarse levels take the max: when fewer than this fraction of level-0
+    /// bricks hold anything but background (and the values are not a level set), `downsample`
+    /// becomes Max, so small bright features are not averaged away at coarse levels. Decided
+    /// after pass 1 (level 1 is then rebuilt; a sparse source that knows its empty regions
+    /// makes that cheap). 0: never (the CLI's `--downsample auto` uses kSparseOccupancy).
+    double maxBelowOccupancy = 0;
     Codec compression = Codec::Lz4;
     int threads = 0;              ///< 0 = all cores
     bool progress = true;         ///< progress bar on stderr (only when it is a terminal)

@@ -19,6 +19,7 @@
 #include "ingest/brick_layout.h"
 #include "ingest/file_io.h"
 #include "ingest/store_reader.h"
+#include "ingest/synthetic_source.h"
 #include "ingest/test_support.h"
 #include "ingest/volume_source.h"
 #include "ingest/volume_writer.h"
@@ -293,6 +294,74 @@ TEST(PyramidBuilder, NiftiRawAndSyntheticInputsOfOneVolumeGiveTheSameBricks) {
     }
     std::remove(nii.c_str());
     std::remove(raw.c_str());
+}
+
+TEST(PyramidBuilder, ASparseVolumeKeepsTheMaxOfItsChildrenAtCoarseLevels) {
+    // A few small blobs (about 3% of the bricks hold data) under the sparse rule: the coarse
+    // levels take the max, whether the source knows its empty regions (synthetic: decided
+    // before pass 1) or not (in memory: decided after it, level 1 rebuilt), brick for brick as
+    // an explicit max pyramid. The brightest voxel survives to the coarsest level.
+    auto blobs = makeSynthetic("synthetic:blobs?dims=150x130x110&count=5&radius=8&seed=3");
+    const Vec3i dims = blobs->info().dims;
+    std::vector<uint8_t> u8(size_t(dims[0] * dims[1] * dims[2]));
+    blobs->read(Box3{{0, 0, 0}, dims}, u8.data());
+    MemorySource memory(dims, DType::UInt8, std::vector<double>(u8.begin(), u8.end()));
+    BuildOptions opts;
+    opts.brickEdge = 16;
+    opts.memoryBudgetBytes = 4 << 20;
+    opts.progress = false;
+    struct Built {
+        std::vector<BrickRecord> records;
+        std::string downsample, note;
+        double topMax = 0, valueMax = 0;
+    };
+    auto build = [&](VolumeSource& src) {
+        const std::string path = tempPath("sparse.brk");
+        const BuildSummary sum = buildStore(src, path, opts);
+        Built b;
+        auto store = Store::open(path);
+        const StoreMeta& m = store->meta();
+        b.downsample = m.downsample;
+        for (const std::string& n : sum.notes)
+            if (n.rfind("sparse", 0) == 0) b.note = n;
+        b.valueMax = m.valueMax;
+        for (const BrickRecord& r : store->records(m.levelCount() - 1))
+            b.topMax = std::max(b.topMax, double(r.maxValue));
+        const uint64_t base = m.levels.back().dataOffset;
+        for (int l = 0; l < m.levelCount(); ++l)
+            for (BrickRecord r : store->records(l)) {
+                if (r.flags == kBrickStored) r.offset -= base;
+                b.records.push_back(r);
+            }
+        std::remove(path.c_str());
+        return b;
+    };
+    opts.downsample = Downsample::Max;
+    const Built want = build(memory);
+    opts.downsample = Downsample::Mean;
+    opts.maxBelowOccupancy = kSparseOccupancy;
+    const Built known = build(*blobs), found = build(memory);
+    EXPECT_EQ(known.downsample, "max");
+    EXPECT_EQ(found.downsample, "max");
+    EXPECT_NE(known.note.find("at most"), std::string::npos) << known.note;
+    EXPECT_NE(found.note, "");
+    EXPECT_EQ(found.note.find("at most"), std::string::npos) << found.note;
+    for (const Built* b : {&known, &found}) {
+        ASSERT_EQ(b->records.size(), want.records.size());
+        for (size_t i = 0; i < want.records.size(); ++i)
+            EXPECT_EQ(std::memcmp(&b->records[i], &want.records[i], sizeof(BrickRecord)), 0)
+                << "record " << i;
+    }
+    EXPECT_EQ(want.topMax, want.valueMax);
+    EXPECT_GT(want.valueMax, 100);
+    // The mean loses the peak; the rule leaves a dense volume's mean alone.
+    opts.maxBelowOccupancy = 0;
+    EXPECT_LT(build(memory).topMax, 0.5 * want.valueMax);
+    opts.maxBelowOccupancy = kSparseOccupancy;
+    auto dense = makeSynthetic("synthetic:marschner-lobb?dims=70x60x50");
+    const Built d = build(*dense);
+    EXPECT_EQ(d.downsample, "mean");
+    EXPECT_EQ(d.note, "");
 }
 
 TEST(PyramidBuilder, EveryBrickEdgeWritesTheReferenceBricksFromOneRead) {

@@ -392,6 +392,55 @@ TEST_F(Cli, ZarrLargerThanTheBudgetIngestsWithinIt) {
     EXPECT_TRUE(sa == sb);
 }
 
+TEST_F(Cli, ASparseVolumeShowsItsBlobsFromTheFirstFrame) {
+    // 60 small blobs (radius 3..10 voxels) in 1024^3 at 256^2: a pixel spans about 8 voxels at
+    // the default camera, so frames are drawn from levels 2-3, where a mean pyramid averages
+    // most blobs away. `--downsample auto` takes the max for a volume this sparse: the first
+    // frame (the discovery's loads, one full frame, nothing more) already shows the pixels the
+    // converged image shows, and no fewer blobs than a mean pyramid would.
+    const std::string src = "'synthetic:blobs?dims=1024x1024x1024&count=60&radius=10'";
+    RunResult in = run("ingest " + src + " -o " + path("sparse.brk") + " --json -q");
+    ASSERT_EQ(in.code, 0) << in.err;
+    ASSERT_EQ(run("ingest " + src + " -o " + path("mean.brk") + " --downsample mean -q").code, 0);
+    EXPECT_NE(in.out.find("sparse"), std::string::npos) << "the summary says why";
+    auto lit = [&](const std::string& png) {
+        uint32_t w = 0, h = 0;
+        int n = 0;
+        const std::vector<float> px = readImageChannels(png, w, h, n);
+        std::vector<bool> on(size_t(w) * h);
+        for (size_t i = 0; i < on.size(); ++i)
+            on[i] = std::max({px[i * n], px[i * n + 1], px[i * n + 2]}) > 2.0f / 255;
+        return on;
+    };
+    auto count = [](const std::vector<bool>& v) { return std::count(v.begin(), v.end(), true); };
+    for (const std::string mode : {"dvr", "mip"}) {
+        const std::string common = " --mode " + mode + " --size 256x256 -q";
+        RunResult f = run("render " + path("sparse.brk") + " -o " + path("first.png") + common +
+                          " --max-frames 1 --stats -");
+        ASSERT_EQ(f.code, 0) << f.err;
+        RunResult c =
+            run("render " + path("sparse.brk") + " -o " + path("conv.png") + common + " --stats -");
+        ASSERT_EQ(c.code, 0) << c.err;
+        ASSERT_EQ(run("render " + path("mean.brk") + " -o " + path("mean.png") + common).code, 0);
+        auto cs = nlohmann::json::parse(c.out);
+        EXPECT_TRUE(cs["converged"].get<bool>());
+        const std::vector<bool> a = lit(path("first.png")), b = lit(path("conv.png")),
+                                m = lit(path("mean.png"));
+        ASSERT_EQ(a.size(), b.size());
+        long both = 0, either = 0;
+        for (size_t i = 0; i < a.size(); ++i) both += a[i] && b[i], either += a[i] || b[i];
+        std::printf(
+            "%s: lit pixels first frame %ld, converged %ld (%ld in both, %ld in either), mean "
+            "pyramid %ld; %d frames to converge, %llu bytes read\n",
+            mode.c_str(), long(count(a)), long(count(b)), both, either, long(count(m)),
+            cs["frames"].get<int>(),
+            (unsigned long long)cs["paging"]["bytes_read"].get<uint64_t>());
+        EXPECT_GT(count(b), 150) << "the blobs must show";
+        EXPECT_LE(either - both, 0.05 * either) << "first frame and converged image disagree";
+        EXPECT_LT(count(m), 0.8 * count(b)) << "the mean pyramid should lose blobs here";
+    }
+}
+
 TEST_F(Cli, RenderWritesImagesMatchingTheReference) {
     const std::string store = ingestCh2();
     ASSERT_FALSE(store.empty());

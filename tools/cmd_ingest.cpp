@@ -84,7 +84,8 @@ void addIngestOptions(CLI::App& app, IngestOptions& opts) {
                    "bound on working memory, e.g. 256M, 2G (default: min(2G, RAM/4))");
     app.add_option("--downsample", o->downsample,
                    "pyramid filter: mean, max, min, mode (label ids), auto (mode for a volume "
-                   "with a label list beside it, else mean)")
+                   "with a label list beside it; max for a sparse volume, where under 10% of "
+                   "the bricks hold data; else mean)")
         ->capture_default_str();
     app.add_option("--compress", o->compress,
                    "per-brick codec: none, lz4, zstd (kept only when "
@@ -198,6 +199,8 @@ nlohmann::json runOneIngest(const IngestOptions& opts, const CLI::App& app,
         if (o->downsample == "auto") {
             const std::string list = labelListBeside(o->input);
             bo.downsample = list.empty() ? Downsample::Mean : Downsample::Mode;
+            // Intensities: the mean, or the max where the volume is sparse.
+            if (list.empty()) bo.maxBelowOccupancy = kSparseOccupancy;
             if (!list.empty() && !quiet)
                 logInfo(
                     "'{}': label ids (the list '{}' is beside it): the pyramid keeps the "
