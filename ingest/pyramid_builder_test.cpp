@@ -649,8 +649,15 @@ TEST(PyramidBuilder, SeveralRanksWriteTheOneProcessStore) {
         Codec codec;
         uint64_t budget;
         std::vector<int> ranks;
+        bool sparse = false;  ///< two small balls: the sparse rule rebuilds level 1 on each rank
+    };
+    auto balls = [](int64_t x, int64_t y, int64_t z) {
+        const double a = (x - 20) * (x - 20) + (y - 50) * (y - 50) + (z - 30) * (z - 30);
+        const double b = (x - 71) * (x - 71) + (y - 12) * (y - 12) + (z - 44) * (z - 44);
+        return a < 16 ? 250 - 10 * a : b < 9 ? 120.0 : 0.0;
     };
     const std::vector<Case> cases = {
+        {{90, 70, 60}, DType::UInt8, 8, Codec::Lz4, 1 << 20, {2, 3}, true},
         {{61, 47, 39}, DType::Float32, 8, Codec::Lz4, 1 << 20, {2, 3}},
         {{61, 47, 39}, DType::UInt16, 8, Codec::Zstd, uint64_t(64) << 20, {4}},
         {{70, 9, 33}, DType::UInt8, 16, Codec::None, uint64_t(64) << 20, {2}},
@@ -664,9 +671,13 @@ TEST(PyramidBuilder, SeveralRanksWriteTheOneProcessStore) {
         opts.threads = 1;
         opts.compression = c.codec;
         opts.memoryBudgetBytes = c.budget;
+        opts.maxBelowOccupancy = kSparseOccupancy;
+        auto fn = c.sparse ? std::function<double(int64_t, int64_t, int64_t)>(balls)
+                           : std::function<double(int64_t, int64_t, int64_t)>(f(scale));
         const std::string one = tempPath("one_rank.brk");
-        testing_support::FunctionSource src(c.dims, c.type, f(scale));
+        testing_support::FunctionSource src(c.dims, c.type, fn);
         const BuildSummary s1 = buildStore(src, one, opts);
+        EXPECT_EQ(Store::open(one)->meta().downsample, c.sparse ? "max" : "mean");
         const std::string ref = storeBytesButCreation(one);
         for (int n : c.ranks) {
             SCOPED_TRACE(fmt::format("{} {}x{}x{} brick {} at {} ranks", dtypeName(c.type),
@@ -679,7 +690,7 @@ TEST(PyramidBuilder, SeveralRanksWriteTheOneProcessStore) {
             for (int r = 0; r < n; ++r)
                 threads.emplace_back([&, r] {
                     try {
-                        testing_support::FunctionSource mine(c.dims, c.type, f(scale));
+                        testing_support::FunctionSource mine(c.dims, c.type, fn);
                         ThreadRank rank(group, r);
                         BuildOptions o = opts;
                         o.group = &rank;
