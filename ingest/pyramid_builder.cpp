@@ -484,8 +484,9 @@ class StoreBuild {
     };
 
     const BuildOptions& mOpts;
-    Downsample mFilter = Downsample::Mean;  ///< the pyramid's filter (maxWhenSparse may change it)
-    bool mLevel0Classified = false;         ///< pass 1 again: level 1 only, level 0 is known
+    Downsample mFilter =
+        Downsample::Mean;            ///< the pyramid's filter (the sparse rule may make it Max)
+    bool mLevel0Classified = false;  ///< pass 1 again: level 1 only, level 0 is known
     Clock::time_point mStart = Clock::now();
     std::string mBackgroundNote;
     std::optional<BackgroundOverride> mOverride;
