@@ -116,25 +116,27 @@ T modeOf8(const T (&v)[8]) {
 /// Every filter maps eight equal children to their value: a row whose four child rows hold only
 /// `background` is background, found by a scan far cheaper than the filter (sparse volumes are
 /// mostly such rows).
+/// Computes `box` (inside outBox, the layout of `out`).
 template <typename T>
 void downsampleRegion(const T* child, const Box3& cb, const Vec3i& cd, Downsample filter, T* out,
-                      const Box3& box, T background) {
+                      const Box3& outBox, const Box3& box, T background) {
     const int64_t cx = cb.extent(0), cy = cb.extent(1);
     const int64_t xLo = 2 * box.lo[0], xHi = std::min(2 * box.hi[0], cd[0]);
-    tbb::parallel_for(box.lo[2], box.hi[2], [&](int64_t z) {
+    for (int64_t z = box.lo[2]; z < box.hi[2]; ++z) {
         int64_t zs[2] = {2 * z, std::min(2 * z + 1, cd[2] - 1)};
         for (int64_t y = box.lo[1]; y < box.hi[1]; ++y) {
             int64_t ys[2] = {2 * y, std::min(2 * y + 1, cd[1] - 1)};
             T* o = out +
-                   (size_t(z - box.lo[2]) * box.extent(1) + size_t(y - box.lo[1])) * box.extent(0);
+                   (size_t(z - outBox.lo[2]) * outBox.extent(1) + size_t(y - outBox.lo[1])) *
+                       outBox.extent(0) +
+                   size_t(box.lo[0] - outBox.lo[0]);
             bool empty = true;
             for (int c = 0; c < 4 && empty; ++c) {
                 const T* row =
                     child +
                     (size_t(zs[c >> 1] - cb.lo[2]) * cy + size_t(ys[c & 1] - cb.lo[1])) * cx;
-                bool differs = false;
-                for (int64_t x = xLo; x < xHi; ++x) differs |= row[x - cb.lo[0]] != background;
-                empty = !differs;
+                for (int64_t x = xLo; x < xHi && empty; ++x)
+                    empty = row[x - cb.lo[0]] == background;
             }
             if (empty) {
                 std::fill(o, o + box.extent(0), background);
@@ -173,7 +175,7 @@ void downsampleRegion(const T* child, const Box3& cb, const Vec3i& cd, Downsampl
                 o[x - box.lo[0]] = r;
             }
         }
-    });
+    }
 }
 
 /// What sanitizeFloats counts in the voxels a call owns: NaN and +-Inf replaced, and the range
@@ -1014,10 +1016,49 @@ void StoreBuild::buildTile(int l, int64_t i0, int64_t i1, int64_t j0, int64_t j1
     region.resize(rb.count() * eb);
     std::optional<StageTimer> tDown;
     tDown.emplace(mStageNs[size_t(Stage::Downsample)]);
+    // One piece per brick of the tile (its interior, and the tile's apron on the tile's
+    // faces): a piece whose children are background is background, with no filtering. A tile
+    // with no such piece is filtered whole, plane by plane (long rows).
+    auto pieceOf = [&](int64_t n) {
+        const int64_t bx = i0 + n % (i1 - i0), by = j0 + n / (i1 - i0);
+        return Box3{{bx == i0 ? rb.lo[0] : bx * B, by == j0 ? rb.lo[1] : by * B, rb.lo[2]},
+                    {bx == i1 - 1 ? rb.hi[0] : (bx + 1) * B, by == j1 - 1 ? rb.hi[1] : (by + 1) * B,
+                     rb.hi[2]}};
+    };
+    std::vector<char> pieceEmpty(size_t(nTile), 0);
+    tbb::parallel_for(int64_t(0), nTile, [&](int64_t n) {
+        pieceEmpty[size_t(n)] = childIsBackground(childBox(pieceOf(n), child.dims));
+    });
+    const bool someEmpty = std::find(pieceEmpty.begin(), pieceEmpty.end(), 1) != pieceEmpty.end();
     dispatchDType(mType, [&](auto tag) {
         using T = decltype(tag);
-        downsampleRegion<T>(reinterpret_cast<const T*>(childRegion.data()), cb, child.dims, mFilter,
-                            reinterpret_cast<T*>(region.data()), rb, T(mBackground));
+        const T* in = reinterpret_cast<const T*>(childRegion.data());
+        T* out = reinterpret_cast<T*>(region.data());
+        const T bg = T(mBackground);
+        if (!someEmpty) {
+            tbb::parallel_for(rb.lo[2], rb.hi[2], [&](int64_t z) {
+                Box3 plane = rb;
+                plane.lo[2] = z;
+                plane.hi[2] = z + 1;
+                downsampleRegion<T>(in, cb, child.dims, mFilter, out, rb, plane, bg);
+            });
+            return;
+        }
+        tbb::parallel_for(int64_t(0), nTile, [&](int64_t n) {
+            const Box3 piece = pieceOf(n);
+            if (!pieceEmpty[size_t(n)]) {
+                downsampleRegion<T>(in, cb, child.dims, mFilter, out, rb, piece, bg);
+                return;
+            }
+            for (int64_t z = piece.lo[2]; z < piece.hi[2]; ++z)
+                for (int64_t y = piece.lo[1]; y < piece.hi[1]; ++y) {
+                    T* o = out +
+                           (size_t(z - rb.lo[2]) * rb.extent(1) + size_t(y - rb.lo[1])) *
+                               rb.extent(0) +
+                           size_t(piece.lo[0] - rb.lo[0]);
+                    std::fill(o, o + piece.extent(0), bg);
+                }
+        });
     });
     tDown.reset();
 
