@@ -150,8 +150,16 @@ namespace {
 TEST(ProbeView, SameFrustumAndFootprintAtOneRayPerKPixels) {
     for (bool ortho : {false, true})
         for (uint32_t k : {1u, 2u, 8u})
-            for (auto [w, h] : {std::pair{512u, 512u}, std::pair{96u, 64u}}) {
+            for (auto [w, h] : {std::pair{512u, 512u}, std::pair{96u, 64u}, std::pair{0u, 0u}}) {
                 Camera v;
+                const bool tile = w == 0;  // a 256^2 tile at (512, 256) of a 1024x768 image
+                if (tile) {
+                    w = h = 256;
+                    v.fullWidth = 1024;
+                    v.fullHeight = 768;
+                    v.tileX = 512;
+                    v.tileY = 256;
+                }
                 v.eye = {10, -400, 30};
                 v.lookAt = {0, 0, 0};
                 v.up = {0, 0, 1};
@@ -164,8 +172,8 @@ TEST(ProbeView, SameFrustumAndFootprintAtOneRayPerKPixels) {
                 EXPECT_EQ(p.width, w / k);
                 EXPECT_EQ(p.height, h / k);
                 const CameraBasis bv = cameraBasis(v), bp = cameraBasis(p);
-                const std::string what =
-                    fmt::format("{} k={} {}x{}", ortho ? "ortho" : "persp", k, w, h);
+                const std::string what = fmt::format("{} k={} {}x{}{}", ortho ? "ortho" : "persp",
+                                                     k, w, h, tile ? " tile" : "");
                 EXPECT_NEAR(bp.pixelSize, k * bv.pixelSize, 1e-9 * bv.pixelSize) << what;
                 EXPECT_NEAR(bp.pixelSize * p.lodBias, bv.pixelSize * v.lodBias, 1e-9 * bv.pixelSize)
                     << what;
