@@ -3,7 +3,8 @@ add_library(brickray_ingest STATIC
   types.cpp file_io.cpp volume_source.cpp raster_source.cpp
   nifti_reader.cpp nrrd_reader.cpp tiff_reader.cpp vdb_reader.cpp synthetic_source.cpp
   open_source.cpp store_format.cpp brick_codec.cpp brick_index.cpp brick_layout.cpp
-  store_reader.cpp pyramid_builder.cpp volume_writer.cpp zarr_reader.cpp dicom_reader.cpp)
+  store_reader.cpp pyramid_builder.cpp volume_writer.cpp vdb_writer.cpp zarr_reader.cpp
+  dicom_reader.cpp)
 target_include_directories(brickray_ingest PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(brickray_ingest
   PUBLIC brickray_core fmt::fmt TBB::tbb

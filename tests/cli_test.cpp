@@ -441,6 +441,38 @@ TEST_F(Cli, ASparseVolumeShowsItsBlobsFromTheFirstFrame) {
     }
 }
 
+TEST_F(Cli, AGeneratedSparseLevelSetKeepsTheMeanAndShowsItsSpheres) {
+    // `generate … -o X.vdb` writes OpenVDB level-set spheres; ingest keeps the mean for a level
+    // set however sparse (11 of 720 bricks here; a max would move the surface), and render
+    // draws the zero surface.
+    const std::string vdb = path("spheres.vdb");
+    RunResult g =
+        run("generate 'synthetic:spheres?dims=320x288x256&count=4&radius=12' -o " + vdb + " -q");
+    ASSERT_EQ(g.code, 0) << g.err;
+    ASSERT_EQ(run("ingest " + vdb + " -o " + path("ls.brk") + " -q").code, 0);
+    RunResult info = run("info " + path("ls.brk") + " --json");
+    ASSERT_EQ(info.code, 0) << info.err;
+    auto m = nlohmann::json::parse(info.out);
+    EXPECT_EQ(m["grid_class"], "level_set");
+    EXPECT_EQ(m["downsample"], "mean");
+    EXPECT_NEAR(m["dims"][0].get<double>(), 320, 3);
+    EXPECT_NEAR(m["dims"][2].get<double>(), 256, 3);
+    RunResult r =
+        run("render " + path("ls.brk") + " -o " + path("ls.png") + " --size 128x128 -q --stats -");
+    ASSERT_EQ(r.code, 0) << r.err;
+    EXPECT_EQ(nlohmann::json::parse(r.out)["mode"], "iso");
+    uint32_t w = 0, h = 0;
+    int n = 0;
+    const std::vector<float> px = readImageChannels(path("ls.png"), w, h, n);
+    int lit = 0;
+    for (size_t i = 0; i < size_t(w) * h; ++i) lit += px[i * n] > 0.1f;
+    EXPECT_GT(lit, 30) << "the spheres must show";
+    expectFailure(run("generate 'synthetic:spheres?dims=64x64x64&radius=40' -o " + path("big.vdb")),
+                  2, "does not fit", path("big.vdb"));
+    expectFailure(run("generate synthetic:blobs -o " + path("b.vdb")), 2, "level set",
+                  path("b.vdb"));
+}
+
 TEST_F(Cli, RenderWritesImagesMatchingTheReference) {
     const std::string store = ingestCh2();
     ASSERT_FALSE(store.empty());

@@ -13,6 +13,7 @@
 #include "ingest/brick_layout.h"
 #include "ingest/dicom_reader.h"
 #include "ingest/store_reader.h"
+#include "ingest/vdb_writer.h"
 #include "ingest/volume_source.h"
 #include "ingest/volume_writer.h"
 
@@ -237,10 +238,18 @@ Run addGenerate(CLI::App& app) {
     auto o = std::make_shared<Opts>();
     app.add_option("spec", o->spec, "synthetic:NAME[?dims=XxYxZ&dtype=T&...] (see README)")
         ->required();
-    app.add_option("-o,--output", o->output, "output: .raw, .nii, .nii.gz or .zarr")->required();
+    app.add_option("-o,--output", o->output,
+                   "output: .raw, .nii, .nii.gz or .zarr; .vdb for the sparse level set "
+                   "synthetic:spheres?dims=XxYxZ&count=N&radius=R&seed=S (OpenVDB)")
+        ->required();
     return [o]() -> int {
         if (o->spec.rfind("synthetic:", 0) != 0)
             throw UsageError(fmt::format("'{}': expected synthetic:NAME", o->spec));
+        if (o->output.size() > 4 && o->output.compare(o->output.size() - 4, 4, ".vdb") == 0) {
+            writeLevelSetSpheres(o->spec, o->output);
+            logInfo("generate '{}' -> '{}' (OpenVDB level set)", o->spec, o->output);
+            return 0;
+        }
         auto src = openSource(o->spec, SourceOptions{});
         const VolumeInfo& vi = src->info();
         writeVolume(o->output, vi.dims, vi.dtype, vi.affine, 1, 0,
