@@ -2,6 +2,7 @@
 // VDB index bboxMin + v); regions without leaves or non-background tiles report as background,
 // so empty space is never scanned or stored (sparse in, sparse out).
 #include <openvdb/openvdb.h>
+#include <tbb/parallel_for.h>
 
 #include <mutex>
 
@@ -10,6 +11,9 @@
 namespace brickray {
 
 namespace {
+
+/// v rounded down to a multiple of n (n > 0), also for negative v.
+int64_t floorTo(int64_t v, int64_t n) { return (v >= 0 ? v : v - n + 1) / n * n; }
 
 class VdbSource : public VolumeSource {
   public:
@@ -44,13 +48,45 @@ class VdbSource : public VolumeSource {
     bool backgroundKnown() const override { return true; }
 
     void read(const Box3& box, void* dst) override {
-        auto acc = mGrid->getConstAccessor();
+        // By leaf-sized blocks: a leaf's voxels are copied, a block without a leaf takes the
+        // tile value over it (the background, or e.g. a level set's inside), so a large box of
+        // mostly empty space costs one lookup per 8^3 voxels, not one per voxel.
+        if (box.empty()) return;
         float* out = static_cast<float*>(dst);
-        for (int64_t z = box.lo[2]; z < box.hi[2]; ++z)
-            for (int64_t y = box.lo[1]; y < box.hi[1]; ++y)
-                for (int64_t x = box.lo[0]; x < box.hi[0]; ++x)
-                    *out++ = acc.getValue(
-                        openvdb::Coord(int(x + mMin.x()), int(y + mMin.y()), int(z + mMin.z())));
+        const int64_t nx = box.extent(0), ny = box.extent(1);
+        const int kLeaf = openvdb::FloatTree::LeafNodeType::DIM;
+        const int64_t z0 = floorTo(box.lo[2] + mMin.z(), kLeaf) - mMin.z();
+        const int64_t slabs = (box.hi[2] - z0 + kLeaf - 1) / kLeaf;
+        tbb::parallel_for(int64_t(0), slabs, [&](int64_t s) {
+            auto acc = mGrid->getConstAccessor();
+            const int64_t bz = z0 + s * kLeaf;
+            const int64_t zlo = std::max(bz, box.lo[2]), zhi = std::min(bz + kLeaf, box.hi[2]);
+            for (int64_t by = floorTo(box.lo[1] + mMin.y(), kLeaf) - mMin.y(); by < box.hi[1];
+                 by += kLeaf)
+                for (int64_t bx = floorTo(box.lo[0] + mMin.x(), kLeaf) - mMin.x(); bx < box.hi[0];
+                     bx += kLeaf) {
+                    const int64_t ylo = std::max(by, box.lo[1]),
+                                  yhi = std::min(by + kLeaf, box.hi[1]);
+                    const int64_t xlo = std::max(bx, box.lo[0]),
+                                  xhi = std::min(bx + kLeaf, box.hi[0]);
+                    const openvdb::Coord c(int(bx + mMin.x()), int(by + mMin.y()),
+                                           int(bz + mMin.z()));
+                    const auto* leaf = acc.probeConstLeaf(c);
+                    const float tile = leaf ? 0.0f : acc.getValue(c);
+                    for (int64_t z = zlo; z < zhi; ++z)
+                        for (int64_t y = ylo; y < yhi; ++y) {
+                            float* o = out + ((z - box.lo[2]) * ny + (y - box.lo[1])) * nx +
+                                       (xlo - box.lo[0]);
+                            if (!leaf) {
+                                std::fill(o, o + (xhi - xlo), tile);
+                                continue;
+                            }
+                            for (int64_t x = xlo; x < xhi; ++x)
+                                *o++ = leaf->getValue(openvdb::Coord(
+                                    int(x + mMin.x()), int(y + mMin.y()), int(z + mMin.z())));
+                        }
+                }
+        });
     }
 
     bool isBackground(const Box3& box) const override {
