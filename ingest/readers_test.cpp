@@ -353,6 +353,44 @@ TEST(Readers, VdbSparseFloatGrid) {
     std::remove(path.c_str());
 }
 
+TEST(Readers, VdbReadsMatchTheTreeVoxelForVoxel) {
+    // Leaves, tiles of another value (a level set's inside) and background, at negative
+    // coordinates and across leaf boundaries: every box read equals per-voxel lookups.
+    openvdb::initialize();
+    auto grid = openvdb::FloatGrid::create(3.0f);
+    grid->fill(openvdb::CoordBBox({-64, -32, 0}, {-1, 31, 127}), -3.0f, false);  // tiles
+    auto acc = grid->getAccessor();
+    std::mt19937 rng(4);
+    std::uniform_int_distribution<int> cx(-90, 40), cy(-50, 50), cz(-10, 140);
+    for (int n = 0; n < 2000; ++n)
+        acc.setValue(openvdb::Coord(cx(rng), cy(rng), cz(rng)), float(n % 7) - 2.5f);
+    acc.setValue(openvdb::Coord(-90, -50, -10), 1.0f);  // the active box's corners
+    acc.setValue(openvdb::Coord(40, 50, 140), 2.0f);
+    const std::string path = tempPath("tiles.vdb");
+    openvdb::io::File(path).write({grid});
+    auto s = openSource(path, SourceOptions{});
+    const Vec3i d = s->info().dims;
+    ASSERT_EQ(d, (Vec3i{131, 101, 151}));
+    for (int n = 0; n < 40; ++n) {
+        Box3 b;
+        for (int a = 0; a < 3; ++a) {
+            b.lo[a] = std::uniform_int_distribution<int64_t>(0, d[a] - 1)(rng);
+            b.hi[a] = std::min<int64_t>(
+                d[a], b.lo[a] + 1 + std::uniform_int_distribution<int64_t>(0, 40)(rng));
+        }
+        std::vector<float> got(size_t(b.count()));
+        s->read(b, got.data());
+        size_t i = 0, wrong = 0;
+        for (int64_t z = b.lo[2]; z < b.hi[2]; ++z)
+            for (int64_t y = b.lo[1]; y < b.hi[1]; ++y)
+                for (int64_t x = b.lo[0]; x < b.hi[0]; ++x)
+                    wrong += got[i++] !=
+                             acc.getValue(openvdb::Coord(int(x) - 90, int(y) - 50, int(z) - 10));
+        EXPECT_EQ(wrong, 0u) << "box " << n;
+    }
+    std::remove(path.c_str());
+}
+
 TEST(Synthetic, BackgroundHintIsConservative) {
     for (std::string spec :
          {"synthetic:sphere?dims=70x60x50", "synthetic:blobs?dims=90x80x70&count=6&dtype=uint16"}) {
