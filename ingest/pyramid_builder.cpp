@@ -944,10 +944,24 @@ void StoreBuild::buildTile(int l, int64_t i0, int64_t i1, int64_t j0, int64_t j1
         mProgress->update(uint64_t(nTile), cb.count() * eb);
         return;
     }
+    // One piece per brick of the tile (its interior, and the tile's apron on the tile's
+    // faces): a piece whose children are background is background, with no filtering. A tile
+    // with no such piece is filtered whole, plane by plane (long rows).
+    auto pieceOf = [&](int64_t n) {
+        const int64_t bx = i0 + n % (i1 - i0), by = j0 + n / (i1 - i0);
+        return Box3{{bx == i0 ? rb.lo[0] : bx * B, by == j0 ? rb.lo[1] : by * B, rb.lo[2]},
+                    {bx == i1 - 1 ? rb.hi[0] : (bx + 1) * B, by == j1 - 1 ? rb.hi[1] : (by + 1) * B,
+                     rb.hi[2]}};
+    };
+    std::vector<char> pieceEmpty(size_t(nTile), 0);
+    tbb::parallel_for(int64_t(0), nTile, [&](int64_t n) {
+        pieceEmpty[size_t(n)] = childIsBackground(childBox(pieceOf(n), child.dims));
+    });
+    const bool someEmpty = std::find(pieceEmpty.begin(), pieceEmpty.end(), 1) != pieceEmpty.end();
     // The tile buffers are kept between tiles (tiles run one after another).
     std::vector<char>& childRegion = mChildRegion;
     childRegion.resize(cb.count() * eb);
-    if (fromSource) {
+    if (fromSource && !someEmpty) {
         {
             auto t = timed(Stage::ReadSource);
             src.read(cb, childRegion.data());
@@ -959,6 +973,38 @@ void StoreBuild::buildTile(int l, int64_t i0, int64_t i1, int64_t j0, int64_t j1
             sanitizeFloats(reinterpret_cast<float*>(childRegion.data()), cb, owned,
                            float(mBackground), &mCensus);
         }
+    } else if (fromSource) {
+        // Only the pieces with data are read (and sanitized); the rest is background.
+        const Box3 owned = childBox(interior, child.dims);
+        dispatchDType(mType, [&](auto tag) {
+            using T = decltype(tag);
+            T* region = reinterpret_cast<T*>(childRegion.data());
+            std::fill(region, region + cb.count(), T(mBackground));
+            std::vector<T> buf;
+            for (int64_t n = 0; n < nTile; ++n) {
+                if (pieceEmpty[size_t(n)]) continue;
+                const Box3 pc = childBox(pieceOf(n), child.dims);
+                buf.resize(size_t(pc.count()));
+                {
+                    auto t = timed(Stage::ReadSource);
+                    src.read(pc, buf.data());
+                    mSourceRead += buf.size() * sizeof(T);
+                }
+                if constexpr (std::is_same_v<T, float>) {
+                    auto t = timed(Stage::Sanitize);
+                    sanitizeFloats(buf.data(), pc, pc.intersect(owned), float(mBackground),
+                                   &mCensus);
+                }
+                const int64_t w = pc.extent(0);
+                for (int64_t z = pc.lo[2]; z < pc.hi[2]; ++z)
+                    for (int64_t y = pc.lo[1]; y < pc.hi[1]; ++y)
+                        std::copy_n(
+                            buf.data() + ((z - pc.lo[2]) * pc.extent(1) + (y - pc.lo[1])) * w, w,
+                            region +
+                                ((z - cb.lo[2]) * cb.extent(1) + (y - cb.lo[1])) * cb.extent(0) +
+                                (pc.lo[0] - cb.lo[0]));
+            }
+        });
     } else {
         auto t = timed(Stage::ReadScratch);
         assembleRegion(
@@ -1016,20 +1062,6 @@ void StoreBuild::buildTile(int l, int64_t i0, int64_t i1, int64_t j0, int64_t j1
     region.resize(rb.count() * eb);
     std::optional<StageTimer> tDown;
     tDown.emplace(mStageNs[size_t(Stage::Downsample)]);
-    // One piece per brick of the tile (its interior, and the tile's apron on the tile's
-    // faces): a piece whose children are background is background, with no filtering. A tile
-    // with no such piece is filtered whole, plane by plane (long rows).
-    auto pieceOf = [&](int64_t n) {
-        const int64_t bx = i0 + n % (i1 - i0), by = j0 + n / (i1 - i0);
-        return Box3{{bx == i0 ? rb.lo[0] : bx * B, by == j0 ? rb.lo[1] : by * B, rb.lo[2]},
-                    {bx == i1 - 1 ? rb.hi[0] : (bx + 1) * B, by == j1 - 1 ? rb.hi[1] : (by + 1) * B,
-                     rb.hi[2]}};
-    };
-    std::vector<char> pieceEmpty(size_t(nTile), 0);
-    tbb::parallel_for(int64_t(0), nTile, [&](int64_t n) {
-        pieceEmpty[size_t(n)] = childIsBackground(childBox(pieceOf(n), child.dims));
-    });
-    const bool someEmpty = std::find(pieceEmpty.begin(), pieceEmpty.end(), 1) != pieceEmpty.end();
     dispatchDType(mType, [&](auto tag) {
         using T = decltype(tag);
         const T* in = reinterpret_cast<const T*>(childRegion.data());
