@@ -296,6 +296,55 @@ TEST(PyramidBuilder, NiftiRawAndSyntheticInputsOfOneVolumeGiveTheSameBricks) {
     std::remove(raw.c_str());
 }
 
+TEST(PyramidBuilder, KnowingItsEmptyRegionsChangesNoBrick) {
+    // A source that tells its background regions is read only where they have data (and,
+    // float, sanitized there): the bricks equal those of the same voxels from a source that
+    // cannot tell, for float32 and uint16, mean and max, and tiles of several bricks.
+    for (const char* dtype : {"float32", "uint16"}) {
+        SCOPED_TRACE(dtype);
+        auto blobs = makeSynthetic(
+            fmt::format("synthetic:blobs?dims=141x120x97&count=7&radius=9&seed=5&dtype={}", dtype));
+        const VolumeInfo& vi = blobs->info();
+        const Vec3i dims = vi.dims;
+        std::vector<double> v(size_t(dims[0] * dims[1] * dims[2]));
+        {
+            std::vector<char> raw(v.size() * dtypeBytes(vi.dtype));
+            blobs->read(Box3{{0, 0, 0}, dims}, raw.data());
+            for (size_t i = 0; i < v.size(); ++i)
+                v[i] = vi.dtype == DType::Float32
+                           ? double(reinterpret_cast<float*>(raw.data())[i])
+                           : double(reinterpret_cast<uint16_t*>(raw.data())[i]);
+        }
+        MemorySource memory(dims, vi.dtype, v);
+        for (Downsample f : {Downsample::Mean, Downsample::Max}) {
+            BuildOptions opts;
+            opts.brickEdge = 8;
+            opts.memoryBudgetBytes = 4 << 20;
+            opts.progress = false;
+            opts.downsample = f;
+            auto records = [&](VolumeSource& src) {
+                const std::string path = tempPath("known.brk");
+                buildStore(src, path, opts);
+                auto store = Store::open(path);
+                std::vector<BrickRecord> all;
+                const uint64_t base = store->meta().levels.back().dataOffset;
+                for (int l = 0; l < store->meta().levelCount(); ++l)
+                    for (BrickRecord r : store->records(l)) {
+                        if (r.flags == kBrickStored) r.offset -= base;
+                        all.push_back(r);
+                    }
+                std::remove(path.c_str());
+                return all;
+            };
+            const std::vector<BrickRecord> want = records(memory), got = records(*blobs);
+            ASSERT_EQ(got.size(), want.size());
+            EXPECT_GT(got.size(), 30u);
+            for (size_t i = 0; i < got.size(); ++i)
+                EXPECT_EQ(std::memcmp(&got[i], &want[i], sizeof(BrickRecord)), 0) << "record " << i;
+        }
+    }
+}
+
 TEST(PyramidBuilder, ASparseVolumeKeepsTheMaxOfItsChildrenAtCoarseLevels) {
     // A few small blobs (about 3% of the bricks hold data) under the sparse rule: the coarse
     // levels take the max, whether the source knows its empty regions (synthetic: decided
