@@ -41,6 +41,19 @@ class MemorySource : public testing_support::FunctionSource {
               "memory") {}
 };
 
+/// Every record of a store, level by level, with stored offsets taken from the first brick's
+/// (the metadata, which names the source, may differ in length between two builds).
+std::vector<BrickRecord> recordsFromFirstBrick(const Store& store) {
+    std::vector<BrickRecord> all;
+    const uint64_t base = store.meta().levels.back().dataOffset;
+    for (int l = 0; l < store.meta().levelCount(); ++l)
+        for (BrickRecord r : store.records(l)) {
+            if (r.flags == kBrickStored) r.offset -= base;
+            all.push_back(r);
+        }
+    return all;
+}
+
 struct Level {
     Vec3i dims;
     std::vector<double> v;
@@ -261,16 +274,7 @@ TEST(PyramidBuilder, NiftiRawAndSyntheticInputsOfOneVolumeGiveTheSameBricks) {
     auto records = [&](VolumeSource& src) {
         const std::string path = tempPath("same.brk");
         buildStore(src, path, opts);
-        std::vector<BrickRecord> all;
-        auto store = Store::open(path);
-        // Offsets from the first brick's: the metadata (which names the source) may differ in
-        // length.
-        const uint64_t base = store->meta().levels.back().dataOffset;
-        for (int l = 0; l < store->meta().levelCount(); ++l)
-            for (BrickRecord r : store->records(l)) {
-                if (r.flags == kBrickStored) r.offset -= base;
-                all.push_back(r);
-            }
+        const std::vector<BrickRecord> all = recordsFromFirstBrick(*Store::open(path));
         std::remove(path.c_str());
         return all;
     };
@@ -325,14 +329,7 @@ TEST(PyramidBuilder, KnowingItsEmptyRegionsChangesNoBrick) {
             auto records = [&](VolumeSource& src) {
                 const std::string path = tempPath("known.brk");
                 buildStore(src, path, opts);
-                auto store = Store::open(path);
-                std::vector<BrickRecord> all;
-                const uint64_t base = store->meta().levels.back().dataOffset;
-                for (int l = 0; l < store->meta().levelCount(); ++l)
-                    for (BrickRecord r : store->records(l)) {
-                        if (r.flags == kBrickStored) r.offset -= base;
-                        all.push_back(r);
-                    }
+                const std::vector<BrickRecord> all = recordsFromFirstBrick(*Store::open(path));
                 std::remove(path.c_str());
                 return all;
             };
@@ -376,12 +373,7 @@ TEST(PyramidBuilder, ASparseVolumeKeepsTheMaxOfItsChildrenAtCoarseLevels) {
         b.valueMax = m.valueMax;
         for (const BrickRecord& r : store->records(m.levelCount() - 1))
             b.topMax = std::max(b.topMax, double(r.maxValue));
-        const uint64_t base = m.levels.back().dataOffset;
-        for (int l = 0; l < m.levelCount(); ++l)
-            for (BrickRecord r : store->records(l)) {
-                if (r.flags == kBrickStored) r.offset -= base;
-                b.records.push_back(r);
-            }
+        b.records = recordsFromFirstBrick(*store);
         std::remove(path.c_str());
         return b;
     };
