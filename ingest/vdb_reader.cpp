@@ -97,10 +97,9 @@ class VdbSource : public VolumeSource {
                           int(box.lo[2] + mMin.z()));
         openvdb::Coord hi(int(box.hi[0] + mMin.x() - 1), int(box.hi[1] + mMin.y() - 1),
                           int(box.hi[2] + mMin.z() - 1));
-        auto floorDiv = [kLeaf](int v) { return (v >= 0 ? v : v - kLeaf + 1) / kLeaf * kLeaf; };
-        for (int z = floorDiv(lo.z()); z <= hi.z(); z += kLeaf)
-            for (int y = floorDiv(lo.y()); y <= hi.y(); y += kLeaf)
-                for (int x = floorDiv(lo.x()); x <= hi.x(); x += kLeaf) {
+        for (int z = int(floorTo(lo.z(), kLeaf)); z <= hi.z(); z += kLeaf)
+            for (int y = int(floorTo(lo.y(), kLeaf)); y <= hi.y(); y += kLeaf)
+                for (int x = int(floorTo(lo.x(), kLeaf)); x <= hi.x(); x += kLeaf) {
                     openvdb::Coord c(x, y, z);
                     if (acc.probeConstLeaf(c)) return false;
                     if (acc.getValue(c) != bg) return false;  // a tile of another value
