@@ -54,6 +54,15 @@ std::vector<BrickRecord> recordsFromFirstBrick(const Store& store) {
     return all;
 }
 
+/// The records (recordsFromFirstBrick) of a store built from src with opts, then removed.
+std::vector<BrickRecord> builtRecords(VolumeSource& src, const BuildOptions& opts) {
+    const std::string path = tempPath("records.brk");
+    buildStore(src, path, opts);
+    const std::vector<BrickRecord> all = recordsFromFirstBrick(*Store::open(path));
+    std::remove(path.c_str());
+    return all;
+}
+
 struct Level {
     Vec3i dims;
     std::vector<double> v;
@@ -271,13 +280,7 @@ TEST(PyramidBuilder, NiftiRawAndSyntheticInputsOfOneVolumeGiveTheSameBricks) {
     opts.brickEdge = 16;
     opts.memoryBudgetBytes = 4 << 20;
     opts.progress = false;
-    auto records = [&](VolumeSource& src) {
-        const std::string path = tempPath("same.brk");
-        buildStore(src, path, opts);
-        const std::vector<BrickRecord> all = recordsFromFirstBrick(*Store::open(path));
-        std::remove(path.c_str());
-        return all;
-    };
+    auto records = [&](VolumeSource& src) { return builtRecords(src, opts); };
     MemorySource memory(dims, DType::UInt16, v);
     opts.directScratch = false;  // through the page cache, and around it for the others
     const std::vector<BrickRecord> want = records(memory);
@@ -326,14 +329,8 @@ TEST(PyramidBuilder, KnowingItsEmptyRegionsChangesNoBrick) {
             opts.memoryBudgetBytes = 4 << 20;
             opts.progress = false;
             opts.downsample = f;
-            auto records = [&](VolumeSource& src) {
-                const std::string path = tempPath("known.brk");
-                buildStore(src, path, opts);
-                const std::vector<BrickRecord> all = recordsFromFirstBrick(*Store::open(path));
-                std::remove(path.c_str());
-                return all;
-            };
-            const std::vector<BrickRecord> want = records(memory), got = records(*blobs);
+            const std::vector<BrickRecord> want = builtRecords(memory, opts),
+                                           got = builtRecords(*blobs, opts);
             ASSERT_EQ(got.size(), want.size());
             EXPECT_GT(got.size(), 30u);
             for (size_t i = 0; i < got.size(); ++i)

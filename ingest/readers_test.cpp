@@ -353,6 +353,17 @@ TEST(Readers, VdbSparseFloatGrid) {
     std::remove(path.c_str());
 }
 
+/// A box inside dims with a random corner and edges of 1..maxEdge voxels (clipped to dims).
+Box3 randomBox(const Vec3i& dims, int64_t maxEdge, std::mt19937& rng) {
+    Box3 b;
+    for (int a = 0; a < 3; ++a) {
+        b.lo[a] = std::uniform_int_distribution<int64_t>(0, dims[a] - 1)(rng);
+        b.hi[a] = std::min<int64_t>(
+            dims[a], b.lo[a] + 1 + std::uniform_int_distribution<int64_t>(0, maxEdge - 1)(rng));
+    }
+    return b;
+}
+
 TEST(Readers, VdbReadsMatchTheTreeVoxelForVoxel) {
     // Leaves, tiles of another value (a level set's inside) and background, at negative
     // coordinates and across leaf boundaries: every box read equals per-voxel lookups.
@@ -372,12 +383,7 @@ TEST(Readers, VdbReadsMatchTheTreeVoxelForVoxel) {
     const Vec3i d = s->info().dims;
     ASSERT_EQ(d, (Vec3i{131, 101, 151}));
     for (int n = 0; n < 40; ++n) {
-        Box3 b;
-        for (int a = 0; a < 3; ++a) {
-            b.lo[a] = std::uniform_int_distribution<int64_t>(0, d[a] - 1)(rng);
-            b.hi[a] = std::min<int64_t>(
-                d[a], b.lo[a] + 1 + std::uniform_int_distribution<int64_t>(0, 40)(rng));
-        }
+        const Box3 b = randomBox(d, 41, rng);
         std::vector<float> got(size_t(b.count()));
         s->read(b, got.data());
         size_t i = 0, wrong = 0;
@@ -399,12 +405,7 @@ TEST(Synthetic, BackgroundHintIsConservative) {
         std::mt19937 rng(9);
         const Vec3i d = s->info().dims;
         for (int n = 0; n < 300; ++n) {
-            Box3 b;
-            for (int a = 0; a < 3; ++a) {
-                b.lo[a] = std::uniform_int_distribution<int64_t>(0, d[a] - 1)(rng);
-                b.hi[a] = std::min<int64_t>(
-                    d[a], b.lo[a] + 1 + std::uniform_int_distribution<int64_t>(0, 20)(rng));
-            }
+            const Box3 b = randomBox(d, 21, rng);
             if (!s->isBackground(b)) continue;
             std::vector<uint16_t> buf(b.count());
             s->read(b, buf.data());
