@@ -462,8 +462,8 @@ TransferFunction brightTf() {
 TEST_F(Stability, InBrickCellSkippingNeverRemovesAVisibleSample) {
     // Skipping min/max cells inside bricks must change no pixel and must take fewer samples
     // where it applies: the thin opaque shell (a 2-unit-wide TF band), thin bright tubes one
-    // voxel across in a dim, noisy volume (DVR, shaded or not, and DRR; MIP and MinIP test no
-    // cells). The samples it keeps are taken at the very positions they have without
+    // voxel across in a dim, noisy volume (DVR, shaded or not, DRR and iso; MIP and MinIP test
+    // no cells). The samples it keeps are taken at the very positions they have without
     // skipping, so the images agree to float rounding (a position moved by a skip, even by
     // 1e-4 texel, moves a steep edge's value by a grey level: lavapipe's filter weights have
     // 8 bits).
@@ -478,6 +478,7 @@ TEST_F(Stability, InBrickCellSkippingNeverRemovesAVisibleSample) {
         std::optional<TransferFunction> tf;
         bool mustSkip;
         bool shade = false;  // and depth-cued
+        std::optional<double> iso = std::nullopt;
     };
     const TransferFunction band = bandTf(), bright = brightTf();
     const std::vector<Case> cases = {
@@ -486,6 +487,11 @@ TEST_F(Stability, InBrickCellSkippingNeverRemovesAVisibleSample) {
         {shell.get(), "thin shell, dvr shaded", Mode::Dvr, band, false, true},
         {thin.get(), "one-voxel tubes, dvr shaded", Mode::Dvr, bright, true, true},
         {thin.get(), "one-voxel tubes, drr", Mode::Drr, std::nullopt, true},
+        // Iso: a cell wholly on the side the ray is on cannot hold a crossing.
+        {shell.get(), "ball surface, iso", Mode::Iso, std::nullopt, true, false, 125.0},
+        {thin.get(), "one-voxel tubes, iso", Mode::Iso, std::nullopt, true, false, 1500.0},
+        // Inside the noise every cell straddles the value: nothing to skip, same crossings.
+        {thin.get(), "noise, iso 30", Mode::Iso, std::nullopt, false, false, 30.0},
     };
     for (const Case& c : cases)
         for (const char* side : {"anterior", "left", "superior"}) {
@@ -493,6 +499,7 @@ TEST_F(Stability, InBrickCellSkippingNeverRemovesAVisibleSample) {
             s.mode = c.mode;
             s.tf = c.tf;
             s.shade = c.shade;
+            s.iso = c.iso;
             if (c.shade) s.depthCue = 0.01;
             if (c.mode == Mode::Drr) s.window = std::array<double, 2>{100, 3000};  // noise: air
             s.camera.lodBias = 0;

@@ -76,11 +76,12 @@ const bool MESH = false;
 #include "include/classify.glsl"
 
 const bool NEEDS_TF = CLASSIFY != BRICKRAY_CLASSIFY_NONE;
-const bool NEEDS_GRADIENT = SHADE || CLASSIFY == BRICKRAY_CLASSIFY_2D || MODE == BRICKRAY_MODE_ISO;
+// (Iso takes its gradient only at the hit: isoColorAt.)
+const bool NEEDS_GRADIENT = SHADE || CLASSIFY == BRICKRAY_CLASSIFY_2D;
 // Variants whose samples inside a brick need nothing but the fetch, the TF (with shading and
-// depth cue) and the composite (MIP and MinIP, whose TF if any classifies only the result, and
-// post-classified DVR with trilinear samples) march each brick segment in a tight loop (see
-// main).
+// depth cue) and the composite (MIP and MinIP, whose TF if any classifies only the result,
+// post-classified DVR with trilinear samples, and iso, whose samples only tell the side of the
+// value) march each brick segment in a tight loop (see main).
 // (Named parts: glslang 11 emits an undefined id for a nested || inside && here.)
 // Average and DRR integrate the raw values along the ray (through the window at the end).
 const bool EXTREMUM = MODE == BRICKRAY_MODE_MIP || MODE == BRICKRAY_MODE_MINIP;
@@ -91,9 +92,12 @@ const bool RAW_SAMPLES = EXTREMUM || INTEGRAL;
 // Composited front to back through the 1D TF (MIDA and MIP-DVR with their own rules).
 const bool DVR_LIKE =
     MODE == BRICKRAY_MODE_DVR || MODE == BRICKRAY_MODE_MIDA || MODE == BRICKRAY_MODE_MIPDVR;
-const bool TIGHT =
-    !NEAREST && !CAP &&
-    (RAW_SAMPLES && RESULT_CLASSIFIED || DVR_LIKE && CLASSIFY == BRICKRAY_CLASSIFY_POST);
+const bool ISO = MODE == BRICKRAY_MODE_ISO;
+const bool TIGHT_RAW = RAW_SAMPLES && RESULT_CLASSIFIED;
+const bool TIGHT_DVR = DVR_LIKE && CLASSIFY == BRICKRAY_CLASSIFY_POST;
+const bool TIGHT_RAW_OR_DVR = TIGHT_RAW || TIGHT_DVR;
+const bool TIGHT_MODE = TIGHT_RAW_OR_DVR || ISO;
+const bool TIGHT = !NEAREST && !CAP && TIGHT_MODE;
 
 // ---- Octree location ---------------------------------------------------------------------
 
@@ -296,14 +300,22 @@ const bool CELLS = TIGHT;
 #endif
 
 // Whether no sample inside a cell of value range c can change the result: under the TF every
-// entry its values reach is transparent (DVR), or all lie below DRR's window. The range is
+// entry its values reach is transparent (DVR), all lie below DRR's window, or all lie on the
+// iso side the ray is on. The range is
 // widened by the float roundings of texel conversion and filtering.
+// Iso: the side of the iso value the ray is on so far (+1 at or above, -1 below, 0 unknown).
+float isoSide = 0.0;
 bool cellIdle(CellRange c) {
     if (!(c.lo <= c.hi)) return false;  // no finite voxels recorded: always sampled
     float pad = 1e-6 * (abs(c.lo) + abs(c.hi) + abs(p.valueScale) + abs(p.valueOffset));
     if (MODE == BRICKRAY_MODE_DRR) return c.hi + pad <= R.drrMuLow;  // attenuates nothing
     if (MODE == BRICKRAY_MODE_AVERAGE) return false;                 // every sample counts
     if (MODE == BRICKRAY_MODE_MIDA || MODE == BRICKRAY_MODE_MIPDVR) return false;  // maxima too
+    if (MODE == BRICKRAY_MODE_ISO) {  // wholly on the side the ray is on: no crossing in it
+        if (isoSide > 0.0) return c.lo - pad >= R.isoValue;
+        if (isoSide < 0.0) return c.hi + pad < R.isoValue;
+        return false;
+    }
     return tfRangeInvisible(R.visibleTable, R.tfDomain, c.lo - pad, c.hi + pad);
 }
 
@@ -384,6 +396,28 @@ Sample sampleNode(Located L, vec3 u) {
         textureSample(u * L.tcScale + L.tcOffset, 0.5 / (p.atlasSlots.xyz * p.slotEdge), L.level);
     if (CLASSIFY == BRICKRAY_CLASSIFY_PRE) s.preColor = preClassified(L.slot, L.level, u);
     return s;
+#endif
+}
+
+// The value alone (no gradient, whatever the variant samples with).
+float valueNode(Located L, vec3 u) {
+    if (L.kind == REGION_CONST) return L.value;
+#ifdef BRICKRAY_DENSE_BASELINE
+    return texelValue(u / p.dims0.xyz);
+#else
+    if (L.constant) return L.value;
+    return texelValue(u * L.tcScale + L.tcOffset);
+#endif
+}
+
+// The world gradient at u (zero in constant regions), as sampleNode takes it.
+vec3 gradientNode(Located L, vec3 u) {
+    if (L.kind != REGION_SAMPLE) return vec3(0.0);
+#ifdef BRICKRAY_DENSE_BASELINE
+    return gradientAt(u / p.dims0.xyz, 0.5 / p.dims0.xyz, 0);
+#else
+    if (L.constant) return vec3(0.0);
+    return gradientAt(u * L.tcScale + L.tcOffset, 0.5 / (p.atlasSlots.xyz * p.slotEdge), L.level);
 #endif
 }
 
@@ -523,7 +557,7 @@ vec3 lightSample(vec3 rgb, vec3 grad, vec3 u, vec3 dir, int level) { return rgb;
 float isoSideAt(vec3 u, int want, out bool sampled, out float v) {
     Located L = locateCached(u, want);
     sampled = L.kind == REGION_SAMPLE || L.kind == REGION_CONST;
-    v = sampled ? sampleNode(L, u).v : 0.0;
+    v = sampled ? valueNode(L, u) : 0.0;
     if (L.kind == REGION_SKIP) return L.rangeLo >= R.isoValue ? 1.0 : -1.0;
     return v >= R.isoValue ? 1.0 : -1.0;
 }
@@ -603,7 +637,7 @@ vec3 isoLit(vec3 rgb, vec3 u, vec3 grad, vec3 dir, float side, int want) {
 vec3 isoColorAt(vec3 o, vec3 d, int want, float t, vec3 dir, float side) {
     vec3 u = o + t * d;
     Located L = locateCached(u, want);
-    vec3 grad = L.kind == REGION_SAMPLE ? sampleNode(L, u).grad : vec3(0.0);
+    vec3 grad = gradientNode(L, u);
     vec3 col;
 #ifndef BRICKRAY_DENSE_BASELINE
     if (LIT)
@@ -779,7 +813,7 @@ void main() {
     float sum = 0.0, len = 0.0;  // average, drr
     float prevV = 0.0;
     bool havePrev = false;
-    float isoSide = 0.0;   // iso: +1 the ray so far is at or above the value, -1 below, 0 unknown
+    isoSide = 0.0;
     float isoKnownT = tn;  // iso: the last position known to be on isoSide
     float cvpMax = -3.0e38;
     bool cvpRising = false, done = false;
@@ -899,11 +933,22 @@ void main() {
             bool constant = L.kind == REGION_CONST || L.constant;
             float v = L.value;
             if (constant) {
+                float side = v >= R.isoValue ? 1.0 : -1.0;
                 bool idle = MODE == BRICKRAY_MODE_MIP       ? v <= best
                             : MODE == BRICKRAY_MODE_MINIP   ? v >= best
                             : MODE == BRICKRAY_MODE_DRR     ? v <= R.drrMuLow
                             : MODE == BRICKRAY_MODE_AVERAGE ? false
+                            : ISO                           ? isoSide == 0.0 || side == isoSide
                                                             : tf1(v).a <= 0.0;
+                if (ISO && idle) {
+                    // No crossing in the run: it tells the side (the first sample does) and
+                    // moves the last position known on it, as the generic path does.
+                    ++nSamples;
+                    if (L.kind == REGION_SAMPLE)
+                        finest = finest < 0.0 ? float(L.level) : min(finest, float(L.level));
+                    isoSide = side;
+                    isoKnownT = L.kind == REGION_CONST ? t + (run - 1.0) * ds : t;
+                }
                 // MIDA and MIP-DVR: a transparent run changes the running maximum once (its first
                 // sample, taken here), and nothing after it.
                 if (MODE == BRICKRAY_MODE_MIDA && idle && grey(v) > midaMax) {
@@ -975,6 +1020,12 @@ void main() {
                         // Not past the segment: the cell may be an ancestor brick's, which
                         // says nothing of the next wanted brick's finer values.
                         k = min(kCell, kEnd);
+                        if (ISO) {
+                            // Its samples are on the ray's side: the last one is the last
+                            // position known there (its value is not).
+                            isoKnownT = latticeT(base, k - 1.0, ds);
+                            havePrev = false;
+                        }
                         continue;
                     }
                 }
@@ -994,6 +1045,23 @@ void main() {
                     len += ds;
                 } else if (MODE == BRICKRAY_MODE_DRR) {
                     sum += max(v - R.drrMuLow, 0.0) * R.drrMuScale * ds;
+                } else if (ISO) {
+                    // The first change of side is the surface (refined between this sample and
+                    // the last position known on the other side), shaded there.
+                    float tk = latticeT(base, k, ds);
+                    float side = v >= R.isoValue ? 1.0 : -1.0;
+                    if (isoSide != 0.0 && side != isoSide) {
+                        float th = isoCrossing(o, d, want, isoSide, isoKnownT, tk, prevV, havePrev,
+                                               v, true);
+                        opaqueSurface(th, isoColorAt(o, d, want, th, dir, isoSide), o, d, C, A, cC,
+                                      cA, hitT);
+                        done = true;
+                        break;
+                    }
+                    isoSide = side;
+                    isoKnownT = tk;
+                    prevV = v;
+                    havePrev = true;
                 } else {
                     if (MESH) {
                         meshesBefore(base + k * ds, o, d, C, A, cC, cA, hitT);
@@ -1035,8 +1103,11 @@ void main() {
             if (nSamples > n0) {
                 if (L.kind == REGION_SAMPLE)
                     finest = finest < 0.0 ? float(L.level) : min(finest, float(L.level));
-                prevV = v;
-                havePrev = true;
+                // (Iso keeps its previous value per sample: a skipped cell leaves none.)
+                if (!ISO) {
+                    prevV = v;
+                    havePrev = true;
+                }
             }
             continue;
         }

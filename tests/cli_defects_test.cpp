@@ -281,6 +281,8 @@ TEST_F(Cli, OptionsThatChangeNothingAreRefused) {
     expectFailure(run(r + "--mode average --no-skip-cells"), 2, "--no-skip-cells", out);
     expectFailure(run(r + "--mode mip --no-skip-cells"), 2, "--no-skip-cells", out);
     expectFailure(run(r + "--mode minip --no-skip-cells"), 2, "--no-skip-cells", out);
+    expectFailure(run(r + "--mode iso --interp nearest --no-skip-cells"), 2, "--no-skip-cells",
+                  out);
     expectFailure(run("render " + ch2 + " -o " + path("x.exr") + " --bits 16"), 2, "--bits",
                   path("x.exr"));
     expectFailure(run("render " + ch2 + " " + aal + " --outline ch2 -o " + out), 2, "--outline",
@@ -293,6 +295,7 @@ TEST_F(Cli, OptionsThatChangeNothingAreRefused) {
     EXPECT_EQ(run(r + "--mode iso --iso 90 -q").code, 0);
     EXPECT_EQ(run(r + "--shade --depth-cue 0.01 --no-skip-cells -q").code, 0);
     EXPECT_EQ(run(r + "--mode drr --no-skip-cells -q").code, 0);
+    EXPECT_EQ(run(r + "--mode iso --iso 90 --no-skip-cells -q").code, 0);
     EXPECT_EQ(
         run("render " + ch2 + " " + aal + " --labels aal --no-skip-cells --size 16x16 -q -o " + out)
             .code,

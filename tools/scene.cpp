@@ -132,13 +132,14 @@ void refuseInapplicable(const SceneOptions& o, Mode mode, const std::vector<Fusi
         // Cells are skipped in the raycaster's tight variants and the unshaded, unmasked
         // fused DVR only.
         const bool postDvr = mode == Mode::Dvr && (o.classify.empty() || o.classify == "post");
-        const bool singleCells =
-            !fused && o.interp == "linear" && o.cutPlane.empty() && (mode == Mode::Drr || postDvr);
+        const bool singleCells = !fused && o.interp == "linear" && o.cutPlane.empty() &&
+                                 (mode == Mode::Drr || mode == Mode::Iso || postDvr);
         const bool fusedCells = fused && mode == Mode::Dvr && !o.shade && o.masks.empty();
         refuseUnless(app, "--no-skip-cells", singleCells || fusedCells,
                      inMode +
-                         "here (cells are skipped only by single-volume DRR and post-classified "
-                         "DVR with trilinear samples, and by unshaded, unmasked fused DVR)");
+                         "here (cells are skipped only by single-volume DRR, iso and "
+                         "post-classified DVR with trilinear samples, and by unshaded, unmasked "
+                         "fused DVR)");
     }
 }
 
