@@ -49,7 +49,8 @@ layout(std430, binding = 4) buffer SlotStamps { uint slotUsedFrame[]; } SS[BRICK
 // clang-format on
 layout(std430, binding = 5) writeonly buffer Output { RenderPixel pixels[]; };
 layout(binding = 6) uniform sampler3D atlas[BRICKRAY_MAX_FUSED];
-// The parameters, then the indices of the tiles this dispatch draws (one workgroup each).
+// The parameters, then the indices of the tiles this dispatch draws (one workgroup each;
+// PassTiles, as in raycast.comp).
 layout(std430, binding = 7) readonly buffer Fuse {
     FuseParams F;
     uint drawTiles[];
