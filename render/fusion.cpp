@@ -94,7 +94,7 @@ RenderSettings layerSettings(const FusionSettings& fs, size_t i, bool first) {
 
 FusionRenderer::FusionRenderer(vk::Context& ctx, const std::vector<FusionLayer>& layers,
                                const PagerOptions& opts)
-    : mCtx(ctx), mLayers(layers), mRes(ctx), mTiles(ctx) {
+    : mCtx(ctx), mLayers(layers), mRes(ctx) {
     if (layers.empty()) throw UsageError("fusion: no volumes");
     std::vector<const Store*> stores;
     for (const FusionLayer& l : layers) {
@@ -380,12 +380,23 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
     mFuse.meshLayerCount = meshLayers;
     mFuse.meshLayerPixels = uint32_t(pixels);
     // Tiles: every one is drawn until render() narrows them to those that missed a brick.
-    mTiles.reset(base.camera.width, base.camera.height);
-    const uint64_t paramBytes = mTiles.paramBytes(sizeof(gpu::FuseParams));
+    // The stamps buffer only grows (the probe's image is smaller): a stamp is a frame number,
+    // and older frames' stamps never equal the current one.
+    const uint32_t tiles = Raycaster::tileCount(base.camera);
+    if (mTileStamps.size() < uint64_t(tiles) * 4) {
+        mTileStamps =
+            vk::Buffer(mCtx, vk::BufferDesc{uint64_t(tiles) * 4, 0, vk::MemoryUse::Readback,
+                                            "fuse tiles", VK_FORMAT_R32_UINT, true});
+        std::memset(mTileStamps.mapped(), 0, size_t(tiles) * 4);
+        mTileStamps.flush();
+    }
+    mTileCount = tiles;
+    const uint64_t paramBytes = sizeof(gpu::FuseParams) + uint64_t(tiles) * 4;
     if (mParams.size() < paramBytes)
         mParams = vk::Buffer(mCtx, vk::BufferDesc{paramBytes, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
                                                   vk::MemoryUse::Upload, "fuse params"});
     mFuse.tilesX = (base.camera.width + 7) / 8;
+    setTiles(allTiles(tiles));
     // A region render (distributed): the box in the first fused volume's corner coordinates,
     // and the opacity in front of each pixel when set for this image.
     mFuse.regionLo = mFuse.regionHi = v4(0, 0, 0, 0);
@@ -469,12 +480,15 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
     mCurrent->bindTexels(10, mMeshes->buffer());
     mCurrent->bindBuffer(7, mParams);
     mCurrent->bindBuffer(8, mRes.tables());
-    mCurrent->bindStorageTexels(11, mTiles.stamps());
+    mCurrent->bindStorageTexels(11, mTileStamps);
 }
 
-void FusionRenderer::setTiles(std::vector<uint32_t> tiles) { mTiles.draw(std::move(tiles)); }
+void FusionRenderer::setTiles(std::vector<uint32_t> tiles) { mDrawTiles = std::move(tiles); }
 
-std::vector<uint32_t> FusionRenderer::missedTiles() const { return mTiles.missed(mTileFrame); }
+std::vector<uint32_t> FusionRenderer::missedTiles() const {
+    mTileStamps.invalidate();
+    return tilesStamped(mTileStamps.as<uint32_t>(), mTileCount, mTileFrame);
+}
 
 void FusionRenderer::setFrontOpacity(std::vector<float> alpha) {
     mRes.setFrontOpacity(std::move(alpha));
@@ -492,13 +506,14 @@ std::vector<FrameStats> FusionRenderer::runOne(const FusionSettings& fs, const P
             mFuse.frame[e] = mPagers[p.fused[e]]->frameParams(rays);
         mFuse.tileFrame = ++mTileFrame;
         std::memcpy(mParams.mapped(), &mFuse, sizeof mFuse);
-        mTiles.writeList(mParams.mapped(), sizeof mFuse);
+        std::memcpy(static_cast<uint8_t*>(mParams.mapped()) + sizeof mFuse, mDrawTiles.data(),
+                    mDrawTiles.size() * 4);
         mParams.flush();
     }
     mCmd->barrier();
     if (!p.single && !p.fused.empty()) {
         mMeshes->record(*mCmd);
-        if (!mTiles.list().empty()) mCmd->dispatch(*mCurrent, uint32_t(mTiles.list().size()), 1, 1);
+        if (!mDrawTiles.empty()) mCmd->dispatch(*mCurrent, uint32_t(mDrawTiles.size()), 1, 1);
     }
     if (p.single) mSingle[p.fused[0]]->record(*mCmd);
     for (size_t i : p.overlays) mSingle[i]->record(*mCmd);
@@ -634,8 +649,8 @@ RenderImage FusionRenderer::render(const FusionSettings& fs, int maxFrames, Fusi
         st.lastFrameGpuMs = lastGpu;
         st.samples = img.samples();
         const bool fusedPass = !p.single && !p.fused.empty();
-        st.tiles = fusedPass ? mTiles.count() : 0;
-        st.lastFrameTiles = fusedPass ? uint32_t(mTiles.list().size()) : 0;
+        st.tiles = fusedPass ? mTileCount : 0;
+        st.lastFrameTiles = fusedPass ? uint32_t(mDrawTiles.size()) : 0;
         st.layers.clear();
         st.gpuBytes = st.hostBytes = 0;
         for (auto& pg : mPagers) {

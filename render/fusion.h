@@ -143,8 +143,9 @@ class FusionRenderer {
     PassResources mRes;  ///< pipeline variants, tables, output
     vk::Buffer mParams;  ///< FuseParams, then the tiles drawn (binding 7)
     gpu::FuseParams mFuse{};
-    PassTiles mTiles;         ///< the tiles drawn and their stamps (binding 11)
-    uint32_t mTileFrame = 0;  ///< the stamp of the last fused frame
+    vk::Buffer mTileStamps;  ///< per tile, the frame whose rays met a missing brick (binding 11)
+    std::vector<uint32_t> mDrawTiles;
+    uint32_t mTileCount = 0, mTileFrame = 0;
     vk::ComputePipeline* mCurrent = nullptr;
     std::unique_ptr<MeshLayers> mMeshes;  ///< hybrid rendering's layers (fused pass binding 10)
     uint64_t mHostBudget = 0, mGpuBudget = 0;

@@ -6,33 +6,17 @@
 
 namespace brickray {
 
-uint32_t PassTiles::countFor(uint32_t width, uint32_t height) {
-    return ((width + 7) / 8) * ((height + 7) / 8);
+std::vector<uint32_t> allTiles(uint32_t n) {
+    std::vector<uint32_t> all(n);
+    for (uint32_t i = 0; i < n; ++i) all[i] = i;
+    return all;
 }
 
-void PassTiles::reset(uint32_t width, uint32_t height) {
-    mCount = countFor(width, height);
-    if (mStamps.size() < uint64_t(mCount) * 4) {
-        mStamps = vk::Buffer(mCtx, vk::BufferDesc{uint64_t(mCount) * 4, 0, vk::MemoryUse::Readback,
-                                                  "tile stamps", VK_FORMAT_R32_UINT, true});
-        std::memset(mStamps.mapped(), 0, size_t(mCount) * 4);
-        mStamps.flush();
-    }
-    mList.resize(mCount);
-    for (uint32_t i = 0; i < mCount; ++i) mList[i] = i;
-}
-
-std::vector<uint32_t> PassTiles::missed(uint32_t stamp) const {
-    mStamps.invalidate();
-    const uint32_t* s = mStamps.as<uint32_t>();
+std::vector<uint32_t> tilesStamped(const uint32_t* stamps, uint32_t n, uint32_t frame) {
     std::vector<uint32_t> out;
-    for (uint32_t i = 0; i < mCount; ++i)
-        if (s[i] == stamp) out.push_back(i);
+    for (uint32_t i = 0; i < n; ++i)
+        if (stamps[i] == frame) out.push_back(i);
     return out;
-}
-
-void PassTiles::writeList(void* params, uint64_t header) const {
-    std::memcpy(static_cast<uint8_t*>(params) + header, mList.data(), mList.size() * 4);
 }
 
 vk::ComputePipeline& PassResources::pipeline(

@@ -15,40 +15,10 @@
 
 namespace brickray {
 
-/// The 8x8 work tiles a pass draws (one workgroup each; indices row-major over the image) and,
-/// per tile, the stamp of the last frame whose rays met a missing brick in it: after one full
-/// frame an offline render draws again only the tiles the frame before stamped. The raycaster
-/// and the fused pass share it: the list follows the pass's parameters in their buffer
-/// (`drawTiles[]`), the stamps are a storage texel buffer (r32ui, `tileMissed`) the shader
-/// writes (the fused pass has no storage-buffer binding left).
-class PassTiles {
-  public:
-    explicit PassTiles(vk::Context& ctx) : mCtx(ctx) {}
-    /// The tiles of an image of width x height.
-    static uint32_t countFor(uint32_t width, uint32_t height);
-    /// For an image of width x height: every tile is drawn. The stamps only grow (a smaller
-    /// probe image leaves the rest alone) and are never cleared: a stamp is a frame number,
-    /// and older frames' stamps never equal the frame asked about.
-    void reset(uint32_t width, uint32_t height);
-    /// The tiles the next dispatch draws.
-    void draw(std::vector<uint32_t> list) { mList = std::move(list); }
-    /// The tiles whose rays met a missing brick in the frame stamped `stamp` (read back).
-    std::vector<uint32_t> missed(uint32_t stamp) const;
-    const std::vector<uint32_t>& list() const { return mList; }
-    uint32_t count() const { return mCount; }
-    /// Bytes of a parameter buffer that holds `header` bytes of parameters, then the list of
-    /// every tile.
-    uint64_t paramBytes(uint64_t header) const { return header + uint64_t(mCount) * 4; }
-    /// Writes the list after the `header` bytes of parameters at `params` (mapped).
-    void writeList(void* params, uint64_t header) const;
-    const vk::Buffer& stamps() const { return mStamps; }
-
-  private:
-    vk::Context& mCtx;
-    vk::Buffer mStamps;
-    std::vector<uint32_t> mList;
-    uint32_t mCount = 0;
-};
+/// The 8x8 work tiles of a pass (indices row-major over the image): all n of them, and those
+/// whose stamp equals `frame` (a pass stamps a tile whose rays met a missing brick).
+std::vector<uint32_t> allTiles(uint32_t n);
+std::vector<uint32_t> tilesStamped(const uint32_t* stamps, uint32_t n, uint32_t frame);
 
 class PassResources {
   public:

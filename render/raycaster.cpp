@@ -150,7 +150,7 @@ double imageSsim(const RenderImage& a, const RenderImage& ref) {
 }
 
 Raycaster::Raycaster(vk::Context& ctx, const Store& store, const PagerOptions& opts)
-    : mCtx(ctx), mStore(&store), mRes(ctx), mTiles(ctx) {
+    : mCtx(ctx), mStore(&store), mRes(ctx) {
     checkRenderable(store);
     mOwnedPager = std::make_unique<GpuPager>(ctx, store, opts);
     mPager = mOwnedPager.get();
@@ -158,13 +158,17 @@ Raycaster::Raycaster(vk::Context& ctx, const Store& store, const PagerOptions& o
 }
 
 Raycaster::Raycaster(vk::Context& ctx, GpuPager& pager)
-    : mCtx(ctx), mStore(&pager.store()), mPager(&pager), mRes(ctx), mTiles(ctx) {
+    : mCtx(ctx), mStore(&pager.store()), mPager(&pager), mRes(ctx) {
     checkRenderable(*mStore);
     init();
 }
 
 void Raycaster::init() {
     vk::Context& ctx = mCtx;
+    const VkBufferUsageFlags storage =
+        VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_DST_BIT;
+    mParams = vk::Buffer(ctx, vk::BufferDesc{sizeof(gpu::RenderParams), storage,
+                                             vk::MemoryUse::Upload, "render params"});
     mMeshes = std::make_unique<MeshLayers>(ctx);
 }
 
@@ -202,7 +206,7 @@ void Raycaster::bindShared(vk::ComputePipeline& p) const {
     p.bindBuffer(5, mRes.output());
     p.bindBuffer(7, mParams);
     p.bindBuffer(8, mRes.tables());
-    p.bindStorageTexels(9, mTiles.stamps());
+    p.bindBuffer(9, mTiles);
     p.bindBuffer(10, mPager->cellRanges());
     p.bindBuffer(11, mRes.front());
 }
@@ -228,9 +232,8 @@ vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r, bool lightGr
             {BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
              BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
              BindingType::SampledImage, BindingType::StorageBuffer, BindingType::StorageBuffer,
-             BindingType::StorageTexelBuffer, BindingType::StorageBuffer,
-             BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::SampledImage,
-             BindingType::StorageBuffer},
+             BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
+             BindingType::StorageBuffer, BindingType::SampledImage, BindingType::StorageBuffer},
             0,
             spec};
     };
@@ -369,20 +372,20 @@ void Raycaster::prepare(const RenderSettings& settings) {
         mMeshes->prepare(settings.meshes, settings.meshLayers, frameRays(settings.camera));
     p.meshLayerCount = meshLayers;
     p.meshLayerPixels = settings.camera.width * settings.camera.height;
-    // The parameters, then the tiles drawn (every one until render() narrows them).
-    mTiles.reset(settings.camera.width, settings.camera.height);
-    if (mParams.size() < mTiles.paramBytes(sizeof p))
-        mParams = vk::Buffer(
-            mCtx, vk::BufferDesc{mTiles.paramBytes(sizeof p), VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
-                                 vk::MemoryUse::Upload, "render params"});
     std::memcpy(mParams.mapped(), &p, sizeof p);
-    mTiles.writeList(mParams.mapped(), sizeof p);
     mParams.flush();
 
     mCurrent = &pipeline(r, false);
     mLightPass = mLightNodes > 0 ? &pipeline(r, true) : nullptr;
     const uint64_t pixels = uint64_t(settings.camera.width) * settings.camera.height;
     mRes.output(pixels);
+    const uint32_t tiles = tileCount(settings.camera);
+    if (tiles != mTileCount) {
+        mTiles = vk::Buffer(
+            mCtx, vk::BufferDesc{uint64_t(tiles) * 2 * 4, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
+                                 vk::MemoryUse::Readback, "render tiles"});
+        mTileCount = tiles;
+    }
     bindShared(*mCurrent);
     mCurrent->bindBuffer(12, mLight);
     mCurrent->bindImage(13, mLightImage);
@@ -393,6 +396,7 @@ void Raycaster::prepare(const RenderSettings& settings) {
         mLightPass->bindBuffer(12, mLight);
         mLightPass->bindImage(13, mLightImage);
     }
+    setAllTiles();
 }
 
 void Raycaster::prepareLighting(const ResolvedSettings& r, gpu::RenderParams& p) {
@@ -489,20 +493,27 @@ void Raycaster::setFrontOpacity(std::vector<float> alpha, std::vector<uint32_t> 
     mFrontTiles = std::move(tiles);
 }
 
-uint32_t Raycaster::tileCount(const Camera& v) { return PassTiles::countFor(v.width, v.height); }
-
-void Raycaster::setTiles(const std::vector<uint32_t>& list) {
-    mTiles.draw(list);
-    mTiles.writeList(mParams.mapped(), sizeof(gpu::RenderParams));
-    mParams.flush();
+uint32_t Raycaster::tileCount(const Camera& v) {
+    return ((v.width + 7) / 8) * ((v.height + 7) / 8);
 }
 
+void Raycaster::setTiles(const std::vector<uint32_t>& list) {
+    uint32_t* t = mTiles.as<uint32_t>();
+    std::memcpy(t, list.data(), list.size() * 4);
+    std::memset(t + mTileCount, 0, mTileCount * 4);  // no tile has missed anything yet
+    mTiles.flush();
+    mDispatchTiles = uint32_t(list.size());
+}
+
+void Raycaster::setAllTiles() { setTiles(allTiles(mTileCount)); }
+
 std::vector<uint32_t> Raycaster::missedTiles(uint64_t frame) const {
-    return mTiles.missed(uint32_t(frame));
+    mTiles.invalidate();
+    return tilesStamped(mTiles.as<uint32_t>() + mTileCount, mTileCount, uint32_t(frame));
 }
 
 void Raycaster::record(vk::Commands& cmd) const {
-    if (mTiles.list().empty()) return;
+    if (mDispatchTiles == 0) return;
     if (mLightImageFresh) {
         cmd.imageToShaderRead(mLightImage, true);
         mLightImageFresh = false;
@@ -531,7 +542,7 @@ void Raycaster::record(vk::Commands& cmd) const {
         ++mLightPasses;
     }
     mMeshes->record(cmd);
-    cmd.dispatch(*mCurrent, uint32_t(mTiles.list().size()), 1, 1);
+    cmd.dispatch(*mCurrent, mDispatchTiles, 1, 1);
     if (gridPass) {
         cmd.barrier();
         cmd.copyBuffer(mLight, mLightHeader, 16, "light grid header readback");

@@ -91,10 +91,11 @@ class Raycaster {
     static std::string variantName(const ResolvedSettings& r);
 
     /// Records this render's dispatch (after prepare and the pager's beginFrame): the tiles
-    /// set last (every one after prepare).
+    /// set last (setAllTiles after prepare).
     void record(vk::Commands& cmd) const;
     /// The 8x8 tiles the next dispatch draws (indices row-major over the image), or all.
     void setTiles(const std::vector<uint32_t>& tiles);
+    void setAllTiles();
     /// Tiles whose rays met a missing brick in frame `frame` (read back after it).
     std::vector<uint32_t> missedTiles(uint64_t frame) const;
     static uint32_t tileCount(const Camera& v);
@@ -128,10 +129,10 @@ class Raycaster {
     const Store& store() const { return mPager ? mPager->store() : *mStore; }
     std::unique_ptr<GpuPager> mOwnedPager;
     GpuPager* mPager = nullptr;
-    PassResources mRes;                 ///< pipeline variants, tables, output
-    vk::Buffer mParams;                 ///< RenderParams, then the tiles drawn (binding 7)
-    PassTiles mTiles;                   ///< the tiles drawn and their stamps (binding 9)
+    PassResources mRes;  ///< pipeline variants, tables, output
+    vk::Buffer mParams, mTiles;
     std::vector<uint32_t> mFrontTiles;  ///< the tiles a render behind others draws
+    uint32_t mTileCount = 0, mDispatchTiles = 0;
     ResolvedSettings mResolved;
     std::optional<RenderSettings> mResolvedFor;  ///< the settings mResolved was resolved from
     TfTables mTableLayout;       ///< the uploaded tables' layout (data dropped after upload)

@@ -49,8 +49,7 @@ layout(std430, binding = 4) buffer SlotStamps { uint slotUsedFrame[]; } SS[BRICK
 // clang-format on
 layout(std430, binding = 5) writeonly buffer Output { RenderPixel pixels[]; };
 layout(binding = 6) uniform sampler3D atlas[BRICKRAY_MAX_FUSED];
-// The parameters, then the indices of the tiles this dispatch draws (one workgroup each;
-// PassTiles, as in raycast.comp).
+// The parameters, then the indices of the tiles this dispatch draws (one workgroup each).
 layout(std430, binding = 7) readonly buffer Fuse {
     FuseParams F;
     uint drawTiles[];

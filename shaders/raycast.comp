@@ -37,17 +37,12 @@ layout(std430, binding = 3) buffer NodeStamps { uint requestedFrame[]; };
 layout(std430, binding = 4) buffer SlotStamps { uint slotUsedFrame[]; };
 layout(std430, binding = 5) writeonly buffer Output { RenderPixel pixels[]; };
 layout(binding = 6) uniform sampler3D atlas;
-// The parameters, then the indices of the 8x8 tiles this dispatch draws (one workgroup each,
-// row-major over the image; PassTiles).
-layout(std430, binding = 7) readonly buffer Render {
-    RenderParams R;
-    uint drawTiles[];
-};
+layout(std430, binding = 7) readonly buffer Render { RenderParams R; };
 layout(std430, binding = 8) readonly buffer Tables { vec4 tables[]; };
-// Per tile: the frame (p.frame) in which one of its rays met a missing brick, so the next frame
-// of an offline render draws only those again (README "convergence"; the fused pass keeps its
-// stamps the same way).
-layout(binding = 9, r32ui) uniform writeonly uimageBuffer tileMissed;
+// The 8x8 tiles to draw: tiles[0 .. dispatched) are tile indices (row-major over the image);
+// tiles[tileCount + i] is stamped with the frame when a ray of tile i met a missing brick, so
+// the next frame of an offline render redraws only those (README "convergence").
+layout(std430, binding = 9) buffer Tiles { uint tiles[]; };
 layout(std430, binding = 10) readonly buffer Cells { CellRange cellRanges[]; };
 #ifndef BRICKRAY_DENSE_BASELINE
 // Region renders behind others (R.regionFront): the opacity in front of each pixel.
@@ -753,8 +748,8 @@ void main() {
         return;
     }
 #endif
-    uint tilesX = (p.width + 7u) / 8u;
-    uint tile = drawTiles[gl_WorkGroupID.x];
+    uint tilesX = (p.width + 7u) / 8u, tileCount = tilesX * ((p.height + 7u) / 8u);
+    uint tile = tiles[gl_WorkGroupID.x];
     uvec2 px = uvec2(tile % tilesX, tile / tilesX) * 8u + gl_LocalInvocationID.xy;
     if (px.x >= p.width || px.y >= p.height) return;
     missed = false;
@@ -1278,5 +1273,5 @@ void main() {
 #ifndef BRICKRAY_DENSE_BASELINE
     if (LIT && lightMissed != 0u) missed = true;
 #endif
-    if (missed) imageStore(tileMissed, int(tile), uvec4(p.frame));
+    if (missed) tiles[tileCount + tile] = p.frame;
 }

@@ -321,7 +321,7 @@ Run addBenchRender(CLI::App& bench) {
                               vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
                               vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
                               vk::BindingType::SampledImage, vk::BindingType::StorageBuffer,
-                              vk::BindingType::StorageBuffer, vk::BindingType::StorageTexelBuffer,
+                              vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
                               vk::BindingType::StorageBuffer,
                               // 11: bindShared binds the region renders' front opacity there
                               // (unused by the baseline; a write past the layout's last

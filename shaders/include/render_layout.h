@@ -173,9 +173,6 @@ static_assert(sizeof(FusedVolume) == 48);
 static_assert(sizeof(FuseParams) == 7 * 16 + 16 + 32 + 16 + 16 + BRICKRAY_MAX_FUSED * (48 + 224));
 static_assert(sizeof(RenderParams) ==
               10 * 16 + 4 * 16 + 32 + 2 * 16 + 5 * 16 + BRICKRAY_MAX_CLIP_PLANES * 16);
-// The tile lists follow RenderParams and FuseParams in their buffers (PassTiles): std430
-// places those arrays at the structs' size rounded up to 16.
-static_assert(sizeof(RenderParams) % 16 == 0 && sizeof(FuseParams) % 16 == 0);
 static_assert(sizeof(MeshPush) == 96);
 static_assert(sizeof(RenderPixel) == 32);
 }  // namespace brickray::gpu
