@@ -301,11 +301,9 @@ const bool CELLS = TIGHT;
 
 // Whether no sample inside a cell of value range c can change the result: under the TF every
 // entry its values reach is transparent (DVR), all lie below DRR's window, or all lie on the
-// iso side the ray is on. The range is
+// iso side the ray is on (isoSide: +1 at or above the value, -1 below, 0 unknown). The range is
 // widened by the float roundings of texel conversion and filtering.
-// Iso: the side of the iso value the ray is on so far (+1 at or above, -1 below, 0 unknown).
-float isoSide = 0.0;
-bool cellIdle(CellRange c) {
+bool cellIdle(CellRange c, float isoSide) {
     if (!(c.lo <= c.hi)) return false;  // no finite voxels recorded: always sampled
     float pad = 1e-6 * (abs(c.lo) + abs(c.hi) + abs(p.valueScale) + abs(p.valueOffset));
     if (MODE == BRICKRAY_MODE_DRR) return c.hi + pad <= R.drrMuLow;  // attenuates nothing
@@ -552,14 +550,16 @@ vec3 lightSample(vec3 rgb, vec3 grad, vec3 u, vec3 dir, int level) { return rgb;
 // the air, a level set's zero from its positive outside): the first change of side along the
 // ray.
 
+// The side of the iso value v is on: +1 at or above it, -1 below.
+float isoSideOf(float v) { return v >= R.isoValue ? 1.0 : -1.0; }
+
 // Which side of the iso value position u is on (+1 at or above, -1 below), from a sample, or
 // from the range of a box skipped there; sampled says whether v holds a value.
 float isoSideAt(vec3 u, int want, out bool sampled, out float v) {
     Located L = locateCached(u, want);
     sampled = L.kind == REGION_SAMPLE || L.kind == REGION_CONST;
     v = sampled ? valueNode(L, u) : 0.0;
-    if (L.kind == REGION_SKIP) return L.rangeLo >= R.isoValue ? 1.0 : -1.0;
-    return v >= R.isoValue ? 1.0 : -1.0;
+    return isoSideOf(L.kind == REGION_SKIP ? L.rangeLo : v);
 }
 
 // The crossing between ray parameters a (on side `from`, value fa when faKnown) and b (the
@@ -813,7 +813,7 @@ void main() {
     float sum = 0.0, len = 0.0;  // average, drr
     float prevV = 0.0;
     bool havePrev = false;
-    isoSide = 0.0;
+    float isoSide = 0.0;   // iso: +1 the ray so far is at or above the value, -1 below, 0 unknown
     float isoKnownT = tn;  // iso: the last position known to be on isoSide
     float cvpMax = -3.0e38;
     bool cvpRising = false, done = false;
@@ -910,7 +910,7 @@ void main() {
             if (MODE == BRICKRAY_MODE_ISO) {
                 // A skipped box lies wholly on one side of the iso value (see Raycaster). A ray
                 // that arrives from the other side crossed just before it.
-                float side = L.rangeLo >= R.isoValue ? 1.0 : -1.0;
+                float side = isoSideOf(L.rangeLo);
                 if (isoSide != 0.0 && side != isoSide) {
                     float th =
                         isoCrossing(o, d, want, isoSide, isoKnownT, t, prevV, havePrev, 0.0, false);
@@ -933,7 +933,7 @@ void main() {
             bool constant = L.kind == REGION_CONST || L.constant;
             float v = L.value;
             if (constant) {
-                float side = v >= R.isoValue ? 1.0 : -1.0;
+                float side = isoSideOf(v);
                 bool idle = MODE == BRICKRAY_MODE_MIP       ? v <= best
                             : MODE == BRICKRAY_MODE_MINIP   ? v >= best
                             : MODE == BRICKRAY_MODE_DRR     ? v <= R.drrMuLow
@@ -1016,7 +1016,8 @@ void main() {
                     kCell =
                         max(k + 1.0, ceil((boxExit(clo, clo + L.cellSize, o, d, inv) - base) / ds));
                     uvec3 cu = uvec3(ci);
-                    if (cellIdle(cellRanges[cellBase + cu.x + cpa * (cu.y + cpa * cu.z)])) {
+                    if (cellIdle(cellRanges[cellBase + cu.x + cpa * (cu.y + cpa * cu.z)],
+                                 isoSide)) {
                         // Not past the segment: the cell may be an ancestor brick's, which
                         // says nothing of the next wanted brick's finer values.
                         k = min(kCell, kEnd);
@@ -1049,7 +1050,7 @@ void main() {
                     // The first change of side is the surface (refined between this sample and
                     // the last position known on the other side), shaded there.
                     float tk = latticeT(base, k, ds);
-                    float side = v >= R.isoValue ? 1.0 : -1.0;
+                    float side = isoSideOf(v);
                     if (isoSide != 0.0 && side != isoSide) {
                         float th = isoCrossing(o, d, want, isoSide, isoKnownT, tk, prevV, havePrev,
                                                v, true);
@@ -1141,7 +1142,7 @@ void main() {
         } else if (MODE == BRICKRAY_MODE_DRR) {
             sum += max(v - R.drrMuLow, 0.0) * R.drrMuScale * ds * run;
         } else if (MODE == BRICKRAY_MODE_ISO) {
-            float side = v >= R.isoValue ? 1.0 : -1.0;
+            float side = isoSideOf(v);
             if (isoSide == 0.0) {
                 isoSide = side;  // the first sample tells which side the ray starts on
             } else if (side != isoSide) {
