@@ -27,19 +27,42 @@ constexpr int kTempSlots = 8;
 struct TempSlot {
     std::atomic<bool> claimed{false}, ready{false};
     char path[4096];
+    int count = 0;  ///< 0: path is the name; n > 0: the names are path + "1" ... path + "n"
 };
 TempSlot gTemps[kTempSlots];
 
+/// Async-signal-safe: unlinks prefix followed by the decimal i.
+void unlinkNumbered(const char* prefix, int i) {
+    char name[sizeof(TempSlot::path) + 12];
+    size_t n = 0;
+    while (prefix[n] != 0) {
+        name[n] = prefix[n];
+        ++n;
+    }
+    char digits[12];
+    int d = 0;
+    do {
+        digits[d++] = char('0' + i % 10);
+        i /= 10;
+    } while (i > 0);
+    while (d > 0) name[n++] = digits[--d];
+    name[n] = 0;
+    ::unlink(name);
+}
+
 void removeTempsAndReraise(int sig) {
-    for (TempSlot& t : gTemps)
-        if (t.ready.load()) ::unlink(t.path);
+    for (TempSlot& t : gTemps) {
+        if (!t.ready.load()) continue;
+        if (t.count == 0) ::unlink(t.path);
+        for (int i = 1; i <= t.count; ++i) unlinkNumbered(t.path, i);
+    }
     ::signal(sig, SIG_DFL);
     ::raise(sig);
 }
 
-/// The slot now holding path, or -1 (table full, path too long: then only a crash's usual
-/// leftover, the temporary name).
-int removeOnTermination(const std::string& path) {
+/// The slot now holding path (or the count names numbered after it), or -1 (table full, path
+/// too long: then only a crash's usual leftover, the temporary names).
+int removeOnTermination(const std::string& path, int count = 0) {
     static std::once_flag once;
     std::call_once(once, [] {
         for (int sig : {SIGTERM, SIGINT, SIGHUP}) {
@@ -55,6 +78,7 @@ int removeOnTermination(const std::string& path) {
     for (int i = 0; i < kTempSlots; ++i) {
         if (gTemps[i].claimed.exchange(true)) continue;
         std::memcpy(gTemps[i].path, path.c_str(), path.size() + 1);
+        gTemps[i].count = count;
         gTemps[i].ready.store(true);
         return i;
     }
@@ -85,6 +109,14 @@ File File::create(const std::string& path) {
     f.mPath = path;
     f.mFd = ::open(path.c_str(), O_RDWR | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
     if (f.mFd < 0) throwErrno("create", path, errno);
+    return f;
+}
+
+File File::openUpdate(const std::string& path) {
+    File f;
+    f.mPath = path;
+    f.mFd = ::open(path.c_str(), O_RDWR | O_CLOEXEC);
+    if (f.mFd < 0) throwErrno("open for update", path, errno);
     return f;
 }
 
@@ -400,15 +432,17 @@ void AtomicOutputFile::commit() {
     }
 }
 
-TemporaryName::TemporaryName(std::string path)
-    : mPath(std::move(path)), mSlot(removeOnTermination(mPath)) {}
+TemporaryNames::TemporaryNames(std::string prefix, int count)
+    : mPrefix(std::move(prefix)), mCount(count), mSlot(removeOnTermination(mPrefix, count)) {}
 
-void TemporaryName::remove() {
-    if (mPath.empty()) return;
-    removeQuietly(mPath);
+std::string TemporaryNames::path(int i) const { return mPrefix + std::to_string(i); }
+
+void TemporaryNames::remove() {
+    if (mCount == 0) return;
+    for (int i = 1; i <= mCount; ++i) removeQuietly(path(i));
     keepOnTermination(mSlot);
     mSlot = -1;
-    mPath.clear();
+    mCount = 0;
 }
 
 bool endsWith(const std::string& s, const std::string& suffix) {

@@ -17,6 +17,8 @@ class File {
     static File create(const std::string& path);
     /// Opens an existing file for writing, without truncating it; throws IoError.
     static File openWrite(const std::string& path);
+    /// Opens an existing file for read+write, without truncating it; throws IoError.
+    static File openUpdate(const std::string& path);
     /// Creates an unnamed temporary file in dir (O_TMPFILE); returns a closed File when the
     /// file system cannot, and throws IoError when dir is not writable.
     static File createAnonymous(const std::string& dir, const std::string& nameForMessages);
@@ -75,21 +77,22 @@ class AtomicOutputFile {
     int mSignalSlot = -1;  ///< shared: the name is removed if a signal ends the process
 };
 
-/// A file's name that is removed when this object ends, and also when SIGTERM, SIGINT or
-/// SIGHUP end the process (what mpirun sends the other ranks when one fails).
-class TemporaryName {
+/// The names prefix + "1" ... prefix + "count" (files one process creates for others), removed
+/// when this object ends, and also when SIGTERM, SIGINT or SIGHUP end the process.
+class TemporaryNames {
   public:
-    TemporaryName() = default;
-    explicit TemporaryName(std::string path);
-    ~TemporaryName() { remove(); }
-    TemporaryName(const TemporaryName&) = delete;
-    TemporaryName& operator=(const TemporaryName&) = delete;
-    const std::string& path() const { return mPath; }
-    /// Removes the name now (open descriptors keep the file).
+    TemporaryNames(std::string prefix, int count);
+    ~TemporaryNames() { remove(); }
+    TemporaryNames(const TemporaryNames&) = delete;
+    TemporaryNames& operator=(const TemporaryNames&) = delete;
+    /// The i-th name, 1 <= i <= count.
+    std::string path(int i) const;
+    /// Removes the names now (open descriptors keep the files).
     void remove();
 
   private:
-    std::string mPath;
+    std::string mPrefix;
+    int mCount = 0;
     int mSlot = -1;
 };
 

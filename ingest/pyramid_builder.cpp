@@ -537,9 +537,9 @@ class StoreBuild {
     std::vector<BrickRecord> mOwnLevel0;
     uint64_t mOwnLevel0Bytes = 0;
     uint64_t mLevel0Start = 0;  ///< where this rank's level 0 begins in the file it writes
-    std::optional<TemporaryName> mPartName;  ///< ranks > 0: their part file's name, until shared
-    std::vector<File> mPeerParts;            ///< rank 0: the part files of ranks 1..N-1
-    File mSharedOut;                         ///< ranks > 0: the store rank 0 writes
+    std::optional<TemporaryNames> mPartNames;  ///< rank 0: the part files' names, until opened
+    std::vector<File> mPeerParts;              ///< rank 0: the part files of ranks 1..N-1
+    File mSharedOut;                           ///< ranks > 0: the store rank 0 writes
 };
 
 StoreBuild::StoreBuild(VolumeSource& source, const std::string& outPath, const BuildOptions& opts)
@@ -604,10 +604,8 @@ StoreBuild::StoreBuild(VolumeSource& source, const std::string& outPath, const B
             mScratch = File::create(name);
             removeQuietly(name);  // unlinked: the open descriptor keeps it until we finish
         }
-    } else {
-        mPartName.emplace(fmt::format("{}.part{}-{}", outPath, mRank, ::getpid()));
-        mScratch = File::create(mPartName->path());
     }
+    if (mRanks > 1) connectRanks(outPath);
 
     // Encoded bricks go to scratch in chunks of up to 8 MiB per thread (a sixteenth of the
     // budget over the threads). The scratch holds about the whole store: in the page cache
@@ -648,7 +646,6 @@ StoreBuild::StoreBuild(VolumeSource& source, const std::string& outPath, const B
     mHist0 = std::make_unique<Level0Histogram>(mType);
     mProgress = std::make_unique<ProgressReporter>(opts.progress, opts.onProgress);
     planRanks();
-    if (mRanks > 1) connectRanks(outPath);
 }
 
 void StoreBuild::planRanks() {
@@ -728,22 +725,31 @@ void StoreBuild::planRanks() {
 }
 
 void StoreBuild::connectRanks(const std::string& outPath) {
-    // Rank 0 opens every part file, the others the store being written; then the part files'
-    // names go (a crash from here on leaves only the store's temporary name behind).
-    std::vector<std::string> names =
-        mGroup->allGather(mRank == 0 ? mOut->tempPath() : mPartName->path());
+    // Rank 0 creates every rank's part file and opens it for reading; the others open theirs
+    // and the store being written; then the names go. Only rank 0 ever holds names on disk, so
+    // whichever other rank dies, the names go with rank 0 (its error path, or the SIGTERM mpirun
+    // sends it): a crash leaves at most rank 0's own temporaries, when rank 0 is the one killed.
     const char* shared = "; the ranks must share the output's file system";
     try {
+        std::string fromRoot;  // the store's temporary name, a NUL, the part files' prefix
         if (mRank == 0) {
-            for (int r = 1; r < mRanks; ++r) mPeerParts.push_back(File::openRead(names[size_t(r)]));
-        } else {
-            mSharedOut = File::openWrite(names[0]);
+            const std::string prefix = fmt::format("{}.part-{}.", outPath, ::getpid());
+            mPartNames.emplace(prefix, mRanks - 1);
+            for (int r = 1; r < mRanks; ++r)
+                mPeerParts.push_back(File::create(mPartNames->path(r)));
+            fromRoot = mOut->tempPath() + '\0' + prefix;
+        }
+        fromRoot = mGroup->allGather(fromRoot)[0];
+        if (mRank > 0) {
+            const size_t cut = fromRoot.find('\0');
+            mScratch = File::openUpdate(fromRoot.substr(cut + 1) + std::to_string(mRank));
+            mSharedOut = File::openWrite(fromRoot.substr(0, cut));
         }
     } catch (const IoError& e) {
         throw IoError(fmt::format("'{}' (rank {}): {}{}", outPath, mRank, e.what(), shared));
     }
     mGroup->allGather({});
-    if (mRank > 0) mPartName->remove();
+    if (mRank == 0) mPartNames.reset();
 }
 
 bool StoreBuild::classify(const char* region, const Box3& rb, const Vec3i& b, const Vec3i& ldims,

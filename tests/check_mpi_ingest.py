@@ -132,18 +132,21 @@ if not ok:
     failures.append("missing input on one rank")
     print(r.stderr[-1500:])
 # A rank killed mid-ingest: mpirun ends the rest, non-zero, in bounded time, and the store's
-# temporary goes with them.
+# temporary and the part files go with them. The kill comes the moment a part file exists
+# (while the ranks connect: the part files are not yet shared), and 1 s into the build.
 cmd = MPI + ["-np", "2", BR, "ingest", "synthetic:noise?dims=512x512x384", "-o", out, "-q",
              "--compress", "zstd"]
-rc, after, killed = kill_one_rank(cmd, ENV, settle=1.0)
-time.sleep(0.5)
-ok = killed and rc not in (0, None) and not os.path.exists(out)
-# The killed rank's own part file was unlinked once rank 0 held it: nothing may remain.
-ok = ok and not leftovers()
-print(f"  rank killed: rc {rc} {after:.1f} s after the kill, leftovers {leftovers()} "
-      f"{'ok' if ok else 'FAIL'}")
-if not ok:
-    failures.append("killed rank")
+for name, when, settle in (("connecting", lambda: bool(leftovers()), 0.0),
+                           ("mid-build", None, 1.0)):
+    rc, after, killed = kill_one_rank(cmd, ENV, settle=settle, when=when)
+    time.sleep(0.5)
+    ok = killed and rc not in (0, None) and not os.path.exists(out) and not leftovers()
+    print(f"  rank killed {name}: rc {rc} {after:.1f} s after the kill, leftovers {leftovers()} "
+          f"{'ok' if ok else 'FAIL'}")
+    if not ok:
+        failures.append(f"killed rank ({name})")
+    for f in leftovers():  # so that the next case is judged on its own
+        os.remove(os.path.join(WORK, f))
 
 if failures:
     print("FAILED:", failures)

@@ -5,9 +5,10 @@ import subprocess
 import time
 
 
-def kill_one_rank(cmd, env, settle=0.5, timeout=60):
+def kill_one_rank(cmd, env, settle=0.5, timeout=60, when=None):
     """Starts `cmd` (an mpirun line with two or more ranks), SIGKILLs its last rank once all
-    have started and `settle` seconds passed, and waits for mpirun to end the rest.
+    have started, `when()` (polled every millisecond, up to 20 s) is true if given, and `settle`
+    seconds passed, and waits for mpirun to end the rest.
 
     Returns (rc, seconds from the kill to mpirun's exit, whether a rank was killed); rc is None
     when mpirun did not end within `timeout` seconds (it is then killed)."""
@@ -20,6 +21,10 @@ def kill_one_rank(cmd, env, settle=0.5, timeout=60):
         if len(pids) >= 2:
             victim = int(pids[-1])
             break
+    if when is not None:
+        deadline = time.time() + 20
+        while not when() and time.time() < deadline and p.poll() is None:
+            time.sleep(0.001)
     time.sleep(settle)
     t0 = time.time()
     if victim:
