@@ -15,6 +15,7 @@
 
 #include "ingest/dicom_reader.h"
 #include "ingest/dicom_test_support.h"
+#include "ingest/test_support.h"
 #include "ingest/pyramid_builder.h"
 #include "ingest/store_reader.h"
 
@@ -37,7 +38,7 @@ size_t mismatches(const std::vector<T>& v, uint32_t cols, uint32_t rows, uint32_
 }
 
 std::string tempDir(const std::string& name) {
-    std::string d = testing::TempDir() + "/" + std::to_string(::getpid()) + "-dicom-" + name;
+    std::string d = testing_support::tempPath("dicom-" + name);
     fs::remove_all(d);
     return d;
 }

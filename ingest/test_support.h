@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <filesystem>
 #include <functional>
 #include <string>
 
@@ -11,10 +12,24 @@
 
 namespace brickray::testing_support {
 
-/// A path in the test temporary directory, unique to this process.
-inline std::string tempPath(const std::string& name) {
-    return testing::TempDir() + "/" + std::to_string(::getpid()) + "-" + name;
+/// This process's folder in the test temporary directory, created on first use and removed
+/// with everything in it when the process exits normally (a crash leaves it, to look at).
+inline const std::string& processTempDir() {
+    struct Dir {
+        std::string path = testing::TempDir() + "/brickray-test-" + std::to_string(::getpid());
+        Dir() { std::filesystem::create_directories(path); }
+        ~Dir() {
+            std::error_code ec;
+            if (::getpid() == owner) std::filesystem::remove_all(path, ec);  // not in a fork
+        }
+        pid_t owner = ::getpid();
+    };
+    static Dir dir;
+    return dir.path;
 }
+
+/// A path in this process's temporary folder (processTempDir).
+inline std::string tempPath(const std::string& name) { return processTempDir() + "/" + name; }
 
 /// A volume given by a function of the level-0 voxel index (x, y, z).
 class FunctionSource : public VolumeSource {

@@ -13,6 +13,7 @@
 
 #include "ingest/pyramid_builder.h"
 #include "ingest/store_reader.h"
+#include "ingest/test_support.h"
 #include "ingest/volume_source.h"
 
 namespace brickray {
@@ -115,8 +116,8 @@ TEST(Zarr, EveryCodecAndSeparatorRoundTripsWithItsAffine) {
     for (std::string codec : {"raw", "zlib", "gzip", "zstd", "blosc"})
         for (std::string sep : {".", "/"}) {
             SCOPED_TRACE(codec + " '" + sep + "'");
-            std::string dir = testing::TempDir() + "/" + std::to_string(::getpid()) + "-z-" +
-                              codec + (sep == "." ? "dot" : "slash") + ".zarr";
+            std::string dir = testing_support::tempPath("z-" + codec +
+                                                        (sep == "." ? "dot" : "slash") + ".zarr");
             fs::remove_all(dir);
             writeOmeZarr(dir, codec, sep, dims, 2, {1, 16, 16, 16}, pattern);
             SourceOptions o;
@@ -161,7 +162,7 @@ TEST(Zarr, EveryCodecAndSeparatorRoundTripsWithItsAffine) {
 }
 
 TEST(Zarr, BadInputsAreNamed) {
-    std::string dir = testing::TempDir() + "/" + std::to_string(::getpid()) + "-bad.zarr";
+    std::string dir = testing_support::tempPath("bad.zarr");
     fs::remove_all(dir);
     writeOmeZarr(dir, "zlib", ".", {20, 20, 20}, 1, {1, 8, 8, 8}, pattern);
     SourceOptions o;

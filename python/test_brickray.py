@@ -3,6 +3,7 @@ BRICKRAY_EXE naming the CLI): numpy in and out, the CLI's image of the same scen
 renderers keeping their caches, errors as exceptions, progress callbacks, and the GIL released
 during work."""
 import os
+import shutil
 import subprocess
 import tempfile
 import threading
@@ -29,6 +30,7 @@ def phantom():
 class ModuleTest(unittest.TestCase):
     def setUp(self):
         self.dir = tempfile.mkdtemp(prefix="brickray-py-")
+        self.addCleanup(shutil.rmtree, self.dir, True)
 
     def path(self, name):
         return os.path.join(self.dir, name)

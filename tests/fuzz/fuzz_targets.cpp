@@ -15,14 +15,19 @@ namespace brickray::fuzz {
 
 namespace {
 
+/// This process's scratch folder, removed with its files when the process exits normally.
 std::string scratchDir() {
-    static std::string dir = [] {
-        std::string d = std::filesystem::temp_directory_path().string() + "/brickray-fuzz-" +
-                        std::to_string(::getpid());
-        std::filesystem::create_directories(d);
-        return d;
-    }();
-    return dir;
+    struct Dir {
+        std::string path = std::filesystem::temp_directory_path().string() + "/brickray-fuzz-" +
+                           std::to_string(::getpid());
+        Dir() { std::filesystem::create_directories(path); }
+        ~Dir() {
+            std::error_code ec;
+            std::filesystem::remove_all(path, ec);
+        }
+    };
+    static Dir dir;
+    return dir.path;
 }
 
 void writeFile(const std::string& path, const uint8_t* data, size_t size) {
