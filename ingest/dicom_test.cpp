@@ -15,9 +15,9 @@
 
 #include "ingest/dicom_reader.h"
 #include "ingest/dicom_test_support.h"
-#include "ingest/test_support.h"
 #include "ingest/pyramid_builder.h"
 #include "ingest/store_reader.h"
+#include "ingest/test_support.h"
 
 namespace brickray {
 namespace {

@@ -116,8 +116,8 @@ TEST(Zarr, EveryCodecAndSeparatorRoundTripsWithItsAffine) {
     for (std::string codec : {"raw", "zlib", "gzip", "zstd", "blosc"})
         for (std::string sep : {".", "/"}) {
             SCOPED_TRACE(codec + " '" + sep + "'");
-            std::string dir = testing_support::tempPath("z-" + codec +
-                                                        (sep == "." ? "dot" : "slash") + ".zarr");
+            std::string dir =
+                testing_support::tempPath("z-" + codec + (sep == "." ? "dot" : "slash") + ".zarr");
             fs::remove_all(dir);
             writeOmeZarr(dir, codec, sep, dims, 2, {1, 16, 16, 16}, pattern);
             SourceOptions o;

@@ -812,6 +812,15 @@ void main() {
                 // where nothing stops): a volume past its stop samples no more after it.
 #define SATURATE(v, s) saturate(v, s)
                 EACH(SATURATE);
+                // Every intensity volume the rest of the ray meets is past its stop: nothing
+                // can change the image (labels add nothing to a MIP), so the ray ends here.
+                bool open = false;
+                float tNext = latticeT(base, k, ds);
+#define OPEN(v, s)                                                                     \
+    open = open || (kindOf(v) == float(BRICKRAY_FUSED_INTENSITY) && s.best < 3.0e38 && \
+                    s.vf > max(s.vn, tNext))
+                EACH(OPEN);
+                if (!open) break;
             }
             continue;
         }
