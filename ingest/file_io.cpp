@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <signal.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -125,6 +126,13 @@ File File::openWrite(const std::string& path) {
     f.mPath = path;
     f.mFd = ::open(path.c_str(), O_WRONLY | O_CLOEXEC);
     if (f.mFd < 0) throwErrno("open for writing", path, errno);
+    return f;
+}
+
+File File::createMemory(const std::string& nameForMessages) {
+    File f;
+    f.mPath = nameForMessages;
+    f.mFd = ::memfd_create("brickray-scratch", MFD_CLOEXEC);
     return f;
 }
 

@@ -22,6 +22,9 @@ class File {
     /// Creates an unnamed temporary file in dir (O_TMPFILE); returns a closed File when the
     /// file system cannot, and throws IoError when dir is not writable.
     static File createAnonymous(const std::string& dir, const std::string& nameForMessages);
+    /// Creates an unnamed file in memory (memfd: never written back to a disk); returns a
+    /// closed File where the system cannot.
+    static File createMemory(const std::string& nameForMessages);
     File(File&& o) noexcept : mFd(o.mFd), mPath(std::move(o.mPath)) { o.mFd = -1; }
     File& operator=(File&& o) noexcept;
     File(const File&) = delete;

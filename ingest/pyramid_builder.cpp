@@ -594,11 +594,23 @@ StoreBuild::StoreBuild(VolumeSource& source, const std::string& outPath, const B
                                 info.sourcePath, g[a], a));
     }
 
+    // Encoded bricks go to scratch in chunks of up to 8 MiB per thread (a sixteenth of the
+    // budget over the threads). The scratch holds about the whole store: in memory when that
+    // fits easily (pass 2 then reads it from there, and it never reaches the disk), else a file
+    // beside the output written around the page cache.
+    mThreads = size_t(tbb::this_task_arena::max_concurrency());
+    const Vec3i& d = info.dims;
+    const double bound = double(d[0]) * double(d[1]) * double(d[2]) * double(eb) *
+                         std::pow(double(E) / B, 3) * 8 / 7 / mRanks;
+    const bool direct = opts.directScratch.value_or(bound > double(availableMemoryBytes()) / 4);
+
     // Output and scratch first, so an unwritable destination fails before any work. The other
     // ranks' scratch is a part file rank 0 reads their level 1 from.
     if (mRank == 0) {
         mOut.emplace(outPath, mRanks > 1);
-        mScratch = File::createAnonymous(parentDirectory(outPath), outPath + " (scratch)");
+        if (!direct) mScratch = File::createMemory(outPath + " (scratch)");
+        if (!mScratch.isOpen())
+            mScratch = File::createAnonymous(parentDirectory(outPath), outPath + " (scratch)");
         if (!mScratch.isOpen()) {
             std::string name = outPath + ".scratch-" + std::to_string(::getpid());
             mScratch = File::create(name);
@@ -606,23 +618,12 @@ StoreBuild::StoreBuild(VolumeSource& source, const std::string& outPath, const B
         }
     }
     if (mRanks > 1) connectRanks(outPath);
-
-    // Encoded bricks go to scratch in chunks of up to 8 MiB per thread (a sixteenth of the
-    // budget over the threads). The scratch holds about the whole store: in the page cache
-    // when that fits easily (pass 2 then reads it from memory), else around it.
-    mThreads = size_t(tbb::this_task_arena::max_concurrency());
-    {
-        const Vec3i& d = info.dims;
-        const double bound = double(d[0]) * double(d[1]) * double(d[2]) * double(eb) *
-                             std::pow(double(E) / B, 3) * 8 / 7 / mRanks;
-        const bool direct = opts.directScratch.value_or(bound > double(availableMemoryBytes()) / 4);
-        mScratchAppender.emplace(
-            mScratch, mScratchEnd,
-            std::clamp<uint64_t>(opts.memoryBudgetBytes / (16 * mThreads), 256 << 10, 8 << 20),
-            direct);
-        logDebug("scratch {} the page cache (up to {:.1f} GiB)", direct ? "around" : "in",
-                 bound / double(1 << 30));
-    }
+    mScratchAppender.emplace(
+        mScratch, mScratchEnd,
+        std::clamp<uint64_t>(opts.memoryBudgetBytes / (16 * mThreads), 256 << 10, 8 << 20),
+        direct);
+    logDebug("scratch {} (up to {:.1f} GiB)", direct ? "around the page cache" : "in memory",
+             bound / double(1 << 30));
 
     // Source checksum in the background (rank 0 writes the metadata).
     if (!info.sourceFile.empty() && mRank == 0)
