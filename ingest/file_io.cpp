@@ -13,6 +13,7 @@
 #include <cstring>
 #include <filesystem>
 #include <mutex>
+#include <utility>
 #include <vector>
 
 #include "core/error.h"
@@ -274,12 +275,21 @@ size_t writeDirect(const File& direct, const char* p, size_t n, uint64_t offset,
 SequentialWriter::SequentialWriter(File& file, uint64_t startOffset, size_t bufferBytes)
     : mFile(file), mOffset(startOffset) {
     mCap = std::max<size_t>(bufferBytes / kAlign * kAlign, 1 << 20);
-    mBuf = static_cast<char*>(std::aligned_alloc(kAlign, mCap));
-    if (!mBuf) throw std::bad_alloc();
+    for (char*& b : mBufs) {
+        b = static_cast<char*>(std::aligned_alloc(kAlign, mCap));
+        if (!b) {
+            std::free(mBufs[0]);
+            throw std::bad_alloc();
+        }
+    }
+    mBuf = mBufs[0];
     if (startOffset % kAlign == 0) mDirect = file.reopenDirect();
 }
 
-SequentialWriter::~SequentialWriter() { std::free(mBuf); }
+SequentialWriter::~SequentialWriter() {
+    if (mWriting.joinable()) mWriting.join();  // (an error here is the caller's already)
+    for (char* b : mBufs) std::free(b);
+}
 
 void SequentialWriter::append(const void* data, size_t n) {
     const char* p = static_cast<const char*>(data);
@@ -304,27 +314,45 @@ void SequentialWriter::commit(size_t n) {
     if (mUsed == mCap) flushBlocks(false);
 }
 
-void SequentialWriter::flushBlocks(bool all) {
-    size_t blocks = all ? mUsed : mUsed / kAlign * kAlign;
-    if (blocks == 0) return;
-    bool direct = mDirect.isOpen() && blocks % kAlign == 0;
-    if (direct) {
-        const size_t done = writeDirect(mDirect, mBuf, blocks, mOffset, mFile.path());
-        if (done < blocks) {  // not after all
-            mDirect = File();
-            mFile.writeAt(mBuf + done, blocks - done, mOffset + done);
-        }
-    } else {
-        mFile.writeAt(mBuf, blocks, mOffset);
+void SequentialWriter::writeBlocks(const char* p, size_t n, uint64_t at) {
+    if (mDirect.isOpen() && n % kAlign == 0) {
+        const size_t done = writeDirect(mDirect, p, n, at, mFile.path());
+        if (done == n) return;
+        mDirect = File();  // not after all
+        p += done, at += done, n -= done;
     }
+    mFile.writeAt(p, n, at);
+}
+
+void SequentialWriter::waitWrite() {
+    if (mWriting.joinable()) mWriting.join();
+    if (mWriteError) std::rethrow_exception(std::exchange(mWriteError, nullptr));
+}
+
+void SequentialWriter::flushBlocks(bool all) {
+    const size_t blocks = all ? mUsed : mUsed / kAlign * kAlign;
+    if (blocks == 0) return;
+    waitWrite();  // the other buffer is free again
+    char* full = mBuf;
+    char* next = full == mBufs[0] ? mBufs[1] : mBufs[0];
+    std::memcpy(next, full + blocks, mUsed - blocks);
+    const uint64_t at = mOffset;
     mOffset += blocks;
-    std::memmove(mBuf, mBuf + blocks, mUsed - blocks);
     mUsed -= blocks;
+    mBuf = next;
+    mWriting = std::thread([this, full, blocks, at] {
+        try {
+            writeBlocks(full, blocks, at);
+        } catch (...) {
+            mWriteError = std::current_exception();
+        }
+    });
 }
 
 void SequentialWriter::finish() {
     flushBlocks(false);
     flushBlocks(true);
+    waitWrite();
     mDirect = File();
 }
 

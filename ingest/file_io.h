@@ -3,7 +3,9 @@
 /// the file, and crash-safe output (write to a temporary name, fsync, rename, fsync the folder).
 #include <atomic>
 #include <cstdint>
+#include <exception>
 #include <string>
+#include <thread>
 
 namespace brickray {
 
@@ -102,10 +104,14 @@ class TemporaryNames {
 /// Sequential writer of a large region of a file, starting at a 4096-aligned offset: full
 /// 4096-byte blocks go through O_DIRECT when available (no page-cache copy, several times
 /// faster for multi-GB stores), the unaligned tail through the normal descriptor at finish().
+/// Two buffers of bufferBytes each: a full one is written by a background thread while the
+/// caller fills the other (a write error is thrown by the next flush or by finish()).
 class SequentialWriter {
   public:
     SequentialWriter(File& file, uint64_t startOffset, size_t bufferBytes);
     ~SequentialWriter();
+    SequentialWriter(const SequentialWriter&) = delete;
+    SequentialWriter& operator=(const SequentialWriter&) = delete;
     /// Offset at which the next appended byte will land.
     uint64_t position() const { return mOffset + mUsed; }
     void append(const void* data, size_t n);
@@ -113,16 +119,24 @@ class SequentialWriter {
     /// n does not fit (append instead).
     char* reserve(size_t n);
     void commit(size_t n);
-    /// Writes what is buffered (call once at the end).
+    /// Writes what is buffered and waits for every write (call once at the end).
     void finish();
 
   private:
+    /// Hands the buffer's whole blocks (all: everything) to the background write and goes on
+    /// in the other buffer with the tail.
     void flushBlocks(bool all);
+    void writeBlocks(const char* p, size_t n, uint64_t at);
+    /// Waits for the background write; rethrows its error.
+    void waitWrite();
     File& mFile;
     File mDirect;
     uint64_t mOffset;
+    char* mBufs[2] = {nullptr, nullptr};
     char* mBuf = nullptr;
     size_t mCap, mUsed = 0;
+    std::thread mWriting;
+    std::exception_ptr mWriteError;
 };
 
 /// Appends records from many threads to one file in large writes, optionally direct (O_DIRECT,

@@ -8,7 +8,9 @@
 
 #include <csignal>
 #include <filesystem>
+#include <vector>
 
+#include "core/error.h"
 #include "ingest/test_support.h"
 
 namespace brickray {
@@ -58,6 +60,55 @@ TEST(TemporaryNames, SigtermRemovesTheNames) {
     ASSERT_TRUE(WIFSIGNALED(status)) << "status " << status;
     EXPECT_EQ(WTERMSIG(status), SIGTERM);
     for (int i = 1; i <= count; ++i) EXPECT_FALSE(fs::exists(prefix + std::to_string(i))) << i;
+}
+
+// The writer's two buffers (one written in the background while the other fills) keep every
+// byte in order across many flushes, from append and reserve/commit, at aligned and unaligned
+// starts; a failed background write is reported, not lost.
+TEST(SequentialWriter, BytesLandInOrderAcrossManyFlushes) {
+    for (uint64_t start : {uint64_t(0), uint64_t(4096), uint64_t(1000)}) {
+        SCOPED_TRACE(start);
+        const std::string path = testing_support::tempPath("seq.bin");
+        File f = File::create(path);
+        std::vector<char> want(start, 0);
+        {
+            SequentialWriter w(f, start, 1 << 20);  // 1 MiB buffers: ~9 flushes below
+            uint32_t x = 12345;
+            for (int piece = 0; piece < 300; ++piece) {
+                const size_t n = 1 + (x = x * 1103515245u + 12345u) % 60000;
+                std::vector<char> bytes(n);
+                for (size_t i = 0; i < n; ++i) bytes[i] = char((x >> 8) + i * 7);
+                char* dst = piece % 2 ? w.reserve(n) : nullptr;
+                if (dst) {
+                    std::copy(bytes.begin(), bytes.end(), dst);
+                    w.commit(n);
+                } else {
+                    w.append(bytes.data(), n);
+                }
+                want.insert(want.end(), bytes.begin(), bytes.end());
+                EXPECT_EQ(w.position(), want.size());
+            }
+            w.finish();
+        }
+        ASSERT_EQ(f.size(), want.size());
+        std::vector<char> got(want.size());
+        f.readAt(got.data(), got.size(), 0);
+        EXPECT_TRUE(got == want);
+    }
+}
+
+TEST(SequentialWriter, AFailedBackgroundWriteIsThrown) {
+    File full = File::openWrite("/dev/full");  // every write fails with ENOSPC
+    SequentialWriter w(full, 0, 1 << 20);
+    std::vector<char> bytes(3 << 20, 'x');
+    bool thrown = false;
+    try {
+        w.append(bytes.data(), bytes.size());
+        w.finish();
+    } catch (const Error&) {
+        thrown = true;
+    }
+    EXPECT_TRUE(thrown);
 }
 
 }  // namespace

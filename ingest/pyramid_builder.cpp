@@ -459,6 +459,12 @@ class StoreBuild {
     // Pass 2: the coarse levels, then level 0, copied from scratch in Morton order.
     void writeCoarseLevels();
     void writeLevel0();
+    /// Each of the store writer's two buffers (one filled while the other is written): a
+    /// sixteenth of the budget, 2 to 32 MiB.
+    uint64_t writerBufferBytes() const {
+        return std::min<uint64_t>(32 << 20,
+                                  std::max<uint64_t>(mOpts.memoryBudgetBytes / 16, 2 << 20));
+    }
     /// Several processes: the ranks' level 0 placed one after another in the store, and their
     /// records, histogram bins and times to rank 0.
     void placeLevel0();
@@ -620,8 +626,7 @@ StoreBuild::StoreBuild(VolumeSource& source, const std::string& outPath, const B
     if (mRanks > 1) connectRanks(outPath);
     mScratchAppender.emplace(
         mScratch, mScratchEnd,
-        std::clamp<uint64_t>(opts.memoryBudgetBytes / (16 * mThreads), 256 << 10, 8 << 20),
-        direct);
+        std::clamp<uint64_t>(opts.memoryBudgetBytes / (16 * mThreads), 256 << 10, 8 << 20), direct);
     logDebug("scratch {} (up to {:.1f} GiB)", direct ? "around the page cache" : "in memory",
              bound / double(1 << 30));
 
@@ -1395,9 +1400,7 @@ void StoreBuild::writeCoarseLevels() {
         std::vector<char> zeros(mDataOffset - mIndexOffset, 0);
         f.writeAt(zeros.data(), zeros.size(), mIndexOffset);
     }
-    mWriter.emplace(
-        f, mDataOffset,
-        std::min<uint64_t>(64 << 20, std::max<uint64_t>(mOpts.memoryBudgetBytes / 8, 4 << 20)));
+    mWriter.emplace(f, mDataOffset, writerBufferBytes());
     std::vector<char> stored;
     for (int l = L - 1; l >= 1; --l) {
         for (BrickRecord& r : mLevels[size_t(l)]->records) {
@@ -1422,8 +1425,7 @@ void StoreBuild::writeLevel0() {
     // into its part file after its scratch, or (rank 0) into the store.
     LevelState& l0 = *mLevels[0];
     std::vector<BrickRecord>& records = mRanks > 1 ? mOwnLevel0 : l0.records;
-    const uint64_t bufferBytes =
-        std::min<uint64_t>(64 << 20, std::max<uint64_t>(mOpts.memoryBudgetBytes / 8, 4 << 20));
+    const uint64_t bufferBytes = writerBufferBytes();
     if (mRank > 0) {
         mLevel0Start = (mScratchEnd + kDataAlignment - 1) / kDataAlignment * kDataAlignment;
         mWriter.emplace(mScratch, mLevel0Start, bufferBytes);
