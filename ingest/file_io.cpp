@@ -95,11 +95,16 @@ void keepOnTermination(int slot) {
 
 }  // namespace
 
-File File::openRead(const std::string& path) {
+File File::openWith(const std::string& path, int flags, const char* what) {
     File f;
     f.mPath = path;
-    f.mFd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-    if (f.mFd < 0) throwErrno("open", path, errno);
+    f.mFd = ::open(path.c_str(), flags | O_CLOEXEC, 0644);
+    if (f.mFd < 0) throwErrno(what, path, errno);
+    return f;
+}
+
+File File::openRead(const std::string& path) {
+    File f = openWith(path, O_RDONLY, "open");
     struct stat st {};
     if (::fstat(f.mFd, &st) == 0 && S_ISDIR(st.st_mode))
         throw IoError(fmt::format("open '{}': is a directory", path));
@@ -107,27 +112,13 @@ File File::openRead(const std::string& path) {
 }
 
 File File::create(const std::string& path) {
-    File f;
-    f.mPath = path;
-    f.mFd = ::open(path.c_str(), O_RDWR | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-    if (f.mFd < 0) throwErrno("create", path, errno);
-    return f;
+    return openWith(path, O_RDWR | O_CREAT | O_TRUNC, "create");
 }
 
-File File::openUpdate(const std::string& path) {
-    File f;
-    f.mPath = path;
-    f.mFd = ::open(path.c_str(), O_RDWR | O_CLOEXEC);
-    if (f.mFd < 0) throwErrno("open for update", path, errno);
-    return f;
-}
+File File::openUpdate(const std::string& path) { return openWith(path, O_RDWR, "open for update"); }
 
 File File::openWrite(const std::string& path) {
-    File f;
-    f.mPath = path;
-    f.mFd = ::open(path.c_str(), O_WRONLY | O_CLOEXEC);
-    if (f.mFd < 0) throwErrno("open for writing", path, errno);
-    return f;
+    return openWith(path, O_WRONLY, "open for writing");
 }
 
 File File::createMemory(const std::string& nameForMessages) {

@@ -55,6 +55,8 @@ class File {
     File reopenDirect() const;
 
   private:
+    /// open(2) with flags (and O_CLOEXEC); throws IoError "`what` 'path': reason".
+    static File openWith(const std::string& path, int flags, const char* what);
     int mFd = -1;
     std::string mPath;
 };
