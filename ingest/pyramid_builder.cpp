@@ -1419,10 +1419,10 @@ void StoreBuild::writeCoarseLevels() {
 
 void StoreBuild::writeLevel0() {
     // Pass 1 encoded level 0 into scratch in the order its tiles ran; here it is copied out in
-    // Morton order (the records are sorted), in batches that fit an eighth of the budget, read
-    // by all threads. Float bins need the histogram's span, known only now: float bricks are
-    // decoded on the way and binned. Several processes: this rank's records (a Morton range),
-    // into its part file after its scratch, or (rank 0) into the store.
+    // Morton order (the records are sorted), in batches that fit one writer buffer (a sixteenth
+    // of the budget), read by all threads. Float bins need the histogram's span, known only now:
+    // float bricks are decoded on the way and binned. Several processes: this rank's records (a
+    // Morton range), into its part file after its scratch, or (rank 0) into the store.
     LevelState& l0 = *mLevels[0];
     std::vector<BrickRecord>& records = mRanks > 1 ? mOwnLevel0 : l0.records;
     const uint64_t bufferBytes = writerBufferBytes();
