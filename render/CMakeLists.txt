@@ -2,7 +2,7 @@
 # double-precision reference renderer and image output.
 add_library(brickray_render STATIC transfer_function.cpp render_settings.cpp raycaster.cpp
   reference.cpp image_io.cpp labels.cpp fusion.cpp tiles.cpp diagnostics.cpp
-  pass_resources.cpp camera.cpp fusion_reference.cpp viewer_script.cpp tf_formats.cpp annotations.cpp slice.cpp
+  pass_resources.cpp camera.cpp fusion_reference.cpp viewer_script.cpp tf_formats.cpp colormaps.cpp annotations.cpp slice.cpp
   slice_views.cpp registration.cpp mesh.cpp mesh_io.cpp mesh_layers.cpp mesh_trace.cpp decompose.cpp)
 target_include_directories(brickray_render PUBLIC ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR})
 target_link_libraries(brickray_render PUBLIC brickray_paging
@@ -28,7 +28,7 @@ if(BRICKRAY_BUILD_TESTS)
   brickray_render_test(render_tests raycaster_test.cpp fault_test.cpp image_io_test.cpp)
   # CPU-only unit tests of the settings, transfer functions and label tables (no device).
   add_executable(render_settings_tests render_settings_test.cpp transfer_function_test.cpp
-    labels_test.cpp viewer_script_test.cpp tf_formats_test.cpp
+    labels_test.cpp viewer_script_test.cpp tf_formats_test.cpp colormaps_test.cpp
     annotations_test.cpp decompose_test.cpp slice_views_test.cpp mesh_test.cpp)
   target_link_libraries(render_settings_tests PRIVATE brickray_render GTest::gtest_main)
   gtest_discover_tests(render_settings_tests DISCOVERY_TIMEOUT 60)

@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "core/error.h"
+#include "render/colormaps.h"
 #include "render/tf_formats.h"
 
 namespace brickray {
@@ -121,8 +122,11 @@ TransferFunction parseTransferFunction(const std::string& text, const std::strin
 }
 
 std::vector<std::string> transferFunctionPresets() {
-    return {"ct-bone",   "ct-soft", "ct-vessels", "mri",  "mri-brain", "grey", "hot",
-            "cool-warm", "green",   "magenta",    "cyan", "yellow",    "red",  "blue"};
+    std::vector<std::string> names = {"ct-bone",   "ct-soft", "ct-vessels", "mri",
+                                      "mri-brain", "grey",    "hot",        "cool-warm"};
+    for (const auto& n : perceptualColormapNames()) names.push_back(n);
+    for (const char* n : {"green", "magenta", "cyan", "yellow", "red", "blue"}) names.push_back(n);
+    return names;
 }
 
 double histogramPercentile(const StoreMeta& m, double fraction, bool excludeBackground) {
@@ -194,6 +198,15 @@ TransferFunction loadTransferFunction(const std::string& name, const StoreMeta& 
             lo, h2, lo, h2);
         tf = parseParaViewPreset(pv, name);
         tf.name = name;
+    } else if (isPerceptualColormap(name)) {
+        // The map's 256 colours over the range grey spans, with grey's opacity ramp.
+        const double lo = histogramPercentile(meta, 0.0, true);
+        const double hi = std::max(pct(0.995), lo + 1e-6);
+        const auto colours = perceptualColormap(name, 256);
+        for (size_t i = 0; i < colours.size(); ++i) {
+            const double f = double(i) / double(colours.size() - 1);
+            tf.points.push_back({lerp(lo, hi, f), colours[i][0], colours[i][1], colours[i][2], f});
+        }
     } else if (const auto c = channelColour(name)) {
         // One colour, its opacity rising from 0 to 1 over the upper three quarters of the
         // foreground (like grey: MIP shows the channel at full brightness).

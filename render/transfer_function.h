@@ -42,9 +42,10 @@ struct TransferFunction {
 
 /// Parses the JSON text; errors name `source` and the problem.
 TransferFunction parseTransferFunction(const std::string& json, const std::string& source);
-/// A preset name (ct-bone, ct-soft, ct-vessels, mri, mri-brain, grey, hot, cool-warm, and the
-/// single colours green, magenta, cyan, yellow, red, blue) or a file (ours, a ParaView preset,
-/// a Slicer .vp). All but the CT presets place their ramps by the store's histogram.
+/// A preset name (ct-bone, ct-soft, ct-vessels, mri, mri-brain, grey, hot, cool-warm, the
+/// perceptual maps viridis, magma, inferno, plasma (render/colormaps.h; opacity as grey's), and
+/// the single colours green, magenta, cyan, yellow, red, blue) or a file (ours, a ParaView
+/// preset, a Slicer .vp). All but the CT presets place their ramps by the store's histogram.
 TransferFunction loadTransferFunction(const std::string& nameOrPath, const StoreMeta& meta);
 std::vector<std::string> transferFunctionPresets();
 /// The default preset of channel c of a multi-channel input: its own colour when the input

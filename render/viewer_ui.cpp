@@ -135,7 +135,10 @@ void Viewer::buildUi(const ViewerFrame& last) {
                              ImVec2(260, 40));
         }
         auto& pts = sel.tf->points;
-        for (size_t i = 0; i < pts.size(); ++i) {
+        // A colour map's many points fold into one node (open it to edit them one by one).
+        const bool many = pts.size() > 16;
+        const bool listed = !many || ImGui::TreeNode("points", "%zu points", pts.size());
+        for (size_t i = 0; listed && i < pts.size(); ++i) {
             ImGui::PushID(int(i));
             float v = float(pts[i].value);
             float c[4] = {float(pts[i].r), float(pts[i].g), float(pts[i].b), float(pts[i].a)};
@@ -153,11 +156,12 @@ void Viewer::buildUi(const ViewerFrame& last) {
             }
             ImGui::PopID();
         }
-        if (ImGui::SmallButton("add point")) {
+        if (listed && ImGui::SmallButton("add point")) {
             TfPoint p = pts.back();
             p.value += (m.valueMax - m.valueMin) * 0.05;
             pts.push_back(p);
         }
+        if (many && listed) ImGui::TreePop();
         std::sort(pts.begin(), pts.end(),
                   [](const TfPoint& x, const TfPoint& y) { return x.value < y.value; });
         if (mScene.layers.size() == 1) b.tf = sel.tf;
