@@ -133,7 +133,10 @@ FusionRenderer::FusionRenderer(vk::Context& ctx, const std::vector<FusionLayer>&
                                        vk::MemoryUse::Upload, "fuse params"});
 }
 
-FusionRenderer::~FusionRenderer() = default;
+FusionRenderer::~FusionRenderer() {
+    // A frame still in flight reads the buffers freed below: let it finish.
+    if (mCmd) mCmd->wait();
+}
 
 const FusionRenderer::Plan& FusionRenderer::planFor(const FusionSettings& fs) {
     if (!mPlanFor || !(*mPlanFor == fs)) {
@@ -495,15 +498,20 @@ void FusionRenderer::setFrontOpacity(std::vector<float> alpha) {
 }
 
 std::vector<FrameStats> FusionRenderer::runOne(const FusionSettings& fs, const Plan& p) {
+    submitOne(fs, p);
+    return finishOne(p);
+}
+
+void FusionRenderer::submitOne(const FusionSettings& fs, const Plan& p) {
     const Camera& v = fs.base.camera;
-    const FrameRays rays = frameRays(v);
+    mRays = frameRays(v);
     const std::vector<size_t> used = p.used();
-    std::vector<FrameStats> stats(mPagers.size());
+    mSubmitted.assign(mPagers.size(), FrameStats{});
     mCmd->begin();
-    for (size_t i : used) stats[i] = mPagers[i]->beginFrame(rays, *mCmd);
+    for (size_t i : used) mSubmitted[i] = mPagers[i]->beginFrame(mRays, *mCmd);
     if (!p.single && !p.fused.empty()) {
         for (size_t e = 0; e < p.fused.size(); ++e)
-            mFuse.frame[e] = mPagers[p.fused[e]]->frameParams(rays);
+            mFuse.frame[e] = mPagers[p.fused[e]]->frameParams(mRays);
         mFuse.tileFrame = ++mTileFrame;
         std::memcpy(mParams.mapped(), &mFuse, sizeof mFuse);
         std::memcpy(static_cast<uint8_t*>(mParams.mapped()) + sizeof mFuse, mDrawTiles.data(),
@@ -518,10 +526,15 @@ std::vector<FrameStats> FusionRenderer::runOne(const FusionSettings& fs, const P
     if (p.single) mSingle[p.fused[0]]->record(*mCmd);
     for (size_t i : p.overlays) mSingle[i]->record(*mCmd);
     mCmd->barrier();
+    mCmd->submit();
+}
+
+std::vector<FrameStats> FusionRenderer::finishOne(const Plan& p) {
     double gpuMs = 0;
-    for (const auto& [name, ms] : mCmd->submitAndWait()) gpuMs += ms;
-    for (size_t i : used) {
-        mPagers[i]->endFrame(rays, stats[i]);
+    for (const auto& [name, ms] : mCmd->wait()) gpuMs += ms;
+    std::vector<FrameStats> stats = std::move(mSubmitted);
+    for (size_t i : p.used()) {
+        mPagers[i]->endFrame(mRays, stats[i]);
         stats[i].gpuMs = gpuMs;
     }
     return stats;
@@ -558,6 +571,12 @@ std::optional<GpuPager::SwitchStats> FusionRenderer::switchStore(size_t layer, c
 }
 
 RenderImage FusionRenderer::frame(const FusionSettings& fs, FrameStats* out) {
+    beginFrame(fs);
+    return endFrame(out);
+}
+
+void FusionRenderer::beginFrame(const FusionSettings& fs) {
+    if (mInFlight) throw UsageError("fusion: a frame is in flight (endFrame first)");
     if (fs.layers.size() != mLayers.size())
         throw UsageError("fusion: the settings name another number of volumes");
     // A volume moved (the viewer's nudges and registrations): its pager places it anew.
@@ -565,7 +584,16 @@ RenderImage FusionRenderer::frame(const FusionSettings& fs, FrameStats* out) {
         mPagers[i]->setRegistration(fs.layers[i].registration);
     const Plan& p = planFor(fs);
     prepare(fs, p);
-    std::vector<FrameStats> stats = runOne(fs, p);
+    submitOne(fs, p);
+    mInFlight = fs;
+}
+
+RenderImage FusionRenderer::endFrame(FrameStats* out) {
+    if (!mInFlight) throw UsageError("fusion: no frame in flight (beginFrame first)");
+    const FusionSettings fs = std::move(*mInFlight);
+    mInFlight.reset();
+    const Plan& p = mPlan;
+    std::vector<FrameStats> stats = finishOne(p);
     mConverged = true;
     mSaturated = false;
     for (size_t i : p.used()) {

@@ -89,6 +89,12 @@ class FusionRenderer {
     void setFrontOpacity(std::vector<float> alpha);
     /// One progressive frame over all layers (one submission).
     RenderImage frame(const FusionSettings& settings, FrameStats* fs = nullptr);
+    /// frame() in two halves, so the CPU works while the device draws (the viewer presents
+    /// the last frame meanwhile): beginFrame uploads, records and submits; endFrame waits and
+    /// returns the image. Between them nothing else may be called on the renderer.
+    void beginFrame(const FusionSettings& settings);
+    RenderImage endFrame(FrameStats* fs = nullptr);
+    bool frameInFlight() const { return mInFlight.has_value(); }
     GpuPager& pager(size_t layer) { return *mPagers[layer]; }
     /// Layer `layer` draws `next` from now on (a series' next time point): its pager keeps
     /// the bricks identical in both (GpuPager::switchStore). nullopt, changing nothing, when
@@ -130,6 +136,9 @@ class FusionRenderer {
     vk::ComputePipeline& pipeline(const Plan& plan, const RenderSettings& base, uint32_t kinds);
     RenderImage compose(const FusionSettings& settings, const Plan& plan);
     std::vector<FrameStats> runOne(const FusionSettings& settings, const Plan& plan);
+    /// runOne's halves: record and submit; wait and finish the pagers' frames.
+    void submitOne(const FusionSettings& settings, const Plan& plan);
+    std::vector<FrameStats> finishOne(const Plan& plan);
     /// The tiles the fused pass draws from the next frame on (prepare: all of them).
     void setTiles(std::vector<uint32_t> tiles);
     /// The tiles whose rays met a missing brick in the last frame.
@@ -152,6 +161,11 @@ class FusionRenderer {
     bool mConverged = false, mSaturated = false;
     Plan mPlan;
     std::optional<FusionSettings> mPlanFor;
+    /// The frame submitted and not yet finished (submitOne to finishOne): its rays and the
+    /// pagers' stats so far; and the settings of beginFrame's frame until endFrame.
+    FrameRays mRays;
+    std::vector<FrameStats> mSubmitted;
+    std::optional<FusionSettings> mInFlight;
 };
 
 /// The overlay rule, in place: C = w Co + (1 - w Ao) C, A = w Ao + (1 - w Ao) A

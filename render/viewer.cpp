@@ -52,7 +52,8 @@ nlohmann::json ViewerFrame::toJson() const {
                         {"bytes_read", bytesRead},
                         {"bytes_read_total", bytesReadTotal},
                         {"host_bytes", hostBytes},
-                        {"gpu_bytes", gpuBytes}};
+                        {"gpu_bytes", gpuBytes},
+                        {"image_hash", fmt::format("{:016x}", imageHash)}};
     if (crosshair) {
         j["crosshair"] = *crosshair;
         j["slices"] = slices;
@@ -83,75 +84,70 @@ Viewer::~Viewer() {
 
 ViewerFrame Viewer::renderFrame(bool moving, vk::Window* window, bool drawUi,
                                 std::vector<uint8_t>* capture) {
-    const auto t0 = Clock::now();
+    submitFrame(moving, window);
+    collectFrame();
+    return presentFrame(window, drawUi, capture);
+}
+
+void Viewer::submitFrame(bool moving, vk::Window* window) {
+    if (mInFlight) throw UsageError("viewer: a frame is in flight");
+    Frame f;
+    f.t0 = Clock::now();
+    f.moving = moving;
     finishRegistration(false);
-    FusionSettings fs = mScene;
+    f.fs = mScene;
     if (window) {
-        fs.base.camera.width = window->width();
-        fs.base.camera.height = window->height();
+        f.fs.base.camera.width = window->width();
+        f.fs.base.camera.height = window->height();
     }
-    mWindowW = fs.base.camera.width, mWindowH = fs.base.camera.height;
-    const ViewLayout views = layoutViews(mOpts.layout, mWindowW, mWindowH);
-    ViewerFrame r;
-    RenderImage whole;
-    if (mOpts.layout != ViewerLayout::ThreeD) {
-        whole.width = mWindowW, whole.height = mWindowH;
-        whole.rgba.assign(size_t(mWindowW) * mWindowH * 4, 0.f);
-        for (size_t i = 3; i < whole.rgba.size(); i += 4) whole.rgba[i] = 1;
-        updateSlices(views, r);
-        for (int v = 0; v < kSliceViews; ++v)
-            blitImage(whole, mSliceImages[size_t(v)], views.slices[size_t(v)]);
-    }
-    FrameStats f;
-    if (!views.view3d.empty()) {
-        fs.base.camera.width = views.view3d.w;
-        fs.base.camera.height = views.view3d.h;
-        const uint32_t fullW = fs.base.camera.width, fullH = fs.base.camera.height;
-        const bool reduced = moving && mOpts.movingDivisor > 1;
+    mWindowW = f.fs.base.camera.width, mWindowH = f.fs.base.camera.height;
+    f.views = layoutViews(mOpts.layout, mWindowW, mWindowH);
+    if (!f.views.view3d.empty()) {
+        Camera& cam = f.fs.base.camera;
+        cam.width = f.views.view3d.w;
+        cam.height = f.views.view3d.h;
+        f.fullW = cam.width, f.fullH = cam.height;
+        f.reduced = moving && mOpts.movingDivisor > 1;
         if (moving) {
-            fs.base.camera.lodBias = std::max(fs.base.camera.lodBias, 0.25) * mOpts.movingLodFactor;
-            fs.base.camera.stepVoxels *= mOpts.movingStepFactor;
+            cam.lodBias = std::max(cam.lodBias, 0.25) * mOpts.movingLodFactor;
+            cam.stepVoxels *= mOpts.movingStepFactor;
         }
-        if (reduced) {
+        if (f.reduced) {
             // Fewer, larger pixels over the same view (the footprint rule coarsens with them).
             const double d = mOpts.movingDivisor;
-            fs.base.camera.width = std::max(1u, uint32_t(std::lround(fullW / d)));
-            fs.base.camera.height = std::max(1u, uint32_t(std::lround(fullH / d)));
+            cam.width = std::max(1u, uint32_t(std::lround(f.fullW / d)));
+            cam.height = std::max(1u, uint32_t(std::lround(f.fullH / d)));
         }
-        mLast = mRenderer->frame(fs, &f);
-        if (reduced) mLast = resizeImage(mLast, fullW, fullH);
-        Camera cam3d = mScene.base.camera;
-        cam3d.width = fullW, cam3d.height = fullH;
-        if (mOpts.annotations.any()) {
-            const TransferFunction* tf = &mOpts.annotationTf;
-            for (const FusionLayer& l : mScene.layers)
-                if (l.role == LayerRole::Intensity) {
-                    if (l.tf)
-                        tf = &*l.tf;
-                    else if (mScene.base.tf)
-                        tf = &*mScene.base.tf;
-                    break;
-                }
-            drawAnnotations(mLast, cam3d, mOpts.annotations, *tf);
-        }
-        if (mOpts.layout != ViewerLayout::ThreeD) {
-            if (mOpts.showPlanes) {
-                const auto [lo, hi] = worldBounds(mScene.layers[0].store->meta());
-                drawPlaneOutlines(mLast, cam3d, lo, hi, mCrosshair);
-            }
-            blitImage(whole, mLast, views.view3d);
-        }
+        mRenderer->beginFrame(f.fs);
     }
-    if (mOpts.layout != ViewerLayout::ThreeD) mLast = std::move(whole);
+    mInFlight = std::move(f);
+    // The slice views are drawn on the CPU while the device draws the 3D view.
+    if (mOpts.layout != ViewerLayout::ThreeD) {
+        Frame& g = *mInFlight;
+        g.whole.width = mWindowW, g.whole.height = mWindowH;
+        g.whole.rgba.assign(size_t(mWindowW) * mWindowH * 4, 0.f);
+        for (size_t i = 3; i < g.whole.rgba.size(); i += 4) g.whole.rgba[i] = 1;
+        updateSlices(g.views, g.r);
+        for (int v = 0; v < kSliceViews; ++v)
+            blitImage(g.whole, mSliceImages[size_t(v)], g.views.slices[size_t(v)]);
+    }
+}
+
+void Viewer::collectFrame() {
+    if (!mInFlight) throw UsageError("viewer: no frame in flight");
+    Frame f = std::move(*mInFlight);
+    mInFlight.reset();
+    if (!f.views.view3d.empty()) f.image = mRenderer->endFrame(&f.stats);
+    ViewerFrame& r = f.r;
     r.registering = registering();
     r.frame = ++mFrame;
-    r.moving = moving;
-    r.renderWidth = views.view3d.empty() ? 0 : fs.base.camera.width;
-    r.renderHeight = views.view3d.empty() ? 0 : fs.base.camera.height;
-    r.converged = (views.view3d.empty() || mRenderer->converged()) && !moving && !registering();
-    r.gpuMs = f.gpuMs;
-    r.requests = f.requests;
-    r.uploads = f.uploads;
+    r.moving = f.moving;
+    r.renderWidth = f.views.view3d.empty() ? 0 : f.fs.base.camera.width;
+    r.renderHeight = f.views.view3d.empty() ? 0 : f.fs.base.camera.height;
+    r.converged = (f.views.view3d.empty() || mRenderer->converged()) && !f.moving && !registering();
+    r.gpuMs = f.stats.gpuMs;
+    r.requests = f.stats.requests;
+    r.uploads = f.stats.uploads;
     for (size_t i = 0; i < mRenderer->layerCount(); ++i) {
         const PagerStats p = mRenderer->pager(i).stats();
         r.resident += p.residentSlots;
@@ -165,18 +161,70 @@ ViewerFrame Viewer::renderFrame(bool moving, vk::Window* window, bool drawUi,
     r.bytesReadTotal += mBytesReadEarlier;  // and the series' earlier renderers
     r.bytesRead = r.bytesReadTotal - mBytesReadBefore;
     mBytesReadBefore = r.bytesReadTotal;
-    mLastRgba = toRgba8(mLast);
-    if (window) {
-        window->beginUi();
-        if (drawUi) buildUi(r);
-        window->present(mLastRgba, drawUi, capture);
-        r.presented = true;
+    mCollected = std::move(f);
+}
+
+ViewerFrame Viewer::presentFrame(vk::Window* window, bool drawUi, std::vector<uint8_t>* capture) {
+    if (!mCollected) throw UsageError("viewer: no frame collected");
+    Frame f = std::move(*mCollected);
+    mCollected.reset();
+    ViewerFrame r = std::move(f.r);
+    if (!f.views.view3d.empty()) {
+        if (f.reduced) f.image = resizeImage(f.image, f.fullW, f.fullH);
+        Camera cam3d = f.fs.base.camera;
+        cam3d.width = f.fullW, cam3d.height = f.fullH;
+        if (mOpts.annotations.any()) {
+            const TransferFunction* tf = &mOpts.annotationTf;
+            for (const FusionLayer& l : f.fs.layers)
+                if (l.role == LayerRole::Intensity) {
+                    if (l.tf)
+                        tf = &*l.tf;
+                    else if (f.fs.base.tf)
+                        tf = &*f.fs.base.tf;
+                    break;
+                }
+            drawAnnotations(f.image, cam3d, mOpts.annotations, *tf);
+        }
+        if (f.whole.width > 0) {
+            if (mOpts.showPlanes) {
+                const auto [lo, hi] = worldBounds(f.fs.layers[0].store->meta());
+                drawPlaneOutlines(f.image, cam3d, lo, hi, mCrosshair);
+            }
+            blitImage(f.whole, f.image, f.views.view3d);
+        }
     }
-    r.frameMs = msSince(t0);
+    mLast = f.whole.width > 0 ? std::move(f.whole) : std::move(f.image);
+    mLastRgba = toRgba8(mLast);
+    r.imageHash = 0xcbf29ce484222325ull;
+    for (uint8_t b : mLastRgba) r.imageHash = (r.imageHash ^ b) * 0x100000001b3ull;
+    if (window) {
+        // A window resized since the frame was submitted gets the next frame instead.
+        if (mLastRgba.size() == size_t(window->width()) * window->height() * 4) {
+            window->beginUi();
+            if (drawUi) buildUi(r);
+            window->present(mLastRgba, drawUi, capture);
+            r.presented = true;
+        }
+    }
+    // The frame's time: from its submission, or from the last presentation where the device
+    // drew it while the CPU presented the one before (pipelined frames).
+    const auto now = Clock::now();
+    const auto from = std::max(f.t0, mLastPresent);
+    mLastPresent = now;
+    r.frameMs = std::chrono::duration<double, std::milli>(now - from).count();
     const double seconds = r.frameMs / 1000;
     mStreamRate = 0.8 * mStreamRate + 0.2 * (seconds > 0 ? double(r.bytesRead) / seconds : 0);
     mLastFrameTime = r.frameMs;
     return r;
+}
+
+void Viewer::drainFrame(vk::Window* window, std::vector<ViewerFrame>* frames, int step) {
+    if (mInFlight) collectFrame();
+    if (mCollected) {
+        ViewerFrame r = presentFrame(window, mOpts.hud, nullptr);
+        r.step = step;
+        if (frames) frames->push_back(r);
+    }
 }
 
 void Viewer::writeScreenshot(const std::string& path, const std::vector<uint8_t>* captured) {
@@ -196,6 +244,9 @@ void Viewer::setTime(int t) {
         throw UsageError(
             fmt::format("time {}: the series has {} time points (0..{})", t, n, n - 1));
     if (t == mTime) return;
+    // The store changes under the renderer: a frame in flight (the panel's slider moves
+    // during a pipelined presentation) is finished first.
+    if (mInFlight) collectFrame();
     // Another store in the first layer. Where its pyramid has the same bricks recorded, the
     // renderer stays and keeps every resident brick whose bytes are the same at both time
     // points (on the GPU and in the host cache); else a renderer of its own (its pager, GPU
@@ -443,10 +494,22 @@ std::vector<ViewerFrame> Viewer::runScript(const ViewerScript& script, vk::Windo
         for (int f = 1; f <= s.frames; ++f) {
             if (window) window->pollEvents();
             mScene.base.camera = lerpCamera(from, to, double(f) / s.frames);
-            ViewerFrame r = renderFrame(true, window, mOpts.hud, nullptr);
-            r.step = int(si);
-            frames.push_back(r);
+            if (!mOpts.pipelined) {
+                ViewerFrame r = renderFrame(true, window, mOpts.hud, nullptr);
+                r.step = int(si);
+                frames.push_back(r);
+                continue;
+            }
+            // Frame f is submitted, then frame f - 1 presented while the device draws it.
+            if (mInFlight) collectFrame();
+            submitFrame(true, window);
+            if (mCollected) {
+                ViewerFrame r = presentFrame(window, mOpts.hud, nullptr);
+                r.step = int(si);
+                frames.push_back(r);
+            }
         }
+        drainFrame(window, &frames, int(si));
         mScene.base.camera.eye = to.eye;
         mScene.base.camera.lookAt = to.lookAt;
         mScene.base.camera.up = to.up;
@@ -513,7 +576,14 @@ void Viewer::run(vk::Window& window) {
     };
     ViewerFrame last;
     bool complete = false;
+    auto collect = [&] {
+        collectFrame();
+        complete = mCollected->r.converged;
+    };
     while (!window.shouldClose()) {
+        // The frame in flight is waited for before the input is read: what the input changes
+        // (a time step, a registration's pose) must not change the renderer under it.
+        if (mInFlight) collect();
         window.pollEvents();
         finishRegistration(false);  // a background registration that finished moves the volume
         ImGuiIO& io = ImGui::GetIO();
@@ -668,7 +738,8 @@ void Viewer::run(vk::Window& window) {
         const std::string key = settingsKey();
         if (key != lastKey) complete = false;
         lastKey = key;
-        if (complete && !moving) {
+        const bool render = !(complete && !moving);
+        if (!render && !mCollected) {
             // Nothing changed and every wanted brick is in: keep presenting the last image
             // (the UI stays live) without rendering.
             window.beginUi();
@@ -680,9 +751,16 @@ void Viewer::run(vk::Window& window) {
             glfwWaitEventsTimeout(0.05);
             continue;
         }
-        last = renderFrame(moving, &window, mOpts.hud, nullptr);
-        complete = last.converged;
+        // Pipelined: the next frame is submitted, then the last one presented while the
+        // device draws it. Otherwise the next is drawn and presented.
+        if (render) {
+            submitFrame(moving, &window);
+            if (!mOpts.pipelined) collect();
+        }
+        if (mCollected) last = presentFrame(&window, mOpts.hud, nullptr);
     }
+    if (mInFlight) collectFrame();
+    mCollected.reset();
 }
 
 }  // namespace brickray

@@ -44,6 +44,10 @@ struct ViewerOptions {
     int movingDivisor = 2;
     double movingLodFactor = 2;
     double movingStepFactor = 2;
+    /// Frames are pipelined: the next frame is submitted before the last one is presented,
+    /// so its upscaling, annotations, UI and presentation run while the device draws the
+    /// next (false: each frame is presented before the next is submitted).
+    bool pipelined = true;
     bool hud = true;
     /// A time series (`view --series`): the stores of its time points, in order; the first
     /// layer of the scene shows one of them (a key steps, the panel's slider scrubs, a script
@@ -80,6 +84,8 @@ struct ViewerFrame {
     std::optional<Vec3d> crosshair;
     nlohmann::json slices;
     bool registering = false;  ///< a registration runs in the background
+    /// FNV-1a (64-bit) of the frame's 8-bit RGBA image: tells frames apart in the stats.
+    uint64_t imageHash = 0;
     nlohmann::json toJson() const;
 };
 
@@ -128,8 +134,19 @@ class Viewer {
 
   private:
     struct Ui;
+    /// One frame, start to presentation (script holds and screenshots).
     ViewerFrame renderFrame(bool moving, vk::Window* window, bool drawUi,
                             std::vector<uint8_t>* capture);
+    /// renderFrame in three phases, so a frame's presentation can follow the next frame's
+    /// submission: submitFrame sets the frame up and submits its 3D view (then draws the
+    /// slices while the device works); collectFrame waits for it; presentFrame finishes and
+    /// presents the collected frame. Between collect and submit nothing is in flight.
+    void submitFrame(bool moving, vk::Window* window);
+    void collectFrame();
+    ViewerFrame presentFrame(vk::Window* window, bool drawUi, std::vector<uint8_t>* capture);
+    /// Collects and presents a frame still in flight (before anything that changes the
+    /// renderer: a time step, a registration's pose, a screenshot).
+    void drainFrame(vk::Window* window, std::vector<ViewerFrame>* frames, int step);
     void buildUi(const ViewerFrame& last);
     void applyStep(const ViewerStep& s);
     void applyClip();  ///< the command line's clip planes plus the panel's
@@ -166,6 +183,19 @@ class Viewer {
     std::array<SlicePlane, kSliceViews> mSlicePlanes;
     std::string mSliceKey;
     uint32_t mWindowW = 0, mWindowH = 0;  ///< the last frame's whole size
+    /// A frame between submitFrame and presentFrame.
+    struct Frame {
+        std::chrono::steady_clock::time_point t0;
+        bool moving = false, reduced = false;
+        FusionSettings fs;  ///< as the 3D view draws it (its size, moving LOD and step)
+        ViewLayout views;
+        uint32_t fullW = 0, fullH = 0;  ///< the 3D view's size in the window
+        RenderImage whole, image;       ///< the layout with slices; the 3D view's image
+        FrameStats stats;
+        ViewerFrame r;
+    };
+    std::optional<Frame> mInFlight, mCollected;
+    std::chrono::steady_clock::time_point mLastPresent{};
     // A background registration.
     struct PendingRegistration {
         int layer = 0;

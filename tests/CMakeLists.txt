@@ -33,7 +33,7 @@ set_tests_properties(paging_bench_blobs1024 PROPERTIES FIXTURES_REQUIRED blobs_s
 # The viewer under Xvfb (window, swapchain, HUD): scripted sessions on Colin27 and on the
 # generated 1024^3 store; screenshots against headless renders of the same cameras; a slow
 # loader (artificial delay per brick) never stalls a frame; the quad layout's slice views
-# against `brickray slice`. X11 and the driver keep
+# against `brickray slice`; pipelined frames equal sequential ones. X11 and the driver keep
 # allocations until exit, so sanitizer builds skip the leak check for these.
 set(_viewer_env XDG_RUNTIME_DIR=/tmp)
 set(_viewer_delay 100)
@@ -41,7 +41,7 @@ if(BRICKRAY_SANITIZE)
   list(APPEND _viewer_env ASAN_OPTIONS=detect_leaks=0)
   set(_viewer_delay 300)
 endif()
-foreach(_case ch2 blobs delay quad)
+foreach(_case ch2 blobs delay quad pipeline)
   if(_case STREQUAL "blobs")
     set(_store ${CMAKE_CURRENT_BINARY_DIR}/fixture_blobs1024.brk)
     set(_fixture blobs_store)

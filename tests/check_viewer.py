@@ -13,8 +13,11 @@
   view equals `brickray slice` of its plane through the crosshair off the crosshair's lines,
   a click in the axial view moves the crosshair under the cursor, and the 3D view is drawn.
 
+- pipelined frames (the next drawn while the last is presented) are the images of sequential
+  ones, frame for frame.
+
 Usage: check_viewer.py BRICKRAY WORKDIR ch2 STORE | blobs STORE | delay STORE [DELAY_MS] |
-       quad STORE
+       quad STORE | pipeline STORE
 (sanitizer builds pass a longer delay: their frames are slower)
 """
 import json
@@ -187,6 +190,38 @@ elif case == "quad":
         lit3d = int((a[:H // 2 - 1, :W // 2 - 1].max(axis=2) > 10).sum())
         if lit3d < (W // 2) * (H // 2) // 20:
             errors.append(f"quad step {step}: the 3D view is nearly empty ({lit3d} lit pixels)")
+elif case == "pipeline":
+    # The same orbit twice (the second pass finds its bricks resident), pipelined and not:
+    # every second-pass frame that asked for nothing and had no load pending in both runs
+    # must be the same image (a pipelined frame presented with another frame's camera, or
+    # before it was drawn, would differ), and the frames must differ from one another.
+    orbit = {"eye": [320, 280, 120], "look_at": [0, -18, 18], "up": [0, 0, 1], "frames": 10}
+    script = [{"view": "anterior", "hold": 200}, dict(orbit, hold=200),
+              {"view": "anterior", "hold": 200}, dict(orbit, hold=1)]
+    runs = {}
+    for name, extra in (("pipelined", ()), ("sequential", ("--no-pipeline",))):
+        j = view(script, "pipeline-" + name, extra)
+        runs[name] = [f for f in j["frames"] if f["step"] == 3 and f["moving"]]
+        s = j["summary"]
+        print(f"{name}: {s['frames']} frames, {s['presented']} presented, median "
+              f"{s['median_frame_ms']:.1f} ms")
+        if s["presented"] != s["frames"]:
+            errors.append(f"{name}: {s['presented']} of {s['frames']} frames presented")
+    a, b = runs["pipelined"], runs["sequential"]
+    if len(a) != 10 or len(b) != 10:
+        errors.append(f"second orbit: {len(a)} and {len(b)} moving frames, expected 10")
+    settled = [(x, y) for x, y in zip(a, b)
+               if x["requests"] == y["requests"] == 0 and x["loads_pending"] == y["loads_pending"] == 0]
+    same = sum(1 for x, y in settled if x["image_hash"] == y["image_hash"])
+    distinct = len({x["image_hash"] for x in a})
+    print(f"second orbit: {len(settled)} of {len(a)} frames settled in both runs, {same} identical, "
+          f"{distinct} distinct images")
+    if len(settled) < len(a) // 2:
+        errors.append(f"only {len(settled)} second-orbit frames had all their bricks")
+    if same != len(settled):
+        errors.append(f"{len(settled) - same} settled frames differ between pipelined and not")
+    if distinct < len(a) // 2:
+        errors.append(f"the orbit's frames are nearly all the same image ({distinct} distinct)")
 else:
     sys.exit(f"unknown case {case}")
 

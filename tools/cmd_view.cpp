@@ -23,7 +23,7 @@ Run addView(CLI::App& app) {
         double movingLod = 2, movingStep = 2;
         int movingDivisor = 2;
         std::string layout = "3d", crosshair;
-        bool noPlanes = false;
+        bool noPlanes = false, noPipeline = false;
     };
     auto o = std::make_shared<Opts>();
     addSceneOptions(app, o->scene);
@@ -51,6 +51,9 @@ Run addView(CLI::App& app) {
                  "scrubs, a script step's \"time\" picks");
     app.add_option("--loader-delay-us", o->loaderDelayUs,
                    "artificial delay per brick read (a slow disk; tests and demos)");
+    app.add_flag("--no-pipeline", o->noPipeline,
+                 "present each frame before the next is submitted (default: the next frame is "
+                 "drawn while the last is upscaled, annotated and presented)");
     app.add_option("--moving-resolution", o->movingDivisor,
                    "while the camera moves, render at 1/N of the resolution per axis "
                    "(upscaled; 1: full)")
@@ -120,6 +123,7 @@ Run addView(CLI::App& app) {
         vo.showPlanes = !o->noPlanes;
         vo.movingLodFactor = o->movingLod;
         vo.movingDivisor = o->movingDivisor;
+        vo.pipelined = !o->noPipeline;
         vo.movingStepFactor = o->movingStep;
         vk::ContextDesc cd;
         if (!o->offscreen) cd.instanceExtensions = vk::Window::instanceExtensions();

@@ -29,7 +29,11 @@ Commands::Commands(const Context& ctx, uint32_t maxTimestamps)
     }
 }
 
-Commands::~Commands() { release(); }
+Commands::~Commands() {
+    // A submission still running reads the command buffer: let it finish first.
+    if (mSubmitted && mFence) vkWaitForFences(mCtx.device(), 1, &mFence, VK_TRUE, UINT64_MAX);
+    release();
+}
 
 void Commands::release() {
     VkDevice dev = mCtx.device();
@@ -42,6 +46,7 @@ void Commands::release() {
 }
 
 void Commands::begin() {
+    if (mSubmitted) throw Error("vkResetCommandBuffer: the last submission was not waited for");
     check(vkResetCommandBuffer(mCmd, 0), "vkResetCommandBuffer");
     VkCommandBufferBeginInfo bi{VK_STRUCTURE_TYPE_COMMAND_BUFFER_BEGIN_INFO};
     bi.flags = VK_COMMAND_BUFFER_USAGE_ONE_TIME_SUBMIT_BIT;
@@ -129,12 +134,24 @@ void Commands::barrier() {
 }
 
 std::vector<std::pair<std::string, double>> Commands::submitAndWait() {
+    submit();
+    return wait();
+}
+
+void Commands::submit() {
+    if (mSubmitted) throw Error("vkQueueSubmit: the last submission was not waited for");
     check(vkEndCommandBuffer(mCmd), "vkEndCommandBuffer");
     VkSubmitInfo si{VK_STRUCTURE_TYPE_SUBMIT_INFO};
     si.commandBufferCount = 1;
     si.pCommandBuffers = &mCmd;
     check(vkResetFences(mCtx.device(), 1, &mFence), "vkResetFences");
     check(vkQueueSubmit(mCtx.queue(), 1, &si, mFence), "vkQueueSubmit");
+    mSubmitted = true;
+}
+
+std::vector<std::pair<std::string, double>> Commands::wait() {
+    if (!mSubmitted) return {};
+    mSubmitted = false;
     check(vkWaitForFences(mCtx.device(), 1, &mFence, VK_TRUE, UINT64_MAX), "vkWaitForFences");
     std::vector<uint64_t> ts(mStampNames.size());
     std::vector<std::pair<std::string, double>> out;

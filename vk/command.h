@@ -41,6 +41,12 @@ class Commands {
     void mark(const std::string& name) { stamp(name); }
     /// Ends, submits and waits for completion; returns per-name GPU milliseconds.
     std::vector<std::pair<std::string, double>> submitAndWait();
+    /// Ends and submits without waiting (the CPU goes on while the device works); wait()
+    /// then waits for it and returns what submitAndWait would have. begin() must not be
+    /// called in between.
+    void submit();
+    std::vector<std::pair<std::string, double>> wait();
+    bool submitted() const { return mSubmitted; }
 
   private:
     void release();  ///< destroys the Vulkan handles made so far
@@ -52,6 +58,7 @@ class Commands {
     VkQueryPool mQueries = VK_NULL_HANDLE;
     uint32_t mMaxStamps;
     std::vector<std::string> mStampNames;
+    bool mSubmitted = false;
 };
 
 }  // namespace brickray::vk
