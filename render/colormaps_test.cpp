@@ -1,15 +1,13 @@
 // Unit tests of the perceptual colour maps: the CAM02-UCS inverse at white, grey and black, the
-// generated maps against entries of the published 256-colour tables, their lightness order,
-// and the presets built from them.
+// generated maps against entries of the published 256-colour tables and their lightness order
+// (the presets built from them: transfer_function_test.cpp).
 #include "render/colormaps.h"
 
 #include <gtest/gtest.h>
 
-#include <algorithm>
 #include <cmath>
 
 #include "core/error.h"
-#include "render/transfer_function.h"
 
 namespace brickray {
 namespace {
@@ -109,34 +107,6 @@ TEST(Colormaps, UnknownNamesAndTooFewColoursAreRefused) {
     ASSERT_EQ(two.size(), 2u);
     EXPECT_NEAR(two[0][0], 0.267004, 0.1 / 255);
     EXPECT_NEAR(two[1][2], 0.143936, 0.1 / 255);
-}
-
-TEST(Colormaps, PresetsCarryTheMapsColoursWithGreysOpacityRamp) {
-    StoreMeta m;
-    m.dims = {16, 16, 16};
-    m.valueMax = 255;
-    m.histogram.lo = 0;
-    m.histogram.hi = 255;
-    m.histogram.counts.assign(kHistogramBins, 100);
-    const TransferFunction grey = loadTransferFunction("grey", m);
-    for (const auto& name : perceptualColormapNames()) {
-        SCOPED_TRACE(name);
-        const TransferFunction tf = loadTransferFunction(name, m);
-        const auto map = perceptualColormap(name, 256);
-        ASSERT_EQ(tf.points.size(), 256u);
-        EXPECT_DOUBLE_EQ(tf.lo(), grey.lo());
-        EXPECT_DOUBLE_EQ(tf.hi(), grey.hi());
-        for (size_t i = 0; i < 256; i += 51) {
-            EXPECT_DOUBLE_EQ(tf.points[i].r, map[i][0]);
-            EXPECT_DOUBLE_EQ(tf.points[i].g, map[i][1]);
-            EXPECT_DOUBLE_EQ(tf.points[i].b, map[i][2]);
-            // Grey's alpha is linear from 0 to 1 over the same range.
-            EXPECT_NEAR(tf.points[i].a, grey.eval(tf.points[i].value)[3], 1e-12);
-        }
-    }
-    const auto presets = transferFunctionPresets();
-    for (const char* n : {"viridis", "magma", "inferno", "plasma"})
-        EXPECT_NE(std::find(presets.begin(), presets.end(), n), presets.end()) << n;
 }
 
 }  // namespace

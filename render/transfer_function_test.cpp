@@ -4,9 +4,11 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "core/error.h"
+#include "render/colormaps.h"
 
 namespace brickray {
 namespace {
@@ -91,6 +93,29 @@ TEST(TransferFunction, EveryPresetLoadsWithSortedPointsInRange) {
         EXPECT_GT(tf.maxAlpha(tf.lo(), tf.hi()), 0) << name << " shows nothing";
     }
     EXPECT_THROW(loadTransferFunction("no-such-preset-or-file", m), Error);
+}
+
+TEST(TransferFunction, PerceptualPresetsCarryTheMapsColoursWithGreysOpacityRamp) {
+    const StoreMeta m = byteMeta();
+    const TransferFunction grey = loadTransferFunction("grey", m);
+    for (const auto& name : perceptualColormapNames()) {
+        SCOPED_TRACE(name);
+        const TransferFunction tf = loadTransferFunction(name, m);
+        const auto map = perceptualColormap(name, 256);
+        ASSERT_EQ(tf.points.size(), 256u);
+        EXPECT_DOUBLE_EQ(tf.lo(), grey.lo());
+        EXPECT_DOUBLE_EQ(tf.hi(), grey.hi());
+        for (size_t i = 0; i < 256; i += 51) {
+            EXPECT_DOUBLE_EQ(tf.points[i].r, map[i][0]);
+            EXPECT_DOUBLE_EQ(tf.points[i].g, map[i][1]);
+            EXPECT_DOUBLE_EQ(tf.points[i].b, map[i][2]);
+            // Grey's alpha is linear from 0 to 1 over the same range.
+            EXPECT_NEAR(tf.points[i].a, grey.eval(tf.points[i].value)[3], 1e-12);
+        }
+    }
+    const auto presets = transferFunctionPresets();
+    for (const char* n : {"viridis", "magma", "inferno", "plasma"})
+        EXPECT_NE(std::find(presets.begin(), presets.end(), n), presets.end()) << n;
 }
 
 TEST(TransferFunction, TablesSampleTheFunctionInStoredUnits) {
