@@ -1,15 +1,21 @@
 // Settings from the tools users already work in: a ParaView preset and a Slicer .vp render the
 // image of the equivalent native TF; `brickray tf` writes presets out and reads them back;
-// FreeSurfer and ITK-SNAP label tables colour the image with their own colours and opacities.
+// FreeSurfer and ITK-SNAP label tables colour the image with their own colours and opacities;
+// a perceptual preset colours a MIP with its map's colours.
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <map>
 #include <sstream>
 
 #include "render/camera.h"
+#include "render/colormaps.h"
+#include "render/image_io.h"
 #include "tests/cli_support.h"
 
 namespace brickray {
@@ -61,6 +67,65 @@ TEST_F(Cli, ParaViewAndSlicerTransferFunctionsRenderAsTheirNativeEquivalents) {
                   path("x.png"));
     expectFailure(run("tf --tf mri"), 2, "give the store");
     expectFailure(run("tf --tf " + path("pv.json") + "#nosuch"), 2, "two ramps");
+}
+
+/// Distance from colour c to the polyline through the map's colours, and where along it (0..1).
+std::pair<double, double> distanceToMap(const std::array<double, 3>& c,
+                                        const std::vector<std::array<double, 3>>& map) {
+    double best = 1e9, at = 0;
+    for (size_t i = 0; i + 1 < map.size(); ++i) {
+        std::array<double, 3> d{}, w{};
+        double dd = 0, dw = 0;
+        for (int k = 0; k < 3; ++k) {
+            d[k] = map[i + 1][k] - map[i][k];
+            w[k] = c[k] - map[i][k];
+            dd += d[k] * d[k];
+            dw += d[k] * w[k];
+        }
+        const double f = dd > 0 ? std::clamp(dw / dd, 0.0, 1.0) : 0.0;
+        double e = 0;
+        for (int k = 0; k < 3; ++k) e += std::pow(w[k] - f * d[k], 2);
+        if (std::sqrt(e) < best) best = std::sqrt(e), at = (double(i) + f) / double(map.size() - 1);
+    }
+    return {best, at};
+}
+
+TEST_F(Cli, PerceptualPresetsColourAMipWithTheirMapsColours) {
+    const std::string ch2 = ingestCh2();
+    ASSERT_FALSE(ch2.empty());
+    const auto map = perceptualColormap("viridis", 256);
+    // Each lit pixel's colour (unpremultiplied) lies on the map's curve, and the pixels span
+    // much of it; the grey preset's pixels do not (the check can tell them apart).
+    for (const std::string tf : {"viridis", "grey"}) {
+        const std::string out = path("mip-" + tf + ".exr");
+        RunResult r =
+            run("render " + ch2 + " --mode mip --size 64x64 -q --tf " + tf + " -o " + out);
+        ASSERT_EQ(r.code, 0) << r.err;
+        uint32_t w = 0, h = 0;
+        int channels = 0;
+        const std::vector<float> px = readImageChannels(out, w, h, channels);
+        ASSERT_GE(channels, 4);
+        int lit = 0, off = 0;
+        double lo = 1, hi = 0, worst = 0;
+        for (size_t i = 0; i < size_t(w) * h; ++i) {
+            const float* p = &px[i * size_t(channels)];
+            if (p[3] < 0.2f) continue;
+            ++lit;
+            const auto [d, at] = distanceToMap({p[0] / p[3], p[1] / p[3], p[2] / p[3]}, map);
+            worst = std::max(worst, d);
+            if (d > 2.0 / 255) ++off;
+            lo = std::min(lo, at), hi = std::max(hi, at);
+        }
+        ASSERT_GT(lit, 500) << tf;
+        std::printf("%s: %d lit pixels, %d off the map, farthest %.2f/255, along %.2f..%.2f\n",
+                    tf.c_str(), lit, off, worst * 255, lo, hi);
+        if (tf == "viridis") {
+            EXPECT_EQ(off, 0) << "farthest " << worst * 255 << "/255 from the map";
+            EXPECT_GT(hi - lo, 0.3) << "colours from " << lo << " to " << hi << " of the map";
+        } else {
+            EXPECT_GT(off, lit / 2) << "grey's pixels lie on viridis";
+        }
+    }
 }
 
 TEST_F(Cli, LabelTablesOfFreeSurferAndItkSnapColourTheImage) {
