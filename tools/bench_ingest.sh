@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Ingest benchmark: `brickray ingest` against merely reading the same bytes, both cold (the
 # input evicted from the page cache before each run with posix_fadvise(DONTNEED); the read is
-# `dd iflag=direct`), and peak RSS under --memory-budget. Prints JSON (also written to
-# $BENCH_DIR/ingest.json). Medians over REPEATS runs.
+# `dd iflag=direct`), and peak RSS under --memory-budget; beside them the disk's floor for the
+# output, writing as many bytes as the store holds (`dd oflag=direct conv=fsync` of zeros).
+# Prints JSON (also written to $BENCH_DIR/ingest.json). Medians over REPEATS runs.
 # Usage: tools/bench_ingest.sh [SIZE]    (SIZE of the generated cube, default 1024)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -41,12 +42,19 @@ bench_case() {  # name input budget codec [ingest flags...]
     runs+=("$(echo "$json" | python3 -c 'import json,sys; print(json.load(sys.stdin)["seconds"])')")
     rss+=("$(echo "$json" | python3 -c 'import json,sys; print(json.load(sys.stdin)["peak_rss_bytes"])')")
   done
-  local ingest_s peak
+  local ingest_s peak store_bytes write_s
   ingest_s=$(printf '%s\n' "${runs[@]}" | median)
   peak=$(printf '%s\n' "${rss[@]}" | sort -g | tail -1)
-  python3 - "$name" "$input" "$budget" "$codec" "$cat_s" "$zcat_s" "$ingest_s" "$peak" "$json" <<'PY'
+  # The floor the disk sets: writing the store's bytes in 8 MiB direct writes, synced.
+  store_bytes=$(echo "$json" | python3 -c 'import json,sys; print(json.load(sys.stdin)["file_bytes"])')
+  write_s=$(for _ in $(seq "$REPEATS"); do
+              timeit dd if=/dev/zero of="$BENCH_DIR/write-floor" bs=8M oflag=direct conv=fsync \
+                count=$(( (store_bytes + 8388607) / 8388608 ))
+              rm -f "$BENCH_DIR/write-floor"; done | median)
+  python3 - "$name" "$input" "$budget" "$codec" "$cat_s" "$zcat_s" "$ingest_s" "$peak" "$json" \
+    "$write_s" <<'PY'
 import json, os, sys
-name, inp, budget, codec, cat_s, zcat_s, ingest_s, peak, last = sys.argv[1:]
+name, inp, budget, codec, cat_s, zcat_s, ingest_s, peak, last, write_s = sys.argv[1:]
 j = json.loads(last)
 dense = j["dense_bytes"]
 out = {
@@ -57,6 +65,9 @@ out = {
     "ingest_MBps": dense / 2**20 / float(ingest_s),
     "cold_read_MBps": os.path.getsize(inp) / 2**20 / max(float(cat_s), 1e-9),
     "ingest_over_cold_read": float(ingest_s) / max(float(cat_s), 1e-9),
+    "store_write_floor_s": float(write_s),
+    "write_floor_over_cold_read": float(write_s) / max(float(cat_s), 1e-9),
+    "ingest_over_write_floor": float(ingest_s) / max(float(write_s), 1e-9),
     "peak_rss_MiB": int(peak) / 2**20, "store_bytes": j["file_bytes"],
     "bricks_stored": j["bricks_stored"], "bricks_empty": j["bricks_empty"],
     "stage_seconds_last_run": j.get("stage_seconds"),
