@@ -306,6 +306,9 @@ void Window::present(const std::vector<uint8_t>& rgba, bool drawUi, std::vector<
     if (rgba.size() != n * 4)
         throw Error(fmt::format("window: image of {} bytes for a {}x{} swapchain", rgba.size(),
                                 mExtent.width, mExtent.height));
+    // The last presentation's copy and UI draw must be done before their command buffer,
+    // staging buffer and semaphores are reused (it was not waited for, see below).
+    finishPresent();
     beginUi();
     ImGui::Render();
     mUiStarted = false;
@@ -388,10 +391,12 @@ void Window::present(const std::vector<uint8_t>& rgba, bool drawUi, std::vector<
         mResized = true;
     else
         check(pr, "vkQueuePresentKHR");
-    check(vkWaitForFences(dev, 1, &mFence, VK_TRUE, UINT64_MAX), "vkWaitForFences (present)");
-    vkResetFences(dev, 1, &mFence);
     ++mPresented;
+    // Not waited for here unless the image is read back: with one queue the copy runs after
+    // whatever was submitted before it (the viewer's next frame), and the CPU goes on meanwhile.
+    mPresentPending = true;
     if (capture) {
+        finishPresent();
         mReadback.invalidate();
         const uint8_t* px = mReadback.as<uint8_t>();
         capture->resize(n * 4);
@@ -403,6 +408,14 @@ void Window::present(const std::vector<uint8_t>& rgba, bool drawUi, std::vector<
             (*capture)[i * 4 + 3] = 255;
         }
     }
+}
+
+void Window::finishPresent() {
+    if (!mPresentPending) return;
+    VkDevice dev = mCtx.device();
+    check(vkWaitForFences(dev, 1, &mFence, VK_TRUE, UINT64_MAX), "vkWaitForFences (present)");
+    vkResetFences(dev, 1, &mFence);
+    mPresentPending = false;
 }
 
 }  // namespace brickray::vk

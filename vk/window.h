@@ -68,6 +68,8 @@ class Window {
     VkCommandPool mPool = VK_NULL_HANDLE;
     VkCommandBuffer mCmd = VK_NULL_HANDLE;
     VkFence mFence = VK_NULL_HANDLE;
+    bool mPresentPending = false;  ///< the last present's submission, not yet waited for
+    void finishPresent();          ///< waits for it
     VkSemaphore mAcquired = VK_NULL_HANDLE, mRendered = VK_NULL_HANDLE;
     Buffer mUpload, mReadback;
     bool mResized = false, mUiStarted = false, mImgui = false;
