@@ -94,7 +94,6 @@ class FusionRenderer {
     /// returns the image. Between them nothing else may be called on the renderer.
     void beginFrame(const FusionSettings& settings);
     RenderImage endFrame(FrameStats* fs = nullptr);
-    bool frameInFlight() const { return mInFlight.has_value(); }
     GpuPager& pager(size_t layer) { return *mPagers[layer]; }
     /// Layer `layer` draws `next` from now on (a series' next time point): its pager keeps
     /// the bricks identical in both (GpuPager::switchStore). nullopt, changing nothing, when

@@ -46,7 +46,6 @@ class Commands {
     /// called in between.
     void submit();
     std::vector<std::pair<std::string, double>> wait();
-    bool submitted() const { return mSubmitted; }
 
   private:
     void release();  ///< destroys the Vulkan handles made so far
