@@ -33,6 +33,13 @@ std::vector<uint8_t> toRgba8(const RenderImage& img) {
     return out;
 }
 
+/// FNV-1a (64-bit) of the bytes.
+uint64_t fnv1a(const std::vector<uint8_t>& bytes) {
+    uint64_t h = 0xcbf29ce484222325ull;
+    for (uint8_t b : bytes) h = (h ^ b) * 0x100000001b3ull;
+    return h;
+}
+
 }  // namespace
 
 nlohmann::json ViewerFrame::toJson() const {
@@ -195,8 +202,6 @@ ViewerFrame Viewer::presentFrame(vk::Window* window, bool drawUi, std::vector<ui
     }
     mLast = f.whole.width > 0 ? std::move(f.whole) : std::move(f.image);
     mLastRgba = toRgba8(mLast);
-    r.imageHash = 0xcbf29ce484222325ull;
-    for (uint8_t b : mLastRgba) r.imageHash = (r.imageHash ^ b) * 0x100000001b3ull;
     if (window) {
         // A window resized since the frame was submitted gets the next frame instead.
         if (mLastRgba.size() == size_t(window->width()) * window->height() * 4) {
@@ -216,15 +221,6 @@ ViewerFrame Viewer::presentFrame(vk::Window* window, bool drawUi, std::vector<ui
     mStreamRate = 0.8 * mStreamRate + 0.2 * (seconds > 0 ? double(r.bytesRead) / seconds : 0);
     mLastFrameTime = r.frameMs;
     return r;
-}
-
-void Viewer::drainFrame(vk::Window* window, std::vector<ViewerFrame>* frames, int step) {
-    if (mInFlight) collectFrame();
-    if (mCollected) {
-        ViewerFrame r = presentFrame(window, mOpts.hud, nullptr);
-        r.step = step;
-        if (frames) frames->push_back(r);
-    }
 }
 
 void Viewer::writeScreenshot(const std::string& path, const std::vector<uint8_t>* captured) {
@@ -489,44 +485,42 @@ std::vector<ViewerFrame> Viewer::runScript(const ViewerScript& script, vk::Windo
     std::vector<ViewerFrame> frames;
     for (size_t si = 0; si < script.steps.size(); ++si) {
         const ViewerStep& s = script.steps[si];
+        // A presented frame's record, with its step and its image's hash.
+        auto record = [&](ViewerFrame r) {
+            r.step = int(si);
+            r.imageHash = fnv1a(mLastRgba);
+            frames.push_back(r);
+            return r;
+        };
         applyStep(s);
         const Camera from = mScene.base.camera, to = scriptStepCamera(mScene, s, from);
         for (int f = 1; f <= s.frames; ++f) {
             if (window) window->pollEvents();
             mScene.base.camera = lerpCamera(from, to, double(f) / s.frames);
             if (!mOpts.pipelined) {
-                ViewerFrame r = renderFrame(true, window, mOpts.hud, nullptr);
-                r.step = int(si);
-                frames.push_back(r);
+                record(renderFrame(true, window, mOpts.hud, nullptr));
                 continue;
             }
             // Frame f is submitted, then frame f - 1 presented while the device draws it.
             if (mInFlight) collectFrame();
             submitFrame(true, window);
-            if (mCollected) {
-                ViewerFrame r = presentFrame(window, mOpts.hud, nullptr);
-                r.step = int(si);
-                frames.push_back(r);
-            }
+            if (mCollected) record(presentFrame(window, mOpts.hud, nullptr));
         }
-        drainFrame(window, &frames, int(si));
+        // The step's last moving frame, still in flight (before anything changes the renderer).
+        if (mInFlight) collectFrame();
+        if (mCollected) record(presentFrame(window, mOpts.hud, nullptr));
         mScene.base.camera.eye = to.eye;
         mScene.base.camera.lookAt = to.lookAt;
         mScene.base.camera.up = to.up;
         for (int h = 0; h < s.hold; ++h) {
             if (window) window->pollEvents();
-            ViewerFrame r = renderFrame(false, window, mOpts.hud, nullptr);
-            r.step = int(si);
-            frames.push_back(r);
-            if (r.converged) break;
+            if (record(renderFrame(false, window, mOpts.hud, nullptr)).converged) break;
         }
         if (!s.screenshot.empty()) {
             std::vector<uint8_t> captured;
             if (window) {
                 window->pollEvents();
-                ViewerFrame r = renderFrame(false, window, s.screenshotUi && mOpts.hud, &captured);
-                r.step = int(si);
-                frames.push_back(r);
+                record(renderFrame(false, window, s.screenshotUi && mOpts.hud, &captured));
             }
             writeScreenshot(s.screenshot, window ? &captured : nullptr);
         }

@@ -84,7 +84,8 @@ struct ViewerFrame {
     std::optional<Vec3d> crosshair;
     nlohmann::json slices;
     bool registering = false;  ///< a registration runs in the background
-    /// FNV-1a (64-bit) of the frame's 8-bit RGBA image: tells frames apart in the stats.
+    /// FNV-1a (64-bit) of the frame's 8-bit RGBA image (scripted frames): tells frames apart
+    /// in the stats.
     uint64_t imageHash = 0;
     nlohmann::json toJson() const;
 };
@@ -144,9 +145,7 @@ class Viewer {
     void submitFrame(bool moving, vk::Window* window);
     void collectFrame();
     ViewerFrame presentFrame(vk::Window* window, bool drawUi, std::vector<uint8_t>* capture);
-    /// Collects and presents a frame still in flight (before anything that changes the
-    /// renderer: a time step, a registration's pose, a screenshot).
-    void drainFrame(vk::Window* window, std::vector<ViewerFrame>* frames, int step);
+
     void buildUi(const ViewerFrame& last);
     void applyStep(const ViewerStep& s);
     void applyClip();  ///< the command line's clip planes plus the panel's
