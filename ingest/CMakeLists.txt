@@ -13,8 +13,8 @@ target_link_libraries(brickray_ingest
           ZLIB::ZLIB Threads::Threads blosc GDCM::gdcm)
 
 if(BRICKRAY_BUILD_TESTS)
-  add_executable(ingest_tests types_test.cpp pyramid_builder_test.cpp readers_test.cpp
-                 zarr_test.cpp dicom_test.cpp file_io_test.cpp)
+  add_executable(ingest_tests types_test.cpp brick_codec_test.cpp pyramid_builder_test.cpp
+                 readers_test.cpp zarr_test.cpp dicom_test.cpp file_io_test.cpp)
   target_link_libraries(ingest_tests PRIVATE brickray_ingest GTest::gtest_main
                         NIFTI::niftiio Teem::teem OpenImageIO::OpenImageIO OpenVDB::openvdb
                         nlohmann_json::nlohmann_json zstd::libzstd_shared ZLIB::ZLIB blosc GDCM::gdcm)

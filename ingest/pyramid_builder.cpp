@@ -778,7 +778,8 @@ std::vector<char>& StoreBuild::encode(const std::vector<char>& buf, BrickRecord&
     auto& enc = mEncodeBuf.local();
     {
         auto t = timed(Stage::Compress);
-        rec.codec = uint8_t(encodeBrick(buf.data(), mBrickBytes, mOpts.compression, enc));
+        rec.codec = uint8_t(
+            encodeBrick(buf.data(), mBrickBytes, mOpts.compression, enc, dtypeBytes(mType)));
     }
     rec.size = uint32_t(enc.size());
     auto t = timed(Stage::Checksum);

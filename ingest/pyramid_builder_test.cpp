@@ -186,8 +186,8 @@ void checkStoreAgainstReference(const Vec3i& dims, DType t, int B, uint64_t budg
                     // Brick for brick the bytes any build of these voxels writes: the
                     // reference brick encoded here has the record's codec, size and checksum.
                     if (r->flags == kBrickStored) {
-                        const Codec c =
-                            encodeBrick(refBrick.data(), refBrick.size(), codec, encoded);
+                        const Codec c = encodeBrick(refBrick.data(), refBrick.size(), codec,
+                                                    encoded, dtypeBytes(t));
                         EXPECT_EQ(uint8_t(c), r->codec);
                         EXPECT_EQ(encoded.size(), r->size);
                         EXPECT_EQ(checksum64(encoded.data(), encoded.size()), r->checksum)
@@ -243,7 +243,7 @@ TEST(PyramidBuilder, MatchesReferenceAllTypesOddDims) {
                                      0.1 * noiseAt(x, y, z));
         };
     };
-    for (Codec codec : {Codec::Lz4, Codec::None, Codec::Zstd}) {
+    for (Codec codec : {Codec::Lz4, Codec::None, Codec::Zstd, Codec::Blosc}) {
         checkStoreAgainstReference({37, 50, 29}, DType::UInt8, 8, uint64_t(2) << 30, codec,
                                    f(255, 0));
     }
@@ -251,6 +251,12 @@ TEST(PyramidBuilder, MatchesReferenceAllTypesOddDims) {
     checkStoreAgainstReference({41, 33, 45}, DType::Int16, 8, 1 << 20, Codec::Lz4,
                                f(60000, -30000));
     checkStoreAgainstReference({23, 31, 47}, DType::Float32, 8, 1 << 20, Codec::Lz4, f(1e3, -5e2));
+    // Blosc shuffles by the voxel size: 2- and 4-byte voxels.
+    checkStoreAgainstReference({41, 33, 45}, DType::UInt16, 8, 1 << 20, Codec::Blosc, f(65535, 0));
+    checkStoreAgainstReference({41, 33, 45}, DType::Int16, 8, 1 << 20, Codec::Blosc,
+                               f(60000, -30000));
+    checkStoreAgainstReference({23, 31, 47}, DType::Float32, 8, 1 << 20, Codec::Blosc,
+                               f(1e3, -5e2));
     checkStoreAgainstReference({70, 9, 3}, DType::UInt16, 16, uint64_t(2) << 30, Codec::Lz4,
                                f(4095, 0));
     checkStoreAgainstReference({1, 1, 1}, DType::UInt8, 8, uint64_t(2) << 30, Codec::Lz4,

@@ -14,6 +14,8 @@ const char* codecName(Codec c) {
             return "lz4";
         case Codec::Zstd:
             return "zstd";
+        case Codec::Blosc:
+            return "blosc";
     }
     return "?";
 }
@@ -22,7 +24,8 @@ Codec parseCodec(const std::string& name) {
     if (name == "none") return Codec::None;
     if (name == "lz4") return Codec::Lz4;
     if (name == "zstd") return Codec::Zstd;
-    throw UsageError(fmt::format("unknown compression '{}' (none, lz4, zstd)", name));
+    if (name == "blosc") return Codec::Blosc;
+    throw UsageError(fmt::format("unknown compression '{}' (none, lz4, zstd, blosc)", name));
 }
 
 std::string toolVersion() { return "brickray 0.1.0"; }

@@ -11,7 +11,7 @@ namespace brickray {
 constexpr char kStoreMagic[8] = {'B', 'R', 'I', 'C', 'K', 'R', 'A', 'Y'};
 constexpr char kTrailerMagic[8] = {'B', 'R', 'K', 'E', 'N', 'D', '\0', '\0'};
 constexpr uint32_t kFormatMajor = 1;
-constexpr uint32_t kFormatMinor = 4;
+constexpr uint32_t kFormatMinor = 5;
 constexpr uint64_t kPreambleBytes = 64;
 constexpr uint64_t kTrailerBytes = 16;
 constexpr uint64_t kDataAlignment = 4096;
@@ -37,7 +37,7 @@ enum BrickFlags : uint8_t {
     kBrickStored = 1,    ///< voxel data present at offset/size
     kBrickConstant = 2,  ///< every voxel (apron too) equals minValue; no data
 };
-enum class Codec : uint8_t { None = 0, Lz4 = 1, Zstd = 2 };
+enum class Codec : uint8_t { None = 0, Lz4 = 1, Zstd = 2, Blosc = 3 };
 const char* codecName(Codec c);
 Codec parseCodec(const std::string& name);
 

@@ -89,9 +89,13 @@ std::unique_ptr<Store> Store::open(const std::string& path) {
             if (r.flags == kBrickStored) {
                 ++stored;
                 if (r.size == 0 || r.offset < lm.dataOffset ||
-                    r.offset + r.size > lm.dataOffset + lm.dataBytes ||
-                    r.offset + r.size > dataEnd || r.codec > uint8_t(Codec::Zstd))
+                    r.offset + r.size > lm.dataOffset + lm.dataBytes || r.offset + r.size > dataEnd)
                     throw bad(fmt::format("level {} record {} has a bad data range", l, n));
+                if (r.codec > uint8_t(Codec::Blosc))
+                    throw bad(
+                        fmt::format("level {} record {} has unknown codec {} (this build "
+                                    "reads codecs 0-{}; written by a newer brickray?)",
+                                    l, n, r.codec, uint8_t(Codec::Blosc)));
             } else if (r.flags == kBrickConstant) {
                 ++constant;
                 if (r.size != 0 || r.minValue != r.maxValue)

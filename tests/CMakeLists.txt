@@ -18,6 +18,14 @@ add_test(NAME independent_reader_ch2
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/independent_reader.py
           ${CMAKE_CURRENT_BINARY_DIR}/fixture_ch2.brk /usr/share/mricron/templates/ch2.nii.gz)
 set_tests_properties(independent_reader_ch2 PROPERTIES FIXTURES_REQUIRED ch2_store TIMEOUT 300)
+# The same for Blosc-coded bricks (byte shuffle + LZ4, decoded by python-blosc) of 16-bit voxels
+# in several levels of 16^3 bricks.
+add_test(NAME independent_reader_blosc_uint16
+  COMMAND bash -c "set -e; d=${CMAKE_CURRENT_BINARY_DIR}/blosc_u16; mkdir -p $d; \
+$<TARGET_FILE:brickray> generate 'synthetic:marschner-lobb?dims=67x53x41&dtype=uint16' -o $d/ml.nii -q; \
+$<TARGET_FILE:brickray> ingest $d/ml.nii -o $d/ml.brk --brick 16 --compress blosc --force -q; \
+/usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/independent_reader.py $d/ml.brk $d/ml.nii 3")
+set_tests_properties(independent_reader_blosc_uint16 PROPERTIES TIMEOUT 300)
 
 # Paging contract on a generated sparse 1024^3 store with small budgets (GPU test).
 add_test(NAME store_fixture_blobs1024

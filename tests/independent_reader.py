@@ -1,16 +1,17 @@
 #!/usr/bin/python3
 """An independent reader of the brick store, written from ingest/FORMAT.md alone.
 
-Usage: independent_reader.py STORE.brk SOURCE.nii[.gz]
+Usage: independent_reader.py STORE.brk SOURCE.nii[.gz] [CODEC]
 Validates the preamble, trailer and header checksum, decodes every brick, reassembles every
 level from brick interiors, and checks level 0 against the source NIfTI (read by nibabel) and
 each coarser level against the format's downsampling rule (numpy). Exits non-zero on any
-mismatch.
+mismatch. With CODEC (a codec number of the index), also fails unless some brick uses it.
 """
 import json
 import struct
 import sys
 
+import blosc
 import lz4.block
 import nibabel
 import numpy as np
@@ -59,6 +60,7 @@ def level_arrays(data, meta):
     dt = np.dtype(DTYPES[meta["dtype"]]).newbyteorder("<")
     levels = []
     prev_end = None
+    codecs = {}
     for l in range(len(meta["levels"]) - 1, -1, -1):
         lm = meta["levels"][l]
         dims = lm["dims"]
@@ -84,10 +86,17 @@ def level_arrays(data, meta):
                 if xxhash.xxh3_64_intdigest(raw) != bsum:
                     fail(f"brick ({l},{i},{j},{k}) checksum mismatch")
                 n = E * E * E * dt.itemsize
+                codecs[codec] = codecs.get(codec, 0) + 1
                 if codec == 1:
                     raw = lz4.block.decompress(raw, uncompressed_size=n)
                 elif codec == 2:
                     raw = zstandard.ZstdDecompressor().decompress(raw, max_output_size=n)
+                elif codec == 3:
+                    raw = blosc.decompress(raw)
+                elif codec != 0:
+                    fail(f"brick ({l},{i},{j},{k}) has unknown codec {codec}")
+                if len(raw) != n:
+                    fail(f"brick ({l},{i},{j},{k}) decodes to {len(raw)} bytes, not {n}")
                 brick = np.frombuffer(raw, dtype=dt).reshape(E, E, E)
             else:
                 fail("bad flags")
@@ -99,6 +108,7 @@ def level_arrays(data, meta):
             vol[z0:z1, y0:y1, x0:x1] = brick[1:1 + z1 - z0, 1:1 + y1 - y0, 1:1 + x1 - x0]
             levels.append(("apron", (l, i, j, k, brick)))
         levels.append(("level", l, vol))
+    meta["_codecs"] = codecs
     return levels
 
 
@@ -135,10 +145,13 @@ def downsample(v, dt):
 
 def main():
     store, source = sys.argv[1], sys.argv[2]
+    want_codec = int(sys.argv[3]) if len(sys.argv) > 3 else None
     global meta_downsample
     data, meta = read_store(store)
     meta_downsample = meta["downsample"]
     items = level_arrays(data, meta)
+    if want_codec is not None and meta["_codecs"].get(want_codec, 0) == 0:
+        fail(f"no brick uses codec {want_codec} (codecs used: {meta['_codecs']})")
     vols = {}
     aprons = []
     for it in items:
@@ -159,7 +172,8 @@ def main():
     hist = np.array(meta["histogram"]["counts"])
     if hist.sum() != src.size:
         fail("histogram does not count every voxel")
-    print(f"independent_reader: OK: {len(meta['levels'])} levels, {len(aprons)} bricks checked")
+    print(f"independent_reader: OK: {len(meta['levels'])} levels, {len(aprons)} bricks checked, "
+          f"stored bricks by codec {meta['_codecs']}")
 
 
 if __name__ == "__main__":

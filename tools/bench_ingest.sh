@@ -79,6 +79,8 @@ PY
   echo "["
   bench_case ch2 "$CH2" 256M lz4; echo ","
   bench_case "ml${SIZE}_uint16" "$RAW" 256M lz4 --dims "$SIZE,$SIZE,$SIZE" --dtype uint16; echo ","
+  bench_case "ml${SIZE}_uint16_blosc" "$RAW" 256M blosc --dims "$SIZE,$SIZE,$SIZE" --dtype uint16
+  echo ","
   bench_case "ml${SIZE}_uint16_nocompress" "$RAW" 256M none --dims "$SIZE,$SIZE,$SIZE" --dtype uint16
   echo "]"
 } | tee "$BENCH_DIR/ingest.json"

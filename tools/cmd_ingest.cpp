@@ -88,8 +88,9 @@ void addIngestOptions(CLI::App& app, IngestOptions& opts) {
                    "the bricks hold data; else mean)")
         ->capture_default_str();
     app.add_option("--compress", o->compress,
-                   "per-brick codec: none, lz4, zstd (kept only when "
-                   "it makes a brick smaller)")
+                   "per-brick codec: none, lz4, zstd, blosc (byte shuffle + LZ4: smaller and "
+                   "faster than lz4 for 16-bit and float voxels), auto (blosc for voxels of "
+                   "2 or more bytes, else lz4); kept only when it makes a brick smaller")
         ->capture_default_str();
     app.add_option("--threads", o->threads, "worker threads (0 = all cores)")
         ->capture_default_str();
@@ -209,7 +210,7 @@ nlohmann::json runOneIngest(const IngestOptions& opts, const CLI::App& app,
         } else {
             bo.downsample = parseDownsample(o->downsample);
         }
-        bo.compression = parseCodec(o->compress);
+        if (o->compress != "auto") bo.compression = parseCodec(o->compress);
         bo.threads = o->threads;
         bo.background = o->background;
         bo.progress = !quiet;
@@ -224,6 +225,9 @@ nlohmann::json runOneIngest(const IngestOptions& opts, const CLI::App& app,
         if (!hooks.source) opened = openSource(o->input, so);
         VolumeSource* src = hooks.source ? hooks.source : opened.get();
         const VolumeInfo& vi = src->info();
+        // Blosc's shuffle gains nothing on 1-byte voxels, where plain LZ4 is the stronger.
+        if (o->compress == "auto")
+            bo.compression = dtypeBytes(vi.dtype) >= 2 ? Codec::Blosc : Codec::Lz4;
         // Reader options of another format would change nothing: refused, not ignored.
         const std::string fmtName = vi.sourceFormat, as = "to " + fmtName + " input";
         for (const char* f : {"--endian", "--offset"}) refuseUnless(app, f, fmtName == "raw", as);

@@ -18,7 +18,7 @@ using Run = std::function<int()>;
 Run addIngest(CLI::App& app);
 /// ingest's options (the CLI's flags; the Python module fills them the same way).
 struct IngestOptions {
-    std::string input, output, budget, downsample = "auto", compress = "lz4", dims, dtype, spacing,
+    std::string input, output, budget, downsample = "auto", compress = "auto", dims, dtype, spacing,
                                        endian = "little", vdbGrid;
     int brick = 32, threads = 0;
     std::string channel = "0", time = "0";  ///< an index, or "all"

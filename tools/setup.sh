@@ -17,7 +17,7 @@ PACKAGES=(
   mricron-data ffmpeg fonts-dejavu-core
   python3-dev pybind11-dev libassimp-dev
   libopenmpi-dev openmpi-bin paraview-dev
-  python3-numpy python3-nibabel python3-lz4 python3-xxhash python3-zstandard
+  python3-numpy python3-nibabel python3-lz4 python3-xxhash python3-zstandard python3-blosc
 )
 
 missing=()
