@@ -2,12 +2,12 @@
 # Builds the libFuzzer targets with clang (ASan+UBSan) and runs each for SECONDS (default 60).
 # Crashing inputs land in build-fuzz/crashes/; copy them to tests/fuzz/regressions/<target>-NAME
 # once fixed, so the regression test replays them in every build.
-# Usage: tools/fuzz.sh [SECONDS] [TARGET...]   (targets: store nifti nrrd raw zarray)
+# Usage: tools/fuzz.sh [SECONDS] [TARGET...]   (targets: store nifti nrrd raw zarray brick)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SECONDS_EACH=${1:-60}
 shift || true
-TARGETS=${*:-store nifti nrrd raw zarray}
+TARGETS=${*:-store nifti nrrd raw zarray brick}
 CC=clang CXX=clang++ cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DBRICKRAY_BUILD_FUZZERS=ON > /dev/null
 mkdir -p build-fuzz/crashes

@@ -9,7 +9,7 @@ add_test(NAME fuzz_regressions COMMAND fuzz_regressions ${CMAKE_CURRENT_SOURCE_D
 set_tests_properties(fuzz_regressions PROPERTIES TIMEOUT 300)
 
 if(BRICKRAY_BUILD_FUZZERS)
-  foreach(_t store nifti nrrd raw zarray)
+  foreach(_t store nifti nrrd raw zarray brick)
     add_executable(fuzz_${_t} fuzz_main.cpp)
     target_compile_definitions(fuzz_${_t} PRIVATE BRICKRAY_FUZZ_TARGET="${_t}")
     target_compile_options(fuzz_${_t} PRIVATE -fsanitize=fuzzer)

@@ -2,12 +2,14 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <vector>
 
 #include "core/error.h"
 #include "core/log.h"
+#include "ingest/brick_codec.h"
 #include "ingest/store_reader.h"
 #include "ingest/volume_source.h"
 
@@ -52,6 +54,7 @@ Target targetFromName(const std::string& name) {
     if (name == "nrrd") return Target::Nrrd;
     if (name == "raw") return Target::Raw;
     if (name == "zarray") return Target::Zarray;
+    if (name == "brick") return Target::Brick;
     throw UsageError("unknown fuzz target '" + name + "'");
 }
 
@@ -104,6 +107,16 @@ void run(Target t, const uint8_t* data, size_t size) {
                 o.rawOffset = data[5] % 16;
                 auto src = openSource(p, o);
                 drain(*src);
+                break;
+            }
+            case Target::Brick: {
+                // First byte: the codec (low 2 bits) and the voxel size of a 34^3 brick (bits
+                // 2-3: 1, 2 or 4 bytes); the rest are the stored bytes.
+                if (size < 1) return;
+                const size_t rawBytes = size_t(34 * 34 * 34) << std::min((data[0] >> 2) & 3, 2);
+                std::vector<char> dst(rawBytes);
+                decodeBrick(data + 1, size - 1, Codec(data[0] & 3), dst.data(), rawBytes,
+                            "fuzzed brick");
                 break;
             }
             case Target::Zarray: {

@@ -9,9 +9,11 @@
 
 namespace brickray::fuzz {
 
-enum class Target { Store, Nifti, Nrrd, Raw, Zarray };
+enum class Target { Store, Nifti, Nrrd, Raw, Zarray, Brick };
 /// Runs one input through a target. Returns normally for accepted or rejected input.
 void run(Target t, const uint8_t* data, size_t size);
-Target targetFromName(const std::string& name);  ///< "store", "nifti", "nrrd", "raw", "zarray"
+/// "store", "nifti", "nrrd", "raw", "zarray", "brick" (one stored brick decoded: the store
+/// target rarely gets there, since a brick whose checksum fails is not decoded).
+Target targetFromName(const std::string& name);
 
 }  // namespace brickray::fuzz
