@@ -126,6 +126,39 @@ TEST_F(Cli, Ch2RoundTripLevel0ExactLevel1MeanAndAprons) {
     EXPECT_EQ(j["source"]["bytes"], fs::file_size(kCh2));
 }
 
+TEST_F(Cli, DefaultCodecIsBloscForWideVoxelsAndLz4ForBytes) {
+    // 16-bit voxels: Blosc (byte shuffle + LZ4) without --compress, smaller than plain LZ4,
+    // and level 0 reads back exactly.
+    const std::string raw = path("ml.raw");
+    ASSERT_EQ(
+        run("generate 'synthetic:marschner-lobb?dims=70x61x53&dtype=uint16' -o " + raw + " -q")
+            .code,
+        0);
+    const std::string flags = " --dims 70,61,53 --dtype uint16 -q";
+    ASSERT_EQ(run("ingest " + raw + " -o " + path("auto.brk") + flags).code, 0);
+    ASSERT_EQ(run("ingest " + raw + " -o " + path("lz4.brk") + flags + " --compress lz4").code, 0);
+    {
+        auto s = Store::open(path("auto.brk"));
+        EXPECT_EQ(s->meta().compression, "blosc");
+        size_t blosc = 0;
+        for (int l = 0; l < s->meta().levelCount(); ++l)
+            for (const BrickRecord& r : s->records(l)) blosc += r.codec == uint8_t(Codec::Blosc);
+        EXPECT_GT(blosc, 0u);
+        EXPECT_LT(fs::file_size(path("auto.brk")), fs::file_size(path("lz4.brk")));
+    }
+    ASSERT_EQ(run("extract " + path("auto.brk") + " --level 0 -o " + path("l0.raw")).code, 0);
+    std::ifstream a(raw, std::ios::binary), b(path("l0.raw"), std::ios::binary);
+    std::string va((std::istreambuf_iterator<char>(a)), {}),
+        vb((std::istreambuf_iterator<char>(b)), {});
+    EXPECT_EQ(va.size(), size_t(70 * 61 * 53 * 2));
+    EXPECT_TRUE(va == vb);
+    EXPECT_EQ(run("verify " + path("auto.brk")).code, 0);
+    // 8-bit voxels: plain LZ4 (a shuffle of 1-byte voxels changes nothing).
+    ASSERT_EQ(run("ingest " + kCh2 + " -o " + path("ch2.brk") + " -q").code, 0);
+    EXPECT_EQ(Store::open(path("ch2.brk"))->meta().compression, "lz4");
+    expectFailure(run("ingest " + kCh2 + " -o " + path("x.brk") + " --compress lzma"), 2, "blosc");
+}
+
 TEST_F(Cli, VerifyNamesTheBrickWithAFlippedByte) {
     std::string store = path("ch2.brk");
     ASSERT_EQ(run("ingest " + kCh2 + " -o " + store + " -q").code, 0);
