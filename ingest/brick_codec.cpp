@@ -73,17 +73,13 @@ void decodeBrick(const void* stored, size_t storedBytes, Codec codec, void* dst,
             return;
         }
         case Codec::Blosc: {
-            // The frame's own sizes must be this brick's before Blosc reads past its header.
+            // The frame's own sizes must be this brick's before Blosc reads past its header:
+            // blosc_cbuffer_validate refuses a buffer shorter than a header or of another
+            // size than the header's frame size; the decoded size is checked here.
             size_t nbytes = 0;
-            if (storedBytes < BLOSC_MIN_HEADER_LENGTH ||
-                blosc_cbuffer_validate(stored, storedBytes, &nbytes) != 0 || nbytes != rawBytes)
+            if (blosc_cbuffer_validate(stored, storedBytes, &nbytes) != 0 || nbytes != rawBytes)
                 throw FormatError(
                     fmt::format("decode {}: Blosc frame is corrupt (bad header)", what));
-            size_t cbytes = 0, block = 0;
-            blosc_cbuffer_sizes(stored, &nbytes, &cbytes, &block);
-            if (cbytes != storedBytes)
-                throw FormatError(fmt::format("decode {}: Blosc frame is corrupt ({} of {} bytes)",
-                                              what, cbytes, storedBytes));
             int n = blosc_decompress_ctx(stored, dst, rawBytes, 1);
             if (n != int(rawBytes))
                 throw FormatError(fmt::format("decode {}: Blosc data is corrupt", what));

@@ -82,7 +82,6 @@ TEST(BrickCodec, DamagedBloscFramesAreRefusedNamingTheBrick) {
     const std::vector<char> raw = smoothBrick(2);
     std::vector<char> enc;
     ASSERT_EQ(encodeBrick(raw.data(), raw.size(), Codec::Blosc, enc, 2), Codec::Blosc);
-    std::vector<char> out(raw.size());
     auto refused = [&](std::vector<char> bytes, size_t rawBytes) {
         try {
             std::vector<char> dst(rawBytes);
