@@ -110,8 +110,10 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
                                VK_FILTER_LINEAR, "brick atlas"});
     mParams = vk::Buffer(
         ctx, BufferDesc{sizeof(gpu::FrameParams), storage, MemoryUse::Upload, "frame params"});
-    mNodeBuf = vk::Buffer(
-        ctx, BufferDesc{n * sizeof(gpu::GpuNode), storage, MemoryUse::Upload, "node pool"});
+    // The shaders read nodes through a texel view (two RGBA32UI texels per node).
+    static_assert(sizeof(gpu::GpuNode) == 32);
+    mNodeBuf = vk::Buffer(ctx, BufferDesc{n * sizeof(gpu::GpuNode), storage, MemoryUse::Upload,
+                                          "node pool", VK_FORMAT_R32G32B32A32_UINT});
     mRequests =
         vk::Buffer(ctx, BufferDesc{(opts.requestCapacity + BRICKRAY_REQUEST_HEADER_UINTS) * 4ull,
                                    storage, MemoryUse::Readback, "requests"});
@@ -132,14 +134,14 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
         vk::ComputePipelineDesc{"page_traverse",
                                 kPageTraverseSpv,
                                 sizeof(kPageTraverseSpv),
-                                {vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
+                                {vk::BindingType::StorageBuffer, vk::BindingType::TexelBuffer,
                                  vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
                                  vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
                                  vk::BindingType::SampledImage},
                                 0,
                                 {}});
     mPipeline->bindBuffer(0, mParams);
-    mPipeline->bindBuffer(1, mNodeBuf);
+    mPipeline->bindTexels(1, mNodeBuf);
     mPipeline->bindBuffer(2, mRequests);
     mPipeline->bindBuffer(3, mNodeStamps);
     mPipeline->bindBuffer(4, mSlotStamps);
@@ -565,7 +567,7 @@ gpu::FrameParams GpuPager::frameParams(const FrameRays& v) const {
 void GpuPager::bindTraversal(vk::ComputePipeline& pipeline, uint32_t element,
                              bool withParams) const {
     if (withParams) pipeline.bindBuffer(0, mParams, element);
-    pipeline.bindBuffer(1, mNodeBuf, element);
+    pipeline.bindTexels(1, mNodeBuf, element);
     pipeline.bindBuffer(2, mRequests, element);
     pipeline.bindBuffer(3, mNodeStamps, element);
     pipeline.bindBuffer(4, mSlotStamps, element);

@@ -266,9 +266,9 @@ vk::ComputePipeline& FusionRenderer::pipeline(const Plan& p, const RenderSetting
             name,
             base.meshes.empty() ? kFuseSpv : kFuseMeshSpv,
             base.meshes.empty() ? sizeof(kFuseSpv) : sizeof(kFuseMeshSpv),
-            {BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
+            {BindingType::StorageBuffer, BindingType::TexelBuffer, BindingType::StorageBuffer,
              BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
-             BindingType::SampledImage, BindingType::StorageBuffer, BindingType::StorageBuffer,
+             BindingType::SampledImage, BindingType::StorageBuffer, BindingType::TexelBuffer,
              BindingType::TexelBuffer, BindingType::TexelBuffer, BindingType::StorageTexelBuffer},
             0,
             {{0, uint32_t(base.mode == Mode::Mip ? BRICKRAY_MODE_MIP : BRICKRAY_MODE_DVR)},
@@ -482,7 +482,7 @@ void FusionRenderer::prepare(const FusionSettings& fs, const Plan& p) {
     mCurrent->bindBuffer(5, mRes.output(pixels));
     mCurrent->bindTexels(10, mMeshes->buffer());
     mCurrent->bindBuffer(7, mParams);
-    mCurrent->bindBuffer(8, mRes.tables());
+    mCurrent->bindTexels(8, mRes.tables());
     mCurrent->bindStorageTexels(11, mTileStamps);
 }
 

@@ -35,8 +35,9 @@ void PassResources::uploadTables(const std::string& key,
                                  const std::vector<std::array<float, 4>>& entries) {
     const uint64_t bytes = std::max<uint64_t>(entries.size(), 1) * 16;
     if (mTables.size() < bytes)
-        mTables = vk::Buffer(mCtx, vk::BufferDesc{bytes, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT,
-                                                  vk::MemoryUse::Upload, "render tables"});
+        mTables = vk::Buffer(
+            mCtx, vk::BufferDesc{bytes, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, vk::MemoryUse::Upload,
+                                 "render tables", VK_FORMAT_R32G32B32A32_SFLOAT});
     if (!entries.empty()) std::memcpy(mTables.mapped(), entries.data(), entries.size() * 16);
     mTables.flush();
     mTablesKey = key;

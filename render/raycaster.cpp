@@ -205,9 +205,9 @@ std::vector<vk::SpecConstant> Raycaster::specialization(const ResolvedSettings& 
 void Raycaster::bindShared(vk::ComputePipeline& p) const {
     p.bindBuffer(5, mRes.output());
     p.bindBuffer(7, mParams);
-    p.bindBuffer(8, mRes.tables());
+    p.bindTexels(8, mRes.tables());
     p.bindBuffer(9, mTiles);
-    p.bindBuffer(10, mPager->cellRanges());
+    p.bindTexels(10, mPager->cellRanges());
     p.bindBuffer(11, mRes.front());
 }
 
@@ -229,10 +229,10 @@ vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r, bool lightGr
             "raycast " + name,
             mesh ? kRaycastMeshSpv : kRaycastSpv,
             mesh ? sizeof(kRaycastMeshSpv) : sizeof(kRaycastSpv),
-            {BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
+            {BindingType::StorageBuffer, BindingType::TexelBuffer, BindingType::StorageBuffer,
              BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
-             BindingType::SampledImage, BindingType::StorageBuffer, BindingType::StorageBuffer,
-             BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
+             BindingType::SampledImage, BindingType::StorageBuffer, BindingType::TexelBuffer,
+             BindingType::StorageBuffer, BindingType::TexelBuffer, BindingType::StorageBuffer,
              BindingType::StorageBuffer, BindingType::SampledImage, BindingType::StorageBuffer},
             0,
             spec};

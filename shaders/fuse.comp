@@ -39,7 +39,8 @@ bool followsLod(int v) { return kindOf(v) == float(BRICKRAY_FUSED_INTENSITY) || 
 
 // Arrays of blocks (C++ has no such declaration, so the formatter leaves them alone):
 // clang-format off
-layout(std430, binding = 1) readonly buffer Nodes { GpuNode n[]; } N[BRICKRAY_MAX_FUSED];
+// Each volume's GpuNodes, two RGBA32UI texels each.
+layout(binding = 1) uniform usamplerBuffer nodeTexels[BRICKRAY_MAX_FUSED];
 layout(std430, binding = 2) buffer Requests {
     uint header[BRICKRAY_REQUEST_HEADER_UINTS];
     uint list[];
@@ -54,9 +55,12 @@ layout(std430, binding = 7) readonly buffer Fuse {
     FuseParams F;
     uint drawTiles[];
 };
-layout(std430, binding = 8) readonly buffer Tables { vec4 tables[]; };
-// Each volume's cell ranges (CellRange as x = lo, y = hi), by slot: texel buffers, since the
-// storage buffers per stage are all taken by bindings 1-5, 7 and 8.
+// The transfer functions' tables: RGBA32F texels (a texel read is one vector gather; see
+// nodeFromTexels).
+layout(binding = 8) uniform samplerBuffer tableTexels;
+#define BRICKRAY_TABLE(i) texelFetch(tableTexels, int(i))
+// Each volume's cell ranges (CellRange as x = lo, y = hi), by slot: texel buffers (see
+// nodeFromTexels).
 layout(binding = 9) uniform samplerBuffer cellTex[BRICKRAY_MAX_FUSED];
 // Region renders behind others: the opacity in front of each pixel (binding 0, which the
 // traversal's own parameters take in raycast.comp: the storage-buffer count is at lavapipe's
@@ -110,7 +114,26 @@ void request(int v, uint node) {
     }
 }
 
-#define BRICKRAY_NODE(v, i) N[v].n[i]
+// Node i of volume v (texel-buffer arrays take constant indices only, as in cellRange).
+GpuNode fusedNode(int v, uint i) {
+    switch (v) {
+        case 0:
+            return BRICKRAY_NODE_TEXELS(nodeTexels[0], i);
+        case 1:
+            return BRICKRAY_NODE_TEXELS(nodeTexels[1], i);
+        case 2:
+            return BRICKRAY_NODE_TEXELS(nodeTexels[2], i);
+        case 3:
+            return BRICKRAY_NODE_TEXELS(nodeTexels[3], i);
+        case 4:
+            return BRICKRAY_NODE_TEXELS(nodeTexels[4], i);
+        case 5:
+            return BRICKRAY_NODE_TEXELS(nodeTexels[5], i);
+        default:
+            return BRICKRAY_NODE_TEXELS(nodeTexels[6], i);
+    }
+}
+#define BRICKRAY_NODE(v, i) fusedNode(v, i)
 #define BRICKRAY_REQUEST(v, i) request(v, i)
 // MIP: a subtree that cannot beat the volume's running maximum is crossed whole.
 #define BRICKRAY_SKIP(v, n, best)                     \
@@ -238,7 +261,7 @@ vec4 tf1(int v, float s) { return tfLookup(int(F.vol[v].firstEntry), F.vol[v].tf
 vec4 lut(int v, float id) {
     float n = F.vol[v].tfDomain.z;
     if (id < 0.0 || id >= n) return vec4(0.0);
-    return tables[int(F.vol[v].firstEntry) + int(id)];
+    return BRICKRAY_TABLE(int(F.vol[v].firstEntry) + int(id));
 }
 
 // Volume v's LOD rule (labels without ids at every level: always level 0).
@@ -308,7 +331,7 @@ void relocate(int v, inout Vol s, float t) {
         // The region is the brick of the wanted level (the sampled node may be an ancestor).
         float B = F.frame[v].brickEdge;
         nodeBox(u, s.want, B, L.lo, L.hi);
-        GpuNode n = N[v].n[L.node];
+        GpuNode n = BRICKRAY_NODE(v, L.node);
         s.rLevel = L.level;
         s.rConstant = (n.childMask & BRICKRAY_NODE_CONSTANT) != 0u;
         s.rValue = n.constantValue;
@@ -540,7 +563,8 @@ bool cellIdle(int v, vec2 c) {
         // Ids are the stored values (nearest): none in [lo, hi] has a visible entry.
         float n = F.vol[v].tfDomain.z;
         uint a = uint(clamp(round(c.x) - 1.0, 0.0, n)), b = uint(clamp(round(c.y) + 2.0, 0.0, n));
-        return tables[F.vol[v].visibleTable + b].x == tables[F.vol[v].visibleTable + a].x;
+        return BRICKRAY_TABLE(F.vol[v].visibleTable + b).x ==
+               BRICKRAY_TABLE(F.vol[v].visibleTable + a).x;
     }
     float pad =
         1e-6 * (abs(c.x) + abs(c.y) + abs(F.frame[v].valueScale) + abs(F.frame[v].valueOffset));

@@ -11,7 +11,7 @@
 layout(local_size_x = 8, local_size_y = 8) in;
 
 layout(std430, binding = 0) readonly buffer Params { FrameParams p; };
-layout(std430, binding = 1) readonly buffer Nodes { GpuNode nodes[]; };
+layout(binding = 1) uniform usamplerBuffer nodeTexels;  // GpuNodes, two RGBA32UI texels each
 layout(std430, binding = 2) buffer Requests {
     uint header[BRICKRAY_REQUEST_HEADER_UINTS];
     uint requests[];
@@ -30,7 +30,7 @@ void request(uint node) {
     }
 }
 
-#define BRICKRAY_NODE(v, i) nodes[i]
+#define BRICKRAY_NODE(v, i) BRICKRAY_NODE_TEXELS(nodeTexels, i)
 #define BRICKRAY_REQUEST(v, i) request(i)
 #define BRICKRAY_SKIP(v, n, best) false  // the pager's own traversal takes every region
 #include "include/descent.glsl"
@@ -80,7 +80,7 @@ void main() {
             v = at.value;
             finest = finest < 0.0 ? float(at.level) : min(finest, float(at.level));
         } else if (at.kind == REGION_SAMPLE) {
-            GpuNode un = nodes[at.node];
+            GpuNode un = BRICKRAY_NODE(0, at.node);
             if ((un.childMask & BRICKRAY_NODE_CONSTANT) != 0u) {
                 v = un.constantValue;
             } else {

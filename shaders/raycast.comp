@@ -28,7 +28,7 @@ layout(constant_id = 8) const bool REGION = false;
 layout(constant_id = 9) const int LIGHTING = BRICKRAY_LIGHTING_NONE;
 
 layout(std430, binding = 0) readonly buffer Params { FrameParams p; };
-layout(std430, binding = 1) readonly buffer Nodes { GpuNode nodes[]; };
+layout(binding = 1) uniform usamplerBuffer nodeTexels;  // GpuNodes, two RGBA32UI texels each
 layout(std430, binding = 2) buffer Requests {
     uint header[BRICKRAY_REQUEST_HEADER_UINTS];
     uint requests[];
@@ -38,12 +38,15 @@ layout(std430, binding = 4) buffer SlotStamps { uint slotUsedFrame[]; };
 layout(std430, binding = 5) writeonly buffer Output { RenderPixel pixels[]; };
 layout(binding = 6) uniform sampler3D atlas;
 layout(std430, binding = 7) readonly buffer Render { RenderParams R; };
-layout(std430, binding = 8) readonly buffer Tables { vec4 tables[]; };
+// The transfer functions' tables: RGBA32F texels (a texel read is one vector gather; see
+// nodeFromTexels).
+layout(binding = 8) uniform samplerBuffer tableTexels;
+#define BRICKRAY_TABLE(i) texelFetch(tableTexels, int(i))
 // The 8x8 tiles to draw: tiles[0 .. dispatched) are tile indices (row-major over the image);
 // tiles[tileCount + i] is stamped with the frame when a ray of tile i met a missing brick, so
 // the next frame of an offline render redraws only those (README "convergence").
 layout(std430, binding = 9) buffer Tiles { uint tiles[]; };
-layout(std430, binding = 10) readonly buffer Cells { CellRange cellRanges[]; };
+layout(binding = 10) uniform samplerBuffer cellTexels;  // CellRanges: RG32F texels (lo, hi)
 #ifndef BRICKRAY_DENSE_BASELINE
 // Region renders behind others (R.regionFront): the opacity in front of each pixel.
 layout(std430, binding = 11) readonly buffer Front { float frontOpacity[]; };
@@ -138,7 +141,7 @@ bool dynamicSkip(GpuNode n) {
     return false;
 }
 
-#define BRICKRAY_NODE(v, i) nodes[i]
+#define BRICKRAY_NODE(v, i) BRICKRAY_NODE_TEXELS(nodeTexels, i)
 #define BRICKRAY_REQUEST(v, i) request(i)
 #define BRICKRAY_SKIP(v, n, best) ((n.childMask & BRICKRAY_NODE_INVISIBLE) != 0u || dynamicSkip(n))
 #include "include/descent.glsl"
@@ -211,7 +214,7 @@ Located locate(vec3 u, int want) {
     r.rangeLo = dd.rangeLo;
     r.lo = dd.lo;
     r.hi = dd.hi;
-    if (r.kind == REGION_SAMPLE) bindSample(r, nodes[r.node], r.level, u);
+    if (r.kind == REGION_SAMPLE) bindSample(r, BRICKRAY_NODE(0, r.node), r.level, u);
     return r;
 }
 #endif
@@ -249,13 +252,14 @@ float texelValue(vec3 tc) {
 
 vec4 tf1(float v) { return tfLookup(0, R.tfDomain, v); }
 
-// Bilinear lookup in a row-major table of RGBA at tables[base...] with `row` entries per row,
-// at fractional entry coordinates x (already clamped to the table).
+// Bilinear lookup in a row-major table of RGBA at BRICKRAY_TABLE(base...) with `row` entries per
+// row, at fractional entry coordinates x (already clamped to the table).
 vec4 bilinear(int base, int row, vec2 x, ivec2 last) {
     ivec2 i = min(ivec2(x), last - 1);
     vec2 f = x - vec2(i);
     int r0 = base + i.y * row + i.x, r1 = r0 + row;
-    return mix(mix(tables[r0], tables[r0 + 1], f.x), mix(tables[r1], tables[r1 + 1], f.x), f.y);
+    return mix(mix(BRICKRAY_TABLE(r0), BRICKRAY_TABLE(r0 + 1), f.x),
+               mix(BRICKRAY_TABLE(r1), BRICKRAY_TABLE(r1 + 1), f.x), f.y);
 }
 
 // Pre-integrated segment (front value sf, back value sb): premultiplied rgb, alpha, for the
@@ -298,6 +302,15 @@ const bool CELLS = false;
 #else
 const bool CELLS = TIGHT;
 #endif
+
+// Cell i of the pool's cell ranges.
+CellRange cellAt(uint i) {
+    vec2 t = texelFetch(cellTexels, int(i)).xy;
+    CellRange c;
+    c.lo = t.x;
+    c.hi = t.y;
+    return c;
+}
 
 // Whether no sample inside a cell of value range c can change the result: under the TF every
 // entry its values reach is transparent (DVR), all lie below DRR's window, or all lie on the
@@ -1000,27 +1013,31 @@ void main() {
             if (MODE == BRICKRAY_MODE_MIPDVR) cells = false;
             // MIP and MinIP test no cells: against the running extremum they cost more than
             // they save (ch2better 512^2, frames alternated: MIP 0.88x, MinIP 0.83x without;
-            // 512^3 blobs MIP 0.80x), as in fused MIP. Boxes of whole bricks are still skipped.
+            // 512^3 blobs MIP 0.80x; with the cells' own loop, 2026-12-24, MIP 1.17x), as in
+            // fused MIP. Boxes of whole bricks are still skipped.
             if (MODE == BRICKRAY_MODE_MIP) cells = false;
             if (MODE == BRICKRAY_MODE_MINIP) cells = false;
             uint cpa = p.cellsPerAxis, cellBase = L.slot * cpa * cpa * cpa;
-            float kCell = k;
-            // (One outer iteration per segment: lavapipe's loop limiter, 65535 iterations per
-            // invocation in all, also counts each entry of this loop.)
-            while (k < kEnd) {
-                if (cells && k >= kCell) {
+            // Cells, then the samples of each: the cell test runs once per cell, not in the
+            // loop of samples (lavapipe runs every branch of a loop's body on each iteration).
+            // (Each entry of a loop counts towards lavapipe's loop limiter, 65535 iterations
+            // per invocation in all.) Without cells the loop of cells runs once (k < kEnd
+            // holds on entry) and the compiler can drop it.
+            do {
+                float kRun = kEnd;  // the end of this cell's samples (of the segment's: no cells)
+                if (cells) {
                     vec3 uc = o + (base + k * ds) * d;
                     vec3 ci = clamp(floor((uc - L.brickLo) / L.cellSize), vec3(0.0),
                                     vec3(float(cpa - 1u)));
                     vec3 clo = L.brickLo + ci * L.cellSize;
-                    kCell =
+                    float kCell =
                         max(k + 1.0, ceil((boxExit(clo, clo + L.cellSize, o, d, inv) - base) / ds));
+                    kRun = min(kCell, kEnd);
                     uvec3 cu = uvec3(ci);
-                    if (cellIdle(cellRanges[cellBase + cu.x + cpa * (cu.y + cpa * cu.z)],
-                                 isoSide)) {
+                    if (cellIdle(cellAt(cellBase + cu.x + cpa * (cu.y + cpa * cu.z)), isoSide)) {
                         // Not past the segment: the cell may be an ancestor brick's, which
                         // says nothing of the next wanted brick's finer values.
-                        k = min(kCell, kEnd);
+                        k = kRun;
                         if (ISO) {
                             // Its samples are on the ray's side: the last one is the last
                             // position known there (its value is not).
@@ -1030,74 +1047,79 @@ void main() {
                         continue;
                     }
                 }
-                vec3 tc = tc0 + (k - k0) * dtc;
-                if (!constant) v = texture(atlas, tc).r * vScale + vOffset;
-                ++nSamples;
-                if (MODE == BRICKRAY_MODE_MIP) {
-                    // Past the stop the colour cannot change: the ray ends with the segment
-                    // (`done` below). Tested once per segment, not per new maximum: in the loop
-                    // the test cost more than the samples it saved (ch2better MIP 163 -> 158 ms
-                    // with 1.05x the samples; ch2 grey MIP 82 -> 79 ms).
-                    if (v > best) best = v, bestT = base + k * ds;
-                } else if (MODE == BRICKRAY_MODE_MINIP) {
-                    if (v < best) best = v, bestT = base + k * ds;
-                } else if (MODE == BRICKRAY_MODE_AVERAGE) {
-                    sum += v * ds;
-                    len += ds;
-                } else if (MODE == BRICKRAY_MODE_DRR) {
-                    sum += max(v - R.drrMuLow, 0.0) * R.drrMuScale * ds;
-                } else if (ISO) {
-                    // The first change of side is the surface (refined between this sample and
-                    // the last position known on the other side), shaded there.
-                    float tk = latticeT(base, k, ds);
-                    float side = isoSideOf(v);
-                    if (isoSide != 0.0 && side != isoSide) {
-                        float th = isoCrossing(o, d, want, isoSide, isoKnownT, tk, prevV, havePrev,
-                                               v, true);
-                        opaqueSurface(th, isoColorAt(o, d, want, th, dir, isoSide), o, d, C, A, cC,
-                                      cA, hitT);
-                        done = true;
-                        break;
-                    }
-                    isoSide = side;
-                    isoKnownT = tk;
-                    prevV = v;
-                    havePrev = true;
-                } else {
-                    if (MESH) {
-                        meshesBefore(base + k * ds, o, d, C, A, cC, cA, hitT);
-                        if (A >= R.terminateOpacity) {
+                while (k < kRun) {
+                    vec3 tc = tc0 + (k - k0) * dtc;
+                    if (!constant) v = texture(atlas, tc).r * vScale + vOffset;
+                    ++nSamples;
+                    if (MODE == BRICKRAY_MODE_MIP) {
+                        // Past the stop the colour cannot change: the ray ends with the segment
+                        // (`done` below). Tested once per segment, not per new maximum: in the loop
+                        // the test cost more than the samples it saved (ch2better MIP 163 -> 158 ms
+                        // with 1.05x the samples; ch2 grey MIP 82 -> 79 ms).
+                        if (v > best) best = v, bestT = base + k * ds;
+                    } else if (MODE == BRICKRAY_MODE_MINIP) {
+                        if (v < best) best = v, bestT = base + k * ds;
+                    } else if (MODE == BRICKRAY_MODE_AVERAGE) {
+                        sum += v * ds;
+                        len += ds;
+                    } else if (MODE == BRICKRAY_MODE_DRR) {
+                        sum += max(v - R.drrMuLow, 0.0) * R.drrMuScale * ds;
+                    } else if (ISO) {
+                        // The first change of side is the surface (refined between this sample and
+                        // the last position known on the other side), shaded there.
+                        float tk = latticeT(base, k, ds);
+                        float side = isoSideOf(v);
+                        if (isoSide != 0.0 && side != isoSide) {
+                            float th = isoCrossing(o, d, want, isoSide, isoKnownT, tk, prevV,
+                                                   havePrev, v, true);
+                            opaqueSurface(th, isoColorAt(o, d, want, th, dir, isoSide), o, d, C, A,
+                                          cC, cA, hitT);
                             done = true;
                             break;
                         }
-                    }
-                    vec4 q = tf1(v);
-                    float a = correctAlpha(q.a, ds);
-                    vec3 rgb = q.rgb;
-                    if (LIT && a > 0.0) {
-                        vec3 g = SHADE && !constant ? gradientAt(tc, h, L.level) : vec3(0.0);
-                        rgb = lightSample(rgb, g, o + (base + k * ds) * d, dir, want);
-                    } else if (SHADE && a > 0.0) {
-                        // The gradient by central differences at +-half a voxel of the level
-                        // (inside the apron); constant regions have none (unlit by direction).
-                        rgb = shade(rgb, constant ? vec3(0.0) : gradientAt(tc, h, L.level), dir);
-                    }
-                    if (DEPTH_CUE) rgb *= exp(-R.cueRate * max(base + k * ds - R.cueOrigin, 0.0));
-                    if (MODE == BRICKRAY_MODE_MIDA) {
-                        midaComposite(C, A, midaMax, grey(v), vec4(rgb * a, a));
-                        if (v > best) best = v;
+                        isoSide = side;
+                        isoKnownT = tk;
+                        prevV = v;
+                        havePrev = true;
                     } else {
-                        over(C, A, cC, cA, vec4(rgb * a, a));
-                        if (MODE == BRICKRAY_MODE_MIPDVR && v > best) best = v;
-                        if (hitT < 0.0 && A >= R.depthOpacity) hitT = base + k * ds;
-                        if (MODE == BRICKRAY_MODE_DVR && A >= R.terminateOpacity) {
-                            done = true;
-                            break;
+                        if (MESH) {
+                            meshesBefore(base + k * ds, o, d, C, A, cC, cA, hitT);
+                            if (A >= R.terminateOpacity) {
+                                done = true;
+                                break;
+                            }
+                        }
+                        vec4 q = tf1(v);
+                        float a = correctAlpha(q.a, ds);
+                        vec3 rgb = q.rgb;
+                        if (LIT && a > 0.0) {
+                            vec3 g = SHADE && !constant ? gradientAt(tc, h, L.level) : vec3(0.0);
+                            rgb = lightSample(rgb, g, o + (base + k * ds) * d, dir, want);
+                        } else if (SHADE && a > 0.0) {
+                            // The gradient by central differences at +-half a voxel of the level
+                            // (inside the apron); constant regions have none (unlit by direction).
+                            rgb =
+                                shade(rgb, constant ? vec3(0.0) : gradientAt(tc, h, L.level), dir);
+                        }
+                        if (DEPTH_CUE)
+                            rgb *= exp(-R.cueRate * max(base + k * ds - R.cueOrigin, 0.0));
+                        if (MODE == BRICKRAY_MODE_MIDA) {
+                            midaComposite(C, A, midaMax, grey(v), vec4(rgb * a, a));
+                            if (v > best) best = v;
+                        } else {
+                            over(C, A, cC, cA, vec4(rgb * a, a));
+                            if (MODE == BRICKRAY_MODE_MIPDVR && v > best) best = v;
+                            if (hitT < 0.0 && A >= R.depthOpacity) hitT = base + k * ds;
+                            if (MODE == BRICKRAY_MODE_DVR && A >= R.terminateOpacity) {
+                                done = true;
+                                break;
+                            }
                         }
                     }
+                    k += 1.0;
                 }
-                k += 1.0;
-            }
+                if (done) break;
+            } while (cells && k < kEnd);
             steps += uint(k - k0);
             if (MODE == BRICKRAY_MODE_MIP && best >= R.extremumStop) done = true;
             if (MODE == BRICKRAY_MODE_MINIP && best <= R.extremumStop) done = true;

@@ -321,8 +321,8 @@ Run addBenchRender(CLI::App& bench) {
                               vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
                               vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
                               vk::BindingType::SampledImage, vk::BindingType::StorageBuffer,
-                              vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
-                              vk::BindingType::StorageBuffer,
+                              vk::BindingType::TexelBuffer, vk::BindingType::StorageBuffer,
+                              vk::BindingType::TexelBuffer,
                               // 11: bindShared binds the region renders' front opacity there
                               // (unused by the baseline; a write past the layout's last
                               // binding corrupted lavapipe's heap: an abort at exit).

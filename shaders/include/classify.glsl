@@ -1,24 +1,24 @@
-// Classification and compositing shared by raycast.comp and fuse.comp. Include after the
-// `tables` buffer (RGBA entries of the transfer functions) is declared.
+// Classification and compositing shared by raycast.comp and fuse.comp. Include after
+// BRICKRAY_TABLE(i) is defined: RGBA entry i of the transfer functions' tables.
 #ifndef BRICKRAY_CLASSIFY_GLSL
 #define BRICKRAY_CLASSIFY_GLSL
 
-// The 1D TF at value v (stored units): entries tables[base ...], domain x value low, y entries
-// per unit, z entries; linear between entries, clamped at the ends.
+// The 1D TF at value v (stored units): entries BRICKRAY_TABLE(base ...), domain x value low, y
+// entries per unit, z entries; linear between entries, clamped at the ends.
 vec4 tfLookup(int base, vec4 domain, float v) {
     float n = domain.z;
     float x = clamp((v - domain.x) * domain.y, 0.0, n - 1.0);
     int i = min(int(x), int(n) - 2);
-    return mix(tables[base + i], tables[base + i + 1], x - float(i));
+    return mix(BRICKRAY_TABLE(base + i), BRICKRAY_TABLE(base + i + 1), x - float(i));
 }
 
 // Whether every entry of that table which values in [lo, hi] give weight to (entries a .. b)
-// has alpha 0; tables[visible + i].x counts the entries before i with alpha > 0.
+// has alpha 0; BRICKRAY_TABLE(visible + i).x counts the entries before i with alpha > 0.
 bool tfRangeInvisible(uint visible, vec4 domain, float lo, float hi) {
     float n = domain.z;
     int a = int(clamp((lo - domain.x) * domain.y, 0.0, n - 1.0));
     int b = int(ceil(clamp((hi - domain.x) * domain.y, 0.0, n - 1.0)));
-    return tables[visible + uint(b) + 1u].x == tables[visible + uint(a)].x;
+    return BRICKRAY_TABLE(visible + uint(b) + 1u).x == BRICKRAY_TABLE(visible + uint(a)).x;
 }
 
 // Opacity for a step of ds mm from an alpha defined per reference length refMm:

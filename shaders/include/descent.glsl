@@ -2,7 +2,8 @@
 // (or a kept ancestor) towards the wanted level at one position, remembering the deepest
 // resident node on the path (sampled while the wanted one is missing) and requesting the
 // missing one. Include after traversal.glsl, with these defined by the including shader:
-//   BRICKRAY_NODE(v, i)     the GpuNode i of volume v (v: 0 where a shader has one volume)
+//   BRICKRAY_NODE(v, i)     the GpuNode i of volume v (v: 0 where a shader has one volume;
+//                           BRICKRAY_NODE_TEXELS reads it from a node texel buffer)
 //   BRICKRAY_REQUEST(v, i)  a statement requesting node i of volume v
 //   BRICKRAY_SKIP(v, n, best)  whether node n's subtree is crossed whole (it cannot change the
 //                           image: marked invisible, or unable to beat the running extremum)

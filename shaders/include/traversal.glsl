@@ -118,6 +118,24 @@ void nodeBox(vec3 u, int level, float B, out vec3 lo, out vec3 hi) {
     hi = lo + size;
 }
 
+// A node of the pool from its two RGBA32UI texels (the node buffer's texel view; GpuNode is
+// 32 bytes). A texel read is one vector gather, where lavapipe reads a storage buffer's words
+// one lane at a time (ch2better 512^2 frames, alternated in one run: see the README).
+GpuNode nodeFromTexels(uvec4 a, uvec4 b) {
+    GpuNode n;
+    n.firstChild = a.x;
+    n.childMask = a.y;
+    n.slot = a.z;
+    n.level = a.w;
+    n.subtreeMin = uintBitsToFloat(b.x);
+    n.subtreeMax = uintBitsToFloat(b.y);
+    n.constantValue = uintBitsToFloat(b.z);
+    n.morton = b.w;
+    return n;
+}
+#define BRICKRAY_NODE_TEXELS(tex, i) \
+    nodeFromTexels(texelFetch(tex, 2 * int(i)), texelFetch(tex, 2 * int(i) + 1))
+
 // One descent step: the child of node n (at `level` > 0) whose box contains u, or
 // BRICKRAY_NO_SLOT where the child has no record (background all the way down).
 uint childNode(GpuNode n, vec3 u, int level, float B) {
