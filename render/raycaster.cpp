@@ -199,7 +199,9 @@ std::vector<vk::SpecConstant> Raycaster::specialization(const ResolvedSettings& 
             {6, r.s.nearest ? 1u : 0u},
             {7, r.s.experiment},
             {8, r.s.region ? 1u : 0u},
-            {9, r.lit() ? uint32_t(BRICKRAY_LIGHTING_LIT) : uint32_t(BRICKRAY_LIGHTING_NONE)}};
+            {9, r.lit() ? uint32_t(BRICKRAY_LIGHTING_LIT) : uint32_t(BRICKRAY_LIGHTING_NONE)},
+            // (The camera's projection: frameRays(camera).perspective is its negation.)
+            {10, r.s.camera.orthoHalfHeight > 0 ? 1u : 0u}};
 }
 
 void Raycaster::bindShared(vk::ComputePipeline& p) const {
@@ -212,7 +214,9 @@ void Raycaster::bindShared(vk::ComputePipeline& p) const {
 }
 
 vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r, bool lightGrid) {
-    const std::string name = variantName(r) + (lightGrid ? "/lightgrid" : "");
+    // (The projection is a specialization too, but not part of the variant the stats name.)
+    const std::string name = variantName(r) + (lightGrid ? "/lightgrid" : "") +
+                             (r.s.camera.orthoHalfHeight > 0 ? "/ortho" : "");
     auto make = [&] {
         std::vector<vk::SpecConstant> spec = specialization(r);
         if (lightGrid) {

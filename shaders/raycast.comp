@@ -26,6 +26,9 @@ layout(constant_id = 7) const uint EXPERIMENT = 0u;
 layout(constant_id = 8) const bool REGION = false;
 // Volumetric lighting: the pass that fills the light grid, or the raycast that reads it.
 layout(constant_id = 9) const int LIGHTING = BRICKRAY_LIGHTING_NONE;
+// An orthographic camera (FrameParams::perspective 0): the level never changes along a ray, so
+// the loop drops its level step (lavapipe runs it, untaken, on every segment: 0.91-0.95x).
+layout(constant_id = 10) const bool ORTHO = false;
 
 layout(std430, binding = 0) readonly buffer Params { FrameParams p; };
 layout(binding = 1) uniform usamplerBuffer nodeTexels;  // GpuNodes, two RGBA32UI texels each
@@ -894,7 +897,7 @@ void main() {
     Located L;
     while (!done && steps < p.maxSteps) {
         t = latticeT(base, k, ds);
-        if (k >= kLevel &&
+        if (!ORTHO && k >= kLevel &&
             levelStep(t, persp, invD, tEnd, want, tLevelEnd, base, ds, k, kEndRay, kLevel))
             tRegionEnd = -1.0;  // the located region was of the old level
         if (k >= kEndRay) break;
