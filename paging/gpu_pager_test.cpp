@@ -6,11 +6,14 @@
 #include <unistd.h>
 
 #include <set>
+#include <tuple>
 
 #include "core/morton.h"
 #include "ingest/pyramid_builder.h"
 #include "ingest/synthetic_source.h"
 #include "ingest/test_support.h"
+#include "shaders/page_traverse.spv.h"
+#include "vk/pipeline.h"
 
 namespace brickray {
 namespace {
@@ -609,6 +612,45 @@ TEST_F(GpuPaging, OneConvergingLoopForSeveralPagers) {
                      {&lone}, [] { return std::vector<FrameStats>{}; }, 3, true),
                  Error);
     std::remove(path.c_str());
+}
+
+// A pipeline whose descriptors exceed the device's per-stage limits is refused with an error
+// that names it, the kind and both counts (the fused pass reads its nodes, tables and cells as
+// texel buffers, which count as sampled images: the spec guarantees 16 per stage).
+TEST_F(GpuPaging, APipelineBeyondTheDevicesPerStageLimitsIsRefusedByName) {
+    const VkPhysicalDeviceLimits& lim = mCtx->properties().limits;
+    auto make = [&](vk::BindingType type, uint32_t count) {
+        vk::ComputePipelineDesc d{"too many",
+                                  kPageTraverseSpv,
+                                  sizeof(kPageTraverseSpv),
+                                  {vk::BindingType::StorageBuffer, vk::BindingType::TexelBuffer,
+                                   vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
+                                   vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
+                                   vk::BindingType::SampledImage, type},
+                                  0,
+                                  {},
+                                  {1, 1, 1, 1, 1, 1, 1, count}};
+        vk::ComputePipeline pipe(*mCtx, d);
+    };
+    // Within the limits: the page traversal's bindings plus one more array.
+    EXPECT_NO_THROW(make(vk::BindingType::StorageBuffer, 1));
+    // The page traversal already takes 5 storage buffers and 2 sampled descriptors.
+    const uint32_t overBuffers = lim.maxPerStageDescriptorStorageBuffers - 5 + 1;
+    const uint32_t overSampled = lim.maxPerStageDescriptorSampledImages - 2 + 1;
+    for (auto [type, count, what] :
+         {std::tuple{vk::BindingType::StorageBuffer, overBuffers, "storage buffers"},
+          std::tuple{vk::BindingType::TexelBuffer, overSampled,
+                     "sampled images and texel buffers"}}) {
+        try {
+            make(type, count);
+            ADD_FAILURE() << "accepted " << count << " more " << what;
+        } catch (const Error& e) {
+            const std::string m = e.what();
+            EXPECT_NE(m.find("'too many'"), std::string::npos) << m;
+            EXPECT_NE(m.find(what), std::string::npos) << m;
+            EXPECT_NE(m.find(mCtx->properties().deviceName), std::string::npos) << m;
+        }
+    }
 }
 
 }  // namespace

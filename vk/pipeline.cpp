@@ -1,5 +1,7 @@
 #include "vk/pipeline.h"
 
+#include <fmt/format.h>
+
 #include "vk/vk_error.h"
 
 namespace brickray::vk {
@@ -37,6 +39,21 @@ ComputePipeline::ComputePipeline(const Context& ctx, const ComputePipelineDesc& 
             }
             lb.push_back(b);
         }
+        // The device's per-stage limits, named (the fused pass takes the most: its texel
+        // buffers count as sampled images, of which the spec guarantees only 16).
+        const VkPhysicalDeviceLimits& lim = ctx.properties().limits;
+        auto within = [&](uint32_t n, uint32_t max, const char* what) {
+            if (n > max)
+                throw Error(
+                    fmt::format("pipeline '{}' needs {} {} per shader stage; this device "
+                                "('{}') allows {}",
+                                mName, n, what, ctx.properties().deviceName, max));
+        };
+        within(nBuf, lim.maxPerStageDescriptorStorageBuffers, "storage buffers");
+        within(nImg + nTexel, lim.maxPerStageDescriptorSampledImages,
+               "sampled images and texel buffers");
+        within(nStorageTexel, lim.maxPerStageDescriptorStorageImages, "storage texel buffers");
+        within(nBuf + nImg + nTexel + nStorageTexel, lim.maxPerStageResources, "resources");
         VkDescriptorSetLayoutCreateInfo li{VK_STRUCTURE_TYPE_DESCRIPTOR_SET_LAYOUT_CREATE_INFO};
         li.bindingCount = uint32_t(lb.size());
         li.pBindings = lb.data();
