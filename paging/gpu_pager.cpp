@@ -110,8 +110,8 @@ GpuPager::GpuPager(vk::Context& ctx, const Store& store, const PagerOptions& opt
                                VK_FILTER_LINEAR, "brick atlas"});
     mParams = vk::Buffer(
         ctx, BufferDesc{sizeof(gpu::FrameParams), storage, MemoryUse::Upload, "frame params"});
-    // The shaders read nodes through a texel view (two RGBA32UI texels per node).
-    static_assert(sizeof(gpu::GpuNode) == 32);
+    // The shaders read nodes through a texel view (two RGBA32UI texels per node, GpuNode's 32
+    // bytes: paging_layout.h asserts the size).
     mNodeBuf = vk::Buffer(ctx, BufferDesc{n * sizeof(gpu::GpuNode), storage, MemoryUse::Upload,
                                           "node pool", VK_FORMAT_R32G32B32A32_UINT});
     mRequests =

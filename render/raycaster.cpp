@@ -71,6 +71,9 @@ bool shaded(const ResolvedSettings& r) {
 
 bool cued(const ResolvedSettings& r) { return r.s.depthCue > 0 && shadingApplies(r.s.mode); }
 
+/// The ORTHO switch: the camera's projection (frameRays(camera).perspective is its negation).
+bool orthographic(const ResolvedSettings& r) { return r.s.camera.orthoHalfHeight > 0; }
+
 }  // namespace
 
 uint64_t RenderImage::samples() const {
@@ -200,8 +203,7 @@ std::vector<vk::SpecConstant> Raycaster::specialization(const ResolvedSettings& 
             {7, r.s.experiment},
             {8, r.s.region ? 1u : 0u},
             {9, r.lit() ? uint32_t(BRICKRAY_LIGHTING_LIT) : uint32_t(BRICKRAY_LIGHTING_NONE)},
-            // (The camera's projection: frameRays(camera).perspective is its negation.)
-            {10, r.s.camera.orthoHalfHeight > 0 ? 1u : 0u}};
+            {10, orthographic(r) ? 1u : 0u}};
 }
 
 void Raycaster::bindShared(vk::ComputePipeline& p) const {
@@ -215,8 +217,8 @@ void Raycaster::bindShared(vk::ComputePipeline& p) const {
 
 vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r, bool lightGrid) {
     // (The projection is a specialization too, but not part of the variant the stats name.)
-    const std::string name = variantName(r) + (lightGrid ? "/lightgrid" : "") +
-                             (r.s.camera.orthoHalfHeight > 0 ? "/ortho" : "");
+    const std::string name =
+        variantName(r) + (lightGrid ? "/lightgrid" : "") + (orthographic(r) ? "/ortho" : "");
     auto make = [&] {
         std::vector<vk::SpecConstant> spec = specialization(r);
         if (lightGrid) {
