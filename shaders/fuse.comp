@@ -114,24 +114,31 @@ void request(int v, uint node) {
     }
 }
 
-// Node i of volume v (texel-buffer arrays take constant indices only, as in cellRange).
-GpuNode fusedNode(int v, uint i) {
-    switch (v) {
-        case 0:
-            return BRICKRAY_NODE_TEXELS(nodeTexels[0], i);
-        case 1:
-            return BRICKRAY_NODE_TEXELS(nodeTexels[1], i);
-        case 2:
-            return BRICKRAY_NODE_TEXELS(nodeTexels[2], i);
-        case 3:
-            return BRICKRAY_NODE_TEXELS(nodeTexels[3], i);
-        case 4:
-            return BRICKRAY_NODE_TEXELS(nodeTexels[4], i);
-        case 5:
-            return BRICKRAY_NODE_TEXELS(nodeTexels[5], i);
-        default:
-            return BRICKRAY_NODE_TEXELS(nodeTexels[6], i);
+// Returns AT(k) for volume v = k: arrays of texel buffers take constant indices only (every v
+// is a literal in EACH, so the switch folds away).
+#define BY_VOLUME(v, AT)  \
+    switch (v) {          \
+        case 0:           \
+            return AT(0); \
+        case 1:           \
+            return AT(1); \
+        case 2:           \
+            return AT(2); \
+        case 3:           \
+            return AT(3); \
+        case 4:           \
+            return AT(4); \
+        case 5:           \
+            return AT(5); \
+        default:          \
+            return AT(6); \
     }
+
+// Node i of volume v.
+GpuNode fusedNode(int v, uint i) {
+#define NODE_AT(k) BRICKRAY_NODE_TEXELS(nodeTexels[k], i)
+    BY_VOLUME(v, NODE_AT)
+#undef NODE_AT
 }
 #define BRICKRAY_NODE(v, i) fusedNode(v, i)
 #define BRICKRAY_REQUEST(v, i) request(v, i)
@@ -536,22 +543,9 @@ void segmentVol(int v, inout Vol s, float t, float ds, inout float tQuiet, inout
 
 // Cell i of volume v's cell ranges (stored units: lo, hi).
 vec2 cellRange(int v, int i) {
-    switch (v) {
-        case 0:
-            return texelFetch(cellTex[0], i).xy;
-        case 1:
-            return texelFetch(cellTex[1], i).xy;
-        case 2:
-            return texelFetch(cellTex[2], i).xy;
-        case 3:
-            return texelFetch(cellTex[3], i).xy;
-        case 4:
-            return texelFetch(cellTex[4], i).xy;
-        case 5:
-            return texelFetch(cellTex[5], i).xy;
-        default:
-            return texelFetch(cellTex[6], i).xy;
-    }
+#define CELL_AT(k) texelFetch(cellTex[k], i).xy
+    BY_VOLUME(v, CELL_AT)
+#undef CELL_AT
 }
 
 // Whether no sample of volume v inside a cell of value range c can change the DVR image: every
