@@ -15,7 +15,7 @@ layout(binding = 2) uniform sampler3D volume;
 #include "include/traversal.glsl"
 
 void main() {
-    uvec2 px = gl_GlobalInvocationID.xy;
+    uvec2 px = gl_WorkGroupID.xy * 8u + tilePixel();
     if (px.x >= p.width || px.y >= p.height) return;
     vec3 dir, origin;
     cameraRay(p, px, origin, dir);

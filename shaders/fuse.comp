@@ -641,7 +641,7 @@ void segmentMax(int v, inout Vol s, float tk, inout float hitT, inout float nSam
 
 void main() {
     uint tile = drawTiles[gl_WorkGroupID.x];
-    uvec2 px = uvec2(tile % F.tilesX, tile / F.tilesX) * 8u + gl_LocalInvocationID.xy;
+    uvec2 px = uvec2(tile % F.tilesX, tile / F.tilesX) * 8u + tilePixel();
     FrameParams p0 = F.frame[0];
     if (px.x >= p0.width || px.y >= p0.height) return;
     uint pix = px.y * p0.width + px.x;

@@ -36,7 +36,7 @@ void request(uint node) {
 #include "include/descent.glsl"
 
 void main() {
-    uvec2 px = gl_GlobalInvocationID.xy;
+    uvec2 px = gl_WorkGroupID.xy * 8u + tilePixel();
     if (px.x >= p.width || px.y >= p.height) return;
     vec3 dir, origin;
     cameraRay(p, px, origin, dir);

@@ -766,7 +766,7 @@ void main() {
 #endif
     uint tilesX = (p.width + 7u) / 8u, tileCount = tilesX * ((p.height + 7u) / 8u);
     uint tile = tiles[gl_WorkGroupID.x];
-    uvec2 px = uvec2(tile % tilesX, tile / tilesX) * 8u + gl_LocalInvocationID.xy;
+    uvec2 px = uvec2(tile % tilesX, tile / tilesX) * 8u + tilePixel();
     if (px.x >= p.width || px.y >= p.height) return;
     missed = false;
     uint pix = px.y * p.width + px.x;
