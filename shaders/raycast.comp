@@ -1050,19 +1050,38 @@ void main() {
                         continue;
                     }
                 }
-                while (k < kRun) {
+                if (EXTREMUM) {
+                    // MIP and MinIP: the run's extreme stored value and its first index, mapped
+                    // to a value once after the loop (raw * valueScale + valueOffset increases:
+                    // the scale is 255, 65535 or 1). A loop of bare fetches and compares, in
+                    // one run 0.87x the frame of mapping and placing every sample (ch2better
+                    // 512^2 MIP, step 1 and 0.5: 0.87x, 0.84x; the image is identical). Past
+                    // the stop the colour cannot change: the ray ends with the segment (`done`
+                    // below); tested once per segment, not per new extremum (in the loop it
+                    // cost more than the samples it saved: MIP 163 -> 158 ms).
+                    const bool MAX = MODE == BRICKRAY_MODE_MIP;
+                    if (constant) {  // one value: the first sample places it
+                        if (k < kRun && (MAX ? v > best : v < best)) best = v, bestT = base + k * ds;
+                        nSamples += max(kRun - k, 0.0);
+                        k = max(k, kRun);
+                    } else {
+                        float ext = MAX ? -3.0e38 : 3.0e38, kExt = k, kFirst = k;
+                        while (k < kRun) {
+                            float raw = texture(atlas, tc0 + (k - k0) * dtc).r;
+                            if (MAX ? raw > ext : raw < ext) ext = raw, kExt = k;
+                            k += 1.0;
+                        }
+                        nSamples += k - kFirst;
+                        v = ext * vScale + vOffset;
+                        if (k > kFirst && (MAX ? v > best : v < best))
+                            best = v, bestT = base + kExt * ds;
+                    }
+                }
+                if (!EXTREMUM) while (k < kRun) {
                     vec3 tc = tc0 + (k - k0) * dtc;
                     if (!constant) v = texture(atlas, tc).r * vScale + vOffset;
                     ++nSamples;
-                    if (MODE == BRICKRAY_MODE_MIP) {
-                        // Past the stop the colour cannot change: the ray ends with the segment
-                        // (`done` below). Tested once per segment, not per new maximum: in the loop
-                        // the test cost more than the samples it saved (ch2better MIP 163 -> 158 ms
-                        // with 1.05x the samples; ch2 grey MIP 82 -> 79 ms).
-                        if (v > best) best = v, bestT = base + k * ds;
-                    } else if (MODE == BRICKRAY_MODE_MINIP) {
-                        if (v < best) best = v, bestT = base + k * ds;
-                    } else if (MODE == BRICKRAY_MODE_AVERAGE) {
+                    if (MODE == BRICKRAY_MODE_AVERAGE) {
                         sum += v * ds;
                         len += ds;
                     } else if (MODE == BRICKRAY_MODE_DRR) {
