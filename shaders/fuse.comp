@@ -170,8 +170,12 @@ struct Vol {
     vec3 tcScale, tcOffset;  // tc = u * tcScale + tcOffset of level-0 corner position u
     ivec3 rTexel;            // the slot's first texel (labels)
     float best;              // running MIP maximum
-    bool seen;               // sampled at least once
-    float sv;                // this sample: value, gradient, contributes
+    // MIP in a tight segment: the texture coordinate of its first sample and the step, the
+    // largest stored value fetched and its lattice index.
+    vec3 mTc0, mDtc;
+    float mExt, mK;
+    bool seen;  // sampled at least once
+    float sv;   // this sample: value, gradient, contributes
     vec3 sg;
     bool live;
     int seg;  // its part of a tight segment (SEG_*), and a constant contribution
@@ -617,15 +621,34 @@ void segmentMix(int v, inout Vol s, float tk, float ds, inout float alpha, inout
     cSum += a * col;
 }
 
-// Volume v's MIP sample at tk inside a tight segment.
-void segmentMax(int v, inout Vol s, float tk, inout float hitT, inout float nSamples) {
-    if (s.seg == SEG_CONST) ++nSamples;
+// MIP in a tight segment from lattice index k: the loop of samples fetches and compares stored
+// values only (no per-sample test of what the volume does: on lavapipe every branch in a loop
+// runs); maxEnd maps the largest to a value once (raw * valueScale + valueOffset increases)
+// and applies it where the volume was sampled.
+void maxStart(int v, inout Vol s, float base, float ds, float k) {
+    bool sampled = s.seg == SEG_SAMPLE;  // (other coordinates may be stale: fetched, unused)
+    s.mTc0 = sampled ? (s.o + (base + k * ds) * s.d) * s.tcScale + s.tcOffset : vec3(0.5);
+    s.mDtc = sampled ? ds * s.d * s.tcScale : vec3(0.0);
+    s.mExt = -3.0e38;
+    s.mK = k;
+}
+
+void maxStep(int v, inout Vol s, float dk, float k) {
+    if (kindOf(v) != float(BRICKRAY_FUSED_INTENSITY)) return;  // labels add nothing to a MIP
+    float raw = sampleAtlas(v, s.mTc0 + dk * s.mDtc).r;
+    if (raw > s.mExt) s.mExt = raw, s.mK = k;
+}
+
+// n: the segment's samples (lattice indices from s.mK's start).
+void maxEnd(int v, inout Vol s, float base, float ds, float n, inout float hitT,
+            inout float nSamples) {
+    if (s.seg == SEG_CONST) nSamples += n;
     if (s.seg != SEG_SAMPLE || s.cIdle || kindOf(v) != float(BRICKRAY_FUSED_INTENSITY)) return;
-    ++nSamples;
-    float val = texelValue(v, (s.o + tk * s.d) * s.tcScale + s.tcOffset);
-    if (val > s.best) {
+    nSamples += n;
+    float val = s.mExt * F.frame[v].valueScale + F.frame[v].valueOffset;
+    if (n > 0.0 && val > s.best) {
         s.best = val;
-        if (v == 0) hitT = tk;
+        if (v == 0) hitT = base + s.mK * ds;
     }
 }
 
@@ -799,28 +822,36 @@ void main() {
                     k = kSub;
                     continue;
                 }
-                while (k < kSub) {
-                    float tk = base + k * ds;
-                    k += 1.0;
-                    if (MODE == BRICKRAY_MODE_MIP) {
-#define SEGMAX(v, s) segmentMax(v, s, tk, hitT, nSamples)
-                        EACH(SEGMAX);
-                        continue;
+                if (MODE == BRICKRAY_MODE_MIP) {
+                    float kFirst = k;
+#define MAX_START(v, s) maxStart(v, s, base, ds, k)
+                    EACH(MAX_START);
+                    while (k < kSub) {
+#define MAX_STEP(v, s) maxStep(v, s, k - kFirst, k)
+                        EACH(MAX_STEP);
+                        k += 1.0;
                     }
-                    float alpha = 0.0, aSum = 0.0;
-                    vec3 cSum = vec3(0.0);
+#define MAX_END(v, s) maxEnd(v, s, base, ds, k - kFirst, hitT, nSamples)
+                    EACH(MAX_END);
+                }
+                if (MODE != BRICKRAY_MODE_MIP)
+                    while (k < kSub) {
+                        float tk = base + k * ds;
+                        k += 1.0;
+                        float alpha = 0.0, aSum = 0.0;
+                        vec3 cSum = vec3(0.0);
 #define SEGMIX(v, s) segmentMix(v, s, tk, ds, alpha, aSum, cSum, nSamples)
-                    EACH(SEGMIX);
-                    if (aSum > 0.0) {
-                        if (MESH) meshesBefore(tk, origin, C, A, cC, cA, hitT);
-                        over(C, A, cC, cA, vec4(cSum * (alpha / aSum), alpha));
-                        if (hitT < 0.0 && A >= 0.5) hitT = tk;
-                        if (A >= F.terminateOpacity) {
-                            done = true;
-                            break;
+                        EACH(SEGMIX);
+                        if (aSum > 0.0) {
+                            if (MESH) meshesBefore(tk, origin, C, A, cC, cA, hitT);
+                            over(C, A, cC, cA, vec4(cSum * (alpha / aSum), alpha));
+                            if (hitT < 0.0 && A >= 0.5) hitT = tk;
+                            if (A >= F.terminateOpacity) {
+                                done = true;
+                                break;
+                            }
                         }
                     }
-                }
                 if (done) break;
             }
             steps += uint(k - k0) - 1u;

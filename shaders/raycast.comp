@@ -1061,7 +1061,8 @@ void main() {
                     // cost more than the samples it saved: MIP 163 -> 158 ms).
                     const bool MAX = MODE == BRICKRAY_MODE_MIP;
                     if (constant) {  // one value: the first sample places it
-                        if (k < kRun && (MAX ? v > best : v < best)) best = v, bestT = base + k * ds;
+                        if (k < kRun && (MAX ? v > best : v < best))
+                            best = v, bestT = base + k * ds;
                         nSamples += max(kRun - k, 0.0);
                         k = max(k, kRun);
                     } else {
@@ -1077,69 +1078,72 @@ void main() {
                             best = v, bestT = base + kExt * ds;
                     }
                 }
-                if (!EXTREMUM) while (k < kRun) {
-                    vec3 tc = tc0 + (k - k0) * dtc;
-                    if (!constant) v = texture(atlas, tc).r * vScale + vOffset;
-                    ++nSamples;
-                    if (MODE == BRICKRAY_MODE_AVERAGE) {
-                        sum += v * ds;
-                        len += ds;
-                    } else if (MODE == BRICKRAY_MODE_DRR) {
-                        sum += max(v - R.drrMuLow, 0.0) * R.drrMuScale * ds;
-                    } else if (ISO) {
-                        // The first change of side is the surface (refined between this sample and
-                        // the last position known on the other side), shaded there.
-                        float tk = latticeT(base, k, ds);
-                        float side = isoSideOf(v);
-                        if (isoSide != 0.0 && side != isoSide) {
-                            float th = isoCrossing(o, d, want, isoSide, isoKnownT, tk, prevV,
-                                                   havePrev, v, true);
-                            opaqueSurface(th, isoColorAt(o, d, want, th, dir, isoSide), o, d, C, A,
-                                          cC, cA, hitT);
-                            done = true;
-                            break;
-                        }
-                        isoSide = side;
-                        isoKnownT = tk;
-                        prevV = v;
-                        havePrev = true;
-                    } else {
-                        if (MESH) {
-                            meshesBefore(base + k * ds, o, d, C, A, cC, cA, hitT);
-                            if (A >= R.terminateOpacity) {
+                if (!EXTREMUM)
+                    while (k < kRun) {
+                        vec3 tc = tc0 + (k - k0) * dtc;
+                        if (!constant) v = texture(atlas, tc).r * vScale + vOffset;
+                        ++nSamples;
+                        if (MODE == BRICKRAY_MODE_AVERAGE) {
+                            sum += v * ds;
+                            len += ds;
+                        } else if (MODE == BRICKRAY_MODE_DRR) {
+                            sum += max(v - R.drrMuLow, 0.0) * R.drrMuScale * ds;
+                        } else if (ISO) {
+                            // The first change of side is the surface (refined between this sample
+                            // and the last position known on the other side), shaded there.
+                            float tk = latticeT(base, k, ds);
+                            float side = isoSideOf(v);
+                            if (isoSide != 0.0 && side != isoSide) {
+                                float th = isoCrossing(o, d, want, isoSide, isoKnownT, tk, prevV,
+                                                       havePrev, v, true);
+                                opaqueSurface(th, isoColorAt(o, d, want, th, dir, isoSide), o, d, C,
+                                              A, cC, cA, hitT);
                                 done = true;
                                 break;
                             }
-                        }
-                        vec4 q = tf1(v);
-                        float a = correctAlpha(q.a, ds);
-                        vec3 rgb = q.rgb;
-                        if (LIT && a > 0.0) {
-                            vec3 g = SHADE && !constant ? gradientAt(tc, h, L.level) : vec3(0.0);
-                            rgb = lightSample(rgb, g, o + (base + k * ds) * d, dir, want);
-                        } else if (SHADE && a > 0.0) {
-                            // The gradient by central differences at +-half a voxel of the level
-                            // (inside the apron); constant regions have none (unlit by direction).
-                            rgb =
-                                shade(rgb, constant ? vec3(0.0) : gradientAt(tc, h, L.level), dir);
-                        }
-                        if (DEPTH_CUE)
-                            rgb *= exp(-R.cueRate * max(base + k * ds - R.cueOrigin, 0.0));
-                        if (MODE == BRICKRAY_MODE_MIDA) {
-                            midaComposite(C, A, midaMax, grey(v), vec4(rgb * a, a));
-                            if (v > best) best = v;
+                            isoSide = side;
+                            isoKnownT = tk;
+                            prevV = v;
+                            havePrev = true;
                         } else {
-                            over(C, A, cC, cA, vec4(rgb * a, a));
-                            if (MODE == BRICKRAY_MODE_MIPDVR && v > best) best = v;
-                            if (hitT < 0.0 && A >= R.depthOpacity) hitT = base + k * ds;
-                            if (MODE == BRICKRAY_MODE_DVR && A >= R.terminateOpacity) {
-                                done = true;
-                                break;
+                            if (MESH) {
+                                meshesBefore(base + k * ds, o, d, C, A, cC, cA, hitT);
+                                if (A >= R.terminateOpacity) {
+                                    done = true;
+                                    break;
+                                }
+                            }
+                            vec4 q = tf1(v);
+                            float a = correctAlpha(q.a, ds);
+                            vec3 rgb = q.rgb;
+                            if (LIT && a > 0.0) {
+                                vec3 g =
+                                    SHADE && !constant ? gradientAt(tc, h, L.level) : vec3(0.0);
+                                rgb = lightSample(rgb, g, o + (base + k * ds) * d, dir, want);
+                            } else if (SHADE && a > 0.0) {
+                                // The gradient by central differences at +-half a voxel of the
+                                // level (inside the apron); constant regions have none (unlit by
+                                // direction).
+                                rgb = shade(rgb, constant ? vec3(0.0) : gradientAt(tc, h, L.level),
+                                            dir);
+                            }
+                            if (DEPTH_CUE)
+                                rgb *= exp(-R.cueRate * max(base + k * ds - R.cueOrigin, 0.0));
+                            if (MODE == BRICKRAY_MODE_MIDA) {
+                                midaComposite(C, A, midaMax, grey(v), vec4(rgb * a, a));
+                                if (v > best) best = v;
+                            } else {
+                                over(C, A, cC, cA, vec4(rgb * a, a));
+                                if (MODE == BRICKRAY_MODE_MIPDVR && v > best) best = v;
+                                if (hitT < 0.0 && A >= R.depthOpacity) hitT = base + k * ds;
+                                if (MODE == BRICKRAY_MODE_DVR && A >= R.terminateOpacity) {
+                                    done = true;
+                                    break;
+                                }
                             }
                         }
+                        k += 1.0;
                     }
-                    k += 1.0;
-                }
                 if (done) break;
             } while (cells && k < kEnd);
             steps += uint(k - k0);
