@@ -50,6 +50,7 @@ nlohmann::json ViewerFrame::toJson() const {
                         {"presented", presented},
                         {"frame_ms", frameMs},
                         {"gpu_ms", gpuMs},
+                        {"submit_ms", submitMs},
                         {"render_size", {renderWidth, renderHeight}},
                         {"resident_bricks", resident},
                         {"resident_per_level", residentPerLevel},
@@ -125,7 +126,9 @@ void Viewer::submitFrame(bool moving, vk::Window* window) {
             cam.width = std::max(1u, uint32_t(std::lround(f.fullW / d)));
             cam.height = std::max(1u, uint32_t(std::lround(f.fullH / d)));
         }
+        const auto s0 = Clock::now();
         mRenderer->beginFrame(f.fs);
+        f.r.submitMs = std::chrono::duration<double, std::milli>(Clock::now() - s0).count();
     }
     mInFlight = std::move(f);
     // The slice views are drawn on the CPU while the device draws the 3D view.

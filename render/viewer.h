@@ -73,6 +73,9 @@ struct ViewerFrame {
     int step = -1;  ///< script step (-1: interactive)
     bool moving = false, converged = false, presented = false;
     double frameMs = 0, gpuMs = 0;
+    /// Host time of the 3D view's set-up and submission (finished loads uploaded, node tables,
+    /// parameters, recording): the device waits for it, as nothing else is in flight then.
+    double submitMs = 0;
     uint32_t renderWidth = 0, renderHeight = 0;  ///< what was rendered (then upscaled)
     uint64_t resident = 0;                       ///< bricks resident on the GPU, all volumes
     std::vector<uint64_t> residentPerLevel;

@@ -138,6 +138,12 @@ elif case == "delay":
         errors.append(f"the first frame took {first:.0f} ms: it waited for its loads")
     if longest > 4 * delay_ms:
         errors.append(f"a frame took {longest:.0f} ms: it waited for loads")
+    # A frame's set-up and submission (uploads of finished loads, node tables) never waits
+    # for a load either: the device would idle behind it.
+    slowest_submit = max((f["submit_ms"] for f in frames[1:]), default=0)
+    print(f"slowest submission after the first frame: {slowest_submit:.1f} ms")
+    if slowest_submit > delay_ms:
+        errors.append(f"a frame's submission took {slowest_submit:.0f} ms: it waited for loads")
     if pending < 10:
         errors.append(f"only {pending} frames drawn while loads were pending")
     if not j["summary"]["converged_at_end"]:
