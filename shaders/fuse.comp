@@ -63,16 +63,18 @@ layout(binding = 8) uniform samplerBuffer tableTexels;
 // nodeFromTexels).
 layout(binding = 9) uniform samplerBuffer cellTex[BRICKRAY_MAX_FUSED];
 // Region renders behind others: the opacity in front of each pixel (binding 0, which the
-// traversal's own parameters take in raycast.comp: the storage-buffer count is at lavapipe's
-// limit of 32 per stage).
+// traversal's own parameters take in raycast.comp). The pass binds 18 storage buffers with 7
+// volumes (Vulkan's minimum per stage is 4, lavapipe's 32; vk::ComputePipeline refuses a
+// device with fewer, by name).
 layout(std430, binding = 0) readonly buffer Front { float frontOpacity[]; };
 #ifdef BRICKRAY_MESH
-// The mesh layers (a texel buffer: the storage buffers are all taken).
+// The mesh layers (a texel buffer: one fetch per texel, where lavapipe reads a storage buffer
+// word by word).
 layout(binding = 10) uniform usamplerBuffer meshTex;
 #define MESH_WORD(i) texelFetch(meshTex, int(i))
 #endif
 // Per tile: the frame (F.tileFrame) in which one of its rays met a missing brick (a storage
-// texel buffer: the storage buffers are all taken).
+// texel buffer, written by the rays that missed).
 layout(binding = 11, r32ui) uniform writeonly uimageBuffer tileMissed;
 bool missed = false;  // this ray met a brick it wanted and found missing
 
