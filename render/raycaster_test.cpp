@@ -214,6 +214,8 @@ TEST_F(Render, AnalyticBall) {
     s.mode = Mode::Mip;
     s.tf.reset();
     RenderImage mip = rc.render(s, 50);
+    s.mode = Mode::MinIp;
+    RenderImage minip = rc.render(s, 50);
     s.mode = Mode::Average;
     RenderImage avg = rc.render(s, 50);
     s.mode = Mode::Drr;
@@ -224,7 +226,8 @@ TEST_F(Render, AnalyticBall) {
     s.camera.stepVoxels = 0.5;
     RenderImage iso = rc.render(s, 50);
 
-    double worstOpacity = 0, worstAvg = 0, worstDrr = 0, worstIso = 0;
+    double worstOpacity = 0, worstAvg = 0, worstDrr = 0, worstIso = 0, worstMipT = 0;
+    double worstMinT = 0;
     int inside = 0;
     for (uint32_t y = 0; y < 48; ++y)
         for (uint32_t x = 0; x < 48; ++x) {
@@ -245,6 +248,20 @@ TEST_F(Render, AnalyticBall) {
             worstOpacity =
                 std::max(worstOpacity, std::abs(dvr.auxAt(x, y, 2) - (1 - std::exp(-tau))));
             EXPECT_EQ(mip.auxAt(x, y, 2), 1.0f) << "MIP inside the ball is its plateau";
+            // Its depth is the first sample on the plateau, where all 8 voxels around the
+            // sample are 1 (voxels at r <= R - W/2): between the sphere r = R - W/2 and the one
+            // sqrt(3) voxels inside it (the last sample on the plateau lies ~2 sqrt(R^2 - b^2)
+            // further).
+            const double Rp = R - kShell / 2, Ri = Rp - std::sqrt(3.0);
+            if (b < Ri - 1) {
+                const double t0 = 50 + c - std::sqrt(Rp * Rp - b * b) - 0.1,
+                             t1 = 50 + c - std::sqrt(Ri * Ri - b * b) + 0.1;
+                const double tm = mip.auxAt(x, y, 0);
+                worstMipT = std::max(worstMipT, std::max(t0 - tm, tm - t1));
+            }
+            // MinIP: 0, first met at the ray's first sample (air before the ball).
+            EXPECT_EQ(minip.auxAt(x, y, 2), 0.0f);
+            worstMinT = std::max(worstMinT, std::abs(minip.auxAt(x, y, 0) - (50 - 0.5 + 0.05)));
             worstAvg = std::max(worstAvg, std::abs(avg.auxAt(x, y, 2) - mass / N));
             worstDrr = std::max(worstDrr, std::abs(drr.auxAt(x, y, 2) / (0.02 * mass) - 1));
             // The iso surface v = 0.5 is the sphere r = R: hit at z = c - sqrt(R^2 - b^2).
@@ -253,13 +270,16 @@ TEST_F(Render, AnalyticBall) {
         }
     std::printf(
         "ball: %d rays; |opacity - (1 - exp(-tau))| %.2e, |mean - mass/N| %.2e, "
-        "DRR relative %.2e, iso hit %.4f voxel\n",
-        inside, worstOpacity, worstAvg, worstDrr, worstIso);
+        "DRR relative %.2e, iso hit %.4f voxel, MIP depth beyond its bounds %.3f, MinIP depth "
+        "%.3f voxel\n",
+        inside, worstOpacity, worstAvg, worstDrr, worstIso, worstMipT, worstMinT);
     EXPECT_GT(inside, 500);
     EXPECT_LT(worstOpacity, 1e-3);
     EXPECT_LT(worstAvg, 1e-3);
     EXPECT_LT(worstDrr, 2e-3);  // relative; the voxelised shell accounts for ~1.6e-3
     EXPECT_LT(worstIso, 0.05);
+    EXPECT_LE(worstMipT, 0.0);
+    EXPECT_LT(worstMinT, 0.06);
 }
 
 TEST_F(Render, NoSeamsAcrossBrickFaces) {
