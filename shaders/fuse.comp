@@ -641,7 +641,7 @@ void maxStep(int v, inout Vol s, float dk, float k) {
     if (raw > s.mExt) s.mExt = raw, s.mK = k;
 }
 
-// n: the segment's samples (lattice indices from s.mK's start).
+// n: the samples the run took (from the index maxStart was given).
 void maxEnd(int v, inout Vol s, float base, float ds, float n, inout float hitT,
             inout float nSamples) {
     if (s.seg == SEG_CONST) nSamples += n;
