@@ -215,6 +215,15 @@ void Raycaster::bindShared(vk::ComputePipeline& p) const {
     p.bindBuffer(11, mRes.front());
 }
 
+std::vector<vk::BindingType> Raycaster::bindingTypes() {
+    using vk::BindingType;
+    return {BindingType::StorageBuffer, BindingType::TexelBuffer,   BindingType::StorageBuffer,
+            BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
+            BindingType::SampledImage,  BindingType::StorageBuffer, BindingType::TexelBuffer,
+            BindingType::StorageBuffer, BindingType::TexelBuffer,   BindingType::StorageBuffer,
+            BindingType::StorageBuffer, BindingType::SampledImage,  BindingType::StorageBuffer};
+}
+
 vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r, bool lightGrid) {
     // (The projection is a specialization too, but not part of the variant the stats name.)
     const std::string name =
@@ -228,20 +237,14 @@ vk::ComputePipeline& Raycaster::pipeline(const ResolvedSettings& r, bool lightGr
                 if (c.id == 9) c.value = BRICKRAY_LIGHTING_GRID;
             }
         }
-        using vk::BindingType;
         // Meshes: the SPIR-V compiled with them (its light grid pass needs none).
         const bool mesh = !r.s.meshes.empty() && !lightGrid;
-        return vk::ComputePipelineDesc{
-            "raycast " + name,
-            mesh ? kRaycastMeshSpv : kRaycastSpv,
-            mesh ? sizeof(kRaycastMeshSpv) : sizeof(kRaycastSpv),
-            {BindingType::StorageBuffer, BindingType::TexelBuffer, BindingType::StorageBuffer,
-             BindingType::StorageBuffer, BindingType::StorageBuffer, BindingType::StorageBuffer,
-             BindingType::SampledImage, BindingType::StorageBuffer, BindingType::TexelBuffer,
-             BindingType::StorageBuffer, BindingType::TexelBuffer, BindingType::StorageBuffer,
-             BindingType::StorageBuffer, BindingType::SampledImage, BindingType::StorageBuffer},
-            0,
-            spec};
+        return vk::ComputePipelineDesc{"raycast " + name,
+                                       mesh ? kRaycastMeshSpv : kRaycastSpv,
+                                       mesh ? sizeof(kRaycastMeshSpv) : sizeof(kRaycastSpv),
+                                       bindingTypes(),
+                                       0,
+                                       spec};
     };
     return mRes.pipeline(name, make, [&](vk::ComputePipeline& p) { mPager->bindTraversal(p); });
 }

@@ -115,6 +115,9 @@ class Raycaster {
     const ResolvedSettings& resolved() const { return mResolved; }
     /// Spec constants of the variant for settings (ids 0-5 of raycast.comp).
     static std::vector<vk::SpecConstant> specialization(const ResolvedSettings& r);
+    /// The descriptor types of raycast.comp's bindings 0, 1, ... (the dense baseline declares
+    /// the first 12 the same way).
+    static std::vector<vk::BindingType> bindingTypes();
 
   private:
     void init();

@@ -31,7 +31,7 @@ nlohmann::json errorJson(const ImageError& e) {
 /// The whole level 0 in one 3D texture, with the pass that raycasts it.
 struct DenseBaseline {
     vk::Image3D texture;
-    vk::Buffer frameParams, dummy;
+    vk::Buffer frameParams, dummy, dummyNodes;
     std::unique_ptr<vk::Commands> cmd;
 
     DenseBaseline(vk::Context& ctx, const Store& store) {
@@ -65,7 +65,10 @@ struct DenseBaseline {
         frameParams = vk::Buffer(ctx, vk::BufferDesc{sizeof(gpu::FrameParams), storage,
                                                      vk::MemoryUse::Upload, "dense params"});
         dummy = vk::Buffer(
-            ctx, vk::BufferDesc{256, storage, vk::MemoryUse::DeviceOnly, "dense unused tables"});
+            ctx, vk::BufferDesc{256, storage, vk::MemoryUse::DeviceOnly, "dense unused buffers"});
+        dummyNodes =
+            vk::Buffer(ctx, vk::BufferDesc{256, storage, vk::MemoryUse::DeviceOnly,
+                                           "dense unused nodes", VK_FORMAT_R32G32B32A32_UINT});
     }
 };
 
@@ -309,31 +312,24 @@ Run addBenchRender(CLI::App& bench) {
                     }
                     row[bias == 0 ? "octree_level0" : "octree_lod"] = r;
                 }
-                // The dense baseline: the same shader with direct sampling of one texture.
+                // The dense baseline: the same shader with direct sampling of one texture. It
+                // declares the raycaster's bindings 0-11 (11: bindShared binds the region
+                // renders' front opacity there, unused by the baseline; a write past the
+                // layout's last binding corrupted lavapipe's heap: an abort at exit).
                 s.camera.lodBias = 0;
                 rc.prepare(s);
+                std::vector<vk::BindingType> types = Raycaster::bindingTypes();
+                types.resize(12);
                 vk::ComputePipeline pipe(
-                    ctx, vk::ComputePipelineDesc{
-                             "dense baseline",
-                             kRaycastDenseBaselineSpv,
-                             sizeof(kRaycastDenseBaselineSpv),
-                             {vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
-                              vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
-                              vk::BindingType::StorageBuffer, vk::BindingType::StorageBuffer,
-                              vk::BindingType::SampledImage, vk::BindingType::StorageBuffer,
-                              vk::BindingType::TexelBuffer, vk::BindingType::StorageBuffer,
-                              vk::BindingType::TexelBuffer,
-                              // 11: bindShared binds the region renders' front opacity there
-                              // (unused by the baseline; a write past the layout's last
-                              // binding corrupted lavapipe's heap: an abort at exit).
-                              vk::BindingType::StorageBuffer},
-                             0,
-                             Raycaster::specialization(rc.resolved())});
+                    ctx, vk::ComputePipelineDesc{"dense baseline", kRaycastDenseBaselineSpv,
+                                                 sizeof(kRaycastDenseBaselineSpv), types, 0,
+                                                 Raycaster::specialization(rc.resolved())});
                 gpu::FrameParams fp = rc.pager().frameParams(frameRays(s.camera));
                 std::memcpy(dense.frameParams.mapped(), &fp, sizeof fp);
                 dense.frameParams.flush();
                 pipe.bindBuffer(0, dense.frameParams);
-                for (uint32_t b = 1; b <= 4; ++b) pipe.bindBuffer(b, dense.dummy);
+                pipe.bindTexels(1, dense.dummyNodes);  // (the nodes: unused)
+                for (uint32_t b = 2; b <= 4; ++b) pipe.bindBuffer(b, dense.dummy);
                 pipe.bindImage(6, dense.texture);
                 rc.bindShared(pipe);
                 const double med = medianPassMs(*dense.cmd, o->repeats, [&] {
