@@ -20,7 +20,7 @@ void cameraRay(FrameParams q, uvec2 px, out vec3 origin, out vec3 dir) {
 // This invocation's pixel in its 8x8 workgroup tile. Lavapipe runs 8 consecutive invocations
 // as the lanes of one SIMD group (a GPU 32 or 64); as a 4x2 block rather than a row of 8 their
 // rays stay closer, so they cross the same bricks and leave their loops together more often
-// (ch2better 512^2, alternated in one run: DVR 0.93x, MIP 0.97x; a 2x4 block 0.95x, 0.98x).
+// (ch2better 512^2, alternated in one run: DVR 0.93-0.95x, MIP 0.97x; a 2x4 block 0.95x, 0.98x).
 uvec2 tilePixel() {
     uint i = gl_LocalInvocationIndex, g = i >> 3u, j = i & 7u;
     return uvec2((g & 1u) * 4u + (j & 3u), (g >> 1u) * 2u + (j >> 2u));
