@@ -1021,23 +1021,39 @@ void main() {
             if (MODE == BRICKRAY_MODE_MIP) cells = false;
             if (MODE == BRICKRAY_MODE_MINIP) cells = false;
             uint cpa = p.cellsPerAxis, cellBase = L.slot * cpa * cpa * cpa;
-            // Cells, then the samples of each: the cell test runs once per cell, not in the
-            // loop of samples (lavapipe runs every branch of a loop's body on each iteration).
+            // Runs of like cells, then the samples of each: the cell tests run once per cell in
+            // a loop of their own, not in the loop of samples (lavapipe runs every branch of a
+            // loop's body on each iteration), and consecutive busy cells are one loop of
+            // samples, whose every entry costs a pass of its body (ch2 512^2 DVR 0.88-0.91x,
+            // ch2better 0.97-0.98x against one loop of samples per cell; the same samples).
             // (Each entry of a loop counts towards lavapipe's loop limiter, 65535 iterations
-            // per invocation in all.) Without cells the loop of cells runs once (k < kEnd
+            // per invocation in all.) Without cells the loop of runs is passed once (k < kEnd
             // holds on entry) and the compiler can drop it.
             do {
-                float kRun = kEnd;  // the end of this cell's samples (of the segment's: no cells)
+                float kRun = kEnd;  // the end of this run's samples (of the segment's: no cells)
                 if (cells) {
-                    vec3 uc = o + (base + k * ds) * d;
-                    vec3 ci = clamp(floor((uc - L.brickLo) / L.cellSize), vec3(0.0),
-                                    vec3(float(cpa - 1u)));
-                    vec3 clo = L.brickLo + ci * L.cellSize;
-                    float kCell =
-                        max(k + 1.0, ceil((boxExit(clo, clo + L.cellSize, o, d, inv) - base) / ds));
-                    kRun = min(kCell, kEnd);
-                    uvec3 cu = uvec3(ci);
-                    if (cellIdle(cellAt(cellBase + cu.x + cpa * (cu.y + cpa * cu.z)), isoSide)) {
+                    // The run of like cells from k (all idle or all busy), tested in a loop of
+                    // cell tests alone: a run of busy cells is one loop of samples.
+                    bool idle = false;
+                    float kc = k;
+                    for (int i = 0; i < int(3u * cpa); ++i) {  // (at most 3 cpa cells)
+                        vec3 uc = o + (base + kc * ds) * d;
+                        vec3 ci = clamp(floor((uc - L.brickLo) / L.cellSize), vec3(0.0),
+                                        vec3(float(cpa - 1u)));
+                        vec3 clo = L.brickLo + ci * L.cellSize;
+                        uvec3 cu = uvec3(ci);
+                        bool idleHere =
+                            cellIdle(cellAt(cellBase + cu.x + cpa * (cu.y + cpa * cu.z)), isoSide);
+                        if (i == 0)
+                            idle = idleHere;
+                        else if (idleHere != idle)
+                            break;
+                        kc = max(kc + 1.0,
+                                 ceil((boxExit(clo, clo + L.cellSize, o, d, inv) - base) / ds));
+                        if (kc >= kEnd) break;
+                    }
+                    kRun = min(kc, kEnd);
+                    if (idle) {
                         // Not past the segment: the cell may be an ancestor brick's, which
                         // says nothing of the next wanted brick's finer values.
                         k = kRun;
