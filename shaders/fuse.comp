@@ -571,11 +571,15 @@ bool cellIdle(int v, vec2 c) {
     return tfRangeInvisible(F.vol[v].visibleTable, F.vol[v].tfDomain, c.x - pad, c.y + pad);
 }
 
-// Volume v's cell at lattice index k of a tight DVR segment (tested again where the last one
-// ended): busy when it may change the image here; kNext: the nearest index where some volume's
-// cell ends. MIP tests no cells: against the running maxima they cost more than they save
-// (two volumes, 34.7 M instead of 45.3 M samples but 420 instead of 335 ms on lavapipe).
-void cellStep(int v, inout Vol s, float k, float base, float ds, inout float kNext,
+// Volume v's run of cells from lattice index k of a tight DVR segment (tested again where the
+// last run ended): the cells the ray crosses from k that are all idle, or all busy (some
+// sample in them may change the image), up to the segment's end kEnd; kNext: the nearest index
+// where some volume's run ends. Each cell is tested in a loop of this volume's tests alone, so
+// a run of like cells is one sub-segment: where two grids of cells cut each other's segments
+// (another volume's idle cells across this one's busy ones) the samples are not split at
+// every cell face. MIP tests no cells: against the running maxima they cost more than they
+// save (two volumes, 34.7 M instead of 45.3 M samples but 420 instead of 335 ms on lavapipe).
+void cellStep(int v, inout Vol s, float k, float base, float ds, float kEnd, inout float kNext,
               inout bool busy) {
     if (s.seg == SEG_SILENT) return;
     if (MODE == BRICKRAY_MODE_MIP || s.seg == SEG_CONST || F.skipCells == 0u) {
@@ -583,13 +587,22 @@ void cellStep(int v, inout Vol s, float k, float base, float ds, inout float kNe
         return;
     }
     if (k >= s.kCell) {
-        vec3 uc = s.o + (base + k * ds) * s.d;
         uint cpa = F.frame[v].cellsPerAxis;
-        vec3 ci = clamp(floor((uc - s.cLo) / s.cSize), vec3(0.0), vec3(float(cpa - 1u)));
-        vec3 clo = s.cLo + ci * s.cSize;
-        s.kCell = max(k + 1.0, ceil((boxExit(clo, clo + s.cSize, s.o, s.d, s.inv) - base) / ds));
-        uvec3 cu = uvec3(ci);
-        s.cIdle = cellIdle(v, cellRange(v, int(s.cBase + cu.x + cpa * (cu.y + cpa * cu.z))));
+        float kc = k;
+        for (int i = 0; i < int(3u * cpa); ++i) {  // (a ray crosses at most 3 cpa cells)
+            vec3 uc = s.o + (base + kc * ds) * s.d;
+            vec3 ci = clamp(floor((uc - s.cLo) / s.cSize), vec3(0.0), vec3(float(cpa - 1u)));
+            vec3 clo = s.cLo + ci * s.cSize;
+            uvec3 cu = uvec3(ci);
+            bool idle = cellIdle(v, cellRange(v, int(s.cBase + cu.x + cpa * (cu.y + cpa * cu.z))));
+            if (i == 0)
+                s.cIdle = idle;
+            else if (idle != s.cIdle)
+                break;
+            kc = max(kc + 1.0, ceil((boxExit(clo, clo + s.cSize, s.o, s.d, s.inv) - base) / ds));
+            if (kc >= kEnd) break;
+        }
+        s.kCell = kc;
     }
     if (!s.cIdle) busy = true;
     kNext = min(kNext, s.kCell);
@@ -817,7 +830,7 @@ void main() {
                 // take no cell test: a sub-segment of fixed idle volumes.
                 float kNext = 3e38;
                 bool busy = false;
-#define CELL(v, s) cellStep(v, s, k, base, ds, kNext, busy)
+#define CELL(v, s) cellStep(v, s, k, base, ds, kEnd, kNext, busy)
                 EACH(CELL);
                 float kSub = min(kNext, kEnd);
                 if (!busy) {
