@@ -849,24 +849,33 @@ void main() {
 #define MAX_END(v, s) maxEnd(v, s, base, ds, k - kFirst, hitT, nSamples)
                     EACH(MAX_END);
                 }
-                if (MODE != BRICKRAY_MODE_MIP)
-                    while (k < kSub) {
-                        float tk = base + k * ds;
-                        k += 1.0;
-                        float alpha = 0.0, aSum = 0.0;
-                        vec3 cSum = vec3(0.0);
+                // DVR: the samples k .. kSub - 1, mixing the volumes MIXES adds.
 #define SEGMIX(v, s) segmentMix(v, s, tk, ds, alpha, aSum, cSum, nSamples)
-                        EACH(SEGMIX);
-                        if (aSum > 0.0) {
-                            if (MESH) meshesBefore(tk, origin, C, A, cC, cA, hitT);
-                            over(C, A, cC, cA, vec4(cSum * (alpha / aSum), alpha));
-                            if (hitT < 0.0 && A >= 0.5) hitT = tk;
-                            if (A >= F.terminateOpacity) {
-                                done = true;
-                                break;
-                            }
-                        }
-                    }
+#define DVR_SAMPLES(COND, MIXES)                                    \
+    while (COND && k < kSub) {                                      \
+        float tk = base + k * ds;                                   \
+        k += 1.0;                                                   \
+        float alpha = 0.0, aSum = 0.0;                              \
+        vec3 cSum = vec3(0.0);                                      \
+        MIXES;                                                      \
+        if (aSum > 0.0) {                                           \
+            if (MESH) meshesBefore(tk, origin, C, A, cC, cA, hitT); \
+            over(C, A, cC, cA, vec4(cSum*(alpha / aSum), alpha));   \
+            if (hitT < 0.0 && A >= 0.5) hitT = tk;                  \
+            if (A >= F.terminateOpacity) {                          \
+                done = true;                                        \
+                break;                                              \
+            }                                                       \
+        }                                                           \
+    }
+                if (MODE != BRICKRAY_MODE_MIP) {
+                    bool solo = VOLUMES > 1;  // only the first volume can change the image here
+#define OTHERS_IDLE(v, s) \
+    if (v > 0) solo = solo && (s.seg == SEG_SILENT || s.seg == SEG_SAMPLE && s.cIdle)
+                    EACH(OTHERS_IDLE);
+                    if (VOLUMES > 1) DVR_SAMPLES(solo, SEGMIX(0, V0));
+                    if (!done) DVR_SAMPLES(true, EACH(SEGMIX));
+                }
                 if (done) break;
             }
             steps += uint(k - k0) - 1u;
