@@ -849,25 +849,27 @@ void main() {
 #define MAX_END(v, s) maxEnd(v, s, base, ds, k - kFirst, hitT, nSamples)
                     EACH(MAX_END);
                 }
-                // DVR: the samples k .. kSub - 1, mixing the volumes MIXES adds.
+                // DVR: the samples k .. kSub - 1 while COND holds, mixing the volumes MIXES adds
+                // (a loop tested at its end: lavapipe runs a loop tested at its top once more,
+                // masked off, on leaving it; two volumes 0.97x, four 0.95x).
 #define SEGMIX(v, s) segmentMix(v, s, tk, ds, alpha, aSum, cSum, nSamples)
-#define DVR_SAMPLES(COND, MIXES)                                    \
-    while (COND && k < kSub) {                                      \
-        float tk = base + k * ds;                                   \
-        k += 1.0;                                                   \
-        float alpha = 0.0, aSum = 0.0;                              \
-        vec3 cSum = vec3(0.0);                                      \
-        MIXES;                                                      \
-        if (aSum > 0.0) {                                           \
-            if (MESH) meshesBefore(tk, origin, C, A, cC, cA, hitT); \
-            over(C, A, cC, cA, vec4(cSum*(alpha / aSum), alpha));   \
-            if (hitT < 0.0 && A >= 0.5) hitT = tk;                  \
-            if (A >= F.terminateOpacity) {                          \
-                done = true;                                        \
-                break;                                              \
-            }                                                       \
-        }                                                           \
-    }
+#define DVR_SAMPLES(COND, MIXES)                                        \
+    if (COND && k < kSub) do {                                          \
+            float tk = base + k * ds;                                   \
+            k += 1.0;                                                   \
+            float alpha = 0.0, aSum = 0.0;                              \
+            vec3 cSum = vec3(0.0);                                      \
+            MIXES;                                                      \
+            if (aSum > 0.0) {                                           \
+                if (MESH) meshesBefore(tk, origin, C, A, cC, cA, hitT); \
+                over(C, A, cC, cA, vec4(cSum*(alpha / aSum), alpha));   \
+                if (hitT < 0.0 && A >= 0.5) hitT = tk;                  \
+                if (A >= F.terminateOpacity) {                          \
+                    done = true;                                        \
+                    break;                                              \
+                }                                                       \
+            }                                                           \
+        } while (COND && k < kSub);
                 if (MODE != BRICKRAY_MODE_MIP) {
                     bool solo = VOLUMES > 1;  // only the first volume can change the image here
 #define OTHERS_IDLE(v, s) \

@@ -1094,8 +1094,9 @@ void main() {
                             best = v, bestT = base + kExt * ds;
                     }
                 }
-                if (!EXTREMUM)
-                    while (k < kRun) {
+                // (A loop tested at its end: lavapipe runs the body of a loop tested at its top
+                // once more, masked off, on leaving it; ch2better DVR 0.97-0.98x.)
+                if (!EXTREMUM && k < kRun) do {
                         vec3 tc = tc0 + (k - k0) * dtc;
                         if (!constant) v = texture(atlas, tc).r * vScale + vOffset;
                         ++nSamples;
@@ -1159,7 +1160,7 @@ void main() {
                             }
                         }
                         k += 1.0;
-                    }
+                    } while (k < kRun);
                 if (done) break;
             } while (cells && k < kEnd);
             steps += uint(k - k0);
