@@ -63,6 +63,9 @@ Descent descend(int v, vec3 u, int want, float B, float background, float best, 
     kept.level = -1;
     uint node = s.node;
     int level = s.level;
+    // The level whose node box is the answer's (REGION_CONST, REGION_SKIP), taken once after
+    // the loop: lavapipe runs every branch of a loop's body on each pass.
+    int boxLevel = -1;
     while (true) {
         if (level == keepLevel) {
             kept.node = node;
@@ -75,8 +78,8 @@ Descent descend(int v, vec3 u, int want, float B, float background, float best, 
         if (BRICKRAY_SKIP(v, n, best)) {
             r.kind = REGION_SKIP;
             r.rangeLo = n.subtreeMin;
-            nodeBox(u, level, B, r.lo, r.hi);
-            return r;
+            boxLevel = level;
+            break;
         }
         bool constant = (n.childMask & BRICKRAY_NODE_CONSTANT) != 0u;
         if (n.slot != BRICKRAY_NO_SLOT || constant) {
@@ -88,23 +91,24 @@ Descent descend(int v, vec3 u, int want, float B, float background, float best, 
             if (constant) {
                 r.kind = REGION_CONST;
                 r.value = n.constantValue;
-                nodeBox(u, level, B, r.lo, r.hi);
+                boxLevel = level;
             } else if (n.slot == BRICKRAY_NO_SLOT) {
                 BRICKRAY_REQUEST(v, node);
             }
-            return r;
+            break;
         }
         uint child = childNode(n, u, level, B);
         if (child == BRICKRAY_NO_SLOT) {
             // No record: background all the way down (apron included).
             r.kind = REGION_CONST;
             r.value = background;
-            nodeBox(u, level - 1, B, r.lo, r.hi);
-            return r;
+            boxLevel = level - 1;
+            break;
         }
         node = child;
         --level;
     }
+    if (boxLevel >= 0) nodeBox(u, boxLevel, B, r.lo, r.hi);
     return r;
 }
 
