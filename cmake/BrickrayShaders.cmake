@@ -23,6 +23,7 @@ function(brickray_add_shader NAME SRC VARNAME)
             ${CMAKE_SOURCE_DIR}/shaders/include/traversal.glsl
             ${CMAKE_SOURCE_DIR}/shaders/include/descent.glsl
             ${CMAKE_SOURCE_DIR}/shaders/include/classify.glsl
+            ${CMAKE_SOURCE_DIR}/shaders/include/cells.glsl
     DEPFILE ${spv}.d
     COMMENT "glslangValidator ${NAME}" VERBATIM)
   set_property(GLOBAL APPEND PROPERTY BRICKRAY_SPIRV ${hdr})

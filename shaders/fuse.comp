@@ -571,6 +571,9 @@ bool cellIdle(int v, vec2 c) {
     return tfRangeInvisible(F.vol[v].visibleTable, F.vol[v].tfDomain, c.x - pad, c.y + pad);
 }
 
+#define BRICKRAY_CELL_IDLE(v, i, side) cellIdle(v, cellRange(v, int(i)))
+#include "include/cells.glsl"
+
 // Volume v's run of cells from lattice index k of a tight DVR segment (tested again where the
 // last run ended): the cells the ray crosses from k that are all idle, or all busy (some
 // sample in them may change the image), up to the segment's end kEnd; kNext: the nearest index
@@ -587,22 +590,8 @@ void cellStep(int v, inout Vol s, float k, float base, float ds, float kEnd, ino
         return;
     }
     if (k >= s.kCell) {
-        uint cpa = F.frame[v].cellsPerAxis;
-        float kc = k;
-        for (int i = 0; i < int(3u * cpa); ++i) {  // (a ray crosses at most 3 cpa cells)
-            vec3 uc = s.o + (base + kc * ds) * s.d;
-            vec3 ci = clamp(floor((uc - s.cLo) / s.cSize), vec3(0.0), vec3(float(cpa - 1u)));
-            vec3 clo = s.cLo + ci * s.cSize;
-            uvec3 cu = uvec3(ci);
-            bool idle = cellIdle(v, cellRange(v, int(s.cBase + cu.x + cpa * (cu.y + cpa * cu.z))));
-            if (i == 0)
-                s.cIdle = idle;
-            else if (idle != s.cIdle)
-                break;
-            kc = max(kc + 1.0, ceil((boxExit(clo, clo + s.cSize, s.o, s.d, s.inv) - base) / ds));
-            if (kc >= kEnd) break;
-        }
-        s.kCell = kc;
+        s.kCell = cellRunEnd(v, 0.0, s.o, s.d, s.inv, base, ds, k, kEnd, s.cLo, s.cSize,
+                             F.frame[v].cellsPerAxis, s.cBase, s.cIdle);
     }
     if (!s.cIdle) busy = true;
     kNext = min(kNext, s.kCell);

@@ -333,6 +333,9 @@ bool cellIdle(CellRange c, float isoSide) {
     return tfRangeInvisible(R.visibleTable, R.tfDomain, c.lo - pad, c.hi + pad);
 }
 
+#define BRICKRAY_CELL_IDLE(v, i, side) cellIdle(cellAt(i), side)
+#include "include/cells.glsl"
+
 // ---- Samples -----------------------------------------------------------------------------
 
 struct Sample {
@@ -1032,26 +1035,10 @@ void main() {
             do {
                 float kRun = kEnd;  // the end of this run's samples (of the segment's: no cells)
                 if (cells) {
-                    // The run of like cells from k (all idle or all busy), tested in a loop of
-                    // cell tests alone: a run of busy cells is one loop of samples.
-                    bool idle = false;
-                    float kc = k;
-                    for (int i = 0; i < int(3u * cpa); ++i) {  // (at most 3 cpa cells)
-                        vec3 uc = o + (base + kc * ds) * d;
-                        vec3 ci = clamp(floor((uc - L.brickLo) / L.cellSize), vec3(0.0),
-                                        vec3(float(cpa - 1u)));
-                        vec3 clo = L.brickLo + ci * L.cellSize;
-                        uvec3 cu = uvec3(ci);
-                        bool idleHere =
-                            cellIdle(cellAt(cellBase + cu.x + cpa * (cu.y + cpa * cu.z)), isoSide);
-                        if (i == 0)
-                            idle = idleHere;
-                        else if (idleHere != idle)
-                            break;
-                        kc = max(kc + 1.0,
-                                 ceil((boxExit(clo, clo + L.cellSize, o, d, inv) - base) / ds));
-                        if (kc >= kEnd) break;
-                    }
+                    // The run of like cells from k (all idle or all busy).
+                    bool idle;
+                    float kc = cellRunEnd(0, isoSide, o, d, inv, base, ds, k, kEnd, L.brickLo,
+                                          L.cellSize, cpa, cellBase, idle);
                     kRun = min(kc, kEnd);
                     if (idle) {
                         // Not past the segment: the cell may be an ancestor brick's, which
