@@ -813,10 +813,10 @@ void main() {
                              k + float(maxSteps - steps + 1u));
             bool done = false;
             while (k < kEnd) {
-                // In-brick empty-space skipping: each sampled volume's min/max cell, tested on
-                // entry; where no volume's cell can change the image, on to the nearest cell
-                // end (on the lattice, never past the segment). Between cell ends the samples
-                // take no cell test: a sub-segment of fixed idle volumes.
+                // In-brick empty-space skipping: each sampled volume's run of like min/max cells
+                // from k (cellStep); where no volume's cell can change the image, on to the
+                // nearest run end (on the lattice, never past the segment). Between run ends the
+                // samples take no cell test: a sub-segment of fixed idle volumes.
                 float kNext = 3e38;
                 bool busy = false;
 #define CELL(v, s) cellStep(v, s, k, base, ds, kEnd, kNext, busy)

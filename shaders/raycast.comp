@@ -1037,9 +1037,9 @@ void main() {
                 if (cells) {
                     // The run of like cells from k (all idle or all busy).
                     bool idle;
-                    float kc = cellRunEnd(0, isoSide, o, d, inv, base, ds, k, kEnd, L.brickLo,
-                                          L.cellSize, cpa, cellBase, idle);
-                    kRun = min(kc, kEnd);
+                    kRun = min(cellRunEnd(0, isoSide, o, d, inv, base, ds, k, kEnd, L.brickLo,
+                                          L.cellSize, cpa, cellBase, idle),
+                               kEnd);
                     if (idle) {
                         // Not past the segment: the cell may be an ancestor brick's, which
                         // says nothing of the next wanted brick's finer values.
