@@ -190,6 +190,43 @@ TEST_F(Fusion, LabelIdsAreNeverBlended) {
     checkTwoLabelsUnblended(*sCtx, *store, 2.0 / 255);
 }
 
+TEST_F(Fusion, AConstantCoarseNodeOfAMeanPyramidNeverStandsInForLabels) {
+    // Ids 1 and 3 alternate voxel by voxel: every coarse level of a mean pyramid is the
+    // constant 2, an id no voxel has (drawn green). Before the level-0 bricks arrive the label
+    // draws nothing (as under a sampled coarse node), never that constant; outlined too.
+    FunctionSource src(
+        {24, 20, 20}, DType::UInt8,
+        [](int64_t x, int64_t y, int64_t z) { return (x + y + z) % 2 ? 3 : 1; }, "checker");
+    auto store = build(src, "checker.brk", 8);
+    for (const BrickRecord& r : store->records(1))
+        ASSERT_EQ(r.size, 0u) << "the scene needs level 1 constant";
+    for (bool outline : {false, true}) {
+        FusionLayer l;
+        l.store = store.get();
+        l.name = "checker";
+        l.role = LayerRole::Label;
+        l.outline = outline;
+        l.labels.labels[1] = {"one", {1, 0, 0}};
+        l.labels.labels[2] = {"blend", {0, 1, 0}};
+        l.labels.labels[3] = {"three", {0, 0, 1}};
+        l.labelOpacity = 0.3;
+        FusionSettings fs;
+        fs.base.camera = topCamera({12, 10, 10}, 14, 32);
+        fs.layers = {l};
+        FusionRenderer fr(*sCtx, fs.layers, PagerOptions{});
+        RenderImage first = fr.frame(fs);
+        RenderImage img = fr.render(fs, 50);
+        for (const RenderImage* im : {&first, &img})
+            for (size_t i = 0; i < im->rgba.size(); i += 4)
+                ASSERT_LT(im->rgba[i + 1], 1e-6f)
+                    << (outline ? "outlined: " : "") << "the blended id (green) at pixel " << i / 4
+                    << (im == &first ? " of the first frame" : "");
+        DenseVolume vol = DenseVolume::load(*store);
+        ImageError e = imageError(img, renderFusionReference(fs, {&vol}));
+        EXPECT_LT(e.maxAbs, 2.0 / 255) << e.psnr;
+    }
+}
+
 TEST_F(Fusion, LabelsOfAModePyramidFollowTheLodRuleWithoutBlending) {
     // A mode pyramid holds level-0 ids at every level: under the coarse LOD the labels are
     // drawn from the coarse levels (no level-0 brick is asked for), still unblended, and, the

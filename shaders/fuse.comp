@@ -379,6 +379,14 @@ int regionRole(int v, Vol s, out float c) {
                                : lut(v, c).a <= 0.0 || outlined(v);
         return empty ? ROLE_SILENT : ROLE_CONST;
     }
+    if (s.rConstant && !intensity) {
+        // A constant sampled node stands in for a missing finer one. Above level 0 the ids of
+        // a label without ids at every level are averages: the rule of a sampled coarse node
+        // takes it (sampleVol, segmentVol: it waits, a mask hides). Outlines need faces the
+        // constant does not have.
+        if (s.rLevel != 0 && !leveled(v)) return ROLE_SAMPLE;
+        if (outlined(v)) return ROLE_SILENT;
+    }
     return s.rConstant ? ROLE_CONST : ROLE_SAMPLE;
 }
 
