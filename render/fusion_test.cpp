@@ -225,6 +225,33 @@ TEST_F(Fusion, AConstantCoarseNodeOfAMeanPyramidNeverStandsInForLabels) {
         ImageError e = imageError(img, renderFusionReference(fs, {&vol}));
         EXPECT_LT(e.maxAbs, 2.0 / 255) << e.psnr;
     }
+    // As a mask selecting only the blended id, which no voxel has, it hides everything.
+    FunctionSource flat(
+        {24, 20, 20}, DType::UInt8, [](int64_t, int64_t, int64_t) { return 200; }, "flat");
+    auto flatStore = build(flat, "flat.brk", 8);
+    FusionLayer f, m;
+    f.store = flatStore.get();
+    f.name = "flat";
+    TransferFunction tf;
+    tf.points = {{0, 1, 1, 1, 0.5}, {255, 1, 1, 1, 0.5}};
+    f.tf = tf;
+    m.store = store.get();
+    m.name = "checker";
+    m.role = LayerRole::Mask;
+    m.labels.labels[1] = {"one", {1, 0, 0}};
+    m.labels.labels[2] = {"blend", {0, 1, 0}};
+    m.labels.labels[3] = {"three", {0, 0, 1}};
+    m.select = {"blend"};
+    FusionSettings fs;
+    fs.base.camera = topCamera({12, 10, 10}, 14, 32);
+    fs.layers = {f, m};
+    FusionRenderer fr(*sCtx, fs.layers, PagerOptions{});
+    RenderImage first = fr.frame(fs);
+    RenderImage img = fr.render(fs, 50);
+    for (const RenderImage* im : {&first, &img})
+        for (size_t i = 3; i < im->rgba.size(); i += 4)
+            ASSERT_LT(im->rgba[i], 1e-6f)
+                << "masked in at pixel " << i / 4 << (im == &first ? " of the first frame" : "");
 }
 
 TEST_F(Fusion, LabelsOfAModePyramidFollowTheLodRuleWithoutBlending) {
