@@ -200,15 +200,19 @@ TEST_F(Fusion, AConstantCoarseNodeOfAMeanPyramidNeverStandsInForLabels) {
     auto store = build(src, "checker.brk", 8);
     for (const BrickRecord& r : store->records(1))
         ASSERT_EQ(r.size, 0u) << "the scene needs level 1 constant";
-    for (bool outline : {false, true}) {
+    auto checker = [&](LayerRole role) {
         FusionLayer l;
         l.store = store.get();
         l.name = "checker";
-        l.role = LayerRole::Label;
-        l.outline = outline;
+        l.role = role;
         l.labels.labels[1] = {"one", {1, 0, 0}};
         l.labels.labels[2] = {"blend", {0, 1, 0}};
         l.labels.labels[3] = {"three", {0, 0, 1}};
+        return l;
+    };
+    for (bool outline : {false, true}) {
+        FusionLayer l = checker(LayerRole::Label);
+        l.outline = outline;
         l.labelOpacity = 0.3;
         FusionSettings fs;
         fs.base.camera = topCamera({12, 10, 10}, 14, 32);
@@ -229,18 +233,12 @@ TEST_F(Fusion, AConstantCoarseNodeOfAMeanPyramidNeverStandsInForLabels) {
     FunctionSource flat(
         {24, 20, 20}, DType::UInt8, [](int64_t, int64_t, int64_t) { return 200; }, "flat");
     auto flatStore = build(flat, "flat.brk", 8);
-    FusionLayer f, m;
+    FusionLayer f, m = checker(LayerRole::Mask);
     f.store = flatStore.get();
     f.name = "flat";
     TransferFunction tf;
     tf.points = {{0, 1, 1, 1, 0.5}, {255, 1, 1, 1, 0.5}};
     f.tf = tf;
-    m.store = store.get();
-    m.name = "checker";
-    m.role = LayerRole::Mask;
-    m.labels.labels[1] = {"one", {1, 0, 0}};
-    m.labels.labels[2] = {"blend", {0, 1, 0}};
-    m.labels.labels[3] = {"three", {0, 0, 1}};
     m.select = {"blend"};
     FusionSettings fs;
     fs.base.camera = topCamera({12, 10, 10}, 14, 32);
