@@ -52,9 +52,12 @@ layout(std430, binding = 5) writeonly buffer Output { RenderPixel pixels[]; };
 layout(binding = 6) uniform sampler3D atlas[BRICKRAY_MAX_FUSED];
 // The parameters, then the indices of the tiles this dispatch draws (one workgroup each).
 layout(std430, binding = 7) readonly buffer Fuse {
-    FuseParams F;
+    FuseParams FBuf;
     uint drawTiles[];
 };
+// The parameters as copied by main (F = FBuf): lavapipe loads a storage buffer's words again on
+// every pass of a loop that reads them (as raycast.comp's p and R).
+FuseParams F;
 // The transfer functions' tables: RGBA32F texels (a texel read is one vector gather; see
 // nodeFromTexels).
 layout(binding = 8) uniform samplerBuffer tableTexels;
@@ -116,9 +119,8 @@ void request(int v, uint node) {
     }
 }
 
-// Each volume's parameters that the sample loops read, copied from F once per ray (loadConsts):
-// lavapipe loads a storage buffer's words again on every pass of a loop (two volumes 0.91x,
-// four 0.92x the frame that read F there).
+// Each volume's parameters of the sample loops in the forms they use there (the TF's two maps
+// of a texel folded into one), set once per ray by loadConsts.
 struct VolConsts {
     vec4 tfDomain;            // F.vol[v].tfDomain
     float tfScale, tfOffset;  // stored texel -> entry coordinate of the TF (intensities)
@@ -707,6 +709,7 @@ void maxEnd(int v, inout Vol s, float base, float ds, float n, inout float hitT,
     if (VOLUMES > 6) X(6, V6)
 
 void main() {
+    F = FBuf;
     uint tile = drawTiles[gl_WorkGroupID.x];
     uvec2 px = uvec2(tile % F.tilesX, tile / F.tilesX) * 8u + tilePixel();
     FrameParams p0 = F.frame[0];

@@ -10,7 +10,8 @@
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
-layout(std430, binding = 0) readonly buffer Params { FrameParams p; };
+layout(std430, binding = 0) readonly buffer Params { FrameParams pBuf; };
+FrameParams p;  // copied by main: lavapipe reloads a storage buffer in loops (raycast.comp)
 layout(binding = 1) uniform usamplerBuffer nodeTexels;  // GpuNodes, two RGBA32UI texels each
 layout(std430, binding = 2) buffer Requests {
     uint header[BRICKRAY_REQUEST_HEADER_UINTS];
@@ -36,6 +37,7 @@ void request(uint node) {
 #include "include/descent.glsl"
 
 void main() {
+    p = pBuf;
     uvec2 px = gl_WorkGroupID.xy * 8u + tilePixel();
     if (px.x >= p.width || px.y >= p.height) return;
     vec3 dir, origin;

@@ -30,7 +30,12 @@ layout(constant_id = 9) const int LIGHTING = BRICKRAY_LIGHTING_NONE;
 // the loop drops its level step (lavapipe runs it, untaken, on every segment: 0.91-0.95x).
 layout(constant_id = 10) const bool ORTHO = false;
 
-layout(std430, binding = 0) readonly buffer Params { FrameParams p; };
+layout(std430, binding = 0) readonly buffer Params { FrameParams pBuf; };
+// The parameter blocks as copied by main (p = pBuf, R = RBuf): lavapipe loads a storage
+// buffer's words again on every pass of a loop that reads them (ch2better 512^2 DVR 0.85x,
+// MIP 0.92x, MinIP 0.78x the frame that read the buffers); a GPU keeps them in registers
+// either way.
+FrameParams p;
 layout(binding = 1) uniform usamplerBuffer nodeTexels;  // GpuNodes, two RGBA32UI texels each
 layout(std430, binding = 2) buffer Requests {
     uint header[BRICKRAY_REQUEST_HEADER_UINTS];
@@ -40,7 +45,8 @@ layout(std430, binding = 3) buffer NodeStamps { uint requestedFrame[]; };
 layout(std430, binding = 4) buffer SlotStamps { uint slotUsedFrame[]; };
 layout(std430, binding = 5) writeonly buffer Output { RenderPixel pixels[]; };
 layout(binding = 6) uniform sampler3D atlas;
-layout(std430, binding = 7) readonly buffer Render { RenderParams R; };
+layout(std430, binding = 7) readonly buffer Render { RenderParams RBuf; };
+RenderParams R;  // (see p)
 // The transfer functions' tables: RGBA32F texels (a texel read is one vector gather; see
 // nodeFromTexels).
 layout(binding = 8) uniform samplerBuffer tableTexels;
@@ -761,6 +767,8 @@ bool levelStep(float t, bool persp, float invD, float tEnd, inout int want, inou
 // ---- Main --------------------------------------------------------------------------------
 
 void main() {
+    p = pBuf;
+    R = RBuf;
 #ifndef BRICKRAY_DENSE_BASELINE
     if (LIGHTING == BRICKRAY_LIGHTING_GRID) {
         lightGridMain();
