@@ -738,7 +738,7 @@ void main() {
     float rn = -3.0e38, rf = 3.0e38;
     if (REGION) {
         // (In the corner coordinates of the volume the split was made over.)
-        FrameParams q = F.frame[F.regionVolume];
+        FrameParams q = FBuf.frame[F.regionVolume];  // (not the copy: a dynamic index)
         vec3 ro = worldToVoxel(q, origin) + 0.5;
         vec3 rd = worldToVoxel(q, origin + dir) + 0.5 - ro;
         regionInterval(F.regionLo.xyz, F.regionHi.xyz, ro, rd, 1.0 / rd, rn, rf);
