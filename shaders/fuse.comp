@@ -119,41 +119,6 @@ void request(int v, uint node) {
     }
 }
 
-// Each volume's parameters of the sample loops in the forms they use there (the TF's two maps
-// of a texel folded into one), set once per ray by loadConsts.
-struct VolConsts {
-    vec4 tfDomain;            // F.vol[v].tfDomain
-    float tfScale, tfOffset;  // stored texel -> entry coordinate of the TF (intensities)
-    float valueScale, valueOffset;
-    float weight, refMm;  // refMm: the TF's reference length (intensities), else 1
-    int first;            // its first table entry
-    uint visible;         // its table of visible counts
-    float brickEdge, cellEdge;
-    uint cellsPerAxis;
-    float extremumStop;
-};
-VolConsts K[BRICKRAY_MAX_FUSED];
-float terminateOpacity;
-bool skipCells;
-
-void loadConsts(int v) {
-    VolConsts k;
-    k.tfDomain = F.vol[v].tfDomain;
-    k.valueScale = F.frame[v].valueScale;
-    k.valueOffset = F.frame[v].valueOffset;
-    k.tfScale = k.valueScale * k.tfDomain.y;
-    k.tfOffset = (k.valueOffset - k.tfDomain.x) * k.tfDomain.y;
-    k.weight = F.vol[v].weight;
-    k.refMm = kindOf(v) == float(BRICKRAY_FUSED_INTENSITY) ? k.tfDomain.w : 1.0;
-    k.first = int(F.vol[v].firstEntry);
-    k.visible = F.vol[v].visibleTable;
-    k.brickEdge = F.frame[v].brickEdge;
-    k.cellEdge = float(F.frame[v].cellEdge);
-    k.cellsPerAxis = F.frame[v].cellsPerAxis;
-    k.extremumStop = F.vol[v].extremumStop;
-    K[v] = k;
-}
-
 // Returns AT(k) for volume v = k: arrays of texel buffers take constant indices only (every v
 // is a literal in EACH, so the switch folds away).
 #define BY_VOLUME(v, AT)  \
@@ -234,7 +199,7 @@ struct Vol {
 // MIP: past its extremumStop a volume's colour is its TF's (grey window's) clamped end, which
 // a maximum of 3e38 gives too; then every subtree is skipped as unable to beat it. Whether so.
 bool saturate(int v, inout Vol s) {
-    if (s.best < K[v].extremumStop) return false;
+    if (s.best < F.vol[v].extremumStop) return false;
     s.best = 3.0e38;
     return true;
 }
@@ -284,16 +249,16 @@ vec4 fetchAtlas(int v, ivec3 c) {
 }
 
 float texelValue(int v, vec3 tc) {
-    return sampleAtlas(v, tc).r * K[v].valueScale + K[v].valueOffset;
+    return sampleAtlas(v, tc).r * F.frame[v].valueScale + F.frame[v].valueOffset;
 }
 
 // The id of the level-`level` voxel containing level-0 corner position u (u inside the node's
 // brick), and whether a face neighbour (inside the apron) holds another id.
 float labelAt(int v, ivec3 base, vec3 u, int level, out bool edge) {
-    float B = K[v].brickEdge;
+    float B = F.frame[v].brickEdge;
     u *= exp2(-float(level));
     ivec3 local = ivec3(floor(u - B * floor(u / B))) + 1;
-    vec2 vm = vec2(K[v].valueScale, K[v].valueOffset);
+    vec2 vm = vec2(F.frame[v].valueScale, F.frame[v].valueOffset);
     float id = round(fetchAtlas(v, base + local).r * vm.x + vm.y);
     edge = false;
     if (outlined(v)) {
@@ -307,20 +272,27 @@ float labelAt(int v, ivec3 base, vec3 u, int level, out bool edge) {
     return id;
 }
 
-vec4 tf1(int v, float s) { return tfLookup(K[v].first, K[v].tfDomain, s); }
+vec4 tf1(int v, float s) { return tfLookup(int(F.vol[v].firstEntry), F.vol[v].tfDomain, s); }
 
-// The TF at a stored texel value (tf1 of texelValue, its two maps folded into one).
+// The TF at a stored texel value: tf1 of texelValue with its two maps folded into one (fused
+// DVR 0.98-0.99x the two; loop-invariant, the fold is computed once per ray).
 vec4 tfTexel(int v, float raw) {
-    float n = K[v].tfDomain.z;
-    float x = clamp(raw * K[v].tfScale + K[v].tfOffset, 0.0, n - 1.0);
-    int i = min(int(x), int(n) - 2);
-    return mix(BRICKRAY_TABLE(K[v].first + i), BRICKRAY_TABLE(K[v].first + i + 1), x - float(i));
+    vec4 d = F.vol[v].tfDomain;
+    float x = clamp(raw * (F.frame[v].valueScale * d.y) + (F.frame[v].valueOffset - d.x) * d.y, 0.0,
+                    d.z - 1.0);
+    int i = min(int(x), int(d.z) - 2), first = int(F.vol[v].firstEntry);
+    return mix(BRICKRAY_TABLE(first + i), BRICKRAY_TABLE(first + i + 1), x - float(i));
+}
+
+// Volume v's TF reference length (mm; labels: 1).
+float refMmOf(int v) {
+    return kindOf(v) == float(BRICKRAY_FUSED_INTENSITY) ? F.vol[v].tfDomain.w : 1.0;
 }
 
 vec4 lut(int v, float id) {
-    float n = K[v].tfDomain.z;
+    float n = F.vol[v].tfDomain.z;
     if (id < 0.0 || id >= n) return vec4(0.0);
-    return BRICKRAY_TABLE(K[v].first + int(id));
+    return BRICKRAY_TABLE(int(F.vol[v].firstEntry) + int(id));
 }
 
 // Volume v's LOD rule (labels without ids at every level: always level 0).
@@ -378,7 +350,7 @@ void relocate(int v, inout Vol s, float t) {
     }
     vec3 u = s.o + t * s.d;
     DescentStart kept;
-    Descent L = descend(v, u, s.want, K[v].brickEdge, F.frame[v].background, s.best,
+    Descent L = descend(v, u, s.want, F.frame[v].brickEdge, F.frame[v].background, s.best,
                         descentRoot(int(F.frame[v].levels)), -1, kept);
     s.rKind = L.kind;
     if (L.kind == REGION_NONE) {
@@ -388,7 +360,7 @@ void relocate(int v, inout Vol s, float t) {
     s.rValue = L.value;
     if (L.kind == REGION_SAMPLE) {
         // The region is the brick of the wanted level (the sampled node may be an ancestor).
-        float B = K[v].brickEdge;
+        float B = F.frame[v].brickEdge;
         nodeBox(u, s.want, B, L.lo, L.hi);
         GpuNode n = BRICKRAY_NODE(v, L.node);
         s.rLevel = L.level;
@@ -399,9 +371,9 @@ void relocate(int v, inout Vol s, float t) {
             brickTexture(F.frame[v], n.slot, L.level, u, s.tcScale, s.tcOffset);
             s.rTexel = ivec3(slotCorner(F.frame[v], n.slot)) * int(F.frame[v].slotEdge);
             float size = exp2(float(L.level)) * B;  // the sampled node's brick at its level
-            uint cpa = K[v].cellsPerAxis;
+            uint cpa = F.frame[v].cellsPerAxis;
             s.cLo = floor(u / size) * size;
-            s.cSize = exp2(float(L.level)) * K[v].cellEdge;
+            s.cSize = exp2(float(L.level)) * float(F.frame[v].cellEdge);
             s.cBase = n.slot * cpa * cpa * cpa;
         }
     }
@@ -503,7 +475,7 @@ void mixVol(int v, inout Vol s, float t, float ds, vec3 dir, inout float alpha, 
     if (!s.live) return;
     ++nSamples;
     s.seen = true;
-    float kind = kindOf(v), w = K[v].weight;
+    float kind = kindOf(v), w = F.vol[v].weight;
     if (MODE == BRICKRAY_MODE_MIP) {
         if (kind == float(BRICKRAY_FUSED_INTENSITY) && s.sv > s.best) {
             s.best = s.sv;
@@ -513,7 +485,7 @@ void mixVol(int v, inout Vol s, float t, float ds, vec3 dir, inout float alpha, 
         return;
     }
     vec4 q = kind == float(BRICKRAY_FUSED_INTENSITY) ? tf1(v, s.sv) : lut(v, s.sv);
-    float a = correctAlphaTo(min(1.0, q.a * w), ds, K[v].refMm);
+    float a = correctAlphaTo(min(1.0, q.a * w), ds, refMmOf(v));
     if (a <= 0.0) return;
     vec3 col = q.rgb;
     if (SHADE && kind == float(BRICKRAY_FUSED_INTENSITY))
@@ -533,7 +505,7 @@ void mipVol(int v, inout Vol s, inout float alpha, inout float aSum, inout vec3 
     } else {
         q = tf1(v, s.best);
     }
-    float a = clamp(q.a * K[v].weight, 0.0, 1.0);
+    float a = clamp(q.a * F.vol[v].weight, 0.0, 1.0);
     alpha += a * (1.0 - alpha);
     aSum += a;
     cSum += a * q.rgb;
@@ -576,7 +548,7 @@ void segmentVol(int v, inout Vol s, float t, float ds, inout float tQuiet, inout
                 saturate(v, s);
             }
         } else {
-            s.segA = correctAlphaTo(min(1.0, q.a * K[v].weight), ds, K[v].refMm);
+            s.segA = correctAlphaTo(min(1.0, q.a * F.vol[v].weight), ds, refMmOf(v));
             s.segCol = q.rgb;
         }
         return;
@@ -607,12 +579,14 @@ bool cellIdle(int v, vec2 c) {
     if (!(c.x <= c.y)) return false;  // no finite voxels recorded: always sampled
     if (kindOf(v) != float(BRICKRAY_FUSED_INTENSITY)) {
         // Ids are the stored values (nearest): none in [lo, hi] has a visible entry.
-        float n = K[v].tfDomain.z;
+        float n = F.vol[v].tfDomain.z;
         uint a = uint(clamp(round(c.x) - 1.0, 0.0, n)), b = uint(clamp(round(c.y) + 2.0, 0.0, n));
-        return BRICKRAY_TABLE(K[v].visible + b).x == BRICKRAY_TABLE(K[v].visible + a).x;
+        return BRICKRAY_TABLE(F.vol[v].visibleTable + b).x ==
+               BRICKRAY_TABLE(F.vol[v].visibleTable + a).x;
     }
-    float pad = 1e-6 * (abs(c.x) + abs(c.y) + abs(K[v].valueScale) + abs(K[v].valueOffset));
-    return tfRangeInvisible(K[v].visible, K[v].tfDomain, c.x - pad, c.y + pad);
+    float pad =
+        1e-6 * (abs(c.x) + abs(c.y) + abs(F.frame[v].valueScale) + abs(F.frame[v].valueOffset));
+    return tfRangeInvisible(F.vol[v].visibleTable, F.vol[v].tfDomain, c.x - pad, c.y + pad);
 }
 
 #define BRICKRAY_CELL_IDLE(v, i, side) cellIdle(v, cellRange(v, int(i)))
@@ -629,13 +603,13 @@ bool cellIdle(int v, vec2 c) {
 void cellStep(int v, inout Vol s, float k, float base, float ds, float kEnd, inout float kNext,
               inout bool busy) {
     if (s.seg == SEG_SILENT) return;
-    if (MODE == BRICKRAY_MODE_MIP || s.seg == SEG_CONST || !skipCells) {
+    if (MODE == BRICKRAY_MODE_MIP || s.seg == SEG_CONST || F.skipCells == 0u) {
         busy = true;
         return;
     }
     if (k >= s.kCell) {
         s.kCell = cellRunEnd(v, 0.0, s.o, s.d, s.inv, base, ds, k, kEnd, s.cLo, s.cSize,
-                             K[v].cellsPerAxis, s.cBase, s.cIdle);
+                             F.frame[v].cellsPerAxis, s.cBase, s.cIdle);
     }
     if (!s.cIdle) busy = true;
     kNext = min(kNext, s.kCell);
@@ -658,7 +632,7 @@ void segmentMix(int v, inout Vol s, float tk, float ds, inout float alpha, inout
             float id = labelAt(v, s.rTexel, u, s.rLevel, edge);
             q = lut(v, outlined(v) && !edge ? -1.0 : id);
         }
-        a = correctAlphaTo(min(1.0, q.a * K[v].weight), ds, K[v].refMm);
+        a = correctAlphaTo(min(1.0, q.a * F.vol[v].weight), ds, refMmOf(v));
         col = q.rgb;
     }
     if (a <= 0.0) return;
@@ -691,7 +665,7 @@ void maxEnd(int v, inout Vol s, float base, float ds, float n, inout float hitT,
     if (s.seg == SEG_CONST) nSamples += n;
     if (s.seg != SEG_SAMPLE || s.cIdle || kindOf(v) != float(BRICKRAY_FUSED_INTENSITY)) return;
     nSamples += n;
-    float val = s.mExt * K[v].valueScale + K[v].valueOffset;
+    float val = s.mExt * F.frame[v].valueScale + F.frame[v].valueOffset;
     if (n > 0.0 && val > s.best) {
         s.best = val;
         if (v == 0) hitT = base + s.mK * ds;
@@ -719,10 +693,6 @@ void main() {
     cameraRay(p0, px, origin, dir);
     bool persp = p0.perspective != 0u;
 
-    terminateOpacity = F.terminateOpacity;
-    skipCells = F.skipCells != 0u;
-#define LOAD_CONSTS(v, s) loadConsts(v)
-    EACH(LOAD_CONSTS);
     Vol V0, V1, V2, V3, V4, V5, V6;
     float tn = 3e38, tf = -3e38;
     uint maxSteps = 0u;
@@ -900,7 +870,7 @@ void main() {
                 if (MESH) meshesBefore(tk, origin, C, A, cC, cA, hitT); \
                 over(C, A, cC, cA, vec4(cSum*(alpha / aSum), alpha));   \
                 if (hitT < 0.0 && A >= 0.5) hitT = tk;                  \
-                if (A >= terminateOpacity) {                            \
+                if (A >= F.terminateOpacity) {                          \
                     done = true;                                        \
                     break;                                              \
                 }                                                       \
@@ -956,7 +926,7 @@ void main() {
             if (MESH) meshesBefore(t, origin, C, A, cC, cA, hitT);
             over(C, A, cC, cA, vec4(cSum * (alpha / aSum), alpha));
             if (hitT < 0.0 && A >= 0.5) hitT = t;
-            if (A >= terminateOpacity) break;
+            if (A >= F.terminateOpacity) break;
         }
         k += 1.0;
     }
