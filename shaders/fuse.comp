@@ -274,16 +274,6 @@ float labelAt(int v, ivec3 base, vec3 u, int level, out bool edge) {
 
 vec4 tf1(int v, float s) { return tfLookup(int(F.vol[v].firstEntry), F.vol[v].tfDomain, s); }
 
-// The TF at a stored texel value: tf1 of texelValue with its two maps folded into one (fused
-// DVR 0.98-0.99x the two; loop-invariant, the fold is computed once per ray).
-vec4 tfTexel(int v, float raw) {
-    vec4 d = F.vol[v].tfDomain;
-    float x = clamp(raw * (F.frame[v].valueScale * d.y) + (F.frame[v].valueOffset - d.x) * d.y, 0.0,
-                    d.z - 1.0);
-    int i = min(int(x), int(d.z) - 2), first = int(F.vol[v].firstEntry);
-    return mix(BRICKRAY_TABLE(first + i), BRICKRAY_TABLE(first + i + 1), x - float(i));
-}
-
 // Volume v's TF reference length (mm; labels: 1).
 float refMmOf(int v) {
     return kindOf(v) == float(BRICKRAY_FUSED_INTENSITY) ? F.vol[v].tfDomain.w : 1.0;
@@ -626,7 +616,7 @@ void segmentMix(int v, inout Vol s, float tk, float ds, inout float alpha, inout
         vec3 u = s.o + tk * s.d;
         vec4 q;
         if (kindOf(v) == float(BRICKRAY_FUSED_INTENSITY)) {
-            q = tfTexel(v, sampleAtlas(v, u * s.tcScale + s.tcOffset).r);
+            q = tf1(v, texelValue(v, u * s.tcScale + s.tcOffset));
         } else {
             bool edge;
             float id = labelAt(v, s.rTexel, u, s.rLevel, edge);
